@@ -1,0 +1,184 @@
+//! Dynamics and linearisation traits, and finite-difference Jacobians.
+//!
+//! Dimensions are const generics (`NX` states, `NU` inputs) so that vehicle-sized vectors
+//! live on the stack and a model evaluation never allocates.
+
+use crate::Error;
+use nalgebra::{ComplexField, SMatrix, SVector};
+
+/// A continuous-time model x_dot = f(x, u, t).
+pub trait ContinuousDynamics<const NX: usize, const NU: usize> {
+    /// Evaluates f(x, u, t).
+    ///
+    /// # Errors
+    /// When (x, u, t) lies outside the model's domain (e.g. an Euler-angle singularity) or
+    /// the result is not finite.
+    fn derivative(
+        &self,
+        x: &SVector<f64, NX>,
+        u: &SVector<f64, NU>,
+        t: f64,
+    ) -> Result<SVector<f64, NX>, Error>;
+}
+
+/// A discrete-time model x(k+1) = F(x(k), u(k), k).
+pub trait DiscreteDynamics<const NX: usize, const NU: usize> {
+    /// The sample time the model advances per step, in seconds.
+    fn sample_time(&self) -> f64;
+
+    /// Evaluates F(x, u, k), k being the absolute sample index.
+    ///
+    /// # Errors
+    /// When (x, u) lies outside the model's domain.
+    fn step(
+        &self,
+        x: &SVector<f64, NX>,
+        u: &SVector<f64, NU>,
+        k: usize,
+    ) -> Result<SVector<f64, NX>, Error>;
+}
+
+/// A first-order expansion of a model at (x, u): `value` = f(x, u), `a` = df/dx, `b` = df/du.
+///
+/// For a continuous model `value` is x_dot; for a discrete one it is x(k+1).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Linearization<const NX: usize, const NU: usize> {
+    /// The model's value at the expansion point.
+    pub value: SVector<f64, NX>,
+    /// Jacobian with respect to the state.
+    pub a: SMatrix<f64, NX, NX>,
+    /// Jacobian with respect to the input.
+    pub b: SMatrix<f64, NX, NU>,
+}
+
+/// Jacobians of a continuous model. The provided method uses central finite differences;
+/// models with analytic derivatives override it.
+///
+/// Implementing the trait with an empty body opts into the finite-difference default:
+/// ```
+/// use control_core::{ContinuousDynamics, ContinuousJacobian, Error};
+/// use nalgebra::{SVector, Vector1};
+/// struct Decay;
+/// impl ContinuousDynamics<1, 1> for Decay {
+///     fn derivative(&self, x: &Vector1<f64>, u: &Vector1<f64>, _t: f64) -> Result<Vector1<f64>, Error> {
+///         Ok(-x + u)
+///     }
+/// }
+/// impl ContinuousJacobian<1, 1> for Decay {}
+/// let lin = Decay.jacobian(&Vector1::new(1.0), &Vector1::new(0.0), 0.0).unwrap();
+/// assert!((lin.a[(0, 0)] + 1.0).abs() < 1e-8);
+/// assert!((lin.b[(0, 0)] - 1.0).abs() < 1e-8);
+/// ```
+pub trait ContinuousJacobian<const NX: usize, const NU: usize>: ContinuousDynamics<NX, NU> {
+    /// Returns f(x, u, t) and its Jacobians.
+    ///
+    /// # Errors
+    /// Whatever [`ContinuousDynamics::derivative`] reports at the point or its perturbations.
+    fn jacobian(
+        &self,
+        x: &SVector<f64, NX>,
+        u: &SVector<f64, NU>,
+        t: f64,
+    ) -> Result<Linearization<NX, NU>, Error> {
+        finite_difference_continuous(self, x, u, t)
+    }
+}
+
+/// Jacobians of a discrete model (the `A`, `B` that linear MPC and SQP use). The provided
+/// method uses central finite differences; [`crate::Rk4`] overrides it with the exact
+/// derivative of the RK4 map when its continuous model implements [`ContinuousJacobian`].
+pub trait Linearize<const NX: usize, const NU: usize>: DiscreteDynamics<NX, NU> {
+    /// Returns F(x, u, k) and its Jacobians.
+    ///
+    /// # Errors
+    /// Whatever [`DiscreteDynamics::step`] reports at the point or its perturbations.
+    fn linearize(
+        &self,
+        x: &SVector<f64, NX>,
+        u: &SVector<f64, NU>,
+        k: usize,
+    ) -> Result<Linearization<NX, NU>, Error> {
+        finite_difference_discrete(self, x, u, k)
+    }
+}
+
+/// Central-difference step for a coordinate of magnitude `x`: cbrt(machine eps) scaled by
+/// max(1, |x|), which balances truncation (h^2) against round-off (eps / h).
+fn fd_step(x: f64) -> f64 {
+    let base = ComplexField::cbrt(f64::EPSILON);
+    base * ComplexField::abs(x).max(1.0)
+}
+
+/// Central finite differences of any vector function g(x, u) at (x, u).
+///
+/// # Errors
+/// Whatever `g` reports at the point or a perturbed point.
+pub fn finite_difference<const NX: usize, const NU: usize, const NY: usize, G>(
+    g: G,
+    x: &SVector<f64, NX>,
+    u: &SVector<f64, NU>,
+) -> Result<(SVector<f64, NY>, SMatrix<f64, NY, NX>, SMatrix<f64, NY, NU>), Error>
+where
+    G: Fn(&SVector<f64, NX>, &SVector<f64, NU>) -> Result<SVector<f64, NY>, Error>,
+{
+    crate::check_finite("finite-difference state", x.as_slice())?;
+    crate::check_finite("finite-difference input", u.as_slice())?;
+    let value = g(x, u)?;
+    let mut a = SMatrix::<f64, NY, NX>::zeros();
+    let mut b = SMatrix::<f64, NY, NU>::zeros();
+    let mut xp = *x;
+    for j in 0..NX {
+        let h = fd_step(x[j]);
+        xp[j] = x[j] + h;
+        let fp = g(&xp, u)?;
+        xp[j] = x[j] - h;
+        let fm = g(&xp, u)?;
+        xp[j] = x[j];
+        a.set_column(j, &((fp - fm) / (2.0 * h)));
+    }
+    let mut up = *u;
+    for j in 0..NU {
+        let h = fd_step(u[j]);
+        up[j] = u[j] + h;
+        let fp = g(x, &up)?;
+        up[j] = u[j] - h;
+        let fm = g(x, &up)?;
+        up[j] = u[j];
+        b.set_column(j, &((fp - fm) / (2.0 * h)));
+    }
+    Ok((value, a, b))
+}
+
+/// Central finite-difference Jacobians of a continuous model.
+///
+/// # Errors
+/// Non-finite (x, u), or whatever the model reports.
+pub fn finite_difference_continuous<M, const NX: usize, const NU: usize>(
+    model: &M,
+    x: &SVector<f64, NX>,
+    u: &SVector<f64, NU>,
+    t: f64,
+) -> Result<Linearization<NX, NU>, Error>
+where
+    M: ContinuousDynamics<NX, NU> + ?Sized,
+{
+    let (value, a, b) = finite_difference(|x, u| model.derivative(x, u, t), x, u)?;
+    Ok(Linearization { value, a, b })
+}
+
+/// Central finite-difference Jacobians of a discrete model.
+///
+/// # Errors
+/// Non-finite (x, u), or whatever the model reports.
+pub fn finite_difference_discrete<M, const NX: usize, const NU: usize>(
+    model: &M,
+    x: &SVector<f64, NX>,
+    u: &SVector<f64, NU>,
+    k: usize,
+) -> Result<Linearization<NX, NU>, Error>
+where
+    M: DiscreteDynamics<NX, NU> + ?Sized,
+{
+    let (value, a, b) = finite_difference(|x, u| model.step(x, u, k), x, u)?;
+    Ok(Linearization { value, a, b })
+}

@@ -1,0 +1,64 @@
+//! # control-core
+//!
+//! The shared vocabulary of the rov-control workspace. Every controller crate (MPC, event
+//! triggers, neural policies, dual loops) and every vehicle crate speaks through these
+//! traits, and none of them depends on another: a new vehicle implements the dynamics
+//! traits and reuses every controller unchanged.
+//!
+//! - [`ContinuousDynamics`] (x_dot = f(x, u, t)) and [`DiscreteDynamics`] (x+ = F(x, u, k)),
+//!   with const-generic dimensions so that vehicle-sized vectors live on the stack.
+//! - [`ContinuousJacobian`] and [`Linearize`]: first-order expansions, central finite
+//!   differences by default, overridable with analytic Jacobians.
+//! - [`Rk4`]: wraps a continuous model into a discrete one with sub-steps; its
+//!   linearisation is the exact derivative of the RK4 map.
+//! - [`Policy`]: observation + reference -> output, the controller boundary.
+//! - [`Polytope`]: { z : H z <= h } with containment, margin and radial scaling.
+//! - [`Error`]: one error type for model evaluation, shared by all crates that wrap it.
+//!
+//! ## Example: discretise and linearise a pendulum
+//! ```
+//! use control_core::{ContinuousDynamics, ContinuousJacobian, DiscreteDynamics, Error, Linearize, Rk4};
+//! use nalgebra::{Vector1, Vector2};
+//!
+//! /// theta_ddot = -sin(theta) + u
+//! struct Pendulum;
+//! impl ContinuousDynamics<2, 1> for Pendulum {
+//!     fn derivative(&self, x: &Vector2<f64>, u: &Vector1<f64>, _t: f64) -> Result<Vector2<f64>, Error> {
+//!         Ok(Vector2::new(x[1], -x[0].sin() + u[0]))
+//!     }
+//! }
+//! impl ContinuousJacobian<2, 1> for Pendulum {} // finite differences
+//!
+//! let model = Rk4::new(Pendulum, 0.05, 5).unwrap();
+//! let x = Vector2::new(0.3, 0.0);
+//! let u = Vector1::new(0.0);
+//! let next = model.step(&x, &u, 0).unwrap();
+//! let lin = model.linearize(&x, &u, 0).unwrap();
+//! assert_eq!(lin.value, next);
+//! assert!(lin.a[(0, 0)] > 0.99 && lin.b[(1, 0)] > 0.0);
+//! ```
+//!
+//! ## Features
+//! - `std` (default): links the standard library. Without it the crate is `no_std` + `alloc`
+//!   (nalgebra's `libm` backs the float functions).
+#![cfg_attr(not(feature = "std"), no_std)]
+
+extern crate alloc;
+
+mod dynamics;
+mod error;
+mod policy;
+mod polytope;
+mod rk4;
+
+pub use dynamics::{
+    ContinuousDynamics, ContinuousJacobian, DiscreteDynamics, Linearization, Linearize,
+    finite_difference, finite_difference_continuous, finite_difference_discrete,
+};
+pub use error::{Error, check_finite, check_positive};
+pub use policy::Policy;
+pub use polytope::Polytope;
+pub use rk4::{Rk4, rk4_step};
+
+/// Re-export of nalgebra so that users name the same version of its types.
+pub use nalgebra;

@@ -1,0 +1,229 @@
+//! Classical fourth-order Runge-Kutta discretisation with sub-steps.
+
+use crate::{
+    ContinuousDynamics, ContinuousJacobian, DiscreteDynamics, Error, Linearization, Linearize,
+};
+use nalgebra::{SMatrix, SVector};
+
+/// Turns a continuous model into a discrete one: one sample of length `dt` is integrated by
+/// `substeps` classical RK4 steps with the input held constant (zero-order hold).
+///
+/// Sample `k` starts at time `t0 + k * dt`, so time-varying models (currents, references)
+/// see the right clock.
+///
+/// When the wrapped model implements [`ContinuousJacobian`], [`Linearize`] is the exact
+/// derivative of the RK4 map (the stage Jacobians chained through the sub-steps), not a
+/// finite difference of it.
+///
+/// ```
+/// use control_core::{ContinuousDynamics, DiscreteDynamics, Error, Rk4};
+/// use nalgebra::Vector1;
+/// struct Decay;
+/// impl ContinuousDynamics<1, 1> for Decay {
+///     fn derivative(&self, x: &Vector1<f64>, _u: &Vector1<f64>, _t: f64) -> Result<Vector1<f64>, Error> {
+///         Ok(-x)
+///     }
+/// }
+/// let rk = Rk4::new(Decay, 0.1, 10).unwrap();
+/// let x1 = rk.step(&Vector1::new(1.0), &Vector1::new(0.0), 0).unwrap();
+/// assert!((x1[0] - (-0.1f64).exp()).abs() < 1e-10);
+/// ```
+#[derive(Debug, Clone, PartialEq)]
+pub struct Rk4<M> {
+    model: M,
+    dt: f64,
+    substeps: usize,
+    t0: f64,
+}
+
+impl<M> Rk4<M> {
+    /// Wraps `model` with sample time `dt` split into `substeps` RK4 steps.
+    ///
+    /// # Errors
+    /// [`Error::InvalidParameter`] when `dt` is not finite and positive or `substeps` is 0.
+    pub fn new(model: M, dt: f64, substeps: usize) -> Result<Self, Error> {
+        crate::check_positive("RK4 sample time dt", dt)?;
+        if substeps == 0 {
+            return Err(Error::InvalidParameter {
+                what: "RK4 substeps",
+                value: 0.0,
+                reason: "at least one sub-step is needed",
+            });
+        }
+        Ok(Self {
+            model,
+            dt,
+            substeps,
+            t0: 0.0,
+        })
+    }
+
+    /// Sets the time of sample 0 (default 0).
+    ///
+    /// # Errors
+    /// [`Error::NonFinite`] for a NaN or infinite start time.
+    pub fn with_start_time(mut self, t0: f64) -> Result<Self, Error> {
+        crate::check_finite("RK4 start time", &[t0])?;
+        self.t0 = t0;
+        Ok(self)
+    }
+
+    /// The wrapped model.
+    pub fn model(&self) -> &M {
+        &self.model
+    }
+
+    /// The wrapped model, mutably (e.g. to change a parameter between samples).
+    pub fn model_mut(&mut self) -> &mut M {
+        &mut self.model
+    }
+
+    /// Unwraps the model.
+    pub fn into_inner(self) -> M {
+        self.model
+    }
+
+    /// Sample time in seconds.
+    pub fn dt(&self) -> f64 {
+        self.dt
+    }
+
+    /// Number of RK4 steps per sample.
+    pub fn substeps(&self) -> usize {
+        self.substeps
+    }
+
+    /// Time of sample `k`.
+    pub fn time_of(&self, k: usize) -> f64 {
+        self.t0 + k as f64 * self.dt
+    }
+
+    /// Integrates one sample starting at absolute time `t` with the input held at `u`.
+    ///
+    /// # Errors
+    /// Whatever the model reports, or [`Error::NonFinite`] if the result is not finite.
+    pub fn integrate<const NX: usize, const NU: usize>(
+        &self,
+        x: &SVector<f64, NX>,
+        u: &SVector<f64, NU>,
+        t: f64,
+    ) -> Result<SVector<f64, NX>, Error>
+    where
+        M: ContinuousDynamics<NX, NU>,
+    {
+        let h = self.dt / self.substeps as f64;
+        let mut x = *x;
+        for s in 0..self.substeps {
+            let ts = t + s as f64 * h;
+            x = rk4_step(&self.model, &x, u, ts, h)?;
+        }
+        crate::check_finite("RK4 result", x.as_slice())?;
+        Ok(x)
+    }
+
+    /// Integrates one sample and returns the exact Jacobians of the RK4 map.
+    ///
+    /// # Errors
+    /// Whatever the model reports.
+    pub fn integrate_with_jacobian<const NX: usize, const NU: usize>(
+        &self,
+        x: &SVector<f64, NX>,
+        u: &SVector<f64, NU>,
+        t: f64,
+    ) -> Result<Linearization<NX, NU>, Error>
+    where
+        M: ContinuousJacobian<NX, NU>,
+    {
+        let h = self.dt / self.substeps as f64;
+        let mut x = *x;
+        // Sensitivities of the current iterate with respect to the initial state and the input.
+        let mut sx = SMatrix::<f64, NX, NX>::identity();
+        let mut su = SMatrix::<f64, NX, NU>::zeros();
+        for s in 0..self.substeps {
+            let ts = t + s as f64 * h;
+            let l1 = self.model.jacobian(&x, u, ts)?;
+            let x2 = x + l1.value * (h / 2.0);
+            let l2 = self.model.jacobian(&x2, u, ts + h / 2.0)?;
+            let x3 = x + l2.value * (h / 2.0);
+            let l3 = self.model.jacobian(&x3, u, ts + h / 2.0)?;
+            let x4 = x + l3.value * h;
+            let l4 = self.model.jacobian(&x4, u, ts + h)?;
+            // Stage derivatives w.r.t. the sub-step's starting point (dk/dx) and the input (dk/du).
+            let k1x = l1.a;
+            let k1u = l1.b;
+            let k2x = l2.a + l2.a * k1x * (h / 2.0);
+            let k2u = l2.b + l2.a * k1u * (h / 2.0);
+            let k3x = l3.a + l3.a * k2x * (h / 2.0);
+            let k3u = l3.b + l3.a * k2u * (h / 2.0);
+            let k4x = l4.a + l4.a * k3x * h;
+            let k4u = l4.b + l4.a * k3u * h;
+            let phi_x = SMatrix::<f64, NX, NX>::identity()
+                + (k1x + k2x * 2.0 + k3x * 2.0 + k4x) * (h / 6.0);
+            let phi_u = (k1u + k2u * 2.0 + k3u * 2.0 + k4u) * (h / 6.0);
+            x += (l1.value + l2.value * 2.0 + l3.value * 2.0 + l4.value) * (h / 6.0);
+            su = phi_x * su + phi_u;
+            sx = phi_x * sx;
+        }
+        crate::check_finite("RK4 result", x.as_slice())?;
+        Ok(Linearization {
+            value: x,
+            a: sx,
+            b: su,
+        })
+    }
+}
+
+/// One classical RK4 step of length `h` from time `t` with the input held at `u`.
+///
+/// # Errors
+/// Whatever the model reports at one of the four stages.
+pub fn rk4_step<M, const NX: usize, const NU: usize>(
+    model: &M,
+    x: &SVector<f64, NX>,
+    u: &SVector<f64, NU>,
+    t: f64,
+    h: f64,
+) -> Result<SVector<f64, NX>, Error>
+where
+    M: ContinuousDynamics<NX, NU> + ?Sized,
+{
+    let k1 = model.derivative(x, u, t)?;
+    let k2 = model.derivative(&(x + k1 * (h / 2.0)), u, t + h / 2.0)?;
+    let k3 = model.derivative(&(x + k2 * (h / 2.0)), u, t + h / 2.0)?;
+    let k4 = model.derivative(&(x + k3 * h), u, t + h)?;
+    Ok(x + (k1 + k2 * 2.0 + k3 * 2.0 + k4) * (h / 6.0))
+}
+
+impl<M, const NX: usize, const NU: usize> DiscreteDynamics<NX, NU> for Rk4<M>
+where
+    M: ContinuousDynamics<NX, NU>,
+{
+    fn sample_time(&self) -> f64 {
+        self.dt
+    }
+
+    fn step(
+        &self,
+        x: &SVector<f64, NX>,
+        u: &SVector<f64, NU>,
+        k: usize,
+    ) -> Result<SVector<f64, NX>, Error> {
+        self.integrate(x, u, self.time_of(k))
+    }
+}
+
+impl<M, const NX: usize, const NU: usize> Linearize<NX, NU> for Rk4<M>
+where
+    M: ContinuousJacobian<NX, NU>,
+{
+    fn linearize(
+        &self,
+        x: &SVector<f64, NX>,
+        u: &SVector<f64, NU>,
+        k: usize,
+    ) -> Result<Linearization<NX, NU>, Error> {
+        crate::check_finite("linearisation state", x.as_slice())?;
+        crate::check_finite("linearisation input", u.as_slice())?;
+        self.integrate_with_jacobian(x, u, self.time_of(k))
+    }
+}
