@@ -1,1 +1,60 @@
-//! placeholder
+//! # rov-model
+//!
+//! Underwater vehicle models in Fossen's matrix-vector form, and the paper's 5-DOF ROV
+//! ("Optimized Trajectory Tracking for ROVs Using DNN + ENMPC Strategy", Sec. 2).
+//!
+//! - [`FossenModel`]: M, C_RB(nu), C_A(nu_r), D(nu_r), g(eta), J(eta) for any number of
+//!   degrees of freedom, with provided accelerations, feed-forward force and Jacobians.
+//! - [`Rov5Dof`]: the paper's ROV (Table 1 via [`Rov5DofParams::paper`]) and its
+//!   centre-of-mass-shift variant (Sec. 4.2.4).
+//! - [`OceanCurrent`]: body-frame currents acting on the relative velocity (eq. 42).
+//! - [`VehiclePlant`]: x = [eta; nu], u = tau, as a `control_core` continuous model with
+//!   analytic Jacobians, for simulation and single-loop NMPC.
+//! - [`VelocityErrorDynamics`]: the inner loop's error dynamics (eq. 24) with the
+//!   feed-forward tau_ff(nu_d).
+//! - [`OuterKinematicModel`] / [`FrozenKinematics`]: the outer loop's eq. 13-20.
+//! - [`wrap_angle`], [`pose_error`]: yaw errors wrapped to (-pi, pi].
+//!
+//! Why a trait: the controllers in the workspace never name this ROV. A 6-DOF vehicle
+//! implements [`FossenModel`] for N = 6 and gets the same plant, error dynamics and
+//! kinematic model, hence the same MPC and dual-loop code.
+//!
+//! ## Example: surge under a constant force
+//! ```
+//! use control_core::{DiscreteDynamics, Rk4};
+//! use rov_model::{OceanCurrent, Rov5Dof, VehiclePlant};
+//! use nalgebra::{SVector, Vector5};
+//!
+//! let plant = VehiclePlant::<_, 5, 10>::new(Rov5Dof::paper(), OceanCurrent::None).unwrap();
+//! let sim = Rk4::new(plant, 0.5, 10).unwrap();
+//! let tau = Vector5::new(1000.0, 0.0, 0.0, 0.0, 0.0);
+//! let mut x = SVector::<f64, 10>::zeros();
+//! for k in 0..400 {
+//!     x = sim.step(&x, &tau, k).unwrap();
+//! }
+//! // Terminal surge speed solves X = d_L u + d_N u |u|: 3610 u + 952 u^2 = 1000.
+//! let u_inf = (-3610.0 + (3610.0f64.powi(2) + 4.0 * 952.0 * 1000.0).sqrt()) / (2.0 * 952.0);
+//! assert!((x[5] - u_inf).abs() < 1e-6);
+//! ```
+//!
+//! ## Features
+//! - `serde`: `Serialize`/`Deserialize` for [`Rov5DofParams`].
+#![forbid(unsafe_code)]
+
+mod angles;
+mod current;
+mod error;
+mod error_dynamics;
+mod fossen;
+mod kinematic;
+mod plant;
+mod rov5;
+
+pub use angles::{pose_error, wrap_angle};
+pub use current::OceanCurrent;
+pub use error::Error;
+pub use error_dynamics::{ErrorInput, VelocityErrorDynamics};
+pub use fossen::FossenModel;
+pub use kinematic::{FrozenKinematics, OuterKinematicModel};
+pub use plant::VehiclePlant;
+pub use rov5::{Rov5Dof, Rov5DofParams, check_spd};

@@ -1,0 +1,44 @@
+//! Angle wrapping and pose errors.
+
+use core::f64::consts::PI;
+use nalgebra::SVector;
+
+/// Wraps an angle to (-pi, pi].
+///
+/// ```
+/// use rov_model::wrap_angle;
+/// use std::f64::consts::PI;
+/// assert!((wrap_angle(3.0 * PI / 2.0) + PI / 2.0).abs() < 1e-12);
+/// assert_eq!(wrap_angle(-PI), PI);
+/// assert_eq!(wrap_angle(PI), PI);
+/// ```
+pub fn wrap_angle(a: f64) -> f64 {
+    if !a.is_finite() {
+        return f64::NAN;
+    }
+    // Angles already in range are returned bit-for-bit (no round-off from a modulo).
+    if a > -PI && a <= PI {
+        return a;
+    }
+    let tau = 2.0 * PI;
+    let mut w = a - tau * (a / tau).round(); // now in [-pi, pi] up to round-off
+    if w <= -PI {
+        w += tau;
+    } else if w > PI {
+        w -= tau;
+    }
+    w
+}
+
+/// Pose error e = eta - eta_d with every Euler-angle component (index >= 3, Fossen's
+/// ordering of positions first) wrapped to (-pi, pi].
+///
+/// The paper's outer loop feeds this error to its DNN (Sec. 3.1.1); yaw is unwrapped in the
+/// state, so a plain difference would jump by 2 pi.
+pub fn pose_error<const N: usize>(eta: &SVector<f64, N>, eta_d: &SVector<f64, N>) -> SVector<f64, N> {
+    let mut e = eta - eta_d;
+    for i in 3..N {
+        e[i] = wrap_angle(e[i]);
+    }
+    e
+}

@@ -1,0 +1,40 @@
+//! Errors of the vehicle models.
+
+/// Why a vehicle model could not be built or evaluated.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum Error {
+    /// A lower-level error (non-finite input, Euler-angle singularity, ...).
+    #[error(transparent)]
+    Core(#[from] control_core::Error),
+    /// A physical parameter is not admissible.
+    #[error("vehicle parameter {name} = {value}: {reason}")]
+    InvalidParameter {
+        /// The parameter (named as in the paper's Table 1 where it appears there).
+        name: &'static str,
+        /// Its value.
+        value: f64,
+        /// Why it is rejected.
+        reason: &'static str,
+    },
+    /// The inertia matrix M (rigid body + added mass) is not symmetric.
+    #[error("inertia matrix M is not symmetric: largest |M - M^T| entry is {asymmetry}")]
+    MassNotSymmetric {
+        /// max |M_ij - M_ji|.
+        asymmetry: f64,
+    },
+    /// The inertia matrix M is not positive definite (Cholesky failed).
+    #[error("inertia matrix M is not positive definite (smallest eigenvalue {min_eigenvalue})")]
+    MassNotPositiveDefinite {
+        /// Smallest eigenvalue of the symmetric part of M.
+        min_eigenvalue: f64,
+    },
+    /// The state vector's size does not match twice the number of degrees of freedom.
+    #[error("state dimension {nx} must be twice the number of degrees of freedom {ndof}")]
+    StateDimension {
+        /// Degrees of freedom N.
+        ndof: usize,
+        /// State dimension given.
+        nx: usize,
+    },
+}

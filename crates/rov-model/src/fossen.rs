@@ -1,0 +1,213 @@
+//! The Fossen-form vehicle trait: M nu_dot + C(nu) nu + D(nu) nu + g(eta) = tau (eq. 5).
+
+use control_core::{Error as CoreError, finite_difference};
+use nalgebra::{SMatrix, SVector};
+
+/// Jacobian of a one-argument vector function by central differences (no input part).
+fn fd_jacobian<const N: usize, const M: usize>(
+    f: impl Fn(&SVector<f64, N>) -> Result<SVector<f64, M>, CoreError>,
+    x: &SVector<f64, N>,
+) -> Result<SMatrix<f64, M, N>, CoreError> {
+    let (_, a, _) = finite_difference(|x, _u: &SVector<f64, 0>| f(x), x, &SVector::zeros())?;
+    Ok(a)
+}
+
+/// A marine vehicle in Fossen's matrix-vector form with `N` degrees of freedom:
+///
+/// eta_dot = J(eta) nu                                              (eq. 1)
+/// M nu_dot + C_RB(nu) nu + C_A(nu_r) nu_r + D(nu_r) nu_r + g(eta) = tau   (eq. 5, with current)
+///
+/// where nu_r = nu - nu_c is the velocity relative to a (slowly varying) body-frame current
+/// nu_c: the hydrodynamic terms (added-mass Coriolis, damping) act on nu_r and the
+/// rigid-body terms and kinematics on nu (Fossen 2011, Sec. 10.3). With nu_c = 0 this is
+/// exactly eq. 5 with C = C_RB + C_A.
+///
+/// Implementors provide the matrices; the trait provides the accelerations, the
+/// feed-forward force and Jacobians. The Coriolis Jacobians use the fact that Fossen's
+/// C_RB(nu) and C_A(nu) are linear in nu, which makes them exact; damping, restoring and
+/// kinematic Jacobians default to central finite differences and should be overridden
+/// with closed forms where available (the paper's ROV does).
+///
+/// Poses are ordered positions first, then Euler angles (Fossen's convention); a 5-DOF
+/// vehicle drops roll, a 6-DOF one keeps it.
+pub trait FossenModel<const N: usize> {
+    /// M = M_RB + M_A, symmetric positive definite.
+    fn mass(&self) -> &SMatrix<f64, N, N>;
+    /// M^-1, cached by the implementation.
+    fn mass_inverse(&self) -> &SMatrix<f64, N, N>;
+    /// Rigid-body Coriolis and centripetal matrix C_RB(nu), skew-symmetric.
+    fn coriolis_rigid(&self, nu: &SVector<f64, N>) -> SMatrix<f64, N, N>;
+    /// Added-mass Coriolis matrix C_A(nu_r), skew-symmetric.
+    fn coriolis_added(&self, nu_r: &SVector<f64, N>) -> SMatrix<f64, N, N>;
+    /// Damping matrix D(nu_r), positive (semi)definite.
+    fn damping(&self, nu_r: &SVector<f64, N>) -> SMatrix<f64, N, N>;
+    /// Restoring forces and moments g(eta) (left-hand side of eq. 5).
+    fn restoring(&self, eta: &SVector<f64, N>) -> SVector<f64, N>;
+    /// Kinematic transformation J(eta) (body velocity -> pose rate).
+    ///
+    /// # Errors
+    /// [`CoreError::OutOfDomain`] at the Euler-angle singularity.
+    fn kinematics(&self, eta: &SVector<f64, N>) -> Result<SMatrix<f64, N, N>, CoreError>;
+
+    /// C(nu) = C_RB(nu) + C_A(nu) (eq. 6 + eq. 7 for the paper's ROV).
+    fn coriolis(&self, nu: &SVector<f64, N>) -> SMatrix<f64, N, N> {
+        self.coriolis_rigid(nu) + self.coriolis_added(nu)
+    }
+
+    /// The velocity-dependent hydrodynamic and rigid-body forces
+    /// h = C_RB(nu) nu + C_A(nu_r) nu_r + D(nu_r) nu_r, nu_r = nu - nu_c.
+    fn velocity_forces(&self, nu: &SVector<f64, N>, nu_c: &SVector<f64, N>) -> SVector<f64, N> {
+        let nu_r = nu - nu_c;
+        self.coriolis_rigid(nu) * nu + (self.coriolis_added(&nu_r) + self.damping(&nu_r)) * nu_r
+    }
+
+    /// Body acceleration nu_dot = M^-1 (tau - h(nu, nu_c) - g(eta)).
+    ///
+    /// # Errors
+    /// [`CoreError::NonFinite`] when an input or the result is not finite.
+    fn acceleration(
+        &self,
+        eta: &SVector<f64, N>,
+        nu: &SVector<f64, N>,
+        nu_c: &SVector<f64, N>,
+        tau: &SVector<f64, N>,
+    ) -> Result<SVector<f64, N>, CoreError> {
+        control_core::check_finite("pose eta", eta.as_slice())?;
+        control_core::check_finite("velocity nu", nu.as_slice())?;
+        control_core::check_finite("current nu_c", nu_c.as_slice())?;
+        control_core::check_finite("force tau", tau.as_slice())?;
+        let rhs = tau - self.velocity_forces(nu, nu_c) - self.restoring(eta);
+        let nu_dot = self.mass_inverse() * rhs;
+        control_core::check_finite("acceleration nu_dot", nu_dot.as_slice())?;
+        Ok(nu_dot)
+    }
+
+    /// Pose rate eta_dot = J(eta) nu (eq. 1).
+    ///
+    /// # Errors
+    /// As [`FossenModel::kinematics`].
+    fn pose_rate(
+        &self,
+        eta: &SVector<f64, N>,
+        nu: &SVector<f64, N>,
+    ) -> Result<SVector<f64, N>, CoreError> {
+        Ok(self.kinematics(eta)? * nu)
+    }
+
+    /// Feed-forward force that holds nu = nu_d at pose eta in a current nu_c:
+    /// tau_ff = C_RB(nu_d) nu_d + (C_A(nu_dr) + D(nu_dr)) nu_dr + g(eta), nu_dr = nu_d - nu_c.
+    /// With nu_c = 0 this is interpretation.md's tau_ff = (C(nu_d) + D(nu_d)) nu_d + g(eta).
+    fn feed_forward(
+        &self,
+        eta: &SVector<f64, N>,
+        nu_d: &SVector<f64, N>,
+        nu_c: &SVector<f64, N>,
+    ) -> SVector<f64, N> {
+        self.velocity_forces(nu_d, nu_c) + self.restoring(eta)
+    }
+
+    /// d(C_RB(nu) nu)/dnu. Exact for any C_RB linear in nu (Fossen's is):
+    /// column j = C_RB(nu) e_j + C_RB(e_j) nu.
+    fn coriolis_rigid_jacobian(&self, nu: &SVector<f64, N>) -> SMatrix<f64, N, N> {
+        linear_coriolis_jacobian(|v| self.coriolis_rigid(v), nu)
+    }
+
+    /// d(C_A(nu_r) nu_r)/dnu_r, exact for C_A linear in nu_r.
+    fn coriolis_added_jacobian(&self, nu_r: &SVector<f64, N>) -> SMatrix<f64, N, N> {
+        linear_coriolis_jacobian(|v| self.coriolis_added(v), nu_r)
+    }
+
+    /// d(D(nu_r) nu_r)/dnu_r. Default: central finite differences.
+    fn damping_jacobian(&self, nu_r: &SVector<f64, N>) -> SMatrix<f64, N, N> {
+        fd_jacobian(|v| Ok(self.damping(v) * v), nu_r).unwrap_or_else(|_| self.damping(nu_r))
+    }
+
+    /// dg/deta. Default: central finite differences.
+    fn restoring_jacobian(&self, eta: &SVector<f64, N>) -> SMatrix<f64, N, N> {
+        fd_jacobian(|e| Ok(self.restoring(e)), eta).unwrap_or_else(|_| SMatrix::zeros())
+    }
+
+    /// d(J(eta) nu)/deta at fixed nu. Default: central finite differences.
+    ///
+    /// # Errors
+    /// As [`FossenModel::kinematics`] (at the point or a perturbed point).
+    fn kinematics_jacobian(
+        &self,
+        eta: &SVector<f64, N>,
+        nu: &SVector<f64, N>,
+    ) -> Result<SMatrix<f64, N, N>, CoreError> {
+        fd_jacobian(|e| Ok(self.kinematics(e)? * nu), eta)
+    }
+
+    /// d(h)/dnu for h = [`FossenModel::velocity_forces`] at fixed nu_c.
+    fn velocity_forces_jacobian(
+        &self,
+        nu: &SVector<f64, N>,
+        nu_c: &SVector<f64, N>,
+    ) -> SMatrix<f64, N, N> {
+        let nu_r = nu - nu_c;
+        self.coriolis_rigid_jacobian(nu)
+            + self.coriolis_added_jacobian(&nu_r)
+            + self.damping_jacobian(&nu_r)
+    }
+}
+
+/// d(C(v) v)/dv for a matrix function C linear in v: column j is C(v) e_j + C(e_j) v.
+fn linear_coriolis_jacobian<const N: usize>(
+    c: impl Fn(&SVector<f64, N>) -> SMatrix<f64, N, N>,
+    v: &SVector<f64, N>,
+) -> SMatrix<f64, N, N> {
+    let cv = c(v);
+    let mut jac = cv;
+    for j in 0..N {
+        let mut e = SVector::<f64, N>::zeros();
+        e[j] = 1.0;
+        let col = c(&e) * v;
+        let mut cj = jac.column_mut(j);
+        cj += col;
+    }
+    jac
+}
+
+impl<V: FossenModel<N> + ?Sized, const N: usize> FossenModel<N> for &V {
+    fn mass(&self) -> &SMatrix<f64, N, N> {
+        (**self).mass()
+    }
+    fn mass_inverse(&self) -> &SMatrix<f64, N, N> {
+        (**self).mass_inverse()
+    }
+    fn coriolis_rigid(&self, nu: &SVector<f64, N>) -> SMatrix<f64, N, N> {
+        (**self).coriolis_rigid(nu)
+    }
+    fn coriolis_added(&self, nu_r: &SVector<f64, N>) -> SMatrix<f64, N, N> {
+        (**self).coriolis_added(nu_r)
+    }
+    fn damping(&self, nu_r: &SVector<f64, N>) -> SMatrix<f64, N, N> {
+        (**self).damping(nu_r)
+    }
+    fn restoring(&self, eta: &SVector<f64, N>) -> SVector<f64, N> {
+        (**self).restoring(eta)
+    }
+    fn kinematics(&self, eta: &SVector<f64, N>) -> Result<SMatrix<f64, N, N>, CoreError> {
+        (**self).kinematics(eta)
+    }
+    fn coriolis_rigid_jacobian(&self, nu: &SVector<f64, N>) -> SMatrix<f64, N, N> {
+        (**self).coriolis_rigid_jacobian(nu)
+    }
+    fn coriolis_added_jacobian(&self, nu_r: &SVector<f64, N>) -> SMatrix<f64, N, N> {
+        (**self).coriolis_added_jacobian(nu_r)
+    }
+    fn damping_jacobian(&self, nu_r: &SVector<f64, N>) -> SMatrix<f64, N, N> {
+        (**self).damping_jacobian(nu_r)
+    }
+    fn restoring_jacobian(&self, eta: &SVector<f64, N>) -> SMatrix<f64, N, N> {
+        (**self).restoring_jacobian(eta)
+    }
+    fn kinematics_jacobian(
+        &self,
+        eta: &SVector<f64, N>,
+        nu: &SVector<f64, N>,
+    ) -> Result<SMatrix<f64, N, N>, CoreError> {
+        (**self).kinematics_jacobian(eta, nu)
+    }
+}

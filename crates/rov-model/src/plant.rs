@@ -1,0 +1,125 @@
+//! A Fossen model as a continuous-time plant with state x = [eta; nu] and input tau.
+
+use crate::{Error, FossenModel, OceanCurrent};
+use control_core::{ContinuousDynamics, ContinuousJacobian, Error as CoreError, Linearization};
+use nalgebra::{SMatrix, SVector};
+
+/// x = [eta; nu] (NX = 2 N states), u = tau (N inputs), with an ocean current.
+///
+/// This is what the closed-loop simulator integrates and what a single-loop NMPC predicts
+/// with. `NX` must equal `2 * N` (checked by [`VehiclePlant::new`]; const generics cannot
+/// express it in the type).
+///
+/// ```
+/// use control_core::{DiscreteDynamics, Rk4};
+/// use rov_model::{OceanCurrent, Rov5Dof, VehiclePlant};
+/// use nalgebra::{SVector, Vector5};
+/// let plant = VehiclePlant::<_, 5, 10>::new(Rov5Dof::paper(), OceanCurrent::None).unwrap();
+/// let sim = Rk4::new(plant, 0.5, 10).unwrap();
+/// let x = SVector::<f64, 10>::zeros();
+/// let x1 = sim.step(&x, &Vector5::new(1000.0, 0.0, 0.0, 0.0, 0.0), 0).unwrap();
+/// assert!(x1[5] > 0.0 && x1[0] > 0.0); // surging forward
+/// ```
+#[derive(Debug, Clone, PartialEq)]
+pub struct VehiclePlant<V, const N: usize, const NX: usize> {
+    vehicle: V,
+    current: OceanCurrent<N>,
+}
+
+impl<V: FossenModel<N>, const N: usize, const NX: usize> VehiclePlant<V, N, NX> {
+    /// Wraps a vehicle and a current.
+    ///
+    /// # Errors
+    /// [`Error::StateDimension`] unless NX = 2 N; non-finite current parameters.
+    pub fn new(vehicle: V, current: OceanCurrent<N>) -> Result<Self, Error> {
+        if NX != 2 * N {
+            return Err(Error::StateDimension { ndof: N, nx: NX });
+        }
+        current.validate()?;
+        Ok(Self { vehicle, current })
+    }
+
+    /// The vehicle.
+    pub fn vehicle(&self) -> &V {
+        &self.vehicle
+    }
+
+    /// The current.
+    pub fn current(&self) -> &OceanCurrent<N> {
+        &self.current
+    }
+
+    /// Replaces the current.
+    ///
+    /// # Errors
+    /// Non-finite current parameters.
+    pub fn set_current(&mut self, current: OceanCurrent<N>) -> Result<(), Error> {
+        current.validate()?;
+        self.current = current;
+        Ok(())
+    }
+
+    /// Splits a state into (eta, nu).
+    pub fn split(x: &SVector<f64, NX>) -> (SVector<f64, N>, SVector<f64, N>) {
+        (
+            SVector::from_fn(|i, _| x[i]),
+            SVector::from_fn(|i, _| x[N + i]),
+        )
+    }
+
+    /// Joins (eta, nu) into a state.
+    pub fn join(eta: &SVector<f64, N>, nu: &SVector<f64, N>) -> SVector<f64, NX> {
+        SVector::from_fn(|i, _| if i < N { eta[i] } else { nu[i - N] })
+    }
+}
+
+impl<V: FossenModel<N>, const N: usize, const NX: usize> ContinuousDynamics<NX, N>
+    for VehiclePlant<V, N, NX>
+{
+    fn derivative(
+        &self,
+        x: &SVector<f64, NX>,
+        tau: &SVector<f64, N>,
+        t: f64,
+    ) -> Result<SVector<f64, NX>, CoreError> {
+        let (eta, nu) = Self::split(x);
+        let nu_c = self.current.velocity(t);
+        let nu_dot = self.vehicle.acceleration(&eta, &nu, &nu_c, tau)?;
+        let eta_dot = self.vehicle.pose_rate(&eta, &nu)?;
+        Ok(Self::join(&eta_dot, &nu_dot))
+    }
+}
+
+impl<V: FossenModel<N>, const N: usize, const NX: usize> ContinuousJacobian<NX, N>
+    for VehiclePlant<V, N, NX>
+{
+    /// Analytic: d eta_dot / d eta = d(J nu)/d eta, d eta_dot / d nu = J,
+    /// d nu_dot / d eta = -M^-1 dg/deta, d nu_dot / d nu = -M^-1 dh/dnu, d nu_dot / d tau = M^-1.
+    fn jacobian(
+        &self,
+        x: &SVector<f64, NX>,
+        tau: &SVector<f64, N>,
+        t: f64,
+    ) -> Result<Linearization<NX, N>, CoreError> {
+        let value = self.derivative(x, tau, t)?;
+        let (eta, nu) = Self::split(x);
+        let nu_c = self.current.velocity(t);
+        let minv = self.vehicle.mass_inverse();
+        let j = self.vehicle.kinematics(&eta)?;
+        let dj = self.vehicle.kinematics_jacobian(&eta, &nu)?;
+        let dg = -minv * self.vehicle.restoring_jacobian(&eta);
+        let dh = -minv * self.vehicle.velocity_forces_jacobian(&nu, &nu_c);
+        let mut a = SMatrix::<f64, NX, NX>::zeros();
+        let mut b = SMatrix::<f64, NX, N>::zeros();
+        for r in 0..N {
+            for c in 0..N {
+                a[(r, c)] = dj[(r, c)];
+                a[(r, N + c)] = j[(r, c)];
+                a[(N + r, c)] = dg[(r, c)];
+                a[(N + r, N + c)] = dh[(r, c)];
+                b[(N + r, c)] = minv[(r, c)];
+            }
+        }
+        Ok(Linearization { value, a, b })
+    }
+}

@@ -1,0 +1,409 @@
+//! The paper's 5-DOF ROV (Sec. 2, Table 1) and its centre-of-mass-shift variant (Sec. 4.2.4).
+
+use crate::{Error, FossenModel};
+use control_core::Error as CoreError;
+use core::f64::consts::FRAC_PI_2;
+use nalgebra::{Matrix5, SMatrix, Vector5};
+
+/// Physical parameters of a 5-DOF ROV (surge, sway, heave, pitch, yaw; roll dropped).
+///
+/// Added-mass derivatives keep Table 1's sign (negative numbers, M_A = -diag(...)); damping
+/// coefficients are stored positive (Table 1 prints them negative, as hydrodynamic
+/// derivatives; eq. 8-10 need positive damping for a dissipative D).
+#[derive(Debug, Clone, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+pub struct Rov5DofParams {
+    /// Mass m, kg.
+    pub mass: f64,
+    /// Weight W, N (Table 1 prints "kg"; it is m g with g = 9.81).
+    pub weight: f64,
+    /// Buoyancy B, N.
+    pub buoyancy: f64,
+    /// Pitch moment of inertia I_y, kg m^2.
+    pub iy: f64,
+    /// Yaw moment of inertia I_z, kg m^2.
+    pub iz: f64,
+    /// Added mass X_u_dot, kg (negative).
+    pub xu_dot: f64,
+    /// Added mass Y_v_dot, kg (negative).
+    pub yv_dot: f64,
+    /// Added mass Z_w_dot, kg (negative).
+    pub zw_dot: f64,
+    /// Added inertia M_q_dot, kg m^2 (negative).
+    pub mq_dot: f64,
+    /// Added inertia N_r_dot, kg m^2 (negative; Table 1's first "N_r" row).
+    pub nr_dot: f64,
+    /// Linear damping D_L = diag(X_u, Y_v, Z_w, M_q, N_r), positive (eq. 9 without K_p).
+    pub linear_damping: [f64; 5],
+    /// Quadratic damping coefficients of D_N = diag(X_|u|u |u|, ...), positive (eq. 10).
+    pub quadratic_damping: [f64; 5],
+    /// Whether D_N is included (default true: eq. 8 and Table 1 include it, the text's
+    /// "nonlinear damping is neglected" notwithstanding).
+    pub nonlinear_damping: bool,
+    /// Metacentric height GM_L in m (eq. 11); not given by the paper, default 0.
+    pub gm_l: f64,
+    /// Longitudinal centre-of-mass offset x_g, m (Sec. 4.2.4; default 0).
+    pub x_g: f64,
+    /// Vertical centre-of-mass offset z_g, m (Sec. 4.2.4; default 0).
+    pub z_g: f64,
+}
+
+impl Rov5DofParams {
+    /// Table 1 of the paper, resolved as in interpretation.md.
+    pub fn paper() -> Self {
+        Self {
+            mass: 4187.5,
+            weight: 41_079.38,
+            buoyancy: 41_079.38,
+            iy: 3587.0,
+            iz: 3587.0,
+            xu_dot: -3261.0,
+            yv_dot: -4664.0,
+            zw_dot: -7472.0,
+            mq_dot: -4118.0,
+            nr_dot: -3708.0,
+            linear_damping: [3610.0, 2463.0, 4567.0, 5221.0, 5842.0],
+            quadratic_damping: [952.0, 2443.0, 530.0, 1876.0, 2086.0],
+            nonlinear_damping: true,
+            gm_l: 0.0,
+            x_g: 0.0,
+            z_g: 0.0,
+        }
+    }
+
+    /// Sec. 4.2.4: the paper's ROV with its centre of mass at (x_g, 0, z_g) = (0.05, 0, 0.1) m.
+    pub fn paper_com_shift() -> Self {
+        Self {
+            x_g: 0.05,
+            z_g: 0.1,
+            ..Self::paper()
+        }
+    }
+
+    /// Checks every parameter.
+    ///
+    /// # Errors
+    /// [`Error::Core`] for a non-finite value, [`Error::InvalidParameter`] for a
+    /// non-positive mass, inertia, weight or buoyancy or a negative damping coefficient,
+    /// and the mass-matrix errors of [`Rov5DofParams::mass_matrix_checked`].
+    pub fn validate(&self) -> Result<(), Error> {
+        let scalars = [
+            ("mass m", self.mass),
+            ("weight W", self.weight),
+            ("buoyancy B", self.buoyancy),
+            ("inertia I_y", self.iy),
+            ("inertia I_z", self.iz),
+            ("added mass X_u_dot", self.xu_dot),
+            ("added mass Y_v_dot", self.yv_dot),
+            ("added mass Z_w_dot", self.zw_dot),
+            ("added inertia M_q_dot", self.mq_dot),
+            ("added inertia N_r_dot", self.nr_dot),
+            ("GM_L", self.gm_l),
+            ("x_g", self.x_g),
+            ("z_g", self.z_g),
+        ];
+        for (name, v) in scalars {
+            if !v.is_finite() {
+                return Err(Error::InvalidParameter {
+                    name,
+                    value: v,
+                    reason: "must be finite",
+                });
+            }
+        }
+        for (name, v) in scalars.iter().take(5) {
+            if *v <= 0.0 {
+                return Err(Error::InvalidParameter {
+                    name,
+                    value: *v,
+                    reason: "must be strictly positive",
+                });
+            }
+        }
+        const DAMPING: [&str; 5] = ["X_u", "Y_v", "Z_w", "M_q", "N_r"];
+        const QUAD: [&str; 5] = ["X_|u|u", "Y_|v|v", "Z_|w|w", "M_|q|q", "N_|r|r"];
+        for i in 0..5 {
+            for (name, v) in [
+                (DAMPING[i], self.linear_damping[i]),
+                (QUAD[i], self.quadratic_damping[i]),
+            ] {
+                if !v.is_finite() || v < 0.0 {
+                    return Err(Error::InvalidParameter {
+                        name,
+                        value: v,
+                        reason: "damping must be finite and >= 0 (stored positive, Table 1 prints it negative)",
+                    });
+                }
+            }
+        }
+        self.mass_matrix_checked().map(|_| ())
+    }
+
+    /// The inertia matrix M of Sec. 4.2.4 (diagonal when x_g = z_g = 0):
+    ///
+    /// ```text
+    /// [ m - Xu_dot   0            0            m z_g        0          ]
+    /// [ 0            m - Yv_dot   0            0            m x_g      ]
+    /// [ 0            0            m - Zw_dot  -m x_g        0          ]
+    /// [ m z_g        0           -m x_g        Iy - Mq_dot  0          ]
+    /// [ 0            m x_g        0            0            Iz - Nr_dot]
+    /// ```
+    pub fn mass_matrix(&self) -> Matrix5<f64> {
+        let m = self.mass;
+        let mut mm = Matrix5::from_diagonal(&Vector5::new(
+            m - self.xu_dot,
+            m - self.yv_dot,
+            m - self.zw_dot,
+            self.iy - self.mq_dot,
+            self.iz - self.nr_dot,
+        ));
+        mm[(0, 3)] = m * self.z_g;
+        mm[(3, 0)] = m * self.z_g;
+        mm[(1, 4)] = m * self.x_g;
+        mm[(4, 1)] = m * self.x_g;
+        mm[(2, 3)] = -m * self.x_g;
+        mm[(3, 2)] = -m * self.x_g;
+        mm
+    }
+
+    /// [`Rov5DofParams::mass_matrix`] with its inverse, after checking that M is symmetric
+    /// positive definite.
+    ///
+    /// # Errors
+    /// [`Error::MassNotPositiveDefinite`] when the Cholesky factorisation fails.
+    pub fn mass_matrix_checked(&self) -> Result<(Matrix5<f64>, Matrix5<f64>), Error> {
+        let mm = self.mass_matrix();
+        check_spd(&mm).map(|inv| (mm, inv))
+    }
+}
+
+/// Checks symmetry and positive definiteness of an inertia matrix; returns its inverse.
+///
+/// # Errors
+/// [`Error::Core`] for non-finite entries, [`Error::MassNotSymmetric`],
+/// [`Error::MassNotPositiveDefinite`].
+pub fn check_spd<const N: usize>(m: &SMatrix<f64, N, N>) -> Result<SMatrix<f64, N, N>, Error> {
+    control_core::check_finite("inertia matrix M", m.as_slice())?;
+    let asymmetry = (m - m.transpose()).amax();
+    if asymmetry > 1e-9 * m.amax().max(1.0) {
+        return Err(Error::MassNotSymmetric { asymmetry });
+    }
+    match m.cholesky() {
+        Some(ch) => Ok(ch.inverse()),
+        None => Err(Error::MassNotPositiveDefinite {
+            // The eigen-solver needs a dynamic size when N is generic.
+            min_eigenvalue: nalgebra::DMatrix::from_column_slice(N, N, m.as_slice())
+                .symmetric_eigenvalues()
+                .min(),
+        }),
+    }
+}
+
+impl Default for Rov5DofParams {
+    fn default() -> Self {
+        Self::paper()
+    }
+}
+
+/// The paper's 5-DOF ROV: state eta = [xi, eta, zeta, theta, psi], nu = [u, v, w, q, r],
+/// tau = [X, Y, Z, M, N] (Sec. 2).
+///
+/// - J(eta): eq. 2-4 (roll = 0); defined for |theta| < pi/2.
+/// - M: Table 1 (diagonal) or Sec. 4.2.4 (centre-of-mass shift).
+/// - C_RB and C_A: eq. 6 and 7 exactly (no centre-of-mass terms in C, as printed).
+/// - D = D_L + D_N: eq. 8-10 with Table 1's coefficients made positive; D_N switchable.
+/// - g(eta) = [(W - B) sin theta, 0, -(W - B) cos theta, W (GM_L + z_g) sin theta + W x_g cos theta, 0]:
+///   eq. 11 when x_g = z_g = 0, Sec. 4.2.4's g_4 when GM_L = 0, and Fossen's heave/surge
+///   terms for a vehicle that is not neutrally buoyant (zero for the paper's W = B).
+///
+/// ```
+/// use rov_model::{FossenModel, Rov5Dof};
+/// use nalgebra::Vector5;
+/// let rov = Rov5Dof::paper();
+/// assert_eq!(rov.mass()[(0, 0)], 7448.5);
+/// let nu = Vector5::new(0.5, 0.1, 0.0, 0.0, 0.05);
+/// // Coriolis forces do no work: nu^T C(nu) nu = 0.
+/// assert!((nu.transpose() * rov.coriolis(&nu) * nu)[0].abs() < 1e-9);
+/// ```
+#[derive(Debug, Clone, PartialEq)]
+pub struct Rov5Dof {
+    params: Rov5DofParams,
+    mass: Matrix5<f64>,
+    mass_inv: Matrix5<f64>,
+}
+
+impl Rov5Dof {
+    /// Builds the model after [`Rov5DofParams::validate`].
+    ///
+    /// # Errors
+    /// Whatever validation reports.
+    pub fn new(params: Rov5DofParams) -> Result<Self, Error> {
+        params.validate()?;
+        let (mass, mass_inv) = params.mass_matrix_checked()?;
+        Ok(Self {
+            params,
+            mass,
+            mass_inv,
+        })
+    }
+
+    /// The paper's ROV (Table 1, D_N on, GM_L = 0, no centre-of-mass shift).
+    pub fn paper() -> Self {
+        Self::new(Rov5DofParams::paper()).expect("the paper preset is valid")
+    }
+
+    /// The paper's ROV with the Sec. 4.2.4 centre-of-mass shift (x_g = 0.05 m, z_g = 0.1 m).
+    pub fn paper_com_shift() -> Self {
+        Self::new(Rov5DofParams::paper_com_shift()).expect("the paper preset is valid")
+    }
+
+    /// The parameters.
+    pub fn params(&self) -> &Rov5DofParams {
+        &self.params
+    }
+
+    /// The damping coefficients actually in use: (linear, quadratic), the latter zero when
+    /// D_N is switched off.
+    fn damping_coefficients(&self) -> (Vector5<f64>, Vector5<f64>) {
+        let dl = Vector5::from(self.params.linear_damping);
+        let dn = if self.params.nonlinear_damping {
+            Vector5::from(self.params.quadratic_damping)
+        } else {
+            Vector5::zeros()
+        };
+        (dl, dn)
+    }
+
+    fn check_pitch(theta: f64) -> Result<(), CoreError> {
+        if !theta.is_finite() {
+            return Err(CoreError::NonFinite {
+                what: "pitch theta",
+                index: 3,
+                value: theta,
+            });
+        }
+        if theta.abs() >= FRAC_PI_2 - 1e-9 {
+            return Err(CoreError::OutOfDomain {
+                what: "pitch theta",
+                value: theta,
+                reason: "|theta| must stay below pi/2 (Euler-angle singularity of J(eta), eq. 4)",
+            });
+        }
+        Ok(())
+    }
+}
+
+impl FossenModel<5> for Rov5Dof {
+    fn mass(&self) -> &Matrix5<f64> {
+        &self.mass
+    }
+
+    fn mass_inverse(&self) -> &Matrix5<f64> {
+        &self.mass_inv
+    }
+
+    /// Eq. 6.
+    fn coriolis_rigid(&self, nu: &Vector5<f64>) -> Matrix5<f64> {
+        let m = self.params.mass;
+        let (u, v, w) = (nu[0], nu[1], nu[2]);
+        #[rustfmt::skip]
+        let c = Matrix5::new(
+            0.0,    0.0,    0.0,    m * w,  -m * v,
+            0.0,    0.0,    0.0,    0.0,    m * u,
+            0.0,    0.0,    0.0,    -m * u, 0.0,
+            -m * w, 0.0,    m * u,  0.0,    0.0,
+            m * v,  -m * u, 0.0,    0.0,    0.0,
+        );
+        c
+    }
+
+    /// Eq. 7 (with Table 1's negative added-mass derivatives).
+    fn coriolis_added(&self, nu_r: &Vector5<f64>) -> Matrix5<f64> {
+        let p = &self.params;
+        let (u, v, w) = (nu_r[0], nu_r[1], nu_r[2]);
+        let (xu, yv, zw) = (p.xu_dot, p.yv_dot, p.zw_dot);
+        #[rustfmt::skip]
+        let c = Matrix5::new(
+            0.0,     0.0,     0.0,     -zw * w, yv * v,
+            0.0,     0.0,     0.0,     0.0,     -xu * u,
+            0.0,     0.0,     0.0,     xu * u,  0.0,
+            zw * w,  0.0,     -xu * u, 0.0,     0.0,
+            -yv * v, xu * u,  0.0,     0.0,     0.0,
+        );
+        c
+    }
+
+    /// Eq. 8-10: D_L + D_N(|nu_r|).
+    fn damping(&self, nu_r: &Vector5<f64>) -> Matrix5<f64> {
+        let (dl, dn) = self.damping_coefficients();
+        Matrix5::from_diagonal(&(dl + dn.component_mul(&nu_r.abs())))
+    }
+
+    fn restoring(&self, eta: &Vector5<f64>) -> Vector5<f64> {
+        let p = &self.params;
+        let (s, c) = eta[3].sin_cos();
+        let wb = p.weight - p.buoyancy;
+        Vector5::new(
+            wb * s,
+            0.0,
+            -wb * c,
+            p.weight * (p.gm_l + p.z_g) * s + p.weight * p.x_g * c,
+            0.0,
+        )
+    }
+
+    /// Eq. 2-4.
+    fn kinematics(&self, eta: &Vector5<f64>) -> Result<Matrix5<f64>, CoreError> {
+        Self::check_pitch(eta[3])?;
+        control_core::check_finite("yaw psi", &[eta[4]])?;
+        let (st, ct) = eta[3].sin_cos();
+        let (sp, cp) = eta[4].sin_cos();
+        #[rustfmt::skip]
+        let j = Matrix5::new(
+            ct * cp, -sp, st * cp, 0.0, 0.0,
+            ct * sp, cp,  st * sp, 0.0, 0.0,
+            -st,     0.0, ct,      0.0, 0.0,
+            0.0,     0.0, 0.0,     1.0, 0.0,
+            0.0,     0.0, 0.0,     0.0, 1.0 / ct,
+        );
+        Ok(j)
+    }
+
+    /// d(D(nu) nu)/dnu = diag(d_L + 2 d_N |nu|) (the derivative of nu |nu| is 2 |nu|).
+    fn damping_jacobian(&self, nu_r: &Vector5<f64>) -> Matrix5<f64> {
+        let (dl, dn) = self.damping_coefficients();
+        Matrix5::from_diagonal(&(dl + dn.component_mul(&nu_r.abs()) * 2.0))
+    }
+
+    fn restoring_jacobian(&self, eta: &Vector5<f64>) -> Matrix5<f64> {
+        let p = &self.params;
+        let (s, c) = eta[3].sin_cos();
+        let wb = p.weight - p.buoyancy;
+        let mut jac = Matrix5::zeros();
+        jac[(0, 3)] = wb * c;
+        jac[(2, 3)] = wb * s;
+        jac[(3, 3)] = p.weight * (p.gm_l + p.z_g) * c - p.weight * p.x_g * s;
+        jac
+    }
+
+    fn kinematics_jacobian(
+        &self,
+        eta: &Vector5<f64>,
+        nu: &Vector5<f64>,
+    ) -> Result<Matrix5<f64>, CoreError> {
+        Self::check_pitch(eta[3])?;
+        let (st, ct) = eta[3].sin_cos();
+        let (sp, cp) = eta[4].sin_cos();
+        let (u, v, w, r) = (nu[0], nu[1], nu[2], nu[4]);
+        let mut jac = Matrix5::zeros();
+        // d/dtheta
+        jac[(0, 3)] = -st * cp * u + ct * cp * w;
+        jac[(1, 3)] = -st * sp * u + ct * sp * w;
+        jac[(2, 3)] = -ct * u - st * w;
+        jac[(4, 3)] = r * st / (ct * ct);
+        // d/dpsi
+        jac[(0, 4)] = -ct * sp * u - cp * v - st * sp * w;
+        jac[(1, 4)] = ct * cp * u - sp * v + st * cp * w;
+        Ok(jac)
+    }
+}
