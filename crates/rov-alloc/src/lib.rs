@@ -1,1 +1,55 @@
-//! placeholder
+//! # rov-alloc
+//!
+//! Thrust allocation for underwater vehicles: the map from the wrench tau that a controller
+//! asks for to the forces of individual thrusters (the paper's eq. 37-38), and the set of
+//! wrenches that the thrusters can actually deliver.
+//!
+//! - [`ThrusterLayout`]: configuration matrix B (tau = B f) from geometry
+//!   ([`ThrusterLayout::from_geometry`]) or given directly, with per-thruster limits, a
+//!   rank check and the precomputed pseudo-inverse B+. [`ThrusterLayout::paper`] is eq. 38
+//!   in tau's order (its printed yaw and pitch rows swapped; see its docs).
+//! - [`PseudoInverse`]: f = B+ tau with clipping or direction-preserving scaling.
+//! - [`QpAllocator`]: min ||B f - tau||^2_W + lambda ||f||^2 s.t. limits (clarabel).
+//! - [`ThrusterLayout::feasible_tau_polytope`]: { tau : lower <= B+ tau <= upper }, the input
+//!   constraint the MPC layers use.
+//! - Every allocation returns an [`Allocation`] with the realised and unrealised wrench and
+//!   a [`SaturationReport`].
+//!
+//! Why a separate crate: controllers only need the polytope (a `control_core::Polytope`),
+//! the simulator only needs an allocator; neither needs to know the other.
+//!
+//! ## Example
+//! ```
+//! use rov_alloc::{PseudoInverse, QpAllocator, QpAllocatorSettings, Saturation, ThrustAllocator, ThrusterLayout};
+//! use nalgebra::Vector5;
+//!
+//! let layout = ThrusterLayout::paper();
+//! let polytope = layout.feasible_tau_polytope().unwrap();
+//! let tau = Vector5::new(2000.0, -500.0, 300.0, 100.0, 400.0);
+//! assert!(polytope.contains(&tau, 0.0));
+//!
+//! let mut pinv = PseudoInverse::new(layout.clone(), Saturation::Clip);
+//! let a = pinv.allocate(&tau).unwrap();
+//! assert!(!a.saturation.any() && a.unrealised.amax() < 1e-9);
+//!
+//! // A request beyond the thrusters' reach: the QP realises as much as it can.
+//! let mut qp = QpAllocator::new(layout, QpAllocatorSettings::default()).unwrap();
+//! let big = qp.allocate(&Vector5::new(12_000.0, 0.0, 0.0, 0.0, 0.0)).unwrap();
+//! assert!(big.saturation.any());
+//! assert!(big.forces.iter().all(|f| f.abs() <= 3600.0));
+//! ```
+//!
+//! ## Features
+//! - `serde`: `Serialize`/`Deserialize` for [`Thruster`] and [`Dof`].
+#![forbid(unsafe_code)]
+
+mod allocators;
+mod error;
+mod layout;
+
+pub use allocators::{
+    Allocation, PseudoInverse, QpAllocator, QpAllocatorSettings, Saturation, SaturationReport,
+    ThrustAllocator,
+};
+pub use error::Error;
+pub use layout::{Dof, Thruster, ThrusterLayout};

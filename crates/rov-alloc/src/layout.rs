@@ -1,0 +1,267 @@
+//! Thruster layouts: the configuration matrix B (tau = B f), limits and the pseudo-inverse.
+
+use crate::Error;
+use control_core::Polytope;
+use nalgebra::{DMatrix, SMatrix, SVector, Vector3};
+
+/// A rigid-body degree of freedom, in Fossen's order [X, Y, Z, K, M, N].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+pub enum Dof {
+    /// Surge force X.
+    Surge,
+    /// Sway force Y.
+    Sway,
+    /// Heave force Z.
+    Heave,
+    /// Roll moment K.
+    Roll,
+    /// Pitch moment M.
+    Pitch,
+    /// Yaw moment N.
+    Yaw,
+}
+
+impl Dof {
+    /// Index of this DOF in a 6-vector [X, Y, Z, K, M, N].
+    pub fn index(self) -> usize {
+        self as usize
+    }
+
+    /// The 5-DOF ordering of the paper (roll dropped): [X, Y, Z, M, N].
+    pub const FIVE_DOF: [Dof; 5] = [Dof::Surge, Dof::Sway, Dof::Heave, Dof::Pitch, Dof::Yaw];
+    /// All six DOFs.
+    pub const SIX_DOF: [Dof; 6] = [
+        Dof::Surge,
+        Dof::Sway,
+        Dof::Heave,
+        Dof::Roll,
+        Dof::Pitch,
+        Dof::Yaw,
+    ];
+}
+
+/// One thruster: where it sits, where it pushes and how hard it can push.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+pub struct Thruster {
+    /// Position in the body frame relative to the origin of the model, m.
+    pub position: Vector3<f64>,
+    /// Direction of positive thrust in the body frame (normalised on construction).
+    pub direction: Vector3<f64>,
+    /// Largest reverse thrust, N (<= 0).
+    pub min_thrust: f64,
+    /// Largest forward thrust, N (>= 0).
+    pub max_thrust: f64,
+}
+
+impl Thruster {
+    /// A thruster with symmetric limits |f| <= `max_thrust`.
+    pub fn symmetric(position: Vector3<f64>, direction: Vector3<f64>, max_thrust: f64) -> Self {
+        Self {
+            position,
+            direction,
+            min_thrust: -max_thrust,
+            max_thrust,
+        }
+    }
+
+    /// The 6-DOF wrench of unit thrust: [d; r x d].
+    ///
+    /// # Errors
+    /// [`Error::ZeroDirection`] (with `index`) for a zero or non-finite direction.
+    pub fn unit_wrench(&self, index: usize) -> Result<[f64; 6], Error> {
+        control_core::check_finite("thruster position", self.position.as_slice())?;
+        control_core::check_finite("thruster direction", self.direction.as_slice())?;
+        let n = self.direction.norm();
+        if n < 1e-12 {
+            return Err(Error::ZeroDirection { thruster: index });
+        }
+        let d = self.direction / n;
+        let m = self.position.cross(&d);
+        Ok([d.x, d.y, d.z, m.x, m.y, m.z])
+    }
+}
+
+/// A thruster configuration for N controlled DOFs and M thrusters: tau = B f, with box
+/// limits on f and the Moore-Penrose pseudo-inverse B+ = B^T (B B^T)^-1 precomputed.
+///
+/// ```
+/// use rov_alloc::ThrusterLayout;
+/// let layout = ThrusterLayout::paper();
+/// // B B+ = I: the pseudo-inverse allocation reproduces any wrench when unsaturated.
+/// let bbp = layout.matrix() * layout.pseudo_inverse();
+/// assert!((bbp - nalgebra::Matrix5::identity()).amax() < 1e-12);
+/// ```
+#[derive(Debug, Clone, PartialEq)]
+pub struct ThrusterLayout<const N: usize, const M: usize> {
+    matrix: SMatrix<f64, N, M>,
+    pinv: SMatrix<f64, M, N>,
+    lower: SVector<f64, M>,
+    upper: SVector<f64, M>,
+    dofs: [Dof; N],
+}
+
+impl<const N: usize, const M: usize> ThrusterLayout<N, M> {
+    /// A layout from its configuration matrix and per-thruster limits `lower <= f <= upper`.
+    ///
+    /// # Errors
+    /// Non-finite entries, [`Error::InvalidLimit`] unless `lower_i <= 0 <= upper_i` and
+    /// `lower_i < upper_i`, [`Error::RankDeficient`] unless B has full row rank N.
+    pub fn from_matrix(
+        matrix: SMatrix<f64, N, M>,
+        lower: SVector<f64, M>,
+        upper: SVector<f64, M>,
+        dofs: [Dof; N],
+    ) -> Result<Self, Error> {
+        control_core::check_finite("configuration matrix B", matrix.as_slice())?;
+        for i in 0..M {
+            let (lo, up) = (lower[i], upper[i]);
+            let reason = if !lo.is_finite() || !up.is_finite() {
+                Some("limits must be finite")
+            } else if lo > 0.0 || up < 0.0 {
+                Some("zero thrust must be allowed (lower <= 0 <= upper)")
+            } else if lo >= up {
+                Some("the range must be non-empty (lower < upper)")
+            } else {
+                None
+            };
+            if let Some(reason) = reason {
+                return Err(Error::InvalidLimit {
+                    thruster: i,
+                    lower: lo,
+                    upper: up,
+                    reason,
+                });
+            }
+        }
+        // Rank by SVD (nalgebra's SVD needs a dynamic size when N and M are generic).
+        let dm = DMatrix::from_column_slice(N, M, matrix.as_slice());
+        let sv = dm.singular_values();
+        let smax = sv.max();
+        let smin = if N > M { 0.0 } else { sv.min() };
+        let rank = sv.iter().filter(|s| **s > 1e-10 * smax.max(1e-300)).count();
+        if N > M || rank < N {
+            return Err(Error::RankDeficient {
+                rank,
+                dofs: N,
+                smallest_singular_value: smin,
+            });
+        }
+        let bbt = matrix * matrix.transpose();
+        let inv = bbt
+            .cholesky()
+            .ok_or(Error::RankDeficient {
+                rank,
+                dofs: N,
+                smallest_singular_value: smin,
+            })?
+            .inverse();
+        let pinv = matrix.transpose() * inv;
+        Ok(Self {
+            matrix,
+            pinv,
+            lower,
+            upper,
+            dofs,
+        })
+    }
+
+    /// A layout from thruster geometry: column i of B is thruster i's unit wrench
+    /// [d_i; r_i x d_i] restricted to the controlled `dofs` (in that order).
+    ///
+    /// # Errors
+    /// As [`ThrusterLayout::from_matrix`], plus [`Error::ZeroDirection`].
+    pub fn from_geometry(thrusters: &[Thruster; M], dofs: [Dof; N]) -> Result<Self, Error> {
+        let mut b = SMatrix::<f64, N, M>::zeros();
+        for (j, t) in thrusters.iter().enumerate() {
+            let w = t.unit_wrench(j)?;
+            for (r, dof) in dofs.iter().enumerate() {
+                b[(r, j)] = w[dof.index()];
+            }
+        }
+        let lower = SVector::from_fn(|i, _| thrusters[i].min_thrust);
+        let upper = SVector::from_fn(|i, _| thrusters[i].max_thrust);
+        Self::from_matrix(b, lower, upper, dofs)
+    }
+
+    /// The configuration matrix B (tau = B f).
+    pub fn matrix(&self) -> &SMatrix<f64, N, M> {
+        &self.matrix
+    }
+
+    /// The pseudo-inverse B+ (f = B+ tau is the least-norm force vector realising tau).
+    pub fn pseudo_inverse(&self) -> &SMatrix<f64, M, N> {
+        &self.pinv
+    }
+
+    /// Lower (reverse) thrust limits, N.
+    pub fn lower(&self) -> &SVector<f64, M> {
+        &self.lower
+    }
+
+    /// Upper (forward) thrust limits, N.
+    pub fn upper(&self) -> &SVector<f64, M> {
+        &self.upper
+    }
+
+    /// The controlled DOFs, in the order of tau.
+    pub fn dofs(&self) -> &[Dof; N] {
+        &self.dofs
+    }
+
+    /// The wrench B f produced by thruster forces f.
+    pub fn wrench(&self, f: &SVector<f64, M>) -> SVector<f64, N> {
+        self.matrix * f
+    }
+
+    /// Whether every force lies within its limits (with tolerance `tol`, N).
+    pub fn within_limits(&self, f: &SVector<f64, M>, tol: f64) -> bool {
+        (0..M).all(|i| f[i] >= self.lower[i] - tol && f[i] <= self.upper[i] + tol)
+    }
+
+    /// { tau : lower <= B+ tau <= upper }: the wrenches the pseudo-inverse allocation
+    /// realises without saturating any thruster. MPC layers use it as their input
+    /// constraint (interpretation.md: the paper's printed u_max is dimensionally meaningless).
+    /// Faces: rows of B+ (upper limits) then rows of -B+ (lower limits).
+    ///
+    /// # Errors
+    /// Only if the polytope cannot be formed (not for a validated layout).
+    pub fn feasible_tau_polytope(&self) -> Result<Polytope<N>, Error> {
+        let mut normals = Vec::with_capacity(2 * M);
+        let mut bounds = Vec::with_capacity(2 * M);
+        for i in 0..M {
+            normals.push(self.pinv.row(i).transpose());
+            bounds.push(self.upper[i]);
+        }
+        for i in 0..M {
+            normals.push(-self.pinv.row(i).transpose());
+            bounds.push(-self.lower[i]);
+        }
+        Ok(Polytope::new(normals, bounds)?)
+    }
+}
+
+impl ThrusterLayout<5, 6> {
+    /// The paper's six-thruster layout (eq. 38) in tau's order [X, Y, Z, M, N].
+    ///
+    /// Eq. 38 prints the yaw row (horizontal thrusters, arm 1.79 m at 75.14 deg) fourth and
+    /// the pitch row (vertical thrusters at +-3.1/2 m) fifth; in the paper's own tau order
+    /// [X, Y, Z, M, N] these two rows are swapped (interpretation.md), so this preset puts
+    /// pitch fourth and yaw fifth. The heave row's 1/2 entries are kept as printed.
+    /// Limits: |f_1..4| <= 3600 N (horizontal), |f_5,6| <= 2600 N (vertical).
+    pub fn paper() -> Self {
+        let s45 = core::f64::consts::FRAC_1_SQRT_2;
+        let arm = 1.79 * 75.14f64.to_radians().sin();
+        #[rustfmt::skip]
+        let b = SMatrix::<f64, 5, 6>::from_row_slice(&[
+            s45,  s45,  -s45, -s45, 0.0,        0.0,
+            s45,  -s45, s45,  -s45, 0.0,        0.0,
+            0.0,  0.0,  0.0,  0.0,  0.5,        0.5,
+            0.0,  0.0,  0.0,  0.0,  -3.1 / 2.0, 3.1 / 2.0,
+            arm,  arm,  arm,  arm,  0.0,        0.0,
+        ]);
+        let upper = SVector::<f64, 6>::from_row_slice(&[3600.0, 3600.0, 3600.0, 3600.0, 2600.0, 2600.0]);
+        Self::from_matrix(b, -upper, upper, Dof::FIVE_DOF).expect("the paper's layout is valid")
+    }
+}
