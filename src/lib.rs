@@ -1,1 +1,56 @@
-//! placeholder
+//! # rov-control
+//!
+//! Reusable control libraries for underwater vehicles, built around the paper
+//! "Optimized Trajectory Tracking for ROVs Using DNN + ENMPC Strategy". This facade crate
+//! re-exports the workspace's crates under short names; it contains no logic.
+//!
+//! | module | crate | what |
+//! |---|---|---|
+//! | [`core`] | `control-core` | dynamics / linearisation / policy traits, RK4, polytopes |
+//! | [`model`] | `rov-model` | Fossen-form vehicles, the paper's 5-DOF ROV, currents, error dynamics |
+//! | [`alloc`] | `rov-alloc` | thruster layouts, pseudo-inverse and QP allocation, feasible-wrench polytope |
+//! | [`mpc`] | `mpc-core` | generic LMPC / NMPC and terminal-set synthesis |
+//! | [`trigger`] | `event-trigger` | event-triggering policies around any controller |
+//! | [`nn`] | `nn-infer` | MLP inference, weight import, training |
+//! | [`dual`] | `dual-loop` | outer + inner loop composition and the closed-loop simulator |
+//!
+//! ## Example
+//! ```
+//! use rov_control::prelude::*;
+//! use nalgebra::{SVector, Vector5};
+//!
+//! // The paper's ROV as a plant, discretised with RK4 (0.5 s samples, 10 sub-steps).
+//! let plant = VehiclePlant::<_, 5, 10>::new(Rov5Dof::paper(), OceanCurrent::paper_eq42()).unwrap();
+//! let sim = Rk4::new(plant, 0.5, 10).unwrap();
+//! // The thrusters decide what wrench is reachable.
+//! let layout = ThrusterLayout::paper();
+//! let mut alloc = PseudoInverse::new(layout, Saturation::ScaleDirection);
+//! let a = alloc.allocate(&Vector5::new(1000.0, 0.0, 0.0, 0.0, 0.0)).unwrap();
+//! let x1 = sim.step(&SVector::<f64, 10>::zeros(), &a.realised, 0).unwrap();
+//! assert!(x1[5] > 0.0);
+//! ```
+#![forbid(unsafe_code)]
+
+pub use control_core as core;
+pub use dual_loop as dual;
+pub use event_trigger as trigger;
+pub use mpc_core as mpc;
+pub use nn_infer as nn;
+pub use rov_alloc as alloc;
+pub use rov_model as model;
+
+/// The most used items of every crate, for `use rov_control::prelude::*`.
+pub mod prelude {
+    pub use control_core::{
+        ContinuousDynamics, ContinuousJacobian, DiscreteDynamics, Linearization, Linearize, Policy,
+        Polytope, Rk4,
+    };
+    pub use rov_alloc::{
+        Dof, PseudoInverse, QpAllocator, QpAllocatorSettings, Saturation, ThrustAllocator,
+        Thruster, ThrusterLayout,
+    };
+    pub use rov_model::{
+        ErrorInput, FossenModel, OceanCurrent, OuterKinematicModel, Rov5Dof, Rov5DofParams,
+        VehiclePlant, VelocityErrorDynamics, pose_error, wrap_angle,
+    };
+}

@@ -109,6 +109,10 @@ fn fd_step(x: f64) -> f64 {
     base * ComplexField::abs(x).max(1.0)
 }
 
+/// A first-order expansion (g(x, u), dg/dx, dg/du) of a function with NY outputs.
+pub type Expansion<const NY: usize, const NX: usize, const NU: usize> =
+    (SVector<f64, NY>, SMatrix<f64, NY, NX>, SMatrix<f64, NY, NU>);
+
 /// Central finite differences of any vector function g(x, u) at (x, u).
 ///
 /// # Errors
@@ -117,7 +121,7 @@ pub fn finite_difference<const NX: usize, const NU: usize, const NY: usize, G>(
     g: G,
     x: &SVector<f64, NX>,
     u: &SVector<f64, NU>,
-) -> Result<(SVector<f64, NY>, SMatrix<f64, NY, NX>, SMatrix<f64, NY, NU>), Error>
+) -> Result<Expansion<NY, NX, NU>, Error>
 where
     G: Fn(&SVector<f64, NX>, &SVector<f64, NU>) -> Result<SVector<f64, NY>, Error>,
 {

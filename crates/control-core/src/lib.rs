@@ -52,7 +52,7 @@ mod polytope;
 mod rk4;
 
 pub use dynamics::{
-    ContinuousDynamics, ContinuousJacobian, DiscreteDynamics, Linearization, Linearize,
+    ContinuousDynamics, ContinuousJacobian, DiscreteDynamics, Expansion, Linearization, Linearize,
     finite_difference, finite_difference_continuous, finite_difference_discrete,
 };
 pub use error::{Error, check_finite, check_positive};

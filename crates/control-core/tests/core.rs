@@ -11,7 +11,12 @@ use proptest::prelude::*;
 /// x_dot = -x + sin(t): x(t) = C e^-t + (sin t - cos t) / 2.
 struct Forced;
 impl ContinuousDynamics<1, 1> for Forced {
-    fn derivative(&self, x: &Vector1<f64>, _u: &Vector1<f64>, t: f64) -> Result<Vector1<f64>, Error> {
+    fn derivative(
+        &self,
+        x: &Vector1<f64>,
+        _u: &Vector1<f64>,
+        t: f64,
+    ) -> Result<Vector1<f64>, Error> {
         Ok(Vector1::new(-x[0] + t.sin()))
     }
 }
@@ -24,7 +29,12 @@ fn forced_exact(x0: f64, t: f64) -> f64 {
 /// y' = y cos(t): y(t) = y0 exp(sin t).
 struct Growth;
 impl ContinuousDynamics<1, 1> for Growth {
-    fn derivative(&self, x: &Vector1<f64>, _u: &Vector1<f64>, t: f64) -> Result<Vector1<f64>, Error> {
+    fn derivative(
+        &self,
+        x: &Vector1<f64>,
+        _u: &Vector1<f64>,
+        t: f64,
+    ) -> Result<Vector1<f64>, Error> {
         Ok(x * t.cos())
     }
 }
@@ -42,7 +52,10 @@ fn rk4_is_fourth_order() {
     }
     for w in errors.windows(2) {
         let ratio = w[0] / w[1];
-        assert!((13.0..19.0).contains(&ratio), "halving the step cut the error {ratio}x, not ~16x ({errors:?})");
+        assert!(
+            (13.0..19.0).contains(&ratio),
+            "halving the step cut the error {ratio}x, not ~16x ({errors:?})"
+        );
     }
 }
 
@@ -51,7 +64,10 @@ fn rk4_clock_follows_sample_index() {
     // Sample k of length dt starts at t0 + k dt: integrating sample 3 from the exact state at
     // t = 3 dt lands on the exact solution at 4 dt.
     let dt = 0.25;
-    let rk = Rk4::new(Forced, dt, 50).unwrap().with_start_time(1.0).unwrap();
+    let rk = Rk4::new(Forced, dt, 50)
+        .unwrap()
+        .with_start_time(1.0)
+        .unwrap();
     let t_start = 1.0 + 3.0 * dt;
     let x = Vector1::new(forced_exact(0.2, t_start));
     let next = rk.step(&x, &Vector1::new(0.0), 3).unwrap();
@@ -62,7 +78,12 @@ fn rk4_clock_follows_sample_index() {
 /// x1' = x2 * x3 + u1, x2' = -sin(x1) + x3^2 u2, x3' = exp(-x1) - x2 u1.
 struct Nonlinear;
 impl ContinuousDynamics<3, 2> for Nonlinear {
-    fn derivative(&self, x: &Vector3<f64>, u: &Vector2<f64>, _t: f64) -> Result<Vector3<f64>, Error> {
+    fn derivative(
+        &self,
+        x: &Vector3<f64>,
+        u: &Vector2<f64>,
+        _t: f64,
+    ) -> Result<Vector3<f64>, Error> {
         Ok(Vector3::new(
             x[1] * x[2] + u[0],
             -x[0].sin() + x[2] * x[2] * u[1],
@@ -71,14 +92,29 @@ impl ContinuousDynamics<3, 2> for Nonlinear {
     }
 }
 impl ContinuousJacobian<3, 2> for Nonlinear {
-    fn jacobian(&self, x: &Vector3<f64>, u: &Vector2<f64>, t: f64) -> Result<Linearization<3, 2>, Error> {
+    fn jacobian(
+        &self,
+        x: &Vector3<f64>,
+        u: &Vector2<f64>,
+        t: f64,
+    ) -> Result<Linearization<3, 2>, Error> {
         let a = SMatrix::<f64, 3, 3>::new(
-            0.0, x[2], x[1],
-            -x[0].cos(), 0.0, 2.0 * x[2] * u[1],
-            -(-x[0]).exp(), -u[0], 0.0,
+            0.0,
+            x[2],
+            x[1],
+            -x[0].cos(),
+            0.0,
+            2.0 * x[2] * u[1],
+            -(-x[0]).exp(),
+            -u[0],
+            0.0,
         );
         let b = SMatrix::<f64, 3, 2>::new(1.0, 0.0, 0.0, x[2] * x[2], -x[1], 0.0);
-        Ok(Linearization { value: self.derivative(x, u, t)?, a, b })
+        Ok(Linearization {
+            value: self.derivative(x, u, t)?,
+            a,
+            b,
+        })
     }
 }
 
@@ -133,15 +169,26 @@ fn linear_system_discretises_to_matrix_exponential() {
     // x_dot = A x with A = [[0, 1], [-1, 0]] (rotation): x(t) = [cos t, -sin t] for x0 = e1.
     struct Rot;
     impl ContinuousDynamics<2, 1> for Rot {
-        fn derivative(&self, x: &Vector2<f64>, u: &Vector1<f64>, _t: f64) -> Result<Vector2<f64>, Error> {
+        fn derivative(
+            &self,
+            x: &Vector2<f64>,
+            u: &Vector1<f64>,
+            _t: f64,
+        ) -> Result<Vector2<f64>, Error> {
             Ok(Vector2::new(x[1], -x[0] + u[0]))
         }
     }
     impl ContinuousJacobian<2, 1> for Rot {}
     let rk = Rk4::new(Rot, 1.0, 200).unwrap();
-    let lin = rk.linearize(&Vector2::new(1.0, 0.0), &Vector1::new(0.0), 0).unwrap();
+    let lin = rk
+        .linearize(&Vector2::new(1.0, 0.0), &Vector1::new(0.0), 0)
+        .unwrap();
     let (s, c) = 1.0f64.sin_cos();
-    assert_relative_eq!(lin.a, SMatrix::<f64, 2, 2>::new(c, s, -s, c), epsilon = 1e-10);
+    assert_relative_eq!(
+        lin.a,
+        SMatrix::<f64, 2, 2>::new(c, s, -s, c),
+        epsilon = 1e-10
+    );
     // B = int_0^1 e^{A s} ds e2 = [1 - cos 1, sin 1].
     assert_relative_eq!(lin.b[(0, 0)], 1.0 - c, epsilon = 1e-10);
     assert_relative_eq!(lin.b[(1, 0)], s, epsilon = 1e-10);
@@ -149,24 +196,56 @@ fn linear_system_discretises_to_matrix_exponential() {
 
 #[test]
 fn rk4_rejects_bad_settings() {
-    assert!(matches!(Rk4::new(Forced, 0.0, 1), Err(Error::InvalidParameter { .. })));
-    assert!(matches!(Rk4::new(Forced, f64::NAN, 1), Err(Error::NonFinite { .. })));
-    assert!(matches!(Rk4::new(Forced, 0.1, 0), Err(Error::InvalidParameter { .. })));
-    assert!(Rk4::new(Forced, 0.1, 1).unwrap().with_start_time(f64::INFINITY).is_err());
+    assert!(matches!(
+        Rk4::new(Forced, 0.0, 1),
+        Err(Error::InvalidParameter { .. })
+    ));
+    assert!(matches!(
+        Rk4::new(Forced, f64::NAN, 1),
+        Err(Error::NonFinite { .. })
+    ));
+    assert!(matches!(
+        Rk4::new(Forced, 0.1, 0),
+        Err(Error::InvalidParameter { .. })
+    ));
+    assert!(
+        Rk4::new(Forced, 0.1, 1)
+            .unwrap()
+            .with_start_time(f64::INFINITY)
+            .is_err()
+    );
 }
 
 #[test]
 fn non_finite_results_are_reported() {
     struct Blowup;
     impl ContinuousDynamics<1, 1> for Blowup {
-        fn derivative(&self, x: &Vector1<f64>, _u: &Vector1<f64>, _t: f64) -> Result<Vector1<f64>, Error> {
+        fn derivative(
+            &self,
+            x: &Vector1<f64>,
+            _u: &Vector1<f64>,
+            _t: f64,
+        ) -> Result<Vector1<f64>, Error> {
             Ok(x.map(|v| v * v * 1e300))
         }
     }
     let rk = Rk4::new(Blowup, 1.0, 1).unwrap();
-    let err = rk.step(&Vector1::new(1e10), &Vector1::new(0.0), 0).unwrap_err();
-    assert!(matches!(err, Error::NonFinite { what: "RK4 result", .. }), "{err}");
-    let err = finite_difference_continuous(&Forced, &Vector1::new(f64::NAN), &Vector1::new(0.0), 0.0).unwrap_err();
+    let err = rk
+        .step(&Vector1::new(1e10), &Vector1::new(0.0), 0)
+        .unwrap_err();
+    assert!(
+        matches!(
+            err,
+            Error::NonFinite {
+                what: "RK4 result",
+                ..
+            }
+        ),
+        "{err}"
+    );
+    let err =
+        finite_difference_continuous(&Forced, &Vector1::new(f64::NAN), &Vector1::new(0.0), 0.0)
+            .unwrap_err();
     assert!(err.to_string().contains("NaN"), "{err}");
 }
 
@@ -174,7 +253,10 @@ fn non_finite_results_are_reported() {
 fn polytope_construction_errors() {
     let e = Polytope::<2>::new(vec![Vector2::new(1.0, 0.0)], vec![]).unwrap_err();
     assert!(matches!(e, Error::DimensionMismatch { .. }));
-    assert!(matches!(Polytope::<2>::new(vec![], vec![]), Err(Error::DimensionMismatch { .. })));
+    assert!(matches!(
+        Polytope::<2>::new(vec![], vec![]),
+        Err(Error::DimensionMismatch { .. })
+    ));
     let e = Polytope::<2>::new(vec![Vector2::new(f64::NAN, 0.0)], vec![1.0]).unwrap_err();
     assert!(matches!(e, Error::NonFinite { .. }));
     let e = Polytope::from_box(&Vector2::new(0.0, 2.0), &Vector2::new(1.0, 1.0)).unwrap_err();
@@ -182,11 +264,19 @@ fn polytope_construction_errors() {
     let e = Polytope::<2>::new(vec![Vector2::zeros()], vec![-1.0]).unwrap_err();
     assert!(matches!(e, Error::EmptyPolytope { .. }));
     // Opposite faces with different normal scales that still leave a slab are fine.
-    let p = Polytope::<2>::new(vec![Vector2::new(2.0, 0.0), Vector2::new(-1.0, 0.0)], vec![2.0, 0.5]).unwrap();
+    let p = Polytope::<2>::new(
+        vec![Vector2::new(2.0, 0.0), Vector2::new(-1.0, 0.0)],
+        vec![2.0, 0.5],
+    )
+    .unwrap();
     assert!(p.contains(&Vector2::new(0.0, 100.0), 0.0));
     assert!(p.contains(&Vector2::new(-0.5, 0.0), 0.0));
     assert!(!p.contains(&Vector2::new(-0.6, 0.0), 0.0));
-    let e = Polytope::<2>::new(vec![Vector2::new(2.0, 0.0), Vector2::new(-1.0, 0.0)], vec![-2.0, -1.5]).unwrap_err();
+    let e = Polytope::<2>::new(
+        vec![Vector2::new(2.0, 0.0), Vector2::new(-1.0, 0.0)],
+        vec![-2.0, -1.5],
+    )
+    .unwrap_err();
     assert!(matches!(e, Error::EmptyPolytope { .. }));
 }
 
@@ -208,7 +298,10 @@ fn polytope_queries() {
     assert!(!both.contains(&Vector2::new(0.9, 0.9), 0.0));
     assert_eq!(p.scaling(&Vector2::zeros()).unwrap(), f64::INFINITY);
     let shifted = Polytope::<2>::new(vec![Vector2::new(1.0, 0.0)], vec![-1.0]).unwrap();
-    assert!(matches!(shifted.scaling(&Vector2::new(1.0, 0.0)), Err(Error::OutOfDomain { .. })));
+    assert!(matches!(
+        shifted.scaling(&Vector2::new(1.0, 0.0)),
+        Err(Error::OutOfDomain { .. })
+    ));
     assert!(p.scaling(&Vector2::new(f64::NAN, 0.0)).is_err());
 }
 

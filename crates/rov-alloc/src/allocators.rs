@@ -2,9 +2,7 @@
 
 use crate::{Error, ThrusterLayout};
 use clarabel::algebra::CscMatrix;
-use clarabel::solver::{
-    DefaultSettings, DefaultSolver, IPSolver, NonnegativeConeT, SolverStatus,
-};
+use clarabel::solver::{DefaultSettings, DefaultSolver, IPSolver, NonnegativeConeT, SolverStatus};
 use nalgebra::SVector;
 
 /// Which thrusters could not deliver what the unconstrained allocation asked of them.
@@ -267,7 +265,10 @@ impl<const N: usize, const M: usize> QpAllocator<N, M> {
     ///
     /// # Errors
     /// Invalid settings, or [`Error::QpSetup`] if clarabel rejects the problem data.
-    pub fn new(layout: ThrusterLayout<N, M>, settings: QpAllocatorSettings<N>) -> Result<Self, Error> {
+    pub fn new(
+        layout: ThrusterLayout<N, M>,
+        settings: QpAllocatorSettings<N>,
+    ) -> Result<Self, Error> {
         settings.validate()?;
         let scale = layout
             .upper()
@@ -277,7 +278,9 @@ impl<const N: usize, const M: usize> QpAllocator<N, M> {
         // Hessian of 1/2 x^T P x: P = 2 (B^T W B + lambda I), upper triangle, dense pattern.
         let b = layout.matrix();
         let w = nalgebra::SMatrix::<f64, N, N>::from_diagonal(&settings.wrench_weights);
-        let h = (b.transpose() * w * b + nalgebra::SMatrix::<f64, M, M>::identity() * settings.regularization) * 2.0;
+        let h = (b.transpose() * w * b
+            + nalgebra::SMatrix::<f64, M, M>::identity() * settings.regularization)
+            * 2.0;
         let mut colptr = Vec::with_capacity(M + 1);
         let mut rowval = Vec::new();
         let mut nzval = Vec::new();
@@ -309,14 +312,17 @@ impl<const N: usize, const M: usize> QpAllocator<N, M> {
             rhs[M + i] = -layout.lower()[i] / scale;
         }
         let q = vec![0.0; M];
-        let mut s = DefaultSettings::<f64>::default();
-        s.verbose = false;
-        s.presolve_enable = false;
-        s.input_sparse_dropzeros = false;
-        s.max_iter = settings.max_iter;
-        s.tol_gap_abs = settings.tolerance;
-        s.tol_gap_rel = settings.tolerance;
-        s.tol_feas = settings.tolerance;
+        // Presolve and zero-dropping off: either would forbid the in-place q updates.
+        let s = DefaultSettings::<f64> {
+            verbose: false,
+            presolve_enable: false,
+            input_sparse_dropzeros: false,
+            max_iter: settings.max_iter,
+            tol_gap_abs: settings.tolerance,
+            tol_gap_rel: settings.tolerance,
+            tol_feas: settings.tolerance,
+            ..Default::default()
+        };
         let cones = [NonnegativeConeT(2 * M)];
         let solver = DefaultSolver::new(&p, &q, &a, &rhs, &cones, s)
             .map_err(|e| Error::QpSetup(e.to_string()))?;

@@ -261,7 +261,8 @@ impl ThrusterLayout<5, 6> {
             0.0,  0.0,  0.0,  0.0,  -3.1 / 2.0, 3.1 / 2.0,
             arm,  arm,  arm,  arm,  0.0,        0.0,
         ]);
-        let upper = SVector::<f64, 6>::from_row_slice(&[3600.0, 3600.0, 3600.0, 3600.0, 2600.0, 2600.0]);
+        let upper =
+            SVector::<f64, 6>::from_row_slice(&[3600.0, 3600.0, 3600.0, 3600.0, 2600.0, 2600.0]);
         Self::from_matrix(b, -upper, upper, Dof::FIVE_DOF).expect("the paper's layout is valid")
     }
 }

@@ -15,10 +15,18 @@ fn paper() -> ThrusterLayout<5, 6> {
 #[test]
 fn paper_pseudo_inverse_is_a_right_inverse() {
     let l = paper();
-    assert_relative_eq!(l.matrix() * l.pseudo_inverse(), Matrix5::identity(), epsilon = 1e-12);
+    assert_relative_eq!(
+        l.matrix() * l.pseudo_inverse(),
+        Matrix5::identity(),
+        epsilon = 1e-12
+    );
     // Moore-Penrose conditions: B+ B B+ = B+, (B+ B)^T = B+ B.
     let pb = l.pseudo_inverse() * l.matrix();
-    assert_relative_eq!(pb * l.pseudo_inverse(), *l.pseudo_inverse(), epsilon = 1e-12);
+    assert_relative_eq!(
+        pb * l.pseudo_inverse(),
+        *l.pseudo_inverse(),
+        epsilon = 1e-12
+    );
     assert_relative_eq!(pb, pb.transpose(), epsilon = 1e-12);
 }
 
@@ -27,18 +35,28 @@ fn paper_layout_rows_follow_tau_order() {
     let b = *paper().matrix();
     let arm = 1.79 * 75.14f64.to_radians().sin();
     // Pitch (row 4 of tau): only the vertical thrusters, at -+ 3.1/2 m.
-    assert_eq!(b.row(3).iter().copied().collect::<Vec<_>>(), vec![0.0, 0.0, 0.0, 0.0, -1.55, 1.55]);
+    assert_eq!(
+        b.row(3).iter().copied().collect::<Vec<_>>(),
+        vec![0.0, 0.0, 0.0, 0.0, -1.55, 1.55]
+    );
     // Yaw (row 5): only the horizontal thrusters, arm 1.79 m at 75.14 deg.
     for j in 0..4 {
         assert_relative_eq!(b[(4, j)], arm);
     }
     assert_eq!((b[(4, 4)], b[(4, 5)]), (0.0, 0.0));
-    assert_eq!(paper().upper().as_slice(), &[3600.0, 3600.0, 3600.0, 3600.0, 2600.0, 2600.0]);
+    assert_eq!(
+        paper().upper().as_slice(),
+        &[3600.0, 3600.0, 3600.0, 3600.0, 2600.0, 2600.0]
+    );
     assert_eq!(paper().lower(), &(-paper().upper()));
     assert_eq!(paper().dofs(), &Dof::FIVE_DOF);
     // A pure pitch moment is made by the vertical pair in opposition.
     let f = paper().pseudo_inverse() * Vector5::new(0.0, 0.0, 0.0, 310.0, 0.0);
-    assert_relative_eq!(f, SVector::<f64, 6>::from_row_slice(&[0.0, 0.0, 0.0, 0.0, -100.0, 100.0]), epsilon = 1e-9);
+    assert_relative_eq!(
+        f,
+        SVector::<f64, 6>::from_row_slice(&[0.0, 0.0, 0.0, 0.0, -100.0, 100.0]),
+        epsilon = 1e-9
+    );
 }
 
 #[test]
@@ -47,14 +65,18 @@ fn geometry_matches_a_hand_computed_matrix() {
     // the classic vectored "X" layout. N = x F_y - y F_x.
     let (a, b) = (0.5, 0.3);
     let s = std::f64::consts::FRAC_1_SQRT_2;
-    let t = |x: f64, y: f64, dx: f64, dy: f64| Thruster::symmetric(Vector3::new(x, y, 0.0), Vector3::new(dx, dy, 0.0), 40.0);
+    let t = |x: f64, y: f64, dx: f64, dy: f64| {
+        Thruster::symmetric(Vector3::new(x, y, 0.0), Vector3::new(dx, dy, 0.0), 40.0)
+    };
     let thrusters = [
         t(a, b, 1.0, -1.0),
         t(a, -b, 1.0, 1.0),
         t(-a, b, 1.0, 1.0),
         t(-a, -b, 1.0, -1.0),
     ];
-    let layout = ThrusterLayout::<3, 4>::from_geometry(&thrusters, [Dof::Surge, Dof::Sway, Dof::Yaw]).unwrap();
+    let layout =
+        ThrusterLayout::<3, 4>::from_geometry(&thrusters, [Dof::Surge, Dof::Sway, Dof::Yaw])
+            .unwrap();
     #[rustfmt::skip]
     let expected = Matrix3x4::new(
         s,                 s,                s,                 s,
@@ -63,12 +85,17 @@ fn geometry_matches_a_hand_computed_matrix() {
     );
     assert_relative_eq!(*layout.matrix(), expected, epsilon = 1e-15);
     // A 6-DOF layout built from geometry carries the roll and pitch moments too.
-    let vertical = [
-        Thruster::symmetric(Vector3::new(0.2, 0.1, 0.0), Vector3::new(0.0, 0.0, 2.0), 10.0),
-    ];
+    let vertical = [Thruster::symmetric(
+        Vector3::new(0.2, 0.1, 0.0),
+        Vector3::new(0.0, 0.0, 2.0),
+        10.0,
+    )];
     let w = vertical[0].unit_wrench(0).unwrap();
     // r x d for r = (0.2, 0.1, 0), d = (0, 0, 1): (0.1, -0.2, 0).
-    assert_relative_eq!(Vector6::from(w), Vector6::new(0.0, 0.0, 1.0, 0.1, -0.2, 0.0));
+    assert_relative_eq!(
+        Vector6::from(w),
+        Vector6::new(0.0, 0.0, 1.0, 0.1, -0.2, 0.0)
+    );
 }
 
 /// A wrench strictly inside the feasible polytope, from a direction and a fraction of the
@@ -78,7 +105,11 @@ fn inside_polytope() -> impl Strategy<Value = Vector5<f64>> {
         let d = Vector5::from(d);
         let p = paper().feasible_tau_polytope().unwrap();
         let s = p.scaling(&d).unwrap();
-        if s.is_finite() { d * (s * frac) } else { Vector5::zeros() }
+        if s.is_finite() {
+            d * (s * frac)
+        } else {
+            Vector5::zeros()
+        }
     })
 }
 
@@ -102,7 +133,13 @@ fn box_qp_kkt_violation<const N: usize, const M: usize>(
     for i in 0..M {
         let at_up = f[i] >= layout.upper()[i] - 1e-6 * scale;
         let at_lo = f[i] <= layout.lower()[i] + 1e-6 * scale;
-        let v = if at_up { g[i].max(0.0) } else if at_lo { (-g[i]).max(0.0) } else { g[i].abs() };
+        let v = if at_up {
+            g[i].max(0.0)
+        } else if at_lo {
+            (-g[i]).max(0.0)
+        } else {
+            g[i].abs()
+        };
         worst = worst.max(v);
     }
     // Relative to the size of the gradient terms.
@@ -197,7 +234,10 @@ fn weighted_qp_prefers_the_heavier_dof() {
     let layout = paper();
     let tau = Vector5::new(14_000.0, 0.0, 0.0, 0.0, 12_000.0);
     let mut plain = QpAllocator::new(layout.clone(), QpAllocatorSettings::default()).unwrap();
-    let settings = QpAllocatorSettings { wrench_weights: Vector5::new(1.0, 1.0, 1.0, 1.0, 100.0), ..Default::default() };
+    let settings = QpAllocatorSettings {
+        wrench_weights: Vector5::new(1.0, 1.0, 1.0, 1.0, 100.0),
+        ..Default::default()
+    };
     let mut weighted = QpAllocator::new(layout, settings).unwrap();
     let a = plain.allocate(&tau).unwrap();
     let b = weighted.allocate(&tau).unwrap();
@@ -226,20 +266,65 @@ fn bad_layouts_are_rejected() {
     // Two thrusters pushing the same way cannot make X and Y independently.
     let same = [
         Thruster::symmetric(Vector3::zeros(), Vector3::new(1.0, 0.0, 0.0), 10.0),
-        Thruster::symmetric(Vector3::new(0.0, 1.0, 0.0), Vector3::new(1.0, 0.0, 0.0), 10.0),
+        Thruster::symmetric(
+            Vector3::new(0.0, 1.0, 0.0),
+            Vector3::new(1.0, 0.0, 0.0),
+            10.0,
+        ),
     ];
     let err = ThrusterLayout::<2, 2>::from_geometry(&same, [Dof::Surge, Dof::Sway]).unwrap_err();
-    assert!(matches!(err, Error::RankDeficient { rank: 1, dofs: 2, .. }), "{err}");
+    assert!(
+        matches!(
+            err,
+            Error::RankDeficient {
+                rank: 1,
+                dofs: 2,
+                ..
+            }
+        ),
+        "{err}"
+    );
     // More DOFs than thrusters.
-    let err = ThrusterLayout::<3, 2>::from_matrix(SMatrix::<f64, 3, 2>::identity(), SVector::repeat(-1.0), SVector::repeat(1.0), [Dof::Surge, Dof::Sway, Dof::Heave]).unwrap_err();
+    let err = ThrusterLayout::<3, 2>::from_matrix(
+        SMatrix::<f64, 3, 2>::identity(),
+        SVector::repeat(-1.0),
+        SVector::repeat(1.0),
+        [Dof::Surge, Dof::Sway, Dof::Heave],
+    )
+    .unwrap_err();
     assert!(matches!(err, Error::RankDeficient { .. }));
-    let zero = [Thruster::symmetric(Vector3::zeros(), Vector3::zeros(), 10.0)];
-    assert_eq!(ThrusterLayout::<1, 1>::from_geometry(&zero, [Dof::Surge]).unwrap_err(), Error::ZeroDirection { thruster: 0 });
-    let nan = [Thruster::symmetric(Vector3::new(f64::NAN, 0.0, 0.0), Vector3::x(), 10.0)];
-    assert!(matches!(ThrusterLayout::<1, 1>::from_geometry(&nan, [Dof::Surge]), Err(Error::Core(_))));
+    let zero = [Thruster::symmetric(
+        Vector3::zeros(),
+        Vector3::zeros(),
+        10.0,
+    )];
+    assert_eq!(
+        ThrusterLayout::<1, 1>::from_geometry(&zero, [Dof::Surge]).unwrap_err(),
+        Error::ZeroDirection { thruster: 0 }
+    );
+    let nan = [Thruster::symmetric(
+        Vector3::new(f64::NAN, 0.0, 0.0),
+        Vector3::x(),
+        10.0,
+    )];
+    assert!(matches!(
+        ThrusterLayout::<1, 1>::from_geometry(&nan, [Dof::Surge]),
+        Err(Error::Core(_))
+    ));
     let id = nalgebra::Matrix2::identity();
-    for (lo, up) in [(-1.0, 0.0), (0.0, 0.0), (0.5, 1.0), (-1.0, -0.5), (f64::NEG_INFINITY, 1.0)] {
-        let err = ThrusterLayout::<2, 2>::from_matrix(id, nalgebra::Vector2::new(-1.0, lo), nalgebra::Vector2::new(1.0, up), [Dof::Surge, Dof::Sway]);
+    for (lo, up) in [
+        (-1.0, 0.0),
+        (0.0, 0.0),
+        (0.5, 1.0),
+        (-1.0, -0.5),
+        (f64::NEG_INFINITY, 1.0),
+    ] {
+        let err = ThrusterLayout::<2, 2>::from_matrix(
+            id,
+            nalgebra::Vector2::new(-1.0, lo),
+            nalgebra::Vector2::new(1.0, up),
+            [Dof::Surge, Dof::Sway],
+        );
         if lo < up && lo <= 0.0 && up >= 0.0 && lo.is_finite() {
             assert!(err.is_ok());
         } else {
@@ -254,28 +339,64 @@ fn bad_layouts_are_rejected() {
 fn bad_requests_and_settings_are_errors() {
     let mut pinv = PseudoInverse::new(paper(), Saturation::Clip);
     let nan = Vector5::new(0.0, 0.0, f64::NAN, 0.0, 0.0);
-    assert!(matches!(pinv.allocate(&nan), Err(Error::Core(control_core::Error::NonFinite { index: 2, .. }))));
+    assert!(matches!(
+        pinv.allocate(&nan),
+        Err(Error::Core(control_core::Error::NonFinite { index: 2, .. }))
+    ));
     let mut qp = QpAllocator::new(paper(), QpAllocatorSettings::default()).unwrap();
     assert!(qp.allocate(&nan).is_err());
     for s in [
-        QpAllocatorSettings { regularization: -1.0, ..Default::default() },
-        QpAllocatorSettings { wrench_weights: Vector5::new(1.0, 0.0, 1.0, 1.0, 1.0), ..Default::default() },
-        QpAllocatorSettings { max_iter: 0, ..Default::default() },
-        QpAllocatorSettings { tolerance: 0.0, ..Default::default() },
+        QpAllocatorSettings {
+            regularization: -1.0,
+            ..Default::default()
+        },
+        QpAllocatorSettings {
+            wrench_weights: Vector5::new(1.0, 0.0, 1.0, 1.0, 1.0),
+            ..Default::default()
+        },
+        QpAllocatorSettings {
+            max_iter: 0,
+            ..Default::default()
+        },
+        QpAllocatorSettings {
+            tolerance: 0.0,
+            ..Default::default()
+        },
     ] {
-        assert!(matches!(QpAllocator::new(paper(), s), Err(Error::InvalidSetting { .. })));
+        assert!(matches!(
+            QpAllocator::new(paper(), s),
+            Err(Error::InvalidSetting { .. })
+        ));
     }
     // An iteration limit of 1 cannot converge: a typed failure, not garbage forces.
-    let mut starved = QpAllocator::new(paper(), QpAllocatorSettings { max_iter: 1, ..Default::default() }).unwrap();
-    let err = starved.allocate(&Vector5::new(9000.0, 2000.0, 0.0, 0.0, 3000.0)).unwrap_err();
-    assert!(matches!(err, Error::QpFailed { ref status, .. } if status.contains("MaxIterations")), "{err}");
+    let mut starved = QpAllocator::new(
+        paper(),
+        QpAllocatorSettings {
+            max_iter: 1,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    let err = starved
+        .allocate(&Vector5::new(9000.0, 2000.0, 0.0, 0.0, 3000.0))
+        .unwrap_err();
+    assert!(
+        matches!(err, Error::QpFailed { ref status, .. } if status.contains("MaxIterations")),
+        "{err}"
+    );
 }
 
 #[test]
 fn asymmetric_limits_shape_the_polytope() {
     // One-directional thruster pair on a 1-DOF line: f1 in [0, 10], f2 in [-4, 6], B = [1, 1].
     let b = SMatrix::<f64, 1, 2>::new(1.0, 1.0);
-    let l = ThrusterLayout::<1, 2>::from_matrix(b, nalgebra::Vector2::new(0.0, -4.0), nalgebra::Vector2::new(10.0, 6.0), [Dof::Surge]).unwrap();
+    let l = ThrusterLayout::<1, 2>::from_matrix(
+        b,
+        nalgebra::Vector2::new(0.0, -4.0),
+        nalgebra::Vector2::new(10.0, 6.0),
+        [Dof::Surge],
+    )
+    .unwrap();
     let p = l.feasible_tau_polytope().unwrap();
     // B+ = [0.5, 0.5]^T: tau in [-0 , 12] from thruster 2 upper, >= 0 from thruster 1 lower.
     assert!(p.contains(&nalgebra::Vector1::new(12.0), 1e-12));

@@ -35,7 +35,10 @@ pub fn wrap_angle(a: f64) -> f64 {
 ///
 /// The paper's outer loop feeds this error to its DNN (Sec. 3.1.1); yaw is unwrapped in the
 /// state, so a plain difference would jump by 2 pi.
-pub fn pose_error<const N: usize>(eta: &SVector<f64, N>, eta_d: &SVector<f64, N>) -> SVector<f64, N> {
+pub fn pose_error<const N: usize>(
+    eta: &SVector<f64, N>,
+    eta_d: &SVector<f64, N>,
+) -> SVector<f64, N> {
     let mut e = eta - eta_d;
     for i in 3..N {
         e[i] = wrap_angle(e[i]);

@@ -4,9 +4,10 @@ use nalgebra::SVector;
 
 /// A body-frame current velocity nu_c(t) acting through the relative velocity
 /// nu_r = nu - nu_c (see [`crate::FossenModel`]).
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Default)]
 pub enum OceanCurrent<const N: usize> {
     /// Still water.
+    #[default]
     None,
     /// A constant body-frame current.
     Constant(SVector<f64, N>),
@@ -19,12 +20,6 @@ pub enum OceanCurrent<const N: usize> {
         /// Phases, rad.
         phase: SVector<f64, N>,
     },
-}
-
-impl<const N: usize> Default for OceanCurrent<N> {
-    fn default() -> Self {
-        Self::None
-    }
 }
 
 impl<const N: usize> OceanCurrent<N> {

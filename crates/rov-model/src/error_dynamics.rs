@@ -151,10 +151,6 @@ impl<V: FossenModel<N>, const N: usize> ContinuousJacobian<N, N> for VelocityErr
         let nu = e + self.nu_d;
         let minv = self.vehicle.mass_inverse();
         let a = -minv * self.vehicle.velocity_forces_jacobian(&nu, &self.nu_c);
-        Ok(Linearization {
-            value,
-            a,
-            b: *minv,
-        })
+        Ok(Linearization { value, a, b: *minv })
     }
 }

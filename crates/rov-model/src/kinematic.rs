@@ -5,7 +5,7 @@ use control_core::{DiscreteDynamics, Error as CoreError, Linearization, Lineariz
 use nalgebra::{SMatrix, SVector};
 
 /// The state-space matrices of eq. 18-20 with J frozen at one pose:
-/// A = [[I, J Ts], [0, I]], B = [[J Ts], [I]], C = [I, 0].
+/// `A = [[I, J Ts], [0, I]]`, `B = [[J Ts], [I]]`, `C = [I, 0]`.
 ///
 /// With x = [eta(k); nu(k-1)] and input dnu = nu(k) - nu(k-1) (eq. 16, 17), x(k+1) = A x + B dnu
 /// reproduces eta(k+1) = eta(k) + J nu(k) Ts (eq. 13). It implements [`DiscreteDynamics`]

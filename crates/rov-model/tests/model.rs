@@ -8,7 +8,7 @@ use control_core::{
 use nalgebra::{Matrix5, SVector, Vector5};
 use proptest::prelude::*;
 use rov_model::{
-    ErrorInput, Error, FossenModel, OceanCurrent, OuterKinematicModel, Rov5Dof, Rov5DofParams,
+    Error, ErrorInput, FossenModel, OceanCurrent, OuterKinematicModel, Rov5Dof, Rov5DofParams,
     VehiclePlant, VelocityErrorDynamics, pose_error, wrap_angle,
 };
 use std::f64::consts::PI;
@@ -24,7 +24,11 @@ fn velocity() -> impl Strategy<Value = Vector5<f64>> {
 }
 
 fn pose() -> impl Strategy<Value = Vector5<f64>> {
-    (prop::array::uniform3(-10.0f64..10.0), -1.0f64..1.0, -7.0f64..7.0)
+    (
+        prop::array::uniform3(-10.0f64..10.0),
+        -1.0f64..1.0,
+        -7.0f64..7.0,
+    )
         .prop_map(|(p, th, ps)| Vector5::new(p[0], p[1], p[2], th, ps))
 }
 
@@ -35,8 +39,15 @@ fn paper_inertia_matches_table1() {
         rov.mass().diagonal(),
         Vector5::new(7448.5, 8851.5, 11659.5, 7705.0, 7295.0)
     );
-    assert_eq!(rov.mass() - Matrix5::from_diagonal(&rov.mass().diagonal()), Matrix5::zeros());
-    assert_relative_eq!(rov.mass() * rov.mass_inverse(), Matrix5::identity(), epsilon = 1e-12);
+    assert_eq!(
+        rov.mass() - Matrix5::from_diagonal(&rov.mass().diagonal()),
+        Matrix5::zeros()
+    );
+    assert_relative_eq!(
+        rov.mass() * rov.mass_inverse(),
+        Matrix5::identity(),
+        epsilon = 1e-12
+    );
 }
 
 #[test]
@@ -152,7 +163,12 @@ fn wrap_angle_edges() {
 
 #[test]
 fn at_rest_without_force_the_vehicle_stays_put() {
-    let sim = Rk4::new(Plant::new(Rov5Dof::paper(), OceanCurrent::None).unwrap(), 0.5, 10).unwrap();
+    let sim = Rk4::new(
+        Plant::new(Rov5Dof::paper(), OceanCurrent::None).unwrap(),
+        0.5,
+        10,
+    )
+    .unwrap();
     let mut x = Plant::join(&Vector5::new(1.0, -2.0, 3.0, 0.0, 0.7), &Vector5::zeros());
     let x0 = x;
     for k in 0..100 {
@@ -165,28 +181,60 @@ fn at_rest_without_force_the_vehicle_stays_put() {
 fn centre_of_mass_shift_restoring_moment() {
     let rov = Rov5Dof::paper_com_shift();
     let w = 41_079.38;
-    assert_relative_eq!(rov.restoring(&Vector5::zeros()), Vector5::new(0.0, 0.0, 0.0, 0.05 * w, 0.0));
+    assert_relative_eq!(
+        rov.restoring(&Vector5::zeros()),
+        Vector5::new(0.0, 0.0, 0.0, 0.05 * w, 0.0)
+    );
     let th: f64 = 0.2;
     let g = rov.restoring(&Vector5::new(0.0, 0.0, 0.0, th, 1.0));
-    assert_relative_eq!(g[3], 0.1 * w * th.sin() + 0.05 * w * th.cos(), epsilon = 1e-9);
+    assert_relative_eq!(
+        g[3],
+        0.1 * w * th.sin() + 0.05 * w * th.cos(),
+        epsilon = 1e-9
+    );
     assert_eq!((g[0], g[1], g[2], g[4]), (0.0, 0.0, 0.0, 0.0));
     // Paper baseline: x_g = z_g = 0, GM_L = 0 gives g = 0.
-    assert_eq!(Rov5Dof::paper().restoring(&Vector5::new(0.0, 0.0, 0.0, th, 0.0)), Vector5::zeros());
+    assert_eq!(
+        Rov5Dof::paper().restoring(&Vector5::new(0.0, 0.0, 0.0, th, 0.0)),
+        Vector5::zeros()
+    );
     // GM_L alone gives eq. 11: W GM_L sin(theta).
-    let p = Rov5DofParams { gm_l: 0.02, ..Rov5DofParams::paper() };
-    let g = Rov5Dof::new(p).unwrap().restoring(&Vector5::new(0.0, 0.0, 0.0, th, 0.0));
+    let p = Rov5DofParams {
+        gm_l: 0.02,
+        ..Rov5DofParams::paper()
+    };
+    let g = Rov5Dof::new(p)
+        .unwrap()
+        .restoring(&Vector5::new(0.0, 0.0, 0.0, th, 0.0));
     assert_relative_eq!(g[3], w * 0.02 * th.sin());
     // A vehicle at rest with the shifted centre of mass pitches (the moment is not balanced).
-    let sim = Rk4::new(Plant::new(Rov5Dof::paper_com_shift(), OceanCurrent::None).unwrap(), 0.5, 10).unwrap();
+    let sim = Rk4::new(
+        Plant::new(Rov5Dof::paper_com_shift(), OceanCurrent::None).unwrap(),
+        0.5,
+        10,
+    )
+    .unwrap();
     let x = sim.step(&SVector::zeros(), &Vector5::zeros(), 0).unwrap();
-    assert!(x[3] < 0.0, "positive g_4 on the left-hand side drives theta negative: {}", x[3]);
+    assert!(
+        x[3] < 0.0,
+        "positive g_4 on the left-hand side drives theta negative: {}",
+        x[3]
+    );
 }
 
 #[test]
 fn constant_surge_force_reaches_the_damping_balance() {
     for (nonlinear, force) in [(true, 1000.0), (true, -2500.0), (false, 1000.0)] {
-        let params = Rov5DofParams { nonlinear_damping: nonlinear, ..Rov5DofParams::paper() };
-        let sim = Rk4::new(Plant::new(Rov5Dof::new(params).unwrap(), OceanCurrent::None).unwrap(), 0.5, 10).unwrap();
+        let params = Rov5DofParams {
+            nonlinear_damping: nonlinear,
+            ..Rov5DofParams::paper()
+        };
+        let sim = Rk4::new(
+            Plant::new(Rov5Dof::new(params).unwrap(), OceanCurrent::None).unwrap(),
+            0.5,
+            10,
+        )
+        .unwrap();
         let tau = Vector5::new(force, 0.0, 0.0, 0.0, 0.0);
         let mut x = SVector::<f64, 10>::zeros();
         for k in 0..400 {
@@ -209,7 +257,12 @@ fn constant_surge_force_reaches_the_damping_balance() {
 #[test]
 fn a_free_vehicle_drifts_with_a_constant_current() {
     let nu_c = Vector5::new(0.1, 0.05, -0.02, 0.0, 0.0);
-    let sim = Rk4::new(Plant::new(Rov5Dof::paper(), OceanCurrent::Constant(nu_c)).unwrap(), 0.5, 10).unwrap();
+    let sim = Rk4::new(
+        Plant::new(Rov5Dof::paper(), OceanCurrent::Constant(nu_c)).unwrap(),
+        0.5,
+        10,
+    )
+    .unwrap();
     let mut x = SVector::<f64, 10>::zeros();
     for k in 0..600 {
         x = sim.step(&x, &Vector5::zeros(), k).unwrap();
@@ -224,7 +277,13 @@ fn paper_current_profile() {
     let t: f64 = 12.3;
     assert_relative_eq!(
         c.velocity(t),
-        Vector5::new(0.1 * (0.03 * t).sin(), 0.1 * (0.04 * t).sin(), 0.05 * (0.02 * t).sin(), 0.0, 0.0)
+        Vector5::new(
+            0.1 * (0.03 * t).sin(),
+            0.1 * (0.04 * t).sin(),
+            0.05 * (0.02 * t).sin(),
+            0.0,
+            0.0
+        )
     );
     assert_eq!(OceanCurrent::<5>::None.velocity(t), Vector5::zeros());
 }
@@ -234,14 +293,19 @@ fn linearisation_at_rest_is_pure_linear_damping() {
     // Theorem 1's point: e = 0, dtau = 0, nu_d = 0, theta = 0: A_c = -M^-1 D_L, B_c = M^-1.
     let rov = Rov5Dof::paper();
     let err = VelocityErrorDynamics::new(&rov, Vector5::zeros(), Vector5::zeros()).unwrap();
-    let lin = err.jacobian(&Vector5::zeros(), &Vector5::zeros(), 0.0).unwrap();
+    let lin = err
+        .jacobian(&Vector5::zeros(), &Vector5::zeros(), 0.0)
+        .unwrap();
     let dl = Matrix5::from_diagonal(&Vector5::new(3610.0, 2463.0, 4567.0, 5221.0, 5842.0));
     assert_relative_eq!(lin.a, -rov.mass_inverse() * dl, epsilon = 1e-15);
     assert_eq!(lin.b, *rov.mass_inverse());
     // Discretised over Ts with 10 RK4 sub-steps, each diagonal entry is the RK4 stability
     // polynomial R(z) = 1 + z + z^2/2 + z^3/6 + z^4/24 (z = -h d/m) to the 10th power, and B
     // the matching geometric sum; both close to exp(-d/m Ts).
-    let disc = Rk4::new(err, 0.5, 10).unwrap().linearize(&Vector5::zeros(), &Vector5::zeros(), 0).unwrap();
+    let disc = Rk4::new(err, 0.5, 10)
+        .unwrap()
+        .linearize(&Vector5::zeros(), &Vector5::zeros(), 0)
+        .unwrap();
     let h = 0.05;
     for i in 0..5 {
         let (m, d) = (rov.mass()[(i, i)], dl[(i, i)]);
@@ -249,7 +313,11 @@ fn linearisation_at_rest_is_pure_linear_damping() {
         let r = 1.0 + z + z * z / 2.0 + z.powi(3) / 6.0 + z.powi(4) / 24.0;
         let s = 1.0 + z / 2.0 + z * z / 6.0 + z.powi(3) / 24.0;
         assert_relative_eq!(disc.a[(i, i)], r.powi(10), epsilon = 1e-14);
-        assert_relative_eq!(disc.b[(i, i)], h / m * s * (1.0 - r.powi(10)) / (1.0 - r), epsilon = 1e-14);
+        assert_relative_eq!(
+            disc.b[(i, i)],
+            h / m * s * (1.0 - r.powi(10)) / (1.0 - r),
+            epsilon = 1e-14
+        );
         assert_relative_eq!(disc.a[(i, i)], (-d / m * 0.5).exp(), epsilon = 1e-8);
     }
     assert!((disc.a - Matrix5::from_diagonal(&disc.a.diagonal())).amax() == 0.0);
@@ -261,11 +329,15 @@ fn feed_forward_holds_the_desired_velocity() {
     let nu_d = Vector5::new(0.13, -0.02, -0.04, 0.0, -0.02);
     let eta = Vector5::new(0.0, 6.0, 0.0, 0.05, 0.0);
     let err = VelocityErrorDynamics::new(&rov, nu_d, eta).unwrap();
-    let nu_dot = rov.acceleration(&eta, &nu_d, &Vector5::zeros(), err.feed_forward()).unwrap();
+    let nu_dot = rov
+        .acceleration(&eta, &nu_d, &Vector5::zeros(), err.feed_forward())
+        .unwrap();
     assert!(nu_dot.amax() < 1e-14);
     // Closed form for a pure surge velocity: tau_ff = [d_L u + d_N u^2, 0, 0, 0, 0] + g.
     let u = 0.13;
-    let pure = VelocityErrorDynamics::new(&rov, Vector5::new(u, 0.0, 0.0, 0.0, 0.0), Vector5::zeros()).unwrap();
+    let pure =
+        VelocityErrorDynamics::new(&rov, Vector5::new(u, 0.0, 0.0, 0.0, 0.0), Vector5::zeros())
+            .unwrap();
     let g = rov.restoring(&Vector5::zeros());
     assert_relative_eq!(pure.feed_forward()[0], 3610.0 * u + 952.0 * u * u);
     assert_relative_eq!(pure.feed_forward()[3], g[3]);
@@ -297,14 +369,29 @@ fn outer_kinematic_model_matches_eq13_to_20() {
 #[test]
 fn kinematics_at_zero_attitude_is_identity_and_rotates_with_yaw() {
     let rov = Rov5Dof::paper();
-    assert_eq!(rov.kinematics(&Vector5::zeros()).unwrap(), Matrix5::identity());
-    let j = rov.kinematics(&Vector5::new(0.0, 0.0, 0.0, 0.0, PI / 2.0)).unwrap();
+    assert_eq!(
+        rov.kinematics(&Vector5::zeros()).unwrap(),
+        Matrix5::identity()
+    );
+    let j = rov
+        .kinematics(&Vector5::new(0.0, 0.0, 0.0, 0.0, PI / 2.0))
+        .unwrap();
     let eta_dot = j * Vector5::new(1.0, 0.0, 0.0, 0.0, 0.0);
-    assert_relative_eq!(eta_dot, Vector5::new(0.0, 1.0, 0.0, 0.0, 0.0), epsilon = 1e-15);
+    assert_relative_eq!(
+        eta_dot,
+        Vector5::new(0.0, 1.0, 0.0, 0.0, 0.0),
+        epsilon = 1e-15
+    );
     // The linear part of J is a rotation.
-    let j = rov.kinematics(&Vector5::new(0.0, 0.0, 0.0, 0.4, -1.1)).unwrap();
+    let j = rov
+        .kinematics(&Vector5::new(0.0, 0.0, 0.0, 0.4, -1.1))
+        .unwrap();
     let j1 = j.fixed_view::<3, 3>(0, 0).into_owned();
-    assert_relative_eq!(j1.transpose() * j1, nalgebra::Matrix3::identity(), epsilon = 1e-14);
+    assert_relative_eq!(
+        j1.transpose() * j1,
+        nalgebra::Matrix3::identity(),
+        epsilon = 1e-14
+    );
     assert_relative_eq!(j[(4, 4)], 1.0 / 0.4f64.cos());
 }
 
@@ -312,12 +399,26 @@ fn kinematics_at_zero_attitude_is_identity_and_rotates_with_yaw() {
 fn euler_singularity_is_an_error_that_names_the_pitch() {
     let rov = Rov5Dof::paper();
     for th in [PI / 2.0, -PI / 2.0, 2.0] {
-        let err = rov.kinematics(&Vector5::new(0.0, 0.0, 0.0, th, 0.0)).unwrap_err();
-        assert!(matches!(err, CoreError::OutOfDomain { what: "pitch theta", .. }), "{err}");
+        let err = rov
+            .kinematics(&Vector5::new(0.0, 0.0, 0.0, th, 0.0))
+            .unwrap_err();
+        assert!(
+            matches!(
+                err,
+                CoreError::OutOfDomain {
+                    what: "pitch theta",
+                    ..
+                }
+            ),
+            "{err}"
+        );
         assert!(err.to_string().contains(&th.to_string()), "{err}");
     }
     let plant = Plant::new(Rov5Dof::paper(), OceanCurrent::None).unwrap();
-    let x = Plant::join(&Vector5::new(0.0, 0.0, 0.0, PI / 2.0, 0.0), &Vector5::zeros());
+    let x = Plant::join(
+        &Vector5::new(0.0, 0.0, 0.0, PI / 2.0, 0.0),
+        &Vector5::zeros(),
+    );
     assert!(plant.derivative(&x, &Vector5::zeros(), 0.0).is_err());
     assert!(plant.jacobian(&x, &Vector5::zeros(), 0.0).is_err());
 }
@@ -327,36 +428,110 @@ fn non_finite_inputs_are_errors() {
     let rov = Rov5Dof::paper();
     let nan = Vector5::new(0.0, f64::NAN, 0.0, 0.0, 0.0);
     let z = Vector5::zeros();
-    assert!(matches!(rov.acceleration(&z, &nan, &z, &z), Err(CoreError::NonFinite { what: "velocity nu", index: 1, .. })));
-    assert!(matches!(rov.acceleration(&z, &z, &z, &nan), Err(CoreError::NonFinite { what: "force tau", .. })));
-    assert!(rov.kinematics(&Vector5::new(0.0, 0.0, 0.0, f64::NAN, 0.0)).is_err());
+    assert!(matches!(
+        rov.acceleration(&z, &nan, &z, &z),
+        Err(CoreError::NonFinite {
+            what: "velocity nu",
+            index: 1,
+            ..
+        })
+    ));
+    assert!(matches!(
+        rov.acceleration(&z, &z, &z, &nan),
+        Err(CoreError::NonFinite {
+            what: "force tau",
+            ..
+        })
+    ));
+    assert!(
+        rov.kinematics(&Vector5::new(0.0, 0.0, 0.0, f64::NAN, 0.0))
+            .is_err()
+    );
     assert!(VelocityErrorDynamics::new(&rov, nan, z).is_err());
-    assert!(VelocityErrorDynamics::new(&rov, z, z).unwrap().with_current(nan).is_err());
+    assert!(
+        VelocityErrorDynamics::new(&rov, z, z)
+            .unwrap()
+            .with_current(nan)
+            .is_err()
+    );
     let bad_current = OceanCurrent::Constant(nan);
-    assert!(matches!(Plant::new(Rov5Dof::paper(), bad_current), Err(Error::Core(CoreError::NonFinite { .. }))));
+    assert!(matches!(
+        Plant::new(Rov5Dof::paper(), bad_current),
+        Err(Error::Core(CoreError::NonFinite { .. }))
+    ));
 }
 
 #[test]
 fn invalid_parameters_are_rejected_with_their_value() {
     let cases: Vec<(Rov5DofParams, &str)> = vec![
-        (Rov5DofParams { mass: -1.0, ..Rov5DofParams::paper() }, "mass m"),
-        (Rov5DofParams { iy: 0.0, ..Rov5DofParams::paper() }, "inertia I_y"),
-        (Rov5DofParams { weight: f64::NAN, ..Rov5DofParams::paper() }, "weight W"),
-        (Rov5DofParams { linear_damping: [3610.0, -1.0, 0.0, 0.0, 0.0], ..Rov5DofParams::paper() }, "Y_v"),
-        (Rov5DofParams { quadratic_damping: [f64::INFINITY, 0.0, 0.0, 0.0, 0.0], ..Rov5DofParams::paper() }, "X_|u|u"),
+        (
+            Rov5DofParams {
+                mass: -1.0,
+                ..Rov5DofParams::paper()
+            },
+            "mass m",
+        ),
+        (
+            Rov5DofParams {
+                iy: 0.0,
+                ..Rov5DofParams::paper()
+            },
+            "inertia I_y",
+        ),
+        (
+            Rov5DofParams {
+                weight: f64::NAN,
+                ..Rov5DofParams::paper()
+            },
+            "weight W",
+        ),
+        (
+            Rov5DofParams {
+                linear_damping: [3610.0, -1.0, 0.0, 0.0, 0.0],
+                ..Rov5DofParams::paper()
+            },
+            "Y_v",
+        ),
+        (
+            Rov5DofParams {
+                quadratic_damping: [f64::INFINITY, 0.0, 0.0, 0.0, 0.0],
+                ..Rov5DofParams::paper()
+            },
+            "X_|u|u",
+        ),
     ];
     for (p, name) in cases {
         let err = Rov5Dof::new(p).unwrap_err();
-        assert!(matches!(err, Error::InvalidParameter { name: n, .. } if n == name), "{err}");
+        assert!(
+            matches!(err, Error::InvalidParameter { name: n, .. } if n == name),
+            "{err}"
+        );
     }
     // An added mass larger than the mass makes M indefinite.
-    let err = Rov5Dof::new(Rov5DofParams { xu_dot: 5000.0, ..Rov5DofParams::paper() }).unwrap_err();
-    assert!(matches!(err, Error::MassNotPositiveDefinite { min_eigenvalue } if min_eigenvalue < 0.0), "{err}");
+    let err = Rov5Dof::new(Rov5DofParams {
+        xu_dot: 5000.0,
+        ..Rov5DofParams::paper()
+    })
+    .unwrap_err();
+    assert!(
+        matches!(err, Error::MassNotPositiveDefinite { min_eigenvalue } if min_eigenvalue < 0.0),
+        "{err}"
+    );
     // A centre-of-mass offset so large that the coupling dominates: M indefinite.
-    let err = Rov5Dof::new(Rov5DofParams { z_g: 3.0, ..Rov5DofParams::paper() }).unwrap_err();
-    assert!(matches!(err, Error::MassNotPositiveDefinite { .. }), "{err}");
+    let err = Rov5Dof::new(Rov5DofParams {
+        z_g: 3.0,
+        ..Rov5DofParams::paper()
+    })
+    .unwrap_err();
+    assert!(
+        matches!(err, Error::MassNotPositiveDefinite { .. }),
+        "{err}"
+    );
     let asym = nalgebra::Matrix2::new(1.0, 0.5, 0.0, 1.0);
-    assert!(matches!(rov_model::check_spd(&asym), Err(Error::MassNotSymmetric { .. })));
+    assert!(matches!(
+        rov_model::check_spd(&asym),
+        Err(Error::MassNotSymmetric { .. })
+    ));
 }
 
 #[test]

@@ -1,0 +1,28 @@
+//! Quickstart: the paper's 5-DOF ROV (Sec. 2, Table 1) from rest at the origin under a
+//! constant wrench tau = [1000 N, 500 N, -300 N, 50 N m, 20 N m], integrated with RK4 at
+//! 0.05 s steps for 60 s in still water. Prints CSV, one row every 10 s.
+//!
+//! Run: `cargo run --release --example quickstart`
+
+use nalgebra::{SVector, Vector5};
+use rov_control::prelude::*;
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let plant = VehiclePlant::<_, 5, 10>::new(Rov5Dof::paper(), OceanCurrent::None)?;
+    // One "sample" is one 0.05 s RK4 step.
+    let dt = 0.05;
+    let sim = Rk4::new(plant, dt, 1)?;
+    let tau = Vector5::new(1000.0, 500.0, -300.0, 50.0, 20.0);
+    let mut x = SVector::<f64, 10>::zeros();
+    let steps_per_row = 200; // 10 s
+    println!("t,xi,eta,zeta,theta,psi,u,v,w,q,r");
+    for k in 0..=1200usize {
+        if k % steps_per_row == 0 {
+            let t = k as f64 * dt;
+            let row: Vec<String> = x.iter().map(|v| format!("{v:.6}")).collect();
+            println!("{t:.1},{}", row.join(","));
+        }
+        x = sim.step(&x, &tau, k)?;
+    }
+    Ok(())
+}
