@@ -10,30 +10,47 @@ use rov_model::{OceanCurrent, Rov5Dof, VehiclePlant, VelocityErrorDynamics};
 use std::hint::black_box;
 
 fn bench_model(c: &mut Criterion) {
-    let plant = VehiclePlant::<_, 5, 10>::new(Rov5Dof::paper(), OceanCurrent::paper_eq42()).unwrap();
+    let plant =
+        VehiclePlant::<_, 5, 10>::new(Rov5Dof::paper(), OceanCurrent::paper_eq42()).unwrap();
     let x = VehiclePlant::<Rov5Dof, 5, 10>::join(
         &Vector5::new(1.0, 6.0, -0.5, 0.02, -0.3),
         &Vector5::new(0.12, 0.01, -0.04, 0.001, -0.02),
     );
     let tau = Vector5::new(500.0, 30.0, -200.0, 10.0, -100.0);
     c.bench_function("plant derivative (5-DOF, current)", |b| {
-        b.iter(|| plant.derivative(black_box(&x), black_box(&tau), black_box(12.0)).unwrap())
+        b.iter(|| {
+            plant
+                .derivative(black_box(&x), black_box(&tau), black_box(12.0))
+                .unwrap()
+        })
     });
     let sim = Rk4::new(plant, 0.5, 10).unwrap();
     c.bench_function("plant RK4 sample (0.5 s, 10 sub-steps)", |b| {
-        b.iter(|| sim.step(black_box(&x), black_box(&tau), black_box(24)).unwrap())
+        b.iter(|| {
+            sim.step(black_box(&x), black_box(&tau), black_box(24))
+                .unwrap()
+        })
     });
     c.bench_function("plant RK4 sample + exact Jacobian", |b| {
-        b.iter(|| sim.linearize(black_box(&x), black_box(&tau), black_box(24)).unwrap())
+        b.iter(|| {
+            sim.linearize(black_box(&x), black_box(&tau), black_box(24))
+                .unwrap()
+        })
     });
     let rov = Rov5Dof::paper();
-    let err = VelocityErrorDynamics::new(&rov, Vector5::new(0.12, 0.0, -0.04, 0.0, -0.02), SVector::zeros()).unwrap();
+    let err = VelocityErrorDynamics::new(
+        &rov,
+        Vector5::new(0.12, 0.0, -0.04, 0.0, -0.02),
+        SVector::zeros(),
+    )
+    .unwrap();
     let inner = Rk4::new(err, 0.5, 1).unwrap();
     let e = Vector5::new(0.01, -0.005, 0.002, 0.0, 0.001);
     let dtau = Vector5::new(50.0, 0.0, -20.0, 0.0, 5.0);
-    c.bench_function("error dynamics RK4 step + Jacobian (inner NMPC stage)", |b| {
-        b.iter(|| inner.linearize(black_box(&e), black_box(&dtau), 0).unwrap())
-    });
+    c.bench_function(
+        "error dynamics RK4 step + Jacobian (inner NMPC stage)",
+        |b| b.iter(|| inner.linearize(black_box(&e), black_box(&dtau), 0).unwrap()),
+    );
 }
 
 criterion_group!(benches, bench_model);
