@@ -131,8 +131,9 @@ fn box_qp_kkt_violation<const N: usize, const M: usize>(
     let g = (layout.matrix().transpose() * r * 2.0 + f * (2.0 * lambda_scaled)) * scale;
     let mut worst: f64 = 0.0;
     for i in 0..M {
-        let at_up = f[i] >= layout.upper()[i] - 1e-6 * scale;
-        let at_lo = f[i] <= layout.lower()[i] + 1e-6 * scale;
+        // Interior-point iterates stop a few 1e-6 (relative) short of an active bound.
+        let at_up = f[i] >= layout.upper()[i] - 1e-4 * scale;
+        let at_lo = f[i] <= layout.lower()[i] + 1e-4 * scale;
         let v = if at_up {
             g[i].max(0.0)
         } else if at_lo {

@@ -1,0 +1,161 @@
+//! Pieces shared by the LMPC and the NMPC: references, constraint sets, statistics.
+
+use crate::Error;
+use control_core::Polytope;
+use nalgebra::{SMatrix, SVector};
+use std::time::Duration;
+
+/// A state and input reference over a horizon of N: x_ref_0..x_ref_N and u_ref_0..u_ref_{N-1}.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Reference<const NX: usize, const NU: usize> {
+    /// State reference, N + 1 entries.
+    pub x: Vec<SVector<f64, NX>>,
+    /// Input reference, N entries.
+    pub u: Vec<SVector<f64, NU>>,
+}
+
+impl<const NX: usize, const NU: usize> Reference<NX, NU> {
+    /// A constant reference over horizon `n`.
+    pub fn constant(x: SVector<f64, NX>, u: SVector<f64, NU>, n: usize) -> Self {
+        Self {
+            x: vec![x; n + 1],
+            u: vec![u; n],
+        }
+    }
+
+    /// Checks lengths against horizon `n` and finiteness.
+    ///
+    /// # Errors
+    /// [`Error::DimensionMismatch`] or [`Error::Core`] (non-finite).
+    pub fn validate(&self, n: usize) -> Result<(), Error> {
+        if self.x.len() != n + 1 {
+            return Err(Error::DimensionMismatch {
+                what: "state reference (horizon + 1 entries)",
+                expected: n + 1,
+                got: self.x.len(),
+            });
+        }
+        if self.u.len() != n {
+            return Err(Error::DimensionMismatch {
+                what: "input reference (horizon entries)",
+                expected: n,
+                got: self.u.len(),
+            });
+        }
+        for x in &self.x {
+            control_core::check_finite("state reference", x.as_slice())?;
+        }
+        for u in &self.u {
+            control_core::check_finite("input reference", u.as_slice())?;
+        }
+        Ok(())
+    }
+}
+
+/// A box lo <= x <= up on some state components (infinite bounds mean "none").
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StateBox<const NX: usize> {
+    /// Lower bounds (-inf = none).
+    pub lower: SVector<f64, NX>,
+    /// Upper bounds (+inf = none).
+    pub upper: SVector<f64, NX>,
+}
+
+impl<const NX: usize> StateBox<NX> {
+    /// Which components are bounded on either side.
+    pub fn mask(&self) -> [bool; NX] {
+        core::array::from_fn(|i| self.lower[i].is_finite() || self.upper[i].is_finite())
+    }
+
+    /// Checks the box: no NaN, lower <= upper.
+    ///
+    /// # Errors
+    /// [`Error::InvalidSetting`] naming the first bad component.
+    pub fn validate(&self) -> Result<(), Error> {
+        for i in 0..NX {
+            let (lo, up) = (self.lower[i], self.upper[i]);
+            if lo.is_nan()
+                || up.is_nan()
+                || lo > up
+                || lo == f64::INFINITY
+                || up == f64::NEG_INFINITY
+            {
+                return Err(Error::InvalidSetting {
+                    name: "state box bound",
+                    value: if lo.is_nan() || lo > up { lo } else { up },
+                    reason: "needs lower <= upper, no NaN",
+                });
+            }
+        }
+        Ok(())
+    }
+
+    /// Largest violation by x (0 inside).
+    pub fn violation(&self, x: &SVector<f64, NX>) -> f64 {
+        (0..NX)
+            .map(|i| (x[i] - self.upper[i]).max(self.lower[i] - x[i]))
+            .fold(0.0, f64::max)
+    }
+}
+
+/// The terminal ellipsoid (x_N - x_ref,N)^T P (x_N - x_ref,N) <= alpha.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TerminalConstraint<const NX: usize> {
+    /// Shape matrix P (symmetric positive definite).
+    pub p: SMatrix<f64, NX, NX>,
+    /// Level alpha > 0.
+    pub alpha: f64,
+}
+
+/// Why a solve stopped.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SolveStatus {
+    /// Converged to the requested tolerances.
+    Converged,
+    /// One SQP iteration by design (real-time-iteration mode).
+    RealTimeIteration,
+    /// Iteration limit reached; the best iterate is returned.
+    MaxIterations,
+    /// Time budget exhausted; the best iterate is returned.
+    TimeLimit,
+    /// The QP subproblem stopped early (its own iteration or time limit); its last iterate is used.
+    QpNotConverged,
+}
+
+/// Statistics of one MPC solve.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SolveInfo {
+    /// Why the solve stopped.
+    pub status: SolveStatus,
+    /// SQP iterations (1 for the LMPC).
+    pub sqp_iterations: usize,
+    /// Interior-point iterations summed over all QPs.
+    pub qp_iterations: u32,
+    /// Objective value of the returned trajectory.
+    pub cost: f64,
+    /// Largest constraint violation of the returned trajectory (dynamics defects included).
+    pub constraint_violation: f64,
+    /// Stationarity residual at the last linearisation point (||H dz||_inf, see the NMPC docs).
+    pub kkt_residual: f64,
+    /// Wall-clock time of the whole solve.
+    pub time: Duration,
+}
+
+pub(crate) fn check_input_polytope<const NU: usize>(p: &Polytope<NU>) -> Result<(), Error> {
+    for (a, h) in p.faces() {
+        control_core::check_finite("input polytope normal", a.as_slice())?;
+        control_core::check_finite("input polytope bound", &[h])?;
+    }
+    Ok(())
+}
+
+pub(crate) fn check_horizon(n: usize) -> Result<(), Error> {
+    if n == 0 {
+        return Err(Error::InvalidSetting {
+            name: "horizon",
+            value: 0.0,
+            reason: "must be at least 1",
+        });
+    }
+    Ok(())
+}

@@ -1,0 +1,343 @@
+//! Dense linear algebra for terminal ingredients: discrete Lyapunov and Riccati equations,
+//! LQR gains, spectral radius, stabilisability.
+//!
+//! Conventions (stated because libraries differ):
+//! - [`dlyap`] solves **A^T X A - X + Q = 0** (the form of the paper's eq. 32 with
+//!   A = A_K and Q = eps Q*). SciPy's `solve_discrete_lyapunov(a, q)` solves
+//!   A X A^T - X + Q = 0 instead, i.e. ours with A transposed.
+//! - [`dlqr`] returns K for the control law **u = K x** (note the sign: K = -(R + B^T P B)^-1
+//!   B^T P A), so that A + B K is the closed loop, as Theorem 1 writes A_K = A + B K.
+//!
+//! Nothing here is on a real-time path: these run once when a controller is built, so they
+//! use dynamically sized matrices internally (nalgebra's eigen-solvers cannot be written
+//! generically over a const size).
+
+use crate::Error;
+use nalgebra::{Complex, DMatrix, SMatrix};
+
+fn to_dyn<const R: usize, const C: usize>(m: &SMatrix<f64, R, C>) -> DMatrix<f64> {
+    DMatrix::from_column_slice(R, C, m.as_slice())
+}
+
+fn symmetrise<const N: usize>(m: &SMatrix<f64, N, N>) -> SMatrix<f64, N, N> {
+    (m + m.transpose()) * 0.5
+}
+
+/// Checks that a weight matrix is finite, symmetric and positive definite (`definite`) or
+/// semidefinite.
+///
+/// # Errors
+/// [`Error::Core`] (non-finite), [`Error::NotSymmetric`], [`Error::NotPositiveDefinite`].
+pub fn check_weight<const N: usize>(
+    what: &'static str,
+    m: &SMatrix<f64, N, N>,
+    definite: bool,
+) -> Result<(), Error> {
+    control_core::check_finite(what, m.as_slice())?;
+    let scale = m.amax().max(f64::MIN_POSITIVE);
+    let asymmetry = (m - m.transpose()).amax();
+    if asymmetry > 1e-10 * scale {
+        return Err(Error::NotSymmetric { what, asymmetry });
+    }
+    let min_eigenvalue = to_dyn(&symmetrise(m)).symmetric_eigenvalues().min();
+    let tol = 1e-12 * scale;
+    let ok = if definite {
+        min_eigenvalue > tol
+    } else {
+        min_eigenvalue >= -tol
+    };
+    if !ok {
+        return Err(Error::NotPositiveDefinite {
+            what,
+            kind: if definite { "" } else { "semi-" },
+            min_eigenvalue,
+        });
+    }
+    Ok(())
+}
+
+/// The eigenvalues of a square matrix (complex in general).
+pub fn eigenvalues<const N: usize>(a: &SMatrix<f64, N, N>) -> Vec<Complex<f64>> {
+    to_dyn(a).complex_eigenvalues().iter().copied().collect()
+}
+
+/// Largest eigenvalue modulus.
+pub fn spectral_radius<const N: usize>(a: &SMatrix<f64, N, N>) -> f64 {
+    eigenvalues(a).iter().map(|l| l.norm()).fold(0.0, f64::max)
+}
+
+fn relative_lyapunov_residual<const N: usize>(
+    a: &SMatrix<f64, N, N>,
+    q: &SMatrix<f64, N, N>,
+    x: &SMatrix<f64, N, N>,
+) -> f64 {
+    let r = a.transpose() * x * a - x + q;
+    let scale = q.norm() + x.norm() * (1.0 + a.norm() * a.norm());
+    r.norm() / scale.max(f64::MIN_POSITIVE)
+}
+
+/// Solves **A^T X A - X + Q = 0** by the Kronecker form (I - A^T (x) A^T) vec X = vec Q
+/// and an LU factorisation; symmetrises the result and checks the residual.
+///
+/// Cost: an n^2 x n^2 LU (25 x 25 for n = 5, 100 x 100 for n = 10).
+///
+/// # Errors
+/// [`Error::Core`] for non-finite input; [`Error::NotSchurStable`] when A has spectral
+/// radius >= 1 (the solution is then not unique or not positive); [`Error::EquationFailed`]
+/// when the relative residual exceeds 1e-10.
+pub fn dlyap<const N: usize>(
+    a: &SMatrix<f64, N, N>,
+    q: &SMatrix<f64, N, N>,
+) -> Result<SMatrix<f64, N, N>, Error> {
+    control_core::check_finite("dlyap A", a.as_slice())?;
+    control_core::check_finite("dlyap Q", q.as_slice())?;
+    let rho = spectral_radius(a);
+    if rho >= 1.0 {
+        return Err(Error::NotSchurStable {
+            what: "dlyap A",
+            spectral_radius: rho,
+        });
+    }
+    let at = to_dyn(&a.transpose());
+    let kron = at.kronecker(&at);
+    let lhs = DMatrix::<f64>::identity(N * N, N * N) - kron;
+    let rhs = nalgebra::DVector::from_column_slice(q.as_slice());
+    let sol = lhs.lu().solve(&rhs).ok_or(Error::EquationFailed {
+        what: "discrete Lyapunov (Kronecker LU)",
+        residual: f64::INFINITY,
+        iterations: 0,
+    })?;
+    let x = symmetrise(&SMatrix::<f64, N, N>::from_column_slice(sol.as_slice()));
+    let residual = relative_lyapunov_residual(a, q, &x);
+    if residual.is_nan() || residual > 1e-10 {
+        return Err(Error::EquationFailed {
+            what: "discrete Lyapunov (Kronecker LU)",
+            residual,
+            iterations: 0,
+        });
+    }
+    Ok(x)
+}
+
+/// Solves the same equation as [`dlyap`] by Smith's doubling iteration
+/// X = sum_k (A^T)^(2^j...) Q A^(...): X <- X + (A^k)^T X A^k, A^k <- (A^k)^2.
+/// An independent method, used to cross-check [`dlyap`].
+///
+/// # Errors
+/// As [`dlyap`]; [`Error::EquationFailed`] if 64 doublings do not converge.
+pub fn dlyap_doubling<const N: usize>(
+    a: &SMatrix<f64, N, N>,
+    q: &SMatrix<f64, N, N>,
+) -> Result<SMatrix<f64, N, N>, Error> {
+    control_core::check_finite("dlyap A", a.as_slice())?;
+    control_core::check_finite("dlyap Q", q.as_slice())?;
+    let rho = spectral_radius(a);
+    if rho >= 1.0 {
+        return Err(Error::NotSchurStable {
+            what: "dlyap A",
+            spectral_radius: rho,
+        });
+    }
+    let mut x = *q;
+    let mut ak = *a;
+    for it in 1..=64 {
+        let next = x + ak.transpose() * x * ak;
+        let change = (next - x).norm();
+        x = next;
+        ak = ak * ak;
+        if change <= 1e-16 * x.norm() || !x.iter().all(|v| v.is_finite()) {
+            let x = symmetrise(&x);
+            let residual = relative_lyapunov_residual(a, q, &x);
+            if residual <= 1e-10 {
+                return Ok(x);
+            }
+            return Err(Error::EquationFailed {
+                what: "discrete Lyapunov (doubling)",
+                residual,
+                iterations: it,
+            });
+        }
+    }
+    Err(Error::EquationFailed {
+        what: "discrete Lyapunov (doubling)",
+        residual: relative_lyapunov_residual(a, q, &x),
+        iterations: 64,
+    })
+}
+
+/// Checks stabilisability of (A, B) by the PBH test: for every eigenvalue lambda of A with
+/// |lambda| >= 1, [A - lambda I, B] must have full row rank.
+///
+/// # Errors
+/// [`Error::Unstabilisable`] naming the first uncontrollable unstable mode.
+pub fn check_stabilisable<const NX: usize, const NU: usize>(
+    a: &SMatrix<f64, NX, NX>,
+    b: &SMatrix<f64, NX, NU>,
+) -> Result<(), Error> {
+    let scale = a.amax().max(b.amax()).max(1.0);
+    for lambda in eigenvalues(a) {
+        if lambda.norm() < 1.0 - 1e-9 {
+            continue;
+        }
+        let mut m = DMatrix::<Complex<f64>>::zeros(NX, NX + NU);
+        for r in 0..NX {
+            for c in 0..NX {
+                m[(r, c)] = Complex::new(a[(r, c)], 0.0);
+            }
+            m[(r, r)] -= lambda;
+            for c in 0..NU {
+                m[(r, NX + c)] = Complex::new(b[(r, c)], 0.0);
+            }
+        }
+        let sv = m.singular_values();
+        let smin = sv.iter().copied().fold(f64::INFINITY, f64::min);
+        if smin <= 1e-9 * scale {
+            return Err(Error::Unstabilisable {
+                re: lambda.re,
+                im: lambda.im,
+                modulus: lambda.norm(),
+            });
+        }
+    }
+    Ok(())
+}
+
+/// The stabilising solution of the discrete algebraic Riccati equation and its LQR gain.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LqrSolution<const NX: usize, const NU: usize> {
+    /// P = A^T P A - A^T P B (R + B^T P B)^-1 B^T P A + Q, symmetric positive semidefinite.
+    pub p: SMatrix<f64, NX, NX>,
+    /// K = -(R + B^T P B)^-1 B^T P A, for u = K x.
+    pub k: SMatrix<f64, NU, NX>,
+    /// A + B K.
+    pub closed_loop: SMatrix<f64, NX, NX>,
+    /// Spectral radius of A + B K (< 1).
+    pub closed_loop_radius: f64,
+    /// Relative DARE residual.
+    pub residual: f64,
+    /// Doubling iterations used.
+    pub iterations: usize,
+}
+
+fn dare_residual<const NX: usize, const NU: usize>(
+    a: &SMatrix<f64, NX, NX>,
+    b: &SMatrix<f64, NX, NU>,
+    q: &SMatrix<f64, NX, NX>,
+    r: &SMatrix<f64, NU, NU>,
+    p: &SMatrix<f64, NX, NX>,
+) -> Option<f64> {
+    let s = r + b.transpose() * p * b;
+    let bpa = b.transpose() * p * a;
+    let ssolve = s.cholesky()?.solve(&bpa);
+    let res = a.transpose() * p * a - p - bpa.transpose() * ssolve + q;
+    let scale = q.norm() + p.norm() * (1.0 + a.norm() * a.norm());
+    Some(res.norm() / scale.max(f64::MIN_POSITIVE))
+}
+
+/// Discrete LQR: solves the DARE by the structure-preserving doubling algorithm (SDA,
+/// quadratically convergent) and returns P, the gain K for **u = K x**, and the closed loop.
+///
+/// # Errors
+/// Weight errors (Q must be symmetric PSD, R symmetric PD), [`Error::Unstabilisable`]
+/// when (A, B) has an uncontrollable unstable mode, [`Error::EquationFailed`] when the
+/// iteration does not converge to a residual below 1e-9 (e.g. an undetectable mode on the
+/// unit circle), [`Error::NotSchurStable`] if the resulting closed loop is not stable.
+pub fn dlqr<const NX: usize, const NU: usize>(
+    a: &SMatrix<f64, NX, NX>,
+    b: &SMatrix<f64, NX, NU>,
+    q: &SMatrix<f64, NX, NX>,
+    r: &SMatrix<f64, NU, NU>,
+) -> Result<LqrSolution<NX, NU>, Error> {
+    control_core::check_finite("LQR A", a.as_slice())?;
+    control_core::check_finite("LQR B", b.as_slice())?;
+    check_weight("LQR state weight Q", q, false)?;
+    check_weight("LQR input weight R", r, true)?;
+    check_stabilisable(a, b)?;
+    let rinv = r
+        .cholesky()
+        .ok_or(Error::NotPositiveDefinite {
+            what: "LQR input weight R",
+            kind: "",
+            min_eigenvalue: 0.0,
+        })?
+        .inverse();
+    let mut ak = *a;
+    let mut gk = b * rinv * b.transpose();
+    let mut hk = *q;
+    let id = SMatrix::<f64, NX, NX>::identity();
+    let mut iterations = 0;
+    for it in 1..=100 {
+        iterations = it;
+        let w = id + gk * hk;
+        let winv = w.try_inverse().ok_or(Error::EquationFailed {
+            what: "DARE (doubling)",
+            residual: f64::INFINITY,
+            iterations: it,
+        })?;
+        let a_next = ak * winv * ak;
+        let g_next = gk + ak * winv * gk * ak.transpose();
+        let h_next = hk + ak.transpose() * hk * winv * ak;
+        let change = (h_next - hk).norm();
+        ak = a_next;
+        gk = symmetrise(&g_next);
+        hk = symmetrise(&h_next);
+        if !hk.iter().all(|v| v.is_finite()) {
+            break;
+        }
+        if change <= 1e-15 * hk.norm().max(f64::MIN_POSITIVE) {
+            break;
+        }
+    }
+    let p = hk;
+    let residual = dare_residual(a, b, q, r, &p).unwrap_or(f64::INFINITY);
+    if residual.is_nan() || residual > 1e-9 {
+        return Err(Error::EquationFailed {
+            what: "DARE (doubling)",
+            residual,
+            iterations,
+        });
+    }
+    let s = r + b.transpose() * p * b;
+    let k = -s
+        .cholesky()
+        .ok_or(Error::EquationFailed {
+            what: "DARE gain (R + B^T P B not positive definite)",
+            residual,
+            iterations,
+        })?
+        .solve(&(b.transpose() * p * a));
+    let closed_loop = a + b * k;
+    let closed_loop_radius = spectral_radius(&closed_loop);
+    if closed_loop_radius >= 1.0 {
+        return Err(Error::NotSchurStable {
+            what: "LQR closed loop A + B K",
+            spectral_radius: closed_loop_radius,
+        });
+    }
+    Ok(LqrSolution {
+        p,
+        k,
+        closed_loop,
+        closed_loop_radius,
+        residual,
+        iterations,
+    })
+}
+
+/// Symmetric positive-definite square root factor: returns L with P = L L^T (Cholesky).
+///
+/// # Errors
+/// [`Error::NotPositiveDefinite`] when P is not.
+pub fn cholesky_factor<const N: usize>(
+    what: &'static str,
+    p: &SMatrix<f64, N, N>,
+) -> Result<SMatrix<f64, N, N>, Error> {
+    symmetrise(p)
+        .cholesky()
+        .map(|c| c.l())
+        .ok_or_else(|| Error::NotPositiveDefinite {
+            what,
+            kind: "",
+            min_eigenvalue: to_dyn(&symmetrise(p)).symmetric_eigenvalues().min(),
+        })
+}

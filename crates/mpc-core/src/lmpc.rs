@@ -1,0 +1,381 @@
+//! Linear (time-varying) MPC with output tracking, posed as one QP.
+
+use crate::common::{check_horizon, check_input_polytope};
+use crate::linalg::check_weight;
+use crate::qp::{
+    ClarabelOcpSolver, ClarabelSettings, OcpQp, OcpQpSolver, OcpSolution, OcpStructure, QpStatus,
+};
+use crate::{Error, SolveInfo, SolveStatus, StateBox};
+use control_core::{Linearize, Policy, Polytope};
+use nalgebra::{SMatrix, SVector};
+use std::time::Instant;
+
+/// Where the LMPC takes its A_k, B_k from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum LinearizationMode {
+    /// Linearise once at (x0, u_prev) and use the same A, B, c for every stage (the
+    /// paper's outer loop: J frozen at the current pose).
+    #[default]
+    Frozen,
+    /// Linearise each stage along the previous solution shifted by one sample (an LTV MPC;
+    /// the first call uses the frozen model along a constant-input rollout).
+    AlongPrediction,
+}
+
+/// Settings of [`Lmpc`]. `Default`: the project's outer-loop choices (the paper gives
+/// none): horizon 10, Q_o = 10 I, R_o = I.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LmpcSettings<const NU: usize, const NY: usize> {
+    /// Horizon N.
+    pub horizon: usize,
+    /// Output weight Q_o (symmetric PSD): cost ||C x_k - y_ref,k||^2_Qo for k = 1..N.
+    pub qo: SMatrix<f64, NY, NY>,
+    /// Input weight R_o (symmetric PD): cost ||u_k - u_ref||^2_Ro for k = 0..N-1.
+    pub ro: SMatrix<f64, NU, NU>,
+    /// How the model is linearised.
+    pub linearization: LinearizationMode,
+    /// QP solver settings.
+    pub qp: ClarabelSettings,
+}
+
+impl<const NU: usize, const NY: usize> Default for LmpcSettings<NU, NY> {
+    fn default() -> Self {
+        Self {
+            horizon: 10,
+            qo: SMatrix::identity() * 10.0,
+            ro: SMatrix::identity(),
+            linearization: LinearizationMode::Frozen,
+            qp: ClarabelSettings::default(),
+        }
+    }
+}
+
+impl<const NU: usize, const NY: usize> LmpcSettings<NU, NY> {
+    /// Checks the settings.
+    ///
+    /// # Errors
+    /// A zero horizon, weights that are not symmetric positive (semi)definite, bad QP settings.
+    pub fn validate(&self) -> Result<(), Error> {
+        check_horizon(self.horizon)?;
+        check_weight("LMPC output weight Qo", &self.qo, false)?;
+        check_weight("LMPC input weight Ro", &self.ro, true)?;
+        self.qp.validate()
+    }
+}
+
+/// Constraints of [`Lmpc`] (all optional).
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct LmpcConstraints<const NX: usize, const NU: usize> {
+    /// Input polytope (a box via `Polytope::from_box`) on every u_k.
+    pub input: Option<Polytope<NU>>,
+    /// Rate limits |u_k - u_{k-1}| <= d, with u_{-1} the previous applied input.
+    pub rate: Option<SVector<f64, NU>>,
+    /// State box on x_1..x_N.
+    pub state_box: Option<StateBox<NX>>,
+}
+
+/// Linear MPC tracking an output reference:
+///
+/// min sum_{k=1}^{N} ||C x_k - y_ref,k||^2_Qo + sum_{k=0}^{N-1} ||u_k - u_ref||^2_Ro
+/// s.t. x_{k+1} = A_k x_k + B_k u_k + c_k, input polytope, rate limits, state box.
+///
+/// The model is any [`Linearize`] (for a linear model such as `rov_model::FrozenKinematics`
+/// the linearisation is the model itself); the affine term c_k = F(x̄, ū) - A x̄ - B ū makes
+/// the QP exact for affine models and a first-order approximation otherwise.
+///
+/// # Allocation
+/// `new` allocates the QP and the trajectories; the first solve builds the solver.
+pub struct Lmpc<M, const NX: usize, const NU: usize, const NY: usize, S = ClarabelOcpSolver<NX, NU>>
+{
+    model: M,
+    c: SMatrix<f64, NY, NX>,
+    settings: LmpcSettings<NU, NY>,
+    constraints: LmpcConstraints<NX, NU>,
+    u_ref: SVector<f64, NU>,
+    u_prev: SVector<f64, NU>,
+    solver: S,
+    qp: OcpQp<NX, NU>,
+    sol: OcpSolution<NX, NU>,
+    has_solution: bool,
+    k: usize,
+    last: Option<SolveInfo>,
+}
+
+impl<M, const NX: usize, const NU: usize, const NY: usize>
+    Lmpc<M, NX, NU, NY, ClarabelOcpSolver<NX, NU>>
+where
+    M: Linearize<NX, NU>,
+{
+    /// An LMPC with output matrix `c` (y = C x) and the clarabel backend.
+    ///
+    /// # Errors
+    /// Invalid settings or constraints; non-finite C.
+    pub fn new(
+        model: M,
+        c: SMatrix<f64, NY, NX>,
+        settings: LmpcSettings<NU, NY>,
+        constraints: LmpcConstraints<NX, NU>,
+    ) -> Result<Self, Error> {
+        let solver = ClarabelOcpSolver::new(settings.qp)?;
+        Self::with_solver(model, c, settings, constraints, solver)
+    }
+}
+
+impl<M, const NX: usize, const NU: usize, const NY: usize, S> Lmpc<M, NX, NU, NY, S>
+where
+    M: Linearize<NX, NU>,
+    S: OcpQpSolver<NX, NU>,
+{
+    /// An LMPC with a given QP backend.
+    ///
+    /// # Errors
+    /// As [`Lmpc::new`].
+    pub fn with_solver(
+        model: M,
+        c: SMatrix<f64, NY, NX>,
+        settings: LmpcSettings<NU, NY>,
+        constraints: LmpcConstraints<NX, NU>,
+        solver: S,
+    ) -> Result<Self, Error> {
+        settings.validate()?;
+        control_core::check_finite("LMPC output matrix C", c.as_slice())?;
+        if let Some(p) = &constraints.input {
+            check_input_polytope(p)?;
+        }
+        if let Some(b) = &constraints.state_box {
+            b.validate()?;
+        }
+        if let Some(d) = &constraints.rate
+            && let Some(v) = d.iter().find(|v| v.is_nan() || **v <= 0.0)
+        {
+            return Err(Error::InvalidSetting {
+                name: "LMPC rate limit",
+                value: *v,
+                reason: "must be > 0",
+            });
+        }
+        let n = settings.horizon;
+        let structure = OcpStructure {
+            horizon: n,
+            input_faces: constraints.input.as_ref().map_or(0, |p| p.num_faces()),
+            state_box: constraints.state_box.map_or([false; NX], |b| b.mask()),
+            rate_limits: constraints.rate.is_some(),
+            terminal_ellipsoid: false,
+        };
+        let mut qp = OcpQp::new(structure);
+        if let Some(p) = &constraints.input {
+            qp.input_normals.copy_from_slice(p.normals());
+            for k in 0..n {
+                for (i, h) in p.bounds().iter().enumerate() {
+                    qp.input_bounds[k * p.num_faces() + i] = *h;
+                }
+            }
+        }
+        if let Some(b) = &constraints.state_box {
+            for k in 0..n {
+                qp.state_lower[k] = b.lower;
+                qp.state_upper[k] = b.upper;
+            }
+        }
+        if let Some(d) = constraints.rate {
+            qp.rate_limit = d;
+        }
+        let ctqc = c.transpose() * settings.qo * c * 2.0;
+        qp.q[0] = SMatrix::zeros(); // x_0 is fixed: its cost is a constant
+        for k in 1..=n {
+            qp.q[k] = ctqc;
+        }
+        for k in 0..n {
+            qp.r[k] = settings.ro * 2.0;
+        }
+        Ok(Self {
+            model,
+            c,
+            settings,
+            constraints,
+            u_ref: SVector::zeros(),
+            u_prev: SVector::zeros(),
+            solver,
+            qp,
+            sol: OcpSolution::new(n),
+            has_solution: false,
+            k: 0,
+            last: None,
+        })
+    }
+
+    /// The model.
+    pub fn model(&self) -> &M {
+        &self.model
+    }
+
+    /// The model, mutably (e.g. to re-freeze J at the new pose each sample).
+    pub fn model_mut(&mut self) -> &mut M {
+        &mut self.model
+    }
+
+    /// The settings.
+    pub fn settings(&self) -> &LmpcSettings<NU, NY> {
+        &self.settings
+    }
+
+    /// The constraints.
+    pub fn constraints(&self) -> &LmpcConstraints<NX, NU> {
+        &self.constraints
+    }
+
+    /// Sets the input reference u_ref (default 0).
+    ///
+    /// # Errors
+    /// Non-finite values.
+    pub fn set_input_reference(&mut self, u_ref: SVector<f64, NU>) -> Result<(), Error> {
+        control_core::check_finite("LMPC input reference", u_ref.as_slice())?;
+        self.u_ref = u_ref;
+        Ok(())
+    }
+
+    /// Sets u_{-1}, the previously applied input (rate limits and the frozen linearisation).
+    ///
+    /// # Errors
+    /// Non-finite values.
+    pub fn set_previous_input(&mut self, u_prev: SVector<f64, NU>) -> Result<(), Error> {
+        control_core::check_finite("LMPC previous input", u_prev.as_slice())?;
+        self.u_prev = u_prev;
+        Ok(())
+    }
+
+    /// Predicted states x_0..x_N of the last solve.
+    pub fn predicted_states(&self) -> &[SVector<f64, NX>] {
+        &self.sol.x
+    }
+
+    /// Predicted inputs u_0..u_{N-1} of the last solve.
+    pub fn predicted_inputs(&self) -> &[SVector<f64, NU>] {
+        &self.sol.u
+    }
+
+    /// Statistics of the last solve.
+    pub fn last_info(&self) -> Option<&SolveInfo> {
+        self.last.as_ref()
+    }
+
+    /// Forgets the previous solution, the previous input and the sample counter.
+    pub fn reset(&mut self) {
+        self.has_solution = false;
+        self.u_prev = SVector::zeros();
+        self.k = 0;
+        self.last = None;
+    }
+
+    /// Solves from `x0` at absolute sample `k0` against the output reference y_ref,1..y_ref,N.
+    ///
+    /// # Errors
+    /// Non-finite inputs, `y_ref` not of length N ([`Error::DimensionMismatch`]), model
+    /// errors, an infeasible QP ([`Error::Infeasible`]), a failed QP ([`Error::QpFailed`]).
+    pub fn solve(
+        &mut self,
+        x0: &SVector<f64, NX>,
+        k0: usize,
+        y_ref: &[SVector<f64, NY>],
+    ) -> Result<SolveInfo, Error> {
+        let start = Instant::now();
+        control_core::check_finite("LMPC initial state", x0.as_slice())?;
+        let n = self.settings.horizon;
+        if y_ref.len() != n {
+            return Err(Error::DimensionMismatch {
+                what: "LMPC output reference (one per stage 1..N)",
+                expected: n,
+                got: y_ref.len(),
+            });
+        }
+        for y in y_ref {
+            control_core::check_finite("LMPC output reference", y.as_slice())?;
+        }
+        // Dynamics.
+        let frozen = self.settings.linearization == LinearizationMode::Frozen || !self.has_solution;
+        if frozen {
+            let lin = self.model.linearize(x0, &self.u_prev, k0)?;
+            let c = lin.value - lin.a * x0 - lin.b * self.u_prev;
+            for k in 0..n {
+                self.qp.a[k] = lin.a;
+                self.qp.b[k] = lin.b;
+                self.qp.c[k] = c;
+            }
+        } else {
+            // Shift the previous solution and linearise along it.
+            let mut xk = *x0;
+            for k in 0..n {
+                let uk = self.sol.u[(k + 1).min(n - 1)];
+                let lin = self.model.linearize(&xk, &uk, k0 + k)?;
+                self.qp.a[k] = lin.a;
+                self.qp.b[k] = lin.b;
+                self.qp.c[k] = lin.value - lin.a * xk - lin.b * uk;
+                xk = self.sol.x[(k + 2).min(n)];
+            }
+        }
+        self.qp.x0 = *x0;
+        // Cost gradients: -2 C^T Qo y_ref and -2 Ro u_ref.
+        let ctq = self.c.transpose() * self.settings.qo * -2.0;
+        for k in 1..=n {
+            self.qp.qv[k] = ctq * y_ref[k - 1];
+        }
+        let rv = self.settings.ro * self.u_ref * -2.0;
+        for k in 0..n {
+            self.qp.rv[k] = rv;
+        }
+        self.qp.u_prev = self.u_prev;
+        let info = self.solver.solve(&self.qp, &mut self.sol)?;
+        self.has_solution = true;
+        let status = match info.status {
+            QpStatus::Solved | QpStatus::AlmostSolved => SolveStatus::Converged,
+            QpStatus::MaxIterations | QpStatus::TimeLimit => SolveStatus::QpNotConverged,
+        };
+        // Cost in the user's terms (constant terms included).
+        let mut cost = 0.0;
+        for k in 1..=n {
+            let e = self.c * self.sol.x[k] - y_ref[k - 1];
+            cost += (e.transpose() * self.settings.qo * e)[0];
+        }
+        for u in &self.sol.u {
+            let du = u - self.u_ref;
+            cost += (du.transpose() * self.settings.ro * du)[0];
+        }
+        let out = SolveInfo {
+            status,
+            sqp_iterations: 1,
+            qp_iterations: info.iterations,
+            cost,
+            constraint_violation: self.qp.violation(&self.sol.x, &self.sol.u),
+            kkt_residual: self.sol.stationarity,
+            time: start.elapsed(),
+        };
+        self.last = Some(out);
+        Ok(out)
+    }
+}
+
+impl<M, const NX: usize, const NU: usize, const NY: usize, S> Policy for Lmpc<M, NX, NU, NY, S>
+where
+    M: Linearize<NX, NU>,
+    S: OcpQpSolver<NX, NU>,
+{
+    type Obs = SVector<f64, NX>;
+    type Ref = [SVector<f64, NY>];
+    type Out = SVector<f64, NU>;
+    type Error = Error;
+
+    /// Solves at the internal sample counter, applies u_0 and remembers it as u_{-1} for
+    /// the next call.
+    fn act(&mut self, x: &Self::Obs, reference: &Self::Ref) -> Result<Self::Out, Error> {
+        let k = self.k;
+        self.solve(x, k, reference)?;
+        self.k += 1;
+        let u0 = self.sol.u[0];
+        self.u_prev = u0;
+        Ok(u0)
+    }
+
+    fn reset(&mut self) {
+        Lmpc::reset(self);
+    }
+}

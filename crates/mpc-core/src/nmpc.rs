@@ -1,0 +1,550 @@
+//! Nonlinear MPC by Gauss-Newton SQP with multiple shooting.
+
+use crate::common::{check_horizon, check_input_polytope};
+use crate::linalg::{check_weight, cholesky_factor};
+use crate::qp::{
+    ClarabelOcpSolver, ClarabelSettings, OcpQp, OcpQpSolver, OcpSolution, OcpStructure, QpStatus,
+};
+use crate::{Error, Reference, SolveInfo, SolveStatus, StateBox, TerminalConstraint};
+use control_core::{Linearize, Policy, Polytope};
+use nalgebra::{SMatrix, SVector};
+use std::time::{Duration, Instant};
+
+/// How many SQP iterations a call runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum SqpMode {
+    /// Iterate until converged (or `max_sqp_iter` / the time budget).
+    #[default]
+    Full,
+    /// Real-time iteration: exactly one Gauss-Newton step per call, warm-started from the
+    /// shifted previous solution (Diehl's RTI scheme).
+    RealTimeIteration,
+}
+
+/// Settings of [`Nmpc`]. `Default` gives the paper's inner-loop values for the weights that
+/// do not depend on the dimension: horizon N = 5, Q = 300 I, R = 0.01 I, terminal weight
+/// P = Q (replace it by the terminal-set P of Theorem 1, see [`crate::TerminalSet`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct NmpcSettings<const NX: usize, const NU: usize> {
+    /// Horizon N (N_p = N_c).
+    pub horizon: usize,
+    /// Stage state weight Q (symmetric PSD): cost ||x_k - x_ref,k||^2_Q.
+    pub q: SMatrix<f64, NX, NX>,
+    /// Stage input weight R (symmetric PD): cost ||u_k - u_ref,k||^2_R.
+    pub r: SMatrix<f64, NU, NU>,
+    /// Terminal weight P (symmetric PSD): ||x_N - x_ref,N||^2_P.
+    pub p: SMatrix<f64, NX, NX>,
+    /// Full SQP or real-time iteration.
+    pub mode: SqpMode,
+    /// Maximum SQP iterations in `Full` mode.
+    pub max_sqp_iter: usize,
+    /// Converged when the step's infinity norm (states and inputs) falls below
+    /// `step_tolerance * (1 + ||z||_inf)`, z the iterate (a relative test, so that forces in
+    /// newtons and velocities in m/s are judged alike).
+    pub step_tolerance: f64,
+    /// Optional wall-clock budget per call; on expiry the best iterate is returned.
+    pub time_budget: Option<Duration>,
+    /// Start from the shifted previous solution when there is one.
+    pub warm_start: bool,
+    /// QP solver settings.
+    pub qp: ClarabelSettings,
+}
+
+impl<const NX: usize, const NU: usize> Default for NmpcSettings<NX, NU> {
+    fn default() -> Self {
+        let q = SMatrix::<f64, NX, NX>::identity() * 300.0;
+        Self {
+            horizon: 5,
+            q,
+            r: SMatrix::<f64, NU, NU>::identity() * 0.01,
+            p: q,
+            mode: SqpMode::Full,
+            max_sqp_iter: 20,
+            step_tolerance: 1e-7,
+            time_budget: None,
+            warm_start: true,
+            qp: ClarabelSettings::default(),
+        }
+    }
+}
+
+impl<const NX: usize, const NU: usize> NmpcSettings<NX, NU> {
+    /// Checks the settings.
+    ///
+    /// # Errors
+    /// A zero horizon or iteration limit, a non-positive tolerance, weights that are not
+    /// symmetric positive (semi)definite, invalid QP settings.
+    pub fn validate(&self) -> Result<(), Error> {
+        check_horizon(self.horizon)?;
+        check_weight("NMPC state weight Q", &self.q, false)?;
+        check_weight("NMPC input weight R", &self.r, true)?;
+        check_weight("NMPC terminal weight P", &self.p, false)?;
+        if self.max_sqp_iter == 0 {
+            return Err(Error::InvalidSetting {
+                name: "max_sqp_iter",
+                value: 0.0,
+                reason: "must be at least 1",
+            });
+        }
+        if !(self.step_tolerance > 0.0 && self.step_tolerance.is_finite()) {
+            return Err(Error::InvalidSetting {
+                name: "step_tolerance",
+                value: self.step_tolerance,
+                reason: "must be finite and > 0",
+            });
+        }
+        if self.time_budget == Some(Duration::ZERO) {
+            return Err(Error::InvalidSetting {
+                name: "time_budget",
+                value: 0.0,
+                reason: "must be positive (None for no budget)",
+            });
+        }
+        self.qp.validate()
+    }
+}
+
+/// Constraints of [`Nmpc`] (all optional).
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct NmpcConstraints<const NX: usize, const NU: usize> {
+    /// Input polytope: H (u_k + input_shift) <= h for every stage.
+    pub input: Option<Polytope<NU>>,
+    /// State box on x_1..x_N.
+    pub state_box: Option<StateBox<NX>>,
+    /// Terminal ellipsoid around the reference's last state.
+    pub terminal: Option<TerminalConstraint<NX>>,
+}
+
+/// Gauss-Newton SQP NMPC for any discrete model with [`Linearize`]:
+///
+/// min sum_{k<N} ||x_k - x_ref,k||^2_Q + ||u_k - u_ref,k||^2_R + ||x_N - x_ref,N||^2_P
+/// s.t. x_{k+1} = F(x_k, u_k, k0 + k), x_0 = measured, H (u_k + s) <= h, state box,
+/// (x_N - x_ref,N)^T P_f (x_N - x_ref,N) <= alpha.
+///
+/// **Multiple shooting**: states and inputs are both decision variables and the dynamics
+/// are equality constraints linearised at the current iterate, so an unstable or stiff
+/// model does not blow up a single-shooting rollout, and the QP keeps the banded OCP
+/// structure a Riccati solver can exploit later. Each SQP iteration linearises every stage
+/// (the model's `linearize`, exact for `Rk4` over analytic models), solves one QP in the
+/// step (dx, du), and takes the full step (Gauss-Newton; the cost is quadratic, so its
+/// Hessian 2 blkdiag(Q, R, P) is exact).
+///
+/// Reported `kkt_residual` = ||H dz||_inf of the last QP, which equals the NLP's
+/// Lagrangian-gradient norm at the last linearisation point with the QP's multipliers (it
+/// is 0 exactly when the step is 0).
+///
+/// # Allocation
+/// `new` allocates the QP data, the trajectories and the warm-start buffers; the first
+/// solve builds the QP solver's workspace. Later solves reuse them (the clarabel backend
+/// still allocates internally; a structure-exploiting backend replaces it where speed
+/// matters).
+pub struct Nmpc<M, const NX: usize, const NU: usize, S = ClarabelOcpSolver<NX, NU>> {
+    model: M,
+    settings: NmpcSettings<NX, NU>,
+    constraints: NmpcConstraints<NX, NU>,
+    terminal_lt: SMatrix<f64, NX, NX>,
+    input_shift: SVector<f64, NU>,
+    solver: S,
+    qp: OcpQp<NX, NU>,
+    step: OcpSolution<NX, NU>,
+    xbar: Vec<SVector<f64, NX>>,
+    ubar: Vec<SVector<f64, NU>>,
+    best_x: Vec<SVector<f64, NX>>,
+    best_u: Vec<SVector<f64, NU>>,
+    has_solution: bool,
+    k: usize,
+    last: Option<SolveInfo>,
+}
+
+impl<M, const NX: usize, const NU: usize> Nmpc<M, NX, NU, ClarabelOcpSolver<NX, NU>>
+where
+    M: Linearize<NX, NU>,
+{
+    /// An NMPC with the clarabel QP backend.
+    ///
+    /// # Errors
+    /// Invalid settings or constraints (see [`NmpcSettings::validate`]); a terminal `P`
+    /// that is not positive definite or an `alpha <= 0`.
+    pub fn new(
+        model: M,
+        settings: NmpcSettings<NX, NU>,
+        constraints: NmpcConstraints<NX, NU>,
+    ) -> Result<Self, Error> {
+        let solver = ClarabelOcpSolver::new(settings.qp)?;
+        Self::with_solver(model, settings, constraints, solver)
+    }
+}
+
+impl<M, const NX: usize, const NU: usize, S> Nmpc<M, NX, NU, S>
+where
+    M: Linearize<NX, NU>,
+    S: OcpQpSolver<NX, NU>,
+{
+    /// An NMPC with a given QP backend.
+    ///
+    /// # Errors
+    /// As [`Nmpc::new`].
+    pub fn with_solver(
+        model: M,
+        settings: NmpcSettings<NX, NU>,
+        constraints: NmpcConstraints<NX, NU>,
+        solver: S,
+    ) -> Result<Self, Error> {
+        settings.validate()?;
+        if let Some(p) = &constraints.input {
+            check_input_polytope(p)?;
+        }
+        if let Some(b) = &constraints.state_box {
+            b.validate()?;
+        }
+        let mut terminal_lt = SMatrix::identity();
+        if let Some(t) = &constraints.terminal {
+            check_weight("terminal set P", &t.p, true)?;
+            if t.alpha.is_nan() || t.alpha <= 0.0 {
+                return Err(Error::InvalidSetting {
+                    name: "terminal alpha",
+                    value: t.alpha,
+                    reason: "must be > 0",
+                });
+            }
+            terminal_lt = cholesky_factor("terminal set P", &t.p)?.transpose();
+        }
+        let n = settings.horizon;
+        let structure = OcpStructure {
+            horizon: n,
+            input_faces: constraints.input.as_ref().map_or(0, |p| p.num_faces()),
+            state_box: constraints.state_box.map_or([false; NX], |b| b.mask()),
+            rate_limits: false,
+            terminal_ellipsoid: constraints.terminal.is_some(),
+        };
+        let mut qp = OcpQp::new(structure);
+        if let Some(p) = &constraints.input {
+            qp.input_normals.copy_from_slice(p.normals());
+        }
+        qp.terminal_lt = terminal_lt;
+        if let Some(t) = &constraints.terminal {
+            qp.terminal_radius = t.alpha.sqrt();
+        }
+        for k in 0..n {
+            qp.q[k] = settings.q * 2.0;
+            qp.r[k] = settings.r * 2.0;
+        }
+        qp.q[n] = settings.p * 2.0;
+        Ok(Self {
+            model,
+            settings,
+            constraints,
+            terminal_lt,
+            input_shift: SVector::zeros(),
+            solver,
+            qp,
+            step: OcpSolution::new(n),
+            xbar: vec![SVector::zeros(); n + 1],
+            ubar: vec![SVector::zeros(); n],
+            best_x: vec![SVector::zeros(); n + 1],
+            best_u: vec![SVector::zeros(); n],
+            has_solution: false,
+            k: 0,
+            last: None,
+        })
+    }
+
+    /// The prediction model.
+    pub fn model(&self) -> &M {
+        &self.model
+    }
+
+    /// The prediction model, mutably: move its operating point between samples (e.g. the
+    /// inner loop's desired velocity).
+    pub fn model_mut(&mut self) -> &mut M {
+        &mut self.model
+    }
+
+    /// The settings.
+    pub fn settings(&self) -> &NmpcSettings<NX, NU> {
+        &self.settings
+    }
+
+    /// The constraints.
+    pub fn constraints(&self) -> &NmpcConstraints<NX, NU> {
+        &self.constraints
+    }
+
+    /// Sets s in the input constraint H (u + s) <= h. With the model's input being a
+    /// deviation from a feed-forward u_ff, s = u_ff keeps the total input in the polytope.
+    ///
+    /// # Errors
+    /// Non-finite shift.
+    pub fn set_input_shift(&mut self, shift: SVector<f64, NU>) -> Result<(), Error> {
+        control_core::check_finite("input shift", shift.as_slice())?;
+        self.input_shift = shift;
+        Ok(())
+    }
+
+    /// Predicted states x_0..x_N of the last solve.
+    pub fn predicted_states(&self) -> &[SVector<f64, NX>] {
+        &self.xbar
+    }
+
+    /// Predicted inputs u_0..u_{N-1} of the last solve.
+    pub fn predicted_inputs(&self) -> &[SVector<f64, NU>] {
+        &self.ubar
+    }
+
+    /// Statistics of the last solve.
+    pub fn last_info(&self) -> Option<&SolveInfo> {
+        self.last.as_ref()
+    }
+
+    /// Forgets the warm start and resets the sample counter.
+    pub fn reset(&mut self) {
+        self.has_solution = false;
+        self.k = 0;
+        self.last = None;
+    }
+
+    fn initial_guess(
+        &mut self,
+        x0: &SVector<f64, NX>,
+        k0: usize,
+        r: &Reference<NX, NU>,
+    ) -> Result<(), Error> {
+        let n = self.settings.horizon;
+        if self.has_solution && self.settings.warm_start {
+            // Shift by one sample; extend with the last input held.
+            for k in 0..n - 1 {
+                self.ubar[k] = self.ubar[k + 1];
+            }
+            for k in 0..n {
+                self.xbar[k] = self.xbar[k + 1];
+            }
+            self.xbar[n] = self
+                .model
+                .step(&self.xbar[n - 1], &self.ubar[n - 1], k0 + n - 1)?;
+            self.xbar[0] = *x0;
+        } else {
+            self.ubar.copy_from_slice(&r.u);
+            self.xbar[0] = *x0;
+            for k in 0..n {
+                self.xbar[k + 1] = self.model.step(&self.xbar[k], &self.ubar[k], k0 + k)?;
+            }
+        }
+        Ok(())
+    }
+
+    /// Objective of the current iterate against `r`.
+    fn cost(&self, r: &Reference<NX, NU>) -> f64 {
+        let s = &self.settings;
+        let n = s.horizon;
+        let mut j = 0.0;
+        for k in 0..n {
+            let dx = self.xbar[k] - r.x[k];
+            let du = self.ubar[k] - r.u[k];
+            j += (dx.transpose() * s.q * dx)[0] + (du.transpose() * s.r * du)[0];
+        }
+        let dx = self.xbar[n] - r.x[n];
+        j + (dx.transpose() * s.p * dx)[0]
+    }
+
+    /// Largest violation of inputs, state box and terminal set by the current iterate.
+    fn path_violation(&self, r: &Reference<NX, NU>) -> f64 {
+        let n = self.settings.horizon;
+        let mut v: f64 = 0.0;
+        if let Some(p) = &self.constraints.input {
+            for u in &self.ubar {
+                v = v.max(-p.margin(&(u + self.input_shift)));
+            }
+        }
+        if let Some(b) = &self.constraints.state_box {
+            for x in &self.xbar[1..] {
+                v = v.max(b.violation(x));
+            }
+        }
+        if let Some(t) = &self.constraints.terminal {
+            let e = self.xbar[n] - r.x[n];
+            v = v.max((self.terminal_lt * e).norm() - t.alpha.sqrt());
+        }
+        v.max(0.0)
+    }
+
+    /// Linearises every stage at the current iterate and fills the QP in the step variables.
+    /// Returns the largest dynamics defect of the iterate.
+    fn build_qp(
+        &mut self,
+        x0: &SVector<f64, NX>,
+        k0: usize,
+        r: &Reference<NX, NU>,
+    ) -> Result<f64, Error> {
+        let n = self.settings.horizon;
+        let mut defect: f64 = (x0 - self.xbar[0]).amax();
+        for k in 0..n {
+            let lin = self.model.linearize(&self.xbar[k], &self.ubar[k], k0 + k)?;
+            self.qp.a[k] = lin.a;
+            self.qp.b[k] = lin.b;
+            self.qp.c[k] = lin.value - self.xbar[k + 1];
+            defect = defect.max(self.qp.c[k].amax());
+        }
+        self.qp.x0 = x0 - self.xbar[0];
+        let s = &self.settings;
+        for k in 0..n {
+            self.qp.qv[k] = s.q * (self.xbar[k] - r.x[k]) * 2.0;
+            self.qp.rv[k] = s.r * (self.ubar[k] - r.u[k]) * 2.0;
+        }
+        self.qp.qv[n] = s.p * (self.xbar[n] - r.x[n]) * 2.0;
+        if let Some(p) = &self.constraints.input {
+            let m = p.num_faces();
+            for k in 0..n {
+                let u = self.ubar[k] + self.input_shift;
+                for (i, (a, h)) in p.faces().enumerate() {
+                    self.qp.input_bounds[k * m + i] = h - a.dot(&u);
+                }
+            }
+        }
+        if let Some(b) = &self.constraints.state_box {
+            for k in 0..n {
+                self.qp.state_lower[k] = b.lower - self.xbar[k + 1];
+                self.qp.state_upper[k] = b.upper - self.xbar[k + 1];
+            }
+        }
+        if self.constraints.terminal.is_some() {
+            self.qp.terminal_center = r.x[n] - self.xbar[n];
+        }
+        Ok(defect)
+    }
+
+    /// Solves the OCP from state `x0` at absolute sample `k0`.
+    ///
+    /// # Errors
+    /// Non-finite `x0` or reference, a reference of the wrong length
+    /// ([`Error::DimensionMismatch`]), a model error along the prediction, an infeasible QP
+    /// ([`Error::Infeasible`]) or a failed QP ([`Error::QpFailed`]).
+    ///
+    /// # Allocation
+    /// None in this layer after the first call; see the type-level notes on the backend.
+    pub fn solve(
+        &mut self,
+        x0: &SVector<f64, NX>,
+        k0: usize,
+        r: &Reference<NX, NU>,
+    ) -> Result<SolveInfo, Error> {
+        let start = Instant::now();
+        control_core::check_finite("NMPC initial state", x0.as_slice())?;
+        let n = self.settings.horizon;
+        r.validate(n)?;
+        self.initial_guess(x0, k0, r)?;
+        let max_iter = match self.settings.mode {
+            SqpMode::Full => self.settings.max_sqp_iter,
+            SqpMode::RealTimeIteration => 1,
+        };
+        let mut status = SolveStatus::MaxIterations;
+        let mut qp_iterations = 0u32;
+        let mut kkt = f64::INFINITY;
+        let mut best_merit = f64::INFINITY;
+        let mut iterations = 0;
+        let mut qp_early = false;
+        for it in 0..max_iter {
+            let defect = self.build_qp(x0, k0, r)?;
+            // Exact-penalty merit of the current iterate; keep the best for early exits.
+            let mu = 1e3 * (1.0 + self.settings.q.amax());
+            let merit = self.cost(r) + mu * (defect + self.path_violation(r));
+            if merit < best_merit {
+                best_merit = merit;
+                self.best_x.copy_from_slice(&self.xbar);
+                self.best_u.copy_from_slice(&self.ubar);
+            }
+            let info = self.solver.solve(&self.qp, &mut self.step)?;
+            qp_iterations += info.iterations;
+            qp_early |= matches!(info.status, QpStatus::MaxIterations | QpStatus::TimeLimit);
+            iterations = it + 1;
+            let mut step_norm: f64 = 0.0;
+            let mut size: f64 = 0.0;
+            let mut hdz: f64 = 0.0;
+            for k in 0..=n {
+                self.xbar[k] += self.step.x[k];
+                step_norm = step_norm.max(self.step.x[k].amax());
+                size = size.max(self.xbar[k].amax());
+                hdz = hdz.max((self.qp.q[k] * self.step.x[k]).amax());
+                if k < n {
+                    self.ubar[k] += self.step.u[k];
+                    step_norm = step_norm.max(self.step.u[k].amax());
+                    size = size.max(self.ubar[k].amax());
+                    hdz = hdz.max((self.qp.r[k] * self.step.u[k]).amax());
+                }
+            }
+            kkt = hdz;
+            if step_norm <= self.settings.step_tolerance * (1.0 + size) {
+                status = SolveStatus::Converged;
+                break;
+            }
+            if self.settings.mode == SqpMode::RealTimeIteration {
+                status = SolveStatus::RealTimeIteration;
+                break;
+            }
+            if let Some(budget) = self.settings.time_budget
+                && start.elapsed() >= budget
+            {
+                status = SolveStatus::TimeLimit;
+                break;
+            }
+        }
+        // Final feasibility of the returned trajectory.
+        let mut defect: f64 = (x0 - self.xbar[0]).amax();
+        for k in 0..n {
+            let next = self.model.step(&self.xbar[k], &self.ubar[k], k0 + k)?;
+            defect = defect.max((next - self.xbar[k + 1]).amax());
+        }
+        let mut violation = defect.max(self.path_violation(r));
+        if matches!(status, SolveStatus::MaxIterations | SolveStatus::TimeLimit) {
+            let mu = 1e3 * (1.0 + self.settings.q.amax());
+            if self.cost(r) + mu * violation > best_merit {
+                self.xbar.copy_from_slice(&self.best_x);
+                self.ubar.copy_from_slice(&self.best_u);
+                let mut d: f64 = (x0 - self.xbar[0]).amax();
+                for k in 0..n {
+                    let next = self.model.step(&self.xbar[k], &self.ubar[k], k0 + k)?;
+                    d = d.max((next - self.xbar[k + 1]).amax());
+                }
+                violation = d.max(self.path_violation(r));
+            }
+        }
+        if qp_early && status == SolveStatus::Converged {
+            status = SolveStatus::QpNotConverged;
+        }
+        self.has_solution = true;
+        let info = SolveInfo {
+            status,
+            sqp_iterations: iterations,
+            qp_iterations,
+            cost: self.cost(r),
+            constraint_violation: violation,
+            kkt_residual: kkt,
+            time: start.elapsed(),
+        };
+        self.last = Some(info);
+        Ok(info)
+    }
+}
+
+impl<M, const NX: usize, const NU: usize, S> Policy for Nmpc<M, NX, NU, S>
+where
+    M: Linearize<NX, NU>,
+    S: OcpQpSolver<NX, NU>,
+{
+    type Obs = SVector<f64, NX>;
+    type Ref = Reference<NX, NU>;
+    type Out = SVector<f64, NU>;
+    type Error = Error;
+
+    /// Solves from the observed state at the internal sample counter (advanced per call)
+    /// and returns the first input u_0.
+    fn act(&mut self, x: &Self::Obs, reference: &Self::Ref) -> Result<Self::Out, Error> {
+        let k = self.k;
+        self.solve(x, k, reference)?;
+        self.k += 1;
+        Ok(self.ubar[0])
+    }
+
+    fn reset(&mut self) {
+        Nmpc::reset(self);
+    }
+}

@@ -1,0 +1,306 @@
+//! Terminal ingredients of the quasi-infinite-horizon NMPC (Theorem 1 and 2 of the paper).
+
+use crate::linalg::{LqrSolution, check_weight, cholesky_factor, dlqr, dlyap};
+use crate::{Error, StateBox};
+use control_core::{Linearize, Polytope};
+use nalgebra::{SMatrix, SVector};
+
+/// Settings of [`TerminalSet::synthesize`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TerminalSettings {
+    /// eps > 1 in A_K^T P A_K - P + eps Q* = 0 (eq. 32); the paper's procedure, 1.1 here.
+    pub eps: f64,
+    /// Directions sampled on the unit sphere for the nonlinear decrease check.
+    pub directions: usize,
+    /// Radii (fractions of the level set's boundary) checked along each direction.
+    pub radii: [f64; 4],
+    /// Bisection steps (on log alpha) when the polytope level fails the check.
+    pub bisection_steps: usize,
+    /// Seed of the deterministic direction sampler.
+    pub seed: u64,
+}
+
+impl Default for TerminalSettings {
+    fn default() -> Self {
+        Self {
+            eps: 1.1,
+            directions: 400,
+            radii: [1.0, 0.7, 0.4, 0.1],
+            bisection_steps: 40,
+            seed: 0x5eed_2024,
+        }
+    }
+}
+
+impl TerminalSettings {
+    /// Checks the settings.
+    ///
+    /// # Errors
+    /// [`Error::InvalidSetting`] for eps <= 1 (eq. 32 requires eps > 1), no directions, or
+    /// radii outside (0, 1].
+    pub fn validate(&self) -> Result<(), Error> {
+        if !self.eps.is_finite() || self.eps <= 1.0 {
+            return Err(Error::InvalidSetting {
+                name: "terminal eps",
+                value: self.eps,
+                reason: "eq. 32 needs a finite eps > 1",
+            });
+        }
+        if self.directions == 0 {
+            return Err(Error::InvalidSetting {
+                name: "terminal directions",
+                value: 0.0,
+                reason: "at least one sampled direction is needed",
+            });
+        }
+        if let Some(r) = self.radii.iter().find(|r| !(**r > 0.0 && **r <= 1.0)) {
+            return Err(Error::InvalidSetting {
+                name: "terminal radii",
+                value: *r,
+                reason: "each radius is a fraction in (0, 1]",
+            });
+        }
+        Ok(())
+    }
+}
+
+/// Terminal penalty, gain and region for an NMPC about an equilibrium (x_eq, u_eq):
+/// K from discrete LQR (u - u_eq = K (x - x_eq)), P from eq. 32 and the level alpha.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TerminalSet<const NX: usize, const NU: usize> {
+    /// A = dF/dx at the equilibrium.
+    pub a: SMatrix<f64, NX, NX>,
+    /// B = dF/du at the equilibrium.
+    pub b: SMatrix<f64, NX, NU>,
+    /// The LQR gain for u = K e (A_K = A + B K Schur stable).
+    pub k: SMatrix<f64, NU, NX>,
+    /// The LQR Riccati solution (for reference; not the terminal P).
+    pub p_lqr: SMatrix<f64, NX, NX>,
+    /// Terminal P solving A_K^T P A_K - P + eps Q* = 0, Q* = Q + K^T R K (eq. 32).
+    pub p: SMatrix<f64, NX, NX>,
+    /// Q* = Q + K^T R K.
+    pub q_star: SMatrix<f64, NX, NX>,
+    /// eps of eq. 32.
+    pub eps: f64,
+    /// Largest alpha with K e inside the input polytope (and e inside the state box) on
+    /// { e^T P e <= alpha }: min over faces of h_i^2 / (g_i^T P^-1 g_i).
+    pub alpha_polytope: f64,
+    /// Index of the face that sets `alpha_polytope` (input faces first, then state-box faces).
+    pub limiting_face: usize,
+    /// Largest alpha <= alpha_polytope at which the nonlinear decrease condition
+    /// V(F(e, K e)) - V(e) <= -e^T Q* e held at every sampled point.
+    pub alpha_verified: f64,
+    /// Spectral radius of A_K.
+    pub closed_loop_radius: f64,
+    /// Relative residual of eq. 32 for the returned P.
+    pub lyapunov_residual: f64,
+    /// Sampled points at which the decrease condition was evaluated (all bisection steps).
+    pub points_checked: usize,
+}
+
+/// SplitMix64: a tiny deterministic generator for the sampled directions (no dependency).
+struct SplitMix(u64);
+impl SplitMix {
+    fn next_u64(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9e37_79b9_7f4a_7c15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+        z ^ (z >> 31)
+    }
+    fn uniform(&mut self) -> f64 {
+        ((self.next_u64() >> 11) as f64 + 0.5) / (1u64 << 53) as f64
+    }
+    fn normal(&mut self) -> f64 {
+        let (u1, u2) = (self.uniform(), self.uniform());
+        (-2.0 * u1.ln()).sqrt() * (2.0 * core::f64::consts::PI * u2).cos()
+    }
+}
+
+impl<const NX: usize, const NU: usize> TerminalSet<NX, NU> {
+    /// Builds the terminal ingredients for `model` about the equilibrium (x_eq, u_eq):
+    /// linearise (the model's `linearize`: analytic where it provides it), LQR gain K,
+    /// eq. 32's P, the polytope level alpha (closed form per face), and the level verified
+    /// on the nonlinear model by sampling and bisection.
+    ///
+    /// `input` constrains the total input u_eq + K e; `state_box` (optional) constrains
+    /// the deviation e itself (the paper's undefined X).
+    ///
+    /// # Errors
+    /// Weight errors, eps <= 1, [`Error::Unstabilisable`], a non-finite equilibrium, an
+    /// equilibrium that is not one (||F(x_eq, u_eq) - x_eq|| too large), a polytope that
+    /// does not contain u_eq in its interior ([`Error::NoTerminalLevel`]).
+    #[allow(clippy::too_many_arguments)]
+    pub fn synthesize<M: Linearize<NX, NU>>(
+        model: &M,
+        x_eq: &SVector<f64, NX>,
+        u_eq: &SVector<f64, NU>,
+        q: &SMatrix<f64, NX, NX>,
+        r: &SMatrix<f64, NU, NU>,
+        input: &Polytope<NU>,
+        state_box: Option<&StateBox<NX>>,
+        settings: &TerminalSettings,
+    ) -> Result<Self, Error> {
+        settings.validate()?;
+        check_weight("terminal state weight Q", q, false)?;
+        check_weight("terminal input weight R", r, true)?;
+        control_core::check_finite("equilibrium state", x_eq.as_slice())?;
+        control_core::check_finite("equilibrium input", u_eq.as_slice())?;
+        let lin = model.linearize(x_eq, u_eq, 0)?;
+        let drift = (lin.value - x_eq).amax();
+        if drift > 1e-8 * (1.0 + x_eq.amax()) {
+            return Err(Error::InvalidSetting {
+                name: "equilibrium drift |F(x_eq, u_eq) - x_eq|",
+                value: drift,
+                reason: "terminal ingredients need an equilibrium of the discrete model",
+            });
+        }
+        let LqrSolution {
+            p: p_lqr,
+            k,
+            closed_loop,
+            closed_loop_radius,
+            ..
+        } = dlqr(&lin.a, &lin.b, q, r)?;
+        let q_star = q + k.transpose() * r * k;
+        let p = dlyap(&closed_loop, &(q_star * settings.eps))?;
+        let lyapunov_residual = {
+            let res = closed_loop.transpose() * p * closed_loop - p + q_star * settings.eps;
+            res.norm() / (p.norm() + q_star.norm() * settings.eps)
+        };
+        let p_inv = cholesky_factor("terminal P", &p)?;
+        let p_inv = {
+            let l_inv = p_inv.try_inverse().ok_or(Error::NotPositiveDefinite {
+                what: "terminal P",
+                kind: "",
+                min_eigenvalue: 0.0,
+            })?;
+            l_inv.transpose() * l_inv
+        };
+        // Faces g^T e <= h: input faces a_i^T (u_eq + K e) <= h_i -> (K^T a_i)^T e <= h_i - a_i^T u_eq.
+        let mut alpha_polytope = f64::INFINITY;
+        let mut limiting_face = 0;
+        let mut face = 0;
+        let mut consider = |g: SVector<f64, NX>, h: f64, idx: usize| -> Result<(), Error> {
+            let gpg = (g.transpose() * p_inv * g)[0];
+            if h <= 0.0 {
+                return Err(Error::NoTerminalLevel {
+                    reason: "the equilibrium lies on or outside a constraint face",
+                });
+            }
+            if gpg > 0.0 {
+                let a = h * h / gpg;
+                if a < alpha_polytope {
+                    alpha_polytope = a;
+                    limiting_face = idx;
+                }
+            }
+            Ok(())
+        };
+        for (a, h) in input.faces() {
+            consider(k.transpose() * a, h - a.dot(u_eq), face)?;
+            face += 1;
+        }
+        if let Some(b) = state_box {
+            b.validate()?;
+            for i in 0..NX {
+                let mut g = SVector::<f64, NX>::zeros();
+                g[i] = 1.0;
+                consider(g, b.upper[i], face)?;
+                face += 1;
+                consider(-g, -b.lower[i], face)?;
+                face += 1;
+            }
+        }
+        if !alpha_polytope.is_finite() {
+            return Err(Error::NoTerminalLevel {
+                reason: "no constraint bounds the level set (K = 0 and no state box)",
+            });
+        }
+        // Nonlinear decrease check on sampled points of { e^T P e <= alpha }.
+        let l = cholesky_factor("terminal P", &p)?;
+        let l_t_inv = l
+            .transpose()
+            .try_inverse()
+            .ok_or(Error::NotPositiveDefinite {
+                what: "terminal P",
+                kind: "",
+                min_eigenvalue: 0.0,
+            })?;
+        let mut rng = SplitMix(settings.seed);
+        let dirs: Vec<SVector<f64, NX>> = (0..settings.directions)
+            .map(|_| {
+                let s = SVector::<f64, NX>::from_fn(|_, _| rng.normal());
+                let s = s / s.norm().max(f64::MIN_POSITIVE);
+                // e = L^-T s has e^T P e = s^T s = 1.
+                l_t_inv * s
+            })
+            .collect();
+        let mut points_checked = 0;
+        let mut holds = |alpha: f64| -> bool {
+            let rho = alpha.sqrt();
+            for d in &dirs {
+                for frac in settings.radii {
+                    points_checked += 1;
+                    let e = d * (rho * frac);
+                    let u = u_eq + k * e;
+                    let ok = match model.step(&(x_eq + e), &u, 0) {
+                        Ok(next) => {
+                            let en = next - x_eq;
+                            let dv = (en.transpose() * p * en)[0] - (e.transpose() * p * e)[0];
+                            dv <= -(e.transpose() * q_star * e)[0]
+                        }
+                        Err(_) => false,
+                    };
+                    if !ok {
+                        return false;
+                    }
+                }
+            }
+            true
+        };
+        let alpha_verified = if holds(alpha_polytope) {
+            alpha_polytope
+        } else {
+            let mut lo = alpha_polytope * 1e-16;
+            if !holds(lo) {
+                0.0
+            } else {
+                let mut hi = alpha_polytope;
+                for _ in 0..settings.bisection_steps {
+                    let mid = (lo * hi).sqrt();
+                    if holds(mid) {
+                        lo = mid;
+                    } else {
+                        hi = mid;
+                    }
+                }
+                lo
+            }
+        };
+        Ok(Self {
+            a: lin.a,
+            b: lin.b,
+            k,
+            p_lqr,
+            p,
+            q_star,
+            eps: settings.eps,
+            alpha_polytope,
+            limiting_face,
+            alpha_verified,
+            closed_loop_radius,
+            lyapunov_residual,
+            points_checked,
+        })
+    }
+
+    /// The point of { e^T P e <= alpha } that goes furthest along the face normal g:
+    /// e* = sqrt(alpha) P^-1 g / sqrt(g^T P^-1 g) (where g^T e reaches its maximum).
+    pub fn extreme_point(&self, g: &SVector<f64, NX>, alpha: f64) -> Option<SVector<f64, NX>> {
+        let p_inv = self.p.try_inverse()?;
+        let pg = p_inv * g;
+        let gpg = g.dot(&pg);
+        (gpg > 0.0).then(|| pg * (alpha / gpg).sqrt())
+    }
+}
