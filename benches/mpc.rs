@@ -1,0 +1,181 @@
+//! MPC-layer costs: dlyap (5x5, 10x10), DARE/dlqr (5x5), the outer LMPC at the paper's
+//! size (10 states, 5 inputs, horizon 10), the inner NMPC (5 states, 5 inputs, N = 5) and
+//! the single-loop NMPC (10 states, 5 inputs, N = 5), both warm-started.
+//!
+//! Run: `cargo bench --bench mpc`
+
+use control_core::{DiscreteDynamics, Polytope, Rk4};
+use criterion::{Criterion, criterion_group, criterion_main};
+use mpc_core::{
+    Lmpc, LmpcConstraints, LmpcSettings, Nmpc, NmpcConstraints, NmpcSettings, Reference, StateBox,
+    dlqr, dlyap,
+};
+use nalgebra::{SMatrix, SVector, Vector5};
+use rov_alloc::ThrusterLayout;
+use rov_model::{
+    FossenModel, OceanCurrent, OuterKinematicModel, Rov5Dof, VehiclePlant, VelocityErrorDynamics,
+};
+use std::hint::black_box;
+
+fn stable<const N: usize>(seed: u64) -> SMatrix<f64, N, N> {
+    // Deterministic pseudo-random entries, scaled to spectral radius 0.9.
+    let mut s = seed;
+    let a = SMatrix::<f64, N, N>::from_fn(|_, _| {
+        s = s
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        ((s >> 11) as f64 / (1u64 << 53) as f64) - 0.5
+    });
+    a * (0.9 / mpc_core::linalg::spectral_radius(&a))
+}
+
+fn bench_linalg(c: &mut Criterion) {
+    let a5 = stable::<5>(1);
+    let a10 = stable::<10>(2);
+    c.bench_function("dlyap 5x5 (Kronecker LU)", |b| {
+        b.iter(|| dlyap(black_box(&a5), &SMatrix::identity()).unwrap())
+    });
+    c.bench_function("dlyap 10x10 (Kronecker LU)", |b| {
+        b.iter(|| dlyap(black_box(&a10), &SMatrix::identity()).unwrap())
+    });
+    let bm = SMatrix::<f64, 5, 5>::identity() * 0.1;
+    c.bench_function("dlqr 5x5 (doubling DARE)", |b| {
+        b.iter(|| {
+            dlqr(
+                black_box(&(a5 * 1.5)),
+                &bm,
+                &(SMatrix::identity() * 300.0),
+                &(SMatrix::identity() * 0.01),
+            )
+            .unwrap()
+        })
+    });
+}
+
+fn bench_lmpc(c: &mut Criterion) {
+    let rov = Rov5Dof::paper();
+    let kin = OuterKinematicModel::<_, 5, 10>::new(&rov, 0.5).unwrap();
+    let eta = Vector5::new(0.0, 6.0, 0.0, 0.0, 0.0);
+    let model = kin.frozen_at(&eta).unwrap();
+    let input = Polytope::symmetric_box(&Vector5::new(0.2, 0.2, 0.2, 0.1, 0.1)).unwrap();
+    let nu_max = Vector5::new(0.6, 0.6, 0.6, 0.2, 0.2);
+    let lower = SVector::<f64, 10>::from_fn(|i, _| {
+        if i < 5 {
+            f64::NEG_INFINITY
+        } else {
+            -nu_max[i - 5]
+        }
+    });
+    let constraints = LmpcConstraints {
+        input: Some(input),
+        rate: None,
+        state_box: Some(StateBox {
+            lower,
+            upper: -lower,
+        }),
+    };
+    let cmat = SMatrix::<f64, 5, 10>::from_fn(|r, c| if r == c { 1.0 } else { 0.0 });
+    let mut lmpc = Lmpc::new(model, cmat, LmpcSettings::default(), constraints).unwrap();
+    let x0 = OuterKinematicModel::<&Rov5Dof, 5, 10>::state(
+        &Vector5::new(-1.0, 7.0, 0.0, 0.0, 0.0),
+        &Vector5::zeros(),
+    );
+    let y_ref: Vec<Vector5<f64>> = (1..=10)
+        .map(|k| {
+            let t = 0.5 * k as f64;
+            Vector5::new(
+                6.0 * (0.02 * t).sin(),
+                6.0 * (0.02 * t).cos(),
+                -0.04 * t,
+                0.0,
+                -0.02 * t,
+            )
+        })
+        .collect();
+    lmpc.solve(&x0, 0, &y_ref).unwrap();
+    c.bench_function(
+        "outer LMPC solve (10 states, 5 inputs, N = 10, clarabel)",
+        |b| b.iter(|| lmpc.solve(black_box(&x0), 0, black_box(&y_ref)).unwrap()),
+    );
+}
+
+fn bench_nmpc(c: &mut Criterion) {
+    let polytope = ThrusterLayout::paper().feasible_tau_polytope().unwrap();
+    // Inner loop: error dynamics about nu_d, dtau input, RK4 one step per 0.5 s.
+    let nu_d = Vector5::new(0.13, 0.0, -0.04, 0.0, -0.02);
+    let err = VelocityErrorDynamics::new(Rov5Dof::paper(), nu_d, Vector5::zeros()).unwrap();
+    let tau_ff = *err.feed_forward();
+    let model = Rk4::new(err, 0.5, 1).unwrap();
+    let mut inner = Nmpc::new(
+        model,
+        NmpcSettings::default(),
+        NmpcConstraints {
+            input: Some(polytope.clone()),
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    inner.set_input_shift(tau_ff).unwrap();
+    let r5 = Reference::constant(Vector5::zeros(), Vector5::zeros(), 5);
+    let e0 = Vector5::new(-0.05, 0.02, 0.01, 0.0, 0.005);
+    inner.solve(&e0, 0, &r5).unwrap();
+    c.bench_function(
+        "inner NMPC solve, warm (5 states, 5 inputs, N = 5, clarabel)",
+        |b| b.iter(|| inner.solve(black_box(&e0), 0, &r5).unwrap()),
+    );
+
+    // Single loop: x = [eta; nu], tau input, pose cost with a previewed reference.
+    let rov = Rov5Dof::paper();
+    let plant = VehiclePlant::<_, 5, 10>::new(rov.clone(), OceanCurrent::None).unwrap();
+    let model = Rk4::new(plant, 0.5, 1).unwrap();
+    let mut q = SMatrix::<f64, 10, 10>::zeros();
+    for i in 0..5 {
+        q[(i, i)] = 300.0;
+    }
+    let settings = NmpcSettings {
+        q,
+        p: q,
+        r: SMatrix::identity() * 0.01,
+        ..Default::default()
+    };
+    let mut single = Nmpc::new(
+        model.clone(),
+        settings,
+        NmpcConstraints {
+            input: Some(polytope),
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    let nu_ref = Vector5::new(0.12, 0.0, -0.04, 0.0, -0.02);
+    let tau_ff = rov.feed_forward(&Vector5::zeros(), &nu_ref, &Vector5::zeros());
+    let reference = Reference {
+        x: (0..=5)
+            .map(|k| {
+                let t = 0.5 * k as f64;
+                VehiclePlant::<Rov5Dof, 5, 10>::join(
+                    &Vector5::new(
+                        6.0 * (0.02 * t).sin(),
+                        6.0 * (0.02 * t).cos(),
+                        -0.04 * t,
+                        0.0,
+                        -0.02 * t,
+                    ),
+                    &nu_ref,
+                )
+            })
+            .collect(),
+        u: vec![tau_ff; 5],
+    };
+    let x0 =
+        VehiclePlant::<Rov5Dof, 5, 10>::join(&Vector5::new(0.05, 5.95, 0.0, 0.0, 0.0), &nu_ref);
+    single.solve(&x0, 0, &reference).unwrap();
+    let _ = model.step(&x0, &tau_ff, 0).unwrap();
+    c.bench_function(
+        "single-loop NMPC solve, warm (10 states, 5 inputs, N = 5, clarabel)",
+        |b| b.iter(|| single.solve(black_box(&x0), 0, &reference).unwrap()),
+    );
+}
+
+criterion_group!(benches, bench_linalg, bench_lmpc, bench_nmpc);
+criterion_main!(benches);
