@@ -56,7 +56,7 @@ pub use dynamics::{
     finite_difference, finite_difference_continuous, finite_difference_discrete,
 };
 pub use error::{Error, check_finite, check_positive};
-pub use policy::Policy;
+pub use policy::{Policy, Predictive, Signal};
 pub use polytope::Polytope;
 pub use rk4::{Rk4, rk4_step};
 

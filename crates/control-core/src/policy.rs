@@ -72,3 +72,65 @@ impl<P: Policy + ?Sized> Policy for alloc::boxed::Box<P> {
         (**self).reset();
     }
 }
+
+/// A read-only view of a value as a flat slice of numbers, so that generic layers (event
+/// triggers, loggers) can compare observations and references of any controller.
+///
+/// For a trajectory reference, the signal is its value at the current sample.
+pub trait Signal {
+    /// The numbers, in the value's natural order.
+    fn signal(&self) -> &[f64];
+}
+
+impl Signal for [f64] {
+    fn signal(&self) -> &[f64] {
+        self
+    }
+}
+
+impl Signal for alloc::vec::Vec<f64> {
+    fn signal(&self) -> &[f64] {
+        self
+    }
+}
+
+impl<const N: usize> Signal for [f64; N] {
+    fn signal(&self) -> &[f64] {
+        self
+    }
+}
+
+impl<const N: usize> Signal for nalgebra::SVector<f64, N> {
+    fn signal(&self) -> &[f64] {
+        self.as_slice()
+    }
+}
+
+/// A sequence of vectors (e.g. an output reference over a horizon) signals its first one,
+/// the value at the current sample.
+impl<const N: usize> Signal for [nalgebra::SVector<f64, N>] {
+    fn signal(&self) -> &[f64] {
+        self.first().map_or(&[], |v| v.as_slice())
+    }
+}
+
+/// A policy that plans ahead (an MPC): after each call it holds the output sequence it
+/// planned and the states it predicted, which event-triggered wrappers replay or compare
+/// against measurements between solves.
+pub trait Predictive: Policy {
+    /// The planned outputs of the last solve; element 0 is the one applied at that sample.
+    fn planned_outputs(&self) -> &[Self::Out];
+
+    /// The state predicted `i` samples after the last solve (i = 0 is the state it solved
+    /// from), or `None` beyond the horizon or before the first solve.
+    fn planned_state(&self, i: usize) -> Option<&[f64]>;
+}
+
+impl<P: Predictive + ?Sized> Predictive for &mut P {
+    fn planned_outputs(&self) -> &[Self::Out] {
+        (**self).planned_outputs()
+    }
+    fn planned_state(&self, i: usize) -> Option<&[f64]> {
+        (**self).planned_state(i)
+    }
+}

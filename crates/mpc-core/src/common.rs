@@ -52,6 +52,13 @@ impl<const NX: usize, const NU: usize> Reference<NX, NU> {
     }
 }
 
+impl<const NX: usize, const NU: usize> control_core::Signal for Reference<NX, NU> {
+    /// The reference state at the current sample (x_ref,0).
+    fn signal(&self) -> &[f64] {
+        self.x.first().map_or(&[], |x| x.as_slice())
+    }
+}
+
 /// A box lo <= x <= up on some state components (infinite bounds mean "none").
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct StateBox<const NX: usize> {

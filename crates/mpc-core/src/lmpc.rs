@@ -6,7 +6,7 @@ use crate::qp::{
     ClarabelOcpSolver, ClarabelSettings, OcpQp, OcpQpSolver, OcpSolution, OcpStructure, QpStatus,
 };
 use crate::{Error, SolveInfo, SolveStatus, StateBox};
-use control_core::{Linearize, Policy, Polytope};
+use control_core::{Linearize, Policy, Polytope, Predictive};
 use nalgebra::{SMatrix, SVector};
 use std::time::Instant;
 
@@ -377,5 +377,22 @@ where
 
     fn reset(&mut self) {
         Lmpc::reset(self);
+    }
+}
+
+impl<M, const NX: usize, const NU: usize, const NY: usize, S> Predictive for Lmpc<M, NX, NU, NY, S>
+where
+    M: Linearize<NX, NU>,
+    S: OcpQpSolver<NX, NU>,
+{
+    fn planned_outputs(&self) -> &[SVector<f64, NU>] {
+        if self.has_solution { &self.sol.u } else { &[] }
+    }
+
+    fn planned_state(&self, i: usize) -> Option<&[f64]> {
+        if !self.has_solution {
+            return None;
+        }
+        self.sol.x.get(i).map(|x| x.as_slice())
     }
 }

@@ -6,7 +6,7 @@ use crate::qp::{
     ClarabelOcpSolver, ClarabelSettings, OcpQp, OcpQpSolver, OcpSolution, OcpStructure, QpStatus,
 };
 use crate::{Error, Reference, SolveInfo, SolveStatus, StateBox, TerminalConstraint};
-use control_core::{Linearize, Policy, Polytope};
+use control_core::{Linearize, Policy, Polytope, Predictive};
 use nalgebra::{SMatrix, SVector};
 use std::time::{Duration, Instant};
 
@@ -546,5 +546,22 @@ where
 
     fn reset(&mut self) {
         Nmpc::reset(self);
+    }
+}
+
+impl<M, const NX: usize, const NU: usize, S> Predictive for Nmpc<M, NX, NU, S>
+where
+    M: Linearize<NX, NU>,
+    S: OcpQpSolver<NX, NU>,
+{
+    fn planned_outputs(&self) -> &[SVector<f64, NU>] {
+        if self.has_solution { &self.ubar } else { &[] }
+    }
+
+    fn planned_state(&self, i: usize) -> Option<&[f64]> {
+        if !self.has_solution {
+            return None;
+        }
+        self.xbar.get(i).map(|x| x.as_slice())
     }
 }

@@ -1,0 +1,259 @@
+//! Trigger rules: decide, each sample, whether the wrapped controller solves again.
+
+use crate::Error;
+
+/// What a trigger sees at a sample.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TriggerInput<'a> {
+    /// The measurement (the wrapped policy's observation as a signal).
+    pub measured: &'a [f64],
+    /// The desired value (the reference's current value as a signal).
+    pub desired: &'a [f64],
+    /// The state the last solve predicted for this sample, if within its horizon.
+    pub predicted: Option<&'a [f64]>,
+    /// Samples since the last solve (1 on the sample after a solve).
+    pub samples_since_solve: usize,
+}
+
+/// A rule that decides whether to re-solve. `fire` is called on samples where the wrapper
+/// has a stored solution to fall back on; the first sample always solves.
+pub trait Trigger {
+    /// Whether the controller must solve at this sample.
+    ///
+    /// # Errors
+    /// A selected component missing from the signals.
+    fn fire(&mut self, input: &TriggerInput<'_>) -> Result<bool, Error>;
+
+    /// Forgets internal state before a new run.
+    fn reset(&mut self) {}
+}
+
+impl<T: Trigger + ?Sized> Trigger for Box<T> {
+    fn fire(&mut self, input: &TriggerInput<'_>) -> Result<bool, Error> {
+        (**self).fire(input)
+    }
+    fn reset(&mut self) {
+        (**self).reset();
+    }
+}
+
+fn check_sigma(sigma: f64) -> Result<f64, Error> {
+    if !sigma.is_finite() || sigma < 0.0 {
+        return Err(Error::InvalidThreshold { sigma });
+    }
+    Ok(sigma)
+}
+
+/// Euclidean norm of a - b over the selected components; NaN propagates.
+fn deviation(a: &[f64], b: &[f64], components: &[usize]) -> Result<f64, Error> {
+    let mut s = 0.0;
+    for &i in components {
+        let len = a.len().min(b.len());
+        if i >= len {
+            return Err(Error::ComponentOutOfRange { index: i, len });
+        }
+        let d = a[i] - b[i];
+        s += d * d;
+    }
+    Ok(s.sqrt())
+}
+
+/// The paper's rule (eq. 35-36): fire when ||(u, v, w) - (u_d, v_d, w_d)||_2 >= sigma,
+/// i.e. the Euclidean norm of the selected components of measured - desired reaches the
+/// threshold. Default components 0, 1, 2 (surge, sway, heave velocities when the
+/// measurement is nu = [u, v, w, q, r]); sigma = 0.01 for DNN + ENMPC.
+///
+/// A NaN deviation fires (a broken measurement should reach the controller, not be held
+/// silently).
+///
+/// ```
+/// use event_trigger::{Trigger, TriggerInput, VelocityDeviation};
+/// let mut t = VelocityDeviation::new(0.01).unwrap();
+/// let input = |m: &'static [f64]| TriggerInput { measured: m, desired: &[0.0; 5], predicted: None, samples_since_solve: 1 };
+/// assert!(!t.fire(&input(&[0.005, 0.005, 0.0, 9.0, 9.0])).unwrap()); // angular rates ignored
+/// assert!(t.fire(&input(&[0.008, 0.006, 0.0, 0.0, 0.0])).unwrap()); // norm 0.01
+/// ```
+#[derive(Debug, Clone, PartialEq)]
+pub struct VelocityDeviation {
+    sigma: f64,
+    components: Vec<usize>,
+}
+
+impl VelocityDeviation {
+    /// The rule with threshold `sigma` on components 0, 1, 2.
+    ///
+    /// # Errors
+    /// [`Error::InvalidThreshold`] for a negative or non-finite sigma.
+    pub fn new(sigma: f64) -> Result<Self, Error> {
+        Ok(Self {
+            sigma: check_sigma(sigma)?,
+            components: vec![0, 1, 2],
+        })
+    }
+
+    /// The paper's DNN + ENMPC threshold, sigma = 0.01.
+    pub fn paper() -> Self {
+        Self {
+            sigma: 0.01,
+            components: vec![0, 1, 2],
+        }
+    }
+
+    /// Selects other components.
+    pub fn with_components(mut self, components: &[usize]) -> Self {
+        self.components = components.to_vec();
+        self
+    }
+
+    /// The threshold.
+    pub fn sigma(&self) -> f64 {
+        self.sigma
+    }
+}
+
+impl Trigger for VelocityDeviation {
+    fn fire(&mut self, input: &TriggerInput<'_>) -> Result<bool, Error> {
+        let d = deviation(input.measured, input.desired, &self.components)?;
+        Ok(d.is_nan() || d >= self.sigma)
+    }
+}
+
+/// The position-deviation rule of the paper's ref. 28 (Zhang et al.): fire when the
+/// measured position deviates from the position the last solve predicted for this sample
+/// by >= sigma (0.012 for the single-loop ENMPC). Default components 0, 1, 2 (xi, eta,
+/// zeta in x = [eta; nu]). Fires when there is no prediction for this sample (the horizon
+/// ran out) or the deviation is NaN.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PredictionDeviation {
+    sigma: f64,
+    components: Vec<usize>,
+}
+
+impl PredictionDeviation {
+    /// The rule with threshold `sigma` on components 0, 1, 2.
+    ///
+    /// # Errors
+    /// [`Error::InvalidThreshold`] for a negative or non-finite sigma.
+    pub fn new(sigma: f64) -> Result<Self, Error> {
+        Ok(Self {
+            sigma: check_sigma(sigma)?,
+            components: vec![0, 1, 2],
+        })
+    }
+
+    /// The single-loop ENMPC threshold of Sec. 4.2, sigma = 0.012.
+    pub fn paper() -> Self {
+        Self {
+            sigma: 0.012,
+            components: vec![0, 1, 2],
+        }
+    }
+
+    /// Selects other components.
+    pub fn with_components(mut self, components: &[usize]) -> Self {
+        self.components = components.to_vec();
+        self
+    }
+
+    /// The threshold.
+    pub fn sigma(&self) -> f64 {
+        self.sigma
+    }
+}
+
+impl Trigger for PredictionDeviation {
+    fn fire(&mut self, input: &TriggerInput<'_>) -> Result<bool, Error> {
+        match input.predicted {
+            None => Ok(true),
+            Some(p) => {
+                let d = deviation(input.measured, p, &self.components)?;
+                Ok(d.is_nan() || d >= self.sigma)
+            }
+        }
+    }
+}
+
+/// Fire every `period` samples (period 1 = every sample).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Periodic {
+    period: usize,
+}
+
+impl Periodic {
+    /// Every `period` samples.
+    ///
+    /// # Errors
+    /// [`Error::InvalidSetting`] for period 0.
+    pub fn new(period: usize) -> Result<Self, Error> {
+        if period == 0 {
+            return Err(Error::InvalidSetting {
+                name: "period",
+                value: 0.0,
+                reason: "must be at least 1",
+            });
+        }
+        Ok(Self { period })
+    }
+}
+
+impl Trigger for Periodic {
+    fn fire(&mut self, input: &TriggerInput<'_>) -> Result<bool, Error> {
+        Ok(input.samples_since_solve >= self.period)
+    }
+}
+
+/// Fire on every sample (the time-triggered controller, e.g. plain NMPC).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct Always;
+
+impl Trigger for Always {
+    fn fire(&mut self, _input: &TriggerInput<'_>) -> Result<bool, Error> {
+        Ok(true)
+    }
+}
+
+/// Fires when any of its triggers fires (all are evaluated, so stateful ones stay in step).
+#[derive(Debug, Clone, PartialEq)]
+pub struct AnyOf<A, B>(pub A, pub B);
+
+impl<A: Trigger, B: Trigger> Trigger for AnyOf<A, B> {
+    fn fire(&mut self, input: &TriggerInput<'_>) -> Result<bool, Error> {
+        let a = self.0.fire(input)?;
+        let b = self.1.fire(input)?;
+        Ok(a || b)
+    }
+    fn reset(&mut self) {
+        self.0.reset();
+        self.1.reset();
+    }
+}
+
+/// Fires when all of its triggers fire.
+#[derive(Debug, Clone, PartialEq)]
+pub struct AllOf<A, B>(pub A, pub B);
+
+impl<A: Trigger, B: Trigger> Trigger for AllOf<A, B> {
+    fn fire(&mut self, input: &TriggerInput<'_>) -> Result<bool, Error> {
+        let a = self.0.fire(input)?;
+        let b = self.1.fire(input)?;
+        Ok(a && b)
+    }
+    fn reset(&mut self) {
+        self.0.reset();
+        self.1.reset();
+    }
+}
+
+/// Combinator methods for every trigger.
+pub trait TriggerExt: Trigger + Sized {
+    /// Fires when either fires.
+    fn or<B: Trigger>(self, other: B) -> AnyOf<Self, B> {
+        AnyOf(self, other)
+    }
+    /// Fires when both fire.
+    fn and<B: Trigger>(self, other: B) -> AllOf<Self, B> {
+        AllOf(self, other)
+    }
+}
+
+impl<T: Trigger> TriggerExt for T {}

@@ -1,0 +1,342 @@
+//! The event-triggered wrapper and its statistics.
+
+use crate::{Error, Trigger, TriggerInput, TriggeredError};
+use control_core::{Policy, Predictive, Signal};
+
+/// What to apply between events.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum HoldPolicy {
+    /// Zero-order hold of the last applied output ("maintain the previous optimal
+    /// solution" read as: keep applying its first element).
+    #[default]
+    HoldLast,
+    /// Apply the stored optimal sequence step by step (the other reading of Algorithm 1).
+    ReplaySequence {
+        /// What to do when the stored sequence runs out.
+        fallback: ReplayFallback,
+    },
+}
+
+/// What [`HoldPolicy::ReplaySequence`] does after the last stored element.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum ReplayFallback {
+    /// Keep applying the sequence's last element.
+    #[default]
+    HoldLastElement,
+    /// Solve again, whatever the trigger says.
+    ForceSolve,
+}
+
+/// Settings of [`EventTriggered`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct EventSettings {
+    /// Between events.
+    pub hold: HoldPolicy,
+    /// Force a solve when this many samples have passed since the last one (None = never).
+    pub max_inter_event: Option<usize>,
+}
+
+impl EventSettings {
+    /// Checks the settings.
+    ///
+    /// # Errors
+    /// [`Error::InvalidSetting`] for a zero maximum inter-event time.
+    pub fn validate(&self) -> Result<(), Error> {
+        if self.max_inter_event == Some(0) {
+            return Err(Error::InvalidSetting {
+                name: "max_inter_event",
+                value: 0.0,
+                reason: "must be at least 1 sample (None for no limit)",
+            });
+        }
+        Ok(())
+    }
+}
+
+/// Why a sample solved.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SolveReason {
+    /// First sample (nothing stored yet).
+    First,
+    /// The trigger fired.
+    Triggered,
+    /// The maximum inter-event time was reached.
+    MaxInterEvent,
+    /// The replayed sequence ran out with [`ReplayFallback::ForceSolve`].
+    SequenceExhausted,
+}
+
+/// Per-run trigger statistics (the paper's iteration counter and Figs. 16, 21, 26, 29).
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct TriggerStats {
+    /// Samples seen.
+    pub samples: usize,
+    /// Solves (the paper's "iteration counter").
+    pub solves: usize,
+    /// Solves forced by the maximum inter-event time or an exhausted sequence.
+    pub forced: usize,
+    /// Per sample: whether it solved.
+    pub events: Vec<bool>,
+    /// Samples between consecutive solves (one entry per solve after the first).
+    pub inter_event_times: Vec<usize>,
+    last_solve: Option<usize>,
+}
+
+impl TriggerStats {
+    fn record(&mut self, solved: Option<SolveReason>) {
+        let k = self.samples;
+        self.samples += 1;
+        self.events.push(solved.is_some());
+        if let Some(reason) = solved {
+            self.solves += 1;
+            if matches!(
+                reason,
+                SolveReason::MaxInterEvent | SolveReason::SequenceExhausted
+            ) {
+                self.forced += 1;
+            }
+            if let Some(prev) = self.last_solve {
+                self.inter_event_times.push(k - prev);
+            }
+            self.last_solve = Some(k);
+        }
+    }
+
+    /// Samples that held instead of solving.
+    pub fn holds(&self) -> usize {
+        self.samples - self.solves
+    }
+
+    /// Fraction of samples that solved.
+    pub fn solve_ratio(&self) -> f64 {
+        if self.samples == 0 {
+            0.0
+        } else {
+            self.solves as f64 / self.samples as f64
+        }
+    }
+
+    /// Mean inter-event time in samples (0 with fewer than two solves).
+    pub fn mean_inter_event(&self) -> f64 {
+        if self.inter_event_times.is_empty() {
+            0.0
+        } else {
+            self.inter_event_times.iter().sum::<usize>() as f64
+                / self.inter_event_times.len() as f64
+        }
+    }
+
+    /// The paper's inter-event plot series: per sample, the samples since the previous
+    /// solve if it solved (0 for the first solve), else 0.
+    pub fn interval_series(&self) -> Vec<usize> {
+        let mut out = Vec::with_capacity(self.events.len());
+        let mut last: Option<usize> = None;
+        for (k, e) in self.events.iter().enumerate() {
+            if *e {
+                out.push(last.map_or(0, |l| k - l));
+                last = Some(k);
+            } else {
+                out.push(0);
+            }
+        }
+        out
+    }
+}
+
+/// Wraps a predictive policy so that it solves only when a [`Trigger`] fires (or a forced
+/// condition holds), and holds or replays its last plan in between. It is itself a
+/// [`Policy`] (and [`Predictive`]), so it composes with everything else.
+///
+/// The trigger sees `obs.signal()` as the measurement, `reference.signal()` as the desired
+/// value, and the wrapped policy's predicted state for the current sample.
+///
+/// ```
+/// use control_core::{Policy, Predictive};
+/// use event_trigger::{EventSettings, EventTriggered, VelocityDeviation};
+///
+/// /// A "planner" that outputs the error and plans nothing more.
+/// struct Echo(Vec<f64>);
+/// impl Policy for Echo {
+///     type Obs = [f64; 3];
+///     type Ref = [f64; 3];
+///     type Out = f64;
+///     type Error = std::convert::Infallible;
+///     fn act(&mut self, y: &[f64; 3], r: &[f64; 3]) -> Result<f64, Self::Error> {
+///         self.0 = vec![r[0] - y[0]];
+///         Ok(self.0[0])
+///     }
+/// }
+/// impl Predictive for Echo {
+///     fn planned_outputs(&self) -> &[f64] { &self.0 }
+///     fn planned_state(&self, _i: usize) -> Option<&[f64]> { None }
+/// }
+/// let mut etc = EventTriggered::new(Echo(vec![]), VelocityDeviation::new(0.5).unwrap(), EventSettings::default()).unwrap();
+/// assert_eq!(etc.act(&[0.1, 0.0, 0.0], &[0.0; 3]).unwrap(), -0.1); // first sample solves
+/// assert_eq!(etc.act(&[0.2, 0.0, 0.0], &[0.0; 3]).unwrap(), -0.1); // held: deviation 0.2 < 0.5
+/// assert_eq!(etc.act(&[0.9, 0.0, 0.0], &[0.0; 3]).unwrap(), -0.9); // fired
+/// assert_eq!(etc.stats().solves, 2);
+/// ```
+#[derive(Debug, Clone)]
+pub struct EventTriggered<P: Predictive, T> {
+    inner: P,
+    trigger: T,
+    settings: EventSettings,
+    since: usize,
+    held: Option<P::Out>,
+    last_reason: Option<SolveReason>,
+    stats: TriggerStats,
+}
+
+impl<P, T> EventTriggered<P, T>
+where
+    P: Predictive,
+    P::Out: Clone,
+    T: Trigger,
+{
+    /// Wraps `inner` with `trigger`.
+    ///
+    /// # Errors
+    /// Invalid settings.
+    pub fn new(inner: P, trigger: T, settings: EventSettings) -> Result<Self, Error> {
+        settings.validate()?;
+        Ok(Self {
+            inner,
+            trigger,
+            settings,
+            since: 0,
+            held: None,
+            last_reason: None,
+            stats: TriggerStats::default(),
+        })
+    }
+
+    /// The wrapped policy.
+    pub fn inner(&self) -> &P {
+        &self.inner
+    }
+
+    /// The wrapped policy, mutably (e.g. to move a model's operating point).
+    pub fn inner_mut(&mut self) -> &mut P {
+        &mut self.inner
+    }
+
+    /// The trigger.
+    pub fn trigger(&self) -> &T {
+        &self.trigger
+    }
+
+    /// Statistics so far.
+    pub fn stats(&self) -> &TriggerStats {
+        &self.stats
+    }
+
+    /// Why the last sample solved (None if it held).
+    pub fn last_reason(&self) -> Option<SolveReason> {
+        self.last_reason
+    }
+
+    /// Samples since the last solve (0 on a solving sample).
+    pub fn samples_since_solve(&self) -> usize {
+        self.since
+    }
+
+    /// The output held or replayed at offset `s` after the last solve, if any.
+    fn hold_output(&self, s: usize) -> Option<P::Out> {
+        match self.settings.hold {
+            HoldPolicy::HoldLast => self.held.clone(),
+            HoldPolicy::ReplaySequence { fallback } => {
+                let plan = self.inner.planned_outputs();
+                match plan.get(s) {
+                    Some(u) => Some(u.clone()),
+                    None => match fallback {
+                        ReplayFallback::HoldLastElement => {
+                            plan.last().cloned().or_else(|| self.held.clone())
+                        }
+                        ReplayFallback::ForceSolve => None,
+                    },
+                }
+            }
+        }
+    }
+}
+
+impl<P, T> Policy for EventTriggered<P, T>
+where
+    P: Predictive,
+    P::Obs: Signal,
+    P::Ref: Signal,
+    P::Out: Clone,
+    T: Trigger,
+{
+    type Obs = P::Obs;
+    type Ref = P::Ref;
+    type Out = P::Out;
+    type Error = TriggeredError<P::Error>;
+
+    fn act(&mut self, obs: &P::Obs, reference: &P::Ref) -> Result<P::Out, Self::Error> {
+        let s = self.since + 1;
+        let candidate = if self.held.is_some() {
+            self.hold_output(s)
+        } else {
+            None
+        };
+        let reason = if self.held.is_none() {
+            Some(SolveReason::First)
+        } else if self.settings.max_inter_event.is_some_and(|m| s >= m) {
+            Some(SolveReason::MaxInterEvent)
+        } else if candidate.is_none() {
+            Some(SolveReason::SequenceExhausted)
+        } else {
+            let input = TriggerInput {
+                measured: obs.signal(),
+                desired: reference.signal(),
+                predicted: self.inner.planned_state(s),
+                samples_since_solve: s,
+            };
+            self.trigger.fire(&input)?.then_some(SolveReason::Triggered)
+        };
+        let (out, reason) = match (reason, candidate) {
+            (None, Some(u)) => {
+                self.since = s;
+                (u, None)
+            }
+            (reason, _) => {
+                let u = self
+                    .inner
+                    .act(obs, reference)
+                    .map_err(TriggeredError::Inner)?;
+                self.since = 0;
+                self.held = Some(u.clone());
+                (u, Some(reason.unwrap_or(SolveReason::SequenceExhausted)))
+            }
+        };
+        self.last_reason = reason;
+        self.stats.record(reason);
+        Ok(out)
+    }
+
+    fn reset(&mut self) {
+        self.inner.reset();
+        self.trigger.reset();
+        self.since = 0;
+        self.held = None;
+        self.last_reason = None;
+        self.stats = TriggerStats::default();
+    }
+}
+
+impl<P, T> Predictive for EventTriggered<P, T>
+where
+    P: Predictive,
+    P::Obs: Signal,
+    P::Ref: Signal,
+    P::Out: Clone,
+    T: Trigger,
+{
+    fn planned_outputs(&self) -> &[P::Out] {
+        self.inner.planned_outputs()
+    }
+    fn planned_state(&self, i: usize) -> Option<&[f64]> {
+        self.inner.planned_state(i)
+    }
+}

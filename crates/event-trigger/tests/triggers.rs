@@ -1,0 +1,305 @@
+//! Trigger rules and the event-triggered wrapper.
+
+use control_core::{Policy, Predictive};
+use event_trigger::{
+    Always, Error, EventSettings, EventTriggered, HoldPolicy, Periodic, PredictionDeviation,
+    ReplayFallback, SolveReason, Trigger, TriggerExt, TriggerInput, TriggeredError,
+    VelocityDeviation,
+};
+use proptest::prelude::*;
+
+/// A planner whose n-th solve plans outputs [100 n, 100 n + 1, ...] (length `len`) and
+/// predicts states x_i = obs + i * drift.
+struct Planner {
+    solves: usize,
+    len: usize,
+    drift: f64,
+    plan: Vec<f64>,
+    states: Vec<Vec<f64>>,
+    fail_on: Option<usize>,
+}
+
+impl Planner {
+    fn new(len: usize) -> Self {
+        Self {
+            solves: 0,
+            len,
+            drift: 0.0,
+            plan: vec![],
+            states: vec![],
+            fail_on: None,
+        }
+    }
+}
+
+impl Policy for Planner {
+    type Obs = Vec<f64>;
+    type Ref = Vec<f64>;
+    type Out = f64;
+    type Error = String;
+    fn act(&mut self, obs: &Vec<f64>, _r: &Vec<f64>) -> Result<f64, String> {
+        if self.fail_on == Some(self.solves) {
+            return Err("solver exploded".into());
+        }
+        let base = 100.0 * self.solves as f64;
+        self.solves += 1;
+        self.plan = (0..self.len).map(|i| base + i as f64).collect();
+        self.states = (0..=self.len)
+            .map(|i| obs.iter().map(|v| v + i as f64 * self.drift).collect())
+            .collect();
+        Ok(self.plan[0])
+    }
+}
+
+impl Predictive for Planner {
+    fn planned_outputs(&self) -> &[f64] {
+        &self.plan
+    }
+    fn planned_state(&self, i: usize) -> Option<&[f64]> {
+        self.states.get(i).map(|v| v.as_slice())
+    }
+}
+
+fn run<T: Trigger>(
+    trigger: T,
+    settings: EventSettings,
+    series: &[Vec<f64>],
+) -> (Vec<f64>, EventTriggered<Planner, T>) {
+    let mut etc = EventTriggered::new(Planner::new(5), trigger, settings).unwrap();
+    let zero = vec![0.0; 5];
+    let outs = series.iter().map(|m| etc.act(m, &zero).unwrap()).collect();
+    (outs, etc)
+}
+
+fn series() -> impl Strategy<Value = Vec<Vec<f64>>> {
+    prop::collection::vec(prop::collection::vec(-0.05f64..0.05, 5), 1..120)
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(64))]
+
+    #[test]
+    fn sigma_zero_solves_every_sample(s in series()) {
+        let (_, etc) = run(VelocityDeviation::new(0.0).unwrap(), EventSettings::default(), &s);
+        prop_assert_eq!(etc.stats().solves, s.len());
+        prop_assert!(etc.stats().events.iter().all(|e| *e));
+    }
+
+    #[test]
+    fn a_larger_sigma_never_triggers_more(s in series(), a in 0.0f64..0.08, b in 0.0f64..0.08) {
+        let (lo, hi) = if a <= b { (a, b) } else { (b, a) };
+        let (_, e_lo) = run(VelocityDeviation::new(lo).unwrap(), EventSettings::default(), &s);
+        let (_, e_hi) = run(VelocityDeviation::new(hi).unwrap(), EventSettings::default(), &s);
+        prop_assert!(e_hi.stats().solves <= e_lo.stats().solves);
+        // On a recorded series the rule only looks at the current sample: the larger
+        // threshold's events are a subset of the smaller one's.
+        for (h, l) in e_hi.stats().events.iter().zip(&e_lo.stats().events) {
+            prop_assert!(!*h || *l);
+        }
+    }
+
+    #[test]
+    fn statistics_add_up(s in series(), sigma in 0.0f64..0.08, max in 1usize..10) {
+        let settings = EventSettings { hold: HoldPolicy::HoldLast, max_inter_event: Some(max) };
+        let (_, etc) = run(VelocityDeviation::new(sigma).unwrap(), settings, &s);
+        let st = etc.stats();
+        prop_assert_eq!(st.samples, s.len());
+        prop_assert_eq!(st.solves + st.holds(), st.samples);
+        prop_assert_eq!(st.events.iter().filter(|e| **e).count(), st.solves);
+        prop_assert_eq!(st.inter_event_times.len(), st.solves - 1);
+        let first = st.events.iter().position(|e| *e).unwrap();
+        let last = st.events.iter().rposition(|e| *e).unwrap();
+        prop_assert_eq!(st.inter_event_times.iter().sum::<usize>(), last - first);
+        prop_assert!(st.inter_event_times.iter().all(|t| *t >= 1 && *t <= max));
+        prop_assert_eq!(st.interval_series().iter().sum::<usize>(), last - first);
+        prop_assert!(st.forced <= st.solves);
+    }
+}
+
+#[test]
+fn hold_last_repeats_the_applied_output() {
+    let quiet = vec![vec![0.0; 5]; 4];
+    let (outs, etc) = run(VelocityDeviation::paper(), EventSettings::default(), &quiet);
+    assert_eq!(outs, vec![0.0; 4]);
+    assert_eq!(etc.stats().solves, 1);
+    assert_eq!(etc.samples_since_solve(), 3);
+}
+
+#[test]
+fn replay_applies_the_sequence_in_order_then_its_fallback() {
+    let quiet = vec![vec![0.0; 5]; 8];
+    let hold = EventSettings {
+        hold: HoldPolicy::ReplaySequence {
+            fallback: ReplayFallback::HoldLastElement,
+        },
+        max_inter_event: None,
+    };
+    let (outs, etc) = run(VelocityDeviation::paper(), hold, &quiet);
+    assert_eq!(outs, vec![0.0, 1.0, 2.0, 3.0, 4.0, 4.0, 4.0, 4.0]);
+    assert_eq!(etc.stats().solves, 1);
+    let force = EventSettings {
+        hold: HoldPolicy::ReplaySequence {
+            fallback: ReplayFallback::ForceSolve,
+        },
+        max_inter_event: None,
+    };
+    let (outs, etc) = run(VelocityDeviation::paper(), force, &quiet);
+    assert_eq!(outs, vec![0.0, 1.0, 2.0, 3.0, 4.0, 100.0, 101.0, 102.0]);
+    assert_eq!(etc.stats().solves, 2);
+    assert_eq!(etc.stats().forced, 1);
+    assert_eq!(etc.stats().inter_event_times, vec![5]);
+}
+
+#[test]
+fn max_inter_event_time_forces_a_solve() {
+    let quiet = vec![vec![0.0; 5]; 7];
+    let settings = EventSettings {
+        hold: HoldPolicy::HoldLast,
+        max_inter_event: Some(3),
+    };
+    let (_, mut etc) = run(VelocityDeviation::paper(), settings, &quiet);
+    assert_eq!(
+        etc.stats().events,
+        vec![true, false, false, true, false, false, true]
+    );
+    assert_eq!(etc.stats().forced, 2);
+    assert_eq!(etc.last_reason(), Some(SolveReason::MaxInterEvent));
+    etc.reset();
+    assert_eq!(etc.stats().samples, 0);
+}
+
+#[test]
+fn prediction_deviation_compares_with_the_predicted_state() {
+    // The planner predicts the position drifting by 0.01 per sample; the measurement stays put.
+    let mut planner = Planner::new(5);
+    planner.drift = 0.01;
+    let mut etc = EventTriggered::new(
+        planner,
+        PredictionDeviation::paper(),
+        EventSettings::default(),
+    )
+    .unwrap();
+    let zero = vec![0.0; 6];
+    let mut fired = vec![];
+    for _ in 0..6 {
+        etc.act(&zero, &zero).unwrap();
+        fired.push(etc.last_reason().is_some());
+    }
+    // Deviation after s samples is sqrt(3) * 0.01 * s >= 0.012 from s = 1 on.
+    assert_eq!(fired, vec![true; 6]);
+    let mut planner = Planner::new(5);
+    planner.drift = 0.003; // sqrt(3) * 0.003 s >= 0.012 when s >= 3
+    let mut etc = EventTriggered::new(
+        planner,
+        PredictionDeviation::paper(),
+        EventSettings::default(),
+    )
+    .unwrap();
+    let mut fired = vec![];
+    for _ in 0..8 {
+        etc.act(&zero, &zero).unwrap();
+        fired.push(etc.last_reason().is_some());
+    }
+    assert_eq!(
+        fired,
+        vec![true, false, false, true, false, false, true, false]
+    );
+}
+
+#[test]
+fn prediction_deviation_fires_beyond_the_horizon() {
+    let mut t = PredictionDeviation::new(1.0).unwrap();
+    let input = TriggerInput {
+        measured: &[0.0; 3],
+        desired: &[0.0; 3],
+        predicted: None,
+        samples_since_solve: 9,
+    };
+    assert!(t.fire(&input).unwrap());
+}
+
+#[test]
+fn combinators_and_periodic() {
+    let input = |d: &'static [f64], s: usize| TriggerInput {
+        measured: d,
+        desired: &[0.0; 3],
+        predicted: None,
+        samples_since_solve: s,
+    };
+    let mut either = VelocityDeviation::new(1.0)
+        .unwrap()
+        .or(Periodic::new(4).unwrap());
+    assert!(!either.fire(&input(&[0.1, 0.0, 0.0], 2)).unwrap());
+    assert!(either.fire(&input(&[0.1, 0.0, 0.0], 4)).unwrap());
+    assert!(either.fire(&input(&[2.0, 0.0, 0.0], 1)).unwrap());
+    let mut both = VelocityDeviation::new(1.0)
+        .unwrap()
+        .and(Periodic::new(4).unwrap());
+    assert!(!both.fire(&input(&[2.0, 0.0, 0.0], 1)).unwrap());
+    assert!(both.fire(&input(&[2.0, 0.0, 0.0], 5)).unwrap());
+    assert!(Always.fire(&input(&[0.0; 3], 1)).unwrap());
+    let mut boxed: Box<dyn Trigger> = Box::new(Periodic::new(2).unwrap());
+    assert!(!boxed.fire(&input(&[0.0; 3], 1)).unwrap());
+}
+
+#[test]
+fn nan_measurements_fire() {
+    let mut t = VelocityDeviation::paper();
+    let input = TriggerInput {
+        measured: &[f64::NAN, 0.0, 0.0],
+        desired: &[0.0; 3],
+        predicted: None,
+        samples_since_solve: 1,
+    };
+    assert!(t.fire(&input).unwrap());
+}
+
+#[test]
+fn bad_settings_are_errors() {
+    for sigma in [-0.1, f64::NAN, f64::INFINITY] {
+        // NaN != NaN, so compare the rejected value bit for bit.
+        match VelocityDeviation::new(sigma).unwrap_err() {
+            Error::InvalidThreshold { sigma: got } => assert_eq!(got.to_bits(), sigma.to_bits()),
+            e => panic!("wrong error {e}"),
+        }
+        assert!(PredictionDeviation::new(sigma).is_err());
+    }
+    assert!(matches!(
+        Periodic::new(0),
+        Err(Error::InvalidSetting { .. })
+    ));
+    let settings = EventSettings {
+        hold: HoldPolicy::HoldLast,
+        max_inter_event: Some(0),
+    };
+    assert!(EventTriggered::new(Planner::new(3), Always, settings).is_err());
+    let mut t = VelocityDeviation::new(0.1)
+        .unwrap()
+        .with_components(&[0, 7]);
+    let input = TriggerInput {
+        measured: &[0.0; 5],
+        desired: &[0.0; 5],
+        predicted: None,
+        samples_since_solve: 1,
+    };
+    assert_eq!(
+        t.fire(&input).unwrap_err(),
+        Error::ComponentOutOfRange { index: 7, len: 5 }
+    );
+    assert!(
+        Error::InvalidThreshold { sigma: -0.1 }
+            .to_string()
+            .contains("-0.1")
+    );
+}
+
+#[test]
+fn inner_failures_are_reported_as_inner_errors() {
+    let mut planner = Planner::new(3);
+    planner.fail_on = Some(1);
+    let mut etc = EventTriggered::new(planner, Always, EventSettings::default()).unwrap();
+    let z = vec![0.0; 3];
+    etc.act(&z, &z).unwrap();
+    let err = etc.act(&z, &z).unwrap_err();
+    assert_eq!(err, TriggeredError::Inner("solver exploded".to_string()));
+}
