@@ -1,5 +1,54 @@
-//! `nn-infer`: reserved crate of the rov-control workspace.
+//! # nn-infer
 //!
-//! This crate compiles but has no public API yet; its contents are specified in
-//! issue #4 of the project tracker (see `ARCHITECTURE.md` for its place in the workspace).
-#![forbid(unsafe_code)]
+//! Small dense neural networks for control loops, such as the paper's outer-loop DNN
+//! (Sec. 3.1.1: 20 inputs, four hidden layers of 30 ReLU neurons, 5 linear outputs).
+//!
+//! - [`Mlp`] of [`Dense`] layers with [`Activation`]s (identity, ReLU, tanh, sigmoid),
+//!   optional input/output normalisation ([`Affine`]) and output clipping ([`Bounds`]).
+//!   [`Mlp::forward`] writes into buffers allocated at construction: **no heap allocation
+//!   per call**. Inference is `no_std` + `alloc`.
+//! - Weight I/O (feature `std`, default): the crate's JSON format ([`MlpFile`]) and
+//!   **safetensors import** for PyTorch `nn.Sequential` models ([`Mlp::from_safetensors`]),
+//!   plus export. Malformed files give typed errors.
+//! - Training (feature `train`): MSE, Adam, mini-batches, seeded shuffling (bit-for-bit
+//!   reproducible), a validation split, per-epoch loss history, early stopping
+//!   ([`train::train`]).
+//!
+//! ## Example
+//! ```
+//! use nn_infer::{Activation, Mlp};
+//! let mut net = Mlp::random(&[20, 30, 30, 30, 30, 5], Activation::Relu, Activation::Identity, 7).unwrap();
+//! let x = [0.1; 20];
+//! let mut y = [0.0; 5];
+//! net.forward(&x, &mut y).unwrap();
+//! assert!(y.iter().all(|v| v.is_finite()));
+//! # #[cfg(feature = "std")] {
+//! let text = net.to_json();
+//! let mut back = Mlp::from_json(&text).unwrap();
+//! let mut y2 = [0.0; 5];
+//! back.forward(&x, &mut y2).unwrap();
+//! assert_eq!(y, y2); // JSON round-trips every bit
+//! # }
+//! ```
+//!
+//! ## Features
+//! - `std` (default): weight files (serde JSON, safetensors).
+//! - `train`: training (implies `std`).
+#![cfg_attr(not(feature = "std"), no_std)]
+// One audited `unsafe` call: the run-time-dispatched AVX2/FMA forward kernel (mlp.rs).
+#![deny(unsafe_code)]
+
+extern crate alloc;
+
+mod error;
+#[cfg(feature = "std")]
+mod io;
+mod mlp;
+pub mod rng;
+#[cfg(feature = "train")]
+pub mod train;
+
+pub use error::Error;
+#[cfg(feature = "std")]
+pub use io::{JSON_FORMAT, JSON_VERSION, LayerFile, MlpFile};
+pub use mlp::{Activation, Affine, Bounds, Dense, Mlp};

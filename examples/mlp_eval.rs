@@ -1,0 +1,58 @@
+//! Evaluate a network exported from PyTorch on CSV rows (Sec. 3.1.1's outer-loop DNN shape:
+//! 20 inputs, 4 hidden layers of 30 ReLU neurons, 5 linear outputs).
+//!
+//! ```text
+//! cargo run --release --example mlp_eval -- WEIGHTS.safetensors < inputs.csv > outputs.csv
+//! ```
+//!
+//! The weights file is what `safetensors.torch.save_file(model.state_dict(), path)` writes
+//! for `nn.Sequential(Linear, ReLU, Linear, ReLU, Linear, ReLU, Linear, ReLU, Linear)`:
+//! tensors `0.weight`, `0.bias`, `2.weight`, ..., `8.bias`, shapes [out, in] and [out],
+//! F32 or F64. Hidden layers use ReLU, the last layer is linear. Each stdin line holds one
+//! input row (comma-separated, no header); each stdout line holds the outputs, printed with
+//! the shortest representation that round-trips the f64 exactly.
+
+use nn_infer::{Activation, Mlp};
+use std::io::{BufRead, BufWriter, Write};
+use std::process::ExitCode;
+
+fn run() -> Result<(), String> {
+    let path = std::env::args()
+        .nth(1)
+        .ok_or("usage: mlp_eval WEIGHTS.safetensors < inputs.csv")?;
+    let mut net = Mlp::load_safetensors(&path, "", Activation::Relu, Activation::Identity)
+        .map_err(|e| e.to_string())?;
+    let mut y = vec![0.0; net.outputs()];
+    let mut x = Vec::with_capacity(net.inputs());
+    let stdin = std::io::stdin();
+    let mut out = BufWriter::new(std::io::stdout().lock());
+    for (n, line) in stdin.lock().lines().enumerate() {
+        let line = line.map_err(|e| format!("stdin: {e}"))?;
+        if line.trim().is_empty() {
+            continue;
+        }
+        x.clear();
+        for field in line.split(',') {
+            let v: f64 = field
+                .trim()
+                .parse()
+                .map_err(|_| format!("line {}: {:?} is not a number", n + 1, field.trim()))?;
+            x.push(v);
+        }
+        net.forward(&x, &mut y)
+            .map_err(|e| format!("line {}: {e}", n + 1))?;
+        let row: Vec<String> = y.iter().map(|v| format!("{v:?}")).collect();
+        writeln!(out, "{}", row.join(",")).map_err(|e| format!("stdout: {e}"))?;
+    }
+    out.flush().map_err(|e| format!("stdout: {e}"))
+}
+
+fn main() -> ExitCode {
+    match run() {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("mlp_eval: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}
