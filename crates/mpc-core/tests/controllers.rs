@@ -605,3 +605,38 @@ fn bad_inputs_are_typed_errors() {
         .is_err()
     );
 }
+
+#[test]
+fn an_empty_input_polytope_is_reported_as_infeasible() {
+    // u1 <= 0, u2 <= 0 and u1 + u2 >= 1: empty, though no two faces are opposite, so only
+    // the solver can tell.
+    let empty = Polytope::new(
+        vec![
+            Vector2::new(1.0, 0.0),
+            Vector2::new(0.0, 1.0),
+            Vector2::new(-1.0, -1.0),
+        ],
+        vec![0.0, 0.0, -1.0],
+    )
+    .unwrap();
+    let sys = test_system();
+    let settings = NmpcSettings {
+        horizon: 3,
+        q: SMatrix::identity(),
+        r: SMatrix::identity(),
+        p: SMatrix::identity(),
+        ..Default::default()
+    };
+    let mut nmpc = Nmpc::new(
+        sys,
+        settings,
+        NmpcConstraints {
+            input: Some(empty),
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    let reference = Reference::constant(SVector::<f64, 3>::zeros(), Vector2::zeros(), 3);
+    let err = nmpc.solve(&SVector::zeros(), 0, &reference).unwrap_err();
+    assert!(matches!(err, Error::Infeasible { .. }), "{err}");
+}
