@@ -13,6 +13,7 @@
 //!   linearisation is the exact derivative of the RK4 map.
 //! - [`Policy`]: observation + reference -> output, the controller boundary.
 //! - [`Polytope`]: { z : H z <= h } with containment, margin and radial scaling.
+//! - [`rng::SplitMix64`]: a tiny seeded generator for reproducible sampling and noise.
 //! - [`Error`]: one error type for model evaluation, shared by all crates that wrap it.
 //!
 //! ## Example: discretise and linearise a pendulum
@@ -50,6 +51,7 @@ mod error;
 mod policy;
 mod polytope;
 mod rk4;
+pub mod rng;
 
 pub use dynamics::{
     ContinuousDynamics, ContinuousJacobian, DiscreteDynamics, Expansion, Linearization, Linearize,

@@ -1,5 +1,61 @@
-//! `dual-loop`: reserved crate of the rov-control workspace.
+//! # dual-loop
 //!
-//! This crate compiles but has no public API yet; its contents are specified in
-//! issue #5 of the project tracker (see `ARCHITECTURE.md` for its place in the workspace).
+//! Cascaded (outer + inner) control and the closed-loop simulator that runs any
+//! controller of the workspace against any plant.
+//!
+//! - [`DualLoop`]: the outer policy's output is the inner policy's reference; the
+//!   composition is itself a [`control_core::Policy`]. [`IncrementOnMeasured`] is the
+//!   paper's adapter nu_d = nu + dnu (Sec. 3.1).
+//! - [`ClosedLoop`]: plant integrated with RK4 sub-steps and a zero-order hold, an
+//!   [`Actuator`] before it (e.g. thrust allocation with limits), an additive
+//!   [`Disturbance`] (e.g. [`GaussianDisturbance`], the paper's eq. 41), measurement and
+//!   reference hooks, and a [`Trace`] of every signal, solve flag, controller time and
+//!   failure. A failed controller call holds the previous command and is counted.
+//! - [`metrics`]: windowed Avg / Max / Min / RMSE (Tables 2-4), total variation, effort,
+//!   inter-event times.
+//!
+//! ## Example: a cascade on a double integrator
+//! ```
+//! use control_core::{ContinuousDynamics, Error, Policy};
+//! use dual_loop::{ClosedLoop, DualLoop, IdealActuator, NoDisturbance, SimSettings};
+//! use nalgebra::{Vector1, Vector2};
+//!
+//! struct DoubleIntegrator;
+//! impl ContinuousDynamics<2, 1> for DoubleIntegrator {
+//!     fn derivative(&self, x: &Vector2<f64>, u: &Vector1<f64>, _t: f64) -> Result<Vector2<f64>, Error> {
+//!         Ok(Vector2::new(x[1], u[0]))
+//!     }
+//! }
+//! /// Outer: position -> velocity reference. Inner: velocity reference -> acceleration.
+//! struct Outer;
+//! impl Policy for Outer {
+//!     type Obs = Vector2<f64>; type Ref = f64; type Out = f64; type Error = std::convert::Infallible;
+//!     fn act(&mut self, x: &Vector2<f64>, r: &f64) -> Result<f64, Self::Error> { Ok(0.5 * (r - x[0])) }
+//! }
+//! struct Inner;
+//! impl Policy for Inner {
+//!     type Obs = Vector2<f64>; type Ref = f64; type Out = Vector1<f64>; type Error = std::convert::Infallible;
+//!     fn act(&mut self, x: &Vector2<f64>, v: &f64) -> Result<Vector1<f64>, Self::Error> { Ok(Vector1::new(2.0 * (v - x[1]))) }
+//! }
+//! let sim = ClosedLoop::new(DoubleIntegrator, SimSettings { dt: 0.1, substeps: 5, samples: 200 }).unwrap();
+//! let mut cascade = DualLoop::new(Outer, Inner);
+//! let trace = sim.run(
+//!     Vector2::zeros(), &mut cascade, &mut IdealActuator, &mut NoDisturbance,
+//!     Vector2::zeros(), 0.0,
+//!     |x, _k, _t, obs| *obs = *x,
+//!     |_k, _t, r| *r = 1.0,
+//!     |_| true,
+//! ).unwrap();
+//! assert!((trace.x.last().unwrap()[0] - 1.0).abs() < 1e-3);
+//! ```
 #![forbid(unsafe_code)]
+
+mod compose;
+pub mod metrics;
+mod sim;
+
+pub use compose::{DualLoop, DualLoopError, IncrementOnMeasured};
+pub use sim::{
+    Actuator, ClosedLoop, Disturbance, GaussianDisturbance, IdealActuator, NoDisturbance, SimError,
+    SimSettings, StepRecord, Trace,
+};

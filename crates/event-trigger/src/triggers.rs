@@ -44,15 +44,23 @@ fn check_sigma(sigma: f64) -> Result<f64, Error> {
     Ok(sigma)
 }
 
-/// Euclidean norm of a - b over the selected components; NaN propagates.
-fn deviation(a: &[f64], b: &[f64], components: &[usize]) -> Result<f64, Error> {
+/// Euclidean norm of a[offset + i] - b[i] over the selected components i; NaN propagates.
+fn deviation(a: &[f64], b: &[f64], components: &[usize], offset: usize) -> Result<f64, Error> {
     let mut s = 0.0;
     for &i in components {
-        let len = a.len().min(b.len());
-        if i >= len {
-            return Err(Error::ComponentOutOfRange { index: i, len });
+        if offset + i >= a.len() {
+            return Err(Error::ComponentOutOfRange {
+                index: offset + i,
+                len: a.len(),
+            });
         }
-        let d = a[i] - b[i];
+        if i >= b.len() {
+            return Err(Error::ComponentOutOfRange {
+                index: i,
+                len: b.len(),
+            });
+        }
+        let d = a[offset + i] - b[i];
         s += d * d;
     }
     Ok(s.sqrt())
@@ -77,6 +85,7 @@ fn deviation(a: &[f64], b: &[f64], components: &[usize]) -> Result<f64, Error> {
 pub struct VelocityDeviation {
     sigma: f64,
     components: Vec<usize>,
+    measured_offset: usize,
 }
 
 impl VelocityDeviation {
@@ -88,6 +97,7 @@ impl VelocityDeviation {
         Ok(Self {
             sigma: check_sigma(sigma)?,
             components: vec![0, 1, 2],
+            measured_offset: 0,
         })
     }
 
@@ -96,7 +106,15 @@ impl VelocityDeviation {
         Self {
             sigma: 0.01,
             components: vec![0, 1, 2],
+            measured_offset: 0,
         }
+    }
+
+    /// Reads measured component `offset + i` against desired component `i` (e.g. offset 5
+    /// when the measurement is the full state [eta; nu] and the reference is nu_d).
+    pub fn with_measured_offset(mut self, offset: usize) -> Self {
+        self.measured_offset = offset;
+        self
     }
 
     /// Selects other components.
@@ -113,7 +131,12 @@ impl VelocityDeviation {
 
 impl Trigger for VelocityDeviation {
     fn fire(&mut self, input: &TriggerInput<'_>) -> Result<bool, Error> {
-        let d = deviation(input.measured, input.desired, &self.components)?;
+        let d = deviation(
+            input.measured,
+            input.desired,
+            &self.components,
+            self.measured_offset,
+        )?;
         Ok(d.is_nan() || d >= self.sigma)
     }
 }
@@ -166,7 +189,7 @@ impl Trigger for PredictionDeviation {
         match input.predicted {
             None => Ok(true),
             Some(p) => {
-                let d = deviation(input.measured, p, &self.components)?;
+                let d = deviation(input.measured, p, &self.components, 0)?;
                 Ok(d.is_nan() || d >= self.sigma)
             }
         }

@@ -243,6 +243,34 @@ fn combinators_and_periodic() {
 }
 
 #[test]
+fn measured_offset_reads_velocities_out_of_a_full_state() {
+    // measured = [eta (5); nu (5)], desired = nu_d (5).
+    let mut t = VelocityDeviation::paper().with_measured_offset(5);
+    let state = [9.0, 9.0, 9.0, 9.0, 9.0, 0.108, 0.0, -0.04, 0.0, 0.0];
+    let nu_d = [0.1, 0.0, -0.04, 0.0, 0.0];
+    let input = TriggerInput {
+        measured: &state,
+        desired: &nu_d,
+        predicted: None,
+        samples_since_solve: 1,
+    };
+    assert!(!t.fire(&input).unwrap()); // 0.008 < 0.01, positions ignored
+    let state = [0.0, 0.0, 0.0, 0.0, 0.0, 0.112, 0.0, -0.04, 0.0, 0.0];
+    let input = TriggerInput {
+        measured: &state,
+        desired: &nu_d,
+        predicted: None,
+        samples_since_solve: 1,
+    };
+    assert!(t.fire(&input).unwrap());
+    let mut bad = VelocityDeviation::paper().with_measured_offset(8);
+    assert!(matches!(
+        bad.fire(&input),
+        Err(Error::ComponentOutOfRange { index: 10, len: 10 })
+    ));
+}
+
+#[test]
 fn nan_measurements_fire() {
     let mut t = VelocityDeviation::paper();
     let input = TriggerInput {

@@ -2,6 +2,7 @@
 
 use crate::linalg::{LqrSolution, check_weight, cholesky_factor, dlqr, dlyap};
 use crate::{Error, StateBox};
+use control_core::rng::SplitMix64;
 use control_core::{Linearize, Polytope};
 use nalgebra::{SMatrix, SVector};
 
@@ -96,25 +97,6 @@ pub struct TerminalSet<const NX: usize, const NU: usize> {
     pub lyapunov_residual: f64,
     /// Sampled points at which the decrease condition was evaluated (all bisection steps).
     pub points_checked: usize,
-}
-
-/// SplitMix64: a tiny deterministic generator for the sampled directions (no dependency).
-struct SplitMix(u64);
-impl SplitMix {
-    fn next_u64(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9e37_79b9_7f4a_7c15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-        z ^ (z >> 31)
-    }
-    fn uniform(&mut self) -> f64 {
-        ((self.next_u64() >> 11) as f64 + 0.5) / (1u64 << 53) as f64
-    }
-    fn normal(&mut self) -> f64 {
-        let (u1, u2) = (self.uniform(), self.uniform());
-        (-2.0 * u1.ln()).sqrt() * (2.0 * core::f64::consts::PI * u2).cos()
-    }
 }
 
 impl<const NX: usize, const NU: usize> TerminalSet<NX, NU> {
@@ -227,7 +209,7 @@ impl<const NX: usize, const NU: usize> TerminalSet<NX, NU> {
                 kind: "",
                 min_eigenvalue: 0.0,
             })?;
-        let mut rng = SplitMix(settings.seed);
+        let mut rng = SplitMix64::new(settings.seed);
         let dirs: Vec<SVector<f64, NX>> = (0..settings.directions)
             .map(|_| {
                 let s = SVector::<f64, NX>::from_fn(|_, _| rng.normal());

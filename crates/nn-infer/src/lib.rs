@@ -44,7 +44,8 @@ mod error;
 #[cfg(feature = "std")]
 mod io;
 mod mlp;
-pub mod rng;
+/// The seeded generator used for initialisation and shuffling (from `control-core`).
+pub use control_core::rng;
 #[cfg(feature = "train")]
 pub mod train;
 

@@ -1,5 +1,6 @@
-//! A small deterministic generator (SplitMix64) for initialisation and shuffling, so that
-//! results are bit-for-bit reproducible for a seed without depending on `rand`'s versions.
+//! A small deterministic generator (SplitMix64) shared by the workspace: network
+//! initialisation and shuffling, sampled terminal-set checks, seeded noise in simulations.
+//! Results are bit-for-bit reproducible for a seed, independent of `rand`'s versions.
 
 /// SplitMix64 (Steele, Lea, Flood 2014).
 #[derive(Debug, Clone)]
@@ -33,6 +34,15 @@ impl SplitMix64 {
     /// Uniform integer in [0, n) (n > 0), by Lemire's multiply-shift (bias < 2^-64 n).
     pub fn below(&mut self, n: usize) -> usize {
         ((self.next_u64() as u128 * n as u128) >> 64) as usize
+    }
+
+    /// Standard normal deviate (Box-Muller; one of the pair is used, so each call consumes
+    /// two uniforms and the sequence does not depend on call parity).
+    pub fn normal(&mut self) -> f64 {
+        let u1 = ((self.next_u64() >> 11) as f64 + 0.5) / (1u64 << 53) as f64;
+        let u2 = self.uniform();
+        let r = nalgebra::ComplexField::sqrt(-2.0 * nalgebra::ComplexField::ln(u1));
+        r * nalgebra::ComplexField::cos(2.0 * core::f64::consts::PI * u2)
     }
 
     /// Fisher-Yates shuffle.

@@ -1,0 +1,95 @@
+//! Tracking metrics: error statistics over a window, effort, oscillation, inter-event times.
+
+/// Avg / Max / Min / RMSE of a series over a window (the paper's Tables 2-4 columns).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ErrorStats {
+    /// Mean.
+    pub avg: f64,
+    /// Maximum.
+    pub max: f64,
+    /// Minimum.
+    pub min: f64,
+    /// Root mean square.
+    pub rmse: f64,
+    /// Samples in the window.
+    pub count: usize,
+}
+
+/// Statistics of `values[k]` over the samples with `t0 <= t[k] < t1`; `None` when the
+/// window holds no sample or a value is not finite.
+pub fn window_stats(t: &[f64], values: &[f64], t0: f64, t1: f64) -> Option<ErrorStats> {
+    let mut sum = 0.0;
+    let mut sq = 0.0;
+    let mut max = f64::NEG_INFINITY;
+    let mut min = f64::INFINITY;
+    let mut count = 0;
+    for (tk, v) in t.iter().zip(values) {
+        if *tk >= t0 && *tk < t1 {
+            if !v.is_finite() {
+                return None;
+            }
+            sum += v;
+            sq += v * v;
+            max = max.max(*v);
+            min = min.min(*v);
+            count += 1;
+        }
+    }
+    (count > 0).then(|| ErrorStats {
+        avg: sum / count as f64,
+        max,
+        min,
+        rmse: (sq / count as f64).sqrt(),
+        count,
+    })
+}
+
+/// Euclidean distance per sample between two sequences of 3D points.
+pub fn distance_series(a: &[[f64; 3]], b: &[[f64; 3]]) -> Vec<f64> {
+    a.iter()
+        .zip(b)
+        .map(|(p, q)| {
+            ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2) + (p[2] - q[2]).powi(2)).sqrt()
+        })
+        .collect()
+}
+
+/// Total variation sum_k |u_{k+1} - u_k| of each channel (a thruster-oscillation measure).
+pub fn total_variation(rows: &[Vec<f64>]) -> Vec<f64> {
+    let width = rows.first().map_or(0, |r| r.len());
+    let mut tv = vec![0.0; width];
+    for w in rows.windows(2) {
+        for (i, acc) in tv.iter_mut().enumerate() {
+            *acc += (w[1][i] - w[0][i]).abs();
+        }
+    }
+    tv
+}
+
+/// Mean of |u_i| per channel (control effort).
+pub fn mean_abs(rows: &[Vec<f64>]) -> Vec<f64> {
+    let width = rows.first().map_or(0, |r| r.len());
+    let n = rows.len().max(1) as f64;
+    let mut m = vec![0.0; width];
+    for r in rows {
+        for (i, acc) in m.iter_mut().enumerate() {
+            *acc += r[i].abs() / n;
+        }
+    }
+    m
+}
+
+/// Samples between consecutive `true` flags.
+pub fn inter_event_times(events: &[bool]) -> Vec<usize> {
+    let mut out = Vec::new();
+    let mut last = None;
+    for (k, e) in events.iter().enumerate() {
+        if *e {
+            if let Some(l) = last {
+                out.push(k - l);
+            }
+            last = Some(k);
+        }
+    }
+    out
+}

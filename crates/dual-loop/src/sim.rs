@@ -1,0 +1,363 @@
+//! The closed-loop simulator.
+
+use control_core::rng::SplitMix64;
+use control_core::{ContinuousDynamics, Policy, Rk4};
+use nalgebra::SVector;
+use std::time::{Duration, Instant};
+
+/// Why a simulation could not run or had to stop.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum SimError {
+    /// A setting is not admissible.
+    #[error("simulation setting {name} = {value}: {reason}")]
+    InvalidSetting {
+        /// Setting.
+        name: &'static str,
+        /// Value.
+        value: f64,
+        /// Why.
+        reason: &'static str,
+    },
+    /// The plant could not be integrated (model domain, non-finite state).
+    #[error("plant failed at sample {sample} (t = {t} s): {source}")]
+    Plant {
+        /// Sample index.
+        sample: usize,
+        /// Time.
+        t: f64,
+        /// The model's error.
+        source: control_core::Error,
+    },
+    /// The actuator model failed.
+    #[error("actuator failed at sample {sample}: {message}")]
+    Actuator {
+        /// Sample index.
+        sample: usize,
+        /// What it reported.
+        message: String,
+    },
+    /// A command or disturbance was not finite.
+    #[error("non-finite {what} at sample {sample} (t = {t} s)")]
+    NonFinite {
+        /// Which signal.
+        what: &'static str,
+        /// Sample index.
+        sample: usize,
+        /// Time.
+        t: f64,
+    },
+}
+
+/// Settings of a closed-loop run.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SimSettings {
+    /// Sample time Ts, s (the paper: 0.5 s).
+    pub dt: f64,
+    /// RK4 sub-steps per sample for the plant (10: 0.05 s steps).
+    pub substeps: usize,
+    /// Number of samples (the paper: 800 = 400 s).
+    pub samples: usize,
+}
+
+impl Default for SimSettings {
+    fn default() -> Self {
+        Self {
+            dt: 0.5,
+            substeps: 10,
+            samples: 800,
+        }
+    }
+}
+
+/// Turns a commanded input into what reaches the plant, e.g. a thrust allocator with
+/// limits. It may also report per-actuator values (thruster forces) for the record.
+pub trait Actuator<const NU: usize> {
+    /// Number of per-actuator channels written by [`Actuator::actuate`].
+    fn channels(&self) -> usize;
+
+    /// Returns the realised input and writes the actuator channels into `channels`
+    /// (length [`Actuator::channels`]).
+    ///
+    /// # Errors
+    /// A message saying why the command could not be actuated.
+    fn actuate(
+        &mut self,
+        command: &SVector<f64, NU>,
+        channels: &mut [f64],
+    ) -> Result<SVector<f64, NU>, String>;
+}
+
+/// Applies the command unchanged (no actuator model).
+#[derive(Debug, Clone, Copy, Default)]
+pub struct IdealActuator;
+
+impl<const NU: usize> Actuator<NU> for IdealActuator {
+    fn channels(&self) -> usize {
+        0
+    }
+    fn actuate(
+        &mut self,
+        command: &SVector<f64, NU>,
+        _channels: &mut [f64],
+    ) -> Result<SVector<f64, NU>, String> {
+        Ok(*command)
+    }
+}
+
+/// An input disturbance added to the realised input, held over each sample.
+pub trait Disturbance<const NU: usize> {
+    /// The disturbance for sample k (time t).
+    fn at(&mut self, k: usize, t: f64) -> SVector<f64, NU>;
+}
+
+/// No disturbance.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct NoDisturbance;
+
+impl<const NU: usize> Disturbance<NU> for NoDisturbance {
+    fn at(&mut self, _k: usize, _t: f64) -> SVector<f64, NU> {
+        SVector::zeros()
+    }
+}
+
+/// Zero-mean Gaussian input noise, redrawn every sample: sigma_i * N(0, 1) on channel i
+/// (the paper's eq. 41 is sigma = 40 N on the three force axes), seeded.
+#[derive(Debug, Clone)]
+pub struct GaussianDisturbance<const NU: usize> {
+    sigma: SVector<f64, NU>,
+    rng: SplitMix64,
+}
+
+impl<const NU: usize> GaussianDisturbance<NU> {
+    /// Noise with per-channel standard deviations `sigma` from `seed`.
+    ///
+    /// # Errors
+    /// [`SimError::InvalidSetting`] for a negative or non-finite sigma.
+    pub fn new(sigma: SVector<f64, NU>, seed: u64) -> Result<Self, SimError> {
+        if let Some(s) = sigma.iter().find(|s| !s.is_finite() || **s < 0.0) {
+            return Err(SimError::InvalidSetting {
+                name: "noise sigma",
+                value: *s,
+                reason: "must be finite and >= 0",
+            });
+        }
+        Ok(Self {
+            sigma,
+            rng: SplitMix64::new(seed),
+        })
+    }
+}
+
+impl<const NU: usize> Disturbance<NU> for GaussianDisturbance<NU> {
+    fn at(&mut self, _k: usize, _t: f64) -> SVector<f64, NU> {
+        SVector::from_fn(|i, _| {
+            // Draw for every channel so the sequence does not depend on which are zero.
+            let n = self.rng.normal();
+            self.sigma[i] * n
+        })
+    }
+}
+
+/// What happened at one sample, beyond the signals (filled by the runner and the probe).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct StepRecord {
+    /// Whether the controller solved an optimisation at this sample (from the probe).
+    pub solved: bool,
+    /// Wall-clock time of the controller's `act`.
+    pub controller_time: Duration,
+    /// Whether `act` failed and the fallback input was applied.
+    pub failed: bool,
+}
+
+/// The recorded time series of a run (samples 0..N; states also at N).
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Trace<const NX: usize, const NU: usize> {
+    /// Sample times t_k.
+    pub t: Vec<f64>,
+    /// Plant states x_0..x_N.
+    pub x: Vec<SVector<f64, NX>>,
+    /// Commands from the controller (or the fallback).
+    pub commanded: Vec<SVector<f64, NU>>,
+    /// What the actuators realised.
+    pub realised: Vec<SVector<f64, NU>>,
+    /// Disturbance added on top.
+    pub disturbance: Vec<SVector<f64, NU>>,
+    /// Per-actuator channels (e.g. thruster forces), one row per sample.
+    pub actuators: Vec<Vec<f64>>,
+    /// Per-sample controller record.
+    pub steps: Vec<StepRecord>,
+    /// Controller failures: (sample, message).
+    pub failures: Vec<(usize, String)>,
+}
+
+impl<const NX: usize, const NU: usize> Trace<NX, NU> {
+    /// Number of samples that solved.
+    pub fn solves(&self) -> usize {
+        self.steps.iter().filter(|s| s.solved).count()
+    }
+
+    /// Per-sample solve flags.
+    pub fn solved(&self) -> Vec<bool> {
+        self.steps.iter().map(|s| s.solved).collect()
+    }
+}
+
+/// A closed-loop simulation: the plant (any continuous model, RK4 with sub-steps, input
+/// held over each sample), an actuator model before it, an additive input disturbance,
+/// and a controller observed through a measurement function.
+///
+/// Each sample k: measure -> reference -> `act` (timed) -> actuate -> add disturbance ->
+/// integrate one sample. If `act` fails, the previous command is held (zero before the
+/// first success), the failure is recorded with its message, and the run goes on; a plant
+/// failure or a non-finite command stops the run with an error naming the sample.
+pub struct ClosedLoop<M, const NX: usize, const NU: usize> {
+    plant: Rk4<M>,
+    settings: SimSettings,
+}
+
+impl<M, const NX: usize, const NU: usize> ClosedLoop<M, NX, NU>
+where
+    M: ContinuousDynamics<NX, NU>,
+{
+    /// A simulation of `plant`.
+    ///
+    /// # Errors
+    /// A non-positive sample time, zero sub-steps or zero samples.
+    pub fn new(plant: M, settings: SimSettings) -> Result<Self, SimError> {
+        if settings.samples == 0 {
+            return Err(SimError::InvalidSetting {
+                name: "samples",
+                value: 0.0,
+                reason: "at least one sample",
+            });
+        }
+        let plant = Rk4::new(plant, settings.dt, settings.substeps).map_err(|_| {
+            SimError::InvalidSetting {
+                name: "dt / substeps",
+                value: settings.dt,
+                reason: "dt must be finite and > 0, substeps >= 1",
+            }
+        })?;
+        Ok(Self { plant, settings })
+    }
+
+    /// The plant model.
+    pub fn plant(&self) -> &M {
+        self.plant.model()
+    }
+
+    /// The settings.
+    pub fn settings(&self) -> &SimSettings {
+        &self.settings
+    }
+
+    /// Runs the loop from `x0`.
+    ///
+    /// - `observe(x, k, t, obs)` writes the controller's observation (add sensor noise or
+    ///   delays here);
+    /// - `reference(k, t, r)` writes its reference (a previewed trajectory, a setpoint);
+    /// - `probe(policy)` says whether the controller solved this sample (e.g. from its
+    ///   trigger statistics); pass `|_| true` for time-triggered controllers.
+    ///
+    /// # Errors
+    /// See the type-level docs.
+    #[allow(clippy::too_many_arguments)]
+    pub fn run<P, A, D>(
+        &self,
+        x0: SVector<f64, NX>,
+        policy: &mut P,
+        actuator: &mut A,
+        disturbance: &mut D,
+        mut obs: P::Obs,
+        mut reference_buf: P::Ref,
+        mut observe: impl FnMut(&SVector<f64, NX>, usize, f64, &mut P::Obs),
+        mut reference: impl FnMut(usize, f64, &mut P::Ref),
+        mut probe: impl FnMut(&P) -> bool,
+    ) -> Result<Trace<NX, NU>, SimError>
+    where
+        P: Policy<Out = SVector<f64, NU>>,
+        P::Obs: Sized,
+        P::Ref: Sized,
+        P::Error: core::fmt::Display,
+        A: Actuator<NU>,
+        D: Disturbance<NU>,
+    {
+        let n = self.settings.samples;
+        let mut trace = Trace {
+            t: Vec::with_capacity(n),
+            x: Vec::with_capacity(n + 1),
+            commanded: Vec::with_capacity(n),
+            realised: Vec::with_capacity(n),
+            disturbance: Vec::with_capacity(n),
+            actuators: Vec::with_capacity(n),
+            steps: Vec::with_capacity(n),
+            failures: Vec::new(),
+        };
+        let mut channels = vec![0.0; actuator.channels()];
+        let mut last_command = SVector::<f64, NU>::zeros();
+        let mut x = x0;
+        trace.x.push(x);
+        for k in 0..n {
+            let t = self.plant.time_of(k);
+            observe(&x, k, t, &mut obs);
+            reference(k, t, &mut reference_buf);
+            let start = Instant::now();
+            let result = policy.act(&obs, &reference_buf);
+            let controller_time = start.elapsed();
+            let (command, failed) = match result {
+                Ok(u) if u.iter().all(|v| v.is_finite()) => (u, false),
+                Ok(_) => {
+                    trace
+                        .failures
+                        .push((k, "controller returned a non-finite command".into()));
+                    (last_command, true)
+                }
+                Err(e) => {
+                    trace.failures.push((k, e.to_string()));
+                    (last_command, true)
+                }
+            };
+            let solved = !failed && probe(policy);
+            last_command = command;
+            let realised = actuator
+                .actuate(&command, &mut channels)
+                .map_err(|message| SimError::Actuator { sample: k, message })?;
+            let d = disturbance.at(k, t);
+            if !d.iter().all(|v| v.is_finite()) {
+                return Err(SimError::NonFinite {
+                    what: "disturbance",
+                    sample: k,
+                    t,
+                });
+            }
+            if !realised.iter().all(|v| v.is_finite()) {
+                return Err(SimError::NonFinite {
+                    what: "actuator output",
+                    sample: k,
+                    t,
+                });
+            }
+            x = self
+                .plant
+                .integrate(&x, &(realised + d), t)
+                .map_err(|source| SimError::Plant {
+                    sample: k,
+                    t,
+                    source,
+                })?;
+            trace.t.push(t);
+            trace.x.push(x);
+            trace.commanded.push(command);
+            trace.realised.push(realised);
+            trace.disturbance.push(d);
+            trace.actuators.push(channels.clone());
+            trace.steps.push(StepRecord {
+                solved,
+                controller_time,
+                failed,
+            });
+        }
+        Ok(trace)
+    }
+}

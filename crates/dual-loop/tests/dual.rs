@@ -1,0 +1,300 @@
+//! Composition, simulator behaviour and metrics against hand computations.
+
+use approx::assert_relative_eq;
+use control_core::{ContinuousDynamics, Error as CoreError, Policy};
+use dual_loop::metrics::{
+    distance_series, inter_event_times, mean_abs, total_variation, window_stats,
+};
+use dual_loop::{
+    Actuator, ClosedLoop, Disturbance, DualLoop, GaussianDisturbance, IdealActuator,
+    IncrementOnMeasured, NoDisturbance, SimError, SimSettings,
+};
+use nalgebra::{Vector1, Vector2};
+
+/// x' = -x + u (scalar, as a 1-state plant).
+struct Decay;
+impl ContinuousDynamics<1, 1> for Decay {
+    fn derivative(
+        &self,
+        x: &Vector1<f64>,
+        u: &Vector1<f64>,
+        _t: f64,
+    ) -> Result<Vector1<f64>, CoreError> {
+        Ok(-x + u)
+    }
+}
+
+/// Commands a constant, failing on chosen calls.
+struct Flaky {
+    calls: usize,
+    fail_on: Vec<usize>,
+}
+impl Policy for Flaky {
+    type Obs = Vector1<f64>;
+    type Ref = f64;
+    type Out = Vector1<f64>;
+    type Error = String;
+    fn act(&mut self, _x: &Vector1<f64>, r: &f64) -> Result<Vector1<f64>, String> {
+        self.calls += 1;
+        if self.fail_on.contains(&(self.calls - 1)) {
+            return Err(format!("solver failed on call {}", self.calls - 1));
+        }
+        Ok(Vector1::new(*r + self.calls as f64))
+    }
+}
+
+fn sim(samples: usize) -> ClosedLoop<Decay, 1, 1> {
+    ClosedLoop::new(
+        Decay,
+        SimSettings {
+            dt: 0.5,
+            substeps: 10,
+            samples,
+        },
+    )
+    .unwrap()
+}
+
+#[test]
+fn zero_order_hold_matches_the_exact_solution() {
+    // Constant u = 1 from x = 0: x(t) = 1 - e^-t.
+    struct One;
+    impl Policy for One {
+        type Obs = Vector1<f64>;
+        type Ref = ();
+        type Out = Vector1<f64>;
+        type Error = String;
+        fn act(&mut self, _: &Vector1<f64>, _: &()) -> Result<Vector1<f64>, String> {
+            Ok(Vector1::new(1.0))
+        }
+    }
+    let trace = sim(20)
+        .run(
+            Vector1::zeros(),
+            &mut One,
+            &mut IdealActuator,
+            &mut NoDisturbance,
+            Vector1::zeros(),
+            (),
+            |x, _, _, o| *o = *x,
+            |_, _, _| {},
+            |_| true,
+        )
+        .unwrap();
+    assert_eq!(trace.x.len(), 21);
+    assert_eq!(trace.t[3], 1.5);
+    assert_relative_eq!(trace.x[20][0], 1.0 - (-10.0f64).exp(), epsilon = 1e-9);
+    assert_eq!(trace.solves(), 20);
+}
+
+#[test]
+fn failed_calls_hold_the_previous_command_and_are_counted() {
+    let mut p = Flaky {
+        calls: 0,
+        fail_on: vec![0, 3, 4],
+    };
+    let trace = sim(6)
+        .run(
+            Vector1::zeros(),
+            &mut p,
+            &mut IdealActuator,
+            &mut NoDisturbance,
+            Vector1::zeros(),
+            10.0,
+            |x, _, _, o| *o = *x,
+            |_, _, r| *r = 10.0,
+            |_| true,
+        )
+        .unwrap();
+    let cmds: Vec<f64> = trace.commanded.iter().map(|u| u[0]).collect();
+    // Call 0 fails -> zero; calls 1, 2 -> 12, 13; calls 3, 4 fail -> hold 13; call 5 -> 16.
+    assert_eq!(cmds, vec![0.0, 12.0, 13.0, 13.0, 13.0, 16.0]);
+    assert_eq!(trace.failures.len(), 3);
+    assert_eq!(
+        trace.failures[1],
+        (3, "solver failed on call 3".to_string())
+    );
+    assert_eq!(trace.steps.iter().filter(|s| s.failed).count(), 3);
+    assert_eq!(trace.solves(), 3);
+}
+
+#[test]
+fn actuator_limits_what_reaches_the_plant() {
+    struct Saturate;
+    impl Actuator<1> for Saturate {
+        fn channels(&self) -> usize {
+            2
+        }
+        fn actuate(&mut self, c: &Vector1<f64>, ch: &mut [f64]) -> Result<Vector1<f64>, String> {
+            let u = c[0].clamp(-1.0, 1.0);
+            ch[0] = u / 2.0;
+            ch[1] = u / 2.0;
+            Ok(Vector1::new(u))
+        }
+    }
+    let mut p = Flaky {
+        calls: 0,
+        fail_on: vec![],
+    };
+    let trace = sim(3)
+        .run(
+            Vector1::zeros(),
+            &mut p,
+            &mut Saturate,
+            &mut NoDisturbance,
+            Vector1::zeros(),
+            10.0,
+            |x, _, _, o| *o = *x,
+            |_, _, r| *r = 10.0,
+            |_| true,
+        )
+        .unwrap();
+    assert_eq!(trace.realised[0][0], 1.0);
+    assert_eq!(trace.actuators[2], vec![0.5, 0.5]);
+}
+
+#[test]
+fn gaussian_disturbance_has_the_stated_spread_and_is_seeded() {
+    let mut d = GaussianDisturbance::new(Vector2::new(40.0, 0.0), 7).unwrap();
+    let draws: Vec<Vector2<f64>> = (0..20_000).map(|k| d.at(k, 0.0)).collect();
+    let mean = draws.iter().map(|v| v[0]).sum::<f64>() / draws.len() as f64;
+    let sd = (draws.iter().map(|v| (v[0] - mean).powi(2)).sum::<f64>() / draws.len() as f64).sqrt();
+    assert!(
+        mean.abs() < 1.0 && (sd - 40.0).abs() < 1.0,
+        "mean {mean}, sd {sd}"
+    );
+    assert!(draws.iter().all(|v| v[1] == 0.0));
+    let mut again = GaussianDisturbance::new(Vector2::new(40.0, 0.0), 7).unwrap();
+    assert_eq!(again.at(0, 0.0), draws[0]);
+    assert!(GaussianDisturbance::new(Vector2::new(-1.0, 0.0), 1).is_err());
+}
+
+#[test]
+fn a_diverging_plant_stops_the_run_with_the_sample() {
+    struct Blowup;
+    impl ContinuousDynamics<1, 1> for Blowup {
+        fn derivative(
+            &self,
+            x: &Vector1<f64>,
+            _u: &Vector1<f64>,
+            _t: f64,
+        ) -> Result<Vector1<f64>, CoreError> {
+            Ok(x.map(|v| v * v))
+        }
+    }
+    let s = ClosedLoop::new(
+        Blowup,
+        SimSettings {
+            dt: 0.5,
+            substeps: 1,
+            samples: 50,
+        },
+    )
+    .unwrap();
+    let mut p = Flaky {
+        calls: 0,
+        fail_on: vec![],
+    };
+    let err = s
+        .run(
+            Vector1::new(1.0),
+            &mut p,
+            &mut IdealActuator,
+            &mut NoDisturbance,
+            Vector1::zeros(),
+            0.0,
+            |x, _, _, o| *o = *x,
+            |_, _, _| {},
+            |_| true,
+        )
+        .unwrap_err();
+    assert!(matches!(err, SimError::Plant { .. }), "{err}");
+    assert!(err.to_string().contains("sample"), "{err}");
+    assert!(
+        ClosedLoop::new(
+            Decay,
+            SimSettings {
+                dt: 0.0,
+                substeps: 1,
+                samples: 1
+            }
+        )
+        .is_err()
+    );
+    assert!(
+        ClosedLoop::new(
+            Decay,
+            SimSettings {
+                dt: 0.5,
+                substeps: 1,
+                samples: 0
+            }
+        )
+        .is_err()
+    );
+}
+
+#[test]
+fn composition_and_increment_adapter() {
+    struct Outer;
+    impl Policy for Outer {
+        type Obs = Vector2<f64>;
+        type Ref = f64;
+        type Out = f64;
+        type Error = String;
+        fn act(&mut self, x: &Vector2<f64>, r: &f64) -> Result<f64, String> {
+            Ok(0.1 * (r - x[0]))
+        }
+    }
+    struct Inner;
+    impl Policy for Inner {
+        type Obs = Vector2<f64>;
+        type Ref = f64;
+        type Out = f64;
+        type Error = String;
+        fn act(&mut self, x: &Vector2<f64>, v: &f64) -> Result<f64, String> {
+            if v.is_nan() {
+                Err("bad reference".into())
+            } else {
+                Ok(3.0 * (v - x[1]))
+            }
+        }
+    }
+    // nu_d = nu + dnu: with x = [pos, vel] = [1, 0.5] and r = 3, dnu = 0.2, nu_d = 0.7.
+    let outer = IncrementOnMeasured::new(Outer, |x: &Vector2<f64>| x[1]);
+    let mut cascade = DualLoop::new(outer, Inner);
+    let u = cascade.act(&Vector2::new(1.0, 0.5), &3.0).unwrap();
+    assert_relative_eq!(
+        *cascade.last_inner_reference().unwrap(),
+        0.7,
+        epsilon = 1e-15
+    );
+    assert_relative_eq!(u, 0.6, epsilon = 1e-14);
+    let err = cascade.act(&Vector2::new(1.0, 0.5), &f64::NAN).unwrap_err();
+    assert_eq!(err.to_string(), "inner loop: bad reference");
+}
+
+#[test]
+fn metrics_against_hand_computed_series() {
+    let t = [0.0, 0.5, 1.0, 1.5, 2.0];
+    let e = [4.0, 3.0, 1.0, 2.0, 2.0];
+    let s = window_stats(&t, &e, 0.5, 2.0).unwrap();
+    assert_eq!(s.count, 3);
+    assert_relative_eq!(s.avg, 2.0);
+    assert_eq!((s.max, s.min), (3.0, 1.0));
+    assert_relative_eq!(s.rmse, ((9.0 + 1.0 + 4.0) / 3.0f64).sqrt());
+    assert!(window_stats(&t, &e, 5.0, 6.0).is_none());
+    assert!(window_stats(&t, &[f64::NAN; 5], 0.0, 3.0).is_none());
+    let d = distance_series(
+        &[[0.0, 0.0, 0.0], [1.0, 2.0, 2.0]],
+        &[[3.0, 4.0, 0.0], [1.0, 2.0, 2.0]],
+    );
+    assert_eq!(d, vec![5.0, 0.0]);
+    let rows = vec![vec![0.0, 1.0], vec![2.0, 1.0], vec![1.0, -1.0]];
+    assert_eq!(total_variation(&rows), vec![3.0, 2.0]);
+    assert_eq!(mean_abs(&rows), vec![1.0, 1.0]);
+    assert_eq!(
+        inter_event_times(&[true, false, false, true, true, false, true]),
+        vec![3, 1, 2]
+    );
+}
