@@ -111,6 +111,25 @@ pub trait Disturbance<const NU: usize> {
     fn at(&mut self, k: usize, t: f64) -> SVector<f64, NU>;
 }
 
+impl<const NU: usize, D: Disturbance<NU> + ?Sized> Disturbance<NU> for Box<D> {
+    fn at(&mut self, k: usize, t: f64) -> SVector<f64, NU> {
+        (**self).at(k, t)
+    }
+}
+
+impl<const NU: usize, A: Actuator<NU> + ?Sized> Actuator<NU> for Box<A> {
+    fn channels(&self) -> usize {
+        (**self).channels()
+    }
+    fn actuate(
+        &mut self,
+        command: &SVector<f64, NU>,
+        channels: &mut [f64],
+    ) -> Result<SVector<f64, NU>, String> {
+        (**self).actuate(command, channels)
+    }
+}
+
 /// No disturbance.
 #[derive(Debug, Clone, Copy, Default)]
 pub struct NoDisturbance;

@@ -125,7 +125,8 @@ pub enum SolveStatus {
     MaxIterations,
     /// Time budget exhausted; the best iterate is returned.
     TimeLimit,
-    /// The QP subproblem stopped early (its own iteration or time limit); its last iterate is used.
+    /// The QP subproblem stopped early (its own iteration or time limit, or a stall); its
+    /// last finite iterate is used.
     QpNotConverged,
 }
 

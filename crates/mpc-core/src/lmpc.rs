@@ -328,7 +328,9 @@ where
         self.has_solution = true;
         let status = match info.status {
             QpStatus::Solved | QpStatus::AlmostSolved => SolveStatus::Converged,
-            QpStatus::MaxIterations | QpStatus::TimeLimit => SolveStatus::QpNotConverged,
+            QpStatus::MaxIterations | QpStatus::TimeLimit | QpStatus::InsufficientProgress => {
+                SolveStatus::QpNotConverged
+            }
         };
         // Cost in the user's terms (constant terms included).
         let mut cost = 0.0;

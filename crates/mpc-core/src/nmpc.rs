@@ -454,7 +454,10 @@ where
             }
             let info = self.solver.solve(&self.qp, &mut self.step)?;
             qp_iterations += info.iterations;
-            qp_early |= matches!(info.status, QpStatus::MaxIterations | QpStatus::TimeLimit);
+            qp_early |= matches!(
+                info.status,
+                QpStatus::MaxIterations | QpStatus::TimeLimit | QpStatus::InsufficientProgress
+            );
             iterations = it + 1;
             let mut step_norm: f64 = 0.0;
             let mut size: f64 = 0.0;

@@ -174,6 +174,9 @@ pub enum QpStatus {
     MaxIterations,
     /// Time limit reached; the returned iterate is the solver's last.
     TimeLimit,
+    /// The solver stalled short of its tolerance (clarabel's `InsufficientProgress`); the
+    /// returned iterate is its last, finite one.
+    InsufficientProgress,
 }
 
 /// Statistics of one QP solve.
@@ -681,6 +684,7 @@ impl<const NX: usize, const NU: usize> OcpQpSolver<NX, NU> for ClarabelOcpSolver
             SolverStatus::AlmostSolved => QpStatus::AlmostSolved,
             SolverStatus::MaxIterations => QpStatus::MaxIterations,
             SolverStatus::MaxTime => QpStatus::TimeLimit,
+            SolverStatus::InsufficientProgress => QpStatus::InsufficientProgress,
             SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible => {
                 return Err(Error::Infeasible {
                     what: "MPC QP",

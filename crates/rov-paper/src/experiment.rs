@@ -1,0 +1,338 @@
+//! Running the paper's methods on its scenarios, and the tables' metrics.
+
+use crate::controllers::{
+    InnerNmpc, OuterDnn, OuterLmpc, OuterPolicy, SingleLoopNmpc, State, TrackingReference,
+    inner_terminal_set, single_loop_terminal_set, split,
+};
+use crate::{DisturbanceKind, PaperError, Scenario};
+use control_core::Policy;
+use dual_loop::metrics::{ErrorStats, total_variation, window_stats};
+use dual_loop::{
+    Actuator, ClosedLoop, Disturbance, DualLoop, GaussianDisturbance, IncrementOnMeasured,
+    NoDisturbance, SimSettings, Trace,
+};
+use event_trigger::{
+    EventSettings, EventTriggered, HoldPolicy, PredictionDeviation, ReplayFallback,
+    VelocityDeviation,
+};
+use nalgebra::{SVector, Vector5};
+use nn_infer::Mlp;
+use rov_alloc::{PseudoInverse, Saturation, ThrustAllocator, ThrusterLayout};
+use rov_model::{Rov5Dof, VehiclePlant};
+
+/// The methods compared in Sec. 4.2 (plus the DNN's teacher in the dual loop).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Method {
+    /// Single-loop NMPC over [eta; nu].
+    Nmpc,
+    /// Single-loop NMPC with the position-deviation trigger of ref. 28.
+    Enmpc,
+    /// DNN outer loop + NMPC inner loop.
+    DnnNmpc,
+    /// DNN outer loop + velocity-triggered NMPC inner loop (the paper's method).
+    DnnEnmpc,
+    /// LMPC outer loop + NMPC inner loop (the DNN's teacher).
+    LmpcNmpc,
+    /// LMPC outer loop + velocity-triggered NMPC inner loop.
+    LmpcEnmpc,
+}
+
+impl Method {
+    /// The four methods of Tables 2-4, in table order.
+    pub const TABLE: [Method; 4] = [
+        Method::Nmpc,
+        Method::Enmpc,
+        Method::DnnNmpc,
+        Method::DnnEnmpc,
+    ];
+
+    /// Name as the tables print it.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Nmpc => "NMPC",
+            Self::Enmpc => "ENMPC",
+            Self::DnnNmpc => "DNN+NMPC",
+            Self::DnnEnmpc => "DNN+ENMPC",
+            Self::LmpcNmpc => "LMPC+NMPC",
+            Self::LmpcEnmpc => "LMPC+ENMPC",
+        }
+    }
+
+    /// Parses a name as printed by [`Method::name`] (case-insensitive, spaces ignored).
+    ///
+    /// # Errors
+    /// [`PaperError::UnknownMethod`].
+    pub fn parse(s: &str) -> Result<Self, PaperError> {
+        let key: String = s
+            .chars()
+            .filter(|c| !c.is_whitespace())
+            .collect::<String>()
+            .to_uppercase();
+        [
+            Self::Nmpc,
+            Self::Enmpc,
+            Self::DnnNmpc,
+            Self::DnnEnmpc,
+            Self::LmpcNmpc,
+            Self::LmpcEnmpc,
+        ]
+        .into_iter()
+        .find(|m| m.name() == key)
+        .ok_or_else(|| PaperError::UnknownMethod(s.to_string()))
+    }
+
+    /// Whether the method needs the trained DNN.
+    pub fn needs_dnn(self) -> bool {
+        matches!(self, Self::DnnNmpc | Self::DnnEnmpc)
+    }
+}
+
+/// Options of a run.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RunOptions {
+    /// Inner-loop velocity trigger threshold (the paper: 0.01).
+    pub sigma_velocity: f64,
+    /// Single-loop position trigger threshold (the paper: 0.012).
+    pub sigma_position: f64,
+    /// Samples to run (None = the scenario's).
+    pub samples: Option<usize>,
+    /// Steady-state window start for the tables, s.
+    pub window_start: f64,
+}
+
+impl Default for RunOptions {
+    fn default() -> Self {
+        Self {
+            sigma_velocity: 0.01,
+            sigma_position: 0.012,
+            samples: None,
+            window_start: 100.0,
+        }
+    }
+}
+
+/// What one run produced.
+#[derive(Debug, Clone)]
+pub struct RunResult {
+    /// Method.
+    pub method: Method,
+    /// Scenario name.
+    pub scenario: String,
+    /// Every recorded signal.
+    pub trace: Trace<10, 5>,
+    /// Desired positions per sample.
+    pub desired: Vec<[f64; 3]>,
+    /// 3D position error per sample.
+    pub position_error: Vec<f64>,
+    /// Error statistics over [window_start, end).
+    pub window: Option<ErrorStats>,
+    /// Error statistics over the whole run.
+    pub whole: Option<ErrorStats>,
+    /// The steady-state window used.
+    pub window_start: f64,
+    /// Inner-loop (or single-loop) optimisations solved: the iteration counter.
+    pub solves: usize,
+    /// Total variation of each thruster force over the run, N.
+    pub thruster_variation: Vec<f64>,
+    /// Controller failures (sample, message).
+    pub failures: Vec<(usize, String)>,
+}
+
+/// The pseudo-inverse allocation with clipping in front of the plant: the plant receives
+/// B f of the limited thruster forces; the forces are recorded.
+pub struct ThrusterActuator {
+    alloc: PseudoInverse<5, 6>,
+}
+
+impl Default for ThrusterActuator {
+    fn default() -> Self {
+        Self {
+            alloc: PseudoInverse::new(ThrusterLayout::paper(), Saturation::Clip),
+        }
+    }
+}
+
+impl Actuator<5> for ThrusterActuator {
+    fn channels(&self) -> usize {
+        6
+    }
+    fn actuate(
+        &mut self,
+        tau: &Vector5<f64>,
+        channels: &mut [f64],
+    ) -> Result<Vector5<f64>, String> {
+        let a = self.alloc.allocate(tau).map_err(|e| e.to_string())?;
+        channels.copy_from_slice(a.forces.as_slice());
+        Ok(a.realised)
+    }
+}
+
+/// Eq. 41's noise on body X, Y, Z (40 N), seeded.
+fn disturbance(kind: DisturbanceKind) -> Result<Box<dyn Disturbance<5>>, PaperError> {
+    Ok(match kind {
+        DisturbanceKind::GaussianNoise { seed } => Box::new(GaussianDisturbance::new(
+            Vector5::new(40.0, 40.0, 40.0, 0.0, 0.0),
+            seed,
+        )?),
+        _ => Box::new(NoDisturbance),
+    })
+}
+
+fn measured_nu(x: &State) -> Vector5<f64> {
+    split(x).1
+}
+
+type Outer = IncrementOnMeasured<OuterPolicy, fn(&State) -> Vector5<f64>>;
+
+/// One controller of the comparison.
+enum Controller {
+    Single(SingleLoopNmpc),
+    SingleTriggered(EventTriggered<SingleLoopNmpc, PredictionDeviation>),
+    Dual(DualLoop<Outer, InnerNmpc>),
+    DualTriggered(DualLoop<Outer, EventTriggered<InnerNmpc, VelocityDeviation>>),
+}
+
+impl Controller {
+    fn solved_last(&self) -> bool {
+        match self {
+            Self::Single(_) | Self::Dual(_) => true,
+            Self::SingleTriggered(p) => p.last_reason().is_some(),
+            Self::DualTriggered(p) => p.inner().last_reason().is_some(),
+        }
+    }
+}
+
+impl Policy for Controller {
+    type Obs = State;
+    type Ref = TrackingReference;
+    type Out = Vector5<f64>;
+    type Error = String;
+    fn act(&mut self, x: &State, r: &TrackingReference) -> Result<Vector5<f64>, String> {
+        match self {
+            Self::Single(p) => p.act(x, r).map_err(|e| e.to_string()),
+            Self::SingleTriggered(p) => p.act(x, r).map_err(|e| e.to_string()),
+            Self::Dual(p) => p.act(x, r).map_err(|e| e.to_string()),
+            Self::DualTriggered(p) => p.act(x, r).map_err(|e| e.to_string()),
+        }
+    }
+}
+
+fn build(
+    method: Method,
+    vehicle: &Rov5Dof,
+    dnn: Option<&Mlp>,
+    opts: &RunOptions,
+) -> Result<Controller, PaperError> {
+    let outer = |vehicle: &Rov5Dof| -> Result<Outer, PaperError> {
+        let policy = match method {
+            Method::DnnNmpc | Method::DnnEnmpc => {
+                let mlp = dnn.ok_or_else(|| {
+                    PaperError::Setup(format!("{} needs the trained DNN", method.name()))
+                })?;
+                OuterPolicy::Dnn(Box::new(OuterDnn::new(mlp.clone())?))
+            }
+            _ => OuterPolicy::Lmpc(Box::new(OuterLmpc::new(vehicle.clone())?)),
+        };
+        Ok(IncrementOnMeasured::new(
+            policy,
+            measured_nu as fn(&State) -> Vector5<f64>,
+        ))
+    };
+    Ok(match method {
+        Method::Nmpc | Method::Enmpc => {
+            let ts = single_loop_terminal_set(vehicle)?;
+            let nmpc = SingleLoopNmpc::new(vehicle.clone(), &ts)?;
+            if method == Method::Nmpc {
+                Controller::Single(nmpc)
+            } else {
+                let settings = EventSettings {
+                    hold: HoldPolicy::ReplaySequence {
+                        fallback: ReplayFallback::ForceSolve,
+                    },
+                    max_inter_event: None,
+                };
+                Controller::SingleTriggered(EventTriggered::new(
+                    nmpc,
+                    PredictionDeviation::new(opts.sigma_position)?,
+                    settings,
+                )?)
+            }
+        }
+        Method::DnnNmpc | Method::LmpcNmpc => {
+            let ts = inner_terminal_set(vehicle)?;
+            Controller::Dual(DualLoop::new(
+                outer(vehicle)?,
+                InnerNmpc::new(vehicle.clone(), &ts)?,
+            ))
+        }
+        Method::DnnEnmpc | Method::LmpcEnmpc => {
+            let ts = inner_terminal_set(vehicle)?;
+            let trigger = VelocityDeviation::new(opts.sigma_velocity)?.with_measured_offset(5);
+            let inner = EventTriggered::new(
+                InnerNmpc::new(vehicle.clone(), &ts)?,
+                trigger,
+                EventSettings::default(),
+            )?;
+            Controller::DualTriggered(DualLoop::new(outer(vehicle)?, inner))
+        }
+    })
+}
+
+/// Runs `method` on `scenario`.
+///
+/// # Errors
+/// Setup errors (a DNN method without a network), or a run that had to stop (the plant
+/// left its domain); controller failures inside the run are recorded, not raised.
+pub fn run(
+    method: Method,
+    scenario: &Scenario,
+    dnn: Option<&Mlp>,
+    opts: &RunOptions,
+) -> Result<RunResult, PaperError> {
+    let vehicle = scenario.vehicle();
+    let mut controller = build(method, &vehicle, dnn, opts)?;
+    let plant = VehiclePlant::<_, 5, 10>::new(vehicle.clone(), scenario.current())?;
+    let samples = opts.samples.unwrap_or(scenario.samples);
+    let sim = ClosedLoop::new(
+        plant,
+        SimSettings {
+            dt: scenario.ts,
+            substeps: 10,
+            samples,
+        },
+    )?;
+    let x0 = VehiclePlant::<Rov5Dof, 5, 10>::join(&scenario.start, &Vector5::zeros());
+    let mut actuator = ThrusterActuator::default();
+    let mut dist = disturbance(scenario.disturbance)?;
+    let trace = sim.run(
+        x0,
+        &mut controller,
+        &mut actuator,
+        &mut dist,
+        SVector::zeros(),
+        TrackingReference::default(),
+        |x, _k, _t, obs| *obs = *x,
+        |k, _t, r| r.fill(scenario, &vehicle, k),
+        |c| c.solved_last(),
+    )?;
+    let desired: Vec<[f64; 3]> = (0..samples).map(|k| scenario.position(k)).collect();
+    let actual: Vec<[f64; 3]> = trace.x[..samples]
+        .iter()
+        .map(|x| [x[0], x[1], x[2]])
+        .collect();
+    let position_error = dual_loop::metrics::distance_series(&actual, &desired);
+    let end = samples as f64 * scenario.ts;
+    Ok(RunResult {
+        method,
+        scenario: scenario.name.clone(),
+        window: window_stats(&trace.t, &position_error, opts.window_start, end),
+        whole: window_stats(&trace.t, &position_error, 0.0, end),
+        window_start: opts.window_start,
+        solves: trace.solves(),
+        thruster_variation: total_variation(&trace.actuators),
+        failures: trace.failures.clone(),
+        desired,
+        position_error,
+        trace,
+    })
+}
