@@ -171,26 +171,53 @@ impl control_core::Policy for OuterLmpc {
     }
 }
 
-/// The DNN's input (Sec. 3.1.1): [nu(k-1), e(k-1), e(k), nu(k)], e = eta - eta_d (yaw wrapped).
-pub fn dnn_features(
-    nu_prev: &Vector5<f64>,
-    e_prev: &Vector5<f64>,
-    e: &Vector5<f64>,
-    nu: &Vector5<f64>,
-) -> [f64; 20] {
-    let mut f = [0.0; 20];
-    f[..5].copy_from_slice(nu_prev.as_slice());
-    f[5..10].copy_from_slice(e_prev.as_slice());
-    f[10..15].copy_from_slice(e.as_slice());
-    f[15..].copy_from_slice(nu.as_slice());
-    f
+/// The DNN's input (Sec. 3.1.1): [nu(k-1), e(k-1), e(k), nu(k)].
+///
+/// e = eta - eta_d with the yaw error wrapped, and its **position part expressed in the
+/// body frame** of the current attitude: e_p = J1(eta)^T (p - p_d). The paper leaves the
+/// frame open; in the earth frame the map from error to body-velocity increment depends on
+/// the heading, which is not an input, so a network trained on it cannot learn it (measured:
+/// earth-frame features diverged in closed loop once the helix heading left the range the
+/// data covered). docs/reproduction.md records the choice.
+#[derive(Debug, Clone, Default)]
+pub struct FeatureMap {
+    prev: Option<(Vector5<f64>, Vector5<f64>)>,
 }
 
-/// The outer DNN (Sec. 3.1.1): features -> dnu; remembers the previous sample's nu and e
-/// (on the first sample they equal the current ones).
+impl FeatureMap {
+    /// Features for state x and desired pose eta_d; remembers nu and the error for the next
+    /// sample (on the first sample the previous values equal the current ones).
+    pub fn features(&mut self, x: &State, eta_d: &Vector5<f64>) -> [f64; 20] {
+        let (eta, nu) = split(x);
+        let e = pose_error(&eta, eta_d);
+        let (nu_prev, e_prev) = self.prev.unwrap_or((nu, e));
+        self.prev = Some((nu, e));
+        let to_body = |e: &Vector5<f64>| -> Vector5<f64> {
+            let (st, ct) = eta[3].sin_cos();
+            let (sp, cp) = eta[4].sin_cos();
+            let r =
+                nalgebra::Matrix3::new(ct * cp, -sp, st * cp, ct * sp, cp, st * sp, -st, 0.0, ct);
+            let p = r.transpose() * nalgebra::Vector3::new(e[0], e[1], e[2]);
+            Vector5::new(p[0], p[1], p[2], e[3], e[4])
+        };
+        let mut f = [0.0; 20];
+        f[..5].copy_from_slice(nu_prev.as_slice());
+        f[5..10].copy_from_slice(to_body(&e_prev).as_slice());
+        f[10..15].copy_from_slice(to_body(&e).as_slice());
+        f[15..].copy_from_slice(nu.as_slice());
+        f
+    }
+
+    /// Forgets the previous sample.
+    pub fn reset(&mut self) {
+        self.prev = None;
+    }
+}
+
+/// The outer DNN (Sec. 3.1.1): [`FeatureMap`] -> network -> dnu.
 pub struct OuterDnn {
     mlp: Mlp,
-    prev: Option<(Vector5<f64>, Vector5<f64>)>,
+    map: FeatureMap,
     out: [f64; 5],
 }
 
@@ -209,7 +236,7 @@ impl OuterDnn {
         }
         Ok(Self {
             mlp,
-            prev: None,
+            map: FeatureMap::default(),
             out: [0.0; 5],
         })
     }
@@ -221,16 +248,12 @@ impl control_core::Policy for OuterDnn {
     type Out = Vector5<f64>;
     type Error = PaperError;
     fn act(&mut self, x: &State, r: &TrackingReference) -> Result<Vector5<f64>, PaperError> {
-        let (eta, nu) = split(x);
-        let e = pose_error(&eta, &r.poses[0]);
-        let (nu_prev, e_prev) = self.prev.unwrap_or((nu, e));
-        let f = dnn_features(&nu_prev, &e_prev, &e, &nu);
+        let f = self.map.features(x, &r.poses[0]);
         self.mlp.forward(&f, &mut self.out)?;
-        self.prev = Some((nu, e));
         Ok(Vector5::from(self.out))
     }
     fn reset(&mut self) {
-        self.prev = None;
+        self.map.reset();
     }
 }
 

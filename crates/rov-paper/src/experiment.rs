@@ -184,7 +184,8 @@ fn measured_nu(x: &State) -> Vector5<f64> {
 
 type Outer = IncrementOnMeasured<OuterPolicy, fn(&State) -> Vector5<f64>>;
 
-/// One controller of the comparison.
+/// One controller of the comparison (built once per run, so the variants' sizes do not matter).
+#[allow(clippy::large_enum_variant)]
 enum Controller {
     Single(SingleLoopNmpc),
     SingleTriggered(EventTriggered<SingleLoopNmpc, PredictionDeviation>),

@@ -10,7 +10,9 @@
 #![forbid(unsafe_code)]
 
 pub mod controllers;
+pub mod dnn;
 pub mod experiment;
+pub mod report;
 mod scenario;
 
 pub use experiment::{Method, RunOptions, RunResult, run};

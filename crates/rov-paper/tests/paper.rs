@@ -1,0 +1,215 @@
+//! The reproduction layer: short closed-loop runs, the committed network against its
+//! teacher, a golden series, the report generator and bad input.
+
+use rov_paper::report::{TrackingResults, render_report, series_csv, table_csv};
+use rov_paper::*;
+use std::path::Path;
+
+const GOLDEN: &str = "tests/golden/lmpc_nmpc_20_samples.csv";
+
+fn net() -> nn_infer::Mlp {
+    dnn::committed_network().expect("committed weights load")
+}
+
+#[test]
+fn sixty_second_runs_of_the_four_methods_converge_onto_the_helix() {
+    // Measured on this machine (final error at t = 60 s): NMPC 0.108 m, ENMPC 0.102 m,
+    // DNN+NMPC 0.016 m, DNN+ENMPC 0.018 m, all from the 1.41 m initial offset.
+    let sc = Scenario::sec42(DisturbanceKind::None);
+    let opts = RunOptions {
+        samples: Some(120),
+        ..Default::default()
+    };
+    let dnn = net();
+    for (m, bound) in [
+        (Method::Nmpc, 0.25),
+        (Method::Enmpc, 0.25),
+        (Method::DnnNmpc, 0.05),
+        (Method::DnnEnmpc, 0.05),
+    ] {
+        let r = run(m, &sc, Some(&dnn), &opts).unwrap();
+        assert!(r.failures.is_empty(), "{}: {:?}", m.name(), r.failures);
+        assert!(r.position_error[0] > 1.4);
+        let end = *r.position_error.last().unwrap();
+        assert!(end < bound, "{}: error {end} m after 60 s", m.name());
+        assert!(r.solves <= 120 && r.solves > 0);
+        if matches!(m, Method::Nmpc | Method::DnnNmpc) {
+            assert_eq!(r.solves, 120);
+        }
+        // Thrusters within their limits at every sample.
+        for f in &r.trace.actuators {
+            assert!(
+                f[..4].iter().all(|v| v.abs() <= 3600.0 + 1e-9)
+                    && f[4..].iter().all(|v| v.abs() <= 2600.0 + 1e-9)
+            );
+        }
+    }
+}
+
+#[test]
+fn committed_network_matches_its_teacher_on_held_out_inputs() {
+    // A trajectory the network never saw (another seed), driven and labelled by the LMPC.
+    let mut held = dnn::training_scenarios(1, 999).pop().unwrap();
+    held.samples = 200;
+    let data = dnn::generate_dataset(&[held], 1, None).unwrap();
+    let mut mlp = net();
+    let mut y = [0.0; 5];
+    let (mut se, mut ss) = ([0.0; 5], [0.0; 5]);
+    for i in 0..data.len() {
+        mlp.forward(&data.inputs[i * 20..(i + 1) * 20], &mut y)
+            .unwrap();
+        for j in 0..5 {
+            let t = data.targets[i * 5 + j];
+            se[j] += (y[j] - t).powi(2);
+            ss[j] += t * t;
+        }
+    }
+    // Measured: RMS error 0.0085, 0.0052, 0.0030 m/s, 0.0017, 0.0035 rad/s against RMS
+    // targets 0.114, 0.167, 0.113, 0.050, 0.038. Tolerance: 15 % of the target RMS.
+    for j in 0..5 {
+        let (rms_e, rms_t) = (
+            (se[j] / data.len() as f64).sqrt(),
+            (ss[j] / data.len() as f64).sqrt(),
+        );
+        assert!(
+            rms_e < 0.15 * rms_t,
+            "channel {j}: RMS error {rms_e} vs target RMS {rms_t}"
+        );
+    }
+}
+
+fn golden_run() -> RunResult {
+    let sc = Scenario::sec42(DisturbanceKind::None);
+    run(
+        Method::LmpcNmpc,
+        &sc,
+        None,
+        &RunOptions {
+            samples: Some(20),
+            ..Default::default()
+        },
+    )
+    .unwrap()
+}
+
+#[test]
+fn golden_series_replays() {
+    let r = golden_run();
+    let text = std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join(GOLDEN))
+        .expect("golden file");
+    let now = series_csv(&r);
+    let (g, n): (Vec<&str>, Vec<&str>) = (text.lines().collect(), now.lines().collect());
+    assert_eq!(g.len(), n.len());
+    assert_eq!(g[0], n[0]);
+    for (lg, ln) in g.iter().zip(&n).skip(1) {
+        for (a, b) in lg.split(',').zip(ln.split(',')) {
+            let (a, b): (f64, f64) = (a.parse().unwrap(), b.parse().unwrap());
+            assert!(
+                (a - b).abs() <= 1e-8 * a.abs().max(1.0),
+                "{a} vs {b}\n{lg}\n{ln}"
+            );
+        }
+    }
+}
+
+/// Regenerates the golden file (`cargo test -p rov-paper -- --ignored regenerate`).
+#[test]
+#[ignore]
+fn regenerate_golden_series() {
+    let p = Path::new(env!("CARGO_MANIFEST_DIR")).join(GOLDEN);
+    std::fs::create_dir_all(p.parent().unwrap()).unwrap();
+    std::fs::write(p, series_csv(&golden_run())).unwrap();
+}
+
+#[test]
+fn report_generator_on_a_tiny_run() {
+    let opts = RunOptions {
+        samples: Some(8),
+        window_start: 1.0,
+        ..Default::default()
+    };
+    let sc = Scenario::sec42(DisturbanceKind::None);
+    let dnn = net();
+    let rows: Vec<(Method, report::Outcome)> = Method::TABLE
+        .iter()
+        .map(|m| (*m, run(*m, &sc, Some(&dnn), &opts)))
+        .collect();
+    let refs: Vec<_> = rows.iter().map(|(m, o)| (*m, o)).collect();
+    let csv = table_csv(&refs, true);
+    let lines: Vec<&str> = csv.lines().collect();
+    assert_eq!(lines[0], "method,avg_m,max_m,min_m,rmse_m,iterations");
+    assert_eq!(lines.len(), 5);
+    assert!(lines[3].starts_with("DNN+NMPC,") && lines[3].ends_with(",8"));
+    let t = TrackingResults {
+        scenarios: vec![("no_disturbance".into(), rows)],
+    };
+    let md = render_report(&t, &[], &[], &[], None);
+    assert!(md.contains("## Table 2: no disturbance"));
+    assert!(md.contains("| DNN+ENMPC |"));
+    assert!(md.contains("## The paper's claims"));
+    assert!(md.contains("0.0039")); // the paper's DNN+ENMPC average beside ours
+}
+
+#[test]
+fn bad_names_and_missing_networks_are_errors() {
+    assert_eq!(Method::parse("dnn + enmpc").unwrap(), Method::DnnEnmpc);
+    assert!(matches!(
+        Method::parse("PID"),
+        Err(PaperError::UnknownMethod(_))
+    ));
+    let sc = Scenario::sec42(DisturbanceKind::None);
+    let err = run(
+        Method::DnnNmpc,
+        &sc,
+        None,
+        &RunOptions {
+            samples: Some(2),
+            ..Default::default()
+        },
+    )
+    .unwrap_err();
+    assert!(matches!(err, PaperError::Setup(_)), "{err}");
+    let wrong = nn_infer::Mlp::random(
+        &[10, 5],
+        nn_infer::Activation::Relu,
+        nn_infer::Activation::Identity,
+        1,
+    )
+    .unwrap();
+    let err = run(
+        Method::DnnNmpc,
+        &sc,
+        Some(&wrong),
+        &RunOptions {
+            samples: Some(2),
+            ..Default::default()
+        },
+    )
+    .unwrap_err();
+    assert!(err.to_string().contains("20 -> 5"), "{err}");
+    assert!(Scenario::sec41(7).is_none());
+}
+
+#[test]
+fn references_follow_interpretation_md() {
+    let sc = Scenario::sec42(DisturbanceKind::None);
+    // psi_d = -0.02 t for eq. 40, unwrapped past -pi.
+    for k in [0usize, 100, 400, 799] {
+        let t = k as f64 * 0.5;
+        assert!(
+            (sc.pose(k)[4] + 0.02 * t).abs() < 1e-9,
+            "k = {k}: {}",
+            sc.pose(k)[4]
+        );
+        assert_eq!(sc.pose(k)[3], 0.0);
+    }
+    let p = sc.position(10);
+    assert!((p[0] - 6.0 * (0.1f64).sin()).abs() < 1e-12 && (p[2] + 0.2).abs() < 1e-12);
+    // The body velocity: 0.12 m/s along the path, 0.04 m/s up (zeta points down).
+    let nu = sc.body_velocity(37);
+    assert!(
+        (nu[0] - 0.12).abs() < 1e-9 && nu[1].abs() < 1e-9 && (nu[2] + 0.04).abs() < 1e-9,
+        "{nu}"
+    );
+    assert!((nu[4] + 0.02).abs() < 1e-9);
+}

@@ -1,0 +1,84 @@
+//! Sec. 3.1.2, Figs. 4 and 5: training the outer-loop DNN on data from its LMPC teacher.
+//!
+//! 1. Imitation data: LMPC + NMPC closed loops on typical helices (eq. 39, 40) and random
+//!    ones (random helix parameters, position and attitude offsets), two threads.
+//! 2. Two DAgger rounds: the m = 30 student drives, the LMPC labels the states it visits,
+//!    the data are aggregated (plain imitation alone drifts off the teacher's states and
+//!    diverges in closed loop; see docs/reproduction.md).
+//! 3. 20 -> m x 4 (ReLU) -> 5 networks for m in {10, 20, 30, 40} trained on the final data
+//!    with Adam (lr 1e-3) on the MSE; per-epoch training and test (validation) losses go to
+//!    `target/paper/dnn_training/loss.csv` (Figs. 4, 5).
+//!
+//! With `--write-weights` it replaces the committed m = 30 network
+//! `crates/rov-paper/data/dnn_m30.json`.
+//!
+//! Run: `cargo run --release --example dnn_training [-- --write-weights]`
+
+use rov_paper::dnn::{generate_dataset, paper_train_settings, train_network, training_scenarios};
+use std::fmt::Write as _;
+use std::time::Instant;
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let write = std::env::args().any(|a| a == "--write-weights");
+    let out = std::path::Path::new("target/paper/dnn_training");
+    std::fs::create_dir_all(out)?;
+    let t = Instant::now();
+    let scenarios = training_scenarios(29, 11);
+    eprintln!(
+        "imitation data: LMPC on {} trajectories ...",
+        scenarios.len()
+    );
+    let mut data = generate_dataset(&scenarios, 2, None)?;
+    eprintln!(
+        "  {} samples ({:.1} s)",
+        data.len(),
+        t.elapsed().as_secs_f64()
+    );
+    let settings = paper_train_settings();
+    for round in 1..=2 {
+        let (student, _) = train_network(&data, 30, &settings)?;
+        let extra = generate_dataset(&scenarios, 2, Some(&student))?;
+        data.inputs.extend_from_slice(&extra.inputs);
+        data.targets.extend_from_slice(&extra.targets);
+        eprintln!(
+            "DAgger round {round}: +{} samples -> {} ({:.1} s)",
+            extra.len(),
+            data.len(),
+            t.elapsed().as_secs_f64()
+        );
+    }
+    let mut csv = String::from("m,epoch,train_loss,test_loss\n");
+    let mut summary = Vec::new();
+    for m in [10, 20, 30, 40] {
+        let t = Instant::now();
+        let (mlp, report) = train_network(&data, m, &settings)?;
+        for (e, (tr, te)) in report
+            .train_loss
+            .iter()
+            .zip(&report.validation_loss)
+            .enumerate()
+        {
+            writeln!(csv, "{m},{},{tr:e},{te:e}", e + 1)?;
+        }
+        let (tr, te) = (
+            report.train_loss.last().copied().unwrap_or(f64::NAN),
+            report.validation_loss.last().copied().unwrap_or(f64::NAN),
+        );
+        eprintln!(
+            "  m = {m}: train {tr:.3e}, test {te:.3e} ({:.1} s)",
+            t.elapsed().as_secs_f64()
+        );
+        summary.push((m, tr, te));
+        if m == 30 && write {
+            mlp.save_json("crates/rov-paper/data/dnn_m30.json")?;
+            eprintln!("  wrote crates/rov-paper/data/dnn_m30.json");
+        }
+    }
+    std::fs::write(out.join("loss.csv"), csv)?;
+    println!("m,final_train_mse,final_test_mse");
+    for (m, tr, te) in summary {
+        println!("{m},{tr:.4e},{te:.4e}");
+    }
+    println!("wrote {}", out.join("loss.csv").display());
+    Ok(())
+}

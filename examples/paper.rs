@@ -1,0 +1,77 @@
+//! The paper reproduction in one command: Tables 2-4 (Sec. 4.2), Sec. 4.1's four starts,
+//! the trigger-threshold sweep (Figs. 10, 11), the centre-of-mass shift (Sec. 4.2.4), the
+//! DNN's loss history (Figs. 4, 5, when `dnn_training` has run) and the LMPC-vs-DNN timing
+//! of Sec. 3.1.2; writes `target/paper/report.md` with the paper's numbers beside ours.
+//!
+//! Uses the committed m = 30 network; `--retrain` regenerates the data and weights first
+//! (about two minutes).
+//!
+//! Run: `cargo run --release --example paper [-- --retrain]`
+
+use rov_paper::dnn::{
+    committed_network, generate_dataset, paper_train_settings, train_network, training_scenarios,
+};
+use rov_paper::report::{com_shift, multi_start, render_report, threshold_sweep, tracking, write};
+use std::time::Instant;
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let start = Instant::now();
+    let out = std::path::Path::new("target/paper");
+    let retrain = std::env::args().any(|a| a == "--retrain");
+    let dnn = if retrain {
+        eprintln!(
+            "[{:5.1} s] retraining the DNN (imitation + 2 DAgger rounds) ...",
+            start.elapsed().as_secs_f64()
+        );
+        let scenarios = training_scenarios(29, 11);
+        let mut data = generate_dataset(&scenarios, 2, None)?;
+        for _ in 0..2 {
+            let (student, _) = train_network(&data, 30, &paper_train_settings())?;
+            let extra = generate_dataset(&scenarios, 2, Some(&student))?;
+            data.inputs.extend_from_slice(&extra.inputs);
+            data.targets.extend_from_slice(&extra.targets);
+        }
+        train_network(&data, 30, &paper_train_settings())?.0
+    } else {
+        committed_network()?
+    };
+    let mut progress = |m: &str| eprintln!("[{:5.1} s] {m}", start.elapsed().as_secs_f64());
+    let t = tracking(&dnn, out, &mut progress)?;
+    progress("Sec. 4.1: four starts");
+    let multi = multi_start(&dnn, out)?;
+    progress("threshold sweep");
+    let sigmas = [
+        0.002, 0.004, 0.006, 0.008, 0.01, 0.012, 0.014, 0.016, 0.018, 0.02, 0.03,
+    ];
+    let sweep = threshold_sweep(&dnn, &sigmas, out)?;
+    progress("centre-of-mass shift");
+    let com = com_shift(&dnn, out)?;
+    let losses = std::fs::read_to_string(out.join("dnn_training/loss.csv"))
+        .ok()
+        .map(|csv| {
+            // Last epoch per m.
+            let mut last = std::collections::BTreeMap::new();
+            for line in csv.lines().skip(1) {
+                let f: Vec<&str> = line.split(',').collect();
+                if f.len() == 4 {
+                    last.insert(
+                        f[0].parse::<usize>().unwrap_or(0),
+                        (f[1].to_string(), f[2].to_string(), f[3].to_string()),
+                    );
+                }
+            }
+            let mut s = String::from("m, epochs, train MSE, test MSE (normalised outputs)\n");
+            for (m, (e, tr, te)) in last {
+                s.push_str(&format!("{m}, {e}, {tr}, {te}\n"));
+            }
+            s
+        });
+    let report = render_report(&t, &multi, &sweep, &com, losses.as_deref());
+    write(out, "report.md", &report)?;
+    println!("{report}");
+    eprintln!(
+        "[{:5.1} s] wrote target/paper/report.md",
+        start.elapsed().as_secs_f64()
+    );
+    Ok(())
+}
