@@ -75,6 +75,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         }
     }
     std::fs::write(out.join("loss.csv"), csv)?;
+    rov_paper::report::loss_figures(std::path::Path::new("target/paper"))?;
     println!("m,final_train_mse,final_test_mse");
     for (m, tr, te) in summary {
         println!("{m},{tr:.4e},{te:.4e}");

@@ -11,7 +11,9 @@
 use rov_paper::dnn::{
     committed_network, generate_dataset, paper_train_settings, train_network, training_scenarios,
 };
-use rov_paper::report::{com_shift, multi_start, render_report, threshold_sweep, tracking, write};
+use rov_paper::report::{
+    com_shift, lmpc_vs_dnn, multi_start, render_report, threshold_sweep, tracking, write,
+};
 use std::time::Instant;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
@@ -46,6 +48,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let sweep = threshold_sweep(&dnn, &sigmas, out)?;
     progress("centre-of-mass shift");
     let com = com_shift(&dnn, out)?;
+    progress("LMPC vs DNN on 20 sets x 800 inputs (one thread)");
+    let timing = lmpc_vs_dnn(&dnn, 20, out)?;
+    // Figs. 4, 5 when `dnn_training` has produced its loss history.
+    let _ = rov_paper::report::loss_figures(out);
     let losses = std::fs::read_to_string(out.join("dnn_training/loss.csv"))
         .ok()
         .map(|csv| {
@@ -66,7 +72,15 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             }
             s
         });
-    let report = render_report(&t, &multi, &sweep, &com, losses.as_deref());
+    let report = render_report(
+        &t,
+        &multi,
+        &sweep,
+        &com,
+        losses.as_deref(),
+        Some(&timing),
+        out,
+    );
     write(out, "report.md", &report)?;
     println!("{report}");
     eprintln!(

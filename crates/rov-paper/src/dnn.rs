@@ -35,6 +35,17 @@ struct Recorder {
     student: Option<(Mlp, [f64; 5])>,
     map: FeatureMap,
     samples: Arc<Mutex<(Vec<f64>, Vec<f64>)>>,
+    /// Optional shadow network evaluated (not applied) on every input, with timings.
+    shadow: Option<Shadow>,
+}
+
+/// A network evaluated beside the teacher on the same inputs (Sec. 3.1.2's comparison).
+struct Shadow {
+    mlp: Mlp,
+    out: [f64; 5],
+    lmpc_time: Vec<f64>,
+    dnn_time: Vec<f64>,
+    outputs: Vec<([f64; 5], [f64; 5])>,
 }
 
 impl Policy for Recorder {
@@ -43,8 +54,19 @@ impl Policy for Recorder {
     type Out = Vector5<f64>;
     type Error = PaperError;
     fn act(&mut self, x: &State, r: &TrackingReference) -> Result<Vector5<f64>, PaperError> {
+        let t0 = std::time::Instant::now();
         let label = self.lmpc.increment(x, &r.poses)?;
+        let lmpc_time = t0.elapsed().as_secs_f64();
         let f = self.map.features(x, &r.poses[0]);
+        if let Some(sh) = &mut self.shadow {
+            let t1 = std::time::Instant::now();
+            sh.mlp.forward(&f, &mut sh.out)?;
+            sh.dnn_time.push(t1.elapsed().as_secs_f64());
+            sh.lmpc_time.push(lmpc_time);
+            let mut l = [0.0; 5];
+            l.copy_from_slice(label.as_slice());
+            sh.outputs.push((l, sh.out));
+        }
         if let Ok(mut s) = self.samples.lock() {
             s.0.extend_from_slice(&f);
             s.1.extend_from_slice(label.as_slice());
@@ -132,6 +154,7 @@ pub fn generate_dataset(
                             student: student.map(|m| (m.clone(), [0.0; 5])),
                             map: FeatureMap::default(),
                             samples: Arc::clone(&local),
+                            shadow: None,
                         };
                         let outer = IncrementOnMeasured::new(
                             recorder,
@@ -238,4 +261,87 @@ pub fn train_network(
         upper: lim.to_vec(),
     })?;
     Ok((mlp, report))
+}
+
+/// Sec. 3.1.2's comparison: on each scenario the LMPC drives and labels, and `dnn` is
+/// evaluated on the same inputs. Returns per scenario (LMPC solve times, DNN forward
+/// times, (LMPC, DNN) output pairs). Runs on one thread so the timings are not disturbed.
+///
+/// # Errors
+/// Setup or run errors.
+pub fn compare_with_teacher(
+    dnn: &Mlp,
+    scenarios: &[Scenario],
+) -> Result<Vec<TeacherComparison>, PaperError> {
+    let vehicle = Rov5Dof::paper();
+    let ts = inner_terminal_set(&vehicle)?;
+    let mut out = Vec::with_capacity(scenarios.len());
+    for sc in scenarios {
+        let local = Arc::new(Mutex::new((Vec::new(), Vec::new())));
+        let recorder = Recorder {
+            lmpc: OuterLmpc::new(vehicle.clone())?,
+            student: None,
+            map: FeatureMap::default(),
+            samples: Arc::clone(&local),
+            shadow: Some(Shadow {
+                mlp: dnn.clone(),
+                out: [0.0; 5],
+                lmpc_time: Vec::new(),
+                dnn_time: Vec::new(),
+                outputs: Vec::new(),
+            }),
+        };
+        let outer = IncrementOnMeasured::new(
+            recorder,
+            (|x: &State| split(x).1) as fn(&State) -> Vector5<f64>,
+        );
+        let mut policy = DualLoop::new(outer, InnerNmpc::new(vehicle.clone(), &ts)?);
+        let plant = VehiclePlant::<_, 5, 10>::new(vehicle.clone(), sc.current())?;
+        let sim = ClosedLoop::new(
+            plant,
+            SimSettings {
+                dt: sc.ts,
+                substeps: 10,
+                samples: sc.samples,
+            },
+        )?;
+        let x0 = VehiclePlant::<Rov5Dof, 5, 10>::join(&sc.start, &Vector5::zeros());
+        sim.run(
+            x0,
+            &mut policy,
+            &mut ThrusterActuator::default(),
+            &mut NoDisturbance,
+            SVector::zeros(),
+            TrackingReference::default(),
+            |x, _, _, o| *o = *x,
+            |k, _, r| r.fill(sc, &vehicle, k),
+            |_| true,
+        )?;
+        let sh = policy
+            .outer_mut()
+            .inner_mut()
+            .shadow
+            .take()
+            .ok_or_else(|| PaperError::Setup("shadow network missing".into()))?;
+        out.push(TeacherComparison {
+            scenario: sc.name.clone(),
+            lmpc_time: sh.lmpc_time,
+            dnn_time: sh.dnn_time,
+            outputs: sh.outputs,
+        });
+    }
+    Ok(out)
+}
+
+/// One scenario of [`compare_with_teacher`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct TeacherComparison {
+    /// Scenario name.
+    pub scenario: String,
+    /// Wall-clock time of every LMPC solve, s.
+    pub lmpc_time: Vec<f64>,
+    /// Wall-clock time of every DNN forward pass, s.
+    pub dnn_time: Vec<f64>,
+    /// (LMPC output, DNN output) per sample.
+    pub outputs: Vec<([f64; 5], [f64; 5])>,
 }

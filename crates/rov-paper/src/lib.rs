@@ -12,6 +12,7 @@
 pub mod controllers;
 pub mod dnn;
 pub mod experiment;
+pub mod plots;
 pub mod report;
 mod scenario;
 

@@ -1,8 +1,10 @@
 //! The experiments behind Tables 2-4 and Figs. 8-29, their CSV files and the report.
 
+use crate::plots::{Line, line_chart, method_color, trajectory_3d};
 use crate::{DisturbanceKind, Method, PaperError, RunOptions, RunResult, Scenario, run};
 use dual_loop::metrics::ErrorStats;
 use nn_infer::Mlp;
+use plotters::style::{Color, Palette, Palette99, RGBColor};
 use std::fmt::Write as _;
 use std::path::Path;
 
@@ -134,6 +136,8 @@ fn fmt_stats(st: Option<ErrorStats>) -> String {
 pub struct TrackingResults {
     /// (scenario name, [(method, outcome)]).
     pub scenarios: Vec<(String, Vec<(Method, Outcome)>)>,
+    /// Figure files written (relative to the output folder).
+    pub figures: Vec<String>,
 }
 
 /// Runs the four table methods (and the LMPC teacher rows) on the three scenarios,
@@ -147,6 +151,7 @@ pub fn tracking(
     progress: &mut dyn FnMut(&str),
 ) -> Result<TrackingResults, PaperError> {
     let mut all = Vec::new();
+    let mut figures: Vec<String> = Vec::new();
     for (i, sc) in table_scenarios().iter().enumerate() {
         let mut rows = Vec::new();
         for m in Method::TABLE
@@ -185,9 +190,13 @@ pub fn tracking(
             &format!("table{}_with_teacher.csv", i + 2),
             &table_csv(&extra, true),
         )?;
+        figures.extend(tracking_figures(out, [12, 17, 22][i], &sc.name, &rows)?);
         all.push((sc.name.clone(), rows));
     }
-    Ok(TrackingResults { scenarios: all })
+    Ok(TrackingResults {
+        scenarios: all,
+        figures,
+    })
 }
 
 /// Sec. 4.1: DNN + NMPC from x1..x4 on eq. 39 (Figs. 8, 9).
@@ -208,6 +217,62 @@ pub fn multi_start(dnn: &Mlp, out: &Path) -> Result<Vec<(String, Outcome)>, Pape
             )?;
         }
         res.push((sc.name.clone(), o));
+    }
+    let ok: Vec<&RunResult> = res.iter().filter_map(|(_, o)| o.as_ref().ok()).collect();
+    if let Some(first) = ok.first() {
+        let mut l3 = vec![(
+            "desired".to_string(),
+            first
+                .desired
+                .iter()
+                .map(|p| (p[0], p[1], p[2]))
+                .collect::<Vec<_>>(),
+            method_color("desired"),
+        )];
+        let colors = [
+            RGBColor(0, 70, 220),
+            RGBColor(220, 0, 0),
+            RGBColor(0, 150, 0),
+            RGBColor(230, 60, 200),
+        ];
+        let mut errs = Vec::new();
+        for (i, r) in ok.iter().enumerate() {
+            l3.push((
+                format!("x{}", i + 1),
+                r.trace
+                    .x
+                    .iter()
+                    .take(r.desired.len())
+                    .map(|x| (x[0], x[1], x[2]))
+                    .collect(),
+                colors[i % 4],
+            ));
+            errs.push(Line {
+                name: format!("x{}", i + 1),
+                color: colors[i % 4],
+                points: r
+                    .trace
+                    .t
+                    .iter()
+                    .copied()
+                    .zip(r.position_error.iter().copied())
+                    .collect(),
+            });
+        }
+        trajectory_3d(
+            &out.join("figures/fig08_multi_start.svg"),
+            "Fig. 8: DNN + NMPC from four starts",
+            &l3,
+        )?;
+        line_chart(
+            &out.join("figures/fig09_multi_start_errors.svg"),
+            "Fig. 9: position errors, DNN + NMPC",
+            "t (s)",
+            "error (m)",
+            &errs,
+            &[],
+            true,
+        )?;
     }
     Ok(res)
 }
@@ -253,6 +318,46 @@ pub fn threshold_sweep(
         res.push((s, o));
     }
     write(&out.join("threshold_sweep"), "sweep.csv", &csv)?;
+    let pts = |f: &dyn Fn(&RunResult) -> f64| {
+        res.iter()
+            .filter_map(|(s, o)| o.as_ref().ok().map(|r| (*s, f(r))))
+            .collect::<Vec<_>>()
+    };
+    let solves = vec![Line {
+        name: "DNN+ENMPC".into(),
+        color: method_color("DNN+ENMPC"),
+        points: pts(&|r| r.solves as f64),
+    }];
+    line_chart(
+        &out.join("figures/fig10_threshold_solves.svg"),
+        "Fig. 10: solves against the threshold",
+        "sigma (m/s)",
+        "solves in 800 samples",
+        &solves,
+        &[],
+        false,
+    )?;
+    let errors = vec![
+        Line {
+            name: "avg".into(),
+            color: RGBColor(0, 70, 220),
+            points: pts(&|r| r.window.map_or(f64::NAN, |w| w.avg)),
+        },
+        Line {
+            name: "max".into(),
+            color: RGBColor(220, 0, 0),
+            points: pts(&|r| r.window.map_or(f64::NAN, |w| w.max)),
+        },
+    ];
+    line_chart(
+        &out.join("figures/fig11_threshold_error.svg"),
+        "Fig. 11: position error against the threshold",
+        "sigma (m/s)",
+        "error in [100, 400) s (m)",
+        &errors,
+        &[],
+        false,
+    )?;
     Ok(res)
 }
 
@@ -274,6 +379,87 @@ pub fn com_shift(dnn: &Mlp, out: &Path) -> Result<Vec<(bool, Outcome)>, PaperErr
         }
         res.push((shift, o));
     }
+    let ok: Vec<(bool, &RunResult)> = res
+        .iter()
+        .filter_map(|(s, o)| o.as_ref().ok().map(|r| (*s, r)))
+        .collect();
+    let label = |s: bool| if s { "CoM shift" } else { "no shift" };
+    let color = |s: bool| {
+        if s {
+            RGBColor(220, 0, 0)
+        } else {
+            RGBColor(0, 70, 220)
+        }
+    };
+    let errs: Vec<Line> = ok
+        .iter()
+        .map(|(s, r)| Line {
+            name: label(*s).into(),
+            color: color(*s),
+            points: r
+                .trace
+                .t
+                .iter()
+                .copied()
+                .zip(r.position_error.iter().copied())
+                .collect(),
+        })
+        .collect();
+    line_chart(
+        &out.join("figures/fig27_com_errors.svg"),
+        "Fig. 27: 3D position error, DNN + ENMPC",
+        "t (s)",
+        "error (m)",
+        &errs,
+        &[],
+        true,
+    )?;
+    let mut thrust = Vec::new();
+    for (s, r) in &ok {
+        for i in 4..6 {
+            thrust.push(Line {
+                name: format!("{} f{}", label(*s), i + 1),
+                color: if i == 4 {
+                    color(*s)
+                } else {
+                    color(*s).mix(0.5).rgb().into_color()
+                },
+                points: r
+                    .trace
+                    .t
+                    .iter()
+                    .zip(&r.trace.actuators)
+                    .map(|(t, f)| (*t, f[i]))
+                    .collect(),
+            });
+        }
+    }
+    line_chart(
+        &out.join("figures/fig28_com_vertical_thrust.svg"),
+        "Fig. 28: vertical thruster forces",
+        "t (s)",
+        "force (N)",
+        &thrust,
+        &[2600.0, -2600.0],
+        false,
+    )?;
+    let iv: Vec<Line> = ok
+        .iter()
+        .map(|(s, r)| Line {
+            name: label(*s).into(),
+            color: color(*s),
+            points: interval_series(r),
+        })
+        .collect();
+    line_chart(
+        &out.join("figures/fig29_com_intervals.svg"),
+        "Fig. 29: inter-event times",
+        "t (s)",
+        "interval (s)",
+        &iv,
+        &[],
+        false,
+    )?;
     Ok(res)
 }
 
@@ -297,6 +483,8 @@ pub fn render_report(
     sweep: &[(f64, Outcome)],
     com: &[(bool, Outcome)],
     dnn_losses: Option<&str>,
+    timing: Option<&TimingSummary>,
+    out: &Path,
 ) -> String {
     let mut s = String::new();
     let _ = writeln!(s, "# Reproduction report: DNN + ENMPC for a 5-DOF ROV\n");
@@ -367,7 +555,47 @@ pub fn render_report(
             "\n## Figs. 4, 5: DNN training (final epoch)\n\n```\n{l}```"
         );
     }
+    if let Some(t) = timing {
+        let (lt, dt): (f64, f64) = (
+            t.per_set.iter().map(|p| p.0).sum(),
+            t.per_set.iter().map(|p| p.1).sum(),
+        );
+        let calls = (t.sets * t.inputs_per_set).max(1) as f64;
+        let _ = writeln!(
+            s,
+            "\n## Sec. 3.1.2: LMPC vs DNN on the same inputs (Fig. 6)\n"
+        );
+        let _ = writeln!(
+            s,
+            "{} sets x {} inputs. LMPC (clarabel QP, N = 10): {lt:.3} s in all, {:.1} us per call. DNN (20-30x4-5): {dt:.4} s in all, {:.2} us per call (timer overhead included); {:.0}x faster. The paper (Python): LMPC 6.50 s, DNN 5.33 s per set of 800 (1.2x).",
+            t.sets,
+            t.inputs_per_set,
+            lt / calls * 1e6,
+            dt / calls * 1e6,
+            lt / dt.max(1e-12)
+        );
+        let _ = writeln!(
+            s,
+            "\nRMS difference DNN - LMPC per channel (du, dv, dw in m/s; dq, dr in rad/s): {:.4?}",
+            t.rms_difference
+        );
+    }
     s.push_str(&claims(tracking, com));
+    let _ = writeln!(s, "\n## Figures\n");
+    let mut all: Vec<String> = tracking.figures.clone();
+    if let Ok(rd) = std::fs::read_dir(out.join("figures")) {
+        let mut extra: Vec<String> = rd
+            .filter_map(|e| e.ok())
+            .map(|e| format!("figures/{}", e.file_name().to_string_lossy()))
+            .filter(|f| !all.contains(f))
+            .collect();
+        extra.sort();
+        all.extend(extra);
+    }
+    all.sort();
+    for f in all {
+        let _ = writeln!(s, "- [{f}]({f})");
+    }
     s
 }
 
@@ -492,4 +720,386 @@ fn claims(t: &TrackingResults, com: &[(bool, Outcome)]) -> String {
         );
     }
     s
+}
+
+/// Sec. 3.1.2's timing and Fig. 6: LMPC and DNN on the same inputs, `sets` sets of 800
+/// inputs (the eq. 40 run and random helices).
+#[derive(Debug, Clone, PartialEq)]
+pub struct TimingSummary {
+    /// Sets compared.
+    pub sets: usize,
+    /// Inputs per set.
+    pub inputs_per_set: usize,
+    /// Per set: (LMPC total s, DNN total s).
+    pub per_set: Vec<(f64, f64)>,
+    /// RMS difference of the outputs over all sets, per channel.
+    pub rms_difference: [f64; 5],
+}
+
+/// Runs the comparison and writes `lmpc_vs_dnn/fig6.csv` and `lmpc_vs_dnn/timing.csv`.
+///
+/// # Errors
+/// Run or file errors.
+pub fn lmpc_vs_dnn(dnn: &Mlp, sets: usize, out: &Path) -> Result<TimingSummary, PaperError> {
+    let mut scenarios = vec![Scenario::sec42(DisturbanceKind::None)];
+    for mut s in crate::dnn::training_scenarios(sets.saturating_sub(1), 4242)
+        .into_iter()
+        .skip(3)
+    {
+        s.samples = 800;
+        scenarios.push(s);
+    }
+    let cmp = crate::dnn::compare_with_teacher(dnn, &scenarios)?;
+    let mut fig6 = String::from(
+        "t,lmpc_du,lmpc_dv,lmpc_dw,lmpc_dq,lmpc_dr,dnn_du,dnn_dv,dnn_dw,dnn_dq,dnn_dr\n",
+    );
+    if let Some(first) = cmp.first() {
+        for (k, (l, d)) in first.outputs.iter().enumerate() {
+            let _ = write!(fig6, "{}", k as f64 * 0.5);
+            for v in l.iter().chain(d.iter()) {
+                let _ = write!(fig6, ",{v:.9}");
+            }
+            fig6.push('\n');
+        }
+    }
+    let mut timing = String::from(
+        "set,scenario,inputs,lmpc_total_s,dnn_total_s,lmpc_per_call_us,dnn_per_call_us\n",
+    );
+    let mut per_set = Vec::new();
+    let mut se = [0.0; 5];
+    let mut n = 0usize;
+    for (i, c) in cmp.iter().enumerate() {
+        let (lt, dt): (f64, f64) = (c.lmpc_time.iter().sum(), c.dnn_time.iter().sum());
+        let m = c.lmpc_time.len().max(1) as f64;
+        let _ = writeln!(
+            timing,
+            "{i},{},{},{lt:.6},{dt:.6},{:.2},{:.3}",
+            c.scenario,
+            c.lmpc_time.len(),
+            lt / m * 1e6,
+            dt / m * 1e6
+        );
+        per_set.push((lt, dt));
+        for (l, d) in &c.outputs {
+            for j in 0..5 {
+                se[j] += (l[j] - d[j]).powi(2);
+            }
+            n += 1;
+        }
+    }
+    let dir = out.join("lmpc_vs_dnn");
+    write(&dir, "fig6.csv", &fig6)?;
+    if let Some(first) = cmp.first() {
+        for (j, ch) in ["du", "dv", "dw", "dq", "dr"].iter().enumerate() {
+            let pts = |which: usize| {
+                first
+                    .outputs
+                    .iter()
+                    .enumerate()
+                    .map(|(k, o)| (k as f64 * 0.5, if which == 0 { o.0[j] } else { o.1[j] }))
+                    .collect::<Vec<_>>()
+            };
+            let lines = vec![
+                Line {
+                    name: "LMPC".into(),
+                    color: RGBColor(0, 0, 0),
+                    points: pts(0),
+                },
+                Line {
+                    name: "DNN".into(),
+                    color: RGBColor(230, 60, 200),
+                    points: pts(1),
+                },
+            ];
+            line_chart(
+                &out.join(format!("figures/fig06_{ch}.svg")),
+                &format!("Fig. 6: LMPC vs DNN, {ch}"),
+                "t (s)",
+                ch,
+                &lines,
+                &[],
+                false,
+            )?;
+        }
+    }
+    write(&dir, "timing.csv", &timing)?;
+    Ok(TimingSummary {
+        sets: cmp.len(),
+        inputs_per_set: cmp.first().map_or(0, |c| c.outputs.len()),
+        per_set,
+        rms_difference: se.map(|s| (s / n.max(1) as f64).sqrt()),
+    })
+}
+
+/// Per sample: seconds since the previous solve at a solving sample, 0 elsewhere (the
+/// paper's inter-event plots).
+pub fn interval_series(r: &RunResult) -> Vec<(f64, f64)> {
+    let mut last: Option<usize> = None;
+    let mut out = Vec::with_capacity(r.trace.t.len());
+    for (k, s) in r.trace.steps.iter().enumerate() {
+        let v = if s.solved {
+            let v = last.map_or(0.0, |l| (k - l) as f64 * 0.5);
+            last = Some(k);
+            v
+        } else {
+            0.0
+        };
+        out.push((r.trace.t[k], v));
+    }
+    out
+}
+
+fn line(name: &str, points: Vec<(f64, f64)>) -> Line {
+    Line {
+        name: name.to_string(),
+        color: method_color(name),
+        points,
+    }
+}
+
+/// Figures of one tracking scenario (Figs. 12-16, 17-21 or 22-26); returns the files
+/// written, relative to `out`.
+///
+/// # Errors
+/// Drawing errors.
+pub fn tracking_figures(
+    out: &Path,
+    first_fig: usize,
+    scenario: &str,
+    rows: &[(Method, Outcome)],
+) -> Result<Vec<String>, PaperError> {
+    let runs: Vec<&RunResult> = rows
+        .iter()
+        .filter(|(m, _)| Method::TABLE.contains(m))
+        .filter_map(|(_, o)| o.as_ref().ok())
+        .collect();
+    let mut files = Vec::new();
+    let Some(first) = runs.first() else {
+        return Ok(files);
+    };
+    let dir = out.join("figures");
+    let name = |n: usize, suffix: &str| format!("figures/fig{n:02}_{scenario}{suffix}.svg");
+    // 3D trajectories.
+    let mut l3 = vec![(
+        "desired".to_string(),
+        first
+            .desired
+            .iter()
+            .map(|p| (p[0], p[1], p[2]))
+            .collect::<Vec<_>>(),
+        method_color("desired"),
+    )];
+    for r in &runs {
+        l3.push((
+            r.method.name().to_string(),
+            r.trace
+                .x
+                .iter()
+                .take(r.desired.len())
+                .map(|x| (x[0], x[1], x[2]))
+                .collect(),
+            method_color(r.method.name()),
+        ));
+    }
+    let f = name(first_fig, "");
+    trajectory_3d(
+        &out.join(&f),
+        &format!(
+            "Fig. {first_fig}: 3D tracking ({})",
+            scenario.replace('_', " ")
+        ),
+        &l3,
+    )?;
+    files.push(f);
+    // Position tracking per axis.
+    for (axis, label) in ["xi", "eta", "zeta"].iter().enumerate() {
+        let mut lines = vec![line(
+            "desired",
+            first
+                .desired
+                .iter()
+                .zip(&first.trace.t)
+                .map(|(p, t)| (*t, p[axis]))
+                .collect(),
+        )];
+        for r in &runs {
+            lines.push(line(
+                r.method.name(),
+                r.trace
+                    .t
+                    .iter()
+                    .zip(&r.trace.x)
+                    .map(|(t, x)| (*t, x[axis]))
+                    .collect(),
+            ));
+        }
+        let f = name(first_fig + 1, &format!("_{label}"));
+        line_chart(
+            &out.join(&f),
+            &format!("Fig. {}: {label} tracking", first_fig + 1),
+            "t (s)",
+            &format!("{label} (m)"),
+            &lines,
+            &[],
+            false,
+        )?;
+        files.push(f);
+    }
+    // Errors (log scale shows both the transient and the millimetre steady state).
+    let lines: Vec<Line> = runs
+        .iter()
+        .map(|r| {
+            line(
+                r.method.name(),
+                r.trace
+                    .t
+                    .iter()
+                    .copied()
+                    .zip(r.position_error.iter().copied())
+                    .collect(),
+            )
+        })
+        .collect();
+    let f = name(first_fig + 2, "");
+    line_chart(
+        &out.join(&f),
+        &format!("Fig. {}: 3D position error", first_fig + 2),
+        "t (s)",
+        "error (m)",
+        &lines,
+        &[],
+        true,
+    )?;
+    files.push(f);
+    // Thruster forces with their limits.
+    for r in &runs {
+        let lines: Vec<Line> = (0..6)
+            .map(|i| Line {
+                name: format!("f{}", i + 1),
+                color: Palette99::pick(i).to_rgba().rgb().into_color(),
+                points: r
+                    .trace
+                    .t
+                    .iter()
+                    .zip(&r.trace.actuators)
+                    .map(|(t, f)| (*t, f[i]))
+                    .collect(),
+            })
+            .collect();
+        let f = name(
+            first_fig + 3,
+            &format!("_{}", r.method.name().replace('+', "_")),
+        );
+        line_chart(
+            &out.join(&f),
+            &format!(
+                "Fig. {}: thruster forces, {}",
+                first_fig + 3,
+                r.method.name()
+            ),
+            "t (s)",
+            "force (N)",
+            &lines,
+            &[3600.0, -3600.0, 2600.0, -2600.0],
+            false,
+        )?;
+        files.push(f);
+    }
+    // Trigger intervals.
+    let lines: Vec<Line> = runs
+        .iter()
+        .filter(|r| matches!(r.method, Method::Enmpc | Method::DnnEnmpc))
+        .map(|r| line(r.method.name(), interval_series(r)))
+        .collect();
+    let f = name(first_fig + 4, "");
+    line_chart(
+        &out.join(&f),
+        &format!("Fig. {}: triggering interval", first_fig + 4),
+        "t (s)",
+        "interval (s)",
+        &lines,
+        &[],
+        false,
+    )?;
+    files.push(f);
+    let _ = dir;
+    Ok(files)
+}
+
+trait IntoColor {
+    fn into_color(self) -> RGBColor;
+}
+
+impl IntoColor for (u8, u8, u8) {
+    fn into_color(self) -> RGBColor {
+        RGBColor(self.0, self.1, self.2)
+    }
+}
+
+/// Figs. 4 and 5 from `dnn_training/loss.csv` (training and test loss per epoch, per m).
+///
+/// # Errors
+/// A missing or malformed loss file, drawing errors.
+pub fn loss_figures(out: &Path) -> Result<(), PaperError> {
+    let path = out.join("dnn_training/loss.csv");
+    let text = std::fs::read_to_string(&path)
+        .map_err(|e| PaperError::Setup(format!("{}: {e}", path.display())))?;
+    let mut train: Vec<Line> = Vec::new();
+    let mut test: Vec<Line> = Vec::new();
+    let colors = [
+        RGBColor(0, 150, 0),
+        RGBColor(0, 70, 220),
+        RGBColor(230, 60, 200),
+        RGBColor(220, 0, 0),
+    ];
+    for l in text.lines().skip(1) {
+        let f: Vec<&str> = l.split(',').collect();
+        let parse = |s: &str| {
+            s.parse::<f64>()
+                .map_err(|_| PaperError::Setup(format!("{}: bad number {s:?}", path.display())))
+        };
+        if f.len() != 4 {
+            return Err(PaperError::Setup(format!(
+                "{}: expected 4 columns in {l:?}",
+                path.display()
+            )));
+        }
+        let (m, e, tr, te) = (f[0].to_string(), parse(f[1])?, parse(f[2])?, parse(f[3])?);
+        if train.last().is_none_or(|x| x.name != format!("m = {m}")) {
+            let c = colors[train.len() % 4];
+            train.push(Line {
+                name: format!("m = {m}"),
+                color: c,
+                points: Vec::new(),
+            });
+            test.push(Line {
+                name: format!("m = {m}"),
+                color: c,
+                points: Vec::new(),
+            });
+        }
+        if let (Some(a), Some(b)) = (train.last_mut(), test.last_mut()) {
+            a.points.push((e, tr));
+            b.points.push((e, te));
+        }
+    }
+    line_chart(
+        &out.join("figures/fig04_train_loss.svg"),
+        "Fig. 4: training loss",
+        "epoch",
+        "MSE (normalised)",
+        &train,
+        &[],
+        true,
+    )?;
+    line_chart(
+        &out.join("figures/fig05_test_loss.svg"),
+        "Fig. 5: test loss",
+        "epoch",
+        "MSE (normalised)",
+        &test,
+        &[],
+        true,
+    )?;
+    Ok(())
 }

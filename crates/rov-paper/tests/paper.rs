@@ -142,8 +142,9 @@ fn report_generator_on_a_tiny_run() {
     assert!(lines[3].starts_with("DNN+NMPC,") && lines[3].ends_with(",8"));
     let t = TrackingResults {
         scenarios: vec![("no_disturbance".into(), rows)],
+        figures: vec![],
     };
-    let md = render_report(&t, &[], &[], &[], None);
+    let md = render_report(&t, &[], &[], &[], None, None, Path::new("/nonexistent"));
     assert!(md.contains("## Table 2: no disturbance"));
     assert!(md.contains("| DNN+ENMPC |"));
     assert!(md.contains("## The paper's claims"));

@@ -1,0 +1,220 @@
+//! SVG figures (plotters, with the shipped DejaVu Sans font so no system font library is
+//! needed).
+
+use crate::PaperError;
+use plotters::prelude::*;
+use std::path::Path;
+use std::sync::Once;
+
+static FONT: &[u8] = include_bytes!("../assets/DejaVuSans.ttf");
+static INIT: Once = Once::new();
+
+fn init_font() {
+    INIT.call_once(|| {
+        // The bytes are a valid TrueType file shipped with the crate; a failure would only
+        // drop text from the figures, which the next call reports as a drawing error.
+        let _ = plotters::style::register_font("sans-serif", FontStyle::Normal, FONT);
+    });
+}
+
+/// The paper's colours: NMPC green, ENMPC red, DNN + NMPC blue, DNN + ENMPC pink.
+pub fn method_color(name: &str) -> RGBColor {
+    match name {
+        "NMPC" => RGBColor(0, 150, 0),
+        "ENMPC" => RGBColor(220, 0, 0),
+        "DNN+NMPC" => RGBColor(0, 70, 220),
+        "DNN+ENMPC" => RGBColor(230, 60, 200),
+        "LMPC+NMPC" => RGBColor(120, 120, 120),
+        "LMPC+ENMPC" => RGBColor(60, 60, 60),
+        "desired" | "reference" => RGBColor(0, 0, 0),
+        _ => RGBColor(255, 140, 0),
+    }
+}
+
+/// One line of a chart.
+pub struct Line {
+    /// Legend label.
+    pub name: String,
+    /// Points.
+    pub points: Vec<(f64, f64)>,
+    /// Colour.
+    pub color: RGBColor,
+}
+
+fn err<E: std::fmt::Display>(path: &Path) -> impl Fn(E) -> PaperError + '_ {
+    move |e| PaperError::Setup(format!("figure {}: {e}", path.display()))
+}
+
+fn range(values: impl Iterator<Item = f64>) -> (f64, f64) {
+    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+    for v in values.filter(|v| v.is_finite()) {
+        lo = lo.min(v);
+        hi = hi.max(v);
+    }
+    if !lo.is_finite() {
+        return (0.0, 1.0);
+    }
+    let pad = ((hi - lo) * 0.05).max(1e-9);
+    (lo - pad, hi + pad)
+}
+
+/// A 2D line chart with optional horizontal reference lines (e.g. thrust limits).
+///
+/// # Errors
+/// Drawing or file errors.
+pub fn line_chart(
+    path: &Path,
+    title: &str,
+    x_label: &str,
+    y_label: &str,
+    lines: &[Line],
+    hlines: &[f64],
+    log_y: bool,
+) -> Result<(), PaperError> {
+    init_font();
+    if let Some(dir) = path.parent() {
+        std::fs::create_dir_all(dir).map_err(err(path))?;
+    }
+    let root = SVGBackend::new(path, (900, 520)).into_drawing_area();
+    root.fill(&WHITE).map_err(err(path))?;
+    let (x0, x1) = range(lines.iter().flat_map(|l| l.points.iter().map(|p| p.0)));
+    let ys = lines
+        .iter()
+        .flat_map(|l| l.points.iter().map(|p| p.1))
+        .chain(hlines.iter().copied());
+    let (mut y0, y1) = range(ys);
+    if log_y {
+        let pos_min = lines
+            .iter()
+            .flat_map(|l| l.points.iter().map(|p| p.1))
+            .filter(|v| *v > 0.0)
+            .fold(f64::INFINITY, f64::min);
+        y0 = if pos_min.is_finite() {
+            pos_min * 0.8
+        } else {
+            1e-6
+        };
+        let mut chart = ChartBuilder::on(&root)
+            .caption(title, ("sans-serif", 22))
+            .margin(12)
+            .x_label_area_size(40)
+            .y_label_area_size(70)
+            .build_cartesian_2d(x0..x1, (y0..y1.max(y0 * 10.0)).log_scale())
+            .map_err(err(path))?;
+        chart
+            .configure_mesh()
+            .x_desc(x_label)
+            .y_desc(y_label)
+            .draw()
+            .map_err(err(path))?;
+        for l in lines {
+            let c = l.color;
+            chart
+                .draw_series(LineSeries::new(
+                    l.points.iter().copied().filter(|p| p.1 > 0.0),
+                    c.stroke_width(2),
+                ))
+                .map_err(err(path))?
+                .label(l.name.clone())
+                .legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2))
+                });
+        }
+        chart
+            .configure_series_labels()
+            .background_style(WHITE.mix(0.8))
+            .border_style(BLACK)
+            .draw()
+            .map_err(err(path))?;
+    } else {
+        let mut chart = ChartBuilder::on(&root)
+            .caption(title, ("sans-serif", 22))
+            .margin(12)
+            .x_label_area_size(40)
+            .y_label_area_size(70)
+            .build_cartesian_2d(x0..x1, y0..y1)
+            .map_err(err(path))?;
+        chart
+            .configure_mesh()
+            .x_desc(x_label)
+            .y_desc(y_label)
+            .draw()
+            .map_err(err(path))?;
+        for h in hlines {
+            chart
+                .draw_series(LineSeries::new(
+                    vec![(x0, *h), (x1, *h)],
+                    BLACK.stroke_width(1),
+                ))
+                .map_err(err(path))?;
+        }
+        for l in lines {
+            let c = l.color;
+            chart
+                .draw_series(LineSeries::new(l.points.iter().copied(), c.stroke_width(2)))
+                .map_err(err(path))?
+                .label(l.name.clone())
+                .legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2))
+                });
+        }
+        chart
+            .configure_series_labels()
+            .background_style(WHITE.mix(0.8))
+            .border_style(BLACK)
+            .draw()
+            .map_err(err(path))?;
+    }
+    root.present().map_err(err(path))?;
+    Ok(())
+}
+
+/// A named, coloured 3D polyline (xi, eta, zeta).
+pub type Line3 = (String, Vec<(f64, f64, f64)>, RGBColor);
+
+/// A 3D trajectory chart (xi, eta, zeta).
+///
+/// # Errors
+/// Drawing or file errors.
+pub fn trajectory_3d(path: &Path, title: &str, lines: &[Line3]) -> Result<(), PaperError> {
+    init_font();
+    if let Some(dir) = path.parent() {
+        std::fs::create_dir_all(dir).map_err(err(path))?;
+    }
+    let root = SVGBackend::new(path, (800, 700)).into_drawing_area();
+    root.fill(&WHITE).map_err(err(path))?;
+    let (x0, x1) = range(lines.iter().flat_map(|l| l.1.iter().map(|p| p.0)));
+    let (y0, y1) = range(lines.iter().flat_map(|l| l.1.iter().map(|p| p.1)));
+    let (z0, z1) = range(lines.iter().flat_map(|l| l.1.iter().map(|p| p.2)));
+    let mut chart = ChartBuilder::on(&root)
+        .caption(title, ("sans-serif", 22))
+        .margin(10)
+        .build_cartesian_3d(x0..x1, z0..z1, y0..y1)
+        .map_err(err(path))?;
+    chart.with_projection(|mut p| {
+        p.yaw = 0.6;
+        p.pitch = 0.35;
+        p.scale = 0.85;
+        p.into_matrix()
+    });
+    chart.configure_axes().draw().map_err(err(path))?;
+    for (name, pts, c) in lines {
+        let c = *c;
+        chart
+            .draw_series(LineSeries::new(
+                pts.iter().map(|p| (p.0, p.2, p.1)),
+                c.stroke_width(2),
+            ))
+            .map_err(err(path))?
+            .label(name.clone())
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2)));
+    }
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .draw()
+        .map_err(err(path))?;
+    root.present().map_err(err(path))?;
+    Ok(())
+}

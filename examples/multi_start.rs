@@ -1,0 +1,24 @@
+//! Sec. 4.1, Figs. 8 and 9: DNN + NMPC tracking the eq. 39 helix from the four starts
+//! x1..x4 (nu0 = 0, 400 s). Writes the series to `target/paper/multi_start/` and prints
+//! the steady-state error statistics.
+//!
+//! Run: `cargo run --release --example multi_start`
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let dnn = rov_paper::dnn::committed_network()?;
+    let res = rov_paper::report::multi_start(&dnn, std::path::Path::new("target/paper"))?;
+    println!("start,avg_m,max_m,min_m,rmse_m,iterations");
+    for (name, o) in res {
+        match o {
+            Ok(r) => {
+                let w = r.window.ok_or("empty window")?;
+                println!(
+                    "{name},{:.6},{:.6},{:.6},{:.6},{}",
+                    w.avg, w.max, w.min, w.rmse, r.solves
+                );
+            }
+            Err(e) => println!("{name},stopped: {e}"),
+        }
+    }
+    Ok(())
+}

@@ -1,0 +1,18 @@
+//! Figs. 10 and 11: DNN + ENMPC on eq. 40 without disturbance for a range of trigger
+//! thresholds sigma: solves (the paper's output occurrences) and position error, and where
+//! the vehicle destabilises. Writes `target/paper/threshold_sweep/sweep.csv`.
+//!
+//! Run: `cargo run --release --example threshold_sweep`
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let dnn = rov_paper::dnn::committed_network()?;
+    let sigmas = [
+        0.0, 0.002, 0.004, 0.006, 0.008, 0.01, 0.012, 0.014, 0.016, 0.018, 0.02, 0.03, 0.05,
+    ];
+    rov_paper::report::threshold_sweep(&dnn, &sigmas, std::path::Path::new("target/paper"))?;
+    print!(
+        "{}",
+        std::fs::read_to_string("target/paper/threshold_sweep/sweep.csv")?
+    );
+    Ok(())
+}
