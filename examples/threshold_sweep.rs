@@ -7,7 +7,7 @@
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let dnn = rov_paper::dnn::committed_network()?;
     let sigmas = [
-        0.0, 0.002, 0.004, 0.006, 0.008, 0.01, 0.012, 0.014, 0.016, 0.018, 0.02, 0.03, 0.05,
+        0.0, 0.002, 0.004, 0.006, 0.008, 0.01, 0.012, 0.014, 0.016, 0.018, 0.02, 0.03, 0.05, 0.1,
     ];
     rov_paper::report::threshold_sweep(&dnn, &sigmas, std::path::Path::new("target/paper"))?;
     print!(

@@ -260,12 +260,12 @@ pub fn multi_start(dnn: &Mlp, out: &Path) -> Result<Vec<(String, Outcome)>, Pape
             });
         }
         trajectory_3d(
-            &out.join("figures/fig08_multi_start.svg"),
+            &out.join("multi_start/fig08_multi_start.svg"),
             "Fig. 8: DNN + NMPC from four starts",
             &l3,
         )?;
         line_chart(
-            &out.join("figures/fig09_multi_start_errors.svg"),
+            &out.join("multi_start/fig09_multi_start_errors.svg"),
             "Fig. 9: position errors, DNN + NMPC",
             "t (s)",
             "error (m)",
@@ -329,7 +329,7 @@ pub fn threshold_sweep(
         points: pts(&|r| r.solves as f64),
     }];
     line_chart(
-        &out.join("figures/fig10_threshold_solves.svg"),
+        &out.join("threshold_sweep/fig10_threshold_solves.svg"),
         "Fig. 10: solves against the threshold",
         "sigma (m/s)",
         "solves in 800 samples",
@@ -350,7 +350,7 @@ pub fn threshold_sweep(
         },
     ];
     line_chart(
-        &out.join("figures/fig11_threshold_error.svg"),
+        &out.join("threshold_sweep/fig11_threshold_error.svg"),
         "Fig. 11: position error against the threshold",
         "sigma (m/s)",
         "error in [100, 400) s (m)",
@@ -406,7 +406,7 @@ pub fn com_shift(dnn: &Mlp, out: &Path) -> Result<Vec<(bool, Outcome)>, PaperErr
         })
         .collect();
     line_chart(
-        &out.join("figures/fig27_com_errors.svg"),
+        &out.join("com_shift/fig27_com_errors.svg"),
         "Fig. 27: 3D position error, DNN + ENMPC",
         "t (s)",
         "error (m)",
@@ -435,7 +435,7 @@ pub fn com_shift(dnn: &Mlp, out: &Path) -> Result<Vec<(bool, Outcome)>, PaperErr
         }
     }
     line_chart(
-        &out.join("figures/fig28_com_vertical_thrust.svg"),
+        &out.join("com_shift/fig28_com_vertical_thrust.svg"),
         "Fig. 28: vertical thruster forces",
         "t (s)",
         "force (N)",
@@ -452,7 +452,7 @@ pub fn com_shift(dnn: &Mlp, out: &Path) -> Result<Vec<(bool, Outcome)>, PaperErr
         })
         .collect();
     line_chart(
-        &out.join("figures/fig29_com_intervals.svg"),
+        &out.join("com_shift/fig29_com_intervals.svg"),
         "Fig. 29: inter-event times",
         "t (s)",
         "interval (s)",
@@ -510,6 +510,24 @@ pub fn render_report(
                 format!("{} (extra: the DNN's teacher)", m.name())
             };
             let _ = writeln!(s, "| {label} | {} | {p} |", outcome_line(o));
+        }
+        let poor: Vec<&str> = rows
+            .iter()
+            .filter(|(m, o)| {
+                matches!(m, Method::Nmpc | Method::Enmpc)
+                    && o.as_ref()
+                        .ok()
+                        .and_then(|r| r.window)
+                        .is_some_and(|w| w.avg > 0.25)
+            })
+            .map(|(m, _)| m.name())
+            .collect();
+        if !poor.is_empty() {
+            let _ = writeln!(
+                s,
+                "\n**{} with the paper's weights do not track here.** Q = 300 on the pose against R = 0.01 on tau - tau_ff: an unmodelled force F costs R F^2, and the optimum settles where 300 e^2 balances it (F ~ 360 N of current drag gives e ~ 2 m). No tuned variant is added; the rows are the paper's weights as stated.",
+                poor.join(" and ")
+            );
         }
         let _ = writeln!(s);
     }
@@ -583,16 +601,24 @@ pub fn render_report(
     s.push_str(&claims(tracking, com));
     let _ = writeln!(s, "\n## Figures\n");
     let mut all: Vec<String> = tracking.figures.clone();
-    if let Ok(rd) = std::fs::read_dir(out.join("figures")) {
-        let mut extra: Vec<String> = rd
-            .filter_map(|e| e.ok())
-            .map(|e| format!("figures/{}", e.file_name().to_string_lossy()))
-            .filter(|f| !all.contains(f))
-            .collect();
-        extra.sort();
-        all.extend(extra);
+    for sub in [
+        "dnn_training",
+        "lmpc_vs_dnn",
+        "multi_start",
+        "threshold_sweep",
+        "tracking",
+        "com_shift",
+    ] {
+        if let Ok(rd) = std::fs::read_dir(out.join(sub)) {
+            all.extend(
+                rd.filter_map(|e| e.ok())
+                    .map(|e| format!("{sub}/{}", e.file_name().to_string_lossy()))
+                    .filter(|f| f.ends_with(".svg")),
+            );
+        }
     }
     all.sort();
+    all.dedup();
     for f in all {
         let _ = writeln!(s, "- [{f}]({f})");
     }
@@ -812,7 +838,7 @@ pub fn lmpc_vs_dnn(dnn: &Mlp, sets: usize, out: &Path) -> Result<TimingSummary, 
                 },
             ];
             line_chart(
-                &out.join(format!("figures/fig06_{ch}.svg")),
+                &out.join(format!("lmpc_vs_dnn/fig06_{ch}.svg")),
                 &format!("Fig. 6: LMPC vs DNN, {ch}"),
                 "t (s)",
                 ch,
@@ -877,8 +903,7 @@ pub fn tracking_figures(
     let Some(first) = runs.first() else {
         return Ok(files);
     };
-    let dir = out.join("figures");
-    let name = |n: usize, suffix: &str| format!("figures/fig{n:02}_{scenario}{suffix}.svg");
+    let name = |n: usize, suffix: &str| format!("tracking/fig{n:02}_{scenario}{suffix}.svg");
     // 3D trajectories.
     let mut l3 = vec![(
         "desired".to_string(),
@@ -1022,7 +1047,6 @@ pub fn tracking_figures(
         false,
     )?;
     files.push(f);
-    let _ = dir;
     Ok(files)
 }
 
@@ -1084,7 +1108,7 @@ pub fn loss_figures(out: &Path) -> Result<(), PaperError> {
         }
     }
     line_chart(
-        &out.join("figures/fig04_train_loss.svg"),
+        &out.join("dnn_training/fig04_train_loss.svg"),
         "Fig. 4: training loss",
         "epoch",
         "MSE (normalised)",
@@ -1093,7 +1117,7 @@ pub fn loss_figures(out: &Path) -> Result<(), PaperError> {
         true,
     )?;
     line_chart(
-        &out.join("figures/fig05_test_loss.svg"),
+        &out.join("dnn_training/fig05_test_loss.svg"),
         "Fig. 5: test loss",
         "epoch",
         "MSE (normalised)",

@@ -207,6 +207,26 @@ impl Scenario {
         )
     }
 
+    /// A scenario by name: `no_disturbance`, `gaussian_noise`, `ocean_current` (Sec. 4.2),
+    /// `x1`..`x4` (Sec. 4.1), `no_com_shift`, `com_shift` (Sec. 4.2.4).
+    ///
+    /// # Errors
+    /// [`crate::PaperError::UnknownScenario`] for any other name.
+    pub fn by_name(name: &str) -> Result<Self, crate::PaperError> {
+        Ok(match name {
+            "no_disturbance" => Self::sec42(DisturbanceKind::None),
+            "gaussian_noise" => Self::sec42(DisturbanceKind::GaussianNoise { seed: 41 }),
+            "ocean_current" => Self::sec42(DisturbanceKind::OceanCurrent),
+            "x1" | "x2" | "x3" | "x4" => {
+                Self::sec41(name[1..].parse::<usize>().unwrap_or(1) - 1)
+                    .ok_or_else(|| crate::PaperError::UnknownScenario(name.to_string()))?
+            }
+            "no_com_shift" => Self::sec424(false),
+            "com_shift" => Self::sec424(true),
+            _ => return Err(crate::PaperError::UnknownScenario(name.to_string())),
+        })
+    }
+
     /// Uses a constant heading instead of the tangent.
     pub fn with_heading(mut self, heading: Heading) -> Self {
         self.heading = heading;

@@ -189,6 +189,15 @@ fn bad_names_and_missing_networks_are_errors() {
     .unwrap_err();
     assert!(err.to_string().contains("20 -> 5"), "{err}");
     assert!(Scenario::sec41(7).is_none());
+    assert_eq!(
+        Scenario::by_name("ocean_current").unwrap().disturbance,
+        DisturbanceKind::OceanCurrent
+    );
+    assert_eq!(Scenario::by_name("x3").unwrap().start[2], -1.0);
+    assert!(matches!(
+        Scenario::by_name("hurricane"),
+        Err(PaperError::UnknownScenario(_))
+    ));
 }
 
 #[test]
