@@ -43,7 +43,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let multi = multi_start(&dnn, out)?;
     progress("threshold sweep");
     let sigmas = [
-        0.002, 0.004, 0.006, 0.008, 0.01, 0.012, 0.014, 0.016, 0.018, 0.02, 0.03,
+        0.002, 0.004, 0.006, 0.008, 0.01, 0.012, 0.014, 0.016, 0.018, 0.02, 0.03, 0.05, 0.1,
     ];
     let sweep = threshold_sweep(&dnn, &sigmas, out)?;
     progress("centre-of-mass shift");
