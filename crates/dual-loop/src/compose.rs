@@ -72,6 +72,11 @@ where
         &mut self.inner
     }
 
+    /// Takes the composition apart into (outer, inner).
+    pub fn into_parts(self) -> (O, I) {
+        (self.outer, self.inner)
+    }
+
     /// The reference the outer loop produced at the last sample.
     pub fn last_inner_reference(&self) -> Option<&O::Out> {
         self.last_inner_reference.as_ref()
@@ -129,6 +134,11 @@ impl<O, F> IncrementOnMeasured<O, F> {
     /// The wrapped policy, mutably.
     pub fn inner_mut(&mut self) -> &mut O {
         &mut self.outer
+    }
+
+    /// Unwraps the policy.
+    pub fn into_inner(self) -> O {
+        self.outer
     }
 }
 

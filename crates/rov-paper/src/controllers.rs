@@ -400,16 +400,18 @@ pub struct SingleLoopNmpc {
     reference: Reference<10, 5>,
 }
 
+/// The single loop's state weight: Q = 300 I on the pose, nothing on the velocity.
+fn pose_weight() -> SMatrix<f64, 10, 10> {
+    SMatrix::from_fn(|r, c| if r == c && r < 5 { 300.0 } else { 0.0 })
+}
+
 /// Terminal ingredients of the single-loop NMPC (linearised at rest, pose weights only).
 ///
 /// # Errors
 /// Synthesis errors.
 pub fn single_loop_terminal_set(vehicle: &Rov5Dof) -> Result<TerminalSet<10, 5>, PaperError> {
     let model = Rk4::new(Plant::new(vehicle.clone(), OceanCurrent::None)?, 0.5, 1)?;
-    let mut q = SMatrix::<f64, 10, 10>::zeros();
-    for i in 0..5 {
-        q[(i, i)] = 300.0;
-    }
+    let q = pose_weight();
     let r = SMatrix::<f64, 5, 5>::identity() * 0.01;
     let settings = TerminalSettings {
         directions: 100,
@@ -434,10 +436,7 @@ impl SingleLoopNmpc {
     /// Construction errors.
     pub fn new(vehicle: Rov5Dof, terminal: &TerminalSet<10, 5>) -> Result<Self, PaperError> {
         let model = Rk4::new(Plant::new(vehicle, OceanCurrent::None)?, 0.5, 1)?;
-        let mut q = SMatrix::<f64, 10, 10>::zeros();
-        for i in 0..5 {
-            q[(i, i)] = 300.0;
-        }
+        let q = pose_weight();
         let settings = NmpcSettings {
             horizon: N_INNER,
             q,

@@ -4,16 +4,17 @@
 use crate::controllers::{
     FeatureMap, InnerNmpc, OuterLmpc, State, TrackingReference, inner_terminal_set, split,
 };
-use crate::experiment::ThrusterActuator;
+use crate::experiment::simulate;
 use crate::{DisturbanceKind, Helix, PaperError, Scenario};
 use control_core::Policy;
 use control_core::rng::SplitMix64;
-use dual_loop::{ClosedLoop, DualLoop, IncrementOnMeasured, NoDisturbance, SimSettings};
-use nalgebra::{SVector, Vector5};
+use dual_loop::{DualLoop, IncrementOnMeasured, NoDisturbance};
+use mpc_core::TerminalSet;
+use nalgebra::Vector5;
 pub use nn_infer::Mlp;
 use nn_infer::train::{Dataset, TrainReport, TrainSettings, train};
 use nn_infer::{Activation, Bounds};
-use rov_model::{Rov5Dof, VehiclePlant};
+use rov_model::Rov5Dof;
 use std::sync::{Arc, Mutex};
 
 /// The committed network (m = 30, trained by `cargo run --release --example dnn_training --
@@ -121,6 +122,29 @@ pub fn training_scenarios(count_random: usize, seed: u64) -> Vec<Scenario> {
     out
 }
 
+/// Runs LMPC + NMPC (or the student, see [`Recorder`]) with `recorder` as the outer loop on
+/// `sc`, and returns the recorder. A student's run that leaves the model's domain ends
+/// early and keeps what it recorded.
+fn record(
+    sc: &Scenario,
+    vehicle: &Rov5Dof,
+    ts: &TerminalSet<5, 5>,
+    recorder: Recorder,
+) -> Result<Recorder, PaperError> {
+    let has_student = recorder.student.is_some();
+    let outer = IncrementOnMeasured::new(
+        recorder,
+        (|x: &State| split(x).1) as fn(&State) -> Vector5<f64>,
+    );
+    let mut policy = DualLoop::new(outer, InnerNmpc::new(vehicle.clone(), ts)?);
+    match simulate(sc, sc.samples, &mut policy, &mut NoDisturbance, |_| true) {
+        Ok(_) => {}
+        Err(PaperError::Sim(dual_loop::SimError::Plant { .. })) if has_student => {}
+        Err(e) => return Err(e),
+    }
+    Ok(policy.into_parts().0.into_inner())
+}
+
 /// Runs the dual loop on every scenario (on up to `threads` threads) and collects the
 /// DNN's data set: features [nu(k-1), e(k-1), e(k), nu(k)] -> the LMPC's dnu(k).
 ///
@@ -156,40 +180,7 @@ pub fn generate_dataset(
                             samples: Arc::clone(&local),
                             shadow: None,
                         };
-                        let outer = IncrementOnMeasured::new(
-                            recorder,
-                            (|x: &State| split(x).1) as fn(&State) -> Vector5<f64>,
-                        );
-                        let mut policy =
-                            DualLoop::new(outer, InnerNmpc::new(vehicle.clone(), &ts)?);
-                        let plant = VehiclePlant::<_, 5, 10>::new(vehicle.clone(), sc.current())?;
-                        let sim = ClosedLoop::new(
-                            plant,
-                            SimSettings {
-                                dt: sc.ts,
-                                substeps: 10,
-                                samples: sc.samples,
-                            },
-                        )?;
-                        let x0 = VehiclePlant::<Rov5Dof, 5, 10>::join(&sc.start, &Vector5::zeros());
-                        let outcome = sim.run(
-                            x0,
-                            &mut policy,
-                            &mut ThrusterActuator::default(),
-                            &mut NoDisturbance,
-                            SVector::zeros(),
-                            TrackingReference::default(),
-                            |x, _, _, o| *o = *x,
-                            |k, _, r| r.fill(sc, &vehicle, k),
-                            |_| true,
-                        );
-                        match outcome {
-                            Ok(_) | Err(dual_loop::SimError::Plant { .. }) if student.is_some() => {
-                            }
-                            Ok(_) => {}
-                            Err(e) => return Err(e.into()),
-                        }
-                        drop(policy);
+                        drop(record(sc, &vehicle, &ts, recorder)?);
                         let (x, y) = Arc::try_unwrap(local)
                             .map_err(|_| PaperError::Setup("recorder still shared".into()))?
                             .into_inner()
@@ -291,35 +282,8 @@ pub fn compare_with_teacher(
                 outputs: Vec::new(),
             }),
         };
-        let outer = IncrementOnMeasured::new(
-            recorder,
-            (|x: &State| split(x).1) as fn(&State) -> Vector5<f64>,
-        );
-        let mut policy = DualLoop::new(outer, InnerNmpc::new(vehicle.clone(), &ts)?);
-        let plant = VehiclePlant::<_, 5, 10>::new(vehicle.clone(), sc.current())?;
-        let sim = ClosedLoop::new(
-            plant,
-            SimSettings {
-                dt: sc.ts,
-                substeps: 10,
-                samples: sc.samples,
-            },
-        )?;
-        let x0 = VehiclePlant::<Rov5Dof, 5, 10>::join(&sc.start, &Vector5::zeros());
-        sim.run(
-            x0,
-            &mut policy,
-            &mut ThrusterActuator::default(),
-            &mut NoDisturbance,
-            SVector::zeros(),
-            TrackingReference::default(),
-            |x, _, _, o| *o = *x,
-            |k, _, r| r.fill(sc, &vehicle, k),
-            |_| true,
-        )?;
-        let sh = policy
-            .outer_mut()
-            .inner_mut()
+        let mut recorder = record(sc, &vehicle, &ts, recorder)?;
+        let sh = recorder
             .shadow
             .take()
             .ok_or_else(|| PaperError::Setup("shadow network missing".into()))?;

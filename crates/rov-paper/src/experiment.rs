@@ -279,6 +279,48 @@ fn build(
     })
 }
 
+/// Runs `policy` on `scenario` for `samples` samples: the plant with the scenario's vehicle
+/// and current, RK4 with 10 sub-steps per 0.5 s, the thrusters in front of it, the given
+/// input disturbance, the state measured exactly and the reference filled each sample.
+///
+/// # Errors
+/// A run that had to stop (the plant left its domain).
+pub fn simulate<P, D>(
+    scenario: &Scenario,
+    samples: usize,
+    policy: &mut P,
+    disturbance: &mut D,
+    probe: impl FnMut(&P) -> bool,
+) -> Result<Trace<10, 5>, PaperError>
+where
+    P: Policy<Obs = State, Ref = TrackingReference, Out = Vector5<f64>>,
+    P::Error: core::fmt::Display,
+    D: Disturbance<5>,
+{
+    let vehicle = scenario.vehicle();
+    let plant = VehiclePlant::<_, 5, 10>::new(vehicle.clone(), scenario.current())?;
+    let sim = ClosedLoop::new(
+        plant,
+        SimSettings {
+            dt: scenario.ts,
+            substeps: 10,
+            samples,
+        },
+    )?;
+    let x0 = VehiclePlant::<Rov5Dof, 5, 10>::join(&scenario.start, &Vector5::zeros());
+    Ok(sim.run(
+        x0,
+        policy,
+        &mut ThrusterActuator::default(),
+        disturbance,
+        SVector::zeros(),
+        TrackingReference::default(),
+        |x, _k, _t, obs| *obs = *x,
+        |k, _t, r| r.fill(scenario, &vehicle, k),
+        probe,
+    )?)
+}
+
 /// Runs `method` on `scenario`.
 ///
 /// # Errors
@@ -292,30 +334,11 @@ pub fn run(
 ) -> Result<RunResult, PaperError> {
     let vehicle = scenario.vehicle();
     let mut controller = build(method, &vehicle, dnn, opts)?;
-    let plant = VehiclePlant::<_, 5, 10>::new(vehicle.clone(), scenario.current())?;
     let samples = opts.samples.unwrap_or(scenario.samples);
-    let sim = ClosedLoop::new(
-        plant,
-        SimSettings {
-            dt: scenario.ts,
-            substeps: 10,
-            samples,
-        },
-    )?;
-    let x0 = VehiclePlant::<Rov5Dof, 5, 10>::join(&scenario.start, &Vector5::zeros());
-    let mut actuator = ThrusterActuator::default();
     let mut dist = disturbance(scenario.disturbance)?;
-    let trace = sim.run(
-        x0,
-        &mut controller,
-        &mut actuator,
-        &mut dist,
-        SVector::zeros(),
-        TrackingReference::default(),
-        |x, _k, _t, obs| *obs = *x,
-        |k, _t, r| r.fill(scenario, &vehicle, k),
-        |c| c.solved_last(),
-    )?;
+    let trace = simulate(scenario, samples, &mut controller, &mut dist, |c| {
+        c.solved_last()
+    })?;
     let desired: Vec<[f64; 3]> = (0..samples).map(|k| scenario.position(k)).collect();
     let actual: Vec<[f64; 3]> = trace.x[..samples]
         .iter()
