@@ -11,6 +11,9 @@
 //!   [`Disturbance`] (e.g. [`GaussianDisturbance`], the paper's eq. 41), measurement and
 //!   reference hooks, and a [`Trace`] of every signal, solve flag, controller time and
 //!   failure. A failed controller call holds the previous command and is counted.
+//! - [`faults`]: a fallback chain around any predictive controller (previous plan, then a
+//!   safe input), seeded solver-failure and measurement-dropout injection, a hold-last-valid
+//!   measurement guard and a burst disturbance.
 //! - [`metrics`]: windowed Avg / Max / Min / RMSE (Tables 2-4), total variation, effort,
 //!   inter-event times.
 //!
@@ -51,6 +54,7 @@
 #![forbid(unsafe_code)]
 
 mod compose;
+pub mod faults;
 pub mod metrics;
 mod sim;
 

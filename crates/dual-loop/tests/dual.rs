@@ -298,3 +298,127 @@ fn metrics_against_hand_computed_series() {
         vec![3, 1, 2]
     );
 }
+
+mod fault_layers {
+    use control_core::{Policy, Predictive};
+    use dual_loop::Disturbance;
+    use dual_loop::NoDisturbance;
+    use dual_loop::faults::{
+        BurstDisturbance, Fallback, HoldLastValid, InjectFailures, MeasurementDropout,
+    };
+    use nalgebra::{Vector1, Vector3};
+
+    /// Plans [10 n, 10 n + 1, 10 n + 2] on its n-th successful solve; fails on chosen calls.
+    struct Planner {
+        calls: usize,
+        solves: usize,
+        fail_on: Vec<usize>,
+        plan: Vec<f64>,
+    }
+    impl Policy for Planner {
+        type Obs = f64;
+        type Ref = f64;
+        type Out = f64;
+        type Error = String;
+        fn act(&mut self, _: &f64, _: &f64) -> Result<f64, String> {
+            let c = self.calls;
+            self.calls += 1;
+            if self.fail_on.contains(&c) {
+                return Err("no solution".into());
+            }
+            let b = 10.0 * self.solves as f64;
+            self.solves += 1;
+            self.plan = vec![b, b + 1.0, b + 2.0];
+            Ok(b)
+        }
+    }
+    impl Predictive for Planner {
+        fn planned_outputs(&self) -> &[f64] {
+            &self.plan
+        }
+        fn planned_state(&self, _: usize) -> Option<&[f64]> {
+            None
+        }
+    }
+
+    #[test]
+    fn fallback_uses_the_previous_plan_then_the_safe_input() {
+        let p = Planner {
+            calls: 0,
+            solves: 0,
+            fail_on: vec![1, 2, 3, 4, 6],
+            plan: vec![],
+        };
+        let mut f = Fallback::new(p, |_: &f64, _: &f64| -99.0);
+        let outs: Vec<f64> = (0..7).map(|_| f.act(&0.0, &0.0).unwrap()).collect();
+        // Call 0 solves [0, 1, 2]; 1, 2 replay 1, 2; 3, 4 have no plan left -> safe; 5 solves
+        // [10, 11, 12]; 6 replays 11.
+        assert_eq!(outs, vec![0.0, 1.0, 2.0, -99.0, -99.0, 10.0, 11.0]);
+        let s = f.stats();
+        assert_eq!(
+            (s.calls, s.failures, s.used_previous_plan, s.used_safe_input),
+            (7, 5, 3, 2)
+        );
+        assert!(f.last_failed());
+        assert_eq!(f.planned_outputs(), &[11.0, 12.0]);
+    }
+
+    #[test]
+    fn injected_failures_follow_the_rate_and_leave_the_plan_alone() {
+        let p = Planner {
+            calls: 0,
+            solves: 0,
+            fail_on: vec![],
+            plan: vec![],
+        };
+        let mut inj = InjectFailures::new(p, 0.1, 3);
+        let n = 5000;
+        let failed = (0..n).filter(|_| inj.act(&0.0, &0.0).is_err()).count();
+        assert_eq!(failed, inj.injected());
+        assert!((failed as f64 / n as f64 - 0.1).abs() < 0.015, "{failed}");
+        assert_eq!(inj.inner().calls, n - failed);
+        let mut never = InjectFailures::new(
+            Planner {
+                calls: 0,
+                solves: 0,
+                fail_on: vec![],
+                plan: vec![],
+            },
+            f64::NAN,
+            1,
+        );
+        assert!((0..100).all(|_| never.act(&0.0, &0.0).is_ok()));
+    }
+
+    #[test]
+    fn measurement_guard_holds_the_last_valid_value() {
+        let mut drop = MeasurementDropout::new(1.0, &[1], 0);
+        let mut guard = HoldLastValid::<3>::default();
+        let mut x = Vector3::new(1.0, 2.0, 3.0);
+        assert!(!guard.filter(&mut x));
+        let mut y = Vector3::new(1.5, 2.5, 3.5);
+        drop.apply(&mut y);
+        assert!(y[1].is_nan() && drop.dropped() == 1);
+        assert!(guard.filter(&mut y));
+        assert_eq!(y, Vector3::new(1.5, 2.0, 3.5));
+        assert_eq!(guard.replaced(), 1);
+    }
+
+    #[test]
+    fn burst_adds_its_force_only_inside_its_window() {
+        let mut b = BurstDisturbance {
+            base: NoDisturbance,
+            start: 1.0,
+            end: 2.0,
+            force: Vector1::new(5.0),
+            active_samples: 0,
+        };
+        let v: Vec<f64> = [0.5, 1.0, 1.5, 2.0]
+            .iter()
+            .enumerate()
+            .map(|(k, t)| b.at(k, *t)[0])
+            .collect();
+        assert_eq!(v, vec![0.0, 5.0, 5.0, 0.0]);
+        assert_eq!(b.active_samples, 2);
+    }
+}

@@ -135,6 +135,16 @@ impl<const N: usize, const M: usize> ThrusterLayout<N, M> {
                 });
             }
         }
+        Self::assemble(matrix, lower, upper, dofs)
+    }
+
+    /// Rank check and pseudo-inverse of an already validated matrix and limits.
+    fn assemble(
+        matrix: SMatrix<f64, N, M>,
+        lower: SVector<f64, M>,
+        upper: SVector<f64, M>,
+        dofs: [Dof; N],
+    ) -> Result<Self, Error> {
         // Rank by SVD (nalgebra's SVD needs a dynamic size when N and M are generic).
         let dm = DMatrix::from_column_slice(N, M, matrix.as_slice());
         let sv = dm.singular_values();
@@ -183,6 +193,30 @@ impl<const N: usize, const M: usize> ThrusterLayout<N, M> {
         let lower = SVector::from_fn(|i, _| thrusters[i].min_thrust);
         let upper = SVector::from_fn(|i, _| thrusters[i].max_thrust);
         Self::from_matrix(b, lower, upper, dofs)
+    }
+
+    /// The same layout with thruster `index` out of service: its column of B is zeroed and
+    /// its limits set to [0, 0], so the pseudo-inverse re-allocates the wrench over the
+    /// others (row `index` of B+ becomes zero) and the feasible polytope shrinks to what the
+    /// remaining thrusters can do.
+    ///
+    /// # Errors
+    /// [`Error::InvalidSetting`] for an index out of range, [`Error::RankDeficient`] when
+    /// the remaining thrusters cannot actuate every controlled DOF.
+    pub fn with_disabled(&self, index: usize) -> Result<Self, Error> {
+        if index >= M {
+            return Err(Error::InvalidSetting {
+                name: "disabled thruster index",
+                value: index as f64,
+                reason: "no thruster with this index",
+            });
+        }
+        let mut matrix = self.matrix;
+        matrix.column_mut(index).fill(0.0);
+        let (mut lower, mut upper) = (self.lower, self.upper);
+        lower[index] = 0.0;
+        upper[index] = 0.0;
+        Self::assemble(matrix, lower, upper, self.dofs)
     }
 
     /// The configuration matrix B (tau = B f).

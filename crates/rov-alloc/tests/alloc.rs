@@ -405,3 +405,37 @@ fn asymmetric_limits_shape_the_polytope() {
     assert!(!p.contains(&nalgebra::Vector1::new(-0.1), 0.0));
     let _ = Vector4::<f64>::zeros();
 }
+
+#[test]
+fn a_disabled_thruster_is_re_allocated_around() {
+    let layout = paper();
+    let dead = layout.with_disabled(0).unwrap();
+    let tau = Vector5::new(1500.0, -400.0, 200.0, 50.0, 300.0);
+    let mut alloc = PseudoInverse::new(dead.clone(), Saturation::Clip);
+    let a = alloc.allocate(&tau).unwrap();
+    assert_eq!(a.forces[0], 0.0);
+    // The other three horizontal thrusters still realise X, Y and N exactly.
+    assert!(a.unrealised.amax() < 1e-9, "{}", a.unrealised);
+    assert!(dead.within_limits(&a.forces, 1e-9));
+    // The reachable set shrank: pure surge now saturates sooner.
+    let s_full = layout
+        .feasible_tau_polytope()
+        .unwrap()
+        .scaling(&Vector5::new(1.0, 0.0, 0.0, 0.0, 0.0))
+        .unwrap();
+    let s_dead = dead
+        .feasible_tau_polytope()
+        .unwrap()
+        .scaling(&Vector5::new(1.0, 0.0, 0.0, 0.0, 0.0))
+        .unwrap();
+    assert!(s_dead < s_full);
+    // Losing a vertical thruster leaves heave and pitch coupled through one thruster: rank 4.
+    assert!(matches!(
+        layout.with_disabled(4),
+        Err(Error::RankDeficient { rank: 4, .. })
+    ));
+    assert!(matches!(
+        layout.with_disabled(6),
+        Err(Error::InvalidSetting { .. })
+    ));
+}

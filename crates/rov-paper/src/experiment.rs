@@ -297,6 +297,36 @@ where
     P::Error: core::fmt::Display,
     D: Disturbance<5>,
 {
+    simulate_with(
+        scenario,
+        samples,
+        policy,
+        &mut ThrusterActuator::default(),
+        disturbance,
+        |x, _k, obs| *obs = *x,
+        probe,
+    )
+}
+
+/// [`simulate`] with a given actuator and measurement function (fault injection).
+///
+/// # Errors
+/// A run that had to stop (the plant left its domain).
+pub fn simulate_with<P, A, D>(
+    scenario: &Scenario,
+    samples: usize,
+    policy: &mut P,
+    actuator: &mut A,
+    disturbance: &mut D,
+    mut measure: impl FnMut(&State, usize, &mut State),
+    probe: impl FnMut(&P) -> bool,
+) -> Result<Trace<10, 5>, PaperError>
+where
+    P: Policy<Obs = State, Ref = TrackingReference, Out = Vector5<f64>>,
+    P::Error: core::fmt::Display,
+    A: Actuator<5>,
+    D: Disturbance<5>,
+{
     let vehicle = scenario.vehicle();
     let plant = VehiclePlant::<_, 5, 10>::new(vehicle.clone(), scenario.current())?;
     let sim = ClosedLoop::new(
@@ -311,14 +341,44 @@ where
     Ok(sim.run(
         x0,
         policy,
-        &mut ThrusterActuator::default(),
+        actuator,
         disturbance,
         SVector::zeros(),
         TrackingReference::default(),
-        |x, _k, _t, obs| *obs = *x,
+        |x, k, _t, obs| measure(x, k, obs),
         |k, _t, r| r.fill(scenario, &vehicle, k),
         probe,
     )?)
+}
+
+/// The position-error statistics of a trace against `scenario`.
+pub fn result_from_trace(
+    method: Method,
+    scenario: &Scenario,
+    trace: Trace<10, 5>,
+    window_start: f64,
+) -> RunResult {
+    let samples = trace.t.len();
+    let desired: Vec<[f64; 3]> = (0..samples).map(|k| scenario.position(k)).collect();
+    let actual: Vec<[f64; 3]> = trace.x[..samples]
+        .iter()
+        .map(|x| [x[0], x[1], x[2]])
+        .collect();
+    let position_error = dual_loop::metrics::distance_series(&actual, &desired);
+    let end = samples as f64 * scenario.ts;
+    RunResult {
+        method,
+        scenario: scenario.name.clone(),
+        window: window_stats(&trace.t, &position_error, window_start, end),
+        whole: window_stats(&trace.t, &position_error, 0.0, end),
+        window_start,
+        solves: trace.solves(),
+        thruster_variation: total_variation(&trace.actuators),
+        failures: trace.failures.clone(),
+        desired,
+        position_error,
+        trace,
+    }
 }
 
 /// Runs `method` on `scenario`.
@@ -339,24 +399,10 @@ pub fn run(
     let trace = simulate(scenario, samples, &mut controller, &mut dist, |c| {
         c.solved_last()
     })?;
-    let desired: Vec<[f64; 3]> = (0..samples).map(|k| scenario.position(k)).collect();
-    let actual: Vec<[f64; 3]> = trace.x[..samples]
-        .iter()
-        .map(|x| [x[0], x[1], x[2]])
-        .collect();
-    let position_error = dual_loop::metrics::distance_series(&actual, &desired);
-    let end = samples as f64 * scenario.ts;
-    Ok(RunResult {
+    Ok(result_from_trace(
         method,
-        scenario: scenario.name.clone(),
-        window: window_stats(&trace.t, &position_error, opts.window_start, end),
-        whole: window_stats(&trace.t, &position_error, 0.0, end),
-        window_start: opts.window_start,
-        solves: trace.solves(),
-        thruster_variation: total_variation(&trace.actuators),
-        failures: trace.failures.clone(),
-        desired,
-        position_error,
+        scenario,
         trace,
-    })
+        opts.window_start,
+    ))
 }

@@ -12,6 +12,7 @@
 pub mod controllers;
 pub mod dnn;
 pub mod experiment;
+pub mod faults;
 pub mod plots;
 pub mod report;
 mod scenario;
@@ -29,6 +30,9 @@ pub enum PaperError {
     /// A core error.
     #[error(transparent)]
     Core(#[from] control_core::Error),
+    /// An allocation error.
+    #[error(transparent)]
+    Alloc(#[from] rov_alloc::Error),
     /// An MPC error.
     #[error(transparent)]
     Mpc(#[from] mpc_core::Error),

@@ -223,3 +223,69 @@ fn references_follow_interpretation_md() {
     );
     assert!((nu[4] + 0.02).abs() < 1e-9);
 }
+
+mod robustness {
+    use rov_paper::faults::{FaultOptions, run_with_faults};
+    use rov_paper::{DisturbanceKind, Scenario};
+
+    /// Measured (400 s, eq. 40, steady-state window): no faults 0.0111 m average / 0.0200 m
+    /// max; 10 % failed solves 0.0118 / 0.0246 m (66 injected, all covered by the previous
+    /// plan); dead thruster 1 from 100 s with the allocator told: identical to no fault (the
+    /// other three horizontal thrusters realise X, Y, N exactly); 5 % NaN velocities
+    /// 0.0110 / 0.0194 m (44 samples held). Bound asserted: max error below 0.05 m.
+    #[test]
+    fn dnn_enmpc_survives_the_three_fault_cases() {
+        let dnn = rov_paper::dnn::committed_network().unwrap();
+        let sc = Scenario::sec42(DisturbanceKind::None);
+        let cases = [
+            FaultOptions {
+                solver_failure_rate: 0.1,
+                seed: 1,
+                ..Default::default()
+            },
+            FaultOptions {
+                dead_thruster: Some((0, 100.0, true)),
+                ..Default::default()
+            },
+            FaultOptions {
+                velocity_nan_rate: 0.05,
+                seed: 2,
+                ..Default::default()
+            },
+        ];
+        for (i, f) in cases.iter().enumerate() {
+            let r = run_with_faults(&sc, &dnn, f).unwrap();
+            assert_eq!(r.result.trace.t.len(), 800, "case {i}: the run completes");
+            let w = r.result.window.unwrap();
+            assert!(w.max < 0.05, "case {i}: steady-state max error {}", w.max);
+            match i {
+                0 => {
+                    assert!(
+                        r.injected_failures > 40 && r.injected_failures < 120,
+                        "{}",
+                        r.injected_failures
+                    );
+                    assert_eq!(r.fallback.failures, r.injected_failures);
+                    assert_eq!(
+                        r.fallback.used_previous_plan + r.fallback.used_safe_input,
+                        r.injected_failures
+                    );
+                }
+                1 => {
+                    assert_eq!(r.dead_thruster_samples, 600);
+                    assert!(r.result.trace.actuators[200..].iter().all(|f| f[0] == 0.0));
+                    assert!(
+                        r.max_unrealised < 1e-6,
+                        "told allocator re-allocates: {}",
+                        r.max_unrealised
+                    );
+                }
+                _ => assert!(
+                    r.measurements_held > 20 && r.measurements_held < 70,
+                    "{}",
+                    r.measurements_held
+                ),
+            }
+        }
+    }
+}
