@@ -23,6 +23,30 @@ fn symmetrise<const N: usize>(m: &SMatrix<f64, N, N>) -> SMatrix<f64, N, N> {
     (m + m.transpose()) * 0.5
 }
 
+/// Largest entry magnitude the dense factorisations accept: beyond it products overflow and
+/// nalgebra's eigen and singular-value routines produce NaN (its SVD then panics).
+pub const MAX_ENTRY: f64 = 1e100;
+
+/// Rejects non-finite entries and entries beyond [`MAX_ENTRY`].
+///
+/// # Errors
+/// [`Error::Core`] for NaN or infinity, [`Error::InvalidSetting`] for an entry too large.
+pub fn check_matrix<const R: usize, const C: usize>(
+    what: &'static str,
+    m: &SMatrix<f64, R, C>,
+) -> Result<(), Error> {
+    control_core::check_finite(what, m.as_slice())?;
+    let big = m.amax();
+    if big > MAX_ENTRY {
+        return Err(Error::InvalidSetting {
+            name: what,
+            value: big,
+            reason: "entries beyond 1e100 overflow the dense factorisations",
+        });
+    }
+    Ok(())
+}
+
 /// Checks that a weight matrix is finite, symmetric and positive definite (`definite`) or
 /// semidefinite.
 ///
@@ -33,7 +57,7 @@ pub fn check_weight<const N: usize>(
     m: &SMatrix<f64, N, N>,
     definite: bool,
 ) -> Result<(), Error> {
-    control_core::check_finite(what, m.as_slice())?;
+    check_matrix(what, m)?;
     let scale = m.amax().max(f64::MIN_POSITIVE);
     let asymmetry = (m - m.transpose()).amax();
     if asymmetry > 1e-10 * scale {
@@ -89,8 +113,8 @@ pub fn dlyap<const N: usize>(
     a: &SMatrix<f64, N, N>,
     q: &SMatrix<f64, N, N>,
 ) -> Result<SMatrix<f64, N, N>, Error> {
-    control_core::check_finite("dlyap A", a.as_slice())?;
-    control_core::check_finite("dlyap Q", q.as_slice())?;
+    check_matrix("dlyap A", a)?;
+    check_matrix("dlyap Q", q)?;
     let rho = spectral_radius(a);
     if rho >= 1.0 {
         return Err(Error::NotSchurStable {
@@ -129,8 +153,8 @@ pub fn dlyap_doubling<const N: usize>(
     a: &SMatrix<f64, N, N>,
     q: &SMatrix<f64, N, N>,
 ) -> Result<SMatrix<f64, N, N>, Error> {
-    control_core::check_finite("dlyap A", a.as_slice())?;
-    control_core::check_finite("dlyap Q", q.as_slice())?;
+    check_matrix("dlyap A", a)?;
+    check_matrix("dlyap Q", q)?;
     let rho = spectral_radius(a);
     if rho >= 1.0 {
         return Err(Error::NotSchurStable {
@@ -174,6 +198,8 @@ pub fn check_stabilisable<const NX: usize, const NU: usize>(
     a: &SMatrix<f64, NX, NX>,
     b: &SMatrix<f64, NX, NU>,
 ) -> Result<(), Error> {
+    check_matrix("stabilisability A", a)?;
+    check_matrix("stabilisability B", b)?;
     let scale = a.amax().max(b.amax()).max(1.0);
     for lambda in eigenvalues(a) {
         if lambda.norm() < 1.0 - 1e-9 {
@@ -248,8 +274,8 @@ pub fn dlqr<const NX: usize, const NU: usize>(
     q: &SMatrix<f64, NX, NX>,
     r: &SMatrix<f64, NU, NU>,
 ) -> Result<LqrSolution<NX, NU>, Error> {
-    control_core::check_finite("LQR A", a.as_slice())?;
-    control_core::check_finite("LQR B", b.as_slice())?;
+    check_matrix("LQR A", a)?;
+    check_matrix("LQR B", b)?;
     check_weight("LQR state weight Q", q, false)?;
     check_weight("LQR input weight R", r, true)?;
     check_stabilisable(a, b)?;

@@ -115,6 +115,13 @@ impl<const N: usize, const M: usize> ThrusterLayout<N, M> {
         dofs: [Dof; N],
     ) -> Result<Self, Error> {
         control_core::check_finite("configuration matrix B", matrix.as_slice())?;
+        if matrix.amax() > 1e100 {
+            return Err(Error::InvalidSetting {
+                name: "configuration matrix B entry",
+                value: matrix.amax(),
+                reason: "entries beyond 1e100 overflow the rank check",
+            });
+        }
         for i in 0..M {
             let (lo, up) = (lower[i], upper[i]);
             let reason = if !lo.is_finite() || !up.is_finite() {
