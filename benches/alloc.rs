@@ -32,5 +32,11 @@ fn bench_alloc(c: &mut Criterion) {
     });
 }
 
-criterion_group!(benches, bench_alloc);
+// Criterion's HTML plots need a system font, which the build avoids (rov-paper's plotters
+// uses a shipped font): statistics only.
+criterion_group! {
+    name = benches;
+    config = Criterion::default().without_plots();
+    targets = bench_alloc
+}
 criterion_main!(benches);

@@ -53,5 +53,11 @@ fn bench_model(c: &mut Criterion) {
     );
 }
 
-criterion_group!(benches, bench_model);
+// Criterion's HTML plots need a system font, which the build avoids (rov-paper's plotters
+// uses a shipped font): statistics only.
+criterion_group! {
+    name = benches;
+    config = Criterion::default().without_plots();
+    targets = bench_model
+}
 criterion_main!(benches);

@@ -177,5 +177,11 @@ fn bench_nmpc(c: &mut Criterion) {
     );
 }
 
-criterion_group!(benches, bench_linalg, bench_lmpc, bench_nmpc);
+// Criterion's HTML plots need a system font, which the build avoids (rov-paper's plotters
+// uses a shipped font): statistics only.
+criterion_group! {
+    name = benches;
+    config = Criterion::default().without_plots();
+    targets = bench_linalg, bench_lmpc, bench_nmpc
+}
 criterion_main!(benches);

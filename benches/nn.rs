@@ -33,5 +33,11 @@ fn bench_nn(c: &mut Criterion) {
     });
 }
 
-criterion_group!(benches, bench_nn);
+// Criterion's HTML plots need a system font, which the build avoids (rov-paper's plotters
+// uses a shipped font): statistics only.
+criterion_group! {
+    name = benches;
+    config = Criterion::default().without_plots();
+    targets = bench_nn
+}
 criterion_main!(benches);

@@ -1,0 +1,37 @@
+//! Whole closed-loop runs: 400 s (800 samples) of the eq. 40 scenario without
+//! disturbance, per method, including the plant (RK4, 10 sub-steps per sample), the
+//! allocation and the recording. Controllers use the clarabel QP backend.
+//!
+//! Run: `cargo bench --bench closed_loop`
+
+use criterion::{Criterion, criterion_group, criterion_main};
+use rov_paper::{DisturbanceKind, Method, RunOptions, Scenario, run};
+use std::hint::black_box;
+
+fn bench_closed_loop(c: &mut Criterion) {
+    let dnn = rov_paper::dnn::committed_network().unwrap();
+    let sc = Scenario::sec42(DisturbanceKind::None);
+    let mut group = c.benchmark_group("400 s closed loop");
+    group.sample_size(10);
+    for m in [
+        Method::DnnEnmpc,
+        Method::DnnNmpc,
+        Method::Enmpc,
+        Method::Nmpc,
+        Method::LmpcNmpc,
+    ] {
+        group.bench_function(m.name(), |b| {
+            b.iter(|| run(black_box(m), &sc, Some(&dnn), &RunOptions::default()).unwrap())
+        });
+    }
+    group.finish();
+}
+
+// Criterion's HTML plots need a system font, which the build avoids (rov-paper's plotters
+// uses a shipped font): statistics only.
+criterion_group! {
+    name = benches;
+    config = Criterion::default().without_plots();
+    targets = bench_closed_loop
+}
+criterion_main!(benches);
