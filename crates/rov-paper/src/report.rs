@@ -422,7 +422,7 @@ pub fn com_shift(dnn: &Mlp, out: &Path) -> Result<Vec<(bool, Outcome)>, PaperErr
                 color: if i == 4 {
                     color(*s)
                 } else {
-                    color(*s).mix(0.5).rgb().into_color()
+                    rgb(color(*s).mix(0.5).rgb())
                 },
                 points: r
                     .trace
@@ -1001,7 +1001,7 @@ pub fn tracking_figures(
         let lines: Vec<Line> = (0..6)
             .map(|i| Line {
                 name: format!("f{}", i + 1),
-                color: Palette99::pick(i).to_rgba().rgb().into_color(),
+                color: rgb(Palette99::pick(i).to_rgba().rgb()),
                 points: r
                     .trace
                     .t
@@ -1050,14 +1050,9 @@ pub fn tracking_figures(
     Ok(files)
 }
 
-trait IntoColor {
-    fn into_color(self) -> RGBColor;
-}
-
-impl IntoColor for (u8, u8, u8) {
-    fn into_color(self) -> RGBColor {
-        RGBColor(self.0, self.1, self.2)
-    }
+/// An RGB triple as a plotters colour.
+fn rgb((r, g, b): (u8, u8, u8)) -> RGBColor {
+    RGBColor(r, g, b)
 }
 
 /// Figs. 4 and 5 from `dnn_training/loss.csv` (training and test loss per epoch, per m).
