@@ -336,6 +336,7 @@ pub struct ClarabelOcpSolver<const NX: usize, const NU: usize> {
     q_vec: Vec<f64>,
     b_vec: Vec<f64>,
     col_buf: Vec<(usize, f64)>,
+    grad: Vec<f64>,
 }
 
 impl<const NX: usize, const NU: usize> core::fmt::Debug for ClarabelOcpSolver<NX, NU> {
@@ -368,6 +369,7 @@ impl<const NX: usize, const NU: usize> ClarabelOcpSolver<NX, NU> {
             q_vec: Vec::new(),
             b_vec: Vec::new(),
             col_buf: Vec::new(),
+            grad: Vec::new(),
         })
     }
 
@@ -713,7 +715,10 @@ impl<const NX: usize, const NU: usize> OcpQpSolver<NX, NU> for ClarabelOcpSolver
         }
         // Stationarity P z + q + A^T y (P symmetric, stored upper).
         let nv = Self::nvars(n);
-        let mut grad = self.q_vec.clone();
+        // Reused buffer: the stationarity check does not allocate after the first solve.
+        let grad = &mut self.grad;
+        grad.clear();
+        grad.extend_from_slice(&self.q_vec);
         for col in 0..nv {
             for idx in self.p_colptr[col]..self.p_colptr[col + 1] {
                 let row = self.p_rows[idx];

@@ -290,16 +290,23 @@ impl control_core::Policy for OuterPolicy {
 /// Synthesis errors.
 pub fn inner_terminal_set(vehicle: &Rov5Dof) -> Result<TerminalSet<5, 5>, PaperError> {
     let err = VelocityErrorDynamics::new(vehicle.clone(), Vector5::zeros(), Vector5::zeros())?;
-    let model = Rk4::new(err, 0.5, 1)?;
-    let q = SMatrix::<f64, 5, 5>::identity() * 300.0;
+    terminal_at_rest(&Rk4::new(err, 0.5, 1)?, SMatrix::identity() * 300.0)
+}
+
+/// Theorem 1's ingredients at the origin with R = 0.01 I, the thrust polytope and 100
+/// sampled directions (shared by the inner and single-loop NMPCs).
+fn terminal_at_rest<M: control_core::Linearize<NX, 5>, const NX: usize>(
+    model: &M,
+    q: SMatrix<f64, NX, NX>,
+) -> Result<TerminalSet<NX, 5>, PaperError> {
     let r = SMatrix::<f64, 5, 5>::identity() * 0.01;
     let settings = TerminalSettings {
         directions: 100,
         ..Default::default()
     };
     Ok(TerminalSet::synthesize(
-        &model,
-        &Vector5::zeros(),
+        model,
+        &SVector::zeros(),
         &Vector5::zeros(),
         &q,
         &r,
@@ -411,22 +418,7 @@ fn pose_weight() -> SMatrix<f64, 10, 10> {
 /// Synthesis errors.
 pub fn single_loop_terminal_set(vehicle: &Rov5Dof) -> Result<TerminalSet<10, 5>, PaperError> {
     let model = Rk4::new(Plant::new(vehicle.clone(), OceanCurrent::None)?, 0.5, 1)?;
-    let q = pose_weight();
-    let r = SMatrix::<f64, 5, 5>::identity() * 0.01;
-    let settings = TerminalSettings {
-        directions: 100,
-        ..Default::default()
-    };
-    Ok(TerminalSet::synthesize(
-        &model,
-        &SVector::zeros(),
-        &Vector5::zeros(),
-        &q,
-        &r,
-        &thruster_polytope(),
-        None,
-        &settings,
-    )?)
+    terminal_at_rest(&model, pose_weight())
 }
 
 impl SingleLoopNmpc {

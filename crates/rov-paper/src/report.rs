@@ -645,6 +645,19 @@ fn tv(t: &TrackingResults, scen: usize, m: Method) -> Option<f64> {
         .map(|r| r.thruster_variation.iter().sum())
 }
 
+/// True when there is evidence and all of it agrees.
+fn all(mut v: impl Iterator<Item = bool>) -> bool {
+    v.next().is_some_and(|first| first && v.all(|b| b))
+}
+
+fn verdict(holds: bool) -> &'static str {
+    if holds {
+        "reproduced"
+    } else {
+        "not reproduced"
+    }
+}
+
 fn claims(t: &TrackingResults, com: &[(bool, Outcome)]) -> String {
     let mut s =
         String::from("\n## The paper's claims\n\n| claim | verdict | evidence |\n|---|---|---|\n");
@@ -676,25 +689,16 @@ fn claims(t: &TrackingResults, com: &[(bool, Outcome)]) -> String {
             .collect::<Vec<_>>()
             .join("; ")
     };
-    let all = |v: &[bool]| !v.is_empty() && v.iter().all(|b| *b);
     let _ = writeln!(
         s,
         "| DNN + ENMPC tracks better than the single-loop NMPC and ENMPC | {} | {} |",
-        if all(&better.iter().map(|b| b.1).collect::<Vec<_>>()) {
-            "reproduced"
-        } else {
-            "not reproduced"
-        },
+        verdict(all(better.iter().map(|b| b.1))),
         ev(&better)
     );
     let _ = writeln!(
         s,
         "| DNN + ENMPC needs fewer optimisations than ENMPC | {} | {} |",
-        if all(&fewer.iter().map(|b| b.1).collect::<Vec<_>>()) {
-            "reproduced"
-        } else {
-            "not reproduced"
-        },
+        verdict(all(fewer.iter().map(|b| b.1))),
         fewer
             .iter()
             .map(|(i, _, d, e)| format!("{}: {d} vs {e}", names[*i]))
@@ -704,11 +708,7 @@ fn claims(t: &TrackingResults, com: &[(bool, Outcome)]) -> String {
     let _ = writeln!(
         s,
         "| DNN + ENMPC reduces thruster oscillation compared with ENMPC | {} | total variation of the six thruster forces, N: {} |",
-        if all(&smoother.iter().map(|b| b.1).collect::<Vec<_>>()) {
-            "reproduced"
-        } else {
-            "not reproduced"
-        },
+        verdict(all(smoother.iter().map(|b| b.1))),
         smoother
             .iter()
             .map(|(i, _, a, b)| format!("{}: {a:.0} vs {b:.0}", names[*i]))
@@ -719,11 +719,7 @@ fn claims(t: &TrackingResults, com: &[(bool, Outcome)]) -> String {
         let _ = writeln!(
             s,
             "| the DNN replaces the outer LMPC with little loss | {} | DNN+NMPC {:.4} m vs LMPC+NMPC {:.4} m (no disturbance) |",
-            if d.0 < 3.0 * l.0 + 0.005 {
-                "reproduced"
-            } else {
-                "not reproduced"
-            },
+            verdict(d.0 < 3.0 * l.0 + 0.005),
             d.0,
             l.0
         );
@@ -736,11 +732,7 @@ fn claims(t: &TrackingResults, com: &[(bool, Outcome)]) -> String {
         let _ = writeln!(
             s,
             "| with the CoM shift the error stays below 0.02 m but is larger, and more triggers are needed | {} | max error {ea:.4} vs {eb:.4} m; solves {} vs {} |",
-            if eb < 0.02 && eb >= ea && b.solves >= a.solves {
-                "reproduced"
-            } else {
-                "not reproduced"
-            },
+            verdict(eb < 0.02 && eb >= ea && b.solves >= a.solves),
             a.solves,
             b.solves
         );
