@@ -1,16 +1,34 @@
 //! A forward pass performs zero heap allocations (counting global allocator).
+//!
+//! Only allocations made by the measuring thread are counted: the test harness's own thread
+//! allocates (bookkeeping, output capture) concurrently with the test, and counting those made
+//! the test flaky on a loaded machine.
 #![allow(unsafe_code)] // a global allocator must implement an unsafe trait
 
 use nn_infer::{Activation, Affine, Bounds, Mlp};
 use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicUsize, Ordering};
+use std::cell::Cell;
 
 struct Counting;
-static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
+
+thread_local! {
+    // `const` thread-locals need no lazy initialisation, so touching them inside the
+    // allocator cannot recurse into it.
+    static ALLOCATIONS: Cell<usize> = const { Cell::new(0) };
+}
+
+fn count() {
+    // `try_with`: the slot is gone while the thread is being torn down.
+    let _ = ALLOCATIONS.try_with(|c| c.set(c.get() + 1));
+}
+
+fn allocations() -> usize {
+    ALLOCATIONS.with(Cell::get)
+}
 
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
+        count();
         // SAFETY: forwarding the caller's layout to the system allocator.
         unsafe { System.alloc(layout) }
     }
@@ -19,7 +37,7 @@ unsafe impl GlobalAlloc for Counting {
         unsafe { System.dealloc(ptr, layout) }
     }
     unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
+        count();
         // SAFETY: as above.
         unsafe { System.realloc(ptr, layout, new_size) }
     }
@@ -55,15 +73,24 @@ fn forward_does_not_allocate() {
     let x = [0.3; 20];
     let mut y = [0.0; 5];
     net.forward(&x, &mut y).unwrap(); // warm-up
-    let before = ALLOCATIONS.load(Ordering::SeqCst);
+    let before = allocations();
     for _ in 0..1000 {
         net.forward(std::hint::black_box(&x), &mut y).unwrap();
     }
-    let after = ALLOCATIONS.load(Ordering::SeqCst);
+    let after = allocations();
     assert_eq!(
         after - before,
         0,
         "{} allocations in 1000 forward calls",
         after - before
     );
+}
+
+#[test]
+fn the_counter_sees_allocations_on_this_thread() {
+    // Guards the guard: if counting silently broke, the test above would pass vacuously.
+    let before = allocations();
+    let v: Vec<u64> = std::hint::black_box(vec![7; 64]);
+    assert_eq!(v.len(), 64);
+    assert!(allocations() > before);
 }
