@@ -94,6 +94,12 @@ pub enum Error {
     /// The QP solver rejected its setup data.
     #[error("QP setup failed: {0}")]
     QpSetup(String),
+    /// The chosen solver cannot handle this problem's structure.
+    #[error("unsupported: {what}")]
+    Unsupported {
+        /// What is not supported, and what to use instead.
+        what: &'static str,
+    },
     /// No terminal level alpha > 0 satisfies the requirements.
     #[error("no positive terminal level: {reason}")]
     NoTerminalLevel {

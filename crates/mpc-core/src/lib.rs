@@ -13,8 +13,11 @@
 //!   gain, the discrete Lyapunov P of eq. 32, the polytope level alpha and a nonlinear
 //!   decrease check that shrinks it by bisection.
 //! - [`linalg`]: `dlyap` (two methods), `dlqr` (doubling DARE), stabilisability.
-//! - [`qp`]: the OCP-structured QP, the [`qp::OcpQpSolver`] trait and its clarabel backend
-//!   (sparsity pattern built once from the structure, values updated in place).
+//! - [`qp`]: the OCP-structured QP, the [`qp::OcpQpSolver`] trait, its clarabel backend
+//!   (sparsity pattern built once from the structure, values updated in place) and the
+//!   default dispatcher [`OcpSolver`].
+//! - [`riccati`]: the structure-exploiting backend, a Riccati-recursion interior point
+//!   (the default wherever the QP has no rate limits; clarabel is its reference in tests).
 //!
 //! Both controllers implement [`control_core::Policy`] and expose their predicted
 //! trajectories (`predicted_states`, `predicted_inputs`) for event triggers.
@@ -54,6 +57,7 @@ pub mod linalg;
 mod lmpc;
 mod nmpc;
 pub mod qp;
+pub mod riccati;
 mod terminal;
 
 pub use common::{Reference, SolveInfo, SolveStatus, StateBox, TerminalConstraint};
@@ -61,5 +65,6 @@ pub use error::Error;
 pub use linalg::{LqrSolution, dlqr, dlyap, dlyap_doubling};
 pub use lmpc::{LinearizationMode, Lmpc, LmpcConstraints, LmpcSettings};
 pub use nmpc::{Nmpc, NmpcConstraints, NmpcSettings, SqpMode};
-pub use qp::{ClarabelOcpSolver, ClarabelSettings};
+pub use qp::{ClarabelOcpSolver, ClarabelSettings, OcpSolver, QpBackend, QpSettings};
+pub use riccati::{RiccatiOcpSolver, RiccatiSettings};
 pub use terminal::{TerminalSet, TerminalSettings};

@@ -3,7 +3,7 @@
 use crate::common::{check_horizon, check_input_polytope};
 use crate::linalg::check_weight;
 use crate::qp::{
-    ClarabelOcpSolver, ClarabelSettings, OcpQp, OcpQpSolver, OcpSolution, OcpStructure, QpStatus,
+    OcpQp, OcpQpSolver, OcpSolution, OcpSolver, OcpStructure, QpSettings, QpStatus,
 };
 use crate::{Error, SolveInfo, SolveStatus, StateBox};
 use control_core::{Linearize, Policy, Polytope, Predictive};
@@ -35,7 +35,9 @@ pub struct LmpcSettings<const NU: usize, const NY: usize> {
     /// How the model is linearised.
     pub linearization: LinearizationMode,
     /// QP solver settings.
-    pub qp: ClarabelSettings,
+    /// (Backend choice: [`crate::qp::QpBackend::Auto`] = the Riccati interior point with
+    /// clarabel for what it cannot do.)
+    pub qp: QpSettings,
 }
 
 impl<const NU: usize, const NY: usize> Default for LmpcSettings<NU, NY> {
@@ -45,7 +47,7 @@ impl<const NU: usize, const NY: usize> Default for LmpcSettings<NU, NY> {
             qo: SMatrix::identity() * 10.0,
             ro: SMatrix::identity(),
             linearization: LinearizationMode::Frozen,
-            qp: ClarabelSettings::default(),
+            qp: QpSettings::default(),
         }
     }
 }
@@ -85,7 +87,7 @@ pub struct LmpcConstraints<const NX: usize, const NU: usize> {
 ///
 /// # Allocation
 /// `new` allocates the QP and the trajectories; the first solve builds the solver.
-pub struct Lmpc<M, const NX: usize, const NU: usize, const NY: usize, S = ClarabelOcpSolver<NX, NU>>
+pub struct Lmpc<M, const NX: usize, const NU: usize, const NY: usize, S = OcpSolver<NX, NU>>
 {
     model: M,
     c: SMatrix<f64, NY, NX>,
@@ -102,11 +104,11 @@ pub struct Lmpc<M, const NX: usize, const NU: usize, const NY: usize, S = Clarab
 }
 
 impl<M, const NX: usize, const NU: usize, const NY: usize>
-    Lmpc<M, NX, NU, NY, ClarabelOcpSolver<NX, NU>>
+    Lmpc<M, NX, NU, NY, OcpSolver<NX, NU>>
 where
     M: Linearize<NX, NU>,
 {
-    /// An LMPC with output matrix `c` (y = C x) and the clarabel backend.
+    /// An LMPC with output matrix `c` (y = C x) and the default QP backend ([`crate::qp::QpBackend`]).
     ///
     /// # Errors
     /// Invalid settings or constraints; non-finite C.
@@ -116,7 +118,7 @@ where
         settings: LmpcSettings<NU, NY>,
         constraints: LmpcConstraints<NX, NU>,
     ) -> Result<Self, Error> {
-        let solver = ClarabelOcpSolver::new(settings.qp)?;
+        let solver = OcpSolver::new(settings.qp)?;
         Self::with_solver(model, c, settings, constraints, solver)
     }
 }

@@ -3,7 +3,7 @@
 use crate::common::{check_horizon, check_input_polytope};
 use crate::linalg::{check_weight, cholesky_factor};
 use crate::qp::{
-    ClarabelOcpSolver, ClarabelSettings, OcpQp, OcpQpSolver, OcpSolution, OcpStructure, QpStatus,
+    OcpQp, OcpQpSolver, OcpSolution, OcpSolver, OcpStructure, QpSettings, QpStatus,
 };
 use crate::{Error, Reference, SolveInfo, SolveStatus, StateBox, TerminalConstraint};
 use control_core::{Linearize, Policy, Polytope, Predictive};
@@ -47,7 +47,9 @@ pub struct NmpcSettings<const NX: usize, const NU: usize> {
     /// Start from the shifted previous solution when there is one.
     pub warm_start: bool,
     /// QP solver settings.
-    pub qp: ClarabelSettings,
+    /// (Backend choice: [`crate::qp::QpBackend::Auto`] = the Riccati interior point with
+    /// clarabel for what it cannot do.)
+    pub qp: QpSettings,
 }
 
 impl<const NX: usize, const NU: usize> Default for NmpcSettings<NX, NU> {
@@ -63,7 +65,7 @@ impl<const NX: usize, const NU: usize> Default for NmpcSettings<NX, NU> {
             step_tolerance: 1e-7,
             time_budget: None,
             warm_start: true,
-            qp: ClarabelSettings::default(),
+            qp: QpSettings::default(),
         }
     }
 }
@@ -138,7 +140,7 @@ pub struct NmpcConstraints<const NX: usize, const NU: usize> {
 /// solve builds the QP solver's workspace. Later solves reuse them (the clarabel backend
 /// still allocates internally; a structure-exploiting backend replaces it where speed
 /// matters).
-pub struct Nmpc<M, const NX: usize, const NU: usize, S = ClarabelOcpSolver<NX, NU>> {
+pub struct Nmpc<M, const NX: usize, const NU: usize, S = OcpSolver<NX, NU>> {
     model: M,
     settings: NmpcSettings<NX, NU>,
     constraints: NmpcConstraints<NX, NU>,
@@ -156,11 +158,11 @@ pub struct Nmpc<M, const NX: usize, const NU: usize, S = ClarabelOcpSolver<NX, N
     last: Option<SolveInfo>,
 }
 
-impl<M, const NX: usize, const NU: usize> Nmpc<M, NX, NU, ClarabelOcpSolver<NX, NU>>
+impl<M, const NX: usize, const NU: usize> Nmpc<M, NX, NU, OcpSolver<NX, NU>>
 where
     M: Linearize<NX, NU>,
 {
-    /// An NMPC with the clarabel QP backend.
+    /// An NMPC with the default QP backend ([`crate::qp::QpBackend`]).
     ///
     /// # Errors
     /// Invalid settings or constraints (see [`NmpcSettings::validate`]); a terminal `P`
@@ -170,7 +172,7 @@ where
         settings: NmpcSettings<NX, NU>,
         constraints: NmpcConstraints<NX, NU>,
     ) -> Result<Self, Error> {
-        let solver = ClarabelOcpSolver::new(settings.qp)?;
+        let solver = OcpSolver::new(settings.qp)?;
         Self::with_solver(model, settings, constraints, solver)
     }
 }

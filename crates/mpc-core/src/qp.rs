@@ -638,24 +638,6 @@ impl<const NX: usize, const NU: usize> ClarabelOcpSolver<NX, NU> {
         solver.update_b(&self.b_vec).map_err(map)?;
         Ok(())
     }
-
-    fn check_data(qp: &OcpQp<NX, NU>) -> Result<(), Error> {
-        use control_core::check_finite as fin;
-        fin("QP initial state", qp.x0.as_slice())?;
-        for k in 0..qp.horizon() {
-            fin("QP dynamics A_k", qp.a[k].as_slice())?;
-            fin("QP dynamics B_k", qp.b[k].as_slice())?;
-            fin("QP dynamics c_k", qp.c[k].as_slice())?;
-            fin("QP input weight R_k", qp.r[k].as_slice())?;
-            fin("QP input gradient r_k", qp.rv[k].as_slice())?;
-        }
-        for k in 0..=qp.horizon() {
-            fin("QP state weight Q_k", qp.q[k].as_slice())?;
-            fin("QP state gradient q_k", qp.qv[k].as_slice())?;
-        }
-        fin("QP input bounds", &qp.input_bounds)?;
-        Ok(())
-    }
 }
 
 impl<const NX: usize, const NU: usize> OcpQpSolver<NX, NU> for ClarabelOcpSolver<NX, NU> {
@@ -672,7 +654,7 @@ impl<const NX: usize, const NU: usize> OcpQpSolver<NX, NU> for ClarabelOcpSolver
                 got: sol.u.len(),
             });
         }
-        Self::check_data(qp)?;
+        check_qp_data(qp)?;
         if self.structure.as_ref() == Some(qp.structure()) {
             self.update(qp)?;
         } else {
@@ -739,5 +721,137 @@ impl<const NX: usize, const NU: usize> OcpQpSolver<NX, NU> for ClarabelOcpSolver
             objective: res.obj_val,
             time: Duration::from_secs_f64(res.solve_time.max(0.0)),
         })
+    }
+}
+
+/// Finiteness of the QP data every backend relies on.
+pub(crate) fn check_qp_data<const NX: usize, const NU: usize>(qp: &OcpQp<NX, NU>) -> Result<(), Error> {
+    use control_core::check_finite as fin;
+    fin("QP initial state", qp.x0.as_slice())?;
+    for k in 0..qp.horizon() {
+        fin("QP dynamics A_k", qp.a[k].as_slice())?;
+        fin("QP dynamics B_k", qp.b[k].as_slice())?;
+        fin("QP dynamics c_k", qp.c[k].as_slice())?;
+        fin("QP input weight R_k", qp.r[k].as_slice())?;
+        fin("QP input gradient r_k", qp.rv[k].as_slice())?;
+    }
+    for k in 0..=qp.horizon() {
+        fin("QP state weight Q_k", qp.q[k].as_slice())?;
+        fin("QP state gradient q_k", qp.qv[k].as_slice())?;
+    }
+    fin("QP input bounds", &qp.input_bounds)?;
+    Ok(())
+}
+
+/// Which QP backend an MPC uses.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum QpBackend {
+    /// The Riccati interior point where the structure allows it (everything but rate
+    /// limits), clarabel otherwise; a Riccati solve that does not reach its tolerance (or
+    /// reports infeasibility) is repeated by clarabel, whose status is then final.
+    #[default]
+    Auto,
+    /// Always the Riccati interior point ([`crate::riccati::RiccatiOcpSolver`]).
+    Riccati,
+    /// Always clarabel ([`ClarabelOcpSolver`]).
+    Clarabel,
+}
+
+/// QP settings of [`crate::Nmpc`] and [`crate::Lmpc`]: the backend and both solvers'
+/// settings.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct QpSettings {
+    /// Which backend.
+    pub backend: QpBackend,
+    /// Settings of the Riccati interior point.
+    pub riccati: crate::riccati::RiccatiSettings,
+    /// Settings of clarabel.
+    pub clarabel: ClarabelSettings,
+}
+
+impl QpSettings {
+    /// Checks both solvers' settings.
+    ///
+    /// # Errors
+    /// [`Error::InvalidSetting`].
+    pub fn validate(&self) -> Result<(), Error> {
+        self.riccati.validate()?;
+        self.clarabel.validate()
+    }
+}
+
+/// How many solves each backend of an [`OcpSolver`] answered.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct BackendStats {
+    /// Solves finished by the Riccati interior point.
+    pub riccati: u64,
+    /// Solves finished by clarabel (structure not supported, backend forced, or fallback).
+    pub clarabel: u64,
+    /// Of those, solves that clarabel repeated after the Riccati method fell short.
+    pub fallbacks: u64,
+}
+
+/// The default [`OcpQpSolver`] of the MPC types: dispatches on [`QpSettings::backend`].
+#[derive(Debug)]
+pub struct OcpSolver<const NX: usize, const NU: usize> {
+    backend: QpBackend,
+    riccati: crate::riccati::RiccatiOcpSolver<NX, NU>,
+    clarabel: ClarabelOcpSolver<NX, NU>,
+    stats: BackendStats,
+}
+
+impl<const NX: usize, const NU: usize> OcpSolver<NX, NU> {
+    /// A dispatcher with the given settings (no workspace is built before the first solve).
+    ///
+    /// # Errors
+    /// Invalid settings.
+    pub fn new(settings: QpSettings) -> Result<Self, Error> {
+        Ok(Self {
+            backend: settings.backend,
+            riccati: crate::riccati::RiccatiOcpSolver::new(settings.riccati)?,
+            clarabel: ClarabelOcpSolver::new(settings.clarabel)?,
+            stats: BackendStats::default(),
+        })
+    }
+
+    /// Which backend answered how many solves.
+    pub fn stats(&self) -> &BackendStats {
+        &self.stats
+    }
+}
+
+impl<const NX: usize, const NU: usize> OcpQpSolver<NX, NU> for OcpSolver<NX, NU> {
+    fn solve(
+        &mut self,
+        qp: &OcpQp<NX, NU>,
+        sol: &mut OcpSolution<NX, NU>,
+    ) -> Result<QpInfo, Error> {
+        let supported = crate::riccati::riccati_supports(qp.structure());
+        match self.backend {
+            QpBackend::Clarabel => {
+                self.stats.clarabel += 1;
+                self.clarabel.solve(qp, sol)
+            }
+            QpBackend::Riccati => {
+                self.stats.riccati += 1;
+                self.riccati.solve(qp, sol)
+            }
+            QpBackend::Auto if !supported => {
+                self.stats.clarabel += 1;
+                self.clarabel.solve(qp, sol)
+            }
+            QpBackend::Auto => match self.riccati.solve(qp, sol) {
+                Ok(info) if info.status == QpStatus::Solved => {
+                    self.stats.riccati += 1;
+                    Ok(info)
+                }
+                Ok(_) | Err(Error::Infeasible { .. }) | Err(Error::QpFailed { .. }) => {
+                    self.stats.clarabel += 1;
+                    self.stats.fallbacks += 1;
+                    self.clarabel.solve(qp, sol)
+                }
+                Err(e) => Err(e),
+            },
+        }
     }
 }

@@ -1,0 +1,775 @@
+//! A structure-exploiting backend of [`OcpQpSolver`]: a primal-dual interior-point method
+//! whose Newton systems are solved by a Riccati recursion over the stages (the approach of
+//! HPIPM), so that one iteration costs O(N (NX + NU)^3) instead of a sparse factorisation
+//! of the whole KKT matrix.
+//!
+//! # Method
+//! All inequalities are written g_i(z) <= 0 with slacks s_i >= 0 and multipliers
+//! lambda_i >= 0: the input polytope rows a_i^T u_k - h_k,i, the finite sides of the state
+//! box on x_1..x_N, and the terminal ellipsoid as the convex quadratic
+//! g_T = 1/2 (||L^T (x_N - c)||^2 - rho^2) (the same set as clarabel's second-order cone;
+//! its Hessian lambda_T P enters the terminal stage only, so the recursion is unchanged).
+//! Each iteration is Mehrotra's predictor-corrector: eliminating s and lambda leaves an
+//! equality-constrained QP with Hessian blkdiag(Q_k + G_k^T W_k G_k, R_k + ...) and
+//! W = diag(lambda / s), which the Riccati recursion solves exactly; the factorisation is
+//! shared by the predictor and the corrector, which only change the right-hand side.
+//!
+//! **Unconstrained first.** Before any interior-point iteration the equality-constrained QP
+//! (dynamics only) is solved by one recursion. If its optimum satisfies every inequality
+//! it is the optimum of the whole QP (a convex QP whose relaxed optimum is feasible), with
+//! all inequality multipliers 0; in MPC this is the common case of a trajectory that
+//! touches no limit, and it costs one recursion.
+//!
+//! Rate limits couple consecutive inputs and do not fit the stage-wise recursion; a QP with
+//! them is refused with [`Error::Unsupported`] (the [`crate::qp::OcpSolver`] dispatcher
+//! sends it to clarabel).
+//!
+//! # Allocation
+//! The first solve (or one with a different [`OcpStructure`]) sizes the workspace; every
+//! later solve runs without heap allocation.
+
+use crate::Error;
+use crate::qp::{OcpQp, OcpQpSolver, OcpSolution, OcpStructure, QpInfo, QpStatus};
+use nalgebra::{Cholesky, Const, SMatrix, SVector};
+use std::time::Instant;
+
+/// Settings of [`RiccatiOcpSolver`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RiccatiSettings {
+    /// Interior-point iteration limit.
+    pub max_iter: u32,
+    /// Tolerance on the primal residuals, the dual residual and the complementarity
+    /// (each relative to 1 + the size of the data it is measured against).
+    pub tolerance: f64,
+    /// Try the equality-constrained optimum first (see the module docs).
+    pub unconstrained_first: bool,
+}
+
+impl Default for RiccatiSettings {
+    fn default() -> Self {
+        Self {
+            max_iter: 50,
+            tolerance: 1e-9,
+            unconstrained_first: true,
+        }
+    }
+}
+
+impl RiccatiSettings {
+    /// Checks the settings.
+    ///
+    /// # Errors
+    /// [`Error::InvalidSetting`] for a zero iteration limit or a tolerance outside (0, 1).
+    pub fn validate(&self) -> Result<(), Error> {
+        if self.max_iter == 0 {
+            return Err(Error::InvalidSetting {
+                name: "riccati max_iter",
+                value: 0.0,
+                reason: "must be at least 1",
+            });
+        }
+        if !(self.tolerance > 0.0 && self.tolerance < 1.0) {
+            return Err(Error::InvalidSetting {
+                name: "riccati tolerance",
+                value: self.tolerance,
+                reason: "must lie in (0, 1)",
+            });
+        }
+        Ok(())
+    }
+}
+
+/// Whether [`RiccatiOcpSolver`] can solve QPs of this structure (everything except rate
+/// limits).
+pub fn riccati_supports<const NX: usize>(structure: &OcpStructure<NX>) -> bool {
+    !structure.rate_limits
+}
+
+/// Slack, multiplier and their steps for one block of scalar inequalities.
+#[derive(Debug, Clone, Default)]
+struct Block {
+    /// Whether row i is present (a finite bound).
+    active: Vec<bool>,
+    /// g_i(z) at the current iterate.
+    g: Vec<f64>,
+    s: Vec<f64>,
+    l: Vec<f64>,
+    ds: Vec<f64>,
+    dl: Vec<f64>,
+    /// The row's weight in the right-hand side of the reduced system.
+    y: Vec<f64>,
+}
+
+impl Block {
+    fn sized(n: usize) -> Self {
+        Self {
+            active: vec![false; n],
+            g: vec![0.0; n],
+            s: vec![0.0; n],
+            l: vec![0.0; n],
+            ds: vec![0.0; n],
+            dl: vec![0.0; n],
+            y: vec![0.0; n],
+        }
+    }
+
+    fn iter_active(&self) -> impl Iterator<Item = usize> + '_ {
+        self.active
+            .iter()
+            .enumerate()
+            .filter_map(|(i, a)| a.then_some(i))
+    }
+
+    fn count(&self) -> usize {
+        self.active.iter().filter(|a| **a).count()
+    }
+
+    /// sum s_i lambda_i over active rows.
+    fn complementarity(&self) -> f64 {
+        self.iter_active().map(|i| self.s[i] * self.l[i]).sum()
+    }
+
+    /// Largest step in (0, 1] that keeps s + a ds and l + a dl non-negative.
+    fn max_step(&self) -> f64 {
+        let mut a: f64 = 1.0;
+        for i in self.iter_active() {
+            if self.ds[i] < 0.0 {
+                a = a.min(-self.s[i] / self.ds[i]);
+            }
+            if self.dl[i] < 0.0 {
+                a = a.min(-self.l[i] / self.dl[i]);
+            }
+        }
+        a
+    }
+
+    /// sum (s + a ds)(l + a dl).
+    fn complementarity_after(&self, a: f64) -> f64 {
+        self.iter_active()
+            .map(|i| (self.s[i] + a * self.ds[i]) * (self.l[i] + a * self.dl[i]))
+            .sum()
+    }
+
+    /// Largest primal residual |g + s|.
+    fn primal_residual(&self) -> f64 {
+        self.iter_active()
+            .fold(0.0, |m, i| m.max((self.g[i] + self.s[i]).abs()))
+    }
+
+    /// Largest g (0 when every row holds).
+    fn max_violation(&self) -> f64 {
+        self.iter_active().fold(0.0, |m, i| m.max(self.g[i]))
+    }
+
+    /// y_i = w_i (g_i + s_i) + (sigma mu - corr_i) / s_i with corr_i = ds_i dl_i of the
+    /// predictor when `corrector`.
+    fn rhs_weights(&mut self, sigma_mu: f64, corrector: bool) {
+        for i in 0..self.active.len() {
+            if !self.active[i] {
+                self.y[i] = 0.0;
+                continue;
+            }
+            let corr = if corrector {
+                self.ds[i] * self.dl[i]
+            } else {
+                0.0
+            };
+            let w = self.l[i] / self.s[i];
+            self.y[i] = w * (self.g[i] + self.s[i]) + (sigma_mu - corr) / self.s[i];
+        }
+    }
+
+    /// Given dg_i = G_i dz, the slack and multiplier steps.
+    fn recover(&mut self, i: usize, dg: f64, sigma_mu: f64, corrector: bool) {
+        let corr = if corrector {
+            self.ds[i] * self.dl[i]
+        } else {
+            0.0
+        };
+        let rc = self.s[i] * self.l[i] - sigma_mu + corr;
+        let ds = -(self.g[i] + self.s[i]) - dg;
+        self.ds[i] = ds;
+        self.dl[i] = -(rc + self.l[i] * ds) / self.s[i];
+    }
+
+    fn take_step(&mut self, a: f64) {
+        for i in 0..self.active.len() {
+            if self.active[i] {
+                self.s[i] += a * self.ds[i];
+                self.l[i] += a * self.dl[i];
+            }
+        }
+    }
+
+    fn init(&mut self) {
+        for i in 0..self.active.len() {
+            if self.active[i] {
+                self.s[i] = (-self.g[i]).max(1.0);
+                self.l[i] = 1.0;
+            } else {
+                self.s[i] = 0.0;
+                self.l[i] = 0.0;
+            }
+        }
+    }
+
+    fn clear_multipliers(&mut self) {
+        self.l.iter_mut().for_each(|l| *l = 0.0);
+    }
+}
+
+/// The solver's workspace for one structure.
+#[derive(Debug, Clone)]
+struct Workspace<const NX: usize, const NU: usize> {
+    structure: OcpStructure<NX>,
+    x: Vec<SVector<f64, NX>>,
+    u: Vec<SVector<f64, NU>>,
+    /// Multipliers of x_0 = x_init (0) and of the dynamics k (k + 1), + sign in the
+    /// Lagrangian nu^T (A x + B u + c - x+).
+    nu: Vec<SVector<f64, NX>>,
+    nu_qp: Vec<SVector<f64, NX>>,
+    dx: Vec<SVector<f64, NX>>,
+    du: Vec<SVector<f64, NU>>,
+    r_dyn: Vec<SVector<f64, NX>>,
+    fx: Vec<SVector<f64, NX>>,
+    fu: Vec<SVector<f64, NU>>,
+    qt: Vec<SMatrix<f64, NX, NX>>,
+    rt: Vec<SMatrix<f64, NU, NU>>,
+    gx: Vec<SVector<f64, NX>>,
+    gu: Vec<SVector<f64, NU>>,
+    pm: Vec<SMatrix<f64, NX, NX>>,
+    pv: Vec<SVector<f64, NX>>,
+    kk: Vec<SMatrix<f64, NU, NX>>,
+    kff: Vec<SVector<f64, NU>>,
+    bpa: Vec<SMatrix<f64, NU, NX>>,
+    chol: Vec<Option<Cholesky<f64, Const<NU>>>>,
+    /// Input rows, stage-major (k * faces + i).
+    input: Block,
+    /// Upper box sides of x_{k+1}, stage-major (k * NX + j).
+    upper: Block,
+    /// Lower box sides.
+    lower: Block,
+    /// The terminal ellipsoid (one row).
+    terminal: Block,
+    /// P (x_N - c) at the current iterate.
+    terminal_grad: SVector<f64, NX>,
+    /// P = L L^T.
+    terminal_p: SMatrix<f64, NX, NX>,
+}
+
+impl<const NX: usize, const NU: usize> Workspace<NX, NU> {
+    fn new(s: OcpStructure<NX>) -> Self {
+        let n = s.horizon;
+        Self {
+            structure: s,
+            x: vec![SVector::zeros(); n + 1],
+            u: vec![SVector::zeros(); n],
+            nu: vec![SVector::zeros(); n + 1],
+            nu_qp: vec![SVector::zeros(); n + 1],
+            dx: vec![SVector::zeros(); n + 1],
+            du: vec![SVector::zeros(); n],
+            r_dyn: vec![SVector::zeros(); n],
+            fx: vec![SVector::zeros(); n + 1],
+            fu: vec![SVector::zeros(); n],
+            qt: vec![SMatrix::zeros(); n + 1],
+            rt: vec![SMatrix::zeros(); n],
+            gx: vec![SVector::zeros(); n + 1],
+            gu: vec![SVector::zeros(); n],
+            pm: vec![SMatrix::zeros(); n + 1],
+            pv: vec![SVector::zeros(); n + 1],
+            kk: vec![SMatrix::zeros(); n],
+            kff: vec![SVector::zeros(); n],
+            bpa: vec![SMatrix::zeros(); n],
+            chol: vec![None; n],
+            input: Block::sized(n * s.input_faces),
+            upper: Block::sized(n * NX),
+            lower: Block::sized(n * NX),
+            terminal: Block::sized(1),
+            terminal_grad: SVector::zeros(),
+            terminal_p: SMatrix::zeros(),
+        }
+    }
+
+    fn blocks_mut(&mut self) -> [&mut Block; 4] {
+        [
+            &mut self.input,
+            &mut self.upper,
+            &mut self.lower,
+            &mut self.terminal,
+        ]
+    }
+
+    fn blocks(&self) -> [&Block; 4] {
+        [&self.input, &self.upper, &self.lower, &self.terminal]
+    }
+
+    /// Which rows exist for this QP's data (finite bounds).
+    fn mark_active(&mut self, qp: &OcpQp<NX, NU>) {
+        let s = self.structure;
+        let n = s.horizon;
+        for (a, h) in self.input.active.iter_mut().zip(&qp.input_bounds) {
+            *a = h.is_finite();
+        }
+        for k in 0..n {
+            for j in 0..NX {
+                self.upper.active[k * NX + j] = s.state_box[j] && qp.state_upper[k][j].is_finite();
+                self.lower.active[k * NX + j] = s.state_box[j] && qp.state_lower[k][j].is_finite();
+            }
+        }
+        self.terminal.active[0] = s.terminal_ellipsoid && qp.terminal_radius.is_finite();
+        self.terminal_p = qp.terminal_lt.transpose() * qp.terminal_lt;
+    }
+
+    /// g(z) of every row at the current iterate (and the terminal gradient).
+    fn eval_constraints(&mut self, qp: &OcpQp<NX, NU>) {
+        let s = self.structure;
+        let n = s.horizon;
+        let m = s.input_faces;
+        for k in 0..n {
+            for (i, a) in qp.input_normals.iter().enumerate() {
+                let r = k * m + i;
+                self.input.g[r] = a.dot(&self.u[k]) - qp.input_bounds[r];
+            }
+            for j in 0..NX {
+                let r = k * NX + j;
+                if self.upper.active[r] {
+                    self.upper.g[r] = self.x[k + 1][j] - qp.state_upper[k][j];
+                }
+                if self.lower.active[r] {
+                    self.lower.g[r] = qp.state_lower[k][j] - self.x[k + 1][j];
+                }
+            }
+        }
+        if self.terminal.active[0] {
+            let e = self.x[n] - qp.terminal_center;
+            let v = qp.terminal_lt * e;
+            self.terminal.g[0] = 0.5 * (v.norm_squared() - qp.terminal_radius.powi(2));
+            self.terminal_grad = self.terminal_p * e;
+        }
+    }
+
+    /// Dynamics residuals and the cost gradient at the current iterate.
+    fn eval_residuals(&mut self, qp: &OcpQp<NX, NU>) {
+        let n = self.structure.horizon;
+        for k in 0..n {
+            self.r_dyn[k] = qp.a[k] * self.x[k] + qp.b[k] * self.u[k] + qp.c[k] - self.x[k + 1];
+            self.fu[k] = qp.r[k] * self.u[k] + qp.rv[k];
+        }
+        for k in 0..=n {
+            self.fx[k] = qp.q[k] * self.x[k] + qp.qv[k];
+        }
+    }
+
+    /// ||grad_z L||_inf with the current multipliers (x_0 excluded: it is fixed).
+    fn dual_residual(&self, qp: &OcpQp<NX, NU>) -> f64 {
+        let s = self.structure;
+        let n = s.horizon;
+        let m = s.input_faces;
+        let mut r: f64 = 0.0;
+        for k in 0..n {
+            let mut gu = self.fu[k] + qp.b[k].transpose() * self.nu[k + 1];
+            for (i, a) in qp.input_normals.iter().enumerate() {
+                if self.input.active[k * m + i] {
+                    gu += a * self.input.l[k * m + i];
+                }
+            }
+            r = r.max(gu.amax());
+        }
+        for k in 1..=n {
+            let mut gx = self.fx[k] - self.nu[k];
+            if k < n {
+                gx += qp.a[k].transpose() * self.nu[k + 1];
+            }
+            for j in 0..NX {
+                let row = (k - 1) * NX + j;
+                if self.upper.active[row] {
+                    gx[j] += self.upper.l[row];
+                }
+                if self.lower.active[row] {
+                    gx[j] -= self.lower.l[row];
+                }
+            }
+            if k == n && self.terminal.active[0] {
+                gx += self.terminal_grad * self.terminal.l[0];
+            }
+            r = r.max(gx.amax());
+        }
+        r
+    }
+
+    /// The Hessian of the reduced system: Q_k, R_k plus G^T W G (and lambda_T P).
+    fn build_hessian(&mut self, qp: &OcpQp<NX, NU>, with_barrier: bool) {
+        let s = self.structure;
+        let n = s.horizon;
+        let m = s.input_faces;
+        for k in 0..=n {
+            self.qt[k] = qp.q[k];
+        }
+        for k in 0..n {
+            self.rt[k] = qp.r[k];
+        }
+        if !with_barrier {
+            return;
+        }
+        for k in 0..n {
+            for (i, a) in qp.input_normals.iter().enumerate() {
+                let r = k * m + i;
+                if self.input.active[r] {
+                    let w = self.input.l[r] / self.input.s[r];
+                    self.rt[k] += (a * a.transpose()) * w;
+                }
+            }
+            for j in 0..NX {
+                let r = k * NX + j;
+                let mut w = 0.0;
+                if self.upper.active[r] {
+                    w += self.upper.l[r] / self.upper.s[r];
+                }
+                if self.lower.active[r] {
+                    w += self.lower.l[r] / self.lower.s[r];
+                }
+                self.qt[k + 1][(j, j)] += w;
+            }
+        }
+        if self.terminal.active[0] {
+            let t = &self.terminal;
+            let w = t.l[0] / t.s[0];
+            let g = self.terminal_grad;
+            self.qt[n] += self.terminal_p * t.l[0] + (g * g.transpose()) * w;
+        }
+    }
+
+    /// The gradient of the reduced system: grad f + G^T y (y from `Block::rhs_weights`).
+    fn build_gradient(&mut self, qp: &OcpQp<NX, NU>) {
+        let s = self.structure;
+        let n = s.horizon;
+        let m = s.input_faces;
+        for k in 0..=n {
+            self.gx[k] = self.fx[k];
+        }
+        for k in 0..n {
+            self.gu[k] = self.fu[k];
+            for (i, a) in qp.input_normals.iter().enumerate() {
+                let y = self.input.y[k * m + i];
+                if y != 0.0 {
+                    self.gu[k] += a * y;
+                }
+            }
+            for j in 0..NX {
+                let r = k * NX + j;
+                self.gx[k + 1][j] += self.upper.y[r] - self.lower.y[r];
+            }
+        }
+        if self.terminal.active[0] {
+            self.gx[n] += self.terminal_grad * self.terminal.y[0];
+        }
+    }
+
+    /// Riccati factorisation of the reduced Hessian along the dynamics.
+    fn factor(&mut self, qp: &OcpQp<NX, NU>) -> Result<(), Error> {
+        let n = self.structure.horizon;
+        self.pm[n] = self.qt[n];
+        for k in (0..n).rev() {
+            let a = &qp.a[k];
+            let b = &qp.b[k];
+            let pb = self.pm[k + 1] * b;
+            let re = self.rt[k] + b.transpose() * pb;
+            let bpa = pb.transpose() * a;
+            let Some(chol) = Cholesky::new(re) else {
+                return Err(Error::QpFailed {
+                    status: "Riccati factorisation: R + B^T P B is not positive definite"
+                        .to_string(),
+                    iterations: 0,
+                });
+            };
+            self.kk[k] = -chol.solve(&bpa);
+            if k > 0 {
+                let p = self.qt[k] + a.transpose() * (self.pm[k + 1] * a) + bpa.transpose() * self.kk[k];
+                self.pm[k] = (p + p.transpose()) * 0.5;
+            }
+            self.bpa[k] = bpa;
+            self.chol[k] = Some(chol);
+        }
+        Ok(())
+    }
+
+    /// Solves the reduced QP for the current gradient (after `factor`): dx, du, nu_qp.
+    fn solve_rhs(&mut self, qp: &OcpQp<NX, NU>) -> Result<(), Error> {
+        let n = self.structure.horizon;
+        self.pv[n] = self.gx[n];
+        for k in (0..n).rev() {
+            let v = self.pm[k + 1] * self.r_dyn[k] + self.pv[k + 1];
+            let Some(chol) = self.chol[k].as_ref() else {
+                return Err(Error::QpFailed {
+                    status: "Riccati solve before factorisation".to_string(),
+                    iterations: 0,
+                });
+            };
+            self.kff[k] = -chol.solve(&(self.gu[k] + qp.b[k].transpose() * v));
+            if k > 0 {
+                self.pv[k] = self.gx[k] + qp.a[k].transpose() * v + self.bpa[k].transpose() * self.kff[k];
+            }
+        }
+        self.dx[0] = SVector::zeros();
+        for k in 0..n {
+            self.du[k] = self.kk[k] * self.dx[k] + self.kff[k];
+            self.dx[k + 1] = qp.a[k] * self.dx[k] + qp.b[k] * self.du[k] + self.r_dyn[k];
+            self.nu_qp[k + 1] = self.pm[k + 1] * self.dx[k + 1] + self.pv[k + 1];
+        }
+        self.nu_qp[0] = self.gx[0] + qp.a[0].transpose() * self.nu_qp[1];
+        Ok(())
+    }
+
+    /// Slack and multiplier steps of every row from dx, du.
+    fn recover(&mut self, qp: &OcpQp<NX, NU>, sigma_mu: f64, corrector: bool) {
+        let s = self.structure;
+        let n = s.horizon;
+        let m = s.input_faces;
+        for k in 0..n {
+            for (i, a) in qp.input_normals.iter().enumerate() {
+                let r = k * m + i;
+                if self.input.active[r] {
+                    let dg = a.dot(&self.du[k]);
+                    self.input.recover(r, dg, sigma_mu, corrector);
+                }
+            }
+            for j in 0..NX {
+                let r = k * NX + j;
+                let d = self.dx[k + 1][j];
+                if self.upper.active[r] {
+                    self.upper.recover(r, d, sigma_mu, corrector);
+                }
+                if self.lower.active[r] {
+                    self.lower.recover(r, -d, sigma_mu, corrector);
+                }
+            }
+        }
+        if self.terminal.active[0] {
+            let dg = self.terminal_grad.dot(&self.dx[n]);
+            self.terminal.recover(0, dg, sigma_mu, corrector);
+        }
+    }
+}
+
+/// The Riccati interior-point backend of [`OcpQpSolver`] (see the module docs).
+#[derive(Debug, Clone)]
+pub struct RiccatiOcpSolver<const NX: usize, const NU: usize> {
+    settings: RiccatiSettings,
+    ws: Option<Box<Workspace<NX, NU>>>,
+}
+
+impl<const NX: usize, const NU: usize> RiccatiOcpSolver<NX, NU> {
+    /// A solver with the given settings (the workspace is sized on the first solve).
+    ///
+    /// # Errors
+    /// Invalid settings.
+    pub fn new(settings: RiccatiSettings) -> Result<Self, Error> {
+        settings.validate()?;
+        Ok(Self { settings, ws: None })
+    }
+
+    /// The settings.
+    pub fn settings(&self) -> &RiccatiSettings {
+        &self.settings
+    }
+}
+
+/// Largest |entry| over a list of vectors.
+fn amax_all<const D: usize>(v: &[SVector<f64, D>]) -> f64 {
+    v.iter().fold(0.0, |m, x| m.max(x.amax()))
+}
+
+impl<const NX: usize, const NU: usize> OcpQpSolver<NX, NU> for RiccatiOcpSolver<NX, NU> {
+    fn solve(
+        &mut self,
+        qp: &OcpQp<NX, NU>,
+        sol: &mut OcpSolution<NX, NU>,
+    ) -> Result<QpInfo, Error> {
+        let start = Instant::now();
+        let structure = *qp.structure();
+        let n = structure.horizon;
+        if sol.x.len() != n + 1 || sol.u.len() != n || sol.dynamics_multipliers.len() != n + 1 {
+            return Err(Error::DimensionMismatch {
+                what: "QP solution buffer (horizon)",
+                expected: n,
+                got: sol.u.len(),
+            });
+        }
+        if !riccati_supports(&structure) {
+            return Err(Error::Unsupported {
+                what: "rate limits in the Riccati QP backend (use clarabel)",
+            });
+        }
+        crate::qp::check_qp_data(qp)?;
+        if self.ws.as_ref().map(|w| w.structure) != Some(structure) {
+            self.ws = Some(Box::new(Workspace::new(structure)));
+        }
+        let Some(ws) = self.ws.as_deref_mut() else {
+            unreachable!("the workspace was just created")
+        };
+        let tol = self.settings.tolerance;
+        ws.mark_active(qp);
+        let n_ineq: usize = ws.blocks().iter().map(|b| b.count()).sum();
+
+        // Scales of the tolerances: primal residuals against the constraint data, dual
+        // residuals against the cost gradient.
+        let p_scale = 1.0
+            + qp.x0.amax().max(amax_all(&qp.c)).max(
+                qp.input_bounds
+                    .iter()
+                    .filter(|h| h.is_finite())
+                    .fold(0.0, |m, h| m.max(h.abs())),
+            );
+        let d_scale = 1.0 + amax_all(&qp.qv).max(amax_all(&qp.rv));
+
+        // Equality-constrained optimum from x_0 = x_init, everything else 0 (one Newton
+        // step is exact on a QP).
+        ws.x.iter_mut().for_each(|x| *x = SVector::zeros());
+        ws.u.iter_mut().for_each(|u| *u = SVector::zeros());
+        ws.nu.iter_mut().for_each(|v| *v = SVector::zeros());
+        ws.x[0] = qp.x0;
+        for b in ws.blocks_mut() {
+            b.clear_multipliers();
+            b.y.iter_mut().for_each(|y| *y = 0.0);
+        }
+        ws.eval_residuals(qp);
+        ws.build_hessian(qp, false);
+        ws.factor(qp)?;
+        ws.build_gradient(qp);
+        ws.solve_rhs(qp)?;
+        for k in 0..=n {
+            ws.x[k] += ws.dx[k];
+            if k < n {
+                ws.u[k] += ws.du[k];
+            }
+        }
+        ws.nu.copy_from_slice(&ws.nu_qp);
+        ws.eval_constraints(qp);
+        let mut iterations = 1u32;
+        let feasible = ws
+            .blocks()
+            .iter()
+            .all(|b| b.max_violation() <= tol * p_scale);
+        let mut status = QpStatus::MaxIterations;
+        if n_ineq == 0 || (self.settings.unconstrained_first && feasible) {
+            status = QpStatus::Solved;
+        } else {
+            for b in ws.blocks_mut() {
+                b.init();
+            }
+            loop {
+                ws.eval_residuals(qp);
+                ws.eval_constraints(qp);
+                let mu = ws.blocks().iter().map(|b| b.complementarity()).sum::<f64>()
+                    / n_ineq as f64;
+                let primal = amax_all(&ws.r_dyn).max(
+                    ws.blocks()
+                        .iter()
+                        .fold(0.0, |m, b| m.max(b.primal_residual())),
+                );
+                let dual = ws.dual_residual(qp);
+                if primal <= tol * p_scale && dual <= tol * d_scale && mu <= tol * d_scale {
+                    status = QpStatus::Solved;
+                    break;
+                }
+                if iterations > self.settings.max_iter {
+                    break;
+                }
+                iterations += 1;
+                // Predictor (affine scaling).
+                ws.build_hessian(qp, true);
+                ws.factor(qp)?;
+                for b in ws.blocks_mut() {
+                    b.rhs_weights(0.0, false);
+                }
+                ws.build_gradient(qp);
+                ws.solve_rhs(qp)?;
+                ws.recover(qp, 0.0, false);
+                let a_aff = ws.blocks().iter().fold(1.0, |a: f64, b| a.min(b.max_step()));
+                let mu_aff = ws
+                    .blocks()
+                    .iter()
+                    .map(|b| b.complementarity_after(a_aff))
+                    .sum::<f64>()
+                    / n_ineq as f64;
+                let sigma = (mu_aff / mu).clamp(0.0, 1.0).powi(3);
+                // Corrector (same factorisation, new right-hand side).
+                for b in ws.blocks_mut() {
+                    b.rhs_weights(sigma * mu, true);
+                }
+                ws.build_gradient(qp);
+                ws.solve_rhs(qp)?;
+                ws.recover(qp, sigma * mu, true);
+                let a_max = ws.blocks().iter().fold(1.0, |a: f64, b| a.min(b.max_step()));
+                let alpha = (0.995 * a_max).min(1.0);
+                for k in 0..=n {
+                    ws.x[k] += ws.dx[k] * alpha;
+                    let dnu = ws.nu_qp[k] - ws.nu[k];
+                    ws.nu[k] += dnu * alpha;
+                    if k < n {
+                        ws.u[k] += ws.du[k] * alpha;
+                    }
+                }
+                for b in ws.blocks_mut() {
+                    b.take_step(alpha);
+                }
+                // Multipliers that grow without bound certify (in the limit) that no
+                // feasible point exists: a Farkas direction.
+                let l_max = ws
+                    .blocks()
+                    .iter()
+                    .flat_map(|b| b.l.iter())
+                    .fold(0.0, |m: f64, l| m.max(l.abs()));
+                if !(l_max <= 1e12 * d_scale) {
+                    return Err(Error::Infeasible {
+                        what: "MPC QP (Riccati interior point)",
+                        status: format!(
+                            "multipliers diverge ({l_max:e}) after {iterations} iterations"
+                        ),
+                    });
+                }
+                let finite = ws.x.iter().all(|x| x.iter().all(|v| v.is_finite()))
+                    && ws.u.iter().all(|u| u.iter().all(|v| v.is_finite()));
+                if !finite {
+                    return Err(Error::QpFailed {
+                        status: "Riccati interior point: non-finite iterate".to_string(),
+                        iterations,
+                    });
+                }
+            }
+            if status != QpStatus::Solved {
+                // A primal residual that stays large means no feasible point was found:
+                // report it as infeasibility rather than return a point that violates the
+                // constraints (the dispatcher asks clarabel for a certificate).
+                let primal = amax_all(&ws.r_dyn).max(
+                    ws.blocks()
+                        .iter()
+                        .fold(0.0, |m, b| m.max(b.primal_residual())),
+                );
+                if primal > tol.sqrt() * p_scale {
+                    return Err(Error::Infeasible {
+                        what: "MPC QP (Riccati interior point)",
+                        status: format!(
+                            "primal residual {primal:e} after {iterations} iterations"
+                        ),
+                    });
+                }
+            }
+        }
+        ws.eval_residuals(qp);
+        ws.eval_constraints(qp);
+        sol.x.copy_from_slice(&ws.x);
+        sol.u.copy_from_slice(&ws.u);
+        for (d, v) in sol.dynamics_multipliers.iter_mut().zip(&ws.nu) {
+            // clarabel's sign: its equality rows read x+ - A x - B u = c.
+            *d = -v;
+        }
+        sol.stationarity = ws.dual_residual(qp);
+        Ok(QpInfo {
+            status,
+            iterations,
+            objective: qp.objective(&ws.x, &ws.u),
+            time: start.elapsed(),
+        })
+    }
+}

@@ -1,0 +1,294 @@
+//! The Riccati interior point against clarabel (the reference backend) on random feasible
+//! OCP-structured QPs, plus closed forms, error paths and the dispatcher.
+
+use approx::assert_relative_eq;
+use mpc_core::qp::{
+    ClarabelOcpSolver, ClarabelSettings, OcpQp, OcpQpSolver, OcpSolution, OcpSolver,
+    OcpStructure, QpBackend, QpSettings, QpStatus,
+};
+use mpc_core::{Error, RiccatiOcpSolver, RiccatiSettings};
+use nalgebra::{SMatrix, SVector};
+use proptest::prelude::*;
+
+const NX: usize = 4;
+const NU: usize = 2;
+
+/// Deterministic pseudo-random numbers in [-1, 1] from a seed (keeps proptest's shrinking
+/// meaningful: the seed is the case).
+struct Lcg(u64);
+impl Lcg {
+    fn next(&mut self) -> f64 {
+        self.0 = self
+            .0
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        ((self.0 >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
+    }
+    fn mat<const R: usize, const C: usize>(&mut self, scale: f64) -> SMatrix<f64, R, C> {
+        SMatrix::from_fn(|_, _| self.next() * scale)
+    }
+}
+
+/// A random QP that is feasible by construction (bounds placed around a simulated
+/// trajectory), with the input polytope, a two-sided state box on components 0 and 2 and,
+/// if asked, a terminal ellipsoid. `scale` multiplies the inputs (e.g. forces in newtons).
+fn random_qp(seed: u64, n: usize, terminal: bool, scale: f64) -> OcpQp<NX, NU> {
+    let mut g = Lcg(seed);
+    let structure = OcpStructure {
+        horizon: n,
+        input_faces: 5,
+        state_box: [true, false, true, false],
+        rate_limits: false,
+        terminal_ellipsoid: terminal,
+    };
+    let mut qp = OcpQp::new(structure);
+    qp.x0 = g.mat::<NX, 1>(1.0);
+    let extra = nalgebra::Vector2::new(g.next(), g.next()).normalize();
+    qp.input_normals = vec![
+        nalgebra::Vector2::new(1.0, 0.0),
+        nalgebra::Vector2::new(-1.0, 0.0),
+        nalgebra::Vector2::new(0.0, 1.0),
+        nalgebra::Vector2::new(0.0, -1.0),
+        extra,
+    ];
+    let mut x = qp.x0;
+    for k in 0..n {
+        qp.a[k] = SMatrix::identity() + g.mat::<NX, NX>(0.15);
+        qp.b[k] = g.mat::<NX, NU>(0.5 / scale);
+        qp.c[k] = g.mat::<NX, 1>(0.05);
+        let m = g.mat::<NX, NX>(1.0);
+        qp.q[k] = m.transpose() * m * 2.0;
+        let mr = g.mat::<NU, NU>(1.0 / scale);
+        qp.r[k] = mr.transpose() * mr + SMatrix::identity() * (0.1 / (scale * scale));
+        qp.qv[k] = g.mat::<NX, 1>(5.0);
+        qp.rv[k] = g.mat::<NU, 1>(2.0 / scale);
+        // A feasible input and the state it leads to.
+        let uf = g.mat::<NU, 1>(0.5 * scale);
+        let bmax = scale * (0.6 + 0.4 * g.next().abs());
+        let b = &mut qp.input_bounds[k * 5..(k + 1) * 5];
+        b[..4].copy_from_slice(&[bmax, bmax, bmax, bmax]);
+        b[4] = extra.dot(&uf) + 0.05 * scale;
+        x = qp.a[k] * x + qp.b[k] * uf + qp.c[k];
+        for j in [0, 2] {
+            qp.state_upper[k][j] = x[j] + 0.05 + 0.5 * g.next().abs();
+            qp.state_lower[k][j] = x[j] - 0.05 - 0.5 * g.next().abs();
+        }
+    }
+    let m = g.mat::<NX, NX>(1.0);
+    qp.q[n] = m.transpose() * m * 5.0;
+    qp.qv[n] = g.mat::<NX, 1>(5.0);
+    if terminal {
+        let mut lt = g.mat::<NX, NX>(0.5);
+        for i in 0..NX {
+            lt[(i, i)] = 1.0 + g.next().abs();
+        }
+        qp.terminal_lt = lt;
+        qp.terminal_center = x + g.mat::<NX, 1>(0.2);
+        qp.terminal_radius = (lt * (x - qp.terminal_center)).norm() + 0.05;
+    }
+    qp
+}
+
+fn solve_both(qp: &OcpQp<NX, NU>) -> (OcpSolution<NX, NU>, OcpSolution<NX, NU>, u32) {
+    let n = qp.horizon();
+    let mut rs = RiccatiOcpSolver::new(RiccatiSettings::default()).unwrap();
+    let mut cs = ClarabelOcpSolver::new(ClarabelSettings::default()).unwrap();
+    let mut a = OcpSolution::new(n);
+    let mut b = OcpSolution::new(n);
+    let ia = rs.solve(qp, &mut a).unwrap();
+    let ib = cs.solve(qp, &mut b).unwrap();
+    assert_eq!(ia.status, QpStatus::Solved);
+    assert!(matches!(ib.status, QpStatus::Solved | QpStatus::AlmostSolved));
+    (a, b, ia.iterations)
+}
+
+fn assert_same_optimum(qp: &OcpQp<NX, NU>, scale: f64) {
+    let (a, b, _) = solve_both(qp);
+    let ja = qp.objective(&a.x, &a.u);
+    let jb = qp.objective(&b.x, &b.u);
+    assert!(
+        (ja - jb).abs() <= 1e-6 * (1.0 + jb.abs()),
+        "objectives {ja} vs {jb}"
+    );
+    assert!(qp.violation(&a.x, &a.u) <= 1e-7 * scale.max(1.0));
+    for k in 0..qp.horizon() {
+        for j in 0..NU {
+            assert!(
+                (a.u[k][j] - b.u[k][j]).abs() <= 1e-4 * scale,
+                "u[{k}][{j}]: {} vs {}",
+                a.u[k][j],
+                b.u[k][j]
+            );
+        }
+    }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(48))]
+
+    #[test]
+    fn same_optimum_as_clarabel(seed in any::<u64>(), n in 1usize..9, terminal in any::<bool>()) {
+        assert_same_optimum(&random_qp(seed, n, terminal, 1.0), 1.0);
+    }
+
+    #[test]
+    fn same_optimum_with_inputs_in_newtons(seed in any::<u64>(), n in 1usize..7) {
+        assert_same_optimum(&random_qp(seed, n, true, 100.0), 100.0);
+    }
+}
+
+#[test]
+fn multipliers_follow_clarabels_sign_convention() {
+    // Unconstrained inside the box: both backends return the same dynamics multipliers.
+    let mut qp = random_qp(7, 5, false, 1.0);
+    for h in qp.input_bounds.iter_mut() {
+        *h = 1e3;
+    }
+    for k in 0..5 {
+        qp.state_lower[k] = SVector::repeat(-1e3);
+        qp.state_upper[k] = SVector::repeat(1e3);
+    }
+    let (a, b, iterations) = solve_both(&qp);
+    assert_eq!(iterations, 1, "the unconstrained optimum is feasible: one recursion");
+    for k in 0..=5 {
+        for i in 0..NX {
+            assert_relative_eq!(
+                a.dynamics_multipliers[k][i],
+                b.dynamics_multipliers[k][i],
+                epsilon = 1e-5,
+                max_relative = 1e-5
+            );
+        }
+    }
+    assert!(a.stationarity < 1e-9);
+}
+
+#[test]
+fn scalar_problem_with_an_active_bound_has_the_closed_form_optimum() {
+    // min 1/2 x1^2 + 1/2 u^2 s.t. x1 = x0 + u, x0 = 2, u >= -0.5: unconstrained u = -1,
+    // so the bound is active: u* = -0.5, x1* = 1.5, multiplier of u >= -0.5 is 1.
+    let structure = OcpStructure {
+        horizon: 1,
+        input_faces: 1,
+        state_box: [false],
+        rate_limits: false,
+        terminal_ellipsoid: false,
+    };
+    let mut qp = OcpQp::<1, 1>::new(structure);
+    qp.x0[0] = 2.0;
+    qp.a[0][(0, 0)] = 1.0;
+    qp.b[0][(0, 0)] = 1.0;
+    qp.q[1][(0, 0)] = 1.0;
+    qp.r[0][(0, 0)] = 1.0;
+    qp.input_normals[0][0] = -1.0;
+    qp.input_bounds[0] = 0.5;
+    let mut s = RiccatiOcpSolver::new(RiccatiSettings::default()).unwrap();
+    let mut sol = OcpSolution::new(1);
+    let info = s.solve(&qp, &mut sol).unwrap();
+    assert_eq!(info.status, QpStatus::Solved);
+    assert!(info.iterations > 1);
+    assert_relative_eq!(sol.u[0][0], -0.5, epsilon = 1e-8);
+    assert_relative_eq!(sol.x[1][0], 1.5, epsilon = 1e-8);
+    assert_relative_eq!(info.objective, 0.5 * 1.5 * 1.5 + 0.5 * 0.25, epsilon = 1e-8);
+}
+
+#[test]
+fn growing_the_horizon_keeps_the_iteration_count_flat() {
+    // The cost per iteration is linear in N by construction; the iteration count should
+    // not grow with N either on comparable problems.
+    let its: Vec<u32> = [5, 10, 20, 40]
+        .iter()
+        .map(|&n| {
+            let qp = random_qp(11, n, false, 1.0);
+            solve_both(&qp).2
+        })
+        .collect();
+    assert!(its.iter().all(|i| *i <= 40), "{its:?}");
+}
+
+#[test]
+fn rate_limits_are_refused_with_a_clear_error_and_dispatched_to_clarabel() {
+    let mut qp = random_qp(3, 4, false, 1.0);
+    let mut structure = *qp.structure();
+    structure.rate_limits = true;
+    let mut with_rates = OcpQp::new(structure);
+    with_rates.x0 = qp.x0;
+    with_rates.a = qp.a.clone();
+    with_rates.b = qp.b.clone();
+    with_rates.c = qp.c.clone();
+    with_rates.q = qp.q.clone();
+    with_rates.r = qp.r.clone();
+    with_rates.input_normals = qp.input_normals.clone();
+    with_rates.input_bounds = std::mem::take(&mut qp.input_bounds);
+    with_rates.rate_limit = SVector::repeat(10.0);
+    let mut sol = OcpSolution::new(4);
+    let mut r = RiccatiOcpSolver::new(RiccatiSettings::default()).unwrap();
+    assert!(matches!(
+        r.solve(&with_rates, &mut sol),
+        Err(Error::Unsupported { .. })
+    ));
+    let mut auto = OcpSolver::new(QpSettings::default()).unwrap();
+    auto.solve(&with_rates, &mut sol).unwrap();
+    assert_eq!(auto.stats().clarabel, 1);
+    assert_eq!(auto.stats().riccati, 0);
+}
+
+#[test]
+fn an_infeasible_qp_is_reported_as_infeasible() {
+    // u <= -1 and -u <= -1 (u >= 1) cannot both hold.
+    let structure = OcpStructure {
+        horizon: 2,
+        input_faces: 2,
+        state_box: [false],
+        rate_limits: false,
+        terminal_ellipsoid: false,
+    };
+    let mut qp = OcpQp::<1, 1>::new(structure);
+    qp.a[0][(0, 0)] = 1.0;
+    qp.a[1][(0, 0)] = 1.0;
+    qp.b[0][(0, 0)] = 1.0;
+    qp.b[1][(0, 0)] = 1.0;
+    qp.input_normals[0][0] = 1.0;
+    qp.input_normals[1][0] = -1.0;
+    qp.input_bounds.copy_from_slice(&[-1.0, -1.0, -1.0, -1.0]);
+    let mut sol = OcpSolution::new(2);
+    let mut r = RiccatiOcpSolver::new(RiccatiSettings::default()).unwrap();
+    let res = r.solve(&qp, &mut sol);
+    assert!(matches!(res, Err(Error::Infeasible { .. })), "{res:?}");
+    // The dispatcher asks clarabel, which certifies it.
+    let mut auto = OcpSolver::new(QpSettings::default()).unwrap();
+    assert!(matches!(
+        auto.solve(&qp, &mut sol),
+        Err(Error::Infeasible { .. })
+    ));
+    assert_eq!(auto.stats().fallbacks, 1);
+}
+
+#[test]
+fn bad_settings_and_non_finite_data_are_errors() {
+    assert!(RiccatiOcpSolver::<2, 1>::new(RiccatiSettings {
+        max_iter: 0,
+        ..Default::default()
+    })
+    .is_err());
+    assert!(RiccatiOcpSolver::<2, 1>::new(RiccatiSettings {
+        tolerance: 0.0,
+        ..Default::default()
+    })
+    .is_err());
+    let mut qp = random_qp(5, 3, false, 1.0);
+    qp.c[1][2] = f64::NAN;
+    let mut sol = OcpSolution::new(3);
+    let mut r = RiccatiOcpSolver::new(RiccatiSettings::default()).unwrap();
+    assert!(matches!(r.solve(&qp, &mut sol), Err(Error::Core(_))));
+    let mut short = OcpSolution::new(2);
+    assert!(matches!(
+        r.solve(&random_qp(5, 3, false, 1.0), &mut short),
+        Err(Error::DimensionMismatch { .. })
+    ));
+    let forced = QpSettings {
+        backend: QpBackend::Riccati,
+        ..Default::default()
+    };
+    assert!(OcpSolver::<NX, NU>::new(forced).is_ok());
+}
