@@ -42,6 +42,7 @@
 //! let settings = EventSettings {
 //!     hold: HoldPolicy::ReplaySequence { fallback: ReplayFallback::ForceSolve },
 //!     max_inter_event: None,
+//!     ..Default::default()
 //! };
 //! let mut etc = EventTriggered::new(Planner(vec![], 0), Periodic::new(100).unwrap(), settings).unwrap();
 //! let outs: Vec<f64> = (0..5).map(|_| etc.act(&[0.0], &[0.0]).unwrap()).collect();

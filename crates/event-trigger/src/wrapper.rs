@@ -28,12 +28,27 @@ pub enum ReplayFallback {
 }
 
 /// Settings of [`EventTriggered`].
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct EventSettings {
     /// Between events.
     pub hold: HoldPolicy,
     /// Force a solve when this many samples have passed since the last one (None = never).
     pub max_inter_event: Option<usize>,
+    /// Keep the per-sample history in [`TriggerStats::events`] and
+    /// [`TriggerStats::inter_event_times`] (default). It grows by one entry per sample, so
+    /// a controller that runs indefinitely onboard switches it off: the counters are kept
+    /// either way, and the step then never allocates.
+    pub record_history: bool,
+}
+
+impl Default for EventSettings {
+    fn default() -> Self {
+        Self {
+            hold: HoldPolicy::default(),
+            max_inter_event: None,
+            record_history: true,
+        }
+    }
 }
 
 impl EventSettings {
@@ -83,10 +98,12 @@ pub struct TriggerStats {
 }
 
 impl TriggerStats {
-    fn record(&mut self, solved: Option<SolveReason>) {
+    fn record(&mut self, solved: Option<SolveReason>, history: bool) {
         let k = self.samples;
         self.samples += 1;
-        self.events.push(solved.is_some());
+        if history {
+            self.events.push(solved.is_some());
+        }
         if let Some(reason) = solved {
             self.solves += 1;
             if matches!(
@@ -95,7 +112,9 @@ impl TriggerStats {
             ) {
                 self.forced += 1;
             }
-            if let Some(prev) = self.last_solve {
+            if let Some(prev) = self.last_solve
+                && history
+            {
                 self.inter_event_times.push(k - prev);
             }
             self.last_solve = Some(k);
@@ -311,7 +330,7 @@ where
             }
         };
         self.last_reason = reason;
-        self.stats.record(reason);
+        self.stats.record(reason, self.settings.record_history);
         Ok(out)
     }
 

@@ -100,7 +100,7 @@ proptest! {
 
     #[test]
     fn statistics_add_up(s in series(), sigma in 0.0f64..0.08, max in 1usize..10) {
-        let settings = EventSettings { hold: HoldPolicy::HoldLast, max_inter_event: Some(max) };
+        let settings = EventSettings { hold: HoldPolicy::HoldLast, max_inter_event: Some(max), ..Default::default() };
         let (_, etc) = run(VelocityDeviation::new(sigma).unwrap(), settings, &s);
         let st = etc.stats();
         prop_assert_eq!(st.samples, s.len());
@@ -133,6 +133,7 @@ fn replay_applies_the_sequence_in_order_then_its_fallback() {
             fallback: ReplayFallback::HoldLastElement,
         },
         max_inter_event: None,
+        ..Default::default()
     };
     let (outs, etc) = run(VelocityDeviation::paper(), hold, &quiet);
     assert_eq!(outs, vec![0.0, 1.0, 2.0, 3.0, 4.0, 4.0, 4.0, 4.0]);
@@ -142,6 +143,7 @@ fn replay_applies_the_sequence_in_order_then_its_fallback() {
             fallback: ReplayFallback::ForceSolve,
         },
         max_inter_event: None,
+        ..Default::default()
     };
     let (outs, etc) = run(VelocityDeviation::paper(), force, &quiet);
     assert_eq!(outs, vec![0.0, 1.0, 2.0, 3.0, 4.0, 100.0, 101.0, 102.0]);
@@ -156,6 +158,7 @@ fn max_inter_event_time_forces_a_solve() {
     let settings = EventSettings {
         hold: HoldPolicy::HoldLast,
         max_inter_event: Some(3),
+        ..Default::default()
     };
     let (_, mut etc) = run(VelocityDeviation::paper(), settings, &quiet);
     assert_eq!(
@@ -299,6 +302,7 @@ fn bad_settings_are_errors() {
     let settings = EventSettings {
         hold: HoldPolicy::HoldLast,
         max_inter_event: Some(0),
+        ..Default::default()
     };
     assert!(EventTriggered::new(Planner::new(3), Always, settings).is_err());
     let mut t = VelocityDeviation::new(0.1)
@@ -330,4 +334,20 @@ fn inner_failures_are_reported_as_inner_errors() {
     etc.act(&z, &z).unwrap();
     let err = etc.act(&z, &z).unwrap_err();
     assert_eq!(err, TriggeredError::Inner("solver exploded".to_string()));
+}
+
+#[test]
+fn without_history_the_counters_still_count_and_nothing_is_recorded() {
+    let quiet = vec![vec![0.0; 5]; 7];
+    let settings = EventSettings {
+        hold: HoldPolicy::HoldLast,
+        max_inter_event: Some(3),
+        record_history: false,
+    };
+    let (_, etc) = run(VelocityDeviation::paper(), settings, &quiet);
+    assert_eq!(etc.stats().samples, 7);
+    assert_eq!(etc.stats().solves, 3);
+    assert_eq!(etc.stats().forced, 2);
+    assert!(etc.stats().events.is_empty());
+    assert!(etc.stats().inter_event_times.is_empty());
 }

@@ -2,9 +2,7 @@
 
 use crate::common::{check_horizon, check_input_polytope};
 use crate::linalg::check_weight;
-use crate::qp::{
-    OcpQp, OcpQpSolver, OcpSolution, OcpSolver, OcpStructure, QpSettings, QpStatus,
-};
+use crate::qp::{OcpQp, OcpQpSolver, OcpSolution, OcpSolver, OcpStructure, QpSettings, QpStatus};
 use crate::{Error, SolveInfo, SolveStatus, StateBox};
 use control_core::{Linearize, Policy, Polytope, Predictive};
 use nalgebra::{SMatrix, SVector};
@@ -87,8 +85,7 @@ pub struct LmpcConstraints<const NX: usize, const NU: usize> {
 ///
 /// # Allocation
 /// `new` allocates the QP and the trajectories; the first solve builds the solver.
-pub struct Lmpc<M, const NX: usize, const NU: usize, const NY: usize, S = OcpSolver<NX, NU>>
-{
+pub struct Lmpc<M, const NX: usize, const NU: usize, const NY: usize, S = OcpSolver<NX, NU>> {
     model: M,
     c: SMatrix<f64, NY, NX>,
     settings: LmpcSettings<NU, NY>,
@@ -103,8 +100,7 @@ pub struct Lmpc<M, const NX: usize, const NU: usize, const NY: usize, S = OcpSol
     last: Option<SolveInfo>,
 }
 
-impl<M, const NX: usize, const NU: usize, const NY: usize>
-    Lmpc<M, NX, NU, NY, OcpSolver<NX, NU>>
+impl<M, const NX: usize, const NU: usize, const NY: usize> Lmpc<M, NX, NU, NY, OcpSolver<NX, NU>>
 where
     M: Linearize<NX, NU>,
 {
@@ -214,6 +210,11 @@ where
     /// The model, mutably (e.g. to re-freeze J at the new pose each sample).
     pub fn model_mut(&mut self) -> &mut M {
         &mut self.model
+    }
+
+    /// The QP backend (e.g. [`crate::OcpSolver::stats`]).
+    pub fn solver(&self) -> &S {
+        &self.solver
     }
 
     /// The settings.

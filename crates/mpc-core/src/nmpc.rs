@@ -2,9 +2,7 @@
 
 use crate::common::{check_horizon, check_input_polytope};
 use crate::linalg::{check_weight, cholesky_factor};
-use crate::qp::{
-    OcpQp, OcpQpSolver, OcpSolution, OcpSolver, OcpStructure, QpSettings, QpStatus,
-};
+use crate::qp::{OcpQp, OcpQpSolver, OcpSolution, OcpSolver, OcpStructure, QpSettings, QpStatus};
 use crate::{Error, Reference, SolveInfo, SolveStatus, StateBox, TerminalConstraint};
 use control_core::{Linearize, Policy, Polytope, Predictive};
 use nalgebra::{SMatrix, SVector};
@@ -260,6 +258,11 @@ where
     /// inner loop's desired velocity).
     pub fn model_mut(&mut self) -> &mut M {
         &mut self.model
+    }
+
+    /// The QP backend (e.g. [`crate::OcpSolver::stats`]).
+    pub fn solver(&self) -> &S {
+        &self.solver
     }
 
     /// The settings.

@@ -725,7 +725,9 @@ impl<const NX: usize, const NU: usize> OcpQpSolver<NX, NU> for ClarabelOcpSolver
 }
 
 /// Finiteness of the QP data every backend relies on.
-pub(crate) fn check_qp_data<const NX: usize, const NU: usize>(qp: &OcpQp<NX, NU>) -> Result<(), Error> {
+pub(crate) fn check_qp_data<const NX: usize, const NU: usize>(
+    qp: &OcpQp<NX, NU>,
+) -> Result<(), Error> {
     use control_core::check_finite as fin;
     fin("QP initial state", qp.x0.as_slice())?;
     for k in 0..qp.horizon() {

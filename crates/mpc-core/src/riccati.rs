@@ -484,7 +484,9 @@ impl<const NX: usize, const NU: usize> Workspace<NX, NU> {
             };
             self.kk[k] = -chol.solve(&bpa);
             if k > 0 {
-                let p = self.qt[k] + a.transpose() * (self.pm[k + 1] * a) + bpa.transpose() * self.kk[k];
+                let p = self.qt[k]
+                    + a.transpose() * (self.pm[k + 1] * a)
+                    + bpa.transpose() * self.kk[k];
                 self.pm[k] = (p + p.transpose()) * 0.5;
             }
             self.bpa[k] = bpa;
@@ -507,7 +509,8 @@ impl<const NX: usize, const NU: usize> Workspace<NX, NU> {
             };
             self.kff[k] = -chol.solve(&(self.gu[k] + qp.b[k].transpose() * v));
             if k > 0 {
-                self.pv[k] = self.gx[k] + qp.a[k].transpose() * v + self.bpa[k].transpose() * self.kff[k];
+                self.pv[k] =
+                    self.gx[k] + qp.a[k].transpose() * v + self.bpa[k].transpose() * self.kff[k];
             }
         }
         self.dx[0] = SVector::zeros();
@@ -660,8 +663,8 @@ impl<const NX: usize, const NU: usize> OcpQpSolver<NX, NU> for RiccatiOcpSolver<
             loop {
                 ws.eval_residuals(qp);
                 ws.eval_constraints(qp);
-                let mu = ws.blocks().iter().map(|b| b.complementarity()).sum::<f64>()
-                    / n_ineq as f64;
+                let mu =
+                    ws.blocks().iter().map(|b| b.complementarity()).sum::<f64>() / n_ineq as f64;
                 let primal = amax_all(&ws.r_dyn).max(
                     ws.blocks()
                         .iter()
@@ -685,7 +688,10 @@ impl<const NX: usize, const NU: usize> OcpQpSolver<NX, NU> for RiccatiOcpSolver<
                 ws.build_gradient(qp);
                 ws.solve_rhs(qp)?;
                 ws.recover(qp, 0.0, false);
-                let a_aff = ws.blocks().iter().fold(1.0, |a: f64, b| a.min(b.max_step()));
+                let a_aff = ws
+                    .blocks()
+                    .iter()
+                    .fold(1.0, |a: f64, b| a.min(b.max_step()));
                 let mu_aff = ws
                     .blocks()
                     .iter()
@@ -700,7 +706,10 @@ impl<const NX: usize, const NU: usize> OcpQpSolver<NX, NU> for RiccatiOcpSolver<
                 ws.build_gradient(qp);
                 ws.solve_rhs(qp)?;
                 ws.recover(qp, sigma * mu, true);
-                let a_max = ws.blocks().iter().fold(1.0, |a: f64, b| a.min(b.max_step()));
+                let a_max = ws
+                    .blocks()
+                    .iter()
+                    .fold(1.0, |a: f64, b| a.min(b.max_step()));
                 let alpha = (0.995 * a_max).min(1.0);
                 for k in 0..=n {
                     ws.x[k] += ws.dx[k] * alpha;
@@ -749,9 +758,7 @@ impl<const NX: usize, const NU: usize> OcpQpSolver<NX, NU> for RiccatiOcpSolver<
                 if primal > tol.sqrt() * p_scale {
                     return Err(Error::Infeasible {
                         what: "MPC QP (Riccati interior point)",
-                        status: format!(
-                            "primal residual {primal:e} after {iterations} iterations"
-                        ),
+                        status: format!("primal residual {primal:e} after {iterations} iterations"),
                     });
                 }
             }

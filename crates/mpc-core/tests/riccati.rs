@@ -3,8 +3,8 @@
 
 use approx::assert_relative_eq;
 use mpc_core::qp::{
-    ClarabelOcpSolver, ClarabelSettings, OcpQp, OcpQpSolver, OcpSolution, OcpSolver,
-    OcpStructure, QpBackend, QpSettings, QpStatus,
+    ClarabelOcpSolver, ClarabelSettings, OcpQp, OcpQpSolver, OcpSolution, OcpSolver, OcpStructure,
+    QpBackend, QpSettings, QpStatus,
 };
 use mpc_core::{Error, RiccatiOcpSolver, RiccatiSettings};
 use nalgebra::{SMatrix, SVector};
@@ -98,7 +98,10 @@ fn solve_both(qp: &OcpQp<NX, NU>) -> (OcpSolution<NX, NU>, OcpSolution<NX, NU>, 
     let ia = rs.solve(qp, &mut a).unwrap();
     let ib = cs.solve(qp, &mut b).unwrap();
     assert_eq!(ia.status, QpStatus::Solved);
-    assert!(matches!(ib.status, QpStatus::Solved | QpStatus::AlmostSolved));
+    assert!(matches!(
+        ib.status,
+        QpStatus::Solved | QpStatus::AlmostSolved
+    ));
     (a, b, ia.iterations)
 }
 
@@ -149,7 +152,10 @@ fn multipliers_follow_clarabels_sign_convention() {
         qp.state_upper[k] = SVector::repeat(1e3);
     }
     let (a, b, iterations) = solve_both(&qp);
-    assert_eq!(iterations, 1, "the unconstrained optimum is feasible: one recursion");
+    assert_eq!(
+        iterations, 1,
+        "the unconstrained optimum is feasible: one recursion"
+    );
     for k in 0..=5 {
         for i in 0..NX {
             assert_relative_eq!(
@@ -266,16 +272,20 @@ fn an_infeasible_qp_is_reported_as_infeasible() {
 
 #[test]
 fn bad_settings_and_non_finite_data_are_errors() {
-    assert!(RiccatiOcpSolver::<2, 1>::new(RiccatiSettings {
-        max_iter: 0,
-        ..Default::default()
-    })
-    .is_err());
-    assert!(RiccatiOcpSolver::<2, 1>::new(RiccatiSettings {
-        tolerance: 0.0,
-        ..Default::default()
-    })
-    .is_err());
+    assert!(
+        RiccatiOcpSolver::<2, 1>::new(RiccatiSettings {
+            max_iter: 0,
+            ..Default::default()
+        })
+        .is_err()
+    );
+    assert!(
+        RiccatiOcpSolver::<2, 1>::new(RiccatiSettings {
+            tolerance: 0.0,
+            ..Default::default()
+        })
+        .is_err()
+    );
     let mut qp = random_qp(5, 3, false, 1.0);
     qp.c[1][2] = f64::NAN;
     let mut sol = OcpSolution::new(3);

@@ -4,8 +4,8 @@
 use crate::{PaperError, Scenario};
 use control_core::{Polytope, Predictive, Rk4, Signal};
 use mpc_core::{
-    Lmpc, LmpcConstraints, LmpcSettings, Nmpc, NmpcConstraints, NmpcSettings, Reference, StateBox,
-    TerminalConstraint, TerminalSet, TerminalSettings,
+    Lmpc, LmpcConstraints, LmpcSettings, Nmpc, NmpcConstraints, NmpcSettings, QpBackend,
+    QpSettings, Reference, StateBox, TerminalConstraint, TerminalSet, TerminalSettings,
 };
 use nalgebra::{SMatrix, SVector, Vector5};
 use nn_infer::Mlp;
@@ -78,6 +78,14 @@ fn yaw_shift(psi: f64, psi_ref: f64) -> f64 {
     2.0 * PI * ((psi - psi_ref) / (2.0 * PI)).round()
 }
 
+/// Default QP settings with the given backend.
+fn qp_settings(backend: QpBackend) -> QpSettings {
+    QpSettings {
+        backend,
+        ..Default::default()
+    }
+}
+
 /// The input polytope of the paper's thrusters.
 pub fn thruster_polytope() -> Polytope<5> {
     ThrusterLayout::paper()
@@ -95,11 +103,19 @@ pub struct OuterLmpc {
 }
 
 impl OuterLmpc {
-    /// The outer LMPC for `vehicle` with the project's defaults.
+    /// The outer LMPC for `vehicle` with the project's defaults (default QP backend).
     ///
     /// # Errors
     /// Construction errors of the LMPC.
     pub fn new(vehicle: Rov5Dof) -> Result<Self, PaperError> {
+        Self::with_backend(vehicle, QpBackend::Auto)
+    }
+
+    /// As [`OuterLmpc::new`] with a chosen QP backend.
+    ///
+    /// # Errors
+    /// Construction errors of the LMPC.
+    pub fn with_backend(vehicle: Rov5Dof, backend: QpBackend) -> Result<Self, PaperError> {
         let kin = OuterKinematicModel::<_, 5, 10>::new(vehicle, 0.5)?;
         let model = kin.frozen_at(&Vector5::zeros())?;
         let input = Polytope::symmetric_box(&Vector5::new(0.2, 0.2, 0.2, 0.1, 0.1))?;
@@ -122,6 +138,7 @@ impl OuterLmpc {
         let c = SMatrix::<f64, 5, 10>::from_fn(|r, c| if r == c { 1.0 } else { 0.0 });
         let settings = LmpcSettings {
             horizon: N_OUTER,
+            qp: qp_settings(backend),
             ..Default::default()
         };
         Ok(Self {
@@ -327,16 +344,29 @@ pub struct InnerNmpc {
 }
 
 impl InnerNmpc {
-    /// Builds the inner loop for `vehicle` with its terminal set.
+    /// Builds the inner loop for `vehicle` with its terminal set (default QP backend).
     ///
     /// # Errors
     /// Construction errors.
     pub fn new(vehicle: Rov5Dof, terminal: &TerminalSet<5, 5>) -> Result<Self, PaperError> {
+        Self::with_backend(vehicle, terminal, QpBackend::Auto)
+    }
+
+    /// As [`InnerNmpc::new`] with a chosen QP backend.
+    ///
+    /// # Errors
+    /// Construction errors.
+    pub fn with_backend(
+        vehicle: Rov5Dof,
+        terminal: &TerminalSet<5, 5>,
+        backend: QpBackend,
+    ) -> Result<Self, PaperError> {
         let err = VelocityErrorDynamics::new(vehicle, Vector5::zeros(), Vector5::zeros())?;
         let model = Rk4::new(err, 0.5, 1)?;
         let settings = NmpcSettings {
             horizon: N_INNER,
             p: terminal.p,
+            qp: qp_settings(backend),
             ..Default::default()
         };
         let constraints = NmpcConstraints {
@@ -422,17 +452,30 @@ pub fn single_loop_terminal_set(vehicle: &Rov5Dof) -> Result<TerminalSet<10, 5>,
 }
 
 impl SingleLoopNmpc {
-    /// Builds the single-loop NMPC.
+    /// Builds the single-loop NMPC (default QP backend).
     ///
     /// # Errors
     /// Construction errors.
     pub fn new(vehicle: Rov5Dof, terminal: &TerminalSet<10, 5>) -> Result<Self, PaperError> {
+        Self::with_backend(vehicle, terminal, QpBackend::Auto)
+    }
+
+    /// As [`SingleLoopNmpc::new`] with a chosen QP backend.
+    ///
+    /// # Errors
+    /// Construction errors.
+    pub fn with_backend(
+        vehicle: Rov5Dof,
+        terminal: &TerminalSet<10, 5>,
+        backend: QpBackend,
+    ) -> Result<Self, PaperError> {
         let model = Rk4::new(Plant::new(vehicle, OceanCurrent::None)?, 0.5, 1)?;
         let q = pose_weight();
         let settings = NmpcSettings {
             horizon: N_INNER,
             q,
             p: terminal.p,
+            qp: qp_settings(backend),
             ..Default::default()
         };
         let constraints = NmpcConstraints {

@@ -98,6 +98,8 @@ pub struct RunOptions {
     pub samples: Option<usize>,
     /// Steady-state window start for the tables, s.
     pub window_start: f64,
+    /// QP backend of every MPC in the run (default: Riccati with clarabel where needed).
+    pub qp: mpc_core::QpBackend,
 }
 
 impl Default for RunOptions {
@@ -107,6 +109,7 @@ impl Default for RunOptions {
             sigma_position: 0.012,
             samples: None,
             window_start: 100.0,
+            qp: mpc_core::QpBackend::Auto,
         }
     }
 }
@@ -232,7 +235,7 @@ fn build(
                 })?;
                 OuterPolicy::Dnn(Box::new(OuterDnn::new(mlp.clone())?))
             }
-            _ => OuterPolicy::Lmpc(Box::new(OuterLmpc::new(vehicle.clone())?)),
+            _ => OuterPolicy::Lmpc(Box::new(OuterLmpc::with_backend(vehicle.clone(), opts.qp)?)),
         };
         Ok(IncrementOnMeasured::new(
             policy,
@@ -242,7 +245,7 @@ fn build(
     Ok(match method {
         Method::Nmpc | Method::Enmpc => {
             let ts = single_loop_terminal_set(vehicle)?;
-            let nmpc = SingleLoopNmpc::new(vehicle.clone(), &ts)?;
+            let nmpc = SingleLoopNmpc::with_backend(vehicle.clone(), &ts, opts.qp)?;
             if method == Method::Nmpc {
                 Controller::Single(nmpc)
             } else {
@@ -251,6 +254,7 @@ fn build(
                         fallback: ReplayFallback::ForceSolve,
                     },
                     max_inter_event: None,
+                    ..Default::default()
                 };
                 Controller::SingleTriggered(EventTriggered::new(
                     nmpc,
@@ -263,14 +267,14 @@ fn build(
             let ts = inner_terminal_set(vehicle)?;
             Controller::Dual(DualLoop::new(
                 outer(vehicle)?,
-                InnerNmpc::new(vehicle.clone(), &ts)?,
+                InnerNmpc::with_backend(vehicle.clone(), &ts, opts.qp)?,
             ))
         }
         Method::DnnEnmpc | Method::LmpcEnmpc => {
             let ts = inner_terminal_set(vehicle)?;
             let trigger = VelocityDeviation::new(opts.sigma_velocity)?.with_measured_offset(5);
             let inner = EventTriggered::new(
-                InnerNmpc::new(vehicle.clone(), &ts)?,
+                InnerNmpc::with_backend(vehicle.clone(), &ts, opts.qp)?,
                 trigger,
                 EventSettings::default(),
             )?;
