@@ -1,14 +1,15 @@
 //! MPC-layer costs: dlyap (5x5, 10x10), DARE/dlqr (5x5), the outer LMPC at the paper's
 //! size (10 states, 5 inputs, horizon 10), the inner NMPC (5 states, 5 inputs, N = 5) and
-//! the single-loop NMPC (10 states, 5 inputs, N = 5), both warm-started.
+//! the single-loop NMPC (10 states, 5 inputs, N = 5), both warm-started, each with the
+//! default Riccati interior point and with clarabel; and the inner NMPC for N = 5..40.
 //!
 //! Run: `cargo bench --bench mpc`
 
 use control_core::{DiscreteDynamics, Polytope, Rk4};
 use criterion::{Criterion, criterion_group, criterion_main};
 use mpc_core::{
-    Lmpc, LmpcConstraints, LmpcSettings, Nmpc, NmpcConstraints, NmpcSettings, Reference, StateBox,
-    dlqr, dlyap,
+    Lmpc, LmpcConstraints, LmpcSettings, Nmpc, NmpcConstraints, NmpcSettings, QpBackend,
+    QpSettings, Reference, StateBox, dlqr, dlyap,
 };
 use nalgebra::{SMatrix, SVector, Vector5};
 use rov_alloc::ThrusterLayout;
@@ -75,28 +76,40 @@ fn bench_lmpc(c: &mut Criterion) {
         }),
     };
     let cmat = SMatrix::<f64, 5, 10>::from_fn(|r, c| if r == c { 1.0 } else { 0.0 });
-    let mut lmpc = Lmpc::new(model, cmat, LmpcSettings::default(), constraints).unwrap();
-    let x0 = OuterKinematicModel::<&Rov5Dof, 5, 10>::state(
-        &Vector5::new(-1.0, 7.0, 0.0, 0.0, 0.0),
-        &Vector5::zeros(),
-    );
-    let y_ref: Vec<Vector5<f64>> = (1..=10)
-        .map(|k| {
-            let t = 0.5 * k as f64;
-            Vector5::new(
-                6.0 * (0.02 * t).sin(),
-                6.0 * (0.02 * t).cos(),
-                -0.04 * t,
-                0.0,
-                -0.02 * t,
-            )
-        })
-        .collect();
-    lmpc.solve(&x0, 0, &y_ref).unwrap();
-    c.bench_function(
-        "outer LMPC solve (10 states, 5 inputs, N = 10, clarabel)",
-        |b| b.iter(|| lmpc.solve(black_box(&x0), 0, black_box(&y_ref)).unwrap()),
-    );
+    for (backend, name) in [
+        (QpBackend::Auto, "Riccati IPM"),
+        (QpBackend::Clarabel, "clarabel"),
+    ] {
+        let settings = LmpcSettings {
+            qp: QpSettings {
+                backend,
+                ..Default::default()
+            },
+            ..Default::default()
+        };
+        let mut lmpc = Lmpc::new(model.clone(), cmat, settings, constraints.clone()).unwrap();
+        let x0 = OuterKinematicModel::<&Rov5Dof, 5, 10>::state(
+            &Vector5::new(-1.0, 7.0, 0.0, 0.0, 0.0),
+            &Vector5::zeros(),
+        );
+        let y_ref: Vec<Vector5<f64>> = (1..=10)
+            .map(|k| {
+                let t = 0.5 * k as f64;
+                Vector5::new(
+                    6.0 * (0.02 * t).sin(),
+                    6.0 * (0.02 * t).cos(),
+                    -0.04 * t,
+                    0.0,
+                    -0.02 * t,
+                )
+            })
+            .collect();
+        lmpc.solve(&x0, 0, &y_ref).unwrap();
+        c.bench_function(
+            &format!("outer LMPC solve (10 states, 5 inputs, N = 10, {name})"),
+            |b| b.iter(|| lmpc.solve(black_box(&x0), 0, black_box(&y_ref)).unwrap()),
+        );
+    }
 }
 
 fn bench_nmpc(c: &mut Criterion) {
@@ -106,23 +119,49 @@ fn bench_nmpc(c: &mut Criterion) {
     let err = VelocityErrorDynamics::new(Rov5Dof::paper(), nu_d, Vector5::zeros()).unwrap();
     let tau_ff = *err.feed_forward();
     let model = Rk4::new(err, 0.5, 1).unwrap();
-    let mut inner = Nmpc::new(
-        model,
-        NmpcSettings::default(),
-        NmpcConstraints {
-            input: Some(polytope.clone()),
-            ..Default::default()
-        },
-    )
-    .unwrap();
-    inner.set_input_shift(tau_ff).unwrap();
-    let r5 = Reference::constant(Vector5::zeros(), Vector5::zeros(), 5);
     let e0 = Vector5::new(-0.05, 0.02, 0.01, 0.0, 0.005);
-    inner.solve(&e0, 0, &r5).unwrap();
-    c.bench_function(
-        "inner NMPC solve, warm (5 states, 5 inputs, N = 5, clarabel)",
-        |b| b.iter(|| inner.solve(black_box(&e0), 0, &r5).unwrap()),
-    );
+    let inner_with = |backend, horizon| {
+        let settings = NmpcSettings {
+            horizon,
+            qp: QpSettings {
+                backend,
+                ..Default::default()
+            },
+            ..Default::default()
+        };
+        let mut inner = Nmpc::new(
+            model.clone(),
+            settings,
+            NmpcConstraints {
+                input: Some(polytope.clone()),
+                ..Default::default()
+            },
+        )
+        .unwrap();
+        inner.set_input_shift(tau_ff).unwrap();
+        let r = Reference::constant(Vector5::zeros(), Vector5::zeros(), horizon);
+        inner.solve(&e0, 0, &r).unwrap();
+        (inner, r)
+    };
+    for (backend, name) in [
+        (QpBackend::Auto, "Riccati IPM"),
+        (QpBackend::Clarabel, "clarabel"),
+    ] {
+        let (mut inner, r5) = inner_with(backend, 5);
+        c.bench_function(
+            &format!("inner NMPC solve, warm (5 states, 5 inputs, N = 5, {name})"),
+            |b| b.iter(|| inner.solve(black_box(&e0), 0, &r5).unwrap()),
+        );
+    }
+    // Growth with the horizon (Riccati: linear in N per iteration).
+    let mut group = c.benchmark_group("inner NMPC solve vs horizon (Riccati IPM)");
+    for n in [5usize, 10, 20, 40] {
+        let (mut inner, r) = inner_with(QpBackend::Auto, n);
+        group.bench_function(format!("N = {n}"), |b| {
+            b.iter(|| inner.solve(black_box(&e0), 0, &r).unwrap())
+        });
+    }
+    group.finish();
 
     // Single loop: x = [eta; nu], tau input, pose cost with a previewed reference.
     let rov = Rov5Dof::paper();
@@ -132,49 +171,58 @@ fn bench_nmpc(c: &mut Criterion) {
     for i in 0..5 {
         q[(i, i)] = 300.0;
     }
-    let settings = NmpcSettings {
-        q,
-        p: q,
-        r: SMatrix::identity() * 0.01,
-        ..Default::default()
-    };
-    let mut single = Nmpc::new(
-        model.clone(),
-        settings,
-        NmpcConstraints {
-            input: Some(polytope),
+    for (backend, name) in [
+        (QpBackend::Auto, "Riccati IPM"),
+        (QpBackend::Clarabel, "clarabel"),
+    ] {
+        let settings = NmpcSettings {
+            q,
+            p: q,
+            r: SMatrix::identity() * 0.01,
+            qp: QpSettings {
+                backend,
+                ..Default::default()
+            },
             ..Default::default()
-        },
-    )
-    .unwrap();
-    let nu_ref = Vector5::new(0.12, 0.0, -0.04, 0.0, -0.02);
-    let tau_ff = rov.feed_forward(&Vector5::zeros(), &nu_ref, &Vector5::zeros());
-    let reference = Reference {
-        x: (0..=5)
-            .map(|k| {
-                let t = 0.5 * k as f64;
-                VehiclePlant::<Rov5Dof, 5, 10>::join(
-                    &Vector5::new(
-                        6.0 * (0.02 * t).sin(),
-                        6.0 * (0.02 * t).cos(),
-                        -0.04 * t,
-                        0.0,
-                        -0.02 * t,
-                    ),
-                    &nu_ref,
-                )
-            })
-            .collect(),
-        u: vec![tau_ff; 5],
-    };
-    let x0 =
-        VehiclePlant::<Rov5Dof, 5, 10>::join(&Vector5::new(0.05, 5.95, 0.0, 0.0, 0.0), &nu_ref);
-    single.solve(&x0, 0, &reference).unwrap();
-    let _ = model.step(&x0, &tau_ff, 0).unwrap();
-    c.bench_function(
-        "single-loop NMPC solve, warm (10 states, 5 inputs, N = 5, clarabel)",
-        |b| b.iter(|| single.solve(black_box(&x0), 0, &reference).unwrap()),
-    );
+        };
+        let mut single = Nmpc::new(
+            model.clone(),
+            settings,
+            NmpcConstraints {
+                input: Some(polytope.clone()),
+                ..Default::default()
+            },
+        )
+        .unwrap();
+        let nu_ref = Vector5::new(0.12, 0.0, -0.04, 0.0, -0.02);
+        let tau_ff = rov.feed_forward(&Vector5::zeros(), &nu_ref, &Vector5::zeros());
+        let reference = Reference {
+            x: (0..=5)
+                .map(|k| {
+                    let t = 0.5 * k as f64;
+                    VehiclePlant::<Rov5Dof, 5, 10>::join(
+                        &Vector5::new(
+                            6.0 * (0.02 * t).sin(),
+                            6.0 * (0.02 * t).cos(),
+                            -0.04 * t,
+                            0.0,
+                            -0.02 * t,
+                        ),
+                        &nu_ref,
+                    )
+                })
+                .collect(),
+            u: vec![tau_ff; 5],
+        };
+        let x0 =
+            VehiclePlant::<Rov5Dof, 5, 10>::join(&Vector5::new(0.05, 5.95, 0.0, 0.0, 0.0), &nu_ref);
+        single.solve(&x0, 0, &reference).unwrap();
+        let _ = model.step(&x0, &tau_ff, 0).unwrap();
+        c.bench_function(
+            &format!("single-loop NMPC solve, warm (10 states, 5 inputs, N = 5, {name})"),
+            |b| b.iter(|| single.solve(black_box(&x0), 0, &reference).unwrap()),
+        );
+    }
 }
 
 // Criterion's HTML plots need a system font, which the build avoids (rov-paper's plotters
