@@ -87,7 +87,7 @@ fn bench_lmpc(c: &mut Criterion) {
             },
             ..Default::default()
         };
-        let mut lmpc = Lmpc::new(model.clone(), cmat, settings, constraints.clone()).unwrap();
+        let mut lmpc = Lmpc::new(model, cmat, settings, constraints.clone()).unwrap();
         let x0 = OuterKinematicModel::<&Rov5Dof, 5, 10>::state(
             &Vector5::new(-1.0, 7.0, 0.0, 0.0, 0.0),
             &Vector5::zeros(),

@@ -135,9 +135,9 @@ pub struct NmpcConstraints<const NX: usize, const NU: usize> {
 ///
 /// # Allocation
 /// `new` allocates the QP data, the trajectories and the warm-start buffers; the first
-/// solve builds the QP solver's workspace. Later solves reuse them (the clarabel backend
-/// still allocates internally; a structure-exploiting backend replaces it where speed
-/// matters).
+/// solve builds the QP solver's workspace. Later solves reuse them: with the default
+/// Riccati backend a solve makes no heap allocation; clarabel (forced, or as the fallback
+/// for a QP the Riccati method could not finish) allocates internally.
 pub struct Nmpc<M, const NX: usize, const NU: usize, S = OcpSolver<NX, NU>> {
     model: M,
     settings: NmpcSettings<NX, NU>,

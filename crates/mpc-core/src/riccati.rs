@@ -729,7 +729,7 @@ impl<const NX: usize, const NU: usize> OcpQpSolver<NX, NU> for RiccatiOcpSolver<
                     .iter()
                     .flat_map(|b| b.l.iter())
                     .fold(0.0, |m: f64, l| m.max(l.abs()));
-                if !(l_max <= 1e12 * d_scale) {
+                if l_max.is_nan() || l_max > 1e12 * d_scale {
                     return Err(Error::Infeasible {
                         what: "MPC QP (Riccati interior point)",
                         status: format!(

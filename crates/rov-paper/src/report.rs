@@ -585,7 +585,7 @@ pub fn render_report(
         );
         let _ = writeln!(
             s,
-            "{} sets x {} inputs. LMPC (clarabel QP, N = 10): {lt:.3} s in all, {:.1} us per call. DNN (20-30x4-5): {dt:.4} s in all, {:.2} us per call (timer overhead included); {:.0}x faster. The paper (Python): LMPC 6.50 s, DNN 5.33 s per set of 800 (1.2x).",
+            "{} sets x {} inputs. LMPC (Riccati interior-point QP, N = 10): {lt:.3} s in all, {:.1} us per call. DNN (20-30x4-5): {dt:.4} s in all, {:.2} us per call (timer overhead included); {:.0}x faster. The paper (Python): LMPC 6.50 s, DNN 5.33 s per set of 800 (1.2x).",
             t.sets,
             t.inputs_per_set,
             lt / calls * 1e6,
