@@ -104,8 +104,9 @@ fn golden_series_replays() {
     for (lg, ln) in g.iter().zip(&n).skip(1) {
         for (a, b) in lg.split(',').zip(ln.split(',')) {
             let (a, b): (f64, f64) = (a.parse().unwrap(), b.parse().unwrap());
-            // The QP backends stop at tolerance 1e-9 on their own residual scales; forces
-            // of hundreds of newtons agree to about 1e-8 relative between backends.
+            // Regenerated with the default (Riccati) backend; the margin leaves room for
+            // floating-point differences between machines, not between backends (the
+            // cross-backend comparison is the test above).
             assert!(
                 (a - b).abs() <= 1e-6 * a.abs().max(1.0),
                 "{a} vs {b}\n{lg}\n{ln}"
