@@ -7,6 +7,8 @@
 //!   degrees of freedom, with provided accelerations, feed-forward force and Jacobians.
 //! - [`Rov5Dof`]: the paper's ROV (Table 1 via [`Rov5DofParams::paper`]) and its
 //!   centre-of-mass-shift variant (Sec. 4.2.4).
+//! - [`Rov6Dof`]: a 6-DOF vehicle (roll included, W != B allowed) and the BlueROV2 Heavy
+//!   preset ([`Rov6DofParams::bluerov2_heavy`], von Benzon et al. 2022).
 //! - [`OceanCurrent`]: body-frame currents acting on the relative velocity (eq. 42).
 //! - [`VehiclePlant`]: x = [eta; nu], u = tau, as a `control_core` continuous model with
 //!   analytic Jacobians, for simulation and single-loop NMPC.
@@ -38,7 +40,7 @@
 //! ```
 //!
 //! ## Features
-//! - `serde`: `Serialize`/`Deserialize` for [`Rov5DofParams`].
+//! - `serde`: `Serialize`/`Deserialize` for [`Rov5DofParams`] and [`Rov6DofParams`].
 #![forbid(unsafe_code)]
 
 mod angles;
@@ -49,6 +51,7 @@ mod fossen;
 mod kinematic;
 mod plant;
 mod rov5;
+mod rov6;
 
 pub use angles::{pose_error, wrap_angle};
 pub use current::OceanCurrent;
@@ -58,3 +61,4 @@ pub use fossen::FossenModel;
 pub use kinematic::{FrozenKinematics, OuterKinematicModel};
 pub use plant::VehiclePlant;
 pub use rov5::{Rov5Dof, Rov5DofParams, check_spd};
+pub use rov6::{Rov6Dof, Rov6DofParams};

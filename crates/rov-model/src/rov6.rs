@@ -1,0 +1,463 @@
+//! A 6-DOF vehicle in Fossen's form (roll included) and the BlueROV2 Heavy preset.
+//!
+//! Model (Fossen 2011, Ch. 3, 6, 7): nu = [u, v, w, p, q, r], eta = [x, y, z, phi, theta, psi]
+//! (NED, zyx Euler angles),
+//!
+//! - M_RB about the body origin with the centre of gravity at r_g (eq. 3.44), added mass
+//!   M_A = diag(X_udot, ..., N_rdot) (positive numbers: the added inertia);
+//! - C_RB(nu) in the velocity-independent-of-lever-arm form of eq. 3.60 generalised to
+//!   r_g != 0 (the skew form built from M_RB, Fossen's Theorem 3.2), C_A(nu_r) from M_A
+//!   the same way: C(nu) = [[0, -S(M11 v1 + M12 v2)], [-S(M11 v1 + M12 v2), -S(M21 v1 + M22 v2)]];
+//! - D(nu_r) = D_L + diag(D_NL |nu_r|);
+//! - g(eta) with weight W at r_g and buoyancy B at r_b (eq. 4.6), W != B allowed;
+//! - J(eta) = blkdiag(R_zyx(phi, theta, psi), T(phi, theta)) (eq. 2.40), singular at
+//!   theta = +-90 deg.
+
+use crate::FossenModel;
+use control_core::Error as CoreError;
+use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
+
+/// 6x6 matrices and 6-vectors.
+type M6 = SMatrix<f64, 6, 6>;
+type V6 = SVector<f64, 6>;
+
+/// Parameters of a 6-DOF vehicle with diagonal added mass and damping.
+#[derive(Debug, Clone, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+pub struct Rov6DofParams {
+    /// Mass m, kg.
+    pub mass: f64,
+    /// Moments of inertia about the centre of gravity [I_x, I_y, I_z], kg m^2.
+    pub inertia: [f64; 3],
+    /// Centre of gravity in the body frame r_g, m.
+    pub center_of_gravity: [f64; 3],
+    /// Centre of buoyancy in the body frame r_b, m.
+    pub center_of_buoyancy: [f64; 3],
+    /// Weight W = m g, N.
+    pub weight: f64,
+    /// Buoyancy B = rho g V, N.
+    pub buoyancy: f64,
+    /// Added mass [X_udot, Y_vdot, Z_wdot, K_pdot, M_qdot, N_rdot] as positive numbers (kg,
+    /// kg m^2).
+    pub added_mass: [f64; 6],
+    /// Linear damping [X_u, Y_v, Z_w, K_p, M_q, N_r] as positive numbers.
+    pub linear_damping: [f64; 6],
+    /// Quadratic damping [X_u|u|, ..., N_r|r|] as positive numbers.
+    pub quadratic_damping: [f64; 6],
+}
+
+impl Rov6DofParams {
+    /// The BlueROV2 Heavy (8 thrusters), as tabulated in von Benzon, Sørensen, Uth,
+    /// Jouffroy, Liniger, Pedersen, "An Open-Source Benchmark Simulator: Control of a
+    /// BlueROV2 Underwater Robot", J. Mar. Sci. Eng. 10(12):1898, 2022 (Table 1), who take
+    /// the hydrodynamic coefficients from C.-J. Wu, "6-DoF Modelling and Control of a
+    /// Remotely Operated Vehicle", MSc thesis, Flinders University, 2018:
+    ///
+    /// - m = 13.5 kg; displaced volume 0.0134 m^3; W = m g and B = rho g V with
+    ///   g = 9.82 m/s^2 and rho = 1000 kg/m^3 (fresh water, the benchmark's values):
+    ///   W = 132.57 N, B = 131.59 N (slightly heavy);
+    /// - I = (0.26, 0.23, 0.37) kg m^2; r_g = 0; r_b = (0, 0, -0.01) m (buoyancy 1 cm above
+    ///   the centre of gravity: restoring in roll and pitch);
+    /// - added mass (6.36, 7.12, 18.68 kg, 0.189, 0.135, 0.222 kg m^2);
+    /// - linear damping (13.7, 0, 33.0, 0, 0.8, 0), quadratic damping
+    ///   (141.0, 217.0, 190.0, 1.19, 0.47, 1.5).
+    pub fn bluerov2_heavy() -> Self {
+        let g = 9.82;
+        let rho = 1000.0;
+        let mass = 13.5;
+        Self {
+            mass,
+            inertia: [0.26, 0.23, 0.37],
+            center_of_gravity: [0.0, 0.0, 0.0],
+            center_of_buoyancy: [0.0, 0.0, -0.01],
+            weight: mass * g,
+            buoyancy: rho * g * 0.0134,
+            added_mass: [6.36, 7.12, 18.68, 0.189, 0.135, 0.222],
+            linear_damping: [13.7, 0.0, 33.0, 0.0, 0.8, 0.0],
+            quadratic_damping: [141.0, 217.0, 190.0, 1.19, 0.47, 1.5],
+        }
+    }
+
+    /// Checks the parameters.
+    ///
+    /// # Errors
+    /// [`CoreError::InvalidParameter`] naming the field: a non-finite value, a
+    /// non-positive mass, inertia, weight or buoyancy, or a negative added-mass or damping
+    /// coefficient.
+    pub fn validate(&self) -> Result<(), CoreError> {
+        let positive = |name: &'static str, v: f64| {
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                Err(CoreError::InvalidParameter {
+                    what: name,
+                    value: v,
+                    reason: "must be finite and > 0",
+                })
+            }
+        };
+        let non_negative = |name: &'static str, v: f64| {
+            if v.is_finite() && v >= 0.0 {
+                Ok(())
+            } else {
+                Err(CoreError::InvalidParameter {
+                    what: name,
+                    value: v,
+                    reason: "must be finite and >= 0",
+                })
+            }
+        };
+        let finite = |name: &'static str, v: f64| {
+            if v.is_finite() {
+                Ok(())
+            } else {
+                Err(CoreError::InvalidParameter {
+                    what: name,
+                    value: v,
+                    reason: "must be finite",
+                })
+            }
+        };
+        positive("mass", self.mass)?;
+        positive("weight", self.weight)?;
+        positive("buoyancy", self.buoyancy)?;
+        for v in self.inertia {
+            positive("inertia", v)?;
+        }
+        for v in self.center_of_gravity {
+            finite("center_of_gravity", v)?;
+        }
+        for v in self.center_of_buoyancy {
+            finite("center_of_buoyancy", v)?;
+        }
+        for v in self.added_mass {
+            non_negative("added_mass", v)?;
+        }
+        for v in self.linear_damping {
+            non_negative("linear_damping", v)?;
+        }
+        for v in self.quadratic_damping {
+            non_negative("quadratic_damping", v)?;
+        }
+        Ok(())
+    }
+}
+
+/// Skew-symmetric cross-product matrix S(a) b = a x b.
+fn skew(a: &Vector3<f64>) -> Matrix3<f64> {
+    Matrix3::new(0.0, -a[2], a[1], a[2], 0.0, -a[0], -a[1], a[0], 0.0)
+}
+
+/// Fossen's skew-symmetric Coriolis matrix of a symmetric 6x6 inertia M at velocity v
+/// (Theorem 3.2): C(v) = [[0, -S(M11 v1 + M12 v2)], [-S(M11 v1 + M12 v2), -S(M21 v1 + M22 v2)]].
+fn coriolis_of(m: &M6, v: &V6) -> M6 {
+    let v1 = Vector3::new(v[0], v[1], v[2]);
+    let v2 = Vector3::new(v[3], v[4], v[5]);
+    let m11 = m.fixed_view::<3, 3>(0, 0);
+    let m12 = m.fixed_view::<3, 3>(0, 3);
+    let m21 = m.fixed_view::<3, 3>(3, 0);
+    let m22 = m.fixed_view::<3, 3>(3, 3);
+    let a = skew(&(m11 * v1 + m12 * v2));
+    let b = skew(&(m21 * v1 + m22 * v2));
+    let mut c = M6::zeros();
+    c.fixed_view_mut::<3, 3>(0, 3).copy_from(&(-a));
+    c.fixed_view_mut::<3, 3>(3, 0).copy_from(&(-a));
+    c.fixed_view_mut::<3, 3>(3, 3).copy_from(&(-b));
+    c
+}
+
+/// A 6-DOF vehicle (see the module docs).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Rov6Dof {
+    params: Rov6DofParams,
+    m_rb: M6,
+    m_a: M6,
+    m: M6,
+    m_inv: M6,
+    d_l: M6,
+}
+
+impl Rov6Dof {
+    /// Builds the model.
+    ///
+    /// # Errors
+    /// Invalid parameters ([`Rov6DofParams::validate`]); a mass matrix that is not
+    /// invertible.
+    pub fn new(params: Rov6DofParams) -> Result<Self, CoreError> {
+        params.validate()?;
+        let rg = Vector3::from(params.center_of_gravity);
+        let i_g = Matrix3::from_diagonal(&Vector3::from(params.inertia));
+        let s = skew(&rg);
+        let mass = params.mass;
+        // Eq. 3.44: M_RB = [[m I, -m S(r_g)], [m S(r_g), I_g - m S(r_g)^2]].
+        let mut m_rb = M6::zeros();
+        m_rb.fixed_view_mut::<3, 3>(0, 0)
+            .copy_from(&(Matrix3::identity() * mass));
+        m_rb.fixed_view_mut::<3, 3>(0, 3).copy_from(&(-s * mass));
+        m_rb.fixed_view_mut::<3, 3>(3, 0).copy_from(&(s * mass));
+        m_rb.fixed_view_mut::<3, 3>(3, 3)
+            .copy_from(&(i_g - s * s * mass));
+        let m_a = M6::from_diagonal(&V6::from(params.added_mass));
+        let m = m_rb + m_a;
+        let m_inv = m.try_inverse().ok_or(CoreError::InvalidParameter {
+            what: "mass matrix",
+            value: m.determinant(),
+            reason: "M = M_RB + M_A must be invertible",
+        })?;
+        let d_l = M6::from_diagonal(&V6::from(params.linear_damping));
+        Ok(Self {
+            params,
+            m_rb,
+            m_a,
+            m,
+            m_inv,
+            d_l,
+        })
+    }
+
+    /// The BlueROV2 Heavy ([`Rov6DofParams::bluerov2_heavy`]).
+    pub fn bluerov2_heavy() -> Self {
+        Self::new(Rov6DofParams::bluerov2_heavy()).expect("the preset's parameters are valid")
+    }
+
+    /// The parameters.
+    pub fn params(&self) -> &Rov6DofParams {
+        &self.params
+    }
+
+    /// M_RB.
+    pub fn rigid_body_mass(&self) -> &M6 {
+        &self.m_rb
+    }
+
+    /// M_A.
+    pub fn added_mass(&self) -> &M6 {
+        &self.m_a
+    }
+}
+
+impl FossenModel<6> for Rov6Dof {
+    fn mass(&self) -> &M6 {
+        &self.m
+    }
+
+    fn mass_inverse(&self) -> &M6 {
+        &self.m_inv
+    }
+
+    fn coriolis_rigid(&self, nu: &V6) -> M6 {
+        coriolis_of(&self.m_rb, nu)
+    }
+
+    fn coriolis_added(&self, nu_r: &V6) -> M6 {
+        coriolis_of(&self.m_a, nu_r)
+    }
+
+    fn damping(&self, nu_r: &V6) -> M6 {
+        let q = &self.params.quadratic_damping;
+        self.d_l + M6::from_diagonal(&V6::from_fn(|i, _| q[i] * nu_r[i].abs()))
+    }
+
+    fn damping_jacobian(&self, nu_r: &V6) -> M6 {
+        // d(d_L v + d_N v |v|)/dv = d_L + 2 d_N |v| (diagonal).
+        let q = &self.params.quadratic_damping;
+        self.d_l + M6::from_diagonal(&V6::from_fn(|i, _| 2.0 * q[i] * nu_r[i].abs()))
+    }
+
+    fn restoring(&self, eta: &V6) -> V6 {
+        let p = &self.params;
+        let (w, b) = (p.weight, p.buoyancy);
+        let (xg, yg, zg) = (
+            p.center_of_gravity[0],
+            p.center_of_gravity[1],
+            p.center_of_gravity[2],
+        );
+        let (xb, yb, zb) = (
+            p.center_of_buoyancy[0],
+            p.center_of_buoyancy[1],
+            p.center_of_buoyancy[2],
+        );
+        let (sphi, cphi) = eta[3].sin_cos();
+        let (sth, cth) = eta[4].sin_cos();
+        // Eq. 4.6.
+        V6::new(
+            (w - b) * sth,
+            -(w - b) * cth * sphi,
+            -(w - b) * cth * cphi,
+            -(yg * w - yb * b) * cth * cphi + (zg * w - zb * b) * cth * sphi,
+            (zg * w - zb * b) * sth + (xg * w - xb * b) * cth * cphi,
+            -(xg * w - xb * b) * cth * sphi - (yg * w - yb * b) * sth,
+        )
+    }
+
+    fn kinematics(&self, eta: &V6) -> Result<M6, CoreError> {
+        let (sphi, cphi) = eta[3].sin_cos();
+        let (sth, cth) = eta[4].sin_cos();
+        let (spsi, cpsi) = eta[5].sin_cos();
+        if cth.abs() < 1e-9 {
+            return Err(CoreError::OutOfDomain {
+                what: "6-DOF kinematics J(eta) pitch",
+                value: eta[4],
+                reason: "Euler-angle singularity at +-90 deg",
+            });
+        }
+        let r = Matrix3::new(
+            cpsi * cth,
+            -spsi * cphi + cpsi * sth * sphi,
+            spsi * sphi + cpsi * cphi * sth,
+            spsi * cth,
+            cpsi * cphi + sphi * sth * spsi,
+            -cpsi * sphi + sth * spsi * cphi,
+            -sth,
+            cth * sphi,
+            cth * cphi,
+        );
+        let tth = sth / cth;
+        let t = Matrix3::new(
+            1.0,
+            sphi * tth,
+            cphi * tth,
+            0.0,
+            cphi,
+            -sphi,
+            0.0,
+            sphi / cth,
+            cphi / cth,
+        );
+        let mut j = M6::zeros();
+        j.fixed_view_mut::<3, 3>(0, 0).copy_from(&r);
+        j.fixed_view_mut::<3, 3>(3, 3).copy_from(&t);
+        Ok(j)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use approx::assert_relative_eq;
+
+    fn sample_nu(k: usize) -> V6 {
+        V6::from_fn(|i, _| ((i + 1) as f64 * 0.37 + k as f64 * 1.3).sin() * 0.8)
+    }
+
+    #[test]
+    fn coriolis_matrices_are_skew_symmetric_and_do_no_work() {
+        let rov = Rov6Dof::new(Rov6DofParams {
+            center_of_gravity: [0.01, -0.02, 0.03],
+            ..Rov6DofParams::bluerov2_heavy()
+        })
+        .unwrap();
+        for k in 0..10 {
+            let nu = sample_nu(k);
+            for c in [rov.coriolis_rigid(&nu), rov.coriolis_added(&nu)] {
+                assert_relative_eq!(c + c.transpose(), M6::zeros(), epsilon = 1e-12);
+                assert_relative_eq!(nu.dot(&(c * nu)), 0.0, epsilon = 1e-12);
+            }
+        }
+    }
+
+    #[test]
+    fn damping_dissipates_and_its_jacobian_matches_finite_differences() {
+        let rov = Rov6Dof::bluerov2_heavy();
+        for k in 0..10 {
+            let nu = sample_nu(k);
+            assert!(nu.dot(&(rov.damping(&nu) * nu)) > 0.0);
+            let h = 1e-6;
+            let analytic = rov.damping_jacobian(&nu);
+            for j in 0..6 {
+                let mut e = V6::zeros();
+                e[j] = h;
+                let fd = (rov.damping(&(nu + e)) * (nu + e) - rov.damping(&(nu - e)) * (nu - e))
+                    / (2.0 * h);
+                for i in 0..6 {
+                    assert_relative_eq!(analytic[(i, j)], fd[i], epsilon = 1e-6);
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn mass_matrix_is_symmetric_positive_definite() {
+        let rov = Rov6Dof::new(Rov6DofParams {
+            center_of_gravity: [0.02, 0.01, 0.05],
+            ..Rov6DofParams::bluerov2_heavy()
+        })
+        .unwrap();
+        let m = rov.mass();
+        assert_relative_eq!(*m, m.transpose(), epsilon = 1e-14);
+        assert!(m.symmetric_eigenvalues().iter().all(|l| *l > 0.0));
+        assert_relative_eq!(m * rov.mass_inverse(), M6::identity(), epsilon = 1e-12);
+    }
+
+    #[test]
+    fn restoring_forces_match_the_closed_forms() {
+        let rov = Rov6Dof::bluerov2_heavy();
+        let p = rov.params().clone();
+        // Upright: only the net weight acts, downwards (NED z down: +Z).
+        let g0 = rov.restoring(&V6::zeros());
+        assert_relative_eq!(g0[2], -(p.weight - p.buoyancy), epsilon = 1e-12);
+        assert_relative_eq!(g0[3], 0.0, epsilon = 1e-12);
+        // Rolled by phi: eq. 4.6 gives K = (z_g W - z_b B) cos(theta) sin(phi) with z_g = 0.
+        let phi = 0.3;
+        let g = rov.restoring(&V6::new(0.0, 0.0, 0.0, phi, 0.0, 0.0));
+        let zb = p.center_of_buoyancy[2];
+        assert_relative_eq!(g[3], -zb * p.buoyancy * phi.sin(), epsilon = 1e-12);
+        // The moment opposes the roll (restoring): g enters M nu_dot + ... + g = tau.
+        assert!(g[3] > 0.0);
+    }
+
+    #[test]
+    fn kinematics_is_a_rotation_and_is_singular_at_ninety_degrees_pitch() {
+        let rov = Rov6Dof::bluerov2_heavy();
+        let eta = V6::new(1.0, 2.0, 3.0, 0.2, -0.3, 1.1);
+        let j = rov.kinematics(&eta).unwrap();
+        let r = j.fixed_view::<3, 3>(0, 0).into_owned();
+        assert_relative_eq!(r * r.transpose(), Matrix3::identity(), epsilon = 1e-12);
+        assert_relative_eq!(r.determinant(), 1.0, epsilon = 1e-12);
+        assert_relative_eq!(rov.kinematics(&V6::zeros()).unwrap(), M6::identity());
+        let singular = V6::new(0.0, 0.0, 0.0, 0.0, std::f64::consts::FRAC_PI_2, 0.0);
+        assert!(matches!(
+            rov.kinematics(&singular),
+            Err(CoreError::OutOfDomain { .. })
+        ));
+    }
+
+    #[test]
+    fn invalid_parameters_name_the_field() {
+        let bad = Rov6DofParams {
+            quadratic_damping: [1.0, -2.0, 0.0, 0.0, 0.0, 0.0],
+            ..Rov6DofParams::bluerov2_heavy()
+        };
+        match Rov6Dof::new(bad) {
+            Err(CoreError::InvalidParameter { what, .. }) => assert_eq!(what, "quadratic_damping"),
+            other => panic!("{other:?}"),
+        }
+        let nan = Rov6DofParams {
+            mass: f64::NAN,
+            ..Rov6DofParams::bluerov2_heavy()
+        };
+        assert!(Rov6Dof::new(nan).is_err());
+    }
+
+    #[test]
+    fn the_generic_plant_reaches_the_closed_form_surge_speed() {
+        use crate::{OceanCurrent, VehiclePlant};
+        use control_core::{DiscreteDynamics, Rk4};
+        let rov = Rov6Dof::bluerov2_heavy();
+        let p = rov.params().clone();
+        let plant = VehiclePlant::<_, 6, 12>::new(rov, OceanCurrent::None).unwrap();
+        let sim = Rk4::new(plant, 0.1, 4).unwrap();
+        // 40 N of surge, net weight cancelled in heave: pure surge, no coupling.
+        let tau = V6::new(40.0, 0.0, -(p.weight - p.buoyancy), 0.0, 0.0, 0.0);
+        let mut x = SVector::<f64, 12>::zeros();
+        for k in 0..600 {
+            x = sim.step(&x, &tau, k).unwrap();
+        }
+        // 13.7 u + 141 u^2 = 40.
+        let u_inf = (-13.7 + (13.7f64.powi(2) + 4.0 * 141.0 * 40.0).sqrt()) / (2.0 * 141.0);
+        assert_relative_eq!(x[6], u_inf, epsilon = 1e-9);
+        for i in [1, 2, 3, 4, 5, 7, 8, 9, 10, 11] {
+            assert!(x[i].abs() < 1e-9, "state {i} = {}", x[i]);
+        }
+    }
+}
