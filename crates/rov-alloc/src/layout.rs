@@ -307,3 +307,86 @@ impl ThrusterLayout<5, 6> {
         Self::from_matrix(b, -upper, upper, Dof::FIVE_DOF).expect("the paper's layout is valid")
     }
 }
+
+impl ThrusterLayout<6, 8> {
+    /// The eight thrusters of the BlueROV2 Heavy in tau's order [X, Y, Z, K, M, N], from
+    /// geometry (body frame: x forward, y starboard, z down; origin at the centre of
+    /// gravity).
+    ///
+    /// Positions and angles as tabulated by von Benzon et al., "An Open-Source Benchmark
+    /// Simulator: Control of a BlueROV2 Underwater Robot", J. Mar. Sci. Eng. 10(12):1898,
+    /// 2022: four horizontal thrusters at (+-0.156, +-0.111, 0.085) m, turned 45 deg from
+    /// the surge axis (front pair pointing forward-inward at -45 / +45 deg, rear pair at
+    /// +135 / -135 deg), four vertical thrusters at (+-0.12, +-0.218, 0) m along +z. The
+    /// sign of each thruster's "positive" direction is this preset's convention (a flipped
+    /// sign only negates a column and swaps that thruster's limits).
+    ///
+    /// Limits: Blue Robotics T200 at 16 V, 5.25 kgf forward and 4.1 kgf reverse
+    /// (Blue Robotics T200 technical details): f in [-40.2, 51.5] N.
+    pub fn bluerov2_heavy() -> Self {
+        let (fmin, fmax) = (-4.1 * 9.80665, 5.25 * 9.80665);
+        let horizontal = |x: f64, y: f64, angle_deg: f64| {
+            let a = angle_deg.to_radians();
+            Thruster {
+                position: Vector3::new(x, y, 0.085),
+                direction: Vector3::new(a.cos(), a.sin(), 0.0),
+                min_thrust: fmin,
+                max_thrust: fmax,
+            }
+        };
+        let vertical = |x: f64, y: f64| Thruster {
+            position: Vector3::new(x, y, 0.0),
+            direction: Vector3::new(0.0, 0.0, 1.0),
+            min_thrust: fmin,
+            max_thrust: fmax,
+        };
+        let thrusters = [
+            horizontal(0.156, 0.111, -45.0),
+            horizontal(0.156, -0.111, 45.0),
+            horizontal(-0.156, 0.111, 135.0),
+            horizontal(-0.156, -0.111, -135.0),
+            vertical(0.12, 0.218),
+            vertical(0.12, -0.218),
+            vertical(-0.12, 0.218),
+            vertical(-0.12, -0.218),
+        ];
+        Self::from_geometry(&thrusters, Dof::SIX_DOF).expect("the BlueROV2 Heavy layout is valid")
+    }
+}
+
+#[cfg(test)]
+mod bluerov2_tests {
+    use super::*;
+    use approx::assert_relative_eq;
+
+    #[test]
+    fn the_heavy_layout_actuates_all_six_dofs_and_its_columns_are_unit_wrenches() {
+        let l = ThrusterLayout::bluerov2_heavy();
+        let b = l.matrix();
+        // Full row rank: the pseudo-inverse is a right inverse.
+        assert_relative_eq!(
+            b * l.pseudo_inverse(),
+            SMatrix::<f64, 6, 6>::identity(),
+            epsilon = 1e-12
+        );
+        // Thruster 1 (front starboard, -45 deg): force (c, -c, 0), moment r x d.
+        let c = core::f64::consts::FRAC_1_SQRT_2;
+        let r = Vector3::new(0.156, 0.111, 0.085);
+        let d = Vector3::new(c, -c, 0.0);
+        let m = r.cross(&d);
+        let col = b.column(0);
+        for (i, v) in [d[0], d[1], d[2], m[0], m[1], m[2]].iter().enumerate() {
+            assert_relative_eq!(col[i], *v, epsilon = 1e-12);
+        }
+        // Vertical thrusters: pure heave, roll and pitch.
+        for j in 4..8 {
+            assert_relative_eq!(b[(0, j)], 0.0);
+            assert_relative_eq!(b[(5, j)], 0.0, epsilon = 1e-15);
+            assert_relative_eq!(b[(2, j)], 1.0);
+        }
+        // Four vertical thrusters at full forward thrust lift 4 x 51.5 N.
+        let f = SVector::<f64, 8>::from_row_slice(&[0.0, 0.0, 0.0, 0.0, 51.5, 51.5, 51.5, 51.5]);
+        assert_relative_eq!(l.wrench(&f)[2], 206.0, epsilon = 1e-9);
+        assert!(l.feasible_tau_polytope().is_ok());
+    }
+}
