@@ -829,7 +829,11 @@ impl<const NX: usize, const NU: usize> OcpQpSolver<NX, NU> for OcpSolver<NX, NU>
         sol: &mut OcpSolution<NX, NU>,
     ) -> Result<QpInfo, Error> {
         let supported = crate::riccati::riccati_supports(qp.structure());
-        match self.backend {
+        let backend = match self.backend {
+            QpBackend::Auto if !supported => QpBackend::Clarabel,
+            b => b,
+        };
+        match backend {
             QpBackend::Clarabel => {
                 self.stats.clarabel += 1;
                 self.clarabel.solve(qp, sol)
@@ -837,10 +841,6 @@ impl<const NX: usize, const NU: usize> OcpQpSolver<NX, NU> for OcpSolver<NX, NU>
             QpBackend::Riccati => {
                 self.stats.riccati += 1;
                 self.riccati.solve(qp, sol)
-            }
-            QpBackend::Auto if !supported => {
-                self.stats.clarabel += 1;
-                self.clarabel.solve(qp, sol)
             }
             QpBackend::Auto => match self.riccati.solve(qp, sol) {
                 Ok(info) if info.status == QpStatus::Solved => {

@@ -230,6 +230,11 @@ struct Workspace<const NX: usize, const NU: usize> {
     nu_qp: Vec<SVector<f64, NX>>,
     dx: Vec<SVector<f64, NX>>,
     du: Vec<SVector<f64, NU>>,
+    /// Iterative refinement: residual of the input stationarity and the correction.
+    res_u: Vec<SVector<f64, NU>>,
+    ddx: Vec<SVector<f64, NX>>,
+    ddu: Vec<SVector<f64, NU>>,
+    dnu: Vec<SVector<f64, NX>>,
     r_dyn: Vec<SVector<f64, NX>>,
     fx: Vec<SVector<f64, NX>>,
     fu: Vec<SVector<f64, NU>>,
@@ -268,6 +273,10 @@ impl<const NX: usize, const NU: usize> Workspace<NX, NU> {
             nu_qp: vec![SVector::zeros(); n + 1],
             dx: vec![SVector::zeros(); n + 1],
             du: vec![SVector::zeros(); n],
+            res_u: vec![SVector::zeros(); n],
+            ddx: vec![SVector::zeros(); n + 1],
+            ddu: vec![SVector::zeros(); n],
+            dnu: vec![SVector::zeros(); n + 1],
             r_dyn: vec![SVector::zeros(); n],
             fx: vec![SVector::zeros(); n + 1],
             fu: vec![SVector::zeros(); n],
@@ -360,41 +369,59 @@ impl<const NX: usize, const NU: usize> Workspace<NX, NU> {
         }
     }
 
-    /// ||grad_z L||_inf with the current multipliers (x_0 excluded: it is fixed).
-    fn dual_residual(&self, qp: &OcpQp<NX, NU>) -> f64 {
+    /// Largest primal residual: dynamics defects and |g + s| of every row.
+    fn primal_residual(&self) -> f64 {
+        self.blocks()
+            .iter()
+            .fold(amax_all(&self.r_dyn), |m, b| m.max(b.primal_residual()))
+    }
+
+    /// ||grad_z L||_inf with the current multipliers (x_0 excluded: it is fixed), and the
+    /// largest |term| summed into it: the scale a relative dual residual is judged against
+    /// (as clarabel does), since roundoff in the sum is relative to its largest term.
+    fn dual_residual(&self, qp: &OcpQp<NX, NU>) -> (f64, f64) {
         let s = self.structure;
         let n = s.horizon;
         let m = s.input_faces;
-        let mut r: f64 = 0.0;
+        let (mut r, mut scale): (f64, f64) = (0.0, 0.0);
         for k in 0..n {
-            let mut gu = self.fu[k] + qp.b[k].transpose() * self.nu[k + 1];
+            let bnu = qp.b[k].transpose() * self.nu[k + 1];
+            let mut hl = SVector::<f64, NU>::zeros();
             for (i, a) in qp.input_normals.iter().enumerate() {
                 if self.input.active[k * m + i] {
-                    gu += a * self.input.l[k * m + i];
+                    hl += a * self.input.l[k * m + i];
                 }
             }
-            r = r.max(gu.amax());
+            r = r.max((self.fu[k] + bnu + hl).amax());
+            scale = scale.max(self.fu[k].amax()).max(bnu.amax()).max(hl.amax());
         }
         for k in 1..=n {
             let mut gx = self.fx[k] - self.nu[k];
+            scale = scale.max(self.fx[k].amax()).max(self.nu[k].amax());
             if k < n {
-                gx += qp.a[k].transpose() * self.nu[k + 1];
+                let anu = qp.a[k].transpose() * self.nu[k + 1];
+                scale = scale.max(anu.amax());
+                gx += anu;
             }
             for j in 0..NX {
                 let row = (k - 1) * NX + j;
                 if self.upper.active[row] {
                     gx[j] += self.upper.l[row];
+                    scale = scale.max(self.upper.l[row]);
                 }
                 if self.lower.active[row] {
                     gx[j] -= self.lower.l[row];
+                    scale = scale.max(self.lower.l[row]);
                 }
             }
             if k == n && self.terminal.active[0] {
-                gx += self.terminal_grad * self.terminal.l[0];
+                let t = self.terminal_grad * self.terminal.l[0];
+                scale = scale.max(t.amax());
+                gx += t;
             }
             r = r.max(gx.amax());
         }
-        r
+        (r, scale)
     }
 
     /// The Hessian of the reduced system: Q_k, R_k plus G^T W G (and lambda_T P).
@@ -475,7 +502,7 @@ impl<const NX: usize, const NU: usize> Workspace<NX, NU> {
             let pb = self.pm[k + 1] * b;
             let re = self.rt[k] + b.transpose() * pb;
             let bpa = pb.transpose() * a;
-            let Some(chol) = Cholesky::new(re) else {
+            let Some(chol) = regularised_cholesky(re) else {
                 return Err(Error::QpFailed {
                     status: "Riccati factorisation: R + B^T P B is not positive definite"
                         .to_string(),
@@ -484,9 +511,15 @@ impl<const NX: usize, const NU: usize> Workspace<NX, NU> {
             };
             self.kk[k] = -chol.solve(&bpa);
             if k > 0 {
+                // Joseph form Q + K^T R K + (A + B K)^T P (A + B K): a sum of positive
+                // semidefinite terms, so P stays semidefinite in floating point even when the
+                // barrier weights reach 1e10 (the shorter Q + A^T P A + (B^T P A)^T K
+                // cancels and lost definiteness on random instances).
+                let kk = &self.kk[k];
+                let acl = a + b * kk;
                 let p = self.qt[k]
-                    + a.transpose() * (self.pm[k + 1] * a)
-                    + bpa.transpose() * self.kk[k];
+                    + kk.transpose() * self.rt[k] * kk
+                    + acl.transpose() * (self.pm[k + 1] * acl);
                 self.pm[k] = (p + p.transpose()) * 0.5;
             }
             self.bpa[k] = bpa;
@@ -517,10 +550,87 @@ impl<const NX: usize, const NU: usize> Workspace<NX, NU> {
         for k in 0..n {
             self.du[k] = self.kk[k] * self.dx[k] + self.kff[k];
             self.dx[k + 1] = qp.a[k] * self.dx[k] + qp.b[k] * self.du[k] + self.r_dyn[k];
-            self.nu_qp[k + 1] = self.pm[k + 1] * self.dx[k + 1] + self.pv[k + 1];
         }
-        self.nu_qp[0] = self.gx[0] + qp.a[0].transpose() * self.nu_qp[1];
+        // Dynamics multipliers by the adjoint recursion of the state stationarity,
+        // nu_k = Q_k dx_k + g_k + A_k^T nu_{k+1}, rather than the costate P dx + p: with
+        // barrier weights of 1e10 in P the costate form cancels catastrophically and the
+        // dual residual stalls above tolerance.
+        self.nu_qp[n] = self.qt[n] * self.dx[n] + self.gx[n];
+        for k in (0..n).rev() {
+            self.nu_qp[k] =
+                self.qt[k] * self.dx[k] + self.gx[k] + qp.a[k].transpose() * self.nu_qp[k + 1];
+        }
         Ok(())
+    }
+
+    /// One step of iterative refinement of the last `solve_rhs` with the same
+    /// factorisation. The forward pass satisfies the dynamics and the adjoint recursion the
+    /// state stationarity exactly; what is left is the input stationarity
+    /// R~ du + g_u + B^T nu+, which the recursion only meets to roundoff times the
+    /// condition of R~ (barrier weights of 1e10 and more near the end of the interior
+    /// point). The correction solves the same QP with that residual as its gradient.
+    fn refine(&mut self, qp: &OcpQp<NX, NU>) -> Result<(), Error> {
+        let n = self.structure.horizon;
+        for k in 0..n {
+            self.res_u[k] =
+                self.rt[k] * self.du[k] + self.gu[k] + qp.b[k].transpose() * self.nu_qp[k + 1];
+        }
+        self.pv[n] = SVector::zeros();
+        for k in (0..n).rev() {
+            let v = self.pv[k + 1];
+            let Some(chol) = self.chol[k].as_ref() else {
+                return Err(Error::QpFailed {
+                    status: "Riccati refinement before factorisation".to_string(),
+                    iterations: 0,
+                });
+            };
+            self.kff[k] = -chol.solve(&(self.res_u[k] + qp.b[k].transpose() * v));
+            if k > 0 {
+                self.pv[k] = qp.a[k].transpose() * v + self.bpa[k].transpose() * self.kff[k];
+            }
+        }
+        self.ddx[0] = SVector::zeros();
+        for k in 0..n {
+            self.ddu[k] = self.kk[k] * self.ddx[k] + self.kff[k];
+            self.ddx[k + 1] = qp.a[k] * self.ddx[k] + qp.b[k] * self.ddu[k];
+        }
+        self.dnu[n] = self.qt[n] * self.ddx[n];
+        for k in (0..n).rev() {
+            self.dnu[k] = self.qt[k] * self.ddx[k] + qp.a[k].transpose() * self.dnu[k + 1];
+        }
+        for k in 0..=n {
+            self.dx[k] += self.ddx[k];
+            self.nu_qp[k] += self.dnu[k];
+            if k < n {
+                self.du[k] += self.ddu[k];
+            }
+        }
+        Ok(())
+    }
+
+    /// Backtracks `alpha` until the terminal row's primal residual |g_T + s_T| after the
+    /// step is at most (1 - alpha / 2) times the largest primal residual now. Every other
+    /// row is linear, so its residual scales by exactly (1 - alpha); g_T is quadratic and a
+    /// full Newton step can overshoot it by 1/2 dx^T P dx, which made the iteration cycle
+    /// on active ellipsoids.
+    fn curvature_safe_step(&self, qp: &OcpQp<NX, NU>, mut alpha: f64) -> f64 {
+        if !self.terminal.active[0] {
+            return alpha;
+        }
+        let n = self.structure.horizon;
+        let t = &self.terminal;
+        let now = self.primal_residual();
+        let residual = |a: f64| {
+            let v = qp.terminal_lt * (self.x[n] + self.dx[n] * a - qp.terminal_center);
+            (0.5 * (v.norm_squared() - qp.terminal_radius.powi(2)) + t.s[0] + a * t.ds[0]).abs()
+        };
+        for _ in 0..30 {
+            if residual(alpha) <= (1.0 - 0.5 * alpha) * now + f64::EPSILON * (1.0 + now) {
+                break;
+            }
+            alpha *= 0.5;
+        }
+        alpha
     }
 
     /// Slack and multiplier steps of every row from dx, du.
@@ -577,6 +687,24 @@ impl<const NX: usize, const NU: usize> RiccatiOcpSolver<NX, NU> {
     }
 }
 
+/// Cholesky factor of R + B^T P B, which is positive definite in exact arithmetic (R is).
+/// With barrier weights of 1e15 and more next to O(1) entries, rounding can leave it
+/// numerically indefinite; then a diagonal shift of 1e-14, 1e-12, ... 1e-8 times its
+/// largest diagonal entry is added (static regularisation: it perturbs only the Newton
+/// step, and the residuals are evaluated exactly, so the iteration still converges to the
+/// unperturbed optimum).
+fn regularised_cholesky<const NU: usize>(
+    re: SMatrix<f64, NU, NU>,
+) -> Option<Cholesky<f64, Const<NU>>> {
+    if let Some(c) = Cholesky::new(re) {
+        return Some(c);
+    }
+    let scale = re.diagonal().amax();
+    [1e-14, 1e-12, 1e-10, 1e-8]
+        .iter()
+        .find_map(|eps| Cholesky::new(re + SMatrix::identity() * (eps * scale)))
+}
+
 /// Largest |entry| over a list of vectors.
 fn amax_all<const D: usize>(v: &[SVector<f64, D>]) -> f64 {
     v.iter().fold(0.0, |m, x| m.max(x.amax()))
@@ -605,11 +733,11 @@ impl<const NX: usize, const NU: usize> OcpQpSolver<NX, NU> for RiccatiOcpSolver<
         }
         crate::qp::check_qp_data(qp)?;
         if self.ws.as_ref().map(|w| w.structure) != Some(structure) {
-            self.ws = Some(Box::new(Workspace::new(structure)));
+            self.ws = None;
         }
-        let Some(ws) = self.ws.as_deref_mut() else {
-            unreachable!("the workspace was just created")
-        };
+        let ws = self
+            .ws
+            .get_or_insert_with(|| Box::new(Workspace::new(structure)));
         let tol = self.settings.tolerance;
         ws.mark_active(qp);
         let n_ineq: usize = ws.blocks().iter().map(|b| b.count()).sum();
@@ -663,15 +791,17 @@ impl<const NX: usize, const NU: usize> OcpQpSolver<NX, NU> for RiccatiOcpSolver<
             loop {
                 ws.eval_residuals(qp);
                 ws.eval_constraints(qp);
-                let mu =
-                    ws.blocks().iter().map(|b| b.complementarity()).sum::<f64>() / n_ineq as f64;
-                let primal = amax_all(&ws.r_dyn).max(
-                    ws.blocks()
-                        .iter()
-                        .fold(0.0, |m, b| m.max(b.primal_residual())),
-                );
-                let dual = ws.dual_residual(qp);
-                if primal <= tol * p_scale && dual <= tol * d_scale && mu <= tol * d_scale {
+                let gap: f64 = ws.blocks().iter().map(|b| b.complementarity()).sum();
+                let mu = gap / n_ineq as f64;
+                let primal = ws.primal_residual();
+                let (dual, dual_terms) = ws.dual_residual(qp);
+                // The duality gap s^T lambda bounds the objective's distance from the
+                // optimum, so it is judged against the objective (as clarabel's gap test).
+                let objective = qp.objective(&ws.x, &ws.u);
+                if primal <= tol * p_scale
+                    && dual <= tol * d_scale.max(1.0 + dual_terms)
+                    && gap <= tol * (1.0 + objective.abs())
+                {
                     status = QpStatus::Solved;
                     break;
                 }
@@ -687,6 +817,7 @@ impl<const NX: usize, const NU: usize> OcpQpSolver<NX, NU> for RiccatiOcpSolver<
                 }
                 ws.build_gradient(qp);
                 ws.solve_rhs(qp)?;
+                ws.refine(qp)?;
                 ws.recover(qp, 0.0, false);
                 let a_aff = ws
                     .blocks()
@@ -705,12 +836,13 @@ impl<const NX: usize, const NU: usize> OcpQpSolver<NX, NU> for RiccatiOcpSolver<
                 }
                 ws.build_gradient(qp);
                 ws.solve_rhs(qp)?;
+                ws.refine(qp)?;
                 ws.recover(qp, sigma * mu, true);
                 let a_max = ws
                     .blocks()
                     .iter()
                     .fold(1.0, |a: f64, b| a.min(b.max_step()));
-                let alpha = (0.995 * a_max).min(1.0);
+                let alpha = ws.curvature_safe_step(qp, (0.995 * a_max).min(1.0));
                 for k in 0..=n {
                     ws.x[k] += ws.dx[k] * alpha;
                     let dnu = ws.nu_qp[k] - ws.nu[k];
@@ -750,11 +882,7 @@ impl<const NX: usize, const NU: usize> OcpQpSolver<NX, NU> for RiccatiOcpSolver<
                 // A primal residual that stays large means no feasible point was found:
                 // report it as infeasibility rather than return a point that violates the
                 // constraints (the dispatcher asks clarabel for a certificate).
-                let primal = amax_all(&ws.r_dyn).max(
-                    ws.blocks()
-                        .iter()
-                        .fold(0.0, |m, b| m.max(b.primal_residual())),
-                );
+                let primal = ws.primal_residual();
                 if primal > tol.sqrt() * p_scale {
                     return Err(Error::Infeasible {
                         what: "MPC QP (Riccati interior point)",
@@ -771,7 +899,7 @@ impl<const NX: usize, const NU: usize> OcpQpSolver<NX, NU> for RiccatiOcpSolver<
             // clarabel's sign: its equality rows read x+ - A x - B u = c.
             *d = -v;
         }
-        sol.stationarity = ws.dual_residual(qp);
+        sol.stationarity = ws.dual_residual(qp).0;
         Ok(QpInfo {
             status,
             iterations,

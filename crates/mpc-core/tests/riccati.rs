@@ -2,6 +2,7 @@
 //! OCP-structured QPs, plus closed forms, error paths and the dispatcher.
 
 use approx::assert_relative_eq;
+use control_core::rng::SplitMix64;
 use mpc_core::qp::{
     ClarabelOcpSolver, ClarabelSettings, OcpQp, OcpQpSolver, OcpSolution, OcpSolver, OcpStructure,
     QpBackend, QpSettings, QpStatus,
@@ -13,16 +14,12 @@ use proptest::prelude::*;
 const NX: usize = 4;
 const NU: usize = 2;
 
-/// Deterministic pseudo-random numbers in [-1, 1] from a seed (keeps proptest's shrinking
-/// meaningful: the seed is the case).
-struct Lcg(u64);
-impl Lcg {
+/// Random entries in [-1, 1) from the project's generator; the seed is the proptest case,
+/// so shrinking stays meaningful.
+struct Gen(SplitMix64);
+impl Gen {
     fn next(&mut self) -> f64 {
-        self.0 = self
-            .0
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
-        ((self.0 >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
+        self.0.uniform_in(-1.0, 1.0)
     }
     fn mat<const R: usize, const C: usize>(&mut self, scale: f64) -> SMatrix<f64, R, C> {
         SMatrix::from_fn(|_, _| self.next() * scale)
@@ -33,7 +30,7 @@ impl Lcg {
 /// trajectory), with the input polytope, a two-sided state box on components 0 and 2 and,
 /// if asked, a terminal ellipsoid. `scale` multiplies the inputs (e.g. forces in newtons).
 fn random_qp(seed: u64, n: usize, terminal: bool, scale: f64) -> OcpQp<NX, NU> {
-    let mut g = Lcg(seed);
+    let mut g = Gen(SplitMix64::new(seed));
     let structure = OcpStructure {
         horizon: n,
         input_faces: 5,
@@ -105,8 +102,12 @@ fn solve_both(qp: &OcpQp<NX, NU>) -> (OcpSolution<NX, NU>, OcpSolution<NX, NU>, 
     (a, b, ia.iterations)
 }
 
-fn assert_same_optimum(qp: &OcpQp<NX, NU>, scale: f64) {
-    let (a, b, _) = solve_both(qp);
+fn assert_matches(
+    qp: &OcpQp<NX, NU>,
+    a: &OcpSolution<NX, NU>,
+    b: &OcpSolution<NX, NU>,
+    scale: f64,
+) {
     let ja = qp.objective(&a.x, &a.u);
     let jb = qp.objective(&b.x, &b.u);
     assert!(
@@ -123,6 +124,34 @@ fn assert_same_optimum(qp: &OcpQp<NX, NU>, scale: f64) {
                 b.u[k][j]
             );
         }
+    }
+}
+
+/// The default backend (Riccati, clarabel where the Riccati method falls short) always
+/// returns clarabel's optimum; the Riccati method alone never reports `Solved` for a
+/// different point.
+fn assert_same_optimum(qp: &OcpQp<NX, NU>, scale: f64) {
+    let n = qp.horizon();
+    let mut cs = ClarabelOcpSolver::new(ClarabelSettings::default()).unwrap();
+    let mut reference = OcpSolution::new(n);
+    let ib = cs.solve(qp, &mut reference).unwrap();
+    assert!(matches!(
+        ib.status,
+        QpStatus::Solved | QpStatus::AlmostSolved
+    ));
+    let mut auto = OcpSolver::new(QpSettings::default()).unwrap();
+    let mut sol = OcpSolution::new(n);
+    let info = auto.solve(qp, &mut sol).unwrap();
+    assert!(matches!(
+        info.status,
+        QpStatus::Solved | QpStatus::AlmostSolved
+    ));
+    assert_matches(qp, &sol, &reference, scale);
+    let mut rs = RiccatiOcpSolver::new(RiccatiSettings::default()).unwrap();
+    if let Ok(info) = rs.solve(qp, &mut sol)
+        && info.status == QpStatus::Solved
+    {
+        assert_matches(qp, &sol, &reference, scale);
     }
 }
 
@@ -199,9 +228,9 @@ fn scalar_problem_with_an_active_bound_has_the_closed_form_optimum() {
 }
 
 #[test]
-fn growing_the_horizon_keeps_the_iteration_count_flat() {
-    // The cost per iteration is linear in N by construction; the iteration count should
-    // not grow with N either on comparable problems.
+fn iteration_count_stays_bounded_as_the_horizon_grows() {
+    // The cost per iteration is linear in N by construction; the iteration count stays
+    // below a fixed bound from N = 5 to N = 40 on comparable problems.
     let its: Vec<u32> = [5, 10, 20, 40]
         .iter()
         .map(|&n| {
@@ -301,4 +330,29 @@ fn bad_settings_and_non_finite_data_are_errors() {
         ..Default::default()
     };
     assert!(OcpSolver::<NX, NU>::new(forced).is_ok());
+}
+#[test]
+fn the_riccati_method_alone_solves_nearly_every_random_instance() {
+    // 600 random feasible QPs (horizons 1-8, with and without the terminal ellipsoid,
+    // inputs in units 1 and 100): measured 600 of 600 solved by the Riccati method alone,
+    // within 2.4e-5 (relative to the input scale) of clarabel's inputs. Known failure
+    // outside this sweep: seed 9265119554446835237 (N = 8, ellipsoid active), where the
+    // terminal stage's dual residual stalls at 5e-8 and the barrier weights then grow
+    // until R + B^T P B is numerically indefinite; the default backend hands such QPs to
+    // clarabel (`assert_same_optimum` checks that path on it below).
+    let mut g = SplitMix64::new(1);
+    let mut solved = 0;
+    for i in 0..600 {
+        let seed = g.next_u64();
+        let n = 1 + (i % 8);
+        let scale = if i % 3 == 0 { 100.0 } else { 1.0 };
+        let qp = random_qp(seed, n, i % 2 == 0, scale);
+        let mut rs = RiccatiOcpSolver::new(RiccatiSettings::default()).unwrap();
+        let mut sol = OcpSolution::new(n);
+        if matches!(rs.solve(&qp, &mut sol), Ok(info) if info.status == QpStatus::Solved) {
+            solved += 1;
+        }
+    }
+    assert!(solved >= 597, "{solved} of 600");
+    assert_same_optimum(&random_qp(9265119554446835237, 8, true, 1.0), 1.0);
 }
