@@ -42,7 +42,7 @@ use rov_alloc::ThrusterLayout;
 use rov_model::{Rov5Dof, VehiclePlant, VelocityErrorDynamics};
 use rov_paper::controllers::{
     InnerNmpc, OuterDnn, OuterPolicy, SingleLoopNmpc, State, TrackingReference, inner_terminal_set,
-    single_loop_terminal_set, split,
+    measured_nu, single_loop_terminal_set, split, yaw_shift,
 };
 use rov_paper::{DisturbanceKind, Scenario, dnn};
 use std::cell::RefCell;
@@ -207,10 +207,6 @@ impl<const NX: usize> OpenSolver<NX> {
     }
 }
 
-fn measured_nu(x: &State) -> Vector5<f64> {
-    split(x).1
-}
-
 /// Records the inner loop's operating points (nu_d, eta, nu) along 200 samples of DNN + NMPC.
 fn inner_sequence() -> Vec<(Vector5<f64>, Vector5<f64>, Vector5<f64>)> {
     let sc = Scenario::sec42(DisturbanceKind::None);
@@ -262,9 +258,7 @@ fn single_sequence() -> Vec<(State, Reference<10, 5>)> {
         r.fill(&sc, &vehicle, k);
         // The single loop's reference with the yaw unwrapped next to the vehicle's.
         let mut rr = r.states.clone();
-        let shift = 2.0
-            * std::f64::consts::PI
-            * ((x[4] - rr.x[0][4]) / (2.0 * std::f64::consts::PI)).round();
+        let shift = yaw_shift(x[4], rr.x[0][4]);
         for xr in rr.x.iter_mut() {
             xr[4] += shift;
         }
@@ -287,6 +281,48 @@ fn report(name: &str, ours: Vec<Duration>, open: Vec<Duration>) {
         "{name}: project median {om:?} p99 {op:?} | OpEn median {pm:?} p99 {pp:?} | ratio of medians {:.3}",
         om.as_secs_f64() / pm.as_secs_f64()
     );
+}
+
+/// Along `len` instances: the largest difference of the two solvers' applied tau, their
+/// median and 99th percentile over 2,000 timed solves, and one criterion bench each.
+/// Both closures build their instance and solve it warm-started, so both timings include
+/// the same instance set-up.
+fn compare(
+    c: &mut Criterion,
+    name: &str,
+    len: usize,
+    ours: &mut dyn FnMut(usize) -> Vector5<f64>,
+    open: &mut dyn FnMut(usize) -> Vector5<f64>,
+) {
+    let mut worst: f64 = 0.0;
+    for i in 0..len {
+        worst = worst.max((ours(i) - open(i)).amax());
+    }
+    println!("{name}: largest difference of the applied tau, project vs OpEn: {worst:.3e} N");
+    let (mut to, mut tp) = (Vec::new(), Vec::new());
+    for i in 0..2000 {
+        let t = Instant::now();
+        black_box(ours(i));
+        to.push(t.elapsed());
+        let t = Instant::now();
+        black_box(open(i));
+        tp.push(t.elapsed());
+    }
+    report(&format!("{name} (N = {N})"), to, tp);
+    let mut i = 0;
+    c.bench_function(&format!("peers/{name}, project (Riccati SQP)"), |b| {
+        b.iter(|| {
+            i += 1;
+            ours(i)
+        })
+    });
+    let mut i = 0;
+    c.bench_function(&format!("peers/{name}, OpEn (PANOC)"), |b| {
+        b.iter(|| {
+            i += 1;
+            open(i)
+        })
+    });
 }
 
 fn bench_inner(c: &mut Criterion) {
@@ -324,50 +360,23 @@ fn bench_inner(c: &mut Criterion) {
         }
     };
     let mut ours = Nmpc::new(model.clone(), settings, constraints).unwrap();
-    let ours_solve = |ours: &mut Nmpc<_, 5, 5>, i: usize| {
-        let inst = instance(i);
-        *ours.model_mut() = inst.model.clone();
-        ours.set_input_shift(inst.shift).unwrap();
-        ours.solve(&inst.x0, 0, &zero).unwrap();
-        ours.predicted_inputs()[0] + inst.shift
-    };
     let mut open = OpenSolver::<5>::new();
-    // Same optimum on a sample of the sequence (after both have warmed up on it).
-    let mut worst: f64 = 0.0;
-    for i in 0..seq.len() {
-        let a = ours_solve(&mut ours, i);
-        let inst = instance(i);
-        open.solve(&ocp, &inst);
-        worst = worst.max((a - open.first_tau(&ocp)).amax());
-    }
-    println!("inner OCP: largest difference of the applied tau, project vs OpEn: {worst:.3e} N");
-    // Percentiles over 2,000 timed solves.
-    let (mut to, mut tp) = (Vec::new(), Vec::new());
-    for i in 0..2000 {
-        let t = Instant::now();
-        black_box(ours_solve(&mut ours, i));
-        to.push(t.elapsed());
-        let inst = instance(i);
-        let t = Instant::now();
-        black_box(open.solve(&ocp, &inst));
-        tp.push(t.elapsed());
-    }
-    report("inner NMPC (N = 5)", to, tp);
-    let mut i = 0;
-    c.bench_function("peers/inner NMPC, project (Riccati SQP)", |b| {
-        b.iter(|| {
-            i += 1;
-            ours_solve(&mut ours, i)
-        })
-    });
-    let mut i = 0;
-    c.bench_function("peers/inner NMPC, OpEn (PANOC)", |b| {
-        b.iter(|| {
-            i += 1;
+    compare(
+        c,
+        "inner NMPC",
+        seq.len(),
+        &mut |i| {
             let inst = instance(i);
-            open.solve(&ocp, &inst)
-        })
-    });
+            *ours.model_mut() = inst.model.clone();
+            ours.set_input_shift(inst.shift).unwrap();
+            ours.solve(&inst.x0, 0, &zero).unwrap();
+            ours.predicted_inputs()[0] + inst.shift
+        },
+        &mut |i| {
+            open.solve(&ocp, &instance(i));
+            open.first_tau(&ocp)
+        },
+    );
 }
 
 fn bench_single(c: &mut Criterion) {
@@ -405,46 +414,21 @@ fn bench_single(c: &mut Criterion) {
         }
     };
     let mut ours = Nmpc::new(model.clone(), settings, constraints).unwrap();
-    let ours_solve = |ours: &mut Nmpc<_, 10, 5>, i: usize| {
-        let (x, r) = &seq[i % seq.len()];
-        ours.solve(x, 0, r).unwrap();
-        ours.predicted_inputs()[0]
-    };
     let mut open = OpenSolver::<10>::new();
-    let mut worst: f64 = 0.0;
-    for i in 0..seq.len() {
-        let a = ours_solve(&mut ours, i);
-        open.solve(&ocp, &instance(i));
-        worst = worst.max((a - open.first_tau(&ocp)).amax());
-    }
-    println!(
-        "single-loop OCP: largest difference of the applied tau, project vs OpEn: {worst:.3e} N"
+    compare(
+        c,
+        "single-loop NMPC",
+        seq.len(),
+        &mut |i| {
+            let (x, r) = &seq[i % seq.len()];
+            ours.solve(x, 0, r).unwrap();
+            ours.predicted_inputs()[0]
+        },
+        &mut |i| {
+            open.solve(&ocp, &instance(i));
+            open.first_tau(&ocp)
+        },
     );
-    let (mut to, mut tp) = (Vec::new(), Vec::new());
-    for i in 0..2000 {
-        let t = Instant::now();
-        black_box(ours_solve(&mut ours, i));
-        to.push(t.elapsed());
-        let inst = instance(i);
-        let t = Instant::now();
-        black_box(open.solve(&ocp, &inst));
-        tp.push(t.elapsed());
-    }
-    report("single-loop NMPC (N = 5)", to, tp);
-    let mut i = 0;
-    c.bench_function("peers/single-loop NMPC, project (Riccati SQP)", |b| {
-        b.iter(|| {
-            i += 1;
-            ours_solve(&mut ours, i)
-        })
-    });
-    let mut i = 0;
-    c.bench_function("peers/single-loop NMPC, OpEn (PANOC)", |b| {
-        b.iter(|| {
-            i += 1;
-            open.solve(&ocp, &instance(i))
-        })
-    });
 }
 
 criterion_group! {

@@ -30,6 +30,12 @@ pub fn split(x: &State) -> (Vector5<f64>, Vector5<f64>) {
     Plant::split(x)
 }
 
+/// The measured body velocity nu of x: what the outer loop's increment is added to
+/// (`dual_loop::IncrementOnMeasured`).
+pub fn measured_nu(x: &State) -> Vector5<f64> {
+    split(x).1
+}
+
 /// The reference every controller of the reproduction receives each sample: the desired
 /// poses over the outer horizon and the desired states and feed-forward inputs over the
 /// NMPC horizon.
@@ -74,7 +80,7 @@ impl TrackingReference {
 }
 
 /// 2 pi multiple that brings a reference yaw next to the vehicle's (both unwrapped).
-fn yaw_shift(psi: f64, psi_ref: f64) -> f64 {
+pub fn yaw_shift(psi: f64, psi_ref: f64) -> f64 {
     2.0 * PI * ((psi - psi_ref) / (2.0 * PI)).round()
 }
 

@@ -2,7 +2,7 @@
 //! 40} neurons per hidden layer (Figs. 4, 5), and the committed m = 30 network.
 
 use crate::controllers::{
-    FeatureMap, InnerNmpc, OuterLmpc, State, TrackingReference, inner_terminal_set, split,
+    FeatureMap, InnerNmpc, OuterLmpc, State, TrackingReference, inner_terminal_set, measured_nu,
 };
 use crate::experiment::simulate;
 use crate::{DisturbanceKind, Helix, PaperError, Scenario};
@@ -132,10 +132,7 @@ fn record(
     recorder: Recorder,
 ) -> Result<Recorder, PaperError> {
     let has_student = recorder.student.is_some();
-    let outer = IncrementOnMeasured::new(
-        recorder,
-        (|x: &State| split(x).1) as fn(&State) -> Vector5<f64>,
-    );
+    let outer = IncrementOnMeasured::new(recorder, measured_nu as fn(&State) -> Vector5<f64>);
     let mut policy = DualLoop::new(outer, InnerNmpc::new(vehicle.clone(), ts)?);
     match simulate(sc, sc.samples, &mut policy, &mut NoDisturbance, |_| true) {
         Ok(_) => {}

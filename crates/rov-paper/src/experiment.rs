@@ -2,7 +2,7 @@
 
 use crate::controllers::{
     InnerNmpc, OuterDnn, OuterLmpc, OuterPolicy, SingleLoopNmpc, State, TrackingReference,
-    inner_terminal_set, single_loop_terminal_set, split,
+    inner_terminal_set, measured_nu, single_loop_terminal_set,
 };
 use crate::{DisturbanceKind, PaperError, Scenario};
 use control_core::Policy;
@@ -179,10 +179,6 @@ fn disturbance(kind: DisturbanceKind) -> Result<Box<dyn Disturbance<5>>, PaperEr
         )?),
         _ => Box::new(NoDisturbance),
     })
-}
-
-fn measured_nu(x: &State) -> Vector5<f64> {
-    split(x).1
 }
 
 type Outer = IncrementOnMeasured<OuterPolicy, fn(&State) -> Vector5<f64>>;

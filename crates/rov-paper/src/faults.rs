@@ -2,7 +2,8 @@
 //! thruster, corrupted velocity measurements, a force burst.
 
 use crate::controllers::{
-    InnerNmpc, OuterDnn, OuterPolicy, State, inner_terminal_set, split, thruster_polytope,
+    InnerNmpc, OuterDnn, OuterPolicy, State, inner_terminal_set, measured_nu, split,
+    thruster_polytope,
 };
 use crate::experiment::{RunResult, result_from_trace, simulate_with};
 use crate::{Method, PaperError, Scenario};
@@ -154,7 +155,7 @@ pub fn run_with_faults(
     let inner: Inner = EventTriggered::new(inner, trigger, EventSettings::default())?;
     let outer = IncrementOnMeasured::new(
         OuterPolicy::Dnn(Box::new(OuterDnn::new(dnn.clone())?)),
-        (|x: &State| split(x).1) as fn(&State) -> Vector5<f64>,
+        measured_nu as fn(&State) -> Vector5<f64>,
     );
     let mut policy = DualLoop::new(outer, inner);
 

@@ -10,7 +10,7 @@ use nalgebra::Vector5;
 use rov_model::VehiclePlant;
 use rov_paper::controllers::{
     InnerNmpc, OuterDnn, OuterLmpc, OuterPolicy, State, TrackingReference, inner_terminal_set,
-    split,
+    measured_nu,
 };
 use rov_paper::{DisturbanceKind, Scenario, dnn};
 use std::alloc::{GlobalAlloc, Layout, System};
@@ -49,10 +49,6 @@ unsafe impl GlobalAlloc for Counting {
 
 #[global_allocator]
 static GLOBAL: Counting = Counting;
-
-fn measured_nu(x: &State) -> Vector5<f64> {
-    split(x).1
-}
 
 /// Runs `policy` in closed loop on the sec. 4.2 helix (plant: RK4, 10 sub-steps, tau applied
 /// directly) and returns the allocations made inside `act` after `warm_up` samples, and

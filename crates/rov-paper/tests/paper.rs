@@ -134,11 +134,8 @@ fn the_riccati_backend_reproduces_clarabels_closed_loops() {
         assert_eq!(tf.x.len(), tr.x.len());
         let mut worst_tau: f64 = 0.0;
         let mut worst_x: f64 = 0.0;
-        for (i, (a, b)) in tf.commanded.iter().zip(&tr.commanded).enumerate() {
+        for (a, b) in tf.commanded.iter().zip(&tr.commanded) {
             worst_tau = worst_tau.max((a - b).amax());
-            if std::env::var("DEBUG_BACKENDS").is_ok() {
-                eprintln!("{i} {:e} {:e}", (a - b).amax(), (tf.x[i] - tr.x[i]).amax());
-            }
         }
         for (a, b) in tf.x.iter().zip(&tr.x) {
             worst_x = worst_x.max((a - b).amax());
