@@ -4,21 +4,21 @@ use crate::controllers::{
     InnerNmpc, OuterDnn, OuterLmpc, OuterPolicy, SingleLoopNmpc, State, TrackingReference,
     inner_terminal_set, measured_nu, single_loop_terminal_set,
 };
+use crate::vehicle::{LayoutActuator, simulate_mission};
 use crate::{DisturbanceKind, PaperError, Scenario};
 use control_core::Policy;
 use dual_loop::metrics::{ErrorStats, total_variation, window_stats};
 use dual_loop::{
-    Actuator, ClosedLoop, Disturbance, DualLoop, GaussianDisturbance, IncrementOnMeasured,
-    NoDisturbance, SimSettings, Trace,
+    Actuator, Disturbance, DualLoop, GaussianDisturbance, IncrementOnMeasured, NoDisturbance, Trace,
 };
 use event_trigger::{
     EventSettings, EventTriggered, HoldPolicy, PredictionDeviation, ReplayFallback,
     VelocityDeviation,
 };
-use nalgebra::{SVector, Vector5};
+use nalgebra::Vector5;
 use nn_infer::Mlp;
-use rov_alloc::{PseudoInverse, Saturation, ThrustAllocator, ThrusterLayout};
-use rov_model::{Rov5Dof, VehiclePlant};
+use rov_alloc::ThrusterLayout;
+use rov_model::Rov5Dof;
 
 /// The methods compared in Sec. 4.2 (plus the DNN's teacher in the dual loop).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -141,32 +141,13 @@ pub struct RunResult {
     pub failures: Vec<(usize, String)>,
 }
 
-/// The pseudo-inverse allocation with clipping in front of the plant: the plant receives
-/// B f of the limited thruster forces; the forces are recorded.
-pub struct ThrusterActuator {
-    alloc: PseudoInverse<5, 6>,
-}
+/// The pseudo-inverse allocation with clipping on the paper's six thrusters in front of the
+/// plant: the plant receives B f of the limited thruster forces; the forces are recorded.
+pub type ThrusterActuator = LayoutActuator<5, 6>;
 
-impl Default for ThrusterActuator {
+impl Default for LayoutActuator<5, 6> {
     fn default() -> Self {
-        Self {
-            alloc: PseudoInverse::new(ThrusterLayout::paper(), Saturation::Clip),
-        }
-    }
-}
-
-impl Actuator<5> for ThrusterActuator {
-    fn channels(&self) -> usize {
-        6
-    }
-    fn actuate(
-        &mut self,
-        tau: &Vector5<f64>,
-        channels: &mut [f64],
-    ) -> Result<Vector5<f64>, String> {
-        let a = self.alloc.allocate(tau).map_err(|e| e.to_string())?;
-        channels.copy_from_slice(a.forces.as_slice());
-        Ok(a.realised)
+        Self::new(ThrusterLayout::paper())
     }
 }
 
@@ -318,7 +299,7 @@ pub fn simulate_with<P, A, D>(
     policy: &mut P,
     actuator: &mut A,
     disturbance: &mut D,
-    mut measure: impl FnMut(&State, usize, &mut State),
+    measure: impl FnMut(&State, usize, &mut State),
     probe: impl FnMut(&P) -> bool,
 ) -> Result<Trace<10, 5>, PaperError>
 where
@@ -327,28 +308,17 @@ where
     A: Actuator<5>,
     D: Disturbance<5>,
 {
-    let vehicle = scenario.vehicle();
-    let plant = VehiclePlant::<_, 5, 10>::new(vehicle.clone(), scenario.current())?;
-    let sim = ClosedLoop::new(
-        plant,
-        SimSettings {
-            dt: scenario.ts,
-            substeps: 10,
-            samples,
-        },
-    )?;
-    let x0 = VehiclePlant::<Rov5Dof, 5, 10>::join(&scenario.start, &Vector5::zeros());
-    Ok(sim.run(
-        x0,
+    simulate_mission(
+        scenario,
+        &scenario.vehicle(),
+        samples,
         policy,
         actuator,
         disturbance,
-        SVector::zeros(),
         TrackingReference::default(),
-        |x, k, _t, obs| measure(x, k, obs),
-        |k, _t, r| r.fill(scenario, &vehicle, k),
+        measure,
         probe,
-    )?)
+    )
 }
 
 /// The position-error statistics of a trace against `scenario`.

@@ -9,6 +9,8 @@
 //! This is the only crate (with the examples) that knows both the ROV and the controllers.
 #![forbid(unsafe_code)]
 
+pub mod bluerov2;
+pub mod config;
 pub mod controllers;
 pub mod dnn;
 pub mod experiment;
@@ -16,9 +18,10 @@ pub mod faults;
 pub mod plots;
 pub mod report;
 mod scenario;
+pub mod vehicle;
 
 pub use experiment::{Method, RunOptions, RunResult, run};
-pub use scenario::{DisturbanceKind, Heading, Helix, Scenario};
+pub use scenario::{DisturbanceKind, Heading, Helix, HelixMission, Scenario};
 
 /// Errors of the reproduction layer.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -53,6 +56,9 @@ pub enum PaperError {
     /// An unknown scenario name.
     #[error("unknown scenario {0:?}")]
     UnknownScenario(String),
+    /// A vehicle or settings file that cannot be used.
+    #[error(transparent)]
+    Config(#[from] config::ConfigError),
     /// Anything else that prevents setting up a run.
     #[error("setup: {0}")]
     Setup(String),

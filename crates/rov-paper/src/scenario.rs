@@ -1,6 +1,7 @@
 //! The paper's reference trajectories and scenarios (Sec. 4, eq. 39-42).
 
-use nalgebra::{Matrix5, Vector5};
+use crate::vehicle::Mission;
+use nalgebra::{Matrix5, SMatrix, SVector, Vector5};
 use rov_model::{FossenModel, OceanCurrent, Rov5Dof};
 
 /// A helix xi = ax sin(wx t), eta = ay cos(wy t), zeta = -vz t (eq. 39, 40).
@@ -236,28 +237,7 @@ impl Scenario {
     }
 
     fn build_table(&mut self, n: usize) {
-        let mut table = Vec::with_capacity(n);
-        let mut prev: Option<f64> = None;
-        for k in 0..n {
-            let t = k as f64 * self.ts;
-            let psi = match self.heading {
-                Heading::Constant(p) => p,
-                Heading::Tangent => {
-                    let raw = self.helix.tangent(t);
-                    match prev {
-                        None => raw,
-                        Some(p) => {
-                            raw + 2.0
-                                * core::f64::consts::PI
-                                * ((p - raw) / (2.0 * core::f64::consts::PI)).round()
-                        }
-                    }
-                }
-            };
-            prev = Some(psi);
-            table.push(psi);
-        }
-        self.psi_table = table;
+        self.psi_table = heading_table(&self.helix, self.heading, self.ts, n);
     }
 
     /// The vehicle (with or without the centre-of-mass shift).
@@ -286,22 +266,11 @@ impl Scenario {
     }
 
     fn psi_at(&self, k: usize) -> f64 {
-        match self.psi_table.get(k) {
-            Some(p) => *p,
-            None => {
-                // Beyond the table: continue from its end by the local rate.
-                let last = self.psi_table.len() - 1;
-                let t_last = last as f64 * self.ts;
-                self.psi_table[last] + (k - last) as f64 * self.ts * self.rate(t_last)
-            }
-        }
+        heading_at(&self.psi_table, &self.helix, self.heading, self.ts, k)
     }
 
     fn rate(&self, t: f64) -> f64 {
-        match self.heading {
-            Heading::Tangent => self.helix.tangent_rate(t),
-            Heading::Constant(_) => 0.0,
-        }
+        heading_rate(&self.helix, self.heading, t)
     }
 
     /// Desired pose rate at sample k.
@@ -324,5 +293,187 @@ impl Scenario {
     /// Desired position at sample k.
     pub fn position(&self, k: usize) -> [f64; 3] {
         self.helix.position(k as f64 * self.ts)
+    }
+}
+
+/// The desired yaw over n samples: the path tangent unwrapped (or the constant heading).
+fn heading_table(helix: &Helix, heading: Heading, ts: f64, n: usize) -> Vec<f64> {
+    let mut table = Vec::with_capacity(n);
+    let mut prev: Option<f64> = None;
+    for k in 0..n {
+        let t = k as f64 * ts;
+        let psi = match heading {
+            Heading::Constant(p) => p,
+            Heading::Tangent => {
+                let raw = helix.tangent(t);
+                match prev {
+                    None => raw,
+                    Some(p) => {
+                        raw + 2.0
+                            * core::f64::consts::PI
+                            * ((p - raw) / (2.0 * core::f64::consts::PI)).round()
+                    }
+                }
+            }
+        };
+        prev = Some(psi);
+        table.push(psi);
+    }
+    table
+}
+
+/// The desired yaw rate at t.
+fn heading_rate(helix: &Helix, heading: Heading, t: f64) -> f64 {
+    match heading {
+        Heading::Tangent => helix.tangent_rate(t),
+        Heading::Constant(_) => 0.0,
+    }
+}
+
+/// The desired yaw at sample k from the table, continued beyond it by the local rate.
+fn heading_at(table: &[f64], helix: &Helix, heading: Heading, ts: f64, k: usize) -> f64 {
+    match table.get(k) {
+        Some(p) => *p,
+        None => {
+            let last = table.len() - 1;
+            let t_last = last as f64 * ts;
+            table[last] + (k - last) as f64 * ts * heading_rate(helix, heading, t_last)
+        }
+    }
+}
+
+impl Mission<5> for Scenario {
+    type Vehicle = Rov5Dof;
+    fn name(&self) -> &str {
+        &self.name
+    }
+    fn plant_vehicle(&self) -> Rov5Dof {
+        self.vehicle()
+    }
+    fn plant_current(&self) -> OceanCurrent<5> {
+        self.current()
+    }
+    fn start_pose(&self) -> Vector5<f64> {
+        self.start
+    }
+    fn sample_time(&self) -> f64 {
+        self.ts
+    }
+    fn sample_count(&self) -> usize {
+        self.samples
+    }
+    fn desired_pose(&self, k: usize) -> Vector5<f64> {
+        self.pose(k)
+    }
+    fn desired_body_velocity(&self, k: usize) -> Vector5<f64> {
+        self.body_velocity(k)
+    }
+}
+
+/// A helix-tracking task for any vehicle with N >= 4 DOFs in Fossen's ordering: positions
+/// from the helix, yaw from the heading rule (last component), every other angle zero.
+#[derive(Debug, Clone, PartialEq)]
+pub struct HelixMission<V, const N: usize> {
+    /// Short name used in file names.
+    pub name: String,
+    /// The plant's vehicle (and the reference's kinematics).
+    pub vehicle: V,
+    /// The reference path.
+    pub helix: Helix,
+    /// How psi_d is chosen.
+    pub heading: Heading,
+    /// Initial pose (the vehicle starts at rest).
+    pub start: SVector<f64, N>,
+    /// The plant's current.
+    pub current: OceanCurrent<N>,
+    /// Sample time, s.
+    pub ts: f64,
+    /// Number of samples.
+    pub samples: usize,
+    psi_table: Vec<f64>,
+}
+
+impl<V: FossenModel<N> + Clone, const N: usize> HelixMission<V, N> {
+    /// A mission with the path-tangent heading; the reference is prepared for `samples`
+    /// plus 64 samples of preview.
+    pub fn new(
+        name: &str,
+        vehicle: V,
+        helix: Helix,
+        start: SVector<f64, N>,
+        current: OceanCurrent<N>,
+        ts: f64,
+        samples: usize,
+    ) -> Self {
+        let heading = Heading::Tangent;
+        Self {
+            name: name.to_string(),
+            vehicle,
+            helix,
+            heading,
+            start,
+            current,
+            ts,
+            samples,
+            psi_table: heading_table(&helix, heading, ts, samples + 64),
+        }
+    }
+
+    /// Uses another heading rule.
+    pub fn with_heading(mut self, heading: Heading) -> Self {
+        self.heading = heading;
+        self.psi_table = heading_table(&self.helix, heading, self.ts, self.psi_table.len());
+        self
+    }
+
+    /// Desired pose rate at sample k (earth frame).
+    pub fn pose_rate(&self, k: usize) -> SVector<f64, N> {
+        let t = k as f64 * self.ts;
+        let v = self.helix.velocity(t);
+        let mut r = SVector::zeros();
+        r[0] = v[0];
+        r[1] = v[1];
+        r[2] = v[2];
+        r[N - 1] = heading_rate(&self.helix, self.heading, t);
+        r
+    }
+}
+
+impl<V: FossenModel<N> + Clone, const N: usize> Mission<N> for HelixMission<V, N> {
+    type Vehicle = V;
+    fn name(&self) -> &str {
+        &self.name
+    }
+    fn plant_vehicle(&self) -> V {
+        self.vehicle.clone()
+    }
+    fn plant_current(&self) -> OceanCurrent<N> {
+        self.current.clone()
+    }
+    fn start_pose(&self) -> SVector<f64, N> {
+        self.start
+    }
+    fn sample_time(&self) -> f64 {
+        self.ts
+    }
+    fn sample_count(&self) -> usize {
+        self.samples
+    }
+    fn desired_pose(&self, k: usize) -> SVector<f64, N> {
+        let p = self.helix.position(k as f64 * self.ts);
+        let mut eta = SVector::zeros();
+        eta[0] = p[0];
+        eta[1] = p[1];
+        eta[2] = p[2];
+        eta[N - 1] = heading_at(&self.psi_table, &self.helix, self.heading, self.ts, k);
+        eta
+    }
+    fn desired_body_velocity(&self, k: usize) -> SVector<f64, N> {
+        let eta = self.desired_pose(k);
+        let j = self
+            .vehicle
+            .kinematics(&eta)
+            .unwrap_or_else(|_| SMatrix::identity());
+        j.try_inverse().unwrap_or_else(SMatrix::identity) * self.pose_rate(k)
     }
 }

@@ -1,0 +1,550 @@
+//! Vehicles, thruster layouts and controller settings from TOML files.
+//!
+//! A vehicle file has one model table (`[five_dof]` for the paper's 5-DOF form,
+//! [`rov_model::Rov5DofParams`], or `[six_dof]` for the 6-DOF Fossen form,
+//! [`rov_model::Rov6DofParams`]), a `[thrusters]` table (geometry or a configuration matrix,
+//! with limits) and an optional `[controller]` table ([`ControllerSettings`]; missing keys
+//! take the paper's values). `examples/vehicles/` holds the two shipped vehicles.
+//!
+//! Every problem comes back as a [`ConfigError`] naming the field by its path in the file
+//! (`six_dof.mass`, `thrusters.geometry[3].max_thrust`, `controller.inner.force_weight`) and
+//! saying what is wrong with it: syntax and type errors (with the line), unknown keys,
+//! missing keys, vectors of the wrong length, and values the models reject.
+//!
+//! ```
+//! use rov_paper::config::VehicleFile;
+//! let text = std::fs::read_to_string(concat!(
+//!     env!("CARGO_MANIFEST_DIR"),
+//!     "/../../examples/vehicles/bluerov2_heavy.toml"
+//! ))
+//! .unwrap();
+//! let file = VehicleFile::from_toml(&text).unwrap();
+//! let vehicle = file.six_dof_vehicle().unwrap();
+//! let layout = file.thruster_layout::<6, 8>().unwrap();
+//! assert_eq!(layout.matrix().ncols(), 8);
+//! # let _ = vehicle;
+//!
+//! // A negative mass is named by its path.
+//! let bad = text.replacen("mass = 13.5", "mass = -13.5", 1);
+//! let err = VehicleFile::from_toml(&bad).unwrap().six_dof_vehicle().unwrap_err();
+//! assert_eq!(err.field(), "six_dof.mass");
+//! ```
+
+use nalgebra::{SMatrix, SVector};
+use rov_alloc::{Dof, Thruster, ThrusterLayout};
+use rov_model::{Rov5Dof, Rov5DofParams, Rov6Dof, Rov6DofParams};
+use serde::{Deserialize, Serialize};
+
+/// Why a vehicle or settings file could not be used: always names the field (its path in
+/// the file, `""` for the whole file) and the problem.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[non_exhaustive]
+pub enum ConfigError {
+    /// The file could not be read.
+    #[error("{path}: cannot read: {message}")]
+    Io {
+        /// The file.
+        path: String,
+        /// The operating system's message.
+        message: String,
+    },
+    /// The text is not valid TOML, or a value has the wrong type, or a key is missing or
+    /// unknown.
+    #[error("`{field}` (line {line}): {problem}")]
+    Parse {
+        /// Path of the field in the file (empty when the problem is the file itself).
+        field: String,
+        /// Line of the problem (1-based; 0 when unknown).
+        line: usize,
+        /// What is wrong, in the parser's words.
+        problem: String,
+    },
+    /// The value parses but is not admissible.
+    #[error("`{field}`: {problem}")]
+    Invalid {
+        /// Path of the field in the file.
+        field: String,
+        /// What is wrong.
+        problem: String,
+    },
+}
+
+impl ConfigError {
+    /// The field the error is about (its path in the file).
+    pub fn field(&self) -> &str {
+        match self {
+            Self::Io { .. } => "",
+            Self::Parse { field, .. } | Self::Invalid { field, .. } => field,
+        }
+    }
+
+    fn invalid(field: impl Into<String>, problem: impl Into<String>) -> Self {
+        Self::Invalid {
+            field: field.into(),
+            problem: problem.into(),
+        }
+    }
+}
+
+/// Parses TOML text into `T`, reporting the path of the failing field.
+///
+/// # Errors
+/// [`ConfigError::Parse`] with the field's path, its line and the parser's message.
+pub fn parse_toml<T: serde::de::DeserializeOwned>(text: &str) -> Result<T, ConfigError> {
+    let line_of = |span: Option<core::ops::Range<usize>>| {
+        span.map(|s| text[..s.start.min(text.len())].matches('\n').count() + 1)
+            .unwrap_or(0)
+    };
+    let de = toml::Deserializer::parse(text).map_err(|e| ConfigError::Parse {
+        field: String::new(),
+        line: line_of(e.span()),
+        problem: e.message().to_string(),
+    })?;
+    serde_path_to_error::deserialize(de).map_err(|e| {
+        let field = e.path().to_string();
+        let inner = e.into_inner();
+        ConfigError::Parse {
+            field: if field == "." { String::new() } else { field },
+            line: line_of(inner.span()),
+            problem: inner.message().to_string(),
+        }
+    })
+}
+
+/// Reads and parses a TOML file (see [`parse_toml`]).
+///
+/// # Errors
+/// [`ConfigError::Io`], then those of [`parse_toml`].
+pub fn load_toml<T: serde::de::DeserializeOwned>(
+    path: impl AsRef<std::path::Path>,
+) -> Result<T, ConfigError> {
+    let path = path.as_ref();
+    let text = std::fs::read_to_string(path).map_err(|e| ConfigError::Io {
+        path: path.display().to_string(),
+        message: e.to_string(),
+    })?;
+    parse_toml(&text)
+}
+
+/// A fixed-size vector from a file's list, checking its length and finiteness.
+///
+/// # Errors
+/// [`ConfigError::Invalid`] naming `field`.
+pub fn vector<const N: usize>(field: &str, values: &[f64]) -> Result<SVector<f64, N>, ConfigError> {
+    if values.len() != N {
+        return Err(ConfigError::invalid(
+            field,
+            format!("expected {N} values (one per DOF), found {}", values.len()),
+        ));
+    }
+    if let Some(i) = values.iter().position(|v| !v.is_finite()) {
+        return Err(ConfigError::invalid(
+            format!("{field}[{i}]"),
+            format!("must be finite, found {}", values[i]),
+        ));
+    }
+    Ok(SVector::from_column_slice(values))
+}
+
+/// As [`vector`], every entry also strictly positive (weights of positive definite
+/// matrices, limits).
+///
+/// # Errors
+/// [`ConfigError::Invalid`] naming `field` (and the entry).
+pub fn positive_vector<const N: usize>(
+    field: &str,
+    values: &[f64],
+) -> Result<SVector<f64, N>, ConfigError> {
+    let v = vector::<N>(field, values)?;
+    match v.iter().position(|x| *x <= 0.0) {
+        Some(i) => Err(ConfigError::invalid(
+            format!("{field}[{i}]"),
+            format!("must be > 0, found {}", v[i]),
+        )),
+        None => Ok(v),
+    }
+}
+
+/// Settings of the outer LMPC (eq. 13-20) for any number of DOFs; lists have one entry per
+/// DOF in the vehicle's order.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct OuterSettings {
+    /// Horizon (interpretation.md: 10).
+    pub horizon: usize,
+    /// Diagonal of the pose weight Q_o.
+    pub pose_weight: Vec<f64>,
+    /// Diagonal of the increment weight R_o.
+    pub increment_weight: Vec<f64>,
+    /// |dnu_i| <= increment_limit_i per sample (also the DNN's output clip).
+    pub increment_limit: Vec<f64>,
+    /// |nu_i| <= velocity_limit_i over the horizon.
+    pub velocity_limit: Vec<f64>,
+}
+
+impl Default for OuterSettings {
+    /// The paper's 5-DOF values (eq. 13-20 as interpretation.md reads them).
+    fn default() -> Self {
+        Self {
+            horizon: 10,
+            pose_weight: vec![10.0; 5],
+            increment_weight: vec![1.0; 5],
+            increment_limit: vec![0.2, 0.2, 0.2, 0.1, 0.1],
+            velocity_limit: vec![0.6, 0.6, 0.6, 0.2, 0.2],
+        }
+    }
+}
+
+/// Settings of the inner velocity NMPC (eq. 24-30) and its terminal ingredients.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct InnerSettings {
+    /// Horizon N_p = N_c (the paper: 5).
+    pub horizon: usize,
+    /// Diagonal of the velocity-error weight Q (the paper: 300).
+    pub velocity_weight: Vec<f64>,
+    /// Diagonal of the force weight R (the paper: 0.01).
+    pub force_weight: Vec<f64>,
+    /// Directions sampled by the terminal set's nonlinear decrease check.
+    pub terminal_directions: usize,
+    /// Whether the terminal set { e^T P e <= alpha } is imposed (the penalty P always is).
+    pub terminal_constraint: bool,
+}
+
+impl Default for InnerSettings {
+    /// The paper's values.
+    fn default() -> Self {
+        Self {
+            horizon: 5,
+            velocity_weight: vec![300.0; 5],
+            force_weight: vec![0.01; 5],
+            terminal_directions: 100,
+            terminal_constraint: true,
+        }
+    }
+}
+
+/// Settings of the inner loop's velocity-deviation trigger (eq. 35-36).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TriggerSettings {
+    /// Threshold sigma on ||nu - nu_d|| over surge, sway and heave (the paper: 0.01).
+    pub sigma: f64,
+}
+
+impl Default for TriggerSettings {
+    fn default() -> Self {
+        Self { sigma: 0.01 }
+    }
+}
+
+/// Everything a dual loop needs besides the vehicle: the sample time and the three
+/// layers' settings. `Default` is the paper's 5-DOF configuration.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ControllerSettings {
+    /// Controller sample time, s (the paper: 0.5).
+    pub sample_time: f64,
+    /// Outer LMPC.
+    pub outer: OuterSettings,
+    /// Inner NMPC.
+    pub inner: InnerSettings,
+    /// Inner-loop trigger.
+    pub trigger: TriggerSettings,
+}
+
+impl Default for ControllerSettings {
+    fn default() -> Self {
+        Self {
+            sample_time: 0.5,
+            outer: OuterSettings::default(),
+            inner: InnerSettings::default(),
+            trigger: TriggerSettings::default(),
+        }
+    }
+}
+
+/// [`ControllerSettings`] checked against a vehicle with N DOFs, as fixed-size vectors.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CheckedSettings<const N: usize> {
+    /// Sample time, s.
+    pub sample_time: f64,
+    /// Outer horizon.
+    pub outer_horizon: usize,
+    /// Q_o diagonal.
+    pub pose_weight: SVector<f64, N>,
+    /// R_o diagonal.
+    pub increment_weight: SVector<f64, N>,
+    /// Increment limits.
+    pub increment_limit: SVector<f64, N>,
+    /// Velocity limits.
+    pub velocity_limit: SVector<f64, N>,
+    /// Inner horizon.
+    pub inner_horizon: usize,
+    /// Q diagonal of the inner NMPC.
+    pub velocity_weight: SVector<f64, N>,
+    /// R diagonal of the inner NMPC.
+    pub force_weight: SVector<f64, N>,
+    /// Terminal-set directions.
+    pub terminal_directions: usize,
+    /// Whether the terminal set is imposed.
+    pub terminal_constraint: bool,
+    /// Trigger threshold.
+    pub sigma: f64,
+}
+
+impl ControllerSettings {
+    /// The paper's settings (the same as `Default`).
+    pub fn paper() -> Self {
+        Self::default()
+    }
+
+    /// Checks the settings for a vehicle with N DOFs: lengths, finiteness, positive
+    /// weights and limits, horizons >= 1, sample time > 0, sigma >= 0.
+    ///
+    /// # Errors
+    /// [`ConfigError::Invalid`] naming the field by its path under `controller`.
+    pub fn check<const N: usize>(&self) -> Result<CheckedSettings<N>, ConfigError> {
+        if !(self.sample_time.is_finite() && self.sample_time > 0.0) {
+            return Err(ConfigError::invalid(
+                "controller.sample_time",
+                format!("must be finite and > 0, found {}", self.sample_time),
+            ));
+        }
+        for (field, h) in [
+            ("controller.outer.horizon", self.outer.horizon),
+            ("controller.inner.horizon", self.inner.horizon),
+            (
+                "controller.inner.terminal_directions",
+                self.inner.terminal_directions,
+            ),
+        ] {
+            if h == 0 {
+                return Err(ConfigError::invalid(field, "must be at least 1"));
+            }
+        }
+        if !(self.trigger.sigma.is_finite() && self.trigger.sigma >= 0.0) {
+            return Err(ConfigError::invalid(
+                "controller.trigger.sigma",
+                format!("must be finite and >= 0, found {}", self.trigger.sigma),
+            ));
+        }
+        let o = &self.outer;
+        let i = &self.inner;
+        Ok(CheckedSettings {
+            sample_time: self.sample_time,
+            outer_horizon: o.horizon,
+            pose_weight: positive_vector("controller.outer.pose_weight", &o.pose_weight)?,
+            increment_weight: positive_vector(
+                "controller.outer.increment_weight",
+                &o.increment_weight,
+            )?,
+            increment_limit: positive_vector(
+                "controller.outer.increment_limit",
+                &o.increment_limit,
+            )?,
+            velocity_limit: positive_vector("controller.outer.velocity_limit", &o.velocity_limit)?,
+            inner_horizon: i.horizon,
+            velocity_weight: positive_vector(
+                "controller.inner.velocity_weight",
+                &i.velocity_weight,
+            )?,
+            force_weight: positive_vector("controller.inner.force_weight", &i.force_weight)?,
+            terminal_directions: i.terminal_directions,
+            terminal_constraint: i.terminal_constraint,
+            sigma: self.trigger.sigma,
+        })
+    }
+}
+
+/// The thrusters of a vehicle file: either geometry (positions, directions, limits per
+/// thruster) or a configuration matrix with limits. `dofs` names the controlled DOFs in
+/// tau's order.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ThrusterSpec {
+    /// Controlled DOFs in tau's order, e.g. `["Surge", "Sway", "Heave", "Pitch", "Yaw"]`.
+    pub dofs: Vec<Dof>,
+    /// One entry per thruster: `position`, `direction` (body frame), `min_thrust` (<= 0),
+    /// `max_thrust` (>= 0), in m and N.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub geometry: Option<Vec<Thruster>>,
+    /// Configuration matrix B (tau = B f), one row per controlled DOF.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub matrix: Option<Vec<Vec<f64>>>,
+    /// Lower thrust limits (with `matrix`), N.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub lower: Option<Vec<f64>>,
+    /// Upper thrust limits (with `matrix`), N.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub upper: Option<Vec<f64>>,
+}
+
+/// A vehicle file: a model table, the thrusters and the controller settings.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct VehicleFile {
+    /// Human-readable name.
+    pub name: String,
+    /// Where the numbers come from (free text, kept with the file).
+    #[serde(default)]
+    pub source: String,
+    /// The paper's 5-DOF model (surge, sway, heave, pitch, yaw).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub five_dof: Option<Rov5DofParams>,
+    /// The 6-DOF Fossen model.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub six_dof: Option<Rov6DofParams>,
+    /// Thrusters.
+    pub thrusters: ThrusterSpec,
+    /// Controller settings (missing keys: the paper's values).
+    #[serde(default)]
+    pub controller: ControllerSettings,
+}
+
+impl VehicleFile {
+    /// Parses a vehicle file and checks that it has exactly one model table.
+    ///
+    /// # Errors
+    /// [`ConfigError::Parse`] (see [`parse_toml`]); [`ConfigError::Invalid`] for zero or two
+    /// model tables.
+    pub fn from_toml(text: &str) -> Result<Self, ConfigError> {
+        let file: Self = parse_toml(text)?;
+        match (&file.five_dof, &file.six_dof) {
+            (Some(_), Some(_)) => Err(ConfigError::invalid(
+                "six_dof",
+                "a file describes one vehicle: give either [five_dof] or [six_dof], not both",
+            )),
+            (None, None) => Err(ConfigError::invalid(
+                "six_dof",
+                "missing model table: give [five_dof] or [six_dof]",
+            )),
+            _ => Ok(file),
+        }
+    }
+
+    /// Reads a vehicle file from disk.
+    ///
+    /// # Errors
+    /// [`ConfigError::Io`], then those of [`VehicleFile::from_toml`].
+    pub fn load(path: impl AsRef<std::path::Path>) -> Result<Self, ConfigError> {
+        let path = path.as_ref();
+        let text = std::fs::read_to_string(path).map_err(|e| ConfigError::Io {
+            path: path.display().to_string(),
+            message: e.to_string(),
+        })?;
+        Self::from_toml(&text)
+    }
+
+    /// Serialises the file (the inverse of [`VehicleFile::from_toml`]).
+    ///
+    /// # Errors
+    /// [`ConfigError::Invalid`] when a value has no TOML form (e.g. a NaN).
+    pub fn to_toml(&self) -> Result<String, ConfigError> {
+        toml::to_string_pretty(self).map_err(|e| ConfigError::invalid("", e.to_string()))
+    }
+
+    /// The 5-DOF vehicle of the file.
+    ///
+    /// # Errors
+    /// [`ConfigError::Invalid`] naming `five_dof` (absent, or rejected by the model with
+    /// the model's reason).
+    pub fn five_dof_vehicle(&self) -> Result<Rov5Dof, ConfigError> {
+        let p = self.five_dof.clone().ok_or_else(|| {
+            ConfigError::invalid("five_dof", "this file describes a 6-DOF vehicle")
+        })?;
+        Rov5Dof::new(p).map_err(|e| ConfigError::invalid("five_dof", e.to_string()))
+    }
+
+    /// The 6-DOF vehicle of the file.
+    ///
+    /// # Errors
+    /// [`ConfigError::Invalid`] naming the rejected field (`six_dof.<name>`), or `six_dof`
+    /// when the file describes a 5-DOF vehicle.
+    pub fn six_dof_vehicle(&self) -> Result<Rov6Dof, ConfigError> {
+        let p = self.six_dof.clone().ok_or_else(|| {
+            ConfigError::invalid("six_dof", "this file describes a 5-DOF vehicle")
+        })?;
+        Rov6Dof::new(p).map_err(|e| match e {
+            control_core::Error::InvalidParameter {
+                what,
+                value,
+                reason,
+            } => ConfigError::invalid(
+                format!("six_dof.{what}"),
+                format!("{reason}, found {value}"),
+            ),
+            other => ConfigError::invalid("six_dof", other.to_string()),
+        })
+    }
+
+    /// The thruster layout for N controlled DOFs and M thrusters.
+    ///
+    /// # Errors
+    /// [`ConfigError::Invalid`] naming the field: wrong number of DOFs or thrusters, neither
+    /// or both of `geometry` and `matrix`, a matrix with rows of the wrong length, and the
+    /// layout's own rejections (invalid limits name the thruster, a rank-deficient layout
+    /// names `thrusters`).
+    pub fn thruster_layout<const N: usize, const M: usize>(
+        &self,
+    ) -> Result<ThrusterLayout<N, M>, ConfigError> {
+        let t = &self.thrusters;
+        let dofs: [Dof; N] = t.dofs.clone().try_into().map_err(|d: Vec<Dof>| {
+            ConfigError::invalid(
+                "thrusters.dofs",
+                format!("expected {N} controlled DOFs, found {}", d.len()),
+            )
+        })?;
+        let layout_error = |e: rov_alloc::Error, field: String| match e {
+            rov_alloc::Error::InvalidLimit {
+                thruster, reason, ..
+            } => ConfigError::invalid(format!("{field}[{thruster}]"), reason),
+            rov_alloc::Error::ZeroDirection { thruster } => ConfigError::invalid(
+                format!("{field}[{thruster}].direction"),
+                "direction vector has zero length",
+            ),
+            other => ConfigError::invalid("thrusters", other.to_string()),
+        };
+        match (&t.geometry, &t.matrix) {
+            (Some(g), None) => {
+                let thrusters: [Thruster; M] = g.clone().try_into().map_err(|g: Vec<_>| {
+                    ConfigError::invalid(
+                        "thrusters.geometry",
+                        format!("expected {M} thrusters, found {}", g.len()),
+                    )
+                })?;
+                ThrusterLayout::from_geometry(&thrusters, dofs)
+                    .map_err(|e| layout_error(e, "thrusters.geometry".into()))
+            }
+            (None, Some(rows)) => {
+                if rows.len() != N {
+                    return Err(ConfigError::invalid(
+                        "thrusters.matrix",
+                        format!("expected {N} rows (one per DOF), found {}", rows.len()),
+                    ));
+                }
+                let mut b = SMatrix::<f64, N, M>::zeros();
+                for (r, row) in rows.iter().enumerate() {
+                    let v = vector::<M>(&format!("thrusters.matrix[{r}]"), row)?;
+                    b.set_row(r, &v.transpose());
+                }
+                let limits = |field: &str, v: &Option<Vec<f64>>| match v {
+                    Some(v) => vector::<M>(field, v),
+                    None => Err(ConfigError::invalid(field, "required with `matrix`")),
+                };
+                let lower = limits("thrusters.lower", &t.lower)?;
+                let upper = limits("thrusters.upper", &t.upper)?;
+                ThrusterLayout::from_matrix(b, lower, upper, dofs)
+                    .map_err(|e| layout_error(e, "thrusters.upper".into()))
+            }
+            (Some(_), Some(_)) => Err(ConfigError::invalid(
+                "thrusters",
+                "give either `geometry` or `matrix`, not both",
+            )),
+            (None, None) => Err(ConfigError::invalid(
+                "thrusters",
+                "missing `geometry` (per-thruster positions) or `matrix` (B with limits)",
+            )),
+        }
+    }
+}
