@@ -44,6 +44,7 @@ impl Dof {
 /// One thruster: where it sits, where it pushes and how hard it can push.
 #[derive(Debug, Clone, Copy, PartialEq)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(deny_unknown_fields))]
 pub struct Thruster {
     /// Position in the body frame relative to the origin of the model, m.
     pub position: Vector3<f64>,

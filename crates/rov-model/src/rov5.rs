@@ -12,6 +12,7 @@ use nalgebra::{Matrix5, SMatrix, Vector5};
 /// derivatives; eq. 8-10 need positive damping for a dissipative D).
 #[derive(Debug, Clone, PartialEq)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(deny_unknown_fields))]
 pub struct Rov5DofParams {
     /// Mass m, kg.
     pub mass: f64,

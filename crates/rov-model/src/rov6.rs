@@ -24,6 +24,7 @@ type V6 = SVector<f64, 6>;
 /// Parameters of a 6-DOF vehicle with diagonal added mass and damping.
 #[derive(Debug, Clone, PartialEq)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(deny_unknown_fields))]
 pub struct Rov6DofParams {
     /// Mass m, kg.
     pub mass: f64,

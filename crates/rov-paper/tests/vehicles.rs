@@ -1,0 +1,358 @@
+//! Vehicle files, the generic dual loop, and the BlueROV2 Heavy through the same controllers.
+
+use approx::assert_relative_eq;
+use nalgebra::{Rotation3, SVector, Vector3};
+use rov_alloc::ThrusterLayout;
+use rov_model::{Rov5DofParams, Rov6Dof, Rov6DofParams};
+use rov_paper::bluerov2::{self, HeavyMethod};
+use rov_paper::config::{ConfigError, ControllerSettings, VehicleFile};
+use rov_paper::dnn::{generate_dataset_for, train_network_for};
+use rov_paper::vehicle::{DualLoopDesign, Mission, VehicleFeatureMap, VehicleOuterDnn};
+use rov_paper::{HelixMission, PaperError};
+
+const PAPER_FILE: &str = include_str!("../../../examples/vehicles/paper_rov.toml");
+const HEAVY_FILE: &str = bluerov2::VEHICLE_FILE;
+
+fn heavy() -> VehicleFile {
+    VehicleFile::from_toml(HEAVY_FILE).expect("the shipped file parses")
+}
+
+#[test]
+fn the_shipped_paper_file_is_the_built_in_paper_vehicle() {
+    let f = VehicleFile::from_toml(PAPER_FILE).unwrap();
+    assert_eq!(f.five_dof, Some(Rov5DofParams::paper()));
+    assert_eq!(f.controller, ControllerSettings::paper());
+    let layout = f.thruster_layout::<5, 6>().unwrap();
+    let preset = ThrusterLayout::paper();
+    assert_relative_eq!(*layout.matrix(), *preset.matrix(), epsilon = 1e-15);
+    assert_eq!(layout.lower(), preset.lower());
+    assert_eq!(layout.upper(), preset.upper());
+    assert_eq!(layout.dofs(), preset.dofs());
+    f.five_dof_vehicle().unwrap();
+}
+
+#[test]
+fn the_shipped_bluerov2_file_is_the_built_in_preset() {
+    let f = heavy();
+    let p = f.six_dof.clone().unwrap();
+    let q = Rov6DofParams::bluerov2_heavy();
+    assert_eq!(p.mass, q.mass);
+    assert_eq!(p.inertia, q.inertia);
+    assert_eq!(p.center_of_buoyancy, q.center_of_buoyancy);
+    assert_eq!(p.added_mass, q.added_mass);
+    assert_eq!(p.linear_damping, q.linear_damping);
+    assert_eq!(p.quadratic_damping, q.quadratic_damping);
+    // W = m g and B = rho g V are written out in the file (rounded to the printed digits).
+    assert_relative_eq!(p.weight, q.weight, max_relative = 1e-12);
+    assert_relative_eq!(p.buoyancy, q.buoyancy, max_relative = 1e-12);
+    let layout = f.thruster_layout::<6, 8>().unwrap();
+    let preset = ThrusterLayout::bluerov2_heavy();
+    assert_relative_eq!(*layout.matrix(), *preset.matrix(), epsilon = 1e-12);
+    assert_relative_eq!(*layout.lower(), *preset.lower(), epsilon = 1e-9);
+    assert_relative_eq!(*layout.upper(), *preset.upper(), epsilon = 1e-9);
+    f.six_dof_vehicle().unwrap();
+    f.controller.check::<6>().unwrap();
+}
+
+#[test]
+fn files_round_trip_through_toml() {
+    for text in [PAPER_FILE, HEAVY_FILE] {
+        let f = VehicleFile::from_toml(text).unwrap();
+        let again = VehicleFile::from_toml(&f.to_toml().unwrap()).unwrap();
+        assert_eq!(f, again);
+    }
+}
+
+/// The error of loading `text` as the BlueROV2's design (parse, vehicle, layout, settings).
+fn heavy_error(text: &str) -> ConfigError {
+    let result = VehicleFile::from_toml(text).and_then(|f| {
+        f.six_dof_vehicle()?;
+        f.thruster_layout::<6, 8>()?;
+        f.controller.check::<6>()?;
+        Ok(())
+    });
+    result.expect_err("the file must be rejected")
+}
+
+#[test]
+fn malformed_files_name_the_field_and_the_problem() {
+    // (edit, expected field, words of the problem)
+    let cases: &[(&str, &str, &str, &str)] = &[
+        // Wrong type.
+        (
+            "mass = 13.5",
+            "mass = \"heavy\"",
+            "six_dof.mass",
+            "invalid type",
+        ),
+        // Unknown key (a typo).
+        (
+            "mass = 13.5",
+            "mas = 13.5",
+            "six_dof.mas",
+            "unknown field `mas`",
+        ),
+        // Missing key.
+        (
+            "inertia = [0.26, 0.23, 0.37]",
+            "",
+            "six_dof",
+            "missing field `inertia`",
+        ),
+        // Wrong length of a fixed-size field.
+        (
+            "inertia = [0.26, 0.23, 0.37]",
+            "inertia = [0.26, 0.23]",
+            "six_dof.inertia",
+            "invalid length 2",
+        ),
+        // Values the model rejects.
+        ("mass = 13.5", "mass = -13.5", "six_dof.mass", "> 0"),
+        (
+            "quadratic_damping = [141.0,",
+            "quadratic_damping = [-141.0,",
+            "six_dof.quadratic_damping",
+            ">= 0",
+        ),
+        // Controller lists of the wrong length, non-positive, non-finite.
+        (
+            "pose_weight = [10.0, 10.0, 10.0, 10.0, 10.0, 10.0]",
+            "pose_weight = [10.0, 10.0, 10.0, 10.0, 10.0]",
+            "controller.outer.pose_weight",
+            "expected 6 values",
+        ),
+        (
+            "force_weight = [0.01, 0.01, 0.01,",
+            "force_weight = [0.01, 0.01, 0.0,",
+            "controller.inner.force_weight[2]",
+            "must be > 0",
+        ),
+        (
+            "velocity_weight = [300.0,",
+            "velocity_weight = [nan,",
+            "controller.inner.velocity_weight[0]",
+            "finite",
+        ),
+        (
+            "sigma = 0.005",
+            "sigma = -1.0",
+            "controller.trigger.sigma",
+            ">= 0",
+        ),
+        (
+            "sample_time = 0.5",
+            "sample_time = 0.0",
+            "controller.sample_time",
+            "> 0",
+        ),
+        (
+            "horizon = 5",
+            "horizon = 0",
+            "controller.inner.horizon",
+            "at least 1",
+        ),
+        // Thrusters: a zero direction, reversed limits, an unknown DOF, a missing thruster.
+        (
+            "direction = [0.0, 0.0, 1.0]",
+            "direction = [0.0, 0.0, 0.0]",
+            "thrusters.geometry[4].direction",
+            "zero length",
+        ),
+        (
+            "max_thrust = 51.4849125",
+            "max_thrust = -1.0",
+            "thrusters.geometry[0]",
+            "zero thrust must be allowed",
+        ),
+        (
+            "\"Roll\"",
+            "\"Rol\"",
+            "thrusters.dofs[3]",
+            "unknown variant `Rol`",
+        ),
+    ];
+    for (from, to, field, words) in cases {
+        assert!(
+            HEAVY_FILE.contains(from),
+            "test edit {from:?} not in the file"
+        );
+        let e = heavy_error(&HEAVY_FILE.replacen(from, to, 1));
+        assert_eq!(e.field(), *field, "{from} -> {to}: {e}");
+        assert!(e.to_string().contains(words), "{from} -> {to}: {e}");
+    }
+    // One thruster fewer.
+    let i = HEAVY_FILE.rfind("[[thrusters.geometry]]").unwrap();
+    let j = HEAVY_FILE[i..].find("# Tuned").unwrap() + i;
+    let e = heavy_error(&format!("{}{}", &HEAVY_FILE[..i], &HEAVY_FILE[j..]));
+    assert_eq!(e.field(), "thrusters.geometry");
+    assert!(
+        e.to_string().contains("expected 8 thrusters, found 7"),
+        "{e}"
+    );
+    // Syntax error: the line is reported.
+    let e = heavy_error(&HEAVY_FILE.replacen("mass = 13.5", "mass = ", 1));
+    match &e {
+        ConfigError::Parse { line, .. } => {
+            let expected = HEAVY_FILE
+                .lines()
+                .position(|l| l.starts_with("mass = 13.5"))
+                .unwrap()
+                + 1;
+            assert_eq!(*line, expected, "{e}");
+        }
+        other => panic!("expected a parse error, got {other}"),
+    }
+    // Two model tables, none, and the wrong one.
+    let both = format!(
+        "{}\n{}",
+        HEAVY_FILE,
+        &PAPER_FILE
+            [PAPER_FILE.find("[five_dof]").unwrap()..PAPER_FILE.find("[thrusters]").unwrap()]
+    );
+    assert!(
+        VehicleFile::from_toml(&both)
+            .unwrap_err()
+            .to_string()
+            .contains("not both")
+    );
+    let paper = VehicleFile::from_toml(PAPER_FILE).unwrap();
+    assert_eq!(paper.six_dof_vehicle().unwrap_err().field(), "six_dof");
+    assert_eq!(
+        paper.thruster_layout::<6, 8>().unwrap_err().field(),
+        "thrusters.dofs"
+    );
+    // A missing file.
+    let e = VehicleFile::load("/nonexistent/vehicle.toml").unwrap_err();
+    assert!(matches!(e, ConfigError::Io { .. }), "{e}");
+    // Through the design: the typed error arrives as PaperError::Config.
+    let bad =
+        VehicleFile::from_toml(&HEAVY_FILE.replacen("mass = 13.5", "mass = -1.0", 1)).unwrap();
+    assert!(matches!(
+        bluerov2::design_from(&bad, Default::default()),
+        Err(PaperError::Config(ConfigError::Invalid { .. }))
+    ));
+}
+
+#[test]
+fn the_six_dof_feature_map_puts_the_position_error_in_the_body_frame() {
+    // Independent truth: nalgebra's zyx Euler rotation.
+    let (phi, theta, psi) = (0.3, -0.2, 2.5);
+    let eta = SVector::<f64, 6>::new(1.0, 2.0, 3.0, phi, theta, psi);
+    let eta_d = SVector::<f64, 6>::new(0.5, 2.5, 2.0, 0.0, 0.0, psi + 0.1);
+    let nu = SVector::<f64, 6>::from_fn(|i, _| 0.01 * i as f64);
+    let mut map = VehicleFeatureMap::new(Rov6Dof::bluerov2_heavy());
+    let f = map.features(&eta, &nu, &eta_d).unwrap().to_vec();
+    assert_eq!(f.len(), 24);
+    let r = Rotation3::from_euler_angles(phi, theta, psi);
+    let body = r.inverse() * Vector3::new(0.5, -0.5, 1.0);
+    for i in 0..3 {
+        assert_relative_eq!(f[12 + i], body[i], epsilon = 1e-12);
+        assert_relative_eq!(f[6 + i], body[i], epsilon = 1e-12);
+    }
+    // Angles: plain wrapped differences; yaw error -0.1.
+    assert_relative_eq!(f[12 + 3], phi, epsilon = 1e-15);
+    assert_relative_eq!(f[12 + 5], -0.1, epsilon = 1e-12);
+    assert_eq!(&f[..6], nu.as_slice());
+    assert_eq!(&f[18..], nu.as_slice());
+}
+
+#[test]
+fn sizes_that_do_not_fit_the_vehicle_are_errors() {
+    let f = heavy();
+    let settings = f.controller.check::<6>().unwrap();
+    let v = f.six_dof_vehicle().unwrap();
+    let layout = f.thruster_layout::<6, 8>().unwrap();
+    // A state that is not [eta; nu].
+    assert!(matches!(
+        DualLoopDesign::<_, 6, 10, 8>::new(
+            v.clone(),
+            layout.clone(),
+            settings.clone(),
+            Default::default()
+        ),
+        Err(PaperError::Setup(_))
+    ));
+    // The paper's 20 -> 5 network on the 6-DOF vehicle.
+    let paper_net = rov_paper::dnn::committed_network().unwrap();
+    assert!(matches!(
+        VehicleOuterDnn::<_, 6, 12>::with_vehicle(v, paper_net),
+        Err(PaperError::Setup(_))
+    ));
+    // The paper's 5-entry settings on a 6-DOF vehicle.
+    let e = ControllerSettings::paper().check::<6>().unwrap_err();
+    assert_eq!(e.field(), "controller.outer.pose_weight");
+}
+
+#[test]
+fn the_helix_mission_references_follow_the_path() {
+    let design = bluerov2::design().unwrap();
+    let m = bluerov2::mission(&design.vehicle, false, 100);
+    // Desired pose: helix position, level, yaw along the tangent (last component).
+    let k = 40;
+    let eta = m.desired_pose(k);
+    let p = m.helix.position(k as f64 * 0.5);
+    assert_eq!([eta[0], eta[1], eta[2]], p);
+    assert_eq!((eta[3], eta[4]), (0.0, 0.0));
+    assert_relative_eq!(eta[5], m.helix.tangent(k as f64 * 0.5), epsilon = 1e-12);
+    // Level and facing along the path, the body velocity is (0.1 m/s along the circle,
+    // 0, 0.02 m/s descent -> w = -0.02 in NED) with yaw rate -0.05 rad/s (x = 2 sin wt,
+    // y = 2 cos wt turns towards decreasing yaw).
+    let nu = m.desired_body_velocity(k);
+    assert_relative_eq!(nu[0], 0.1, epsilon = 1e-9);
+    assert_relative_eq!(nu[1], 0.0, epsilon = 1e-9);
+    assert_relative_eq!(nu[2], -0.02, epsilon = 1e-12);
+    assert_relative_eq!(nu[5], -0.05, epsilon = 1e-9);
+}
+
+#[test]
+fn the_training_pipeline_serves_the_six_dof_vehicle() {
+    let design = bluerov2::design().unwrap();
+    let mut m = bluerov2::mission(&design.vehicle, true, 30);
+    m.samples = 30;
+    let data = generate_dataset_for(&design, std::slice::from_ref(&m), 1, None).unwrap();
+    assert_eq!((data.input_dim, data.target_dim), (24, 6));
+    assert_eq!(data.len(), 30);
+    // The teacher's labels respect its increment box.
+    let lim = design.settings.increment_limit;
+    for row in data.targets.chunks(6) {
+        for (v, l) in row.iter().zip(lim.iter()) {
+            assert!(v.abs() <= l + 1e-6, "{v} outside +-{l}");
+        }
+    }
+    // A 5-DOF box on 6-DOF data is refused.
+    let five = SVector::<f64, 5>::repeat(0.1);
+    assert!(matches!(
+        train_network_for(&data, 4, &Default::default(), &five),
+        Err(PaperError::Setup(_))
+    ));
+    let committed = bluerov2::committed_network().unwrap();
+    assert_eq!((committed.inputs(), committed.outputs()), (24, 6));
+}
+
+/// The example's claim, bounded: both dual loops hold the BlueROV2 Heavy on the 2 m helix in
+/// the current (measured: final error ~13 mm, average ~21 mm from 100 s on).
+#[test]
+fn the_bluerov2_heavy_tracks_the_helix_in_a_current_with_both_outer_loops() {
+    let design = bluerov2::design().unwrap();
+    let m: HelixMission<Rov6Dof, 6> = bluerov2::mission(&design.vehicle, true, 600);
+    let dnn = bluerov2::committed_network().unwrap();
+    for method in [HeavyMethod::LmpcEnmpc, HeavyMethod::DnnEnmpc] {
+        let r = bluerov2::run(&design, method, &m, Some(&dnn)).unwrap();
+        let w = r.window.unwrap();
+        assert!(r.trace.failures.is_empty(), "{:?}", r.trace.failures);
+        assert!(
+            r.final_error < 0.03,
+            "{}: final error {}",
+            method.name(),
+            r.final_error
+        );
+        assert!(w.avg < 0.04, "{}: average {}", method.name(), w.avg);
+        assert!(w.max < 0.08, "{}: max {}", method.name(), w.max);
+        // Stays level (roll and pitch are not commanded).
+        assert!(r.max_roll_pitch.0 < 0.05 && r.max_roll_pitch.1 < 0.05);
+        // The thrusters never exceed the T200 limits.
+        for f in r.trace.actuators.iter().flatten() {
+            assert!((-40.21..=51.49).contains(f), "thrust {f}");
+        }
+    }
+}
