@@ -16,6 +16,32 @@ use rov_paper::report::{
 };
 use std::time::Instant;
 
+/// Runs the BlueROV2 Heavy's two dual loops (committed network) on its helix, in still
+/// water and in the current, writes `target/paper/bluerov2_heavy/` and returns the report's
+/// section.
+fn bluerov2_section() -> Result<String, Box<dyn std::error::Error>> {
+    use rov_paper::bluerov2::{
+        HeavyMethod, committed_network, design, mission, run, write_outputs,
+    };
+    let design = design()?;
+    let dnn = committed_network()?;
+    let mut runs = Vec::new();
+    for with_current in [false, true] {
+        let m = mission(&design.vehicle, with_current, 600);
+        for method in [HeavyMethod::LmpcEnmpc, HeavyMethod::DnnEnmpc] {
+            runs.push(run(&design, method, &m, Some(&dnn))?);
+        }
+    }
+    let table = write_outputs(std::path::Path::new("target/paper/bluerov2_heavy"), &runs)?;
+    Ok(format!(
+        "## Second vehicle: BlueROV2 Heavy (6-DOF, 8 thrusters)\n\n\
+         The same outer LMPC / DNN and velocity-triggered inner NMPC on the vehicle of \
+         `examples/vehicles/bluerov2_heavy.toml`, tracking a 2 m helix at 0.1 m/s (300 s) \
+         from 0.7 m off, in still water and in a body-frame current of up to 0.05 m/s. \
+         Series and figures: `bluerov2_heavy/`; docs/own-vehicle.md explains the set-up.\n\n{table}"
+    ))
+}
+
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let start = Instant::now();
     let out = std::path::Path::new("target/paper");
@@ -81,6 +107,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         Some(&timing),
         out,
     );
+    // The second vehicle through the same controllers (examples/bluerov2_heavy.rs).
+    progress("second vehicle: BlueROV2 Heavy (LMPC+ENMPC, DNN+ENMPC)");
+    let heavy = bluerov2_section()?;
+    let report = format!("{report}\n{heavy}");
     write(out, "report.md", &report)?;
     println!("{report}");
     eprintln!(

@@ -6,7 +6,23 @@
 //! inner NMPC of eq. 24-30 with its Theorem-1 terminal ingredients, the single-loop NMPC
 //! and ENMPC baselines), and the experiment runner behind Tables 2-4.
 //!
+//! The dual loop itself is generic over the vehicle ([`vehicle`]): the paper's controllers
+//! ([`controllers`]) are its 5-DOF instantiation, and [`bluerov2`] runs the same code on a
+//! BlueROV2 Heavy (6 DOF, eight thrusters) loaded from a TOML vehicle file ([`config`]).
+//!
 //! This is the only crate (with the examples) that knows both the ROV and the controllers.
+//!
+//! ```
+//! use rov_paper::bluerov2::{HeavyMethod, design, mission, run};
+//! // The BlueROV2 Heavy from examples/vehicles/bluerov2_heavy.toml, 20 s of its helix in
+//! // the current with the outer LMPC and the velocity-triggered inner NMPC.
+//! let design = design().unwrap();
+//! let m = mission(&design.vehicle, true, 40);
+//! let r = run(&design, HeavyMethod::LmpcEnmpc, &m, None).unwrap();
+//! assert!(r.trace.failures.is_empty());
+//! // It closes in on the path from 0.7 m off.
+//! assert!(r.final_error < r.position_error[0]);
+//! ```
 #![forbid(unsafe_code)]
 
 pub mod bluerov2;
