@@ -1,4 +1,5 @@
-//! A control step of DNN + ENMPC and of LMPC + NMPC makes no heap allocation after warm-up
+//! A control step of DNN + ENMPC and of LMPC + NMPC (the paper's ROV) and of DNN + ENMPC
+//! on the BlueROV2 Heavy makes no heap allocation after warm-up
 //! (counting global allocator; only the measuring thread's allocations are counted, so
 //! the test harness's own bookkeeping on its thread does not interfere).
 #![allow(unsafe_code)] // a global allocator must implement an unsafe trait
@@ -6,12 +7,14 @@
 use control_core::{DiscreteDynamics, Policy, Rk4};
 use dual_loop::{DualLoop, IncrementOnMeasured};
 use event_trigger::{EventSettings, EventTriggered, VelocityDeviation};
-use nalgebra::Vector5;
-use rov_model::VehiclePlant;
+use nalgebra::{SVector, Vector5};
+use rov_model::{FossenModel, VehiclePlant};
+use rov_paper::bluerov2;
 use rov_paper::controllers::{
     InnerNmpc, OuterDnn, OuterLmpc, OuterPolicy, State, TrackingReference, inner_terminal_set,
     measured_nu,
 };
+use rov_paper::vehicle::{Mission, VehicleOuterPolicy, VehicleReference, measured_velocity};
 use rov_paper::{DisturbanceKind, Scenario, dnn};
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
@@ -51,8 +54,7 @@ unsafe impl GlobalAlloc for Counting {
 static GLOBAL: Counting = Counting;
 
 /// Runs `policy` in closed loop on the sec. 4.2 helix (plant: RK4, 10 sub-steps, tau applied
-/// directly) and returns the allocations made inside `act` after `warm_up` samples, and
-/// the number of samples whose step was measured.
+/// directly) and returns the allocations made inside `act` after `warm_up` samples.
 fn allocations_per_step<P>(policy: &mut P, warm_up: usize, measured: usize) -> usize
 where
     P: Policy<Obs = State, Ref = TrackingReference, Out = Vector5<f64>>,
@@ -60,17 +62,41 @@ where
 {
     let sc = Scenario::sec42(DisturbanceKind::None);
     let vehicle = sc.vehicle();
+    allocations_on_mission(
+        &sc,
+        &vehicle,
+        TrackingReference::default(),
+        policy,
+        warm_up,
+        measured,
+    )
+}
+
+/// As [`allocations_per_step`] for any vehicle and mission.
+fn allocations_on_mission<M, V, P, const N: usize, const NX: usize>(
+    mission: &M,
+    vehicle: &V,
+    mut r: VehicleReference<N, NX>,
+    policy: &mut P,
+    warm_up: usize,
+    measured: usize,
+) -> usize
+where
+    M: Mission<N>,
+    V: FossenModel<N>,
+    P: Policy<Obs = SVector<f64, NX>, Ref = VehicleReference<N, NX>, Out = SVector<f64, N>>,
+    P::Error: std::fmt::Debug,
+{
     let plant = Rk4::new(
-        VehiclePlant::<_, 5, 10>::new(vehicle.clone(), sc.current()).unwrap(),
-        sc.ts,
+        VehiclePlant::<_, N, NX>::new(mission.plant_vehicle(), mission.plant_current()).unwrap(),
+        mission.sample_time(),
         10,
     )
     .unwrap();
-    let mut x = VehiclePlant::<rov_model::Rov5Dof, 5, 10>::join(&sc.start, &Vector5::zeros());
-    let mut r = TrackingReference::default();
+    let mut x = VehiclePlant::<M::Vehicle, N, NX>::join(&mission.start_pose(), &SVector::zeros());
     let mut counted = 0;
     for k in 0..warm_up + measured {
-        r.fill(&sc, &vehicle, k);
+        r.fill(mission, vehicle, k);
         let before = allocations();
         let tau = policy.act(&x, &r).unwrap();
         if k >= warm_up {
@@ -79,6 +105,40 @@ where
         x = plant.step(&x, &tau, k).unwrap();
     }
     counted
+}
+
+#[test]
+fn bluerov2_heavy_dnn_enmpc_step_does_not_allocate() {
+    let design = bluerov2::design().unwrap();
+    let mission = bluerov2::mission(&design.vehicle, true, 300);
+    let outer = VehicleOuterPolicy::Dnn(Box::new(
+        design
+            .outer_dnn(bluerov2::committed_network().unwrap())
+            .unwrap(),
+    ));
+    let inner = design
+        .triggered_inner_nmpc(EventSettings {
+            record_history: false,
+            ..Default::default()
+        })
+        .unwrap();
+    let mut policy = DualLoop::new(
+        IncrementOnMeasured::new(
+            outer,
+            measured_velocity::<6, 12> as fn(&SVector<f64, 12>) -> SVector<f64, 6>,
+        ),
+        inner,
+    );
+    let n = allocations_on_mission(
+        &mission,
+        &design.vehicle,
+        design.reference(),
+        &mut policy,
+        20,
+        200,
+    );
+    assert_eq!(n, 0, "{n} allocations in 200 BlueROV2 DNN + ENMPC steps");
+    assert!(policy.inner().stats().solves > 0, "the inner NMPC solved");
 }
 
 #[test]
