@@ -1,6 +1,7 @@
 //! Whole closed-loop runs: 400 s (800 samples) of the eq. 40 scenario without
 //! disturbance, per method, including the plant (RK4, 10 sub-steps per sample), the
-//! allocation and the recording. Controllers use the clarabel QP backend.
+//! allocation and the recording (default QP backend); and 300 s of the BlueROV2 Heavy's
+//! helix in the current with its two dual loops.
 //!
 //! Run: `cargo bench --bench closed_loop`
 
@@ -27,11 +28,28 @@ fn bench_closed_loop(c: &mut Criterion) {
     group.finish();
 }
 
+/// The second vehicle: 300 s of the BlueROV2 Heavy's helix in the current (600 samples,
+/// 6 DOF, eight thrusters), the two dual loops of `examples/bluerov2_heavy.rs`.
+fn bench_bluerov2(c: &mut Criterion) {
+    use rov_paper::bluerov2::{HeavyMethod, committed_network, design, mission, run};
+    let design = design().unwrap();
+    let dnn = committed_network().unwrap();
+    let m = mission(&design.vehicle, true, 600);
+    let mut group = c.benchmark_group("BlueROV2 Heavy 300 s closed loop");
+    group.sample_size(10);
+    for method in [HeavyMethod::LmpcEnmpc, HeavyMethod::DnnEnmpc] {
+        group.bench_function(method.name(), |b| {
+            b.iter(|| run(&design, black_box(method), &m, Some(&dnn)).unwrap())
+        });
+    }
+    group.finish();
+}
+
 // Criterion's HTML plots need a system font, which the build avoids (rov-paper's plotters
 // uses a shipped font): statistics only.
 criterion_group! {
     name = benches;
     config = Criterion::default().without_plots();
-    targets = bench_closed_loop
+    targets = bench_closed_loop, bench_bluerov2
 }
 criterion_main!(benches);
