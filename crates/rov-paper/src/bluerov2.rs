@@ -303,27 +303,12 @@ fn evaluate(
 /// The run as CSV: time, pose, velocity, desired position, error, realised wrench, the
 /// eight thruster forces and whether the inner NMPC solved.
 pub fn series_csv(r: &HeavyRun) -> String {
-    let mut s = String::from(
-        "t,x,y,z,phi,theta,psi,u,v,w,p,q,r,x_d,y_d,z_d,error_m,tau_x,tau_y,tau_z,tau_k,tau_m,tau_n,f1,f2,f3,f4,f5,f6,f7,f8,solved\n",
-    );
-    for k in 0..r.trace.t.len() {
-        let _ = write!(s, "{}", r.trace.t[k]);
-        for v in r.trace.x[k].iter() {
-            let _ = write!(s, ",{v:.9}");
-        }
-        for v in r.desired[k] {
-            let _ = write!(s, ",{v:.9}");
-        }
-        let _ = write!(s, ",{:.9}", r.position_error[k]);
-        for v in r.trace.realised[k].iter() {
-            let _ = write!(s, ",{v:.6}");
-        }
-        for v in &r.trace.actuators[k] {
-            let _ = write!(s, ",{v:.6}");
-        }
-        let _ = writeln!(s, ",{}", u8::from(r.trace.steps[k].solved));
-    }
-    s
+    crate::report::trace_csv(
+        "t,x,y,z,phi,theta,psi,u,v,w,p,q,r,x_d,y_d,z_d,error_m,tau_x,tau_y,tau_z,tau_k,tau_m,tau_n,f1,f2,f3,f4,f5,f6,f7,f8,solved",
+        &r.trace,
+        &r.desired,
+        &r.position_error,
+    )
 }
 
 /// Writes each run's CSV, the figures (3-D path, position error, thruster forces, attitude)

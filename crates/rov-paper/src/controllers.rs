@@ -6,12 +6,10 @@ use crate::PaperError;
 use crate::config::{CheckedSettings, ControllerSettings};
 use crate::vehicle::{
     VehicleFeatureMap, VehicleInnerNmpc, VehicleOuterDnn, VehicleOuterLmpc, VehicleOuterPolicy,
-    VehicleReference, terminal_at_rest,
+    VehicleReference, measured_velocity, qp_settings, terminal_at_rest,
 };
 use control_core::{Polytope, Predictive, Rk4};
-use mpc_core::{
-    Nmpc, NmpcConstraints, NmpcSettings, QpBackend, QpSettings, Reference, TerminalSet,
-};
+use mpc_core::{Nmpc, NmpcConstraints, NmpcSettings, QpBackend, Reference, TerminalSet};
 use nalgebra::{SMatrix, SVector, Vector5};
 use nn_infer::Mlp;
 use rov_alloc::ThrusterLayout;
@@ -43,7 +41,7 @@ pub fn split(x: &State) -> (Vector5<f64>, Vector5<f64>) {
 /// The measured body velocity nu of x: what the outer loop's increment is added to
 /// (`dual_loop::IncrementOnMeasured`).
 pub fn measured_nu(x: &State) -> Vector5<f64> {
-    split(x).1
+    measured_velocity::<5, 10>(x)
 }
 
 /// The reference of the reproduction's controllers: poses over the outer horizon
@@ -53,14 +51,6 @@ pub type TrackingReference = VehicleReference<5, 10>;
 impl Default for VehicleReference<5, 10> {
     fn default() -> Self {
         Self::new(N_OUTER, N_INNER)
-    }
-}
-
-/// Default QP settings with the given backend.
-fn qp_settings(backend: QpBackend) -> QpSettings {
-    QpSettings {
-        backend,
-        ..Default::default()
     }
 }
 

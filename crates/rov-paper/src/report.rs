@@ -90,26 +90,40 @@ pub fn table_csv(rows: &[(Method, &Outcome)], window: bool) -> String {
 /// Per-sample series of a run: time, position, desired position, error, commanded and
 /// realised tau, thruster forces, whether the controller solved.
 pub fn series_csv(r: &RunResult) -> String {
-    let mut s = String::from(
-        "t,xi,eta,zeta,theta,psi,u,v,w,q,r,xi_d,eta_d,zeta_d,error_m,tau_x,tau_y,tau_z,tau_m,tau_n,f1,f2,f3,f4,f5,f6,solved\n",
-    );
-    for k in 0..r.trace.t.len() {
-        let x = &r.trace.x[k];
-        let _ = write!(s, "{}", r.trace.t[k]);
-        for v in x.iter() {
+    trace_csv(
+        "t,xi,eta,zeta,theta,psi,u,v,w,q,r,xi_d,eta_d,zeta_d,error_m,tau_x,tau_y,tau_z,tau_m,tau_n,f1,f2,f3,f4,f5,f6,solved",
+        &r.trace,
+        &r.desired,
+        &r.position_error,
+    )
+}
+
+/// A closed-loop trace as CSV under `header`: per sample the time, the state, the desired
+/// position, the position error, the realised input, the actuator channels and whether the
+/// controller solved (any vehicle size).
+pub fn trace_csv<const NX: usize, const NU: usize>(
+    header: &str,
+    trace: &dual_loop::Trace<NX, NU>,
+    desired: &[[f64; 3]],
+    position_error: &[f64],
+) -> String {
+    let mut s = format!("{header}\n");
+    for k in 0..trace.t.len() {
+        let _ = write!(s, "{}", trace.t[k]);
+        for v in trace.x[k].iter() {
             let _ = write!(s, ",{v:.9}");
         }
-        for v in r.desired[k] {
+        for v in desired[k] {
             let _ = write!(s, ",{v:.9}");
         }
-        let _ = write!(s, ",{:.9}", r.position_error[k]);
-        for v in r.trace.realised[k].iter() {
+        let _ = write!(s, ",{:.9}", position_error[k]);
+        for v in trace.realised[k].iter() {
             let _ = write!(s, ",{v:.6}");
         }
-        for v in &r.trace.actuators[k] {
+        for v in &trace.actuators[k] {
             let _ = write!(s, ",{v:.6}");
         }
-        let _ = writeln!(s, ",{}", u8::from(r.trace.steps[k].solved));
+        let _ = writeln!(s, ",{}", u8::from(trace.steps[k].solved));
     }
     s
 }

@@ -130,7 +130,7 @@ pub fn yaw_shift(psi: f64, psi_ref: f64) -> f64 {
 }
 
 /// QP settings with the given backend.
-fn qp_settings(backend: QpBackend) -> QpSettings {
+pub(crate) fn qp_settings(backend: QpBackend) -> QpSettings {
     QpSettings {
         backend,
         ..Default::default()
