@@ -343,6 +343,90 @@ impl ControllerSettings {
             sigma: self.trigger.sigma,
             ..DualLoopSettings::default()
         })
+        .and_then(|s: DualLoopSettings<N>| {
+            // The plausibility bounds and every other rule live in one place,
+            // DualLoopSettings::validate; here its field names become file paths.
+            s.validate().map(|()| s).map_err(|e| match e {
+                crate::Error::InvalidSetting {
+                    field,
+                    value,
+                    reason,
+                } => ConfigError::invalid(
+                    settings_field_path(field),
+                    format!("{reason}, found {value}"),
+                ),
+                other => ConfigError::invalid("controller", other.to_string()),
+            })
+        })
+    }
+}
+
+/// The file path of a [`Rov5DofParams`] field from the model's parameter name (Table 1's
+/// symbol).
+fn five_dof_field_path(name: &str) -> String {
+    const DAMPING: [&str; 5] = ["X_u", "Y_v", "Z_w", "M_q", "N_r"];
+    const QUAD: [&str; 5] = ["X_|u|u", "Y_|v|v", "Z_|w|w", "M_|q|q", "N_|r|r"];
+    let field = match name {
+        "mass m" => "mass",
+        "weight W" => "weight",
+        "buoyancy B" => "buoyancy",
+        "inertia I_y" => "iy",
+        "inertia I_z" => "iz",
+        "added mass X_u_dot" => "xu_dot",
+        "added mass Y_v_dot" => "yv_dot",
+        "added mass Z_w_dot" => "zw_dot",
+        "added inertia M_q_dot" => "mq_dot",
+        "added inertia N_r_dot" => "nr_dot",
+        "GM_L" => "gm_l",
+        "x_g" => "x_g",
+        "z_g" => "z_g",
+        other => {
+            if let Some(i) = DAMPING.iter().position(|d| *d == other) {
+                return format!("five_dof.linear_damping[{i}]");
+            }
+            if let Some(i) = QUAD.iter().position(|d| *d == other) {
+                return format!("five_dof.quadratic_damping[{i}]");
+            }
+            return "five_dof".into();
+        }
+    };
+    format!("five_dof.{field}")
+}
+
+/// The file path of a [`DualLoopSettings`] field.
+fn settings_field_path(field: &str) -> String {
+    let section = match field {
+        "sample_time" => return "controller.sample_time".into(),
+        "outer_horizon" => return "controller.outer.horizon".into(),
+        "inner_horizon" => return "controller.inner.horizon".into(),
+        "sigma" => return "controller.trigger.sigma".into(),
+        "pose_weight" | "increment_weight" | "increment_limit" | "velocity_limit" => "outer",
+        "velocity_weight" | "force_weight" | "terminal_directions" => "inner",
+        other => return format!("controller ({other})"),
+    };
+    format!("controller.{section}.{field}")
+}
+
+/// The file fields the design's synthesis depends on, for an error the synthesis found
+/// (an unstabilisable linearisation, no positive terminal level): the model, the thrusters
+/// (through the polytope), the sample time and the inner weights.
+fn design_error(vehicle_section: &str, e: crate::Error) -> crate::Error {
+    match e {
+        crate::Error::Model(m) => ConfigError::invalid(
+            vehicle_section,
+            format!("{m} (fields: mass, inertia, added mass, centre of gravity)"),
+        )
+        .into(),
+        crate::Error::Mpc(m) => ConfigError::invalid(
+            format!(
+                "{vehicle_section}, thrusters, controller.sample_time, \
+                 controller.inner.velocity_weight, controller.inner.force_weight"
+            ),
+            format!("the inner loop's terminal set cannot be synthesised from these fields: {m}"),
+        )
+        .into(),
+        crate::Error::Alloc(a) => ConfigError::invalid("thrusters", a.to_string()).into(),
+        other => other,
     }
 }
 
@@ -469,7 +553,15 @@ impl VehicleFile {
         let p = self.five_dof.clone().ok_or_else(|| {
             ConfigError::invalid("five_dof", "this file describes a 6-DOF vehicle")
         })?;
-        Rov5Dof::new(p).map_err(|e| ConfigError::invalid("five_dof", e.to_string()))
+        Rov5Dof::new(p).map_err(|e| match &e {
+            rov_model::Error::InvalidParameter { name, .. } => {
+                ConfigError::invalid(five_dof_field_path(name), e.to_string())
+            }
+            _ => ConfigError::invalid(
+                "five_dof",
+                format!("{e} (fields: mass, iy, iz, the *_dot added masses, x_g, z_g)"),
+            ),
+        })
     }
 
     /// The 6-DOF vehicle of the file.
@@ -498,8 +590,9 @@ impl VehicleFile {
     /// controller settings, the terminal set synthesised.
     ///
     /// # Errors
-    /// [`crate::Error::Config`] naming the field for any problem of the file; synthesis
-    /// errors.
+    /// [`crate::Error::Config`] naming the field for any problem of the file, including
+    /// the synthesis's failures (an unstabilisable linearisation, no positive terminal
+    /// level), which name the fields the synthesis depends on.
     pub fn five_dof_design<const M: usize>(
         &self,
     ) -> Result<crate::DualLoopDesign<Rov5Dof, 5, 10, M>, crate::Error> {
@@ -508,6 +601,7 @@ impl VehicleFile {
             self.thruster_layout::<5, M>()?,
             self.controller.check::<5>()?,
         )
+        .map_err(|e| design_error("five_dof", e))
     }
 
     /// The dual-loop design of a `[six_dof]` file (see [`VehicleFile::five_dof_design`]).
@@ -522,6 +616,7 @@ impl VehicleFile {
             self.thruster_layout::<6, M>()?,
             self.controller.check::<6>()?,
         )
+        .map_err(|e| design_error("six_dof", e))
     }
 
     /// The thruster layout for N controlled DOFs and M thrusters.
@@ -580,8 +675,28 @@ impl VehicleFile {
                 };
                 let lower = limits("thrusters.lower", &t.lower)?;
                 let upper = limits("thrusters.upper", &t.upper)?;
-                ThrusterLayout::from_matrix(b, lower, upper, dofs)
-                    .map_err(|e| layout_error(e, "thrusters.upper".into()))
+                ThrusterLayout::from_matrix(b, lower, upper, dofs).map_err(|e| match e {
+                    // Name the bound that is wrong, not always `upper`.
+                    rov_alloc::Error::InvalidLimit {
+                        thruster,
+                        lower,
+                        upper,
+                        reason,
+                    } => {
+                        let max = rov_alloc::MAX_THRUST;
+                        let bad_lower = !lower.is_finite() || lower > 0.0 || lower < -max;
+                        let bad_upper = !upper.is_finite() || upper < 0.0 || upper > max;
+                        let field = match (bad_lower, bad_upper) {
+                            (true, false) => format!("thrusters.lower[{thruster}]"),
+                            (false, true) => format!("thrusters.upper[{thruster}]"),
+                            _ => {
+                                format!("thrusters.lower[{thruster}], thrusters.upper[{thruster}]")
+                            }
+                        };
+                        ConfigError::invalid(field, format!("{reason}, found [{lower}, {upper}]"))
+                    }
+                    other => layout_error(other, "thrusters".into()),
+                })
             }
             (Some(_), Some(_)) => Err(ConfigError::invalid(
                 "thrusters",
@@ -592,5 +707,69 @@ impl VehicleFile {
                 "missing `geometry` (per-thruster positions) or `matrix` (B with limits)",
             )),
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn synthesis_failures_name_the_fields_they_depend_on() {
+        let e = design_error(
+            "five_dof",
+            crate::Error::Mpc(mpc_core::Error::Unstabilisable {
+                re: 1.2,
+                im: 0.0,
+                modulus: 1.2,
+            }),
+        );
+        match &e {
+            crate::Error::Config(c) => {
+                assert_eq!(
+                    c.field(),
+                    "five_dof, thrusters, controller.sample_time, \
+                     controller.inner.velocity_weight, controller.inner.force_weight"
+                );
+                assert!(e.to_string().contains("not stabilisable"), "{e}");
+            }
+            other => panic!("expected a file error, got {other}"),
+        }
+        let e = design_error(
+            "six_dof",
+            crate::Error::Model(rov_model::Error::MassIllConditioned {
+                condition: 1e12,
+                max: 1e8,
+            }),
+        );
+        assert!(
+            matches!(&e, crate::Error::Config(c) if c.field() == "six_dof"),
+            "{e}"
+        );
+        // Errors that are not the file's pass through unchanged.
+        let e = design_error("five_dof", crate::Error::Worker("x"));
+        assert!(matches!(e, crate::Error::Worker("x")));
+    }
+
+    #[test]
+    fn every_settings_field_has_a_file_path() {
+        for (field, path) in [
+            ("sample_time", "controller.sample_time"),
+            ("outer_horizon", "controller.outer.horizon"),
+            ("velocity_limit", "controller.outer.velocity_limit"),
+            ("force_weight", "controller.inner.force_weight"),
+            (
+                "terminal_directions",
+                "controller.inner.terminal_directions",
+            ),
+            ("sigma", "controller.trigger.sigma"),
+        ] {
+            assert_eq!(settings_field_path(field), path);
+        }
+        assert_eq!(
+            five_dof_field_path("Z_|w|w"),
+            "five_dof.quadratic_damping[2]"
+        );
+        assert_eq!(five_dof_field_path("inertia I_y"), "five_dof.iy");
     }
 }

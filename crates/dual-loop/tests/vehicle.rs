@@ -117,6 +117,17 @@ fn bad_settings_name_their_field() {
         ("velocity_weight", Box::new(|s| s.velocity_weight[3] = 0.0)),
         ("force_weight", Box::new(|s| s.force_weight[0] = -0.01)),
         ("sigma", Box::new(|s| s.sigma = -0.1)),
+        // Plausibility bounds: finite but meaningless values (runs with them used to exit
+        // 0 metres off the path, one solve in 40 samples).
+        ("sigma", Box::new(|s| s.sigma = 1e308)),
+        ("velocity_limit", Box::new(|s| s.velocity_limit[0] = 1e308)),
+        (
+            "increment_limit",
+            Box::new(|s| s.increment_limit[2] = 1e-300),
+        ),
+        ("force_weight", Box::new(|s| s.force_weight[1] = 1e-30)),
+        ("pose_weight", Box::new(|s| s.pose_weight[0] = 1e30)),
+        ("sample_time", Box::new(|s| s.sample_time = 1e-9)),
     ];
     for (field, edit) in cases {
         let mut s = DualLoopSettings::<5>::paper();

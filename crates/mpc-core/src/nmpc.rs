@@ -39,9 +39,11 @@ pub struct NmpcSettings<const NX: usize, const NU: usize> {
     pub mode: SqpMode,
     /// Maximum SQP iterations in `Full` mode. Default 20 (our choice; warm solves take 2-4).
     pub max_sqp_iter: usize,
-    /// Converged when the step's infinity norm (states and inputs) falls below
-    /// `step_tolerance * (1 + ||z||_inf)`, z the iterate (a relative test, so that forces in
-    /// newtons and velocities in m/s are judged alike). Default 1e-7 (our choice).
+    /// Converged when the state step's infinity norm falls below `step_tolerance * (1 +
+    /// ||x||_inf)` and the input step's below `step_tolerance * (1 + ||u||_inf)`, x and u
+    /// the iterate's states and inputs (relative tests per block, so that forces in newtons
+    /// and velocities in m/s are each judged on their own scale, and a large state cannot
+    /// hide an input step). Default 1e-7 (our choice).
     pub step_tolerance: f64,
     /// Optional wall-clock budget per call; on expiry the best iterate is returned.
     /// Default `None`.
@@ -519,23 +521,25 @@ where
                 QpStatus::MaxIterations | QpStatus::TimeLimit | QpStatus::InsufficientProgress
             );
             iterations = it + 1;
-            let mut step_norm: f64 = 0.0;
-            let mut size: f64 = 0.0;
+            // States and inputs are judged against their own sizes: a single norm over
+            // both let a large state (a position of 1e10) hide an input step of 1e3.
+            let (mut dx, mut x_size, mut du, mut u_size) = (0.0f64, 0.0f64, 0.0f64, 0.0f64);
             let mut hdz: f64 = 0.0;
             for k in 0..=n {
                 self.xbar[k] += self.step.x[k];
-                step_norm = step_norm.max(self.step.x[k].amax());
-                size = size.max(self.xbar[k].amax());
+                dx = dx.max(self.step.x[k].amax());
+                x_size = x_size.max(self.xbar[k].amax());
                 hdz = hdz.max((self.qp.q[k] * self.step.x[k]).amax());
                 if k < n {
                     self.ubar[k] += self.step.u[k];
-                    step_norm = step_norm.max(self.step.u[k].amax());
-                    size = size.max(self.ubar[k].amax());
+                    du = du.max(self.step.u[k].amax());
+                    u_size = u_size.max(self.ubar[k].amax());
                     hdz = hdz.max((self.qp.r[k] * self.step.u[k]).amax());
                 }
             }
             kkt = hdz;
-            if step_norm <= self.settings.step_tolerance * (1.0 + size) {
+            let tol = self.settings.step_tolerance;
+            if dx <= tol * (1.0 + x_size) && du <= tol * (1.0 + u_size) {
                 status = SolveStatus::Converged;
                 break;
             }

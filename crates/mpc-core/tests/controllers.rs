@@ -1,5 +1,6 @@
 //! LMPC and NMPC against closed forms, each other, and the paper's inner loop.
 
+use approx::assert_relative_eq;
 use control_core::{DiscreteDynamics, Error as CoreError, Linearize, Policy, Polytope, Rk4};
 use mpc_core::{
     Error, LinearizationMode, Lmpc, LmpcConstraints, LmpcSettings, Nmpc, NmpcConstraints,
@@ -687,4 +688,75 @@ fn an_empty_input_polytope_is_reported_as_infeasible() {
         other => panic!("{other}"),
     }
     assert!(err.to_string().contains("input polytope"), "{err}");
+}
+
+/// x1+ = x1 (an uncontrolled, decoupled state: a large position, say), x2+ = x2 + 0.1 (u +
+/// u^3): the input acts nonlinearly, so Gauss-Newton needs several iterations.
+#[derive(Clone, Debug)]
+struct CubicInput;
+impl DiscreteDynamics<2, 1> for CubicInput {
+    fn sample_time(&self) -> f64 {
+        0.1
+    }
+    fn step(
+        &self,
+        x: &SVector<f64, 2>,
+        u: &SVector<f64, 1>,
+        _k: usize,
+    ) -> Result<SVector<f64, 2>, CoreError> {
+        Ok(SVector::from([x[0], x[1] + 0.1 * (u[0] + u[0].powi(3))]))
+    }
+}
+impl Linearize<2, 1> for CubicInput {
+    fn linearize(
+        &self,
+        x: &SVector<f64, 2>,
+        u: &SVector<f64, 1>,
+        k: usize,
+    ) -> Result<control_core::Linearization<2, 1>, CoreError> {
+        Ok(control_core::Linearization {
+            value: self.step(x, u, k)?,
+            a: SMatrix::identity(),
+            b: SMatrix::from_column_slice(&[0.0, 0.1 * (1.0 + 3.0 * u[0] * u[0])]),
+        })
+    }
+}
+
+#[test]
+fn convergence_is_judged_per_block_so_a_large_state_does_not_hide_the_input_step() {
+    // The stopping test used to compare the whole step with 1e-7 (1 + ||z||_inf): with a
+    // state of 1e10 in the iterate, any input step below 1e3 "converged", so the first
+    // Gauss-Newton step was returned as the answer. States and inputs are now judged
+    // against their own sizes, and the answer cannot depend on the decoupled state.
+    let settings = NmpcSettings {
+        horizon: 4,
+        q: SMatrix::from_diagonal(&SVector::from([0.0, 1.0])),
+        r: SMatrix::from_element(1e-3),
+        p: SMatrix::from_diagonal(&SVector::from([0.0, 1.0])),
+        ..Default::default()
+    };
+    let reference = Reference {
+        x: vec![SVector::zeros(); 5],
+        u: vec![SVector::zeros(); 4],
+    };
+    let solve = |x1: f64| {
+        let mut nmpc = Nmpc::new(CubicInput, settings, NmpcConstraints::default()).unwrap();
+        let info = nmpc
+            .solve(&SVector::from([x1, 1.0]), 0, &reference)
+            .unwrap();
+        (info, nmpc.predicted_inputs().to_vec())
+    };
+    let (small, u_small) = solve(0.0);
+    assert_eq!(small.status, SolveStatus::Converged, "{small:?}");
+    assert!(small.sqp_iterations >= 3, "{small:?}");
+    for x1 in [1e6, 1e10] {
+        let (big, u_big) = solve(x1);
+        assert_eq!(big.status, SolveStatus::Converged, "{x1}: {big:?}");
+        assert_eq!(big.sqp_iterations, small.sqp_iterations, "{x1}: {big:?}");
+        for (a, b) in u_big.iter().zip(&u_small) {
+            assert_relative_eq!(a[0], b[0], epsilon = 1e-7);
+        }
+    }
+    // The answer is the optimum: the first input drives x2 towards 0 (u + u^3 < 0).
+    assert!(u_small[0][0] < -0.5, "{u_small:?}");
 }

@@ -108,7 +108,8 @@ impl<const N: usize, const M: usize> ThrusterLayout<N, M> {
     ///
     /// # Errors
     /// Non-finite entries, [`Error::InvalidLimit`] unless `lower_i <= 0 <= upper_i` and
-    /// `lower_i < upper_i`, [`Error::RankDeficient`] unless B has full row rank N,
+    /// `lower_i < upper_i` with both within +-[`crate::MAX_THRUST`] and a range of at
+    /// least [`crate::MIN_THRUST_RANGE`], [`Error::RankDeficient`] unless B has full row rank N,
     /// [`Error::IllConditioned`] when its condition number exceeds [`crate::MAX_CONDITION`].
     pub fn from_matrix(
         matrix: SMatrix<f64, N, M>,
@@ -132,6 +133,10 @@ impl<const N: usize, const M: usize> ThrusterLayout<N, M> {
                 Some("zero thrust must be allowed (lower <= 0 <= upper)")
             } else if lo >= up {
                 Some("the range must be non-empty (lower < upper)")
+            } else if lo < -crate::MAX_THRUST || up > crate::MAX_THRUST {
+                Some("beyond MAX_THRUST = 1e7 N: no thruster delivers this (a unit error?)")
+            } else if up - lo < crate::MIN_THRUST_RANGE {
+                Some("range below MIN_THRUST_RANGE = 1e-6 N: the thruster can do nothing")
             } else {
                 None
             };

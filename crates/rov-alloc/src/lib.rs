@@ -57,6 +57,16 @@ mod error;
 /// (1e6; the paper's layout has 4.9, the BlueROV2 Heavy's 9.1, and 13 with any one
 /// thruster disabled). Beyond it a DOF is only nominally actuated.
 pub const MAX_CONDITION: f64 = 1e6;
+
+/// Largest thrust magnitude a limit may have, N. Plausibility bound: the largest marine
+/// thrusters deliver a few hundred kN, so a limit beyond 10 MN is a unit error (N vs mN,
+/// or a missing limit written as 1e308), and such values make the QP and the terminal
+/// set's scaling meaningless.
+pub const MAX_THRUST: f64 = 1e7;
+/// Smallest admissible thrust range `upper - lower`, N: a thruster that can deliver less
+/// than a micronewton is absent, and should be disabled or removed rather than kept with a
+/// range that makes the allocation ill-posed.
+pub const MIN_THRUST_RANGE: f64 = 1e-6;
 mod layout;
 
 pub use allocators::{

@@ -468,3 +468,44 @@ fn a_barely_actuated_dof_is_an_ill_conditioned_layout() {
         .is_ok()
     );
 }
+
+#[test]
+fn implausible_thrust_limits_are_refused() {
+    use nalgebra::{Matrix2, Vector2};
+    let b = Matrix2::new(1.0, 1.0, 0.2, -0.2);
+    let dofs = [Dof::Surge, Dof::Yaw];
+    for (lower, upper, words) in [
+        // "No limit" written as a number: the QP's scaling would be meaningless.
+        (-1e308, 10.0, "MAX_THRUST"),
+        (-10.0, 2e7, "MAX_THRUST"),
+        // A thruster that can do nothing.
+        (-1e-9, 1e-9, "MIN_THRUST_RANGE"),
+    ] {
+        let err = ThrusterLayout::from_matrix(
+            b,
+            Vector2::new(-10.0, lower),
+            Vector2::new(10.0, upper),
+            dofs,
+        )
+        .unwrap_err();
+        match &err {
+            Error::InvalidLimit {
+                thruster, reason, ..
+            } => {
+                assert_eq!(*thruster, 1);
+                assert!(reason.contains(words), "{err}");
+            }
+            other => panic!("{other}"),
+        }
+    }
+    // The bound itself is admissible: 10 MN.
+    assert!(
+        ThrusterLayout::from_matrix(
+            b,
+            Vector2::repeat(-rov_alloc::MAX_THRUST),
+            Vector2::repeat(rov_alloc::MAX_THRUST),
+            dofs
+        )
+        .is_ok()
+    );
+}

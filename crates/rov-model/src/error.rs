@@ -29,6 +29,18 @@ pub enum Error {
         /// Smallest eigenvalue of the symmetric part of M.
         min_eigenvalue: f64,
     },
+    /// The inertia matrix M is positive definite but so ill-conditioned that M^-1 tau has no
+    /// digits left (see [`crate::MAX_MASS_CONDITION`]).
+    #[error(
+        "inertia matrix M is ill-conditioned: condition number {condition:.3e} > {max:.0e} \
+         (check the masses and inertias for a unit error)"
+    )]
+    MassIllConditioned {
+        /// Largest over smallest eigenvalue of M.
+        condition: f64,
+        /// The bound.
+        max: f64,
+    },
     /// The state vector's size does not match twice the number of degrees of freedom.
     #[error("state dimension {nx} must be twice the number of degrees of freedom {ndof}")]
     StateDimension {

@@ -122,6 +122,13 @@ impl Rov5DofParams {
                 });
             }
         }
+        if !(PLAUSIBLE_MASS.0..=PLAUSIBLE_MASS.1).contains(&self.mass) {
+            return Err(Error::InvalidParameter {
+                name: "mass m",
+                value: self.mass,
+                reason: "outside the plausible range PLAUSIBLE_MASS = [1e-3, 1e8] kg",
+            });
+        }
         const DAMPING: [&str; 5] = ["X_u", "Y_v", "Z_w", "M_q", "N_r"];
         const QUAD: [&str; 5] = ["X_|u|u", "Y_|v|v", "Z_|w|w", "M_|q|q", "N_|r|r"];
         for i in 0..5 {
@@ -172,7 +179,7 @@ impl Rov5DofParams {
     /// positive definite.
     ///
     /// # Errors
-    /// [`Error::MassNotPositiveDefinite`] when the Cholesky factorisation fails.
+    /// The errors of [`check_spd`].
     pub fn mass_matrix_checked(&self) -> Result<(Matrix5<f64>, Matrix5<f64>), Error> {
         let mm = self.mass_matrix();
         check_spd(&mm).map(|inv| (mm, inv))
@@ -183,23 +190,50 @@ impl Rov5DofParams {
 ///
 /// # Errors
 /// [`Error::Core`] for non-finite entries, [`Error::MassNotSymmetric`],
-/// [`Error::MassNotPositiveDefinite`].
+/// [`Error::MassNotPositiveDefinite`], [`Error::MassIllConditioned`] when the condition
+/// number exceeds [`MAX_MASS_CONDITION`].
 pub fn check_spd<const N: usize>(m: &SMatrix<f64, N, N>) -> Result<SMatrix<f64, N, N>, Error> {
     control_core::check_finite("inertia matrix M", m.as_slice())?;
     let asymmetry = (m - m.transpose()).amax();
     if asymmetry > 1e-9 * m.amax().max(1.0) {
         return Err(Error::MassNotSymmetric { asymmetry });
     }
+    // The eigen-solver needs a dynamic size when N is generic. Entries beyond 1e150 would
+    // overflow inside it (and are no vehicle: see PLAUSIBLE_MASS).
+    if m.amax() > 1e150 {
+        return Err(Error::MassIllConditioned {
+            condition: f64::INFINITY,
+            max: MAX_MASS_CONDITION,
+        });
+    }
+    let eig = nalgebra::DMatrix::from_column_slice(N, N, m.as_slice()).symmetric_eigenvalues();
+    let (lo, hi) = (eig.min(), eig.amax());
     match m.cholesky() {
-        Some(ch) => Ok(ch.inverse()),
-        None => Err(Error::MassNotPositiveDefinite {
-            // The eigen-solver needs a dynamic size when N is generic.
-            min_eigenvalue: nalgebra::DMatrix::from_column_slice(N, N, m.as_slice())
-                .symmetric_eigenvalues()
-                .min(),
-        }),
+        Some(ch) if lo > 0.0 => {
+            let condition = hi / lo;
+            if condition > MAX_MASS_CONDITION {
+                return Err(Error::MassIllConditioned {
+                    condition,
+                    max: MAX_MASS_CONDITION,
+                });
+            }
+            Ok(ch.inverse())
+        }
+        _ => Err(Error::MassNotPositiveDefinite { min_eigenvalue: lo }),
     }
 }
+
+/// Largest condition number accepted for an inertia matrix M (ratio of its largest to its
+/// smallest eigenvalue). The paper's ROV has 3.6, the BlueROV2 Heavy 49; a ratio beyond 1e8
+/// means a DOF with (almost) no inertia next to one with a great deal, whose accelerations
+/// M^-1 tau lose all their digits (a mass of 1e308 kg next to an inertia of 4 kg m^2 ran and
+/// failed late, "acceleration NaN").
+pub const MAX_MASS_CONDITION: f64 = 1e8;
+
+/// Plausible range of a vehicle's mass, kg (from a hand-held 10 g micro-ROV to a 100,000 t
+/// submarine). Masses outside it are unit errors and give late, unnamed failures (a mass
+/// of 5e-324 kg made the accelerations NaN).
+pub const PLAUSIBLE_MASS: (f64, f64) = (1e-3, 1e8);
 
 impl Default for Rov5DofParams {
     fn default() -> Self {

@@ -110,6 +110,13 @@ impl Rov6DofParams {
             }
         };
         positive("mass", self.mass)?;
+        if !(crate::PLAUSIBLE_MASS.0..=crate::PLAUSIBLE_MASS.1).contains(&self.mass) {
+            return Err(CoreError::InvalidParameter {
+                what: "mass",
+                value: self.mass,
+                reason: "outside the plausible range PLAUSIBLE_MASS = [1e-3, 1e8] kg",
+            });
+        }
         positive("weight", self.weight)?;
         positive("buoyancy", self.buoyancy)?;
         for v in self.inertia {
@@ -205,7 +212,7 @@ impl Rov6Dof {
     ///
     /// # Errors
     /// Invalid parameters ([`Rov6DofParams::validate`]); a mass matrix that is not
-    /// invertible.
+    /// positive definite or whose condition number exceeds [`crate::MAX_MASS_CONDITION`].
     pub fn new(params: Rov6DofParams) -> Result<Self, CoreError> {
         params.validate()?;
         let rg = Vector3::from(params.center_of_gravity);
@@ -222,10 +229,30 @@ impl Rov6Dof {
             .copy_from(&(i_g - s * s * mass));
         let m_a = M6::from_diagonal(&V6::from(params.added_mass));
         let m = m_rb + m_a;
-        let m_inv = m.try_inverse().ok_or(CoreError::InvalidParameter {
-            what: "mass matrix",
-            value: m.determinant(),
-            reason: "M = M_RB + M_A must be invertible",
+        let m_inv = crate::check_spd(&m).map_err(|e| match e {
+            crate::Error::MassIllConditioned { condition, .. } => CoreError::InvalidParameter {
+                what: "mass matrix M = M_RB + M_A",
+                value: condition,
+                reason: "condition number beyond MAX_MASS_CONDITION = 1e8 (a unit error in \
+                         the masses or inertias?)",
+            },
+            crate::Error::MassNotPositiveDefinite { min_eigenvalue } => {
+                CoreError::InvalidParameter {
+                    what: "mass matrix M = M_RB + M_A",
+                    value: min_eigenvalue,
+                    reason: "must be positive definite (smallest eigenvalue shown)",
+                }
+            }
+            crate::Error::Core(c) => c,
+            other => CoreError::InvalidParameter {
+                what: "mass matrix M = M_RB + M_A",
+                value: f64::NAN,
+                reason: if matches!(other, crate::Error::MassNotSymmetric { .. }) {
+                    "must be symmetric"
+                } else {
+                    "is not admissible"
+                },
+            },
         })?;
         let d_l = M6::from_diagonal(&V6::from(params.linear_damping));
         Ok(Self {

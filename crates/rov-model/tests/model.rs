@@ -550,3 +550,57 @@ fn parameters_round_trip_through_json() {
     let back: Rov5DofParams = serde_json::from_str(&s).unwrap();
     assert_eq!(back, p);
 }
+
+#[test]
+fn implausible_masses_and_ill_conditioned_inertia_are_named_errors() {
+    // Masses outside the plausible range are unit errors, named at construction (they
+    // used to fail late: "acceleration NaN", "terminal alpha = 0").
+    for mass in [1e308, 1e-300, 5e-324, 2e8] {
+        let err = Rov5Dof::new(Rov5DofParams {
+            mass,
+            ..Rov5DofParams::paper()
+        })
+        .unwrap_err();
+        assert!(
+            matches!(err, Error::InvalidParameter { name: "mass m", .. }),
+            "{mass}: {err}"
+        );
+        let err = rov_model::Rov6Dof::new(rov_model::Rov6DofParams {
+            mass,
+            ..rov_model::Rov6Dof::bluerov2_heavy().params().clone()
+        })
+        .unwrap_err();
+        assert!(err.to_string().contains("mass"), "{err}");
+    }
+    // Positive definite but with a pitch inertia of 1e-6 kg m^2 beside masses of ~1e4 kg:
+    // condition ~1e10, M^-1 tau has no digits left.
+    let err = Rov5Dof::new(Rov5DofParams {
+        iy: 1e-6,
+        mq_dot: 0.0,
+        ..Rov5DofParams::paper()
+    })
+    .unwrap_err();
+    match err {
+        Error::MassIllConditioned { condition, max } => {
+            // Largest eigenvalue m - Z_w_dot = 4187.5 + 7472 = 11659.5 kg.
+            assert_relative_eq!(condition, 11_659.5 / 1e-6, max_relative = 1e-6);
+            assert_eq!(max, rov_model::MAX_MASS_CONDITION);
+        }
+        other => panic!("expected MassIllConditioned, got {other}"),
+    }
+    // The paper's ROV and the BlueROV2 Heavy are far inside the bound.
+    let m = Rov5DofParams::paper().mass_matrix();
+    let eig = m.symmetric_eigenvalues();
+    assert!(eig.max() / eig.min() < 2.0);
+    assert!(rov_model::check_spd(&m).is_ok());
+    let heavy = rov_model::Rov6Dof::bluerov2_heavy();
+    let eig = heavy.mass().symmetric_eigenvalues();
+    assert!(eig.max() / eig.min() < 1e3);
+    // The 6-DOF model with an ill-conditioned inertia: tiny roll inertia, no added inertia.
+    let mut p = heavy.params().clone();
+    p.inertia[0] = 1e-9;
+    p.added_mass[3] = 0.0;
+    p.center_of_gravity = [0.0; 3];
+    let err = rov_model::Rov6Dof::new(p).unwrap_err();
+    assert!(err.to_string().contains("condition number"), "{err}");
+}

@@ -356,3 +356,121 @@ fn the_bluerov2_heavy_tracks_the_helix_in_a_current_with_both_outer_loops() {
         }
     }
 }
+
+/// The error of building the paper file's whole design (vehicle, layout, settings and the
+/// terminal synthesis) after one edit.
+fn paper_design_error(from: &str, to: &str) -> ConfigError {
+    assert!(
+        PAPER_FILE.contains(from),
+        "test edit {from:?} not in the file"
+    );
+    let f = VehicleFile::from_toml(&PAPER_FILE.replacen(from, to, 1)).unwrap();
+    match f.five_dof_design::<6>() {
+        Err(dual_loop::Error::Config(e)) => e,
+        Err(other) => panic!("{from} -> {to}: expected a file error, got {other}"),
+        Ok(_) => panic!("{from} -> {to}: the file must be rejected"),
+    }
+}
+
+#[test]
+fn implausible_values_and_design_failures_name_the_file_field() {
+    // (edit, expected field, words of the problem)
+    let cases: &[(&str, &str, &str, &str)] = &[
+        // Masses out of any vehicle's range (they failed late before, naming nothing).
+        (
+            "mass = 4187.5",
+            "mass = 1e308",
+            "five_dof.mass",
+            "plausible",
+        ),
+        (
+            "mass = 4187.5",
+            "mass = 5e-324",
+            "five_dof.mass",
+            "plausible",
+        ),
+        // Implausible limits and thresholds (runs with them exited 0, metres off the path).
+        (
+            "sigma = 0.01",
+            "sigma = 1e308",
+            "controller.trigger.sigma",
+            "plausible",
+        ),
+        (
+            "velocity_limit = [0.6,",
+            "velocity_limit = [1e308,",
+            "controller.outer.velocity_limit",
+            "plausible",
+        ),
+        (
+            "increment_limit = [0.2,",
+            "increment_limit = [1e-300,",
+            "controller.outer.increment_limit",
+            "plausible",
+        ),
+        (
+            "force_weight = [0.01,",
+            "force_weight = [1e-30,",
+            "controller.inner.force_weight",
+            "plausible",
+        ),
+        (
+            "sample_time = 0.5",
+            "sample_time = 1e6",
+            "controller.sample_time",
+            "plausible",
+        ),
+        // Matrix form: the bound that is wrong is named (a bad lower used to be `upper`).
+        (
+            "lower = [-3600.0, -3600.0, -3600.0,",
+            "lower = [-3600.0, -3600.0, 5.0,",
+            "thrusters.lower[2]",
+            "zero thrust",
+        ),
+        (
+            "upper = [3600.0, 3600.0, 3600.0,",
+            "upper = [3600.0, 3600.0, 1e300,",
+            "thrusters.upper[2]",
+            "MAX_THRUST",
+        ),
+        (
+            "lower = [-3600.0, -3600.0, -3600.0,",
+            "lower = [-3600.0, -3600.0, -1e300,",
+            "thrusters.lower[2]",
+            "MAX_THRUST",
+        ),
+        // A DOF only nominally actuated (pitch arm 1e-7 m): ill-conditioned, on `thrusters`.
+        (
+            "[0.0, 0.0, 0.0, 0.0, -1.55, 1.55]",
+            "[0.0, 0.0, 0.0, 0.0, -1e-7, 1e-7]",
+            "thrusters",
+            "condition",
+        ),
+    ];
+    for (from, to, field, words) in cases {
+        let e = paper_design_error(from, to);
+        assert_eq!(e.field(), *field, "{from} -> {to}: {e}");
+        assert!(e.to_string().contains(words), "{from} -> {to}: {e}");
+    }
+    // An ill-conditioned inertia matrix: pitch inertia 1e-6 kg m^2 and no added inertia
+    // (condition 1.2e10).
+    let text = PAPER_FILE.replacen("iy = 3587.0", "iy = 1e-6", 1).replacen(
+        "mq_dot = -4118.0",
+        "mq_dot = 0.0",
+        1,
+    );
+    let e = VehicleFile::from_toml(&text)
+        .unwrap()
+        .five_dof_design::<6>()
+        .unwrap_err();
+    match &e {
+        dual_loop::Error::Config(c) => {
+            assert_eq!(c.field(), "five_dof", "{e}");
+            assert!(e.to_string().contains("ill-conditioned"), "{e}");
+        }
+        other => panic!("expected a file error, got {other}"),
+    }
+    // The mass values that used to fail late in the synthesis ("unstabilisable",
+    // "terminal alpha = 0") are now refused by the plausibility bounds above; a synthesis
+    // that still fails names the fields it depends on (config::tests).
+}

@@ -121,8 +121,10 @@ where
     /// the nonlinear model).
     ///
     /// # Errors
-    /// Invalid settings, fewer than 4 DOFs, a layout without a bounded polytope, terminal
-    /// synthesis errors (e.g. an unstabilisable linearisation).
+    /// Invalid settings, fewer than 4 DOFs, a vehicle whose inertia matrix M fails
+    /// [`rov_model::check_spd`] (not symmetric positive definite, or ill-conditioned), a
+    /// layout without a bounded polytope, terminal synthesis errors (e.g. an
+    /// unstabilisable linearisation).
     pub fn new(
         vehicle: V,
         layout: ThrusterLayout<N, M>,
@@ -130,6 +132,9 @@ where
     ) -> Result<Self, Error> {
         settings.validate()?;
         check_dofs::<N>()?;
+        // A user's model may hold any M: refuse a singular or ill-conditioned one here,
+        // before it turns into a late "unstabilisable" or a NaN acceleration.
+        rov_model::check_spd(vehicle.mass())?;
         let polytope = layout.feasible_tau_polytope()?;
         let model = inner_model(vehicle.clone(), settings.sample_time)?;
         let terminal = TerminalSet::at_rest(

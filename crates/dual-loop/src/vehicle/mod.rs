@@ -32,4 +32,7 @@ pub use mission::{
     Heading, Helix, HelixMission, HelixSampler, Mission, PREVIEW_SAMPLES, Path, PathMission,
     Waypoints,
 };
-pub use settings::{DualLoopSettings, MAX_HORIZON, MAX_TERMINAL_DIRECTIONS};
+pub use settings::{
+    DualLoopSettings, MAX_HORIZON, MAX_TERMINAL_DIRECTIONS, PLAUSIBLE_SAMPLE_TIME, PLAUSIBLE_SPEED,
+    PLAUSIBLE_WEIGHT,
+};

@@ -95,6 +95,18 @@ impl<const N: usize> Default for DualLoopSettings<N> {
 pub const MAX_HORIZON: usize = 1000;
 /// Largest number of terminal-check directions accepted.
 pub const MAX_TERMINAL_DIRECTIONS: usize = 100_000;
+/// Plausible range of a velocity bound (limits, increment limits, sigma), m/s or rad/s.
+/// An underwater vehicle moves at a few m/s; a limit of 1e308 is "no limit" written as a
+/// number and 1e-300 is "no motion", and both make the QPs' scaling meaningless (a run with
+/// them solved once in 40 samples and exited 0 metres off the path). Use `None` /
+/// remove the constraint rather than such values.
+pub const PLAUSIBLE_SPEED: (f64, f64) = (1e-6, 100.0);
+/// Plausible range of a weight entry (Q_o, R_o, Q, R). Only ratios matter to the optimum;
+/// entries outside this range lose the ratios to rounding in the QPs (the paper's span
+/// 300 / 0.01 is 3e4).
+pub const PLAUSIBLE_WEIGHT: (f64, f64) = (1e-9, 1e9);
+/// Plausible range of the sample time, s.
+pub const PLAUSIBLE_SAMPLE_TIME: (f64, f64) = (1e-4, 1e3);
 
 impl<const N: usize> DualLoopSettings<N> {
     /// The paper's settings (the same as `Default`).
@@ -104,7 +116,9 @@ impl<const N: usize> DualLoopSettings<N> {
 
     /// Checks the settings: sample time finite and > 0; horizons in 1..=[`MAX_HORIZON`];
     /// terminal directions in 1..=[`MAX_TERMINAL_DIRECTIONS`]; weights and limits finite
-    /// and > 0; sigma finite and >= 0; valid event settings.
+    /// and > 0; sigma finite and >= 0; valid event settings; and the plausibility bounds
+    /// [`PLAUSIBLE_SAMPLE_TIME`], [`PLAUSIBLE_SPEED`] (limits, increment limits, sigma at
+    /// most) and [`PLAUSIBLE_WEIGHT`].
     ///
     /// # Errors
     /// [`Error::InvalidSetting`] naming the field, or the event settings' error.
@@ -118,6 +132,14 @@ impl<const N: usize> DualLoopSettings<N> {
         };
         if !(self.sample_time.is_finite() && self.sample_time > 0.0) {
             return bad("sample_time", self.sample_time, "must be finite and > 0");
+        }
+        let in_range = |x: f64, (lo, hi): (f64, f64)| x >= lo && x <= hi;
+        if !in_range(self.sample_time, PLAUSIBLE_SAMPLE_TIME) {
+            return bad(
+                "sample_time",
+                self.sample_time,
+                "outside the plausible range PLAUSIBLE_SAMPLE_TIME = [1e-4, 1e3] s",
+            );
         }
         for (field, h, max) in [
             ("outer_horizon", self.outer_horizon, MAX_HORIZON),
@@ -148,6 +170,32 @@ impl<const N: usize> DualLoopSettings<N> {
                 return bad(field, *x, "every entry must be finite and > 0");
             }
         }
+        for (field, v) in [
+            ("increment_limit", &self.increment_limit),
+            ("velocity_limit", &self.velocity_limit),
+        ] {
+            if let Some(x) = v.iter().find(|x| !in_range(**x, PLAUSIBLE_SPEED)) {
+                return bad(
+                    field,
+                    *x,
+                    "outside the plausible range PLAUSIBLE_SPEED = [1e-6, 100] m/s or rad/s",
+                );
+            }
+        }
+        for (field, v) in [
+            ("pose_weight", &self.pose_weight),
+            ("increment_weight", &self.increment_weight),
+            ("velocity_weight", &self.velocity_weight),
+            ("force_weight", &self.force_weight),
+        ] {
+            if let Some(x) = v.iter().find(|x| !in_range(**x, PLAUSIBLE_WEIGHT)) {
+                return bad(
+                    field,
+                    *x,
+                    "outside the plausible range PLAUSIBLE_WEIGHT = [1e-9, 1e9]",
+                );
+            }
+        }
         if let Some(rho) = self.velocity_limit_penalty
             && !(rho.is_finite() && rho > 0.0)
         {
@@ -159,6 +207,14 @@ impl<const N: usize> DualLoopSettings<N> {
         }
         if !(self.sigma.is_finite() && self.sigma >= 0.0) {
             return bad("sigma", self.sigma, "must be finite and >= 0");
+        }
+        if self.sigma > PLAUSIBLE_SPEED.1 {
+            return bad(
+                "sigma",
+                self.sigma,
+                "beyond the plausible 100 m/s: the trigger would never fire (use a \
+                 time-triggered loop instead)",
+            );
         }
         self.events.validate()?;
         Ok(())
