@@ -51,6 +51,15 @@ struct Cli {
 }
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
+    // STATUS-bluerov2_heavy.txt says whether the files there are this run's (complete) or stale.
+    cli::run_marked(
+        &Cli::parse().output.out.join("bluerov2_heavy"),
+        "bluerov2_heavy",
+        work,
+    )
+}
+
+fn work() -> Result<(), Box<dyn std::error::Error>> {
     let start = Instant::now();
     let cli = Cli::parse();
     let samples = cli.samples as usize;

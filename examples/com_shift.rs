@@ -16,6 +16,15 @@ struct Cli {
 }
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
+    // STATUS-com_shift.txt says whether the files there are this run's (complete) or stale.
+    cli::run_marked(
+        &Cli::parse().output.out.join("com_shift"),
+        "com_shift",
+        work,
+    )
+}
+
+fn work() -> Result<(), Box<dyn std::error::Error>> {
     let dnn = rov_paper::dnn::committed_network()?;
     let res = rov_paper::report::com_shift(&dnn, &Cli::parse().output.out)?;
     println!("case,method,avg_m,max_m,min_m,rmse_m,iterations,mean_abs_vertical_thrust_n");

@@ -37,6 +37,15 @@ struct Cli {
 }
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
+    // STATUS-dnn_training.txt says whether the files there are this run's (complete) or stale.
+    cli::run_marked(
+        &Cli::parse().output.out.join("dnn_training"),
+        "dnn_training",
+        work,
+    )
+}
+
+fn work() -> Result<(), Box<dyn std::error::Error>> {
     let cli = Cli::parse();
     let write = cli.write_weights;
     let threads = cli.threads.threads as usize;

@@ -23,6 +23,11 @@ struct Cli {
 }
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
+    // STATUS-faults.txt says whether the files there are this run's (complete) or stale.
+    cli::run_marked(&Cli::parse().output.out.join("faults"), "faults", work)
+}
+
+fn work() -> Result<(), Box<dyn std::error::Error>> {
     let cli = Cli::parse();
     let dnn = rov_paper::dnn::committed_network()?;
     let sc = Scenario::sec42(DisturbanceKind::None);

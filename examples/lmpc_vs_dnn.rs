@@ -19,6 +19,15 @@ struct Cli {
 }
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
+    // STATUS-lmpc_vs_dnn.txt says whether the files there are this run's (complete) or stale.
+    cli::run_marked(
+        &Cli::parse().output.out.join("lmpc_vs_dnn"),
+        "lmpc_vs_dnn",
+        work,
+    )
+}
+
+fn work() -> Result<(), Box<dyn std::error::Error>> {
     let cli = Cli::parse();
     let dnn = rov_paper::dnn::committed_network()?;
     let t = rov_paper::report::lmpc_vs_dnn(&dnn, cli.sets, &cli.output.out)?;

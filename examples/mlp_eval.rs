@@ -10,14 +10,15 @@
 //! tensors `0.weight`, `0.bias`, `2.weight`, ..., `8.bias`, shapes [out, in] and [out],
 //! F32 or F64. Hidden layers use ReLU, the last layer is linear. Each stdin line holds one
 //! input row (comma-separated, no header); each stdout line holds the outputs, printed with
-//! the shortest representation that round-trips the f64 exactly.
+//! the shortest representation that round-trips the f64 exactly. Output is all or nothing:
+//! on a bad line the program prints the error and no rows, and exits with status 1.
 
 #[path = "support/cli.rs"]
 mod cli;
 
 use clap::Parser;
 use nn_infer::{Activation, Mlp};
-use std::io::{BufRead, BufWriter, Write};
+use std::io::{BufRead, Write};
 use std::process::ExitCode;
 
 /// Evaluate a PyTorch safetensors network on CSV rows read from stdin.
@@ -38,7 +39,9 @@ fn run() -> Result<(), String> {
     let mut y = vec![0.0; net.outputs()];
     let mut x = Vec::with_capacity(net.inputs());
     let stdin = std::io::stdin();
-    let mut out = BufWriter::new(std::io::stdout().lock());
+    // All or nothing: the rows are collected and printed only when every line evaluated,
+    // so a failure at line 1000 does not leave 999 rows on stdout that look like a result.
+    let mut out = String::new();
     for (n, line) in stdin.lock().lines().enumerate() {
         let line = line.map_err(|e| format!("stdin: {e}"))?;
         if line.trim().is_empty() {
@@ -55,9 +58,14 @@ fn run() -> Result<(), String> {
         net.forward(&x, &mut y)
             .map_err(|e| format!("line {}: {e}", n + 1))?;
         let row: Vec<String> = y.iter().map(|v| format!("{v:?}")).collect();
-        writeln!(out, "{}", row.join(",")).map_err(|e| format!("stdout: {e}"))?;
+        out.push_str(&row.join(","));
+        out.push('\n');
     }
-    out.flush().map_err(|e| format!("stdout: {e}"))
+    let mut stdout = std::io::stdout().lock();
+    stdout
+        .write_all(out.as_bytes())
+        .and_then(|()| stdout.flush())
+        .map_err(|e| format!("stdout: {e}"))
 }
 
 fn main() -> ExitCode {

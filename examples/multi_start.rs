@@ -16,6 +16,15 @@ struct Cli {
 }
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
+    // STATUS-multi_start.txt says whether the files there are this run's (complete) or stale.
+    cli::run_marked(
+        &Cli::parse().output.out.join("multi_start"),
+        "multi_start",
+        work,
+    )
+}
+
+fn work() -> Result<(), Box<dyn std::error::Error>> {
     let dnn = rov_paper::dnn::committed_network()?;
     let res = rov_paper::report::multi_start(&dnn, &Cli::parse().output.out)?;
     println!("start,avg_m,max_m,min_m,rmse_m,iterations");

@@ -64,6 +64,11 @@ struct Cli {
 }
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
+    // STATUS-paper.txt says whether the files there are this run's (complete) or stale.
+    cli::run_marked(&Cli::parse().output.out, "paper", work)
+}
+
+fn work() -> Result<(), Box<dyn std::error::Error>> {
     let start = Instant::now();
     let cli = Cli::parse();
     let out = cli.output.out.as_path();

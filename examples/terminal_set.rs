@@ -52,6 +52,11 @@ struct Cli {
 }
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
+    // STATUS-terminal_set.txt says whether the files there are this run's (complete) or stale.
+    cli::run_marked(&Cli::parse().output.out, "terminal_set", work)
+}
+
+fn work() -> Result<(), Box<dyn std::error::Error>> {
     let cli = Cli::parse();
     let err = VelocityErrorDynamics::new(Rov5Dof::paper(), Vector5::zeros(), Vector5::zeros())?;
     let model = Rk4::new(err, 0.5, 10)?;

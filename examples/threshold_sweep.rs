@@ -16,6 +16,15 @@ struct Cli {
 }
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
+    // STATUS-threshold_sweep.txt says whether the files there are this run's (complete) or stale.
+    cli::run_marked(
+        &Cli::parse().output.out.join("threshold_sweep"),
+        "threshold_sweep",
+        work,
+    )
+}
+
+fn work() -> Result<(), Box<dyn std::error::Error>> {
     let cli = Cli::parse();
     let dnn = rov_paper::dnn::committed_network()?;
     let sigmas = [

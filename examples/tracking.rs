@@ -25,6 +25,11 @@ struct Cli {
 }
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
+    // STATUS-tracking.txt says whether the files there are this run's (complete) or stale.
+    cli::run_marked(&Cli::parse().output.out.join("tracking"), "tracking", work)
+}
+
+fn work() -> Result<(), Box<dyn std::error::Error>> {
     let dnn = committed_network()?;
     let cli = Cli::parse();
     let out = cli.output.out.as_path();

@@ -31,6 +31,22 @@ fn wild5() -> impl Strategy<Value = Vector5<f64>> {
     prop::array::uniform5(wild()).prop_map(Vector5::from)
 }
 
+/// A user-sized integer: small, at the bounds, or far beyond anything allocatable
+/// (2^32, 2^60, usize::MAX and random values in between). Values between the library's
+/// bounds and "huge" are left out on purpose: they are admissible and would allocate
+/// gigabytes in a test.
+fn wild_size() -> impl Strategy<Value = usize> {
+    prop_oneof![
+        2 => 0usize..8,
+        1 => Just(mpc_core::MAX_HORIZON + 1),
+        1 => Just(dual_loop::vehicle::MAX_HORIZON + 1),
+        1 => Just(1usize << 32),
+        1 => Just(1usize << 60),
+        1 => Just(usize::MAX),
+        2 => (1usize << 40)..usize::MAX,
+    ]
+}
+
 fn no_panic<T>(f: impl FnOnce() -> T) -> bool {
     catch_unwind(AssertUnwindSafe(f)).is_ok()
 }
@@ -101,5 +117,40 @@ proptest! {
         prop_assert!(no_panic(|| Mlp::from_json(&text)));
         prop_assert!(no_panic(|| Mlp::from_safetensors(text.as_bytes(), "", Activation::Relu, Activation::Identity)));
         prop_assert!(no_panic(|| Polytope::<2>::new(vec![SVector::from([m.first().copied().unwrap_or(1.0), 1.0])], vec![d.first().copied().unwrap_or(1.0)])));
+    }
+
+    #[test]
+    fn user_sized_integers_are_bounded_before_allocating(a in wild_size(), b in wild_size(), c in wild_size()) {
+        let err = VelocityErrorDynamics::new(Rov5Dof::paper(), Vector5::zeros(), Vector5::zeros()).unwrap();
+        let model = Rk4::new(err, 0.5, 1).unwrap();
+        // Horizons: refused above MAX_HORIZON with a typed error, built otherwise.
+        let nmpc = Nmpc::new(model.clone(), NmpcSettings { horizon: a, ..Default::default() }, NmpcConstraints::default());
+        prop_assert_eq!(nmpc.is_ok(), (1..=mpc_core::MAX_HORIZON).contains(&a));
+        // (Lmpc::new's horizon bound is tested in crates/mpc-core/tests/controllers.rs.)
+        // Layer sizes: a product beyond MAX_LAYER_WEIGHTS (or an overflowing one) is refused.
+        let random = Mlp::random(&[a.max(1), b.max(1)], Activation::Relu, Activation::Identity, 1);
+        let fits = a.max(1).checked_mul(b.max(1)).is_some_and(|n| n <= nn_infer::MAX_LAYER_WEIGHTS);
+        prop_assert_eq!(random.is_ok(), fits);
+        // The same sizes in a weight file (a 400-byte file used to abort the process).
+        let json = format!(
+            r#"{{"format": "rov-control-mlp", "version": 1, "layers": [{{"inputs": {a}, "outputs": {b}, "activation": "relu", "weights": [[0.1, 0.2]], "bias": [0.0]}}]}}"#
+        );
+        prop_assert!(no_panic(|| Mlp::from_json(&json)));
+        prop_assert!(!(a > 2 || b > 2) || Mlp::from_json(&json).is_err());
+        // The dual loop's settings and file form.
+        let mut s = dual_loop::DualLoopSettings::<5>::paper();
+        s.inner_horizon = a;
+        s.outer_horizon = b.max(1);
+        s.terminal_directions = c.max(1);
+        let ok = (1..=dual_loop::vehicle::MAX_HORIZON).contains(&a)
+            && b.max(1) <= dual_loop::vehicle::MAX_HORIZON
+            && c.max(1) <= dual_loop::vehicle::MAX_TERMINAL_DIRECTIONS;
+        prop_assert_eq!(s.validate().is_ok(), ok);
+        let toml = format!("sample_time = 0.5\n[inner]\nhorizon = {a}\nterminal_directions = {c}\n");
+        let parsed = dual_loop::config::parse_toml::<dual_loop::config::ControllerSettings>(&toml);
+        prop_assert!(no_panic(|| parsed.clone().map(|p| p.check::<5>())));
+        if let Ok(p) = parsed {
+            prop_assert_eq!(p.check::<5>().is_ok(), (1..=dual_loop::vehicle::MAX_HORIZON).contains(&a) && (1..=dual_loop::vehicle::MAX_TERMINAL_DIRECTIONS).contains(&c));
+        }
     }
 }

@@ -18,3 +18,60 @@ pub struct Threads {
     #[arg(long, value_name = "N", default_value_t = 2, value_parser = clap::value_parser!(u16).range(1..=256))]
     pub threads: u16,
 }
+
+/// Runs an example's work with a status file `STATUS-<example>.txt` in `dir`: "running"
+/// while it works, "complete" when it succeeded, "FAILED" with the error when it did not.
+/// The outputs of an earlier run stay in `dir` after a failure (they may be all a user
+/// has), so the status file says plainly that they are stale rather than deleting them.
+/// The file is written atomically (temporary file, then rename).
+#[allow(dead_code)] // not every example writes files
+pub fn run_marked<T>(
+    dir: &std::path::Path,
+    example: &str,
+    work: impl FnOnce() -> Result<T, Box<dyn std::error::Error>>,
+) -> Result<T, Box<dyn std::error::Error>> {
+    let name = format!("STATUS-{example}.txt");
+    let now = || {
+        std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map(|d| d.as_secs())
+            .unwrap_or(0)
+    };
+    let started = now();
+    rov_paper::report::write(
+        dir,
+        &name,
+        &format!(
+            "running: `{example}` started at unix time {started} and has not finished; \
+             the files of `{example}` here may be from an earlier run\n"
+        ),
+    )?;
+    match work() {
+        Ok(v) => {
+            rov_paper::report::write(
+                dir,
+                &name,
+                &format!(
+                    "complete: `{example}` ran from unix time {started} to {}; the files \
+                     of `{example}` here are from this run\n",
+                    now()
+                ),
+            )?;
+            Ok(v)
+        }
+        Err(e) => {
+            let status = format!(
+                "FAILED: `{example}` started at unix time {started} and failed at {}: {e}\n\
+                 The files of `{example}` in this folder are STALE (from an earlier run, or \
+                 partial).\n",
+                now()
+            );
+            // The error is what the user must see; a status file that cannot be written
+            // is reported beside it, not instead of it.
+            if let Err(w) = rov_paper::report::write(dir, &name, &status) {
+                eprintln!("could not mark {} as failed: {w}", dir.display());
+            }
+            Err(e)
+        }
+    }
+}

@@ -60,4 +60,4 @@ pub mod train;
 pub use error::Error;
 #[cfg(feature = "std")]
 pub use io::{JSON_FORMAT, JSON_VERSION, LayerFile, MlpFile};
-pub use mlp::{Activation, Affine, Bounds, Dense, MAX_LAYER_WEIGHTS, Mlp};
+pub use mlp::{Activation, Affine, Bounds, Dense, MAX_LAYER_WEIGHTS, MAX_SCALE, MIN_SCALE, Mlp};

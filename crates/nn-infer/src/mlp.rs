@@ -318,6 +318,11 @@ fn gemv_avx2_fma(wt: &[f64], bias: &[f64], x: &[f64], out: usize, y: &mut [f64])
     gemv::<true>(wt, bias, x, out, y);
 }
 
+/// Smallest normalisation scale accepted (see [`Affine`]).
+pub const MIN_SCALE: f64 = 1e-100;
+/// Largest normalisation scale accepted (see [`Affine`]).
+pub const MAX_SCALE: f64 = 1e100;
+
 /// An affine map per component, z = (x - offset) / scale (for inputs) or
 /// y = z * scale + offset (for outputs).
 #[derive(Debug, Clone, PartialEq)]
@@ -356,6 +361,18 @@ impl Affine {
             return Err(Error::Invalid {
                 what: format!("{what} scale[{i}] = {}", self.scale[i]),
                 reason: "scales must be > 0".to_string(),
+            });
+        }
+        // A scale of 1e-320 (subnormal) divides a feature into infinity, one of 1e300
+        // multiplies an output into it: such files are broken, not extreme.
+        if let Some(i) = self
+            .scale
+            .iter()
+            .position(|s| !(MIN_SCALE..=MAX_SCALE).contains(s))
+        {
+            return Err(Error::Invalid {
+                what: format!("{what} scale[{i}] = {:e}", self.scale[i]),
+                reason: "scales must lie in [1e-100, 1e100]".to_string(),
             });
         }
         Ok(())
@@ -478,7 +495,7 @@ impl Mlp {
     /// Sets the input normalisation z = (x - offset) / scale.
     ///
     /// # Errors
-    /// Wrong length, non-finite values or a scale <= 0.
+    /// Wrong length, non-finite values or a scale outside [[`MIN_SCALE`], [`MAX_SCALE`]].
     pub fn with_input_normalization(mut self, norm: Affine) -> Result<Self, Error> {
         norm.validate("input normalisation", self.inputs())?;
         self.input_norm = Some(norm);
@@ -488,7 +505,7 @@ impl Mlp {
     /// Sets the output map y = z * scale + offset.
     ///
     /// # Errors
-    /// Wrong length, non-finite values or a scale <= 0.
+    /// Wrong length, non-finite values or a scale outside [[`MIN_SCALE`], [`MAX_SCALE`]].
     pub fn with_output_normalization(mut self, norm: Affine) -> Result<Self, Error> {
         norm.validate("output normalisation", self.outputs())?;
         self.output_norm = Some(norm);

@@ -215,52 +215,107 @@ pub(crate) fn rgb((r, g, b): (u8, u8, u8)) -> RGBColor {
     RGBColor(r, g, b)
 }
 
+/// One network width's loss curve from `loss.csv`: `m`, then (epoch, train loss, test
+/// loss) per row in file order.
+pub type LossCurve = (String, Vec<(f64, f64, f64)>);
+
+/// Parses the loss file `dnn_training/loss.csv` (header `m,epoch,train_loss,test_loss`,
+/// then one row per epoch, grouped by m).
+///
+/// # Errors
+/// [`PaperError::Setup`] naming the line for a wrong header, a row without 4 columns, a
+/// number that does not parse, a non-finite or negative loss, or an epoch that is not a
+/// positive integer below 10^9.
+pub fn parse_loss_csv(text: &str) -> Result<Vec<LossCurve>, PaperError> {
+    let mut lines = text.lines();
+    let bad =
+        |line: usize, what: String| PaperError::Setup(format!("loss.csv line {line}: {what}"));
+    match lines.next() {
+        Some(h) if h.trim() == "m,epoch,train_loss,test_loss" => {}
+        other => {
+            return Err(bad(
+                1,
+                format!("expected the header m,epoch,train_loss,test_loss, found {other:?}"),
+            ));
+        }
+    }
+    let mut curves: Vec<LossCurve> = Vec::new();
+    for (n, l) in lines.enumerate() {
+        let line = n + 2;
+        if l.trim().is_empty() {
+            continue;
+        }
+        let f: Vec<&str> = l.split(',').map(str::trim).collect();
+        if f.len() != 4 {
+            return Err(bad(line, format!("expected 4 columns, found {}", f.len())));
+        }
+        let number = |s: &str| {
+            s.parse::<f64>()
+                .map_err(|_| bad(line, format!("{:?} is not a number", printable(s))))
+        };
+        let epoch = f[1]
+            .parse::<u32>()
+            .ok()
+            .filter(|e| (1..1_000_000_000).contains(e))
+            .ok_or_else(|| {
+                bad(
+                    line,
+                    format!("epoch {:?} is not a positive integer", printable(f[1])),
+                )
+            })?;
+        let (tr, te) = (number(f[2])?, number(f[3])?);
+        if !(tr.is_finite() && te.is_finite() && tr >= 0.0 && te >= 0.0) {
+            return Err(bad(
+                line,
+                format!("losses must be finite and >= 0, found {tr}, {te}"),
+            ));
+        }
+        let m = printable(f[0]);
+        if curves.last().is_none_or(|c| c.0 != m) {
+            curves.push((m, Vec::new()));
+        }
+        if let Some(c) = curves.last_mut() {
+            c.1.push((f64::from(epoch), tr, te));
+        }
+    }
+    Ok(curves)
+}
+
+/// Control characters escaped (a file's text goes into error messages and legends).
+fn printable(s: &str) -> String {
+    dual_loop::config::printable(s)
+}
+
 /// Figs. 4 and 5 from `dnn_training/loss.csv` (training and test loss per epoch, per m).
 ///
 /// # Errors
-/// A missing or malformed loss file, drawing errors.
+/// A missing or malformed loss file ([`parse_loss_csv`]), drawing errors.
 pub fn loss_figures(out: &Path) -> Result<(), PaperError> {
     let path = out.join("dnn_training/loss.csv");
     let text = std::fs::read_to_string(&path)
         .map_err(|e| PaperError::Setup(format!("{}: {e}", path.display())))?;
-    let mut train: Vec<Line> = Vec::new();
-    let mut test: Vec<Line> = Vec::new();
+    let curves =
+        parse_loss_csv(&text).map_err(|e| PaperError::Setup(format!("{}: {e}", path.display())))?;
     let colors = [
         RGBColor(0, 150, 0),
         RGBColor(0, 70, 220),
         RGBColor(230, 60, 200),
         RGBColor(220, 0, 0),
     ];
-    for l in text.lines().skip(1) {
-        let f: Vec<&str> = l.split(',').collect();
-        let parse = |s: &str| {
-            s.parse::<f64>()
-                .map_err(|_| PaperError::Setup(format!("{}: bad number {s:?}", path.display())))
-        };
-        if f.len() != 4 {
-            return Err(PaperError::Setup(format!(
-                "{}: expected 4 columns in {l:?}",
-                path.display()
-            )));
-        }
-        let (m, e, tr, te) = (f[0].to_string(), parse(f[1])?, parse(f[2])?, parse(f[3])?);
-        if train.last().is_none_or(|x| x.name != format!("m = {m}")) {
-            let c = colors[train.len() % 4];
-            train.push(Line {
-                name: format!("m = {m}"),
-                color: c,
-                points: Vec::new(),
-            });
-            test.push(Line {
-                name: format!("m = {m}"),
-                color: c,
-                points: Vec::new(),
-            });
-        }
-        if let (Some(a), Some(b)) = (train.last_mut(), test.last_mut()) {
-            a.points.push((e, tr));
-            b.points.push((e, te));
-        }
+    let mut train: Vec<Line> = Vec::new();
+    let mut test: Vec<Line> = Vec::new();
+    for (i, (m, rows)) in curves.iter().enumerate() {
+        let color = colors[i % 4];
+        train.push(Line {
+            name: format!("m = {m}"),
+            color,
+            points: rows.iter().map(|r| (r.0, r.1)).collect(),
+        });
+        test.push(Line {
+            name: format!("m = {m}"),
+            color,
+            points: rows.iter().map(|r| (r.0, r.2)).collect(),
+        });
     }
     line_chart(
         &out.join("dnn_training/fig04_train_loss.svg"),
