@@ -26,6 +26,7 @@
 #![forbid(unsafe_code)]
 
 pub mod bluerov2;
+pub mod campaign;
 pub mod controllers;
 pub mod dnn;
 pub mod experiment;

@@ -9,7 +9,7 @@ use crate::vehicle::mission::Mission;
 use crate::vehicle::settings::DualLoopSettings;
 use crate::{
     Actuator, ClosedLoop, Disturbance, DualLoop, Error, IncrementOnMeasured, NoDisturbance,
-    SimSettings, Trace,
+    SimSettings, StoppedRun, Trace,
 };
 use control_core::{Policy, Polytope};
 use event_trigger::{EventTriggered, VelocityDeviation};
@@ -398,7 +398,7 @@ pub fn simulate_mission<Mi, V, P, A, D, const N: usize, const NX: usize>(
     actuator: &mut A,
     disturbance: &mut D,
     reference: TrackingReference<N, NX>,
-    mut measure: impl FnMut(&SVector<f64, NX>, usize, &mut SVector<f64, NX>),
+    measure: impl FnMut(&SVector<f64, NX>, usize, &mut SVector<f64, NX>),
     probe: impl FnMut(&P) -> bool,
 ) -> Result<Trace<NX, N>, Error>
 where
@@ -410,7 +410,65 @@ where
     D: Disturbance<N>,
     Const<N>: StateSize<NX>,
 {
-    let plant = VehiclePlant::<_, N, NX>::new(mission.plant_vehicle(), mission.plant_current())?;
+    simulate_mission_keeping_trace(
+        mission,
+        model,
+        samples,
+        policy,
+        actuator,
+        disturbance,
+        reference,
+        measure,
+        probe,
+    )
+    .map_err(|stopped| stopped.error)
+}
+
+/// A mission run that could not finish: why, and every sample recorded before it (empty
+/// when the run could not start, e.g. the mission's plant vehicle was rejected).
+#[derive(Debug, Clone)]
+pub struct StoppedMission<const NX: usize, const N: usize> {
+    /// The samples before the failure.
+    pub trace: Trace<NX, N>,
+    /// Why the run stopped.
+    pub error: Error,
+}
+
+/// [`simulate_mission`], keeping the samples recorded before a failure: a run that stops
+/// (the plant left its domain, an actuator failed) returns them with the error, so that
+/// the lead-up to the failure can be inspected and counted.
+///
+/// # Errors
+/// [`StoppedMission`] with the partial trace.
+#[allow(clippy::too_many_arguments)]
+pub fn simulate_mission_keeping_trace<Mi, V, P, A, D, const N: usize, const NX: usize>(
+    mission: &Mi,
+    model: &V,
+    samples: usize,
+    policy: &mut P,
+    actuator: &mut A,
+    disturbance: &mut D,
+    reference: TrackingReference<N, NX>,
+    mut measure: impl FnMut(&SVector<f64, NX>, usize, &mut SVector<f64, NX>),
+    probe: impl FnMut(&P) -> bool,
+) -> Result<Trace<NX, N>, Box<StoppedMission<NX, N>>>
+where
+    Mi: Mission<N>,
+    V: FossenModel<N>,
+    P: Policy<Obs = SVector<f64, NX>, Ref = TrackingReference<N, NX>, Out = SVector<f64, N>>,
+    P::Error: core::fmt::Display,
+    A: Actuator<N>,
+    D: Disturbance<N>,
+    Const<N>: StateSize<NX>,
+{
+    let not_started = |error: Error| {
+        Box::new(StoppedMission {
+            trace: Trace::default(),
+            error,
+        })
+    };
+    let plant = VehiclePlant::<_, N, NX>::new(mission.plant_vehicle(), mission.plant_current())
+        .map_err(|e| not_started(e.into()))?;
     let sim = ClosedLoop::new(
         plant,
         SimSettings {
@@ -418,10 +476,11 @@ where
             substeps: 10,
             samples,
         },
-    )?
+    )
+    .map_err(|e| not_started(e.into()))?
     .with_disturbance_per_substep(mission.disturbance_per_substep());
     let x0 = VehicleState::at_rest(mission.start_pose()).to_vector();
-    Ok(sim.run(
+    sim.run_keeping_trace(
         x0,
         policy,
         actuator,
@@ -431,7 +490,14 @@ where
         |x, k, _t, obs| measure(x, k, obs),
         |k, _t, r| r.fill(mission, model, k),
         probe,
-    )?)
+    )
+    .map_err(|stopped| {
+        let StoppedRun { trace, error } = *stopped;
+        Box::new(StoppedMission {
+            trace,
+            error: error.into(),
+        })
+    })
 }
 
 /// A run and its tracking evaluation.

@@ -22,7 +22,7 @@ mod settings;
 
 pub use design::{
     DualLoopDesign, EnmpcDualLoop, MissionResult, NmpcDualLoop, Outer, OuterLoop, SolvedLast,
-    simulate_mission,
+    StoppedMission, simulate_mission, simulate_mission_keeping_trace,
 };
 pub use layers::{
     FeatureMap, InnerNmpc, OuterDnn, OuterLmpc, OuterPolicy, ThrusterActuator, TrackingReference,
