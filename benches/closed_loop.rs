@@ -25,6 +25,14 @@ fn bench_closed_loop(c: &mut Criterion) {
             b.iter(|| run(black_box(m), &sc, Some(&dnn), &RunOptions::default()).unwrap())
         });
     }
+    // The inner NMPC in real-time iteration (one Gauss-Newton step per solve).
+    let mut rti = RunOptions::default();
+    rti.settings.inner_mode = mpc_core::SqpMode::RealTimeIteration;
+    for m in [Method::DnnEnmpc, Method::DnnNmpc] {
+        group.bench_function(format!("{} (inner RTI)", m.name()), |b| {
+            b.iter(|| run(black_box(m), &sc, Some(&dnn), &rti).unwrap())
+        });
+    }
     group.finish();
 }
 

@@ -3,7 +3,9 @@
 //!
 //! Run: `cargo bench --bench model`
 
-use control_core::{ContinuousDynamics, DiscreteDynamics, Linearize, Rk4};
+use control_core::{
+    ContinuousDynamics, ContinuousJacobian, DiscreteDynamics, Linearize, Rk4, StepAdjoint,
+};
 use criterion::{Criterion, criterion_group, criterion_main};
 use nalgebra::{SVector, Vector5};
 use rov_model::{OceanCurrent, Rov5Dof, VehiclePlant, VelocityErrorDynamics};
@@ -51,6 +53,46 @@ fn bench_model(c: &mut Criterion) {
         "error dynamics RK4 step + Jacobian (inner NMPC stage)",
         |b| b.iter(|| inner.linearize(black_box(&e), black_box(&dtau), 0).unwrap()),
     );
+    c.bench_function("error dynamics RK4 step (no derivatives)", |b| {
+        b.iter(|| inner.step(black_box(&e), black_box(&dtau), 0).unwrap())
+    });
+    let lambda = Vector5::new(1.0, -2.0, 0.5, 0.1, 3.0);
+    c.bench_function(
+        "error dynamics RK4 step + adjoint (VJP, reverse sweep)",
+        |b| {
+            b.iter(|| {
+                inner
+                    .step_adjoint(black_box(&e), black_box(&dtau), 0, black_box(&lambda))
+                    .unwrap()
+            })
+        },
+    );
+    c.bench_function(
+        "error dynamics continuous Jacobian (one stage point)",
+        |b| {
+            b.iter(|| {
+                inner
+                    .model()
+                    .jacobian(black_box(&e), black_box(&dtau), 0.0)
+                    .unwrap()
+            })
+        },
+    );
+    // The dense-arithmetic rate this code reaches: the flop floor of docs/performance.md is
+    // stated against it (a 5x5 product is 125 multiplications and 100 additions).
+    let ma = nalgebra::Matrix5::<f64>::from_fn(|i, j| 1.0 + (i * 5 + j) as f64 * 0.01);
+    let mb = nalgebra::Matrix5::<f64>::from_fn(|i, j| 0.5 - (i + 2 * j) as f64 * 0.01);
+    c.bench_function("5x5 matrix product (225 flops, nalgebra)", |b| {
+        b.iter(|| black_box(&ma) * black_box(&mb))
+    });
+    c.bench_function("error dynamics derivative (one stage point)", |b| {
+        b.iter(|| {
+            inner
+                .model()
+                .derivative(black_box(&e), black_box(&dtau), 0.0)
+                .unwrap()
+        })
+    });
 }
 
 // Criterion's HTML plots need a system font, which the build avoids (rov-paper's plotters

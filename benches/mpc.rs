@@ -30,27 +30,43 @@ fn stable<const N: usize>(seed: u64) -> SMatrix<f64, N, N> {
     a * (0.9 / mpc_core::linalg::spectral_radius(&a))
 }
 
+/// Terminal synthesis's linear algebra for n = 5, 10, 20, 40 states (n inputs): the
+/// discrete Lyapunov equation by the Kronecker form (O(n^6); up to n = 20) and by doubling
+/// (O(n^3)), `dlyap`'s choice between them, and the LQR gain (doubling DARE).
+macro_rules! synthesis_sizes {
+    ($c:expr, $($n:literal => $kron:literal),*) => {$(
+        {
+            let a = stable::<$n>($n);
+            let q = SMatrix::<f64, $n, $n>::identity();
+            if $kron {
+                $c.bench_function(concat!("synthesis n = ", $n, ": dlyap, Kronecker LU"), |b| {
+                    b.iter(|| mpc_core::dlyap_kronecker(black_box(&a), &q).unwrap())
+                });
+            }
+            $c.bench_function(concat!("synthesis n = ", $n, ": dlyap, doubling"), |b| {
+                b.iter(|| mpc_core::dlyap_doubling(black_box(&a), &q).unwrap())
+            });
+            $c.bench_function(concat!("synthesis n = ", $n, ": dlyap (dispatch)"), |b| {
+                b.iter(|| dlyap(black_box(&a), &q).unwrap())
+            });
+            let bm = SMatrix::<f64, $n, $n>::identity() * 0.1;
+            $c.bench_function(concat!("synthesis n = ", $n, ": dlqr (doubling DARE)"), |b| {
+                b.iter(|| {
+                    dlqr(
+                        black_box(&(a * 1.5)),
+                        &bm,
+                        &(q * 300.0),
+                        &(q * 0.01),
+                    )
+                    .unwrap()
+                })
+            });
+        }
+    )*};
+}
+
 fn bench_linalg(c: &mut Criterion) {
-    let a5 = stable::<5>(1);
-    let a10 = stable::<10>(2);
-    c.bench_function("dlyap 5x5 (Kronecker LU)", |b| {
-        b.iter(|| dlyap(black_box(&a5), &SMatrix::identity()).unwrap())
-    });
-    c.bench_function("dlyap 10x10 (Kronecker LU)", |b| {
-        b.iter(|| dlyap(black_box(&a10), &SMatrix::identity()).unwrap())
-    });
-    let bm = SMatrix::<f64, 5, 5>::identity() * 0.1;
-    c.bench_function("dlqr 5x5 (doubling DARE)", |b| {
-        b.iter(|| {
-            dlqr(
-                black_box(&(a5 * 1.5)),
-                &bm,
-                &(SMatrix::identity() * 300.0),
-                &(SMatrix::identity() * 0.01),
-            )
-            .unwrap()
-        })
-    });
+    synthesis_sizes!(c, 5 => true, 10 => true, 20 => true, 40 => false);
 }
 
 fn bench_lmpc(c: &mut Criterion) {
@@ -152,6 +168,30 @@ fn bench_nmpc(c: &mut Criterion) {
         c.bench_function(
             &format!("inner NMPC solve, warm (5 states, 5 inputs, N = 5, {name})"),
             |b| b.iter(|| inner.solve(black_box(&e0), 0, &r5).unwrap()),
+        );
+    }
+    // One SQP iteration: the real-time-iteration mode runs exactly one (5 RK4
+    // linearisations with Jacobians + one QP) per call.
+    {
+        let settings = NmpcSettings {
+            mode: mpc_core::SqpMode::RealTimeIteration,
+            ..Default::default()
+        };
+        let mut rti = Nmpc::new(
+            model.clone(),
+            settings,
+            NmpcConstraints {
+                input: Some(polytope.clone()),
+                ..Default::default()
+            },
+        )
+        .unwrap();
+        rti.set_input_shift(tau_ff).unwrap();
+        let r5 = Reference::constant(Vector5::zeros(), Vector5::zeros(), 5);
+        rti.solve(&e0, 0, &r5).unwrap();
+        c.bench_function(
+            "inner NMPC, one SQP iteration (real-time iteration: 5 linearisations + QP)",
+            |b| b.iter(|| rti.solve(black_box(&e0), 0, &r5).unwrap()),
         );
     }
     // Growth with the horizon (Riccati: linear in N per iteration).

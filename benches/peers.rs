@@ -1,5 +1,5 @@
-//! The project's NMPC against OpEn (`optimization_engine`, PANOC) on the same OCPs, in one
-//! criterion run:
+//! The project's NMPC against OpEn (`optimization_engine` 0.12, PANOC) on the same OCPs and
+//! the same recorded instances, in one criterion run:
 //!
 //! - **inner NMPC** (the paper's eq. 24-30, dtau reading): error dynamics about the desired
 //!   velocity, 5 states, 5 inputs, N = 5, Q = 300 I, R = 0.01 I, terminal penalty P of
@@ -8,30 +8,39 @@
 //! - **single-loop NMPC** (Sec. 4.2): x = [eta; nu], 10 states, pose cost on the previewed
 //!   helix, the same limits.
 //!
-//! Both are solved along the same recorded closed-loop sequence (200 samples of DNN + NMPC
-//! and of the single-loop NMPC on the eq. 40 helix), each solver warm-started from its own
-//! shifted previous solution, cycling through the sequence.
+//! **Instances.** The whole 400 s run of eq. 40 (800 samples, transient and steady state)
+//! of DNN + NMPC (inner) and of the single-loop NMPC, recorded once and written to
+//! `target/bench/inner_sequence.csv` (`k, nu_d (5), eta (5), nu (5)`, 17 significant
+//! digits) and `target/bench/single_sequence.csv` (`k, eta (5), nu (5)`), so that another
+//! solver can replay exactly these problems. Both solvers go through the sequence in order,
+//! each warm-started from its own shifted previous solution; instance set-up (the sample's
+//! model and shift) happens outside the timed region for both: only the solve is timed.
 //!
 //! **Same problem.** The project's NMPC takes the generalised force tau in the thrust
 //! polytope {T f : f_min <= f <= f_max} (its H-representation from
 //! `ThrusterLayout::feasible_tau_polytope`); OpEn needs a set with a cheap projection, so
 //! its decision is the six thrusts per stage in the box, tau = T f. The feasible taus are
-//! the same set and the cost depends on tau only, so the optima coincide (checked below on
-//! the first sample). OpEn's gradient is written by hand: a single-shooting rollout with
-//! the exact RK4 Jacobians (`Linearize`, the same derivative code the project's SQP uses)
-//! and the adjoint recursion, times T^T.
+//! the same set and the cost depends on tau only, so the optima coincide (the bench prints
+//! the largest difference of the applied tau over the sequence).
+//!
+//! **OpEn at its best.** Its gradient is what its users get from CasADi: reverse mode. A
+//! single-shooting rollout, then the adjoint sweep pushing lambda back through each RK4
+//! step by vector-Jacobian products (`control_core::StepAdjoint`: four stage evaluations
+//! forward, four continuous VJPs backward, no Jacobian matrix formed; for the error
+//! dynamics the VJP is M^-T lambda and one transpose product), times T^T for the thrusts.
+//! L-BFGS memory 10 (OpEn's default is 5; 10 took fewer iterations here).
 //!
 //! **Units and tolerance.** OpEn's tolerance is absolute on its fixed-point residual, so
 //! its thrusts are scaled to kN and the tolerance is 1e-6 (about 1e-3 N). The project's SQP
-//! stops when its step is below `step_tolerance * (1 + ||z||_inf)`; with forces of a few
+//! stops when its step is below `step_tolerance * (1 + ||u||_inf)`; with forces of a few
 //! hundred newtons, 2e-6 gives the same ~1e-3 N.
 //!
-//! Besides criterion's medians, the bench prints each solver's median and 99th percentile
-//! over 2,000 timed solves of the same sequence.
+//! Prints one line per OCP: medians, 99th percentiles, their ratios and the mean
+//! iterations of both, over two timed passes of the 800 instances (a first pass warms up).
 //!
 //! Run: `cargo bench --bench peers`
 
-use control_core::{DiscreteDynamics, Linearize, Policy, Rk4};
+use control_core::{DiscreteDynamics, Policy, Rk4, StepAdjoint};
 use criterion::{Criterion, criterion_group, criterion_main};
 use mpc_core::{Nmpc, NmpcConstraints, NmpcSettings, Reference};
 use nalgebra::{SMatrix, SVector, Vector5};
@@ -104,11 +113,9 @@ impl<const NX: usize> Ocp<NX> {
 /// OpEn's workspace (the closures are `Fn`, so buffers sit in a RefCell).
 struct OpenBuffers<const NX: usize> {
     x: Vec<SVector<f64, NX>>,
-    a: Vec<SMatrix<f64, NX, NX>>,
-    b: Vec<SMatrix<f64, NX, 5>>,
 }
 
-fn open_cost<Mo: Linearize<NX, 5>, const NX: usize>(
+fn open_cost<Mo: StepAdjoint<NX, 5>, const NX: usize>(
     ocp: &Ocp<NX>,
     inst: &Instance<Mo, NX>,
     f: &[f64],
@@ -131,7 +138,11 @@ fn open_cost<Mo: Linearize<NX, 5>, const NX: usize>(
     Ok(j + (e.transpose() * ocp.p * e)[0])
 }
 
-fn open_gradient<Mo: Linearize<NX, 5>, const NX: usize>(
+/// OpEn's gradient as its users get it (reverse mode, what CasADi generates for OpEn): a
+/// forward rollout, then the adjoint sweep pushing lambda back through each RK4 step with
+/// vector-Jacobian products (`StepAdjoint`: four stage evaluations forward, four
+/// continuous VJPs backward, no Jacobian matrix formed), times T^T for the thrusts.
+fn open_gradient<Mo: StepAdjoint<NX, 5>, const NX: usize>(
     ocp: &Ocp<NX>,
     inst: &Instance<Mo, NX>,
     f: &[f64],
@@ -143,23 +154,24 @@ fn open_gradient<Mo: Linearize<NX, 5>, const NX: usize>(
     b.x[0] = inst.x0;
     for k in 0..N {
         let w = ocp.input(f, k, &inst.shift);
-        let lin = inst
+        b.x[k + 1] = inst
             .model
-            .linearize(&b.x[k], &w, k)
-            .map_err(|_| SolverError::NotFiniteComputation("model linearisation"))?;
-        b.x[k + 1] = lin.value;
-        b.a[k] = lin.a;
-        b.b[k] = lin.b;
+            .step(&b.x[k], &w, k)
+            .map_err(|_| SolverError::NotFiniteComputation("model step"))?;
     }
     // Adjoint: lambda_N = 2 P e_N; grad_w_k = 2 R dw_k + B_k^T lambda_{k+1};
     // lambda_k = 2 Q e_k + A_k^T lambda_{k+1}.
     let mut lambda = ocp.p * (b.x[N] - inst.x_ref[N]) * 2.0;
     for k in (0..N).rev() {
         let w = ocp.input(f, k, &inst.shift);
-        let gw = ocp.r * (w - inst.w_ref[k]) * 2.0 + b.b[k].transpose() * lambda;
-        let gf = ocp.t.transpose() * gw * KN;
+        let adj = inst
+            .model
+            .step_adjoint(&b.x[k], &w, k, &lambda)
+            .map_err(|_| SolverError::NotFiniteComputation("model adjoint"))?;
+        let gw = ocp.r * (w - inst.w_ref[k]) * 2.0 + adj.u;
+        let gf = ocp.t.tr_mul(&gw) * KN;
         grad[k * M..(k + 1) * M].copy_from_slice(gf.as_slice());
-        lambda = ocp.q * (b.x[k] - inst.x_ref[k]) * 2.0 + b.a[k].transpose() * lambda;
+        lambda = ocp.q * (b.x[k] - inst.x_ref[k]) * 2.0 + adj.x;
     }
     Ok(())
 }
@@ -178,14 +190,12 @@ impl<const NX: usize> OpenSolver<NX> {
             f: vec![0.0; N * M],
             bufs: RefCell::new(OpenBuffers {
                 x: vec![SVector::zeros(); N + 1],
-                a: vec![SMatrix::zeros(); N],
-                b: vec![SMatrix::zeros(); N],
             }),
         }
     }
 
     /// Shift the previous solution by one stage (last stage held) and solve.
-    fn solve<Mo: Linearize<NX, 5>>(&mut self, ocp: &Ocp<NX>, inst: &Instance<Mo, NX>) -> usize {
+    fn solve<Mo: StepAdjoint<NX, 5>>(&mut self, ocp: &Ocp<NX>, inst: &Instance<Mo, NX>) -> usize {
         self.f.copy_within(M.., 0);
         let bounds = Rectangle::new(Some(&ocp.lower), Some(&ocp.upper));
         let bufs = &self.bufs;
@@ -207,7 +217,12 @@ impl<const NX: usize> OpenSolver<NX> {
     }
 }
 
-/// Records the inner loop's operating points (nu_d, eta, nu) along 200 samples of DNN + NMPC.
+/// Samples of the recorded sequences: the whole 400 s run of eq. 40 (transient and steady
+/// state).
+const SAMPLES: usize = 800;
+
+/// Records the inner loop's operating points (nu_d, eta, nu) along the 800 samples of the
+/// 400 s DNN + NMPC run, and writes them to `target/bench/inner_sequence.csv`.
 fn inner_sequence() -> Vec<(Vector5<f64>, Vector5<f64>, Vector5<f64>)> {
     let sc = Scenario::sec42(DisturbanceKind::None);
     let vehicle = sc.vehicle();
@@ -225,7 +240,7 @@ fn inner_sequence() -> Vec<(Vector5<f64>, Vector5<f64>, Vector5<f64>)> {
     let mut x = VehiclePlant::<Rov5Dof, 5, 10>::join(&sc.start, &Vector5::zeros());
     let mut r = tracking_reference();
     let mut seq = Vec::new();
-    for k in 0..200 {
+    for k in 0..SAMPLES {
         r.fill(&sc, &vehicle, k);
         let nu_d = outer.act(&x, &r).unwrap();
         let (eta, nu) = split(&x);
@@ -233,10 +248,36 @@ fn inner_sequence() -> Vec<(Vector5<f64>, Vector5<f64>, Vector5<f64>)> {
         let tau = inner.act(&x, &nu_d).unwrap();
         x = plant.step(&x, &tau, k).unwrap();
     }
+    let mut csv = String::from(
+        "k,nu_d_u,nu_d_v,nu_d_w,nu_d_q,nu_d_r,eta_x,eta_y,eta_z,eta_theta,eta_psi,nu_u,nu_v,nu_w,nu_q,nu_r\n",
+    );
+    for (k, (nu_d, eta, nu)) in seq.iter().enumerate() {
+        csv.push_str(&k.to_string());
+        for v in nu_d.iter().chain(eta.iter()).chain(nu.iter()) {
+            // 17 significant digits: the f64 round-trips exactly.
+            csv.push_str(&format!(",{v:.16e}"));
+        }
+        csv.push('\n');
+    }
+    write_record("inner_sequence.csv", &csv);
     seq
 }
 
-/// Records (x, reference) along 200 samples of the single-loop NMPC.
+/// Writes a recorded sequence under `target/bench/` (next to criterion's output).
+fn write_record(name: &str, text: &str) {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("target/bench");
+    std::fs::create_dir_all(&dir).expect("target/bench");
+    std::fs::write(dir.join(name), text).expect("recorded sequence");
+    println!(
+        "recorded {} instances in {}",
+        text.lines().count() - 1,
+        dir.join(name).display()
+    );
+}
+
+/// Records (x, reference) along the 800 samples of the single-loop NMPC's 400 s run and
+/// writes the states to `target/bench/single_sequence.csv` (the reference is eq. 40 at
+/// sample k, with the yaw unwrapped next to the vehicle's).
 fn single_sequence() -> Vec<(State, Reference<10, 5>)> {
     let sc = Scenario::sec42(DisturbanceKind::None);
     let vehicle = sc.vehicle();
@@ -251,7 +292,7 @@ fn single_sequence() -> Vec<(State, Reference<10, 5>)> {
     let mut x = VehiclePlant::<Rov5Dof, 5, 10>::join(&sc.start, &Vector5::zeros());
     let mut r = tracking_reference();
     let mut seq = Vec::new();
-    for k in 0..200 {
+    for k in 0..SAMPLES {
         r.fill(&sc, &vehicle, k);
         // The single loop's reference with the yaw unwrapped next to the vehicle's.
         let mut rr = r.states.clone();
@@ -263,6 +304,15 @@ fn single_sequence() -> Vec<(State, Reference<10, 5>)> {
         let tau = nmpc.act(&x, &r).unwrap();
         x = plant.step(&x, &tau, k).unwrap();
     }
+    let mut csv = String::from("k,eta_x,eta_y,eta_z,eta_theta,eta_psi,nu_u,nu_v,nu_w,nu_q,nu_r\n");
+    for (k, (x, _)) in seq.iter().enumerate() {
+        csv.push_str(&k.to_string());
+        for v in x.iter() {
+            csv.push_str(&format!(",{v:.16e}"));
+        }
+        csv.push('\n');
+    }
+    write_record("single_sequence.csv", &csv);
     seq
 }
 
@@ -271,55 +321,79 @@ fn percentiles(mut d: Vec<Duration>) -> (Duration, Duration) {
     (d[d.len() / 2], d[d.len() * 99 / 100])
 }
 
-fn report(name: &str, ours: Vec<Duration>, open: Vec<Duration>) {
-    let (om, op) = percentiles(ours);
-    let (pm, pp) = percentiles(open);
-    println!(
-        "{name}: project median {om:?} p99 {op:?} | OpEn median {pm:?} p99 {pp:?} | ratio of medians {:.3}",
-        om.as_secs_f64() / pm.as_secs_f64()
-    );
+/// One solver on one instance, prepared outside the timed region: `prepare(i)` loads
+/// instance i (model, shift), `solve()` solves it warm-started from the solver's own
+/// shifted previous solution and returns (applied tau, iterations).
+struct Side<'a> {
+    prepare: &'a mut dyn FnMut(usize),
+    solve: &'a mut dyn FnMut() -> (Vector5<f64>, usize),
 }
 
-/// Along `len` instances: the largest difference of the two solvers' applied tau, their
-/// median and 99th percentile over 2,000 timed solves, and one criterion bench each.
-/// Both closures build their instance and solve it warm-started, so both timings include
-/// the same instance set-up.
-fn compare(
+/// Along the recorded sequence, in order (three passes; each solver warm-started from its
+/// own previous solution): the largest difference of the applied tau, each solver's
+/// median and 99th percentile over the timed solves (only the solve is timed, for both),
+/// their mean iterations, on one line; then one criterion bench each (`iter_custom`,
+/// timing only the solves).
+fn compare<'a>(
     c: &mut Criterion,
     name: &str,
     len: usize,
-    ours: &mut dyn FnMut(usize) -> Vector5<f64>,
-    open: &mut dyn FnMut(usize) -> Vector5<f64>,
+    ours: Side<'a>,
+    open: Side<'a>,
+    iter_name: &str,
 ) {
     let mut worst: f64 = 0.0;
-    for i in 0..len {
-        worst = worst.max((ours(i) - open(i)).amax());
-    }
-    println!("{name}: largest difference of the applied tau, project vs OpEn: {worst:.3e} N");
     let (mut to, mut tp) = (Vec::new(), Vec::new());
-    for i in 0..2000 {
-        let t = Instant::now();
-        black_box(ours(i));
-        to.push(t.elapsed());
-        let t = Instant::now();
-        black_box(open(i));
-        tp.push(t.elapsed());
+    let (mut it_o, mut it_p) = (0usize, 0usize);
+    for pass in 0..3 {
+        for i in 0..len {
+            (ours.prepare)(i);
+            let t = Instant::now();
+            let (uo, io) = black_box((ours.solve)());
+            let dt_o = t.elapsed();
+            (open.prepare)(i);
+            let t = Instant::now();
+            let (up, ip) = black_box((open.solve)());
+            let dt_p = t.elapsed();
+            // The first pass warms caches and branch predictors; the other two are timed.
+            if pass > 0 {
+                to.push(dt_o);
+                tp.push(dt_p);
+                it_o += io;
+                it_p += ip;
+            }
+            worst = worst.max((uo - up).amax());
+        }
     }
-    report(&format!("{name} (N = {N})"), to, tp);
-    let mut i = 0;
-    c.bench_function(&format!("peers/{name}, project (Riccati SQP)"), |b| {
-        b.iter(|| {
-            i += 1;
-            ours(i)
-        })
-    });
-    let mut i = 0;
-    c.bench_function(&format!("peers/{name}, OpEn (PANOC)"), |b| {
-        b.iter(|| {
-            i += 1;
-            open(i)
-        })
-    });
+    let n = to.len() as f64;
+    let (om, op) = percentiles(to);
+    let (pm, pp) = percentiles(tp);
+    println!(
+        "{name} (N = {N}): project median {om:.2?} p99 {op:.2?} | OpEn median {pm:.2?} p99 {pp:.2?} | ratio median {:.2} p99 {:.2} | mean iterations: project {:.2} {iter_name}, OpEn {:.2} PANOC | {len} instances x 2 timed passes | largest |tau difference| {worst:.2e} N",
+        om.as_secs_f64() / pm.as_secs_f64(),
+        op.as_secs_f64() / pp.as_secs_f64(),
+        it_o as f64 / n,
+        it_p as f64 / n,
+    );
+    for (side, label) in [
+        (ours, "project (Riccati SQP)"),
+        (open, "OpEn (PANOC, adjoint gradient)"),
+    ] {
+        let mut i = 0;
+        c.bench_function(&format!("peers/{name}, {label}"), |b| {
+            b.iter_custom(|iters| {
+                let mut total = Duration::ZERO;
+                for _ in 0..iters {
+                    i = (i + 1) % len;
+                    (side.prepare)(i);
+                    let t = Instant::now();
+                    black_box((side.solve)());
+                    total += t.elapsed();
+                }
+                total
+            })
+        });
+    }
 }
 
 fn bench_inner(c: &mut Criterion) {
@@ -343,36 +417,53 @@ fn bench_inner(c: &mut Criterion) {
         ..Default::default()
     };
     let zero = Reference::constant(Vector5::zeros(), Vector5::zeros(), N);
-    let instance = |i: usize| {
-        let (nu_d, eta, nu) = seq[i % seq.len()];
-        let mut m = model.clone();
-        m.model_mut().set_operating_point(nu_d, eta).unwrap();
-        let shift = *m.model().feed_forward();
-        Instance {
-            model: m,
-            x0: nu - nu_d,
-            x_ref: vec![Vector5::zeros(); N + 1],
-            w_ref: vec![Vector5::zeros(); N],
-            shift,
-        }
-    };
-    let mut ours = Nmpc::new(model.clone(), settings, constraints).unwrap();
-    let mut open = OpenSolver::<5>::new();
+    // Every instance built before any timing: the sample's error model (operating point
+    // nu_d, eta), its feed-forward shift and the start e0 = nu - nu_d.
+    let instances: Vec<_> = seq
+        .iter()
+        .map(|(nu_d, eta, nu)| {
+            let mut m = model.clone();
+            m.model_mut().set_operating_point(*nu_d, *eta).unwrap();
+            let shift = *m.model().feed_forward();
+            Instance {
+                model: m,
+                x0: nu - nu_d,
+                x_ref: vec![Vector5::zeros(); N + 1],
+                w_ref: vec![Vector5::zeros(); N],
+                shift,
+            }
+        })
+        .collect();
+    let ours = RefCell::new(Nmpc::new(model.clone(), settings, constraints).unwrap());
+    let open = RefCell::new(OpenSolver::<5>::new());
+    let current = std::cell::Cell::new(0usize);
     compare(
         c,
         "inner NMPC",
-        seq.len(),
-        &mut |i| {
-            let inst = instance(i);
-            *ours.model_mut() = inst.model.clone();
-            ours.set_input_shift(inst.shift).unwrap();
-            ours.solve(&inst.x0, 0, &zero).unwrap();
-            ours.predicted_inputs()[0] + inst.shift
+        instances.len(),
+        Side {
+            prepare: &mut |i| {
+                let mut o = ours.borrow_mut();
+                o.model_mut().clone_from(&instances[i].model);
+                o.set_input_shift(instances[i].shift).unwrap();
+                current.set(i);
+            },
+            solve: &mut || {
+                let mut o = ours.borrow_mut();
+                let inst = &instances[current.get()];
+                let info = o.solve(&inst.x0, 0, &zero).unwrap();
+                (o.predicted_inputs()[0] + inst.shift, info.sqp_iterations)
+            },
         },
-        &mut |i| {
-            open.solve(&ocp, &instance(i));
-            open.first_tau(&ocp)
+        Side {
+            prepare: &mut |i| current.set(i),
+            solve: &mut || {
+                let mut p = open.borrow_mut();
+                let it = p.solve(&ocp, &instances[current.get()]);
+                (p.first_tau(&ocp), it)
+            },
         },
+        "SQP",
     );
 }
 
@@ -400,31 +491,41 @@ fn bench_single(c: &mut Criterion) {
         input: Some(polytope),
         ..Default::default()
     };
-    let instance = |i: usize| {
-        let (x, r) = &seq[i % seq.len()];
-        Instance {
+    let instances: Vec<_> = seq
+        .iter()
+        .map(|(x, r)| Instance {
             model: model.clone(),
             x0: *x,
             x_ref: r.x.clone(),
             w_ref: r.u.clone(),
             shift: Vector5::zeros(),
-        }
-    };
-    let mut ours = Nmpc::new(model.clone(), settings, constraints).unwrap();
-    let mut open = OpenSolver::<10>::new();
+        })
+        .collect();
+    let ours = RefCell::new(Nmpc::new(model.clone(), settings, constraints).unwrap());
+    let open = RefCell::new(OpenSolver::<10>::new());
+    let current = std::cell::Cell::new(0usize);
     compare(
         c,
         "single-loop NMPC",
-        seq.len(),
-        &mut |i| {
-            let (x, r) = &seq[i % seq.len()];
-            ours.solve(x, 0, r).unwrap();
-            ours.predicted_inputs()[0]
+        instances.len(),
+        Side {
+            prepare: &mut |i| current.set(i),
+            solve: &mut || {
+                let mut o = ours.borrow_mut();
+                let (x, r) = &seq[current.get()];
+                let info = o.solve(x, 0, r).unwrap();
+                (o.predicted_inputs()[0], info.sqp_iterations)
+            },
         },
-        &mut |i| {
-            open.solve(&ocp, &instance(i));
-            open.first_tau(&ocp)
+        Side {
+            prepare: &mut |i| current.set(i),
+            solve: &mut || {
+                let mut p = open.borrow_mut();
+                let it = p.solve(&ocp, &instances[current.get()]);
+                (p.first_tau(&ocp), it)
+            },
         },
+        "SQP",
     );
 }
 

@@ -102,6 +102,71 @@ pub trait Linearize<const NX: usize, const NU: usize>: DiscreteDynamics<NX, NU> 
     }
 }
 
+/// A model's value with a vector-Jacobian product: for a co-vector `lambda` on the output,
+/// `x = (df/dx)^T lambda` and `u = (df/du)^T lambda`. This is what reverse-mode
+/// differentiation pushes back through a model (an adjoint sweep), at the cost of a few
+/// model evaluations and matrix-vector products instead of whole Jacobians.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Adjoint<const NX: usize, const NU: usize> {
+    /// The model's value at the point.
+    pub value: SVector<f64, NX>,
+    /// (df/dx)^T lambda.
+    pub x: SVector<f64, NX>,
+    /// (df/du)^T lambda.
+    pub u: SVector<f64, NU>,
+}
+
+/// Vector-Jacobian products of a continuous model. The provided method forms the Jacobians
+/// ([`ContinuousJacobian::jacobian`]) and multiplies by their transposes; a model whose
+/// Jacobian has structure overrides it (the error dynamics: M^-T lambda, then one
+/// transpose product).
+pub trait ContinuousAdjoint<const NX: usize, const NU: usize>: ContinuousJacobian<NX, NU> {
+    /// Returns f(x, u, t), (df/dx)^T lambda and (df/du)^T lambda.
+    ///
+    /// # Errors
+    /// As [`ContinuousJacobian::jacobian`].
+    fn derivative_adjoint(
+        &self,
+        x: &SVector<f64, NX>,
+        u: &SVector<f64, NU>,
+        t: f64,
+        lambda: &SVector<f64, NX>,
+    ) -> Result<Adjoint<NX, NU>, Error> {
+        let l = self.jacobian(x, u, t)?;
+        Ok(Adjoint {
+            value: l.value,
+            x: l.a.tr_mul(lambda),
+            u: l.b.tr_mul(lambda),
+        })
+    }
+}
+
+/// Vector-Jacobian products of a discrete model: the step a reverse-mode (adjoint)
+/// gradient of a multiple- or single-shooting cost needs per stage. The provided method
+/// forms the Jacobians ([`Linearize::linearize`]); [`crate::Rk4`] overrides it with a
+/// reverse sweep through its stages when its continuous model implements
+/// [`ContinuousAdjoint`], which needs matrix-vector products only.
+pub trait StepAdjoint<const NX: usize, const NU: usize>: Linearize<NX, NU> {
+    /// Returns F(x, u, k), (dF/dx)^T lambda and (dF/du)^T lambda.
+    ///
+    /// # Errors
+    /// As [`Linearize::linearize`].
+    fn step_adjoint(
+        &self,
+        x: &SVector<f64, NX>,
+        u: &SVector<f64, NU>,
+        k: usize,
+        lambda: &SVector<f64, NX>,
+    ) -> Result<Adjoint<NX, NU>, Error> {
+        let l = self.linearize(x, u, k)?;
+        Ok(Adjoint {
+            value: l.value,
+            x: l.a.tr_mul(lambda),
+            u: l.b.tr_mul(lambda),
+        })
+    }
+}
+
 /// Central-difference step for a coordinate of magnitude `x`: cbrt(machine eps) scaled by
 /// max(1, |x|), which balances truncation (h^2) against round-off (eps / h).
 fn fd_step(x: f64) -> f64 {

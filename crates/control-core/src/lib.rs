@@ -61,8 +61,9 @@ mod rk4;
 pub mod rng;
 
 pub use dynamics::{
-    ContinuousDynamics, ContinuousJacobian, DiscreteDynamics, Expansion, Linearization, Linearize,
-    finite_difference, finite_difference_continuous, finite_difference_discrete,
+    Adjoint, ContinuousAdjoint, ContinuousDynamics, ContinuousJacobian, DiscreteDynamics,
+    Expansion, Linearization, Linearize, StepAdjoint, finite_difference,
+    finite_difference_continuous, finite_difference_discrete,
 };
 pub use error::{Error, check_finite, check_positive};
 pub use policy::{Policy, Predictive, Signal};

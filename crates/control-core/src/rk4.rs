@@ -1,7 +1,8 @@
 //! Classical fourth-order Runge-Kutta discretisation with sub-steps.
 
 use crate::{
-    ContinuousDynamics, ContinuousJacobian, DiscreteDynamics, Error, Linearization, Linearize,
+    Adjoint, ContinuousAdjoint, ContinuousDynamics, ContinuousJacobian, DiscreteDynamics, Error,
+    Linearization, Linearize, StepAdjoint,
 };
 use nalgebra::{SMatrix, SVector};
 
@@ -161,8 +162,15 @@ impl<M> Rk4<M> {
                 + (k1x + k2x * 2.0 + k3x * 2.0 + k4x) * (h / 6.0);
             let phi_u = (k1u + k2u * 2.0 + k3u * 2.0 + k4u) * (h / 6.0);
             x += (l1.value + l2.value * 2.0 + l3.value * 2.0 + l4.value) * (h / 6.0);
-            su = phi_x * su + phi_u;
-            sx = phi_x * sx;
+            if s == 0 {
+                // From the identity and zero sensitivities: skip two products (an MPC
+                // predicting with one sub-step pays only this branch).
+                su = phi_u;
+                sx = phi_x;
+            } else {
+                su = phi_x * su + phi_u;
+                sx = phi_x * sx;
+            }
         }
         crate::check_finite("RK4 result", x.as_slice())?;
         Ok(Linearization {
@@ -170,6 +178,86 @@ impl<M> Rk4<M> {
             a: sx,
             b: su,
         })
+    }
+}
+
+impl<M> Rk4<M> {
+    /// Integrates one sample and returns `(dF/dx)^T lambda` and `(dF/du)^T lambda` by a
+    /// reverse sweep through the RK4 stages (reverse-mode differentiation of the
+    /// integrator): per sub-step, four stage evaluations forward, then four continuous
+    /// vector-Jacobian products backward. No Jacobian matrix is formed or multiplied.
+    ///
+    /// With several sub-steps the states at the sub-step starts are recomputed from the
+    /// sample's start for each sub-step of the backward sweep (no tape, no allocation):
+    /// S (S + 1) / 2 forward sub-steps for S sub-steps; an MPC predicting with one sub-step
+    /// per sample pays one.
+    ///
+    /// # Errors
+    /// Whatever the model reports.
+    pub fn integrate_with_adjoint<const NX: usize, const NU: usize>(
+        &self,
+        x: &SVector<f64, NX>,
+        u: &SVector<f64, NU>,
+        t: f64,
+        lambda: &SVector<f64, NX>,
+    ) -> Result<Adjoint<NX, NU>, Error>
+    where
+        M: ContinuousAdjoint<NX, NU>,
+    {
+        let h = self.dt / self.substeps as f64;
+        let value = self.integrate(x, u, t)?;
+        let mut gx = *lambda;
+        let mut gu = SVector::<f64, NU>::zeros();
+        for s in (0..self.substeps).rev() {
+            // The start of sub-step s (recomputed: no tape).
+            let mut xs = *x;
+            for r in 0..s {
+                xs = rk4_step(&self.model, &xs, u, t + r as f64 * h, h)?;
+            }
+            let ts = t + s as f64 * h;
+            let k1 = self.model.derivative(&xs, u, ts)?;
+            let x2 = xs + k1 * (h / 2.0);
+            let k2 = self.model.derivative(&x2, u, ts + h / 2.0)?;
+            let x3 = xs + k2 * (h / 2.0);
+            let k3 = self.model.derivative(&x3, u, ts + h / 2.0)?;
+            let x4 = xs + k3 * h;
+            // x+ = xs + h/6 (k1 + 2 k2 + 2 k3 + k4); adjoints of the stages:
+            let g4 = gx * (h / 6.0);
+            let a4 = self.model.derivative_adjoint(&x4, u, ts + h, &g4)?;
+            let g3 = gx * (h / 3.0) + a4.x * h;
+            let a3 = self.model.derivative_adjoint(&x3, u, ts + h / 2.0, &g3)?;
+            let g2 = gx * (h / 3.0) + a3.x * (h / 2.0);
+            let a2 = self.model.derivative_adjoint(&x2, u, ts + h / 2.0, &g2)?;
+            let g1 = gx * (h / 6.0) + a2.x * (h / 2.0);
+            let a1 = self.model.derivative_adjoint(&xs, u, ts, &g1)?;
+            gx += a4.x + a3.x + a2.x + a1.x;
+            gu += a4.u + a3.u + a2.u + a1.u;
+        }
+        crate::check_finite("RK4 adjoint", gx.as_slice())?;
+        crate::check_finite("RK4 adjoint", gu.as_slice())?;
+        Ok(Adjoint {
+            value,
+            x: gx,
+            u: gu,
+        })
+    }
+}
+
+impl<M, const NX: usize, const NU: usize> StepAdjoint<NX, NU> for Rk4<M>
+where
+    M: ContinuousAdjoint<NX, NU>,
+{
+    fn step_adjoint(
+        &self,
+        x: &SVector<f64, NX>,
+        u: &SVector<f64, NU>,
+        k: usize,
+        lambda: &SVector<f64, NX>,
+    ) -> Result<Adjoint<NX, NU>, Error> {
+        crate::check_finite("adjoint state", x.as_slice())?;
+        crate::check_finite("adjoint input", u.as_slice())?;
+        crate::check_finite("adjoint co-vector", lambda.as_slice())?;
+        self.integrate_with_adjoint(x, u, self.time_of(k), lambda)
     }
 }
 

@@ -18,7 +18,8 @@
 //! - [`TerminalSet`]: Theorem 1's terminal ingredients for any model: linearisation, LQR
 //!   gain, the discrete Lyapunov P of eq. 32, the polytope level alpha and a nonlinear
 //!   decrease check that shrinks it by bisection.
-//! - [`linalg`]: `dlyap` (two methods), `dlqr` (doubling DARE), stabilisability.
+//! - [`linalg`]: `dlyap` (Kronecker form for small n, doubling above), `dlqr` (doubling
+//!   DARE), stabilisability.
 //! - [`qp`]: the OCP-structured QP, the [`qp::OcpQpSolver`] trait, its clarabel backend
 //!   (sparsity pattern built once from the structure, values updated in place) and the
 //!   default dispatcher [`OcpSolver`].
@@ -72,7 +73,7 @@ pub use common::{
     StateBox, TerminalConstraint,
 };
 pub use error::Error;
-pub use linalg::{LqrSolution, dlqr, dlyap, dlyap_doubling};
+pub use linalg::{KRONECKER_MAX_N, LqrSolution, dlqr, dlyap, dlyap_doubling, dlyap_kronecker};
 pub use lmpc::{LinearizationMode, Lmpc, LmpcConstraints, LmpcSettings};
 pub use nmpc::{Nmpc, NmpcConstraints, NmpcSettings, SqpMode};
 pub use qp::{ClarabelOcpSolver, ClarabelSettings, OcpSolver, QpBackend, QpSettings};

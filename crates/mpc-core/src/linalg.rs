@@ -100,16 +100,40 @@ fn relative_lyapunov_residual<const N: usize>(
     r.norm() / scale.max(f64::MIN_POSITIVE)
 }
 
+/// Largest state dimension for which [`dlyap`] uses the Kronecker form; above it, the
+/// doubling iteration. The Kronecker LU costs (n^2)^3 / 3 flops (O(n^6): 5e3 at n = 5,
+/// 7e8 at n = 40), doubling 4 n^3 per iteration over about 10-30 iterations (O(n^3));
+/// they cross near n = 6 (measured in `benches/mpc.rs`, docs/performance.md).
+pub const KRONECKER_MAX_N: usize = 6;
+
+/// Solves **A^T X A - X + Q = 0** for a Schur-stable A: by [`dlyap_kronecker`] up to
+/// [`KRONECKER_MAX_N`] states, by [`dlyap_doubling`] above (O(n^3) instead of O(n^6), for
+/// the 12-state single loop, 6-DOF error dynamics and larger user models). Both
+/// symmetrise the result and check its residual.
+///
+/// # Errors
+/// As [`dlyap_kronecker`] and [`dlyap_doubling`].
+pub fn dlyap<const N: usize>(
+    a: &SMatrix<f64, N, N>,
+    q: &SMatrix<f64, N, N>,
+) -> Result<SMatrix<f64, N, N>, Error> {
+    if N <= KRONECKER_MAX_N {
+        dlyap_kronecker(a, q)
+    } else {
+        dlyap_doubling(a, q)
+    }
+}
+
 /// Solves **A^T X A - X + Q = 0** by the Kronecker form (I - A^T (x) A^T) vec X = vec Q
 /// and an LU factorisation; symmetrises the result and checks the residual.
 ///
-/// Cost: an n^2 x n^2 LU (25 x 25 for n = 5, 100 x 100 for n = 10).
+/// Cost: an n^2 x n^2 LU (25 x 25 for n = 5, 100 x 100 for n = 10): O(n^6), for small n.
 ///
 /// # Errors
 /// [`Error::Core`] for non-finite input; [`Error::NotSchurStable`] when A has spectral
 /// radius >= 1 (the solution is then not unique or not positive); [`Error::EquationFailed`]
 /// when the relative residual exceeds 1e-10.
-pub fn dlyap<const N: usize>(
+pub fn dlyap_kronecker<const N: usize>(
     a: &SMatrix<f64, N, N>,
     q: &SMatrix<f64, N, N>,
 ) -> Result<SMatrix<f64, N, N>, Error> {
@@ -145,7 +169,10 @@ pub fn dlyap<const N: usize>(
 
 /// Solves the same equation as [`dlyap`] by Smith's doubling iteration
 /// X = sum_k (A^T)^(2^j...) Q A^(...): X <- X + (A^k)^T X A^k, A^k <- (A^k)^2.
-/// An independent method, used to cross-check [`dlyap`].
+/// Each iteration doubles the number of terms summed, so rho(A)^(2^j) < 1e-16 needs
+/// j = log2(37 / -ln rho) iterations (6 at rho = 0.5, 26 at rho = 1 - 1e-6), each 3 n x n
+/// products: O(n^3). [`dlyap`] uses it above [`KRONECKER_MAX_N`] states; the Kronecker
+/// form cross-checks it below.
 ///
 /// # Errors
 /// As [`dlyap`]; [`Error::EquationFailed`] if 64 doublings do not converge.

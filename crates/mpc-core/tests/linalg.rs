@@ -47,10 +47,19 @@ proptest! {
 
     #[test]
     fn dlyap_solves_10x10(a in stable::<10>(0.9), q in psd::<10>()) {
+        // Above KRONECKER_MAX_N, dlyap is the doubling iteration; the Kronecker form
+        // checks it.
         let x = dlyap(&a, &q).unwrap();
         prop_assert!(lyap_residual(&a, &q, &x) < 1e-10);
-        let y = dlyap_doubling(&a, &q).unwrap();
+        let y = mpc_core::dlyap_kronecker(&a, &q).unwrap();
         prop_assert!((x - y).norm() <= 1e-8 * x.norm());
+    }
+
+    #[test]
+    fn dlyap_solves_24x24_near_the_unit_circle(a in stable::<24>(0.999), q in psd::<24>()) {
+        let x = dlyap(&a, &q).unwrap();
+        prop_assert!(lyap_residual(&a, &q, &x) < 1e-10);
+        prop_assert!(x.symmetric_eigenvalues().min() > 0.0);
     }
 
     #[test]

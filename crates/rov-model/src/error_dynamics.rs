@@ -1,7 +1,10 @@
 //! The inner loop's velocity-error dynamics (eq. 24) and the feed-forward force.
 
 use crate::FossenModel;
-use control_core::{ContinuousDynamics, ContinuousJacobian, Error as CoreError, Linearization};
+use control_core::{
+    Adjoint, ContinuousAdjoint, ContinuousDynamics, ContinuousJacobian, Error as CoreError,
+    Linearization,
+};
 use nalgebra::SVector;
 
 /// What the input of [`VelocityErrorDynamics`] means.
@@ -152,5 +155,26 @@ impl<V: FossenModel<N>, const N: usize> ContinuousJacobian<N, N> for VelocityErr
         let minv = self.vehicle.mass_inverse();
         let a = -minv * self.vehicle.velocity_forces_jacobian(&nu, &self.nu_c);
         Ok(Linearization { value, a, b: *minv })
+    }
+}
+
+impl<V: FossenModel<N>, const N: usize> ContinuousAdjoint<N, N> for VelocityErrorDynamics<V, N> {
+    /// Analytic: with w = M^-T lambda, (df/de)^T lambda = -(dh/dnu)^T w and
+    /// (df/du)^T lambda = w (no N x N x N product).
+    fn derivative_adjoint(
+        &self,
+        e: &SVector<f64, N>,
+        u: &SVector<f64, N>,
+        t: f64,
+        lambda: &SVector<f64, N>,
+    ) -> Result<Adjoint<N, N>, CoreError> {
+        let value = self.derivative(e, u, t)?;
+        let nu = e + self.nu_d;
+        let w = self.vehicle.mass_inverse().tr_mul(lambda);
+        let x = -self
+            .vehicle
+            .velocity_forces_jacobian(&nu, &self.nu_c)
+            .tr_mul(&w);
+        Ok(Adjoint { value, x, u: w })
     }
 }

@@ -410,6 +410,55 @@ impl FossenModel<5> for Rov5Dof {
         Ok(j)
     }
 
+    /// Closed form of C_RB(nu) nu + C_A(nu_r) nu_r + D(nu_r) nu_r (eq. 6-10 multiplied
+    /// out; the generic method builds three 5x5 matrices and multiplies): the same values,
+    /// a fraction of the work, on the hot path of every derivative.
+    fn velocity_forces(&self, nu: &Vector5<f64>, nu_c: &Vector5<f64>) -> Vector5<f64> {
+        let p = &self.params;
+        let m = p.mass;
+        let (u, v, w, q, r) = (nu[0], nu[1], nu[2], nu[3], nu[4]);
+        let nr = nu - nu_c;
+        let (ur, vr, wr, qr, rr) = (nr[0], nr[1], nr[2], nr[3], nr[4]);
+        let (xu, yv, zw) = (p.xu_dot, p.yv_dot, p.zw_dot);
+        let (dl, dn) = self.damping_coefficients();
+        let rigid = Vector5::new(m * (w * q - v * r), m * u * r, -m * u * q, 0.0, 0.0);
+        let added = Vector5::new(
+            -zw * wr * qr + yv * vr * rr,
+            -xu * ur * rr,
+            xu * ur * qr,
+            (zw - xu) * ur * wr,
+            (xu - yv) * ur * vr,
+        );
+        let damping = (dl + dn.component_mul(&nr.abs())).component_mul(&nr);
+        rigid + added + damping
+    }
+
+    /// Closed form of d(C_RB(nu) nu + C_A(nu_r) nu_r + D(nu_r) nu_r)/dnu (the generic
+    /// method evaluates C at N + 1 points); checked against finite differences and against
+    /// the generic form in the tests.
+    fn velocity_forces_jacobian(&self, nu: &Vector5<f64>, nu_c: &Vector5<f64>) -> Matrix5<f64> {
+        let p = &self.params;
+        let m = p.mass;
+        let (u, v, w, q, r) = (nu[0], nu[1], nu[2], nu[3], nu[4]);
+        let nr = nu - nu_c;
+        let (ur, vr, wr, qr, rr) = (nr[0], nr[1], nr[2], nr[3], nr[4]);
+        let (xu, yv, zw) = (p.xu_dot, p.yv_dot, p.zw_dot);
+        let (dl, dn) = self.damping_coefficients();
+        #[rustfmt::skip]
+        let mut jac = Matrix5::new(
+            0.0,                    -m * r + yv * rr,  m * q - zw * qr,      m * w - zw * wr, -m * v + yv * vr,
+            m * r - xu * rr,        0.0,               0.0,                  0.0,             m * u - xu * ur,
+            -m * q + xu * qr,       0.0,               0.0,                  -m * u + xu * ur, 0.0,
+            (zw - xu) * wr,         0.0,               (zw - xu) * ur,       0.0,             0.0,
+            (xu - yv) * vr,         (xu - yv) * ur,    0.0,                  0.0,             0.0,
+        );
+        let d = dl + dn.component_mul(&nr.abs()) * 2.0;
+        for i in 0..5 {
+            jac[(i, i)] += d[i];
+        }
+        jac
+    }
+
     /// d(D(nu) nu)/dnu = diag(d_L + 2 d_N |nu|) (the derivative of nu |nu| is 2 |nu|).
     fn damping_jacobian(&self, nu_r: &Vector5<f64>) -> Matrix5<f64> {
         let (dl, dn) = self.damping_coefficients();

@@ -604,3 +604,96 @@ fn implausible_masses_and_ill_conditioned_inertia_are_named_errors() {
     let err = rov_model::Rov6Dof::new(p).unwrap_err();
     assert!(err.to_string().contains("condition number"), "{err}");
 }
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(48))]
+
+    /// The reverse sweep through RK4 (vector-Jacobian products only) equals the transpose
+    /// of the exact forward Jacobian times lambda, and finite differences of lambda^T F.
+    #[test]
+    fn rk4_adjoint_equals_jacobian_transpose_and_finite_differences(
+        e in velocity(), nu_d in velocity(), eta in pose(),
+        dtau in prop::array::uniform5(-500.0f64..500.0),
+        lambda in prop::array::uniform5(-10.0f64..10.0),
+        substeps in 1usize..4,
+    ) {
+        use control_core::{StepAdjoint, finite_difference_discrete};
+        let rov = Rov5Dof::paper_com_shift();
+        let err = VelocityErrorDynamics::new(&rov, nu_d, eta).unwrap()
+            .with_current(Vector5::new(0.1, -0.05, 0.02, 0.0, 0.0)).unwrap();
+        let model = Rk4::new(err, 0.5, substeps).unwrap();
+        let (dtau, lambda) = (vec5(dtau), vec5(lambda));
+        let adj = model.step_adjoint(&e, &dtau, 3, &lambda).unwrap();
+        let lin = model.linearize(&e, &dtau, 3).unwrap();
+        prop_assert!((adj.value - lin.value).amax() < 1e-14 * (1.0 + lin.value.amax()));
+        let ax = lin.a.tr_mul(&lambda);
+        let au = lin.b.tr_mul(&lambda);
+        prop_assert!((adj.x - ax).amax() < 1e-11 * (1.0 + ax.amax()), "x: {} vs {}", adj.x, ax);
+        prop_assert!((adj.u - au).amax() < 1e-11 * (1.0 + au.amax()), "u: {} vs {}", adj.u, au);
+        let fd = finite_difference_discrete(&model, &e, &dtau, 3).unwrap();
+        let fx = fd.a.tr_mul(&lambda);
+        let fu = fd.b.tr_mul(&lambda);
+        prop_assert!((adj.x - fx).amax() < 1e-6 * (1.0 + fx.amax()));
+        prop_assert!((adj.u - fu).amax() < 1e-6 * (1.0 + fu.amax()));
+    }
+
+    /// The same for the 10-state plant with the simulator's 10 sub-steps.
+    #[test]
+    fn plant_rk4_adjoint_equals_jacobian_transpose(
+        eta in pose(), nu in velocity(), tau in prop::array::uniform5(-3000.0f64..3000.0),
+        lambda in prop::array::uniform::<_, 10>(-10.0f64..10.0),
+    ) {
+        use control_core::StepAdjoint;
+        let plant = Plant::new(Rov5Dof::paper(), OceanCurrent::paper_eq42()).unwrap();
+        let model = Rk4::new(plant, 0.5, 10).unwrap();
+        let x = Plant::join(&eta, &nu);
+        let tau = vec5(tau);
+        let lambda = SVector::<f64, 10>::from(lambda);
+        let adj = model.step_adjoint(&x, &tau, 7, &lambda).unwrap();
+        let lin = model.linearize(&x, &tau, 7).unwrap();
+        let ax = lin.a.tr_mul(&lambda);
+        let au = lin.b.tr_mul(&lambda);
+        prop_assert!((adj.x - ax).amax() < 1e-10 * (1.0 + ax.amax()));
+        prop_assert!((adj.u - au).amax() < 1e-10 * (1.0 + au.amax()));
+    }
+}
+
+#[test]
+fn adjoint_rejects_non_finite_co_vectors() {
+    use control_core::StepAdjoint;
+    let rov = Rov5Dof::paper();
+    let err = VelocityErrorDynamics::new(&rov, Vector5::zeros(), Vector5::zeros()).unwrap();
+    let model = Rk4::new(err, 0.5, 1).unwrap();
+    let mut lambda = Vector5::zeros();
+    lambda[2] = f64::NAN;
+    assert!(matches!(
+        model.step_adjoint(&Vector5::zeros(), &Vector5::zeros(), 0, &lambda),
+        Err(CoreError::NonFinite { .. })
+    ));
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(64))]
+
+    /// Rov5Dof's closed-form velocity forces and their Jacobian equal the matrix form of
+    /// eq. 6-10 and its finite differences.
+    #[test]
+    fn closed_form_velocity_forces_equal_the_matrix_form(
+        nu in velocity(), c in prop::array::uniform3(-0.3f64..0.3),
+    ) {
+        let nu_c = Vector5::new(c[0], c[1], c[2], 0.0, 0.0);
+        for rov in [Rov5Dof::paper(), Rov5Dof::paper_com_shift()] {
+            let nr = nu - nu_c;
+            let matrix = rov.coriolis_rigid(&nu) * nu + (rov.coriolis_added(&nr) + rov.damping(&nr)) * nr;
+            let closed = rov.velocity_forces(&nu, &nu_c);
+            prop_assert!((closed - matrix).amax() < 1e-9 * (1.0 + matrix.amax()));
+            let jac = rov.velocity_forces_jacobian(&nu, &nu_c);
+            let (_, fd, _) = control_core::finite_difference(
+                |v, _u: &SVector<f64, 0>| Ok(rov.velocity_forces(v, &nu_c)),
+                &nu,
+                &SVector::zeros(),
+            ).unwrap();
+            prop_assert!((jac - fd).amax() < 1e-5 * (1.0 + fd.amax()), "{} vs {}", jac, fd);
+        }
+    }
+}

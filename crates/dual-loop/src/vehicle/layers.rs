@@ -452,6 +452,7 @@ where
         let nmpc_settings = NmpcSettings {
             horizon: settings.inner_horizon,
             qp: qp_settings(settings),
+            mode: settings.inner_mode,
             ..Default::default()
         }
         .with_terminal_set(terminal);

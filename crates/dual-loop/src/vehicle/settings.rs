@@ -2,7 +2,7 @@
 
 use crate::Error;
 use event_trigger::EventSettings;
-use mpc_core::{QpBackend, TerminalLevel};
+use mpc_core::{QpBackend, SqpMode, TerminalLevel};
 use nalgebra::SVector;
 
 /// Everything the dual loop needs besides the vehicle and its thrusters: the sample time
@@ -43,6 +43,11 @@ pub struct DualLoopSettings<const N: usize> {
     pub velocity_limit_penalty: Option<f64>,
     /// Inner NMPC horizon N_p = N_c. Default 5 (the paper).
     pub inner_horizon: usize,
+    /// How many SQP iterations the inner NMPC runs per solve: to convergence
+    /// ([`SqpMode::Full`], the default) or one Gauss-Newton step warm-started from the
+    /// shifted previous plan ([`SqpMode::RealTimeIteration`]; docs/performance.md compares
+    /// the two in closed loop).
+    pub inner_mode: SqpMode,
     /// Diagonal of the inner velocity-error weight Q. Default 300 (the paper).
     pub velocity_weight: SVector<f64, N>,
     /// Diagonal of the inner force weight R (on dtau = tau - tau_ff). Default 0.01 (the
@@ -79,6 +84,7 @@ impl<const N: usize> Default for DualLoopSettings<N> {
             velocity_limit: linear_angular(0.6, 0.2),
             velocity_limit_penalty: None,
             inner_horizon: 5,
+            inner_mode: SqpMode::Full,
             velocity_weight: SVector::repeat(300.0),
             force_weight: SVector::repeat(0.01),
             terminal_directions: 100,

@@ -375,6 +375,28 @@ pub fn sensitivity(dnn: &Mlp, out: &Path) -> Result<Vec<SensitivityRow>, PaperEr
             low.clone(),
         ));
     }
+    // The inner NMPC in real-time iteration (one Gauss-Newton step per solve, warm-started
+    // from the shifted plan) next to the full SQP's rows of Tables 2-4.
+    let mut rti = RunOptions::default();
+    rti.settings.inner_mode = mpc_core::SqpMode::RealTimeIteration;
+    for kind in [
+        DisturbanceKind::None,
+        DisturbanceKind::GaussianNoise { seed: NOISE_SEED },
+        DisturbanceKind::OceanCurrent,
+    ] {
+        let sc = Scenario::sec42(kind);
+        for m in [Method::DnnNmpc, Method::DnnEnmpcDtau] {
+            cases.push((
+                format!(
+                    "{}, inner NMPC real-time iteration (1 SQP step per solve)",
+                    sc.name.replace('_', " ")
+                ),
+                m,
+                sc.clone(),
+                rti.clone(),
+            ));
+        }
+    }
     let no_p = RunOptions {
         single_loop_terminal_penalty: false,
         ..Default::default()
