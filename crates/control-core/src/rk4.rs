@@ -205,7 +205,8 @@ impl<M> Rk4<M> {
         M: ContinuousAdjoint<NX, NU>,
     {
         let h = self.dt / self.substeps as f64;
-        let value = self.integrate(x, u, t)?;
+        // The value is the last sub-step's result, assembled in the first backward pass.
+        let mut value = *x;
         let mut gx = *lambda;
         let mut gu = SVector::<f64, NU>::zeros();
         for s in (0..self.substeps).rev() {
@@ -224,6 +225,10 @@ impl<M> Rk4<M> {
             // x+ = xs + h/6 (k1 + 2 k2 + 2 k3 + k4); adjoints of the stages:
             let g4 = gx * (h / 6.0);
             let a4 = self.model.derivative_adjoint(&x4, u, ts + h, &g4)?;
+            if s + 1 == self.substeps {
+                value = xs + (k1 + k2 * 2.0 + k3 * 2.0 + a4.value) * (h / 6.0);
+                crate::check_finite("RK4 result", value.as_slice())?;
+            }
             let g3 = gx * (h / 3.0) + a4.x * h;
             let a3 = self.model.derivative_adjoint(&x3, u, ts + h / 2.0, &g3)?;
             let g2 = gx * (h / 3.0) + a3.x * (h / 2.0);

@@ -253,4 +253,43 @@ impl<V: FossenModel<N> + ?Sized, const N: usize> FossenModel<N> for &V {
     ) -> Result<SMatrix<f64, N, N>, CoreError> {
         (**self).kinematics_jacobian(eta, nu)
     }
+    // The provided methods are forwarded too, so that a model's closed forms (Rov5Dof's
+    // velocity forces and their Jacobian) are used through a reference as well.
+    fn coriolis(&self, nu: &SVector<f64, N>) -> SMatrix<f64, N, N> {
+        (**self).coriolis(nu)
+    }
+    fn velocity_forces(&self, nu: &SVector<f64, N>, nu_c: &SVector<f64, N>) -> SVector<f64, N> {
+        (**self).velocity_forces(nu, nu_c)
+    }
+    fn acceleration(
+        &self,
+        eta: &SVector<f64, N>,
+        nu: &SVector<f64, N>,
+        nu_c: &SVector<f64, N>,
+        tau: &SVector<f64, N>,
+    ) -> Result<SVector<f64, N>, CoreError> {
+        (**self).acceleration(eta, nu, nu_c, tau)
+    }
+    fn pose_rate(
+        &self,
+        eta: &SVector<f64, N>,
+        nu: &SVector<f64, N>,
+    ) -> Result<SVector<f64, N>, CoreError> {
+        (**self).pose_rate(eta, nu)
+    }
+    fn feed_forward(
+        &self,
+        eta: &SVector<f64, N>,
+        nu: &SVector<f64, N>,
+        nu_c: &SVector<f64, N>,
+    ) -> SVector<f64, N> {
+        (**self).feed_forward(eta, nu, nu_c)
+    }
+    fn velocity_forces_jacobian(
+        &self,
+        nu: &SVector<f64, N>,
+        nu_c: &SVector<f64, N>,
+    ) -> SMatrix<f64, N, N> {
+        (**self).velocity_forces_jacobian(nu, nu_c)
+    }
 }
