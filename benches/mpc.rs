@@ -137,6 +137,50 @@ fn bench_nmpc(c: &mut Criterion) {
     let tau_ff = *err.feed_forward();
     let model = Rk4::new(err, 0.5, 1).unwrap();
     let e0 = Vector5::new(-0.05, 0.02, 0.01, 0.0, 0.005);
+    // The inner NMPC's QP alone (what one SQP iteration hands the Riccati solver): A, B of
+    // the RK4 step at e = 0, Q = 300 I, R = 0.01 I, the paper's P (here Q, the shape is what
+    // counts), the thrust polytope shifted by tau_ff with its limits inactive, so that the
+    // unconstrained-first path answers.
+    {
+        use control_core::Linearize;
+        use mpc_core::qp::{OcpQp, OcpQpSolver, OcpSolution, OcpStructure};
+        let lin = model
+            .linearize(&Vector5::zeros(), &Vector5::zeros(), 0)
+            .unwrap();
+        let n = 5;
+        let mut qp = OcpQp::<5, 5>::new(OcpStructure {
+            horizon: n,
+            input_faces: polytope.normals().len(),
+            state_box: [false; 5],
+            rate_limits: false,
+            terminal_ellipsoid: false,
+            soft_state_box: false,
+        });
+        qp.x0 = e0;
+        for k in 0..n {
+            qp.a[k] = lin.a;
+            qp.b[k] = lin.b;
+            qp.r[k] = SMatrix::identity() * 0.01;
+        }
+        for k in 0..=n {
+            qp.q[k] = SMatrix::identity() * 300.0;
+        }
+        qp.input_normals = polytope.normals().to_vec();
+        for k in 0..n {
+            for (i, (h, b)) in polytope.faces().enumerate() {
+                qp.input_bounds[k * polytope.normals().len() + i] = b - h.dot(&tau_ff);
+            }
+        }
+        let mut solver =
+            mpc_core::riccati::RiccatiOcpSolver::<5, 5>::new(Default::default()).unwrap();
+        let mut sol = OcpSolution::new(n);
+        let info = solver.solve(&qp, &mut sol).unwrap();
+        assert_eq!(info.iterations, 1, "the shortcut answers: {info:?}");
+        c.bench_function(
+            "inner NMPC's QP alone (Riccati, unconstrained-first path, 5 x 5, N = 5)",
+            |b| b.iter(|| solver.solve(black_box(&qp), &mut sol).unwrap()),
+        );
+    }
     let inner_with = |backend, horizon| {
         let settings = NmpcSettings {
             horizon,

@@ -344,7 +344,7 @@ fn compare<'a>(
 ) {
     let mut worst: f64 = 0.0;
     let (mut to, mut tp) = (Vec::new(), Vec::new());
-    let (mut it_o, mut it_p) = (0usize, 0usize);
+    let (mut it_o, mut it_p) = (Vec::new(), Vec::new());
     for pass in 0..3 {
         for i in 0..len {
             (ours.prepare)(i);
@@ -359,21 +359,26 @@ fn compare<'a>(
             if pass > 0 {
                 to.push(dt_o);
                 tp.push(dt_p);
-                it_o += io;
-                it_p += ip;
+                it_o.push(io);
+                it_p.push(ip);
             }
             worst = worst.max((uo - up).amax());
         }
     }
     let n = to.len() as f64;
+    let mean = |v: &[usize]| v.iter().sum::<usize>() as f64 / n;
+    let median = |v: &mut Vec<usize>| {
+        v.sort_unstable();
+        v[v.len() / 2]
+    };
+    let (mo, mp) = (mean(&it_o), mean(&it_p));
+    let (dn_o, dn_p) = (median(&mut it_o), median(&mut it_p));
     let (om, op) = percentiles(to);
     let (pm, pp) = percentiles(tp);
     println!(
-        "{name} (N = {N}): project median {om:.2?} p99 {op:.2?} | OpEn median {pm:.2?} p99 {pp:.2?} | ratio median {:.2} p99 {:.2} | mean iterations: project {:.2} {iter_name}, OpEn {:.2} PANOC | {len} instances x 2 timed passes | largest |tau difference| {worst:.2e} N",
+        "{name} (N = {N}): project median {om:.2?} p99 {op:.2?} | OpEn median {pm:.2?} p99 {pp:.2?} | ratio median {:.2} p99 {:.2} | mean (median) iterations: project {mo:.2} ({dn_o}) {iter_name}, OpEn {mp:.2} ({dn_p}) PANOC | {len} instances x 2 timed passes | largest |tau difference| {worst:.2e} N",
         om.as_secs_f64() / pm.as_secs_f64(),
         op.as_secs_f64() / pp.as_secs_f64(),
-        it_o as f64 / n,
-        it_p as f64 / n,
     );
     for (side, label) in [
         (ours, "project (Riccati SQP)"),

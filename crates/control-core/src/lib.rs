@@ -15,8 +15,11 @@
 //!   with const-generic dimensions so that vehicle-sized vectors live on the stack.
 //! - [`ContinuousJacobian`] and [`Linearize`]: first-order expansions, central finite
 //!   differences by default, overridable with analytic Jacobians.
+//! - [`ContinuousAdjoint`] and [`StepAdjoint`]: vector-Jacobian products (what a reverse-mode
+//!   gradient pushes back through a model), by default from the Jacobians.
 //! - [`Rk4`]: wraps a continuous model into a discrete one with sub-steps; its
-//!   linearisation is the exact derivative of the RK4 map.
+//!   linearisation is the exact derivative of the RK4 map, and its adjoint a reverse sweep
+//!   through the stages with matrix-vector products only.
 //! - [`Policy`]: observation + reference -> output, the controller boundary.
 //! - [`Polytope`]: { z : H z <= h } with containment, margin and radial scaling.
 //! - [`rng::SplitMix64`]: a tiny seeded generator for reproducible sampling and noise.

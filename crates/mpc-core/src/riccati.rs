@@ -512,7 +512,7 @@ impl<const NX: usize, const NU: usize> Workspace<NX, NU> {
                     iterations: 0,
                 });
             };
-            self.kk[k] = -chol.solve(&bpa);
+            self.kk[k] = -llt_solve(chol.l_dirty(), &bpa);
             if k > 0 {
                 // Joseph form Q + K^T R K + (A + B K)^T P (A + B K): a sum of positive
                 // semidefinite terms, so P stays semidefinite in floating point even when the
@@ -543,7 +543,7 @@ impl<const NX: usize, const NU: usize> Workspace<NX, NU> {
                     iterations: 0,
                 });
             };
-            self.kff[k] = -chol.solve(&(self.gu[k] + qp.b[k].transpose() * v));
+            self.kff[k] = -llt_solve(chol.l_dirty(), &(self.gu[k] + qp.b[k].transpose() * v));
             if k > 0 {
                 self.pv[k] =
                     self.gx[k] + qp.a[k].transpose() * v + self.bpa[k].transpose() * self.kff[k];
@@ -587,7 +587,7 @@ impl<const NX: usize, const NU: usize> Workspace<NX, NU> {
                     iterations: 0,
                 });
             };
-            self.kff[k] = -chol.solve(&(self.res_u[k] + qp.b[k].transpose() * v));
+            self.kff[k] = -llt_solve(chol.l_dirty(), &(self.res_u[k] + qp.b[k].transpose() * v));
             if k > 0 {
                 self.pv[k] = qp.a[k].transpose() * v + self.bpa[k].transpose() * self.kff[k];
             }
@@ -706,6 +706,34 @@ fn regularised_cholesky<const NU: usize>(
     [1e-14, 1e-12, 1e-10, 1e-8]
         .iter()
         .find_map(|eps| Cholesky::new(re + SMatrix::identity() * (eps * scale)))
+}
+
+/// Solves L L^T X = B for X by forward and back substitution, L the lower triangle of
+/// `l` (the strict upper triangle is ignored: nalgebra's `Cholesky::l_dirty`). Fixed-size
+/// loops that the compiler unrolls; nalgebra's generic triangular solve was a fifth of the
+/// Riccati QP's time at 5 x 5.
+fn llt_solve<const N: usize, const C: usize>(
+    l: &SMatrix<f64, N, N>,
+    b: &SMatrix<f64, N, C>,
+) -> SMatrix<f64, N, C> {
+    let mut x = *b;
+    for c in 0..C {
+        for i in 0..N {
+            let mut s = x[(i, c)];
+            for j in 0..i {
+                s -= l[(i, j)] * x[(j, c)];
+            }
+            x[(i, c)] = s / l[(i, i)];
+        }
+        for i in (0..N).rev() {
+            let mut s = x[(i, c)];
+            for j in i + 1..N {
+                s -= l[(j, i)] * x[(j, c)];
+            }
+            x[(i, c)] = s / l[(i, i)];
+        }
+    }
+    x
 }
 
 /// Largest |entry| over a list of vectors.
