@@ -138,8 +138,8 @@ fn bench_nmpc(c: &mut Criterion) {
     let model = Rk4::new(err, 0.5, 1).unwrap();
     let e0 = Vector5::new(-0.05, 0.02, 0.01, 0.0, 0.005);
     // The inner NMPC's QP alone (what one SQP iteration hands the Riccati solver): A, B of
-    // the RK4 step at e = 0, Q = 300 I, R = 0.01 I, the paper's P (here Q, the shape is what
-    // counts), the thrust polytope shifted by tau_ff with its limits inactive, so that the
+    // the RK4 step at e = 0, Q = 300 I, R = 0.01 I, terminal weight Q (not the paper's P: the
+    // cost per stage is the same), the thrust polytope shifted by tau_ff with its limits inactive, so that the
     // unconstrained-first path answers.
     {
         use control_core::Linearize;

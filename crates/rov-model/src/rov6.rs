@@ -229,30 +229,32 @@ impl Rov6Dof {
             .copy_from(&(i_g - s * s * mass));
         let m_a = M6::from_diagonal(&V6::from(params.added_mass));
         let m = m_rb + m_a;
-        let m_inv = crate::check_spd(&m).map_err(|e| match e {
-            crate::Error::MassIllConditioned { condition, .. } => CoreError::InvalidParameter {
-                what: "mass matrix M = M_RB + M_A",
-                value: condition,
-                reason: "condition number beyond MAX_MASS_CONDITION = 1e8 (a unit error in \
-                         the masses or inertias?)",
-            },
-            crate::Error::MassNotPositiveDefinite { min_eigenvalue } => {
-                CoreError::InvalidParameter {
-                    what: "mass matrix M = M_RB + M_A",
-                    value: min_eigenvalue,
-                    reason: "must be positive definite (smallest eigenvalue shown)",
+        // check_spd's errors in the 6-DOF model's error type: what is wrong and the number
+        // that shows it (no placeholder values).
+        let m_inv = crate::check_spd(&m).map_err(|e| {
+            let (value, reason) = match e {
+                crate::Error::Core(c) => return c,
+                crate::Error::MassIllConditioned { condition, .. } => (
+                    condition,
+                    "condition number beyond MAX_MASS_CONDITION = 1e8 (a unit error in the \
+                     masses or inertias?)",
+                ),
+                crate::Error::MassNotPositiveDefinite { min_eigenvalue } => (
+                    min_eigenvalue,
+                    "must be positive definite (smallest eigenvalue shown)",
+                ),
+                crate::Error::MassNotSymmetric { asymmetry } => {
+                    (asymmetry, "must be symmetric (largest asymmetry shown)")
                 }
-            }
-            crate::Error::Core(c) => c,
-            other => CoreError::InvalidParameter {
+                // check_spd reports nothing else; keep its message's value if it ever does.
+                crate::Error::InvalidParameter { value, reason, .. } => (value, reason),
+                crate::Error::StateDimension { nx, .. } => (nx as f64, "state dimension"),
+            };
+            CoreError::InvalidParameter {
                 what: "mass matrix M = M_RB + M_A",
-                value: f64::NAN,
-                reason: if matches!(other, crate::Error::MassNotSymmetric { .. }) {
-                    "must be symmetric"
-                } else {
-                    "is not admissible"
-                },
-            },
+                value,
+                reason,
+            }
         })?;
         let d_l = M6::from_diagonal(&V6::from(params.linear_damping));
         Ok(Self {
