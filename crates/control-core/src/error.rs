@@ -74,7 +74,11 @@ pub enum Error {
 /// assert!(check_finite("x", &[1.0, 2.0]).is_ok());
 /// assert!(matches!(check_finite("x", &[1.0, f64::NAN]), Err(Error::NonFinite { index: 1, .. })));
 /// ```
+#[inline]
 pub fn check_finite(what: &'static str, values: &[f64]) -> Result<(), Error> {
+    if all_finite(values) {
+        return Ok(());
+    }
     match values.iter().position(|v| !v.is_finite()) {
         Some(index) => Err(Error::NonFinite {
             what,
@@ -83,6 +87,26 @@ pub fn check_finite(what: &'static str, values: &[f64]) -> Result<(), Error> {
         }),
         None => Ok(()),
     }
+}
+
+/// Whether every value is finite (no NaN, no infinity).
+///
+/// Branch-free, so the compiler vectorises it (an early-exit search does not vectorise);
+/// the hot paths (every model evaluation, every QP) check with it and look for the
+/// offending entry only when it fails.
+///
+/// ```
+/// use control_core::all_finite;
+/// assert!(all_finite(&[1.0, -2.0, 1e300]));
+/// assert!(!all_finite(&[1.0, f64::INFINITY]));
+/// assert!(!all_finite(&[f64::NAN; 7]));
+/// assert!(all_finite(&[]));
+/// ```
+#[inline]
+pub fn all_finite(values: &[f64]) -> bool {
+    // v * 0 is 0 for a finite v and NaN otherwise; the comparisons are AND-ed without
+    // short-circuit (a packed compare per two or four values).
+    values.iter().fold(true, |ok, v| ok & (v * 0.0 == 0.0))
 }
 
 /// Returns an error unless `value` is finite and strictly positive.

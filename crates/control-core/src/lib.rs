@@ -58,20 +58,23 @@ extern crate alloc;
 
 mod dynamics;
 mod error;
+pub mod kernels;
 mod policy;
 mod polytope;
 mod rk4;
 pub mod rng;
+mod simd;
 
 pub use dynamics::{
     Adjoint, ContinuousAdjoint, ContinuousDynamics, ContinuousJacobian, DiscreteDynamics,
     Expansion, Linearization, Linearize, StepAdjoint, finite_difference,
     finite_difference_continuous, finite_difference_discrete,
 };
-pub use error::{Error, check_finite, check_positive};
+pub use error::{Error, all_finite, check_finite, check_positive};
 pub use policy::{Policy, Predictive, Signal};
 pub use polytope::Polytope;
 pub use rk4::{Rk4, rk4_step};
+pub use simd::avx2_fma;
 
 /// Re-export of nalgebra so that users name the same version of its types.
 pub use nalgebra;

@@ -112,6 +112,43 @@ impl<M> Rk4<M> {
     where
         M: ContinuousDynamics<NX, NU>,
     {
+        #[cfg(all(feature = "std", target_arch = "x86_64"))]
+        {
+            if crate::avx2_fma() {
+                #[allow(unsafe_code)]
+                // SAFETY: the CPU reported AVX2 and FMA (`avx2_fma`).
+                return unsafe { self.integrate_avx2(x, u, t) };
+            }
+        }
+        self.integrate_portable(x, u, t)
+    }
+
+    /// The AVX2 + FMA build of [`Rk4::integrate`] (see [`crate::avx2_fma`]: the same
+    /// operations in the same order, bit-identical results).
+    #[cfg(all(feature = "std", target_arch = "x86_64"))]
+    #[target_feature(enable = "avx2,fma")]
+    fn integrate_avx2<const NX: usize, const NU: usize>(
+        &self,
+        x: &SVector<f64, NX>,
+        u: &SVector<f64, NU>,
+        t: f64,
+    ) -> Result<SVector<f64, NX>, Error>
+    where
+        M: ContinuousDynamics<NX, NU>,
+    {
+        self.integrate_portable(x, u, t)
+    }
+
+    #[inline(always)]
+    fn integrate_portable<const NX: usize, const NU: usize>(
+        &self,
+        x: &SVector<f64, NX>,
+        u: &SVector<f64, NU>,
+        t: f64,
+    ) -> Result<SVector<f64, NX>, Error>
+    where
+        M: ContinuousDynamics<NX, NU>,
+    {
         let h = self.dt / self.substeps as f64;
         let mut x = *x;
         for s in 0..self.substeps {
@@ -135,6 +172,44 @@ impl<M> Rk4<M> {
     where
         M: ContinuousJacobian<NX, NU>,
     {
+        #[cfg(all(feature = "std", target_arch = "x86_64"))]
+        {
+            if crate::avx2_fma() {
+                #[allow(unsafe_code)]
+                // SAFETY: the CPU reported AVX2 and FMA (`avx2_fma`).
+                return unsafe { self.integrate_with_jacobian_avx2(x, u, t) };
+            }
+        }
+        self.integrate_with_jacobian_portable(x, u, t)
+    }
+
+    /// [`Rk4::integrate_with_jacobian`] compiled for AVX2 + FMA (the same operations in
+    /// the same order: Rust does not contract a * b + c into an FMA, so the results are
+    /// bit-identical to the portable build's).
+    #[cfg(all(feature = "std", target_arch = "x86_64"))]
+    #[target_feature(enable = "avx2,fma")]
+    fn integrate_with_jacobian_avx2<const NX: usize, const NU: usize>(
+        &self,
+        x: &SVector<f64, NX>,
+        u: &SVector<f64, NU>,
+        t: f64,
+    ) -> Result<Linearization<NX, NU>, Error>
+    where
+        M: ContinuousJacobian<NX, NU>,
+    {
+        self.integrate_with_jacobian_portable(x, u, t)
+    }
+
+    #[inline(always)]
+    fn integrate_with_jacobian_portable<const NX: usize, const NU: usize>(
+        &self,
+        x: &SVector<f64, NX>,
+        u: &SVector<f64, NU>,
+        t: f64,
+    ) -> Result<Linearization<NX, NU>, Error>
+    where
+        M: ContinuousJacobian<NX, NU>,
+    {
         let h = self.dt / self.substeps as f64;
         let mut x = *x;
         // Sensitivities of the current iterate with respect to the initial state and the input.
@@ -149,18 +224,46 @@ impl<M> Rk4<M> {
             let l3 = self.model.jacobian(&x3, u, ts + h / 2.0)?;
             let x4 = x + l3.value * h;
             let l4 = self.model.jacobian(&x4, u, ts + h)?;
-            // Stage derivatives w.r.t. the sub-step's starting point (dk/dx) and the input (dk/du).
-            let k1x = l1.a;
-            let k1u = l1.b;
-            let k2x = l2.a + l2.a * k1x * (h / 2.0);
-            let k2u = l2.b + l2.a * k1u * (h / 2.0);
-            let k3x = l3.a + l3.a * k2x * (h / 2.0);
-            let k3u = l3.b + l3.a * k2u * (h / 2.0);
-            let k4x = l4.a + l4.a * k3x * h;
-            let k4u = l4.b + l4.a * k3u * h;
-            let phi_x = SMatrix::<f64, NX, NX>::identity()
-                + (k1x + k2x * 2.0 + k3x * 2.0 + k4x) * (h / 6.0);
-            let phi_u = (k1u + k2u * 2.0 + k3u * 2.0 + k4u) * (h / 6.0);
+            // Stage derivatives w.r.t. the sub-step's starting point (dk/dx) and the input
+            // (dk/du): k_i' = A_i (I + c h k_{i-1}') (+ B_i), accumulated in place (gemm:
+            // no temporaries of the products).
+            let (mut k2x, mut k2u) = (l2.a, l2.b);
+            crate::kernels::gemm_acc(&mut k2x, h / 2.0, &l2.a, &l1.a);
+            crate::kernels::gemm_acc(&mut k2u, h / 2.0, &l2.a, &l1.b);
+            let (mut k3x, mut k3u) = (l3.a, l3.b);
+            crate::kernels::gemm_acc(&mut k3x, h / 2.0, &l3.a, &k2x);
+            crate::kernels::gemm_acc(&mut k3u, h / 2.0, &l3.a, &k2u);
+            let (mut k4x, mut k4u) = (l4.a, l4.b);
+            crate::kernels::gemm_acc(&mut k4x, h, &l4.a, &k3x);
+            crate::kernels::gemm_acc(&mut k4u, h, &l4.a, &k3u);
+            // phi = I + h/6 (k1 + 2 k2 + 2 k3 + k4), summed entry by entry over the
+            // column-major storage (nalgebra's matrix iterators do not vectorise).
+            let w = h / 6.0;
+            let mut phi_x = SMatrix::<f64, NX, NX>::zeros();
+            weighted_stage_sum(
+                phi_x.as_mut_slice(),
+                [
+                    l1.a.as_slice(),
+                    k2x.as_slice(),
+                    k3x.as_slice(),
+                    k4x.as_slice(),
+                ],
+                w,
+            );
+            for i in 0..NX {
+                phi_x[(i, i)] += 1.0;
+            }
+            let mut phi_u = SMatrix::<f64, NX, NU>::zeros();
+            weighted_stage_sum(
+                phi_u.as_mut_slice(),
+                [
+                    l1.b.as_slice(),
+                    k2u.as_slice(),
+                    k3u.as_slice(),
+                    k4u.as_slice(),
+                ],
+                w,
+            );
             x += (l1.value + l2.value * 2.0 + l3.value * 2.0 + l4.value) * (h / 6.0);
             if s == 0 {
                 // From the identity and zero sensitivities: skip two products (an MPC
@@ -168,7 +271,9 @@ impl<M> Rk4<M> {
                 su = phi_u;
                 sx = phi_x;
             } else {
-                su = phi_x * su + phi_u;
+                let mut su_next = phi_u;
+                crate::kernels::gemm_acc(&mut su_next, 1.0, &phi_x, &su);
+                su = su_next;
                 sx = phi_x * sx;
             }
         }
@@ -195,6 +300,45 @@ impl<M> Rk4<M> {
     /// # Errors
     /// Whatever the model reports.
     pub fn integrate_with_adjoint<const NX: usize, const NU: usize>(
+        &self,
+        x: &SVector<f64, NX>,
+        u: &SVector<f64, NU>,
+        t: f64,
+        lambda: &SVector<f64, NX>,
+    ) -> Result<Adjoint<NX, NU>, Error>
+    where
+        M: ContinuousAdjoint<NX, NU>,
+    {
+        #[cfg(all(feature = "std", target_arch = "x86_64"))]
+        {
+            if crate::avx2_fma() {
+                #[allow(unsafe_code)]
+                // SAFETY: the CPU reported AVX2 and FMA (`avx2_fma`).
+                return unsafe { self.integrate_with_adjoint_avx2(x, u, t, lambda) };
+            }
+        }
+        self.integrate_with_adjoint_portable(x, u, t, lambda)
+    }
+
+    /// The AVX2 + FMA build of [`Rk4::integrate_with_adjoint`] (see [`crate::avx2_fma`]: the same
+    /// operations in the same order, bit-identical results).
+    #[cfg(all(feature = "std", target_arch = "x86_64"))]
+    #[target_feature(enable = "avx2,fma")]
+    fn integrate_with_adjoint_avx2<const NX: usize, const NU: usize>(
+        &self,
+        x: &SVector<f64, NX>,
+        u: &SVector<f64, NU>,
+        t: f64,
+        lambda: &SVector<f64, NX>,
+    ) -> Result<Adjoint<NX, NU>, Error>
+    where
+        M: ContinuousAdjoint<NX, NU>,
+    {
+        self.integrate_with_adjoint_portable(x, u, t, lambda)
+    }
+
+    #[inline(always)]
+    fn integrate_with_adjoint_portable<const NX: usize, const NU: usize>(
         &self,
         x: &SVector<f64, NX>,
         u: &SVector<f64, NU>,
@@ -266,10 +410,19 @@ where
     }
 }
 
+/// out = w (k1 + 2 k2 + 2 k3 + k4), entry by entry (slices of equal length).
+#[inline]
+fn weighted_stage_sum(out: &mut [f64], k: [&[f64]; 4], w: f64) {
+    for (i, o) in out.iter_mut().enumerate() {
+        *o = (k[0][i] + (k[1][i] + k[2][i]) * 2.0 + k[3][i]) * w;
+    }
+}
+
 /// One classical RK4 step of length `h` from time `t` with the input held at `u`.
 ///
 /// # Errors
 /// Whatever the model reports at one of the four stages.
+#[inline(always)]
 pub fn rk4_step<M, const NX: usize, const NU: usize>(
     model: &M,
     x: &SVector<f64, NX>,

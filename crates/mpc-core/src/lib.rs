@@ -56,7 +56,7 @@
 //! let u0 = mpc.predicted_inputs()[0][0];
 //! assert!(u0 < 0.0 && u0 >= -1.0 - 1e-7);
 //! ```
-#![forbid(unsafe_code)]
+#![deny(unsafe_code)]
 #![cfg_attr(docsrs, feature(doc_cfg))]
 
 mod common;

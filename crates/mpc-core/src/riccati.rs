@@ -32,7 +32,8 @@ use crate::Error;
 use crate::qp::data::{
     OcpQp, OcpQpSolver, OcpSolution, OcpStructure, QpInfo, QpStatus, check_qp_data,
 };
-use nalgebra::{Cholesky, Const, SMatrix, SVector};
+use control_core::kernels::{mul, tr_mul};
+use nalgebra::{SMatrix, SVector};
 use std::time::Instant;
 
 /// Settings of [`RiccatiOcpSolver`].
@@ -123,6 +124,7 @@ impl Block {
             .filter_map(|(i, a)| a.then_some(i))
     }
 
+    #[inline]
     fn count(&self) -> usize {
         self.active.iter().filter(|a| **a).count()
     }
@@ -160,8 +162,12 @@ impl Block {
     }
 
     /// Largest g (0 when every row holds).
+    #[inline]
     fn max_violation(&self) -> f64 {
-        self.iter_active().fold(0.0, |m, i| m.max(self.g[i]))
+        self.g
+            .iter()
+            .zip(&self.active)
+            .fold(0.0, |m, (g, a)| if *a { m.max(*g) } else { m })
     }
 
     /// y_i = w_i (g_i + s_i) + (sigma mu - corr_i) / s_i with corr_i = ds_i dl_i of the
@@ -250,7 +256,8 @@ struct Workspace<const NX: usize, const NU: usize> {
     kk: Vec<SMatrix<f64, NU, NX>>,
     kff: Vec<SVector<f64, NU>>,
     bpa: Vec<SMatrix<f64, NU, NX>>,
-    chol: Vec<Option<Cholesky<f64, Const<NU>>>>,
+    /// Cholesky factors of R~ + B^T P B per stage (None before the first factorisation).
+    chol: Vec<Option<Llt<NU>>>,
     /// Input rows, stage-major (k * faces + i).
     input: Block,
     /// Upper box sides of x_{k+1}, stage-major (k * NX + j).
@@ -316,6 +323,7 @@ impl<const NX: usize, const NU: usize> Workspace<NX, NU> {
     }
 
     /// Which rows exist for this QP's data (finite bounds).
+    #[inline]
     fn mark_active(&mut self, qp: &OcpQp<NX, NU>) {
         let s = self.structure;
         let n = s.horizon;
@@ -329,10 +337,13 @@ impl<const NX: usize, const NU: usize> Workspace<NX, NU> {
             }
         }
         self.terminal.active[0] = s.terminal_ellipsoid && qp.terminal_radius.is_finite();
-        self.terminal_p = qp.terminal_lt.transpose() * qp.terminal_lt;
+        if self.terminal.active[0] {
+            self.terminal_p = qp.terminal_lt.transpose() * qp.terminal_lt;
+        }
     }
 
     /// g(z) of every row at the current iterate (and the terminal gradient).
+    #[inline]
     fn eval_constraints(&mut self, qp: &OcpQp<NX, NU>) {
         let s = self.structure;
         let n = s.horizon;
@@ -361,6 +372,7 @@ impl<const NX: usize, const NU: usize> Workspace<NX, NU> {
     }
 
     /// Dynamics residuals and the cost gradient at the current iterate.
+    #[inline]
     fn eval_residuals(&mut self, qp: &OcpQp<NX, NU>) {
         let n = self.structure.horizon;
         for k in 0..n {
@@ -373,6 +385,7 @@ impl<const NX: usize, const NU: usize> Workspace<NX, NU> {
     }
 
     /// Largest primal residual: dynamics defects and |g + s| of every row.
+    #[inline]
     fn primal_residual(&self) -> f64 {
         self.blocks()
             .iter()
@@ -382,6 +395,7 @@ impl<const NX: usize, const NU: usize> Workspace<NX, NU> {
     /// ||grad_z L||_inf with the current multipliers (x_0 excluded: it is fixed), and the
     /// largest |term| summed into it: the scale a relative dual residual is judged against
     /// (as clarabel does), since roundoff in the sum is relative to its largest term.
+    #[inline]
     fn dual_residual(&self, qp: &OcpQp<NX, NU>) -> (f64, f64) {
         let s = self.structure;
         let n = s.horizon;
@@ -428,6 +442,7 @@ impl<const NX: usize, const NU: usize> Workspace<NX, NU> {
     }
 
     /// The Hessian of the reduced system: Q_k, R_k plus G^T W G (and lambda_T P).
+    #[inline]
     fn build_hessian(&mut self, qp: &OcpQp<NX, NU>, with_barrier: bool) {
         let s = self.structure;
         let n = s.horizon;
@@ -470,6 +485,7 @@ impl<const NX: usize, const NU: usize> Workspace<NX, NU> {
     }
 
     /// The gradient of the reduced system: grad f + G^T y (y from `Block::rhs_weights`).
+    #[inline]
     fn build_gradient(&mut self, qp: &OcpQp<NX, NU>) {
         let s = self.structure;
         let n = s.horizon;
@@ -496,6 +512,7 @@ impl<const NX: usize, const NU: usize> Workspace<NX, NU> {
     }
 
     /// Riccati factorisation of the reduced Hessian along the dynamics.
+    #[inline]
     fn factor(&mut self, qp: &OcpQp<NX, NU>) -> Result<(), Error> {
         let n = self.structure.horizon;
         self.pm[n] = self.qt[n];
@@ -512,7 +529,7 @@ impl<const NX: usize, const NU: usize> Workspace<NX, NU> {
                     iterations: 0,
                 });
             };
-            self.kk[k] = -llt_solve(chol.l_dirty(), &bpa);
+            self.kk[k] = -chol.solve(&bpa);
             if k > 0 {
                 // Joseph form Q + K^T R K + (A + B K)^T P (A + B K): a sum of positive
                 // semidefinite terms, so P stays semidefinite in floating point even when the
@@ -531,7 +548,88 @@ impl<const NX: usize, const NU: usize> Workspace<NX, NU> {
         Ok(())
     }
 
+    /// The equality-constrained optimum (dynamics only, every inequality multiplier 0) by
+    /// one Riccati recursion on the QP's own data: x, u and the dynamics multipliers nu.
+    ///
+    /// The cost-to-go V_k(x) = 1/2 x^T P_k x + p_k^T x + const is swept backwards with the
+    /// short update P = Q + A^T P A + (B^T P A)^T K (no barrier weights here, so the Joseph
+    /// form the interior point needs is not), then the inputs are rolled forwards from x_0.
+    /// At stage 0 only u_0 is needed, so its gain is applied to x_0 directly (one solve of a
+    /// vector instead of an NU x NX matrix).
+    #[inline(always)]
+    fn unconstrained(&mut self, qp: &OcpQp<NX, NU>) -> Result<(), Error> {
+        let n = self.structure.horizon;
+        self.pm[n] = qp.q[n];
+        self.pv[n] = qp.qv[n];
+        for k in (0..n).rev() {
+            let a = &qp.a[k];
+            let b = &qp.b[k];
+            let p = self.pm[k + 1];
+            let pb = mul(&p, b);
+            let re = qp.r[k] + tr_mul(b, &pb);
+            let bpa = tr_mul(&pb, a);
+            // Gradient of V_{k+1} at the affine part of the dynamics.
+            let v = mul(&p, &qp.c[k]) + self.pv[k + 1];
+            let Some(chol) = regularised_cholesky(re) else {
+                return Err(Error::QpFailed {
+                    status: "Riccati recursion: R + B^T P B is not positive definite".to_string(),
+                    iterations: 0,
+                });
+            };
+            let g = qp.rv[k] + tr_mul(b, &v);
+            // With R~ = L L^T: Y = L^-1 B^T P A and z = L^-1 g give the gain and offset
+            // u = -L^-T (Y x + z) and the update P = Q + A^T P A - Y^T Y (no N x N
+            // back substitution for a gain matrix: the forward pass solves per vector).
+            let y = chol.forward(&bpa);
+            let z = chol.forward(&g);
+            if k > 0 {
+                let pa = mul(&p, a);
+                let pn = qp.q[k] + tr_mul(a, &pa) - tr_mul(&y, &y);
+                self.pm[k] = (pn + pn.transpose()) * 0.5;
+                self.pv[k] = qp.qv[k] + tr_mul(a, &v) - tr_mul(&y, &z);
+            }
+            self.kk[k] = y;
+            self.kff[k] = z;
+            self.chol[k] = Some(chol);
+        }
+        self.x[0] = qp.x0;
+        for k in 0..n {
+            let Some(chol) = self.chol[k].as_ref() else {
+                return Err(Error::QpFailed {
+                    status: "Riccati forward pass before factorisation".to_string(),
+                    iterations: 0,
+                });
+            };
+            self.u[k] = -chol.backward(&(mul(&self.kk[k], &self.x[k]) + self.kff[k]));
+            self.x[k + 1] = mul(&qp.a[k], &self.x[k]) + mul(&qp.b[k], &self.u[k]) + qp.c[k];
+        }
+        // Multipliers by the adjoint recursion of the state stationarity (as `solve_rhs`).
+        self.nu[n] = mul(&qp.q[n], &self.x[n]) + qp.qv[n];
+        for k in (0..n).rev() {
+            self.nu[k] = mul(&qp.q[k], &self.x[k]) + qp.qv[k] + tr_mul(&qp.a[k], &self.nu[k + 1]);
+        }
+        Ok(())
+    }
+
+    /// ||grad_z L||_inf of the unconstrained optimum (no inequality multipliers): the state
+    /// rows are met by the multipliers' own recursion (only their rounding is left), so
+    /// the input rows R u + r + B^T nu+ carry the residual. Returns the residual and its
+    /// largest term, as [`Workspace::dual_residual`].
+    #[inline(always)]
+    fn unconstrained_stationarity(&self, qp: &OcpQp<NX, NU>) -> (f64, f64) {
+        let n = self.structure.horizon;
+        let (mut r, mut scale): (f64, f64) = (0.0, 0.0);
+        for k in 0..n {
+            let fu = mul(&qp.r[k], &self.u[k]) + qp.rv[k];
+            let bnu = tr_mul(&qp.b[k], &self.nu[k + 1]);
+            r = r.max((fu + bnu).amax());
+            scale = scale.max(fu.amax()).max(bnu.amax());
+        }
+        (r, scale)
+    }
+
     /// Solves the reduced QP for the current gradient (after `factor`): dx, du, nu_qp.
+    #[inline]
     fn solve_rhs(&mut self, qp: &OcpQp<NX, NU>) -> Result<(), Error> {
         let n = self.structure.horizon;
         self.pv[n] = self.gx[n];
@@ -543,7 +641,7 @@ impl<const NX: usize, const NU: usize> Workspace<NX, NU> {
                     iterations: 0,
                 });
             };
-            self.kff[k] = -llt_solve(chol.l_dirty(), &(self.gu[k] + qp.b[k].transpose() * v));
+            self.kff[k] = -chol.solve(&(self.gu[k] + qp.b[k].transpose() * v));
             if k > 0 {
                 self.pv[k] =
                     self.gx[k] + qp.a[k].transpose() * v + self.bpa[k].transpose() * self.kff[k];
@@ -572,6 +670,7 @@ impl<const NX: usize, const NU: usize> Workspace<NX, NU> {
     /// R~ du + g_u + B^T nu+, which the recursion only meets to roundoff times the
     /// condition of R~ (barrier weights of 1e10 and more near the end of the interior
     /// point). The correction solves the same QP with that residual as its gradient.
+    #[inline]
     fn refine(&mut self, qp: &OcpQp<NX, NU>) -> Result<(), Error> {
         let n = self.structure.horizon;
         for k in 0..n {
@@ -587,7 +686,7 @@ impl<const NX: usize, const NU: usize> Workspace<NX, NU> {
                     iterations: 0,
                 });
             };
-            self.kff[k] = -llt_solve(chol.l_dirty(), &(self.res_u[k] + qp.b[k].transpose() * v));
+            self.kff[k] = -chol.solve(&(self.res_u[k] + qp.b[k].transpose() * v));
             if k > 0 {
                 self.pv[k] = qp.a[k].transpose() * v + self.bpa[k].transpose() * self.kff[k];
             }
@@ -637,6 +736,7 @@ impl<const NX: usize, const NU: usize> Workspace<NX, NU> {
     }
 
     /// Slack and multiplier steps of every row from dx, du.
+    #[inline]
     fn recover(&mut self, qp: &OcpQp<NX, NU>, sigma_mu: f64, corrector: bool) {
         let s = self.structure;
         let n = s.horizon;
@@ -690,50 +790,104 @@ impl<const NX: usize, const NU: usize> RiccatiOcpSolver<NX, NU> {
     }
 }
 
+/// The Cholesky factor L L^T of a small symmetric positive-definite matrix, with the
+/// reciprocals of its diagonal (every solve multiplies by them instead of dividing).
+/// Fixed-size loops that the compiler unrolls; nalgebra's general factorisation and
+/// triangular solves were a quarter of the Riccati QP's time at 5 x 5.
+#[derive(Debug, Clone, Copy)]
+struct Llt<const N: usize> {
+    /// L in the lower triangle (the strict upper triangle is not used).
+    l: SMatrix<f64, N, N>,
+    inv_diag: SVector<f64, N>,
+}
+
+impl<const N: usize> Llt<N> {
+    /// Factors `a` (its lower triangle is read); None unless every pivot is positive and
+    /// finite (not positive definite to working precision, or NaN data).
+    #[inline(always)]
+    fn new(a: &SMatrix<f64, N, N>) -> Option<Self> {
+        let mut l = *a;
+        let mut inv_diag = SVector::<f64, N>::zeros();
+        for j in 0..N {
+            let mut d = l[(j, j)];
+            for k in 0..j {
+                d -= l[(j, k)] * l[(j, k)];
+            }
+            if !(d > 0.0 && d.is_finite()) {
+                return None;
+            }
+            let ljj = d.sqrt();
+            let inv = 1.0 / ljj;
+            l[(j, j)] = ljj;
+            inv_diag[j] = inv;
+            for i in j + 1..N {
+                let mut v = l[(i, j)];
+                for k in 0..j {
+                    v -= l[(i, k)] * l[(j, k)];
+                }
+                l[(i, j)] = v * inv;
+            }
+        }
+        Some(Self { l, inv_diag })
+    }
+
+    /// L^-1 B by forward substitution in column (axpy) form: each step updates a
+    /// contiguous column of L below the diagonal, which vectorises.
+    #[inline(always)]
+    fn forward<const C: usize>(&self, b: &SMatrix<f64, N, C>) -> SMatrix<f64, N, C> {
+        let l = &self.l;
+        let mut x = *b;
+        for c in 0..C {
+            for j in 0..N {
+                let xj = x[(j, c)] * self.inv_diag[j];
+                x[(j, c)] = xj;
+                for i in j + 1..N {
+                    x[(i, c)] -= l[(i, j)] * xj;
+                }
+            }
+        }
+        x
+    }
+
+    /// L^-T Y by back substitution.
+    #[inline(always)]
+    fn backward<const C: usize>(&self, y: &SMatrix<f64, N, C>) -> SMatrix<f64, N, C> {
+        let l = &self.l;
+        let mut x = *y;
+        for c in 0..C {
+            for i in (0..N).rev() {
+                let mut s = x[(i, c)];
+                for j in i + 1..N {
+                    s -= l[(j, i)] * x[(j, c)];
+                }
+                x[(i, c)] = s * self.inv_diag[i];
+            }
+        }
+        x
+    }
+
+    /// Solves L L^T X = B.
+    #[inline(always)]
+    fn solve<const C: usize>(&self, b: &SMatrix<f64, N, C>) -> SMatrix<f64, N, C> {
+        self.backward(&self.forward(b))
+    }
+}
+
 /// Cholesky factor of R + B^T P B, which is positive definite in exact arithmetic (R is).
 /// With barrier weights of 1e15 and more next to O(1) entries, rounding can leave it
 /// numerically indefinite; then a diagonal shift of 1e-14, 1e-12, ... 1e-8 times its
 /// largest diagonal entry is added (static regularisation: it perturbs only the Newton
 /// step, and the residuals are evaluated exactly, so the iteration still converges to the
 /// unperturbed optimum).
-fn regularised_cholesky<const NU: usize>(
-    re: SMatrix<f64, NU, NU>,
-) -> Option<Cholesky<f64, Const<NU>>> {
-    if let Some(c) = Cholesky::new(re) {
+#[inline(always)]
+fn regularised_cholesky<const NU: usize>(re: SMatrix<f64, NU, NU>) -> Option<Llt<NU>> {
+    if let Some(c) = Llt::new(&re) {
         return Some(c);
     }
     let scale = re.diagonal().amax();
     [1e-14, 1e-12, 1e-10, 1e-8]
         .iter()
-        .find_map(|eps| Cholesky::new(re + SMatrix::identity() * (eps * scale)))
-}
-
-/// Solves L L^T X = B for X by forward and back substitution, L the lower triangle of
-/// `l` (the strict upper triangle is ignored: nalgebra's `Cholesky::l_dirty`). Fixed-size
-/// loops that the compiler unrolls; nalgebra's generic triangular solve was a fifth of the
-/// Riccati QP's time at 5 x 5.
-fn llt_solve<const N: usize, const C: usize>(
-    l: &SMatrix<f64, N, N>,
-    b: &SMatrix<f64, N, C>,
-) -> SMatrix<f64, N, C> {
-    let mut x = *b;
-    for c in 0..C {
-        for i in 0..N {
-            let mut s = x[(i, c)];
-            for j in 0..i {
-                s -= l[(i, j)] * x[(j, c)];
-            }
-            x[(i, c)] = s / l[(i, i)];
-        }
-        for i in (0..N).rev() {
-            let mut s = x[(i, c)];
-            for j in i + 1..N {
-                s -= l[(j, i)] * x[(j, c)];
-            }
-            x[(i, c)] = s / l[(i, i)];
-        }
-    }
-    x
+        .find_map(|eps| Llt::new(&(re + SMatrix::identity() * (eps * scale))))
 }
 
 /// Largest |entry| over a list of vectors.
@@ -743,6 +897,37 @@ fn amax_all<const D: usize>(v: &[SVector<f64, D>]) -> f64 {
 
 impl<const NX: usize, const NU: usize> OcpQpSolver<NX, NU> for RiccatiOcpSolver<NX, NU> {
     fn solve(
+        &mut self,
+        qp: &OcpQp<NX, NU>,
+        sol: &mut OcpSolution<NX, NU>,
+    ) -> Result<QpInfo, Error> {
+        #[cfg(target_arch = "x86_64")]
+        {
+            if control_core::avx2_fma() {
+                #[allow(unsafe_code)]
+                // SAFETY: the CPU reported AVX2 and FMA (`control_core::avx2_fma`).
+                return unsafe { self.solve_avx2(qp, sol) };
+            }
+        }
+        self.solve_portable(qp, sol)
+    }
+}
+
+impl<const NX: usize, const NU: usize> RiccatiOcpSolver<NX, NU> {
+    /// The solve compiled for AVX2 + FMA: the same operations in the same order (no
+    /// contraction into FMAs), so the same results, with wider vectors.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma")]
+    fn solve_avx2(
+        &mut self,
+        qp: &OcpQp<NX, NU>,
+        sol: &mut OcpSolution<NX, NU>,
+    ) -> Result<QpInfo, Error> {
+        self.solve_portable(qp, sol)
+    }
+
+    #[inline(always)]
+    fn solve_portable(
         &mut self,
         qp: &OcpQp<NX, NU>,
         sol: &mut OcpSolution<NX, NU>,
@@ -784,28 +969,12 @@ impl<const NX: usize, const NU: usize> OcpQpSolver<NX, NU> for RiccatiOcpSolver<
             );
         let d_scale = 1.0 + amax_all(&qp.qv).max(amax_all(&qp.rv));
 
-        // Equality-constrained optimum from x_0 = x_init, everything else 0 (one Newton
-        // step is exact on a QP).
-        ws.x.iter_mut().for_each(|x| *x = SVector::zeros());
-        ws.u.iter_mut().for_each(|u| *u = SVector::zeros());
-        ws.nu.iter_mut().for_each(|v| *v = SVector::zeros());
-        ws.x[0] = qp.x0;
+        // Equality-constrained optimum (dynamics only) by one recursion on the data.
         for b in ws.blocks_mut() {
             b.clear_multipliers();
             b.y.iter_mut().for_each(|y| *y = 0.0);
         }
-        ws.eval_residuals(qp);
-        ws.build_hessian(qp, false);
-        ws.factor(qp)?;
-        ws.build_gradient(qp);
-        ws.solve_rhs(qp)?;
-        for k in 0..=n {
-            ws.x[k] += ws.dx[k];
-            if k < n {
-                ws.u[k] += ws.du[k];
-            }
-        }
-        ws.nu.copy_from_slice(&ws.nu_qp);
+        ws.unconstrained(qp)?;
         ws.eval_constraints(qp);
         let mut iterations = 1u32;
         let feasible = ws
@@ -813,9 +982,13 @@ impl<const NX: usize, const NU: usize> OcpQpSolver<NX, NU> for RiccatiOcpSolver<
             .iter()
             .all(|b| b.max_violation() <= tol * p_scale);
         let mut status = QpStatus::MaxIterations;
+        // Whether the interior point ran (else the unconstrained optimum is the answer and
+        // its residuals and constraint values are already known).
+        let mut interior = false;
         if n_ineq == 0 || (self.settings.unconstrained_first && feasible) {
             status = QpStatus::Solved;
         } else {
+            interior = true;
             for b in ws.blocks_mut() {
                 b.init();
             }
@@ -922,15 +1095,21 @@ impl<const NX: usize, const NU: usize> OcpQpSolver<NX, NU> for RiccatiOcpSolver<
                 }
             }
         }
-        ws.eval_residuals(qp);
-        ws.eval_constraints(qp);
+        if interior {
+            ws.eval_residuals(qp);
+            ws.eval_constraints(qp);
+        }
         sol.x.copy_from_slice(&ws.x);
         sol.u.copy_from_slice(&ws.u);
         for (d, v) in sol.dynamics_multipliers.iter_mut().zip(&ws.nu) {
             // clarabel's sign: its equality rows read x+ - A x - B u = c.
             *d = -v;
         }
-        sol.stationarity = ws.dual_residual(qp).0;
+        sol.stationarity = if interior {
+            ws.dual_residual(qp).0
+        } else {
+            ws.unconstrained_stationarity(qp).0
+        };
         Ok(QpInfo {
             status,
             iterations,

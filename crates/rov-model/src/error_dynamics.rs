@@ -5,7 +5,7 @@ use control_core::{
     Adjoint, ContinuousAdjoint, ContinuousDynamics, ContinuousJacobian, Error as CoreError,
     Linearization,
 };
-use nalgebra::SVector;
+use nalgebra::{SMatrix, SVector};
 
 /// What the input of [`VelocityErrorDynamics`] means.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -45,6 +45,18 @@ pub struct VelocityErrorDynamics<V, const N: usize> {
     nu_c: SVector<f64, N>,
     input: ErrorInput,
     tau_ff: SVector<f64, N>,
+    /// g(eta) at the frozen pose: constant over a sample, so it is evaluated once per
+    /// operating point instead of at every stage (it costs a `sin_cos`).
+    g_eta: SVector<f64, N>,
+    /// The diagonal of M^-1 when M is diagonal (centre of mass at the body origin, no
+    /// off-diagonal added mass): A = -M^-1 dh/dnu is then a row scaling, not a product.
+    minv_diagonal: Option<SVector<f64, N>>,
+}
+
+/// The diagonal of `m` if every off-diagonal entry is exactly zero.
+fn exact_diagonal<const N: usize>(m: &nalgebra::SMatrix<f64, N, N>) -> Option<SVector<f64, N>> {
+    let off_zero = (0..N).all(|j| (0..N).all(|i| i == j || m[(i, j)] == 0.0));
+    off_zero.then(|| m.diagonal())
 }
 
 impl<V: FossenModel<N>, const N: usize> VelocityErrorDynamics<V, N> {
@@ -61,7 +73,10 @@ impl<V: FossenModel<N>, const N: usize> VelocityErrorDynamics<V, N> {
             nu_c: SVector::zeros(),
             input: ErrorInput::default(),
             tau_ff: SVector::zeros(),
+            g_eta: SVector::zeros(),
+            minv_diagonal: None,
         };
+        s.minv_diagonal = exact_diagonal(s.vehicle.mass_inverse());
         s.set_operating_point(nu_d, eta)?;
         Ok(s)
     }
@@ -96,8 +111,49 @@ impl<V: FossenModel<N>, const N: usize> VelocityErrorDynamics<V, N> {
         control_core::check_finite("pose eta", eta.as_slice())?;
         self.nu_d = nu_d;
         self.eta = eta;
+        self.g_eta = self.vehicle.restoring(&eta);
         self.tau_ff = self.vehicle.feed_forward(&eta, &nu_d, &self.nu_c);
         Ok(())
+    }
+
+    /// M^-1 v (a component-wise product when M is diagonal; bit-identical either way,
+    /// since the skipped terms are exact zeros).
+    #[inline]
+    fn mass_inverse_mul(&self, v: &SVector<f64, N>) -> SVector<f64, N> {
+        match &self.minv_diagonal {
+            Some(d) => d.component_mul(v),
+            None => self.vehicle.mass_inverse() * v,
+        }
+    }
+
+    /// The error of a non-finite result (`what`, `result`): the input that caused it,
+    /// named as [`FossenModel::acceleration`] names it, else the first bad entry of the
+    /// result. Only called off the hot path, once a result is known to be non-finite.
+    fn diagnose(
+        &self,
+        e: &SVector<f64, N>,
+        u: &SVector<f64, N>,
+        what: &'static str,
+        result: &[f64],
+    ) -> CoreError {
+        let named = control_core::check_finite("error e", e.as_slice())
+            .and_then(|()| control_core::check_finite("input u", u.as_slice()))
+            .and_then(|()| {
+                self.vehicle
+                    .acceleration(&self.eta, &(e + self.nu_d), &self.nu_c, &self.force(u))
+                    .map(|_| ())
+            });
+        match named {
+            Err(err) => err,
+            Ok(()) => {
+                let index = result.iter().position(|v| !v.is_finite()).unwrap_or(0);
+                CoreError::NonFinite {
+                    what,
+                    index,
+                    value: result.get(index).copied().unwrap_or(f64::NAN),
+                }
+            }
+        }
     }
 
     /// The feed-forward force tau_ff = C_RB(nu_d) nu_d + (C_A + D)(nu_d - nu_c) (nu_d - nu_c) + g(eta).
@@ -129,7 +185,13 @@ impl<V: FossenModel<N>, const N: usize> VelocityErrorDynamics<V, N> {
     }
 }
 
+// The three evaluations below are eq. 5 written out, M^-1 (tau - h(nu, nu_c) - g(eta)),
+// with g(eta) cached per operating point; the same terms, in the same order, as
+// `FossenModel::acceleration`. Their inputs are checked through their outputs: a NaN or
+// infinity in e, u (or an overflow) makes the result non-finite, and only then is the
+// culprit named (`diagnose`), so the hot path pays one finiteness check per result.
 impl<V: FossenModel<N>, const N: usize> ContinuousDynamics<N, N> for VelocityErrorDynamics<V, N> {
+    #[inline(always)]
     fn derivative(
         &self,
         e: &SVector<f64, N>,
@@ -137,23 +199,42 @@ impl<V: FossenModel<N>, const N: usize> ContinuousDynamics<N, N> for VelocityErr
         _t: f64,
     ) -> Result<SVector<f64, N>, CoreError> {
         let nu = e + self.nu_d;
-        self.vehicle
-            .acceleration(&self.eta, &nu, &self.nu_c, &self.force(u))
+        let rhs = self.force(u) - self.vehicle.velocity_forces(&nu, &self.nu_c) - self.g_eta;
+        let value = self.mass_inverse_mul(&rhs);
+        if !control_core::all_finite(value.as_slice()) {
+            return Err(self.diagnose(e, u, "acceleration nu_dot", value.as_slice()));
+        }
+        Ok(value)
     }
 }
 
 impl<V: FossenModel<N>, const N: usize> ContinuousJacobian<N, N> for VelocityErrorDynamics<V, N> {
     /// Analytic: A = -M^-1 dh/dnu at nu = e + nu_d, B = M^-1.
+    // Always inlined into the RK4 chain rule: its result (two N x N matrices) was
+    // otherwise returned through memory by `memcpy` at every stage.
+    #[inline(always)]
     fn jacobian(
         &self,
         e: &SVector<f64, N>,
         u: &SVector<f64, N>,
-        t: f64,
+        _t: f64,
     ) -> Result<Linearization<N, N>, CoreError> {
-        let value = self.derivative(e, u, t)?;
         let nu = e + self.nu_d;
+        let (h, dh) = self.vehicle.velocity_forces_with_jacobian(&nu, &self.nu_c);
+        let value = self.mass_inverse_mul(&(self.force(u) - h - self.g_eta));
         let minv = self.vehicle.mass_inverse();
-        let a = -minv * self.vehicle.velocity_forces_jacobian(&nu, &self.nu_c);
+        let a = match &self.minv_diagonal {
+            Some(d) => SMatrix::from_fn(|i, j| -(d[i] * dh[(i, j)])),
+            None => -(minv * dh),
+        };
+        if !(control_core::all_finite(value.as_slice()) && control_core::all_finite(a.as_slice())) {
+            let bad = if control_core::all_finite(value.as_slice()) {
+                ("error dynamics Jacobian A", a.as_slice())
+            } else {
+                ("acceleration nu_dot", value.as_slice())
+            };
+            return Err(self.diagnose(e, u, bad.0, bad.1));
+        }
         Ok(Linearization { value, a, b: *minv })
     }
 }
@@ -161,20 +242,33 @@ impl<V: FossenModel<N>, const N: usize> ContinuousJacobian<N, N> for VelocityErr
 impl<V: FossenModel<N>, const N: usize> ContinuousAdjoint<N, N> for VelocityErrorDynamics<V, N> {
     /// Analytic: with w = M^-T lambda, (df/de)^T lambda = -(dh/dnu)^T w and
     /// (df/du)^T lambda = w (no N x N x N product).
+    #[inline(always)]
     fn derivative_adjoint(
         &self,
         e: &SVector<f64, N>,
         u: &SVector<f64, N>,
-        t: f64,
+        _t: f64,
         lambda: &SVector<f64, N>,
     ) -> Result<Adjoint<N, N>, CoreError> {
-        let value = self.derivative(e, u, t)?;
         let nu = e + self.nu_d;
-        let w = self.vehicle.mass_inverse().tr_mul(lambda);
-        let x = -self
-            .vehicle
-            .velocity_forces_jacobian(&nu, &self.nu_c)
-            .tr_mul(&w);
+        let (h, dh) = self.vehicle.velocity_forces_with_jacobian(&nu, &self.nu_c);
+        let value = self.mass_inverse_mul(&(self.force(u) - h - self.g_eta));
+        let w = match &self.minv_diagonal {
+            Some(d) => d.component_mul(lambda),
+            None => self.vehicle.mass_inverse().tr_mul(lambda),
+        };
+        let x = -dh.tr_mul(&w);
+        if !(control_core::all_finite(value.as_slice())
+            && control_core::all_finite(x.as_slice())
+            && control_core::all_finite(w.as_slice()))
+        {
+            let bad = if control_core::all_finite(value.as_slice()) {
+                ("error dynamics adjoint", x.as_slice())
+            } else {
+                ("acceleration nu_dot", value.as_slice())
+            };
+            return Err(self.diagnose(e, u, bad.0, bad.1));
+        }
         Ok(Adjoint { value, x, u: w })
     }
 }

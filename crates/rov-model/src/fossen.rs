@@ -193,6 +193,20 @@ pub trait FossenModel<const N: usize> {
             + self.coriolis_added_jacobian(&nu_r)
             + self.damping_jacobian(&nu_r)
     }
+
+    /// [`FossenModel::velocity_forces`] and [`FossenModel::velocity_forces_jacobian`] at
+    /// the same point, in one call: the linearisation of every NMPC stage needs both, and a
+    /// closed form shares their set-up. Provided: the two methods.
+    fn velocity_forces_with_jacobian(
+        &self,
+        nu: &SVector<f64, N>,
+        nu_c: &SVector<f64, N>,
+    ) -> (SVector<f64, N>, SMatrix<f64, N, N>) {
+        (
+            self.velocity_forces(nu, nu_c),
+            self.velocity_forces_jacobian(nu, nu_c),
+        )
+    }
 }
 
 /// d(C(v) v)/dv for a matrix function C linear in v: column j is C(v) e_j + C(e_j) v.
@@ -213,39 +227,51 @@ fn linear_coriolis_jacobian<const N: usize>(
 }
 
 impl<V: FossenModel<N> + ?Sized, const N: usize> FossenModel<N> for &V {
+    #[inline]
     fn mass(&self) -> &SMatrix<f64, N, N> {
         (**self).mass()
     }
+    #[inline]
     fn mass_inverse(&self) -> &SMatrix<f64, N, N> {
         (**self).mass_inverse()
     }
+    #[inline]
     fn coriolis_rigid(&self, nu: &SVector<f64, N>) -> SMatrix<f64, N, N> {
         (**self).coriolis_rigid(nu)
     }
+    #[inline]
     fn coriolis_added(&self, nu_r: &SVector<f64, N>) -> SMatrix<f64, N, N> {
         (**self).coriolis_added(nu_r)
     }
+    #[inline]
     fn damping(&self, nu_r: &SVector<f64, N>) -> SMatrix<f64, N, N> {
         (**self).damping(nu_r)
     }
+    #[inline]
     fn restoring(&self, eta: &SVector<f64, N>) -> SVector<f64, N> {
         (**self).restoring(eta)
     }
+    #[inline]
     fn kinematics(&self, eta: &SVector<f64, N>) -> Result<SMatrix<f64, N, N>, CoreError> {
         (**self).kinematics(eta)
     }
+    #[inline]
     fn coriolis_rigid_jacobian(&self, nu: &SVector<f64, N>) -> SMatrix<f64, N, N> {
         (**self).coriolis_rigid_jacobian(nu)
     }
+    #[inline]
     fn coriolis_added_jacobian(&self, nu_r: &SVector<f64, N>) -> SMatrix<f64, N, N> {
         (**self).coriolis_added_jacobian(nu_r)
     }
+    #[inline]
     fn damping_jacobian(&self, nu_r: &SVector<f64, N>) -> SMatrix<f64, N, N> {
         (**self).damping_jacobian(nu_r)
     }
+    #[inline]
     fn restoring_jacobian(&self, eta: &SVector<f64, N>) -> SMatrix<f64, N, N> {
         (**self).restoring_jacobian(eta)
     }
+    #[inline]
     fn kinematics_jacobian(
         &self,
         eta: &SVector<f64, N>,
@@ -255,12 +281,15 @@ impl<V: FossenModel<N> + ?Sized, const N: usize> FossenModel<N> for &V {
     }
     // The provided methods are forwarded too, so that a model's closed forms (Rov5Dof's
     // velocity forces and their Jacobian) are used through a reference as well.
+    #[inline]
     fn coriolis(&self, nu: &SVector<f64, N>) -> SMatrix<f64, N, N> {
         (**self).coriolis(nu)
     }
+    #[inline]
     fn velocity_forces(&self, nu: &SVector<f64, N>, nu_c: &SVector<f64, N>) -> SVector<f64, N> {
         (**self).velocity_forces(nu, nu_c)
     }
+    #[inline]
     fn acceleration(
         &self,
         eta: &SVector<f64, N>,
@@ -270,6 +299,7 @@ impl<V: FossenModel<N> + ?Sized, const N: usize> FossenModel<N> for &V {
     ) -> Result<SVector<f64, N>, CoreError> {
         (**self).acceleration(eta, nu, nu_c, tau)
     }
+    #[inline]
     fn pose_rate(
         &self,
         eta: &SVector<f64, N>,
@@ -277,6 +307,7 @@ impl<V: FossenModel<N> + ?Sized, const N: usize> FossenModel<N> for &V {
     ) -> Result<SVector<f64, N>, CoreError> {
         (**self).pose_rate(eta, nu)
     }
+    #[inline]
     fn feed_forward(
         &self,
         eta: &SVector<f64, N>,
@@ -285,11 +316,20 @@ impl<V: FossenModel<N> + ?Sized, const N: usize> FossenModel<N> for &V {
     ) -> SVector<f64, N> {
         (**self).feed_forward(eta, nu, nu_c)
     }
+    #[inline]
     fn velocity_forces_jacobian(
         &self,
         nu: &SVector<f64, N>,
         nu_c: &SVector<f64, N>,
     ) -> SMatrix<f64, N, N> {
         (**self).velocity_forces_jacobian(nu, nu_c)
+    }
+    #[inline]
+    fn velocity_forces_with_jacobian(
+        &self,
+        nu: &SVector<f64, N>,
+        nu_c: &SVector<f64, N>,
+    ) -> (SVector<f64, N>, SMatrix<f64, N, N>) {
+        (**self).velocity_forces_with_jacobian(nu, nu_c)
     }
 }

@@ -274,6 +274,54 @@ pub struct Rov5Dof {
 }
 
 impl Rov5Dof {
+    /// h(nu, nu_c) = C_RB(nu) nu + C_A(nu_r) nu_r + D(nu_r) nu_r (eq. 6-10 multiplied out)
+    /// and, when `with_jacobian`, dh/dnu (zeros otherwise): the closed forms behind
+    /// [`FossenModel::velocity_forces`] and its Jacobian, sharing their set-up.
+    // Always inlined: its two results (30 numbers) were otherwise returned through memory
+    // with a `memcpy`, a tenth of an NMPC stage linearisation.
+    #[inline(always)]
+    fn velocity_forces_closed_form(
+        &self,
+        nu: &Vector5<f64>,
+        nu_c: &Vector5<f64>,
+        with_jacobian: bool,
+    ) -> (Vector5<f64>, Matrix5<f64>) {
+        let p = &self.params;
+        let m = p.mass;
+        let (u, v, w, q, r) = (nu[0], nu[1], nu[2], nu[3], nu[4]);
+        let nr = nu - nu_c;
+        let (ur, vr, wr, qr, rr) = (nr[0], nr[1], nr[2], nr[3], nr[4]);
+        let (xu, yv, zw) = (p.xu_dot, p.yv_dot, p.zw_dot);
+        let (dl, dn) = self.damping_coefficients();
+        let dn_abs = dn.component_mul(&nr.abs());
+        let rigid = Vector5::new(m * (w * q - v * r), m * u * r, -m * u * q, 0.0, 0.0);
+        let added = Vector5::new(
+            -zw * wr * qr + yv * vr * rr,
+            -xu * ur * rr,
+            xu * ur * qr,
+            (zw - xu) * ur * wr,
+            (xu - yv) * ur * vr,
+        );
+        let damping = (dl + dn_abs).component_mul(&nr);
+        let h = rigid + added + damping;
+        if !with_jacobian {
+            return (h, Matrix5::zeros());
+        }
+        #[rustfmt::skip]
+        let mut jac = Matrix5::new(
+            0.0,                    -m * r + yv * rr,  m * q - zw * qr,      m * w - zw * wr, -m * v + yv * vr,
+            m * r - xu * rr,        0.0,               0.0,                  0.0,             m * u - xu * ur,
+            -m * q + xu * qr,       0.0,               0.0,                  -m * u + xu * ur, 0.0,
+            (zw - xu) * wr,         0.0,               (zw - xu) * ur,       0.0,             0.0,
+            (xu - yv) * vr,         (xu - yv) * ur,    0.0,                  0.0,             0.0,
+        );
+        let d = dl + dn_abs * 2.0;
+        for i in 0..5 {
+            jac[(i, i)] += d[i];
+        }
+        (h, jac)
+    }
+
     /// Builds the model after [`Rov5DofParams::validate`].
     ///
     /// # Errors
@@ -305,6 +353,7 @@ impl Rov5Dof {
 
     /// The damping coefficients actually in use: (linear, quadratic), the latter zero when
     /// D_N is switched off.
+    #[inline]
     fn damping_coefficients(&self) -> (Vector5<f64>, Vector5<f64>) {
         let dl = Vector5::from(self.params.linear_damping);
         let dn = if self.params.nonlinear_damping {
@@ -413,50 +462,27 @@ impl FossenModel<5> for Rov5Dof {
     /// Closed form of C_RB(nu) nu + C_A(nu_r) nu_r + D(nu_r) nu_r (eq. 6-10 multiplied
     /// out; the generic method builds three 5x5 matrices and multiplies): the same values,
     /// a fraction of the work, on the hot path of every derivative.
+    #[inline]
     fn velocity_forces(&self, nu: &Vector5<f64>, nu_c: &Vector5<f64>) -> Vector5<f64> {
-        let p = &self.params;
-        let m = p.mass;
-        let (u, v, w, q, r) = (nu[0], nu[1], nu[2], nu[3], nu[4]);
-        let nr = nu - nu_c;
-        let (ur, vr, wr, qr, rr) = (nr[0], nr[1], nr[2], nr[3], nr[4]);
-        let (xu, yv, zw) = (p.xu_dot, p.yv_dot, p.zw_dot);
-        let (dl, dn) = self.damping_coefficients();
-        let rigid = Vector5::new(m * (w * q - v * r), m * u * r, -m * u * q, 0.0, 0.0);
-        let added = Vector5::new(
-            -zw * wr * qr + yv * vr * rr,
-            -xu * ur * rr,
-            xu * ur * qr,
-            (zw - xu) * ur * wr,
-            (xu - yv) * ur * vr,
-        );
-        let damping = (dl + dn.component_mul(&nr.abs())).component_mul(&nr);
-        rigid + added + damping
+        self.velocity_forces_closed_form(nu, nu_c, false).0
     }
 
     /// Closed form of d(C_RB(nu) nu + C_A(nu_r) nu_r + D(nu_r) nu_r)/dnu (the generic
     /// method evaluates C at N + 1 points); checked against finite differences and against
     /// the generic form in the tests.
+    #[inline]
     fn velocity_forces_jacobian(&self, nu: &Vector5<f64>, nu_c: &Vector5<f64>) -> Matrix5<f64> {
-        let p = &self.params;
-        let m = p.mass;
-        let (u, v, w, q, r) = (nu[0], nu[1], nu[2], nu[3], nu[4]);
-        let nr = nu - nu_c;
-        let (ur, vr, wr, qr, rr) = (nr[0], nr[1], nr[2], nr[3], nr[4]);
-        let (xu, yv, zw) = (p.xu_dot, p.yv_dot, p.zw_dot);
-        let (dl, dn) = self.damping_coefficients();
-        #[rustfmt::skip]
-        let mut jac = Matrix5::new(
-            0.0,                    -m * r + yv * rr,  m * q - zw * qr,      m * w - zw * wr, -m * v + yv * vr,
-            m * r - xu * rr,        0.0,               0.0,                  0.0,             m * u - xu * ur,
-            -m * q + xu * qr,       0.0,               0.0,                  -m * u + xu * ur, 0.0,
-            (zw - xu) * wr,         0.0,               (zw - xu) * ur,       0.0,             0.0,
-            (xu - yv) * vr,         (xu - yv) * ur,    0.0,                  0.0,             0.0,
-        );
-        let d = dl + dn.component_mul(&nr.abs()) * 2.0;
-        for i in 0..5 {
-            jac[(i, i)] += d[i];
-        }
-        jac
+        self.velocity_forces_closed_form(nu, nu_c, true).1
+    }
+
+    /// Both closed forms from one set-up.
+    #[inline]
+    fn velocity_forces_with_jacobian(
+        &self,
+        nu: &Vector5<f64>,
+        nu_c: &Vector5<f64>,
+    ) -> (Vector5<f64>, Matrix5<f64>) {
+        self.velocity_forces_closed_form(nu, nu_c, true)
     }
 
     /// d(D(nu) nu)/dnu = diag(d_L + 2 d_N |nu|) (the derivative of nu |nu| is 2 |nu|).

@@ -112,14 +112,15 @@ impl<const NX: usize, const NU: usize> OcpQp<NX, NU> {
     }
 
     /// Objective value of a trajectory.
+    #[inline]
     pub fn objective(&self, x: &[SVector<f64, NX>], u: &[SVector<f64, NU>]) -> f64 {
         let n = self.horizon();
         let mut j = 0.0;
         for k in 0..=n {
-            j += 0.5 * (x[k].transpose() * self.q[k] * x[k])[0] + self.qv[k].dot(&x[k]);
+            j += 0.5 * x[k].dot(&(self.q[k] * x[k])) + self.qv[k].dot(&x[k]);
         }
         for k in 0..n {
-            j += 0.5 * (u[k].transpose() * self.r[k] * u[k])[0] + self.rv[k].dot(&u[k]);
+            j += 0.5 * u[k].dot(&(self.r[k] * u[k])) + self.rv[k].dot(&u[k]);
         }
         j
     }
@@ -224,6 +225,7 @@ pub trait OcpQpSolver<const NX: usize, const NU: usize> {
 }
 
 /// Finiteness of the QP data every backend relies on.
+#[inline(always)]
 pub(crate) fn check_qp_data<const NX: usize, const NU: usize>(
     qp: &OcpQp<NX, NU>,
 ) -> Result<(), Error> {
