@@ -473,3 +473,83 @@ where
         self.integrate_with_jacobian(x, u, self.time_of(k))
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::{Matrix2, Matrix2x1, Vector1, Vector2};
+
+    /// A damped pendulum with a torque input: nonlinear in the state, so every chain-rule
+    /// product and every stage of the reverse sweep carries information.
+    struct Pendulum;
+    impl ContinuousDynamics<2, 1> for Pendulum {
+        fn derivative(
+            &self,
+            x: &Vector2<f64>,
+            u: &Vector1<f64>,
+            _t: f64,
+        ) -> Result<Vector2<f64>, Error> {
+            Ok(Vector2::new(
+                x[1],
+                -9.81 * x[0].sin() - 0.3 * x[1] * x[1].abs() + u[0],
+            ))
+        }
+    }
+    impl ContinuousJacobian<2, 1> for Pendulum {
+        fn jacobian(
+            &self,
+            x: &Vector2<f64>,
+            u: &Vector1<f64>,
+            t: f64,
+        ) -> Result<Linearization<2, 1>, Error> {
+            Ok(Linearization {
+                value: self.derivative(x, u, t)?,
+                a: Matrix2::new(0.0, 1.0, -9.81 * x[0].cos(), -0.6 * x[1].abs()),
+                b: Matrix2x1::new(0.0, 1.0),
+            })
+        }
+    }
+    impl ContinuousAdjoint<2, 1> for Pendulum {}
+
+    /// The AVX2 builds compute the same operations in the same order as the portable
+    /// code, so their results are bit-identical (not merely close).
+    #[test]
+    fn avx2_builds_are_bit_identical_to_the_portable_code() {
+        if !crate::avx2_fma() {
+            return; // Nothing to compare on this CPU: only the portable code runs.
+        }
+        let x = Vector2::new(0.7, -1.3);
+        let u = Vector1::new(0.4);
+        let lambda = Vector2::new(1.5, -0.25);
+        for substeps in [1, 3] {
+            let rk = Rk4::new(Pendulum, 0.2, substeps).unwrap();
+            #[cfg(all(feature = "std", target_arch = "x86_64"))]
+            #[allow(unsafe_code)]
+            // SAFETY: `avx2_fma` returned true above.
+            unsafe {
+                assert_eq!(
+                    rk.integrate_avx2(&x, &u, 0.1).unwrap(),
+                    rk.integrate_portable(&x, &u, 0.1).unwrap()
+                );
+                let (fast, plain) = (
+                    rk.integrate_with_jacobian_avx2(&x, &u, 0.1).unwrap(),
+                    rk.integrate_with_jacobian_portable(&x, &u, 0.1).unwrap(),
+                );
+                assert_eq!(
+                    (fast.value, fast.a, fast.b),
+                    (plain.value, plain.a, plain.b)
+                );
+                let (fast, plain) = (
+                    rk.integrate_with_adjoint_avx2(&x, &u, 0.1, &lambda)
+                        .unwrap(),
+                    rk.integrate_with_adjoint_portable(&x, &u, 0.1, &lambda)
+                        .unwrap(),
+                );
+                assert_eq!(
+                    (fast.value, fast.x, fast.u),
+                    (plain.value, plain.x, plain.u)
+                );
+            }
+        }
+    }
+}

@@ -331,3 +331,39 @@ fn policies_compose_by_reference_and_box() {
     assert_eq!(boxed.act(&0.0, &1.0).unwrap(), 3.0);
     boxed.reset();
 }
+
+proptest! {
+    /// The branch-free finiteness test agrees with the element-wise one, for any length
+    /// and any position of a NaN or infinity.
+    #[test]
+    fn all_finite_agrees_with_is_finite(
+        mut values in prop::collection::vec(-1e300f64..1e300, 0..40),
+        bad in prop::option::of((0usize..40, prop::sample::select(vec![f64::NAN, f64::INFINITY, f64::NEG_INFINITY]))),
+    ) {
+        if let Some((i, v)) = bad
+            && !values.is_empty()
+        {
+            let i = i % values.len();
+            values[i] = v;
+        }
+        let expected = values.iter().all(|v| v.is_finite());
+        prop_assert_eq!(control_core::all_finite(&values), expected);
+        prop_assert_eq!(control_core::check_finite("v", &values).is_ok(), expected);
+    }
+
+    /// The small-product kernels equal nalgebra's products (to rounding: the order of
+    /// the sums may differ).
+    #[test]
+    fn kernels_equal_nalgebra_products(seed in any::<u64>()) {
+        let mut g = control_core::rng::SplitMix64::new(seed);
+        let a = SMatrix::<f64, 5, 3>::from_fn(|_, _| g.uniform_in(-2.0, 2.0));
+        let b = SMatrix::<f64, 3, 4>::from_fn(|_, _| g.uniform_in(-2.0, 2.0));
+        let c0 = SMatrix::<f64, 5, 4>::from_fn(|_, _| g.uniform_in(-2.0, 2.0));
+        let d = SMatrix::<f64, 5, 4>::from_fn(|_, _| g.uniform_in(-2.0, 2.0));
+        assert_relative_eq!(control_core::kernels::mul(&a, &b), a * b, epsilon = 1e-14);
+        assert_relative_eq!(control_core::kernels::tr_mul(&a, &d), a.transpose() * d, epsilon = 1e-14);
+        let mut c = c0;
+        control_core::kernels::gemm_acc(&mut c, -0.7, &a, &b);
+        assert_relative_eq!(c, c0 + a * b * -0.7, epsilon = 1e-14);
+    }
+}

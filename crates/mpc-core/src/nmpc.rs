@@ -360,6 +360,7 @@ where
         self.last = None;
     }
 
+    #[inline]
     fn initial_guess(
         &mut self,
         x0: &SVector<f64, NX>,
@@ -390,6 +391,7 @@ where
     }
 
     /// Objective of the current iterate against `r`.
+    #[inline]
     fn cost(&self, r: &Reference<NX, NU>) -> f64 {
         let s = &self.settings;
         let n = s.horizon;
@@ -404,6 +406,7 @@ where
     }
 
     /// Largest violation of inputs, state box and terminal set by the current iterate.
+    #[inline]
     fn path_violation(&self, r: &Reference<NX, NU>) -> f64 {
         let n = self.settings.horizon;
         let mut v: f64 = 0.0;
@@ -426,6 +429,7 @@ where
 
     /// Linearises every stage at the current iterate and fills the QP in the step variables.
     /// Returns the largest dynamics defect of the iterate.
+    #[inline]
     fn build_qp(
         &mut self,
         x0: &SVector<f64, NX>,
@@ -479,6 +483,37 @@ where
     /// # Allocation
     /// None in this layer after the first call; see the type-level notes on the backend.
     pub fn solve(
+        &mut self,
+        x0: &SVector<f64, NX>,
+        k0: usize,
+        r: &Reference<NX, NU>,
+    ) -> Result<SolveInfo, Error> {
+        #[cfg(target_arch = "x86_64")]
+        {
+            if control_core::avx2_fma() {
+                #[allow(unsafe_code)]
+                // SAFETY: the CPU reported AVX2 and FMA (`control_core::avx2_fma`).
+                return unsafe { self.solve_avx2(x0, k0, r) };
+            }
+        }
+        self.solve_portable(x0, k0, r)
+    }
+
+    /// The SQP loop compiled for AVX2 + FMA (the same operations in the same order, so
+    /// the same results; see `control_core::avx2_fma`).
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma")]
+    fn solve_avx2(
+        &mut self,
+        x0: &SVector<f64, NX>,
+        k0: usize,
+        r: &Reference<NX, NU>,
+    ) -> Result<SolveInfo, Error> {
+        self.solve_portable(x0, k0, r)
+    }
+
+    #[inline(always)]
+    fn solve_portable(
         &mut self,
         x0: &SVector<f64, NX>,
         k0: usize,

@@ -256,8 +256,8 @@ struct Workspace<const NX: usize, const NU: usize> {
     kk: Vec<SMatrix<f64, NU, NX>>,
     kff: Vec<SVector<f64, NU>>,
     bpa: Vec<SMatrix<f64, NU, NX>>,
-    /// Cholesky factors of R~ + B^T P B per stage (None before the first factorisation).
-    chol: Vec<Option<Llt<NU>>>,
+    /// L D L^T factors of R~ + B^T P B per stage (None before the first factorisation).
+    chol: Vec<Option<Ldl<NU>>>,
     /// Input rows, stage-major (k * faces + i).
     input: Block,
     /// Upper box sides of x_{k+1}, stage-major (k * NX + j).
@@ -564,30 +564,41 @@ impl<const NX: usize, const NU: usize> Workspace<NX, NU> {
         for k in (0..n).rev() {
             let a = &qp.a[k];
             let b = &qp.b[k];
-            let p = self.pm[k + 1];
-            let pb = mul(&p, b);
+            let p = &self.pm[k + 1];
+            let pb = mul(p, b);
             let re = qp.r[k] + tr_mul(b, &pb);
-            let bpa = tr_mul(&pb, a);
-            // Gradient of V_{k+1} at the affine part of the dynamics.
-            let v = mul(&p, &qp.c[k]) + self.pv[k + 1];
             let Some(chol) = regularised_cholesky(re) else {
                 return Err(Error::QpFailed {
                     status: "Riccati recursion: R + B^T P B is not positive definite".to_string(),
                     iterations: 0,
                 });
             };
-            let g = qp.rv[k] + tr_mul(b, &v);
-            // With R~ = L L^T: Y = L^-1 B^T P A and z = L^-1 g give the gain and offset
-            // u = -L^-T (Y x + z) and the update P = Q + A^T P A - Y^T Y (no N x N
-            // back substitution for a gain matrix: the forward pass solves per vector).
-            let y = chol.forward(&bpa);
-            let z = chol.forward(&g);
-            if k > 0 {
-                let pa = mul(&p, a);
-                let pn = qp.q[k] + tr_mul(a, &pa) - tr_mul(&y, &y);
-                self.pm[k] = (pn + pn.transpose()) * 0.5;
-                self.pv[k] = qp.qv[k] + tr_mul(a, &v) - tr_mul(&y, &z);
+            if k == 0 {
+                // Only u_0 is needed: minimise 1/2 u^T R u + r^T u + V_1(A x_0 + B u + c)
+                // directly (no gain matrix at the first stage).
+                let w = mul(a, &qp.x0) + qp.c[0];
+                let v = mul(p, &w) + self.pv[1];
+                let g = qp.rv[0] + tr_mul(b, &v);
+                self.kk[0] = SMatrix::zeros();
+                self.kff[0] = chol.forward(&g);
+                self.chol[0] = Some(chol);
+                break;
             }
+            let bpa = tr_mul(&pb, a);
+            // Gradient of V_{k+1} at the affine part of the dynamics.
+            let v = mul(p, &qp.c[k]) + self.pv[k + 1];
+            let g = qp.rv[k] + tr_mul(b, &v);
+            // With R~ = L D L^T: Y = L^-1 B^T P A and z = L^-1 g give the gain and offset
+            // u = -L^-T D^-1 (Y x + z) and the update P = Q + A^T P A - Y^T D^-1 Y (no
+            // N x N back substitution for a gain matrix: the forward pass solves per
+            // vector).
+            let y = chol.forward(&bpa);
+            let yd = chol.scale(&y);
+            let z = chol.forward(&g);
+            let pa = mul(p, a);
+            let pn = qp.q[k] + tr_mul(a, &pa) - tr_mul(&y, &yd);
+            self.pm[k] = (pn + pn.transpose()) * 0.5;
+            self.pv[k] = qp.qv[k] + tr_mul(a, &v) - tr_mul(&yd, &z);
             self.kk[k] = y;
             self.kff[k] = z;
             self.chol[k] = Some(chol);
@@ -600,7 +611,7 @@ impl<const NX: usize, const NU: usize> Workspace<NX, NU> {
                     iterations: 0,
                 });
             };
-            self.u[k] = -chol.backward(&(mul(&self.kk[k], &self.x[k]) + self.kff[k]));
+            self.u[k] = -chol.backward(&chol.scale(&(mul(&self.kk[k], &self.x[k]) + self.kff[k])));
             self.x[k + 1] = mul(&qp.a[k], &self.x[k]) + mul(&qp.b[k], &self.u[k]) + qp.c[k];
         }
         // Multipliers by the adjoint recursion of the state stationarity (as `solve_rhs`).
@@ -790,45 +801,48 @@ impl<const NX: usize, const NU: usize> RiccatiOcpSolver<NX, NU> {
     }
 }
 
-/// The Cholesky factor L L^T of a small symmetric positive-definite matrix, with the
-/// reciprocals of its diagonal (every solve multiplies by them instead of dividing).
-/// Fixed-size loops that the compiler unrolls; nalgebra's general factorisation and
-/// triangular solves were a quarter of the Riccati QP's time at 5 x 5.
+/// The factorisation L D L^T (L unit lower triangular, D diagonal and positive) of a small
+/// symmetric positive-definite matrix, with the reciprocals of D. Without square roots
+/// the pivots form a chain of one division each (a Cholesky factor needs a square root
+/// and a division per pivot, in sequence: 80 ns against 49 ns for the 5 x 5 factorisation
+/// with a five-column solve in the AVX2 build). Fixed-size loops the compiler unrolls;
+/// nalgebra's general factorisation and triangular solves were a quarter of the Riccati
+/// QP's time at 5 x 5.
 #[derive(Debug, Clone, Copy)]
-struct Llt<const N: usize> {
-    /// L in the lower triangle (the strict upper triangle is not used).
+struct Ldl<const N: usize> {
+    /// L below the diagonal (the diagonal is 1; the rest of the storage is not used).
     l: SMatrix<f64, N, N>,
-    inv_diag: SVector<f64, N>,
+    inv_d: SVector<f64, N>,
 }
 
-impl<const N: usize> Llt<N> {
+impl<const N: usize> Ldl<N> {
     /// Factors `a` (its lower triangle is read); None unless every pivot is positive and
     /// finite (not positive definite to working precision, or NaN data).
     #[inline(always)]
     fn new(a: &SMatrix<f64, N, N>) -> Option<Self> {
         let mut l = *a;
-        let mut inv_diag = SVector::<f64, N>::zeros();
+        let mut d = SVector::<f64, N>::zeros();
+        let mut inv_d = SVector::<f64, N>::zeros();
         for j in 0..N {
-            let mut d = l[(j, j)];
+            let mut dj = l[(j, j)];
             for k in 0..j {
-                d -= l[(j, k)] * l[(j, k)];
+                dj -= l[(j, k)] * l[(j, k)] * d[k];
             }
-            if !(d > 0.0 && d.is_finite()) {
+            if !(dj > 0.0 && dj.is_finite()) {
                 return None;
             }
-            let ljj = d.sqrt();
-            let inv = 1.0 / ljj;
-            l[(j, j)] = ljj;
-            inv_diag[j] = inv;
+            let inv = 1.0 / dj;
+            d[j] = dj;
+            inv_d[j] = inv;
             for i in j + 1..N {
                 let mut v = l[(i, j)];
                 for k in 0..j {
-                    v -= l[(i, k)] * l[(j, k)];
+                    v -= l[(i, k)] * l[(j, k)] * d[k];
                 }
                 l[(i, j)] = v * inv;
             }
         }
-        Some(Self { l, inv_diag })
+        Some(Self { l, inv_d })
     }
 
     /// L^-1 B by forward substitution in column (axpy) form: each step updates a
@@ -839,14 +853,19 @@ impl<const N: usize> Llt<N> {
         let mut x = *b;
         for c in 0..C {
             for j in 0..N {
-                let xj = x[(j, c)] * self.inv_diag[j];
-                x[(j, c)] = xj;
+                let xj = x[(j, c)];
                 for i in j + 1..N {
                     x[(i, c)] -= l[(i, j)] * xj;
                 }
             }
         }
         x
+    }
+
+    /// D^-1 Y (rows scaled).
+    #[inline(always)]
+    fn scale<const C: usize>(&self, y: &SMatrix<f64, N, C>) -> SMatrix<f64, N, C> {
+        SMatrix::from_fn(|i, c| y[(i, c)] * self.inv_d[i])
     }
 
     /// L^-T Y by back substitution.
@@ -860,34 +879,34 @@ impl<const N: usize> Llt<N> {
                 for j in i + 1..N {
                     s -= l[(j, i)] * x[(j, c)];
                 }
-                x[(i, c)] = s * self.inv_diag[i];
+                x[(i, c)] = s;
             }
         }
         x
     }
 
-    /// Solves L L^T X = B.
+    /// Solves L D L^T X = B.
     #[inline(always)]
     fn solve<const C: usize>(&self, b: &SMatrix<f64, N, C>) -> SMatrix<f64, N, C> {
-        self.backward(&self.forward(b))
+        self.backward(&self.scale(&self.forward(b)))
     }
 }
 
-/// Cholesky factor of R + B^T P B, which is positive definite in exact arithmetic (R is).
+/// L D L^T factor of R + B^T P B, which is positive definite in exact arithmetic (R is).
 /// With barrier weights of 1e15 and more next to O(1) entries, rounding can leave it
 /// numerically indefinite; then a diagonal shift of 1e-14, 1e-12, ... 1e-8 times its
 /// largest diagonal entry is added (static regularisation: it perturbs only the Newton
 /// step, and the residuals are evaluated exactly, so the iteration still converges to the
 /// unperturbed optimum).
 #[inline(always)]
-fn regularised_cholesky<const NU: usize>(re: SMatrix<f64, NU, NU>) -> Option<Llt<NU>> {
-    if let Some(c) = Llt::new(&re) {
+fn regularised_cholesky<const NU: usize>(re: SMatrix<f64, NU, NU>) -> Option<Ldl<NU>> {
+    if let Some(c) = Ldl::new(&re) {
         return Some(c);
     }
     let scale = re.diagonal().amax();
     [1e-14, 1e-12, 1e-10, 1e-8]
         .iter()
-        .find_map(|eps| Llt::new(&(re + SMatrix::identity() * (eps * scale))))
+        .find_map(|eps| Ldl::new(&(re + SMatrix::identity() * (eps * scale))))
 }
 
 /// Largest |entry| over a list of vectors.
@@ -1116,5 +1135,82 @@ impl<const NX: usize, const NU: usize> RiccatiOcpSolver<NX, NU> {
             objective: qp.objective(&ws.x, &ws.u),
             time: start.elapsed(),
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::qp::OcpStructure;
+
+    /// A QP whose input box is active at the first stages (the interior point runs) or
+    /// inactive (the unconstrained pass answers), depending on `bound`.
+    fn qp(bound: f64) -> OcpQp<2, 1> {
+        let n = 4;
+        let mut qp = OcpQp::<2, 1>::new(OcpStructure {
+            horizon: n,
+            input_faces: 2,
+            state_box: [false; 2],
+            rate_limits: false,
+            terminal_ellipsoid: false,
+            soft_state_box: false,
+        });
+        qp.x0 = SVector::from([1.0, -0.5]);
+        qp.input_normals = vec![SVector::from([1.0]), SVector::from([-1.0])];
+        for k in 0..n {
+            qp.a[k] = SMatrix::<f64, 2, 2>::new(1.0, 0.1 + 0.01 * k as f64, -0.05, 0.98);
+            qp.b[k] = SMatrix::<f64, 2, 1>::new(0.005, 0.1);
+            qp.c[k] = SVector::from([0.001 * k as f64, -0.002]);
+            qp.r[k] = SMatrix::identity() * 0.1;
+            qp.rv[k] = SVector::from([0.01]);
+            qp.input_bounds[2 * k] = bound;
+            qp.input_bounds[2 * k + 1] = bound;
+        }
+        for k in 0..=n {
+            qp.q[k] = SMatrix::<f64, 2, 2>::new(2.0, 0.3, 0.3, 1.0);
+            qp.qv[k] = SVector::from([0.1, -0.2]);
+        }
+        qp
+    }
+
+    /// The AVX2 build of the solve computes the same operations in the same order as the
+    /// portable one: bit-identical iterates, on both the unconstrained and the
+    /// interior-point path.
+    #[test]
+    fn avx2_build_is_bit_identical_to_the_portable_code() {
+        if !control_core::avx2_fma() {
+            return; // Only the portable code runs on this CPU.
+        }
+        for bound in [100.0, 0.02] {
+            let qp = qp(bound);
+            let mut fast = RiccatiOcpSolver::<2, 1>::new(RiccatiSettings::default()).unwrap();
+            let mut plain = fast.clone();
+            let (mut a, mut b) = (OcpSolution::new(4), OcpSolution::new(4));
+            #[cfg(target_arch = "x86_64")]
+            #[allow(unsafe_code)]
+            // SAFETY: `avx2_fma` returned true above.
+            let ia = unsafe { fast.solve_avx2(&qp, &mut a).unwrap() };
+            let ib = plain.solve_portable(&qp, &mut b).unwrap();
+            assert_eq!(ia.iterations, ib.iterations);
+            assert_eq!(bound < 1.0, ia.iterations > 1, "the path this case is for");
+            assert_eq!(
+                (a.x, a.u, a.dynamics_multipliers),
+                (b.x, b.u, b.dynamics_multipliers)
+            );
+            assert_eq!(ia.objective, ib.objective);
+        }
+    }
+
+    /// The L D L^T factorisation solves its system to rounding, and refuses an indefinite
+    /// or NaN matrix.
+    #[test]
+    fn ldl_solves_and_refuses_indefinite_matrices() {
+        let m = SMatrix::<f64, 3, 3>::new(4.0, 1.0, 0.5, 1.0, 3.0, -0.2, 0.5, -0.2, 2.0);
+        let b = SMatrix::<f64, 3, 2>::new(1.0, 0.0, -2.0, 1.0, 0.5, 3.0);
+        let x = Ldl::new(&m).unwrap().solve(&b);
+        assert!((m * x - b).amax() < 1e-14);
+        let indefinite = SMatrix::<f64, 2, 2>::new(1.0, 2.0, 2.0, 1.0);
+        assert!(Ldl::new(&indefinite).is_none());
+        assert!(Ldl::new(&SMatrix::<f64, 2, 2>::new(f64::NAN, 0.0, 0.0, 1.0)).is_none());
     }
 }

@@ -359,3 +359,117 @@ fn the_riccati_method_alone_solves_nearly_every_random_instance() {
     assert!(solved >= 597, "{solved} of 600");
     assert_same_optimum(&random_qp(9265119554446835237, 8, true, 1.0), 1.0);
 }
+
+/// The unconstrained-first pass against the dense KKT system of the same equality-
+/// constrained QP (no inequalities), solved by nalgebra's LU: states, inputs, dynamics
+/// multipliers and objective, on random instances of several horizons.
+#[test]
+fn unconstrained_pass_solves_the_dense_kkt_system() {
+    use nalgebra::{DMatrix, DVector};
+    for (seed, n) in [(1u64, 1usize), (2, 3), (3, 6), (4, 9)] {
+        let mut qp = random_qp(seed, n, false, 1.0);
+        // No inequalities: the QP is its equality-constrained part.
+        let mut plain = OcpQp::<NX, NU>::new(OcpStructure {
+            horizon: n,
+            input_faces: 0,
+            state_box: [false; NX],
+            rate_limits: false,
+            terminal_ellipsoid: false,
+            soft_state_box: false,
+        });
+        plain.x0 = qp.x0;
+        plain.a = std::mem::take(&mut qp.a);
+        plain.b = std::mem::take(&mut qp.b);
+        plain.c = std::mem::take(&mut qp.c);
+        plain.q = std::mem::take(&mut qp.q);
+        plain.qv = std::mem::take(&mut qp.qv);
+        plain.r = std::mem::take(&mut qp.r);
+        plain.rv = std::mem::take(&mut qp.rv);
+        let mut rs = RiccatiOcpSolver::new(RiccatiSettings::default()).unwrap();
+        let mut sol = OcpSolution::new(n);
+        let info = rs.solve(&plain, &mut sol).unwrap();
+        assert_eq!((info.status, info.iterations), (QpStatus::Solved, 1));
+
+        // z = [x_0 .. x_N, u_0 .. u_{N-1}], equality rows x_0 = x_init and
+        // x_{k+1} - A x_k - B u_k = c_k; KKT [H E^T; E 0] [z; y] = [-g; e].
+        let nz = (n + 1) * NX + n * NU;
+        let ne = (n + 1) * NX;
+        let (xi, ui) = (|k: usize| k * NX, |k: usize| (n + 1) * NX + k * NU);
+        let mut kkt = DMatrix::<f64>::zeros(nz + ne, nz + ne);
+        let mut rhs = DVector::<f64>::zeros(nz + ne);
+        for k in 0..=n {
+            kkt.view_mut((xi(k), xi(k)), (NX, NX))
+                .copy_from(&plain.q[k]);
+            rhs.rows_mut(xi(k), NX).copy_from(&(-plain.qv[k]));
+        }
+        for k in 0..n {
+            kkt.view_mut((ui(k), ui(k)), (NU, NU))
+                .copy_from(&plain.r[k]);
+            rhs.rows_mut(ui(k), NU).copy_from(&(-plain.rv[k]));
+        }
+        let mut put = |row: usize, col: usize, m: DMatrix<f64>| {
+            kkt.view_mut((nz + row, col), m.shape()).copy_from(&m);
+            kkt.view_mut((col, nz + row), (m.ncols(), m.nrows()))
+                .copy_from(&m.transpose());
+        };
+        put(0, xi(0), DMatrix::identity(NX, NX));
+        for k in 0..n {
+            let row = (k + 1) * NX;
+            put(row, xi(k + 1), DMatrix::identity(NX, NX));
+            put(
+                row,
+                xi(k),
+                -DMatrix::from_column_slice(NX, NX, plain.a[k].as_slice()),
+            );
+            put(
+                row,
+                ui(k),
+                -DMatrix::from_column_slice(NX, NU, plain.b[k].as_slice()),
+            );
+        }
+        rhs.rows_mut(nz, NX).copy_from(&plain.x0);
+        for k in 0..n {
+            rhs.rows_mut(nz + (k + 1) * NX, NX).copy_from(&plain.c[k]);
+        }
+        let z = kkt.lu().solve(&rhs).expect("the KKT matrix is nonsingular");
+        for k in 0..=n {
+            assert_relative_eq!(
+                sol.x[k],
+                z.fixed_rows::<NX>(xi(k)).into_owned(),
+                epsilon = 1e-9,
+                max_relative = 1e-9
+            );
+        }
+        for k in 0..n {
+            assert_relative_eq!(
+                sol.u[k],
+                z.fixed_rows::<NU>(ui(k)).into_owned(),
+                epsilon = 1e-9,
+                max_relative = 1e-9
+            );
+        }
+        // Multipliers of the equality rows: the solution reports clarabel's sign, which is
+        // that of rows written x+ - A x - B u = c (the KKT's y up to the sign of H z + g).
+        for k in 0..=n {
+            let y = z.fixed_rows::<NX>(nz + k * NX).into_owned();
+            let scale = 1.0 + y.amax();
+            assert!(
+                (sol.dynamics_multipliers[k] + y).amax() < 1e-8 * scale
+                    || (sol.dynamics_multipliers[k] - y).amax() < 1e-8 * scale,
+                "multiplier {k}: {} vs {}",
+                sol.dynamics_multipliers[k],
+                y
+            );
+        }
+        assert_relative_eq!(
+            info.objective,
+            plain.objective(&sol.x, &sol.u),
+            epsilon = 1e-12
+        );
+        assert!(
+            sol.stationarity < 1e-9 * (1.0 + z.amax()),
+            "{}",
+            sol.stationarity
+        );
+    }
+}

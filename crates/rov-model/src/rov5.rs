@@ -462,7 +462,7 @@ impl FossenModel<5> for Rov5Dof {
     /// Closed form of C_RB(nu) nu + C_A(nu_r) nu_r + D(nu_r) nu_r (eq. 6-10 multiplied
     /// out; the generic method builds three 5x5 matrices and multiplies): the same values,
     /// a fraction of the work, on the hot path of every derivative.
-    #[inline]
+    #[inline(always)]
     fn velocity_forces(&self, nu: &Vector5<f64>, nu_c: &Vector5<f64>) -> Vector5<f64> {
         self.velocity_forces_closed_form(nu, nu_c, false).0
     }
@@ -470,13 +470,13 @@ impl FossenModel<5> for Rov5Dof {
     /// Closed form of d(C_RB(nu) nu + C_A(nu_r) nu_r + D(nu_r) nu_r)/dnu (the generic
     /// method evaluates C at N + 1 points); checked against finite differences and against
     /// the generic form in the tests.
-    #[inline]
+    #[inline(always)]
     fn velocity_forces_jacobian(&self, nu: &Vector5<f64>, nu_c: &Vector5<f64>) -> Matrix5<f64> {
         self.velocity_forces_closed_form(nu, nu_c, true).1
     }
 
     /// Both closed forms from one set-up.
-    #[inline]
+    #[inline(always)]
     fn velocity_forces_with_jacobian(
         &self,
         nu: &Vector5<f64>,

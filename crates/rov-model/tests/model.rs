@@ -2,8 +2,8 @@
 
 use approx::assert_relative_eq;
 use control_core::{
-    ContinuousDynamics, ContinuousJacobian, DiscreteDynamics, Error as CoreError, Linearize, Rk4,
-    finite_difference_continuous,
+    ContinuousAdjoint, ContinuousDynamics, ContinuousJacobian, DiscreteDynamics,
+    Error as CoreError, Linearize, Rk4, finite_difference_continuous,
 };
 use nalgebra::{Matrix5, SVector, Vector5};
 use proptest::prelude::*;
@@ -111,14 +111,25 @@ proptest! {
     fn analytic_error_jacobian_equals_finite_differences(
         e in velocity(), nu_d in velocity(), eta in pose(), dtau in prop::array::uniform5(-500.0f64..500.0)
     ) {
-        let rov = Rov5Dof::paper_com_shift();
-        let err = VelocityErrorDynamics::new(&rov, nu_d, eta).unwrap()
-            .with_current(Vector5::new(0.1, -0.05, 0.02, 0.0, 0.0)).unwrap();
-        let dtau = vec5(dtau);
-        let exact = err.jacobian(&e, &dtau, 0.0).unwrap();
-        let fd = finite_difference_continuous(&err, &e, &dtau, 0.0).unwrap();
-        prop_assert!((exact.a - fd.a).amax() < 1e-7 * (1.0 + fd.a.amax()));
-        prop_assert!((exact.b - fd.b).amax() < 1e-10);
+        // The CoM-shifted vehicle has a full M^-1 (the dense product); the paper's has a
+        // diagonal one (the row-scaling path): both against finite differences.
+        for rov in [Rov5Dof::paper_com_shift(), Rov5Dof::paper()] {
+            let err = VelocityErrorDynamics::new(&rov, nu_d, eta).unwrap()
+                .with_current(Vector5::new(0.1, -0.05, 0.02, 0.0, 0.0)).unwrap();
+            let dtau = vec5(dtau);
+            let exact = err.jacobian(&e, &dtau, 0.0).unwrap();
+            let fd = finite_difference_continuous(&err, &e, &dtau, 0.0).unwrap();
+            prop_assert!((exact.a - fd.a).amax() < 1e-7 * (1.0 + fd.a.amax()));
+            prop_assert!((exact.b - fd.b).amax() < 1e-10);
+            // The Jacobian's value is the derivative, and the fused closed form is the two
+            // separate ones.
+            prop_assert_eq!(exact.value, err.derivative(&e, &dtau, 0.0).unwrap());
+            let nu = e + nu_d;
+            let nu_c = Vector5::new(0.1, -0.05, 0.02, 0.0, 0.0);
+            let (h, dh) = rov.velocity_forces_with_jacobian(&nu, &nu_c);
+            prop_assert_eq!(h, rov.velocity_forces(&nu, &nu_c));
+            prop_assert_eq!(dh, rov.velocity_forces_jacobian(&nu, &nu_c));
+        }
     }
 
     #[test]
@@ -448,6 +459,31 @@ fn non_finite_inputs_are_errors() {
             .is_err()
     );
     assert!(VelocityErrorDynamics::new(&rov, nan, z).is_err());
+    // The error dynamics check their inputs through their outputs and then name them.
+    let err = VelocityErrorDynamics::new(&rov, z, z).unwrap();
+    let lambda = Vector5::repeat(1.0);
+    for (e, u, what) in [(nan, z, "error e"), (z, nan, "input u")] {
+        let named = |r: Result<(), CoreError>| matches!(r, Err(CoreError::NonFinite { what: w, index: 1, .. }) if w == what);
+        assert!(named(err.derivative(&e, &u, 0.0).map(|_| ())), "{what}");
+        assert!(named(err.jacobian(&e, &u, 0.0).map(|_| ())), "{what}");
+        assert!(
+            named(err.derivative_adjoint(&e, &u, 0.0, &lambda).map(|_| ())),
+            "{what}"
+        );
+    }
+    // Finite inputs whose forces overflow: the result is named.
+    let huge = Vector5::new(1e200, 0.0, 0.0, 0.0, 0.0);
+    assert!(matches!(
+        err.derivative(&huge, &z, 0.0),
+        Err(CoreError::NonFinite {
+            what: "acceleration nu_dot",
+            ..
+        })
+    ));
+    assert!(matches!(
+        err.jacobian(&huge, &z, 0.0),
+        Err(CoreError::NonFinite { .. })
+    ));
     assert!(
         VelocityErrorDynamics::new(&rov, z, z)
             .unwrap()
