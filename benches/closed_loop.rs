@@ -33,6 +33,40 @@ fn bench_closed_loop(c: &mut Criterion) {
             b.iter(|| run(black_box(m), &sc, Some(&dnn), &rti).unwrap())
         });
     }
+    // The loop alone: the design (terminal-set synthesis) made once and a fresh controller
+    // built from it outside the timer for every run, so only the 800 samples are timed.
+    for (name, mode) in [
+        ("DNN+ENMPC, loop only", mpc_core::SqpMode::Full),
+        (
+            "DNN+ENMPC, loop only (inner RTI)",
+            mpc_core::SqpMode::RealTimeIteration,
+        ),
+    ] {
+        let mut settings = dual_loop::vehicle::DualLoopSettings::paper();
+        settings.inner_mode = mode;
+        let design =
+            rov_paper::controllers::design_for(rov_model::Rov5Dof::paper(), settings).unwrap();
+        group.bench_function(name, |b| {
+            b.iter_batched(
+                || {
+                    design
+                        .enmpc_loop(dual_loop::vehicle::Outer::dnn(dnn.clone()))
+                        .unwrap()
+                },
+                |mut policy| {
+                    rov_paper::experiment::simulate(
+                        &sc,
+                        sc.samples,
+                        &mut policy,
+                        &mut dual_loop::NoDisturbance,
+                        |_| true,
+                    )
+                    .unwrap()
+                },
+                criterion::BatchSize::LargeInput,
+            )
+        });
+    }
     group.finish();
 }
 

@@ -141,12 +141,14 @@ impl<const N: usize> Polytope<N> {
     }
 
     /// Iterates over (a_i, h_i).
+    #[inline]
     pub fn faces(&self) -> impl Iterator<Item = (&SVector<f64, N>, f64)> + '_ {
         self.normals.iter().zip(self.bounds.iter().copied())
     }
 
     /// min_i (h_i - a_i^T z): positive strictly inside, zero on the boundary, negative outside
     /// (then its magnitude is the worst violation).
+    #[inline]
     pub fn margin(&self, z: &SVector<f64, N>) -> f64 {
         self.faces()
             .map(|(a, h)| h - a.dot(z))

@@ -202,6 +202,10 @@ pub struct Nmpc<M, const NX: usize, const NU: usize, S = OcpSolver<NX, NU>> {
     ubar: Vec<SVector<f64, NU>>,
     best_x: Vec<SVector<f64, NX>>,
     best_u: Vec<SVector<f64, NU>>,
+    /// The iterate before the last step: its merit is only evaluated when the SQP goes on
+    /// (a converged first iteration never needs it).
+    prev_x: Vec<SVector<f64, NX>>,
+    prev_u: Vec<SVector<f64, NU>>,
     has_solution: bool,
     k: usize,
     last: Option<SolveInfo>,
@@ -295,6 +299,8 @@ where
             ubar: vec![SVector::zeros(); n],
             best_x: vec![SVector::zeros(); n + 1],
             best_u: vec![SVector::zeros(); n],
+            prev_x: vec![SVector::zeros(); n + 1],
+            prev_u: vec![SVector::zeros(); n],
             has_solution: false,
             k: 0,
             last: None,
@@ -393,35 +399,57 @@ where
     /// Objective of the current iterate against `r`.
     #[inline]
     fn cost(&self, r: &Reference<NX, NU>) -> f64 {
+        self.cost_of(&self.xbar, &self.ubar, r)
+    }
+
+    /// Objective of a trajectory against `r`.
+    #[inline]
+    fn cost_of(
+        &self,
+        x: &[SVector<f64, NX>],
+        u: &[SVector<f64, NU>],
+        r: &Reference<NX, NU>,
+    ) -> f64 {
         let s = &self.settings;
         let n = s.horizon;
         let mut j = 0.0;
         for k in 0..n {
-            let dx = self.xbar[k] - r.x[k];
-            let du = self.ubar[k] - r.u[k];
-            j += (dx.transpose() * s.q * dx)[0] + (du.transpose() * s.r * du)[0];
+            let dx = x[k] - r.x[k];
+            let du = u[k] - r.u[k];
+            j += dx.dot(&(s.q * dx)) + du.dot(&(s.r * du));
         }
-        let dx = self.xbar[n] - r.x[n];
-        j + (dx.transpose() * s.p * dx)[0]
+        let dx = x[n] - r.x[n];
+        j + dx.dot(&(s.p * dx))
     }
 
     /// Largest violation of inputs, state box and terminal set by the current iterate.
     #[inline]
     fn path_violation(&self, r: &Reference<NX, NU>) -> f64 {
+        self.path_violation_of(&self.xbar, &self.ubar, r)
+    }
+
+    /// Largest violation of inputs, state box and terminal set by a trajectory.
+    #[inline]
+    fn path_violation_of(
+        &self,
+        xbar: &[SVector<f64, NX>],
+        ubar: &[SVector<f64, NU>],
+        r: &Reference<NX, NU>,
+    ) -> f64 {
         let n = self.settings.horizon;
         let mut v: f64 = 0.0;
         if let Some(p) = &self.constraints.input {
-            for u in &self.ubar {
+            for u in ubar {
                 v = v.max(-p.margin(&(u + self.input_shift)));
             }
         }
         if let Some(b) = &self.constraints.state_box {
-            for x in &self.xbar[1..] {
+            for x in &xbar[1..] {
                 v = v.max(b.violation(x));
             }
         }
         if let Some(t) = &self.constraints.terminal {
-            let e = self.xbar[n] - r.x[n];
+            let e = xbar[n] - r.x[n];
             v = v.max((self.terminal_lt * e).norm() - t.alpha.sqrt());
         }
         v.max(0.0)
@@ -536,13 +564,11 @@ where
         let mut qp_early = false;
         for it in 0..max_iter {
             let defect = self.build_qp(x0, k0, r).map_err(|e| diverged(it, e))?;
-            // Exact-penalty merit of the current iterate; keep the best for early exits.
-            let mu = 1e3 * (1.0 + self.settings.q.amax());
-            let merit = self.cost(r) + mu * (defect + self.path_violation(r));
-            if merit < best_merit {
-                best_merit = merit;
-                self.best_x.copy_from_slice(&self.xbar);
-                self.best_u.copy_from_slice(&self.ubar);
+            // The iterate before the step competes for the best (kept for early exits) once
+            // the SQP goes on past it; a single real-time iteration never falls back.
+            if max_iter > 1 {
+                self.prev_x.copy_from_slice(&self.xbar);
+                self.prev_u.copy_from_slice(&self.ubar);
             }
             let info = match self.solver.solve(&self.qp, &mut self.step) {
                 Err(e @ Error::Infeasible { .. }) => {
@@ -581,6 +607,15 @@ where
             if self.settings.mode == SqpMode::RealTimeIteration {
                 status = SolveStatus::RealTimeIteration;
                 break;
+            }
+            // Exact-penalty merit of the iterate this step started from.
+            let mu = 1e3 * (1.0 + self.settings.q.amax());
+            let merit = self.cost_of(&self.prev_x, &self.prev_u, r)
+                + mu * (defect + self.path_violation_of(&self.prev_x, &self.prev_u, r));
+            if merit < best_merit {
+                best_merit = merit;
+                self.best_x.copy_from_slice(&self.prev_x);
+                self.best_u.copy_from_slice(&self.prev_u);
             }
             if let Some(budget) = self.settings.time_budget
                 && start.elapsed() >= budget

@@ -300,7 +300,10 @@ impl<const NX: usize, const NU: usize> Workspace<NX, NU> {
             kff: vec![SVector::zeros(); n],
             bpa: vec![SMatrix::zeros(); n],
             chol: vec![None; n],
-            input: Block::sized(n * s.input_faces),
+            input: Block {
+                active: vec![true; n * s.input_faces],
+                ..Block::sized(n * s.input_faces)
+            },
             upper: Block::sized(n * NX),
             lower: Block::sized(n * NX),
             terminal: Block::sized(1),
@@ -327,9 +330,8 @@ impl<const NX: usize, const NU: usize> Workspace<NX, NU> {
     fn mark_active(&mut self, qp: &OcpQp<NX, NU>) {
         let s = self.structure;
         let n = s.horizon;
-        for (a, h) in self.input.active.iter_mut().zip(&qp.input_bounds) {
-            *a = h.is_finite();
-        }
+        // Input rows: every bound is finite (`check_qp_data` refuses others), so every row
+        // exists; marked once when the workspace is sized.
         for k in 0..n {
             for j in 0..NX {
                 self.upper.active[k * NX + j] = s.state_box[j] && qp.state_upper[k][j].is_finite();

@@ -79,6 +79,7 @@ impl<const N: usize> OceanCurrent<N> {
     /// The body-frame current at time t of a body-frame current. For an earth-fixed one
     /// this is its value for a vehicle at depth 0 with body axes along NED (zero Euler
     /// angles); use [`OceanCurrent::body_velocity`] for the value a vehicle feels.
+    #[inline]
     pub fn velocity(&self, t: f64) -> SVector<f64, N> {
         match self {
             Self::None => SVector::zeros(),
@@ -87,7 +88,14 @@ impl<const N: usize> OceanCurrent<N> {
                 amplitude,
                 omega,
                 phase,
-            } => SVector::from_fn(|i, _| amplitude[i] * (omega[i] * t + phase[i]).sin()),
+            } => SVector::from_fn(|i, _| {
+                // A still degree of freedom costs no sine (0 * sin(..) is exactly 0).
+                if amplitude[i] == 0.0 {
+                    0.0
+                } else {
+                    amplitude[i] * (omega[i] * t + phase[i]).sin()
+                }
+            }),
             Self::EarthFixed(c) => linear_part(&c.at(t, 0.0)),
         }
     }
@@ -98,6 +106,7 @@ impl<const N: usize> OceanCurrent<N> {
     ///
     /// # Errors
     /// The vehicle's kinematics errors (Euler-angle singularity) for earth-fixed currents.
+    #[inline]
     pub fn body_velocity<V: FossenModel<N> + ?Sized>(
         &self,
         vehicle: &V,

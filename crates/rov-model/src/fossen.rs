@@ -99,6 +99,7 @@ pub trait FossenModel<const N: usize> {
 
     /// The velocity-dependent hydrodynamic and rigid-body forces
     /// h = C_RB(nu) nu + C_A(nu_r) nu_r + D(nu_r) nu_r, nu_r = nu - nu_c.
+    #[inline]
     fn velocity_forces(&self, nu: &SVector<f64, N>, nu_c: &SVector<f64, N>) -> SVector<f64, N> {
         let nu_r = nu - nu_c;
         self.coriolis_rigid(nu) * nu + (self.coriolis_added(&nu_r) + self.damping(&nu_r)) * nu_r
@@ -108,6 +109,7 @@ pub trait FossenModel<const N: usize> {
     ///
     /// # Errors
     /// [`CoreError::NonFinite`] when an input or the result is not finite.
+    #[inline(always)]
     fn acceleration(
         &self,
         eta: &SVector<f64, N>,
@@ -129,6 +131,7 @@ pub trait FossenModel<const N: usize> {
     ///
     /// # Errors
     /// As [`FossenModel::kinematics`].
+    #[inline(always)]
     fn pose_rate(
         &self,
         eta: &SVector<f64, N>,
@@ -140,6 +143,7 @@ pub trait FossenModel<const N: usize> {
     /// Feed-forward force that holds nu = nu_d at pose eta in a current nu_c:
     /// tau_ff = C_RB(nu_d) nu_d + (C_A(nu_dr) + D(nu_dr)) nu_dr + g(eta), nu_dr = nu_d - nu_c.
     /// With nu_c = 0 this is docs/reproduction.md's tau_ff = (C(nu_d) + D(nu_d)) nu_d + g(eta).
+    #[inline]
     fn feed_forward(
         &self,
         eta: &SVector<f64, N>,

@@ -81,6 +81,8 @@ impl<V: FossenModel<N>, const N: usize, const NX: usize> VehiclePlant<V, N, NX> 
 impl<V: FossenModel<N>, const N: usize, const NX: usize> ContinuousDynamics<NX, N>
     for VehiclePlant<V, N, NX>
 {
+    // Inlined into the integrators (and their AVX2 builds): the simulator's hot loop.
+    #[inline(always)]
     fn derivative(
         &self,
         x: &SVector<f64, NX>,

@@ -388,6 +388,7 @@ impl FossenModel<5> for Rov5Dof {
         &self.mass
     }
 
+    #[inline]
     fn mass_inverse(&self) -> &Matrix5<f64> {
         &self.mass_inv
     }
@@ -429,6 +430,7 @@ impl FossenModel<5> for Rov5Dof {
         Matrix5::from_diagonal(&(dl + dn.component_mul(&nu_r.abs())))
     }
 
+    #[inline(always)]
     fn restoring(&self, eta: &Vector5<f64>) -> Vector5<f64> {
         let p = &self.params;
         let (s, c) = eta[3].sin_cos();
@@ -443,6 +445,7 @@ impl FossenModel<5> for Rov5Dof {
     }
 
     /// Eq. 2-4.
+    #[inline(always)]
     fn kinematics(&self, eta: &Vector5<f64>) -> Result<Matrix5<f64>, CoreError> {
         Self::check_pitch(eta[3])?;
         control_core::check_finite("yaw psi", &[eta[4]])?;
