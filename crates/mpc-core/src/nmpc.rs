@@ -43,7 +43,10 @@ pub struct NmpcSettings<const NX: usize, const NU: usize> {
     /// ||x||_inf)` and the input step's below `step_tolerance * (1 + ||u||_inf)`, x and u
     /// the iterate's states and inputs (relative tests per block, so that forces in newtons
     /// and velocities in m/s are each judged on their own scale, and a large state cannot
-    /// hide an input step). Default 1e-7 (our choice).
+    /// hide an input step). Default 1e-7 (our choice). In `Full` mode the converged
+    /// iterate is the one the small step was computed from (its defects are known from its
+    /// linearisation, so the solve needs no second rollout); the real-time iteration
+    /// always applies its step.
     pub step_tolerance: f64,
     /// Optional wall-clock budget per call; on expiry the best iterate is returned.
     /// Default `None`.
@@ -428,6 +431,26 @@ where
         self.path_violation_of(&self.xbar, &self.ubar, r)
     }
 
+    /// Cost and path violation of the iterate the QP was just built at, from the QP's own
+    /// data: its cost gradients are 2 Q (x - r) (so (x - r)^T Q (x - r) is a dot product
+    /// away, to the bit: the factor 2 is exact) and its input bounds h - H (u + s) are the
+    /// face margins.
+    #[inline]
+    fn linearised_cost_and_violation(&self, r: &Reference<NX, NU>) -> (f64, f64) {
+        let n = self.settings.horizon;
+        let mut j = 0.0;
+        for k in 0..n {
+            j += 0.5 * (self.xbar[k] - r.x[k]).dot(&self.qp.qv[k])
+                + 0.5 * (self.ubar[k] - r.u[k]).dot(&self.qp.rv[k]);
+        }
+        j += 0.5 * (self.xbar[n] - r.x[n]).dot(&self.qp.qv[n]);
+        let mut v: f64 = 0.0;
+        if self.constraints.input.is_some() {
+            v = self.qp.input_bounds.iter().fold(v, |m, h| m.max(-h));
+        }
+        (j, v.max(self.state_violation_of(&self.xbar, r)))
+    }
+
     /// Largest violation of inputs, state box and terminal set by a trajectory.
     #[inline]
     fn path_violation_of(
@@ -436,13 +459,20 @@ where
         ubar: &[SVector<f64, NU>],
         r: &Reference<NX, NU>,
     ) -> f64 {
-        let n = self.settings.horizon;
         let mut v: f64 = 0.0;
         if let Some(p) = &self.constraints.input {
             for u in ubar {
                 v = v.max(-p.margin(&(u + self.input_shift)));
             }
         }
+        v.max(self.state_violation_of(xbar, r))
+    }
+
+    /// The state-box and terminal-set part of [`Nmpc::path_violation_of`].
+    #[inline]
+    fn state_violation_of(&self, xbar: &[SVector<f64, NX>], r: &Reference<NX, NU>) -> f64 {
+        let n = self.settings.horizon;
+        let mut v: f64 = 0.0;
         if let Some(b) = &self.constraints.state_box {
             for x in &xbar[1..] {
                 v = v.max(b.violation(x));
@@ -562,6 +592,7 @@ where
         let mut best_merit = f64::INFINITY;
         let mut iterations = 0;
         let mut qp_early = false;
+        let mut known_defect = None;
         for it in 0..max_iter {
             let defect = self.build_qp(x0, k0, r).map_err(|e| diverged(it, e))?;
             // The iterate before the step competes for the best (kept for early exits) once
@@ -587,20 +618,33 @@ where
             let (mut dx, mut x_size, mut du, mut u_size) = (0.0f64, 0.0f64, 0.0f64, 0.0f64);
             let mut hdz: f64 = 0.0;
             for k in 0..=n {
-                self.xbar[k] += self.step.x[k];
                 dx = dx.max(self.step.x[k].amax());
-                x_size = x_size.max(self.xbar[k].amax());
+                x_size = x_size.max((self.xbar[k] + self.step.x[k]).amax());
                 hdz = hdz.max((self.qp.q[k] * self.step.x[k]).amax());
                 if k < n {
-                    self.ubar[k] += self.step.u[k];
                     du = du.max(self.step.u[k].amax());
-                    u_size = u_size.max(self.ubar[k].amax());
+                    u_size = u_size.max((self.ubar[k] + self.step.u[k]).amax());
                     hdz = hdz.max((self.qp.r[k] * self.step.u[k]).amax());
                 }
             }
             kkt = hdz;
             let tol = self.settings.step_tolerance;
-            if dx <= tol * (1.0 + x_size) && du <= tol * (1.0 + u_size) {
+            let converged = dx <= tol * (1.0 + x_size) && du <= tol * (1.0 + u_size);
+            if converged && self.settings.mode == SqpMode::Full {
+                // The Gauss-Newton step from this iterate is below tolerance: the iterate is
+                // the answer (as a KKT test before the step would have found), and its
+                // defects are the ones just linearised, so no second rollout is needed.
+                status = SolveStatus::Converged;
+                known_defect = Some(defect);
+                break;
+            }
+            for k in 0..=n {
+                self.xbar[k] += self.step.x[k];
+                if k < n {
+                    self.ubar[k] += self.step.u[k];
+                }
+            }
+            if converged {
                 status = SolveStatus::Converged;
                 break;
             }
@@ -624,19 +668,33 @@ where
                 break;
             }
         }
-        // Final feasibility of the returned trajectory.
-        let mut defect: f64 = (x0 - self.xbar[0]).amax();
-        for k in 0..n {
-            let next = self
-                .model
-                .step(&self.xbar[k], &self.ubar[k], k0 + k)
-                .map_err(|e| diverged(iterations, e.into()))?;
-            defect = defect.max((next - self.xbar[k + 1]).amax());
-        }
-        let mut violation = defect.max(self.path_violation(r));
+        // Final feasibility of the returned trajectory (already known for an iterate
+        // returned unchanged after its linearisation).
+        let defect = match known_defect {
+            Some(d) => d,
+            None => {
+                let mut defect: f64 = (x0 - self.xbar[0]).amax();
+                for k in 0..n {
+                    let next = self
+                        .model
+                        .step(&self.xbar[k], &self.ubar[k], k0 + k)
+                        .map_err(|e| diverged(iterations, e.into()))?;
+                    defect = defect.max((next - self.xbar[k + 1]).amax());
+                }
+                defect
+            }
+        };
+        // The cost and the path violation of the returned plan (from the QP's data when the
+        // plan is the iterate the QP was built at).
+        let (mut cost, path) = if known_defect.is_some() {
+            self.linearised_cost_and_violation(r)
+        } else {
+            (self.cost(r), self.path_violation(r))
+        };
+        let mut violation = defect.max(path);
         if matches!(status, SolveStatus::MaxIterations | SolveStatus::TimeLimit) {
             let mu = 1e3 * (1.0 + self.settings.q.amax());
-            if self.cost(r) + mu * violation > best_merit {
+            if cost + mu * violation > best_merit {
                 self.xbar.copy_from_slice(&self.best_x);
                 self.ubar.copy_from_slice(&self.best_u);
                 let mut d: f64 = (x0 - self.xbar[0]).amax();
@@ -645,6 +703,7 @@ where
                     d = d.max((next - self.xbar[k + 1]).amax());
                 }
                 violation = d.max(self.path_violation(r));
+                cost = self.cost(r);
             }
         }
         if qp_early && status == SolveStatus::Converged {
@@ -655,7 +714,7 @@ where
             status,
             sqp_iterations: iterations,
             qp_iterations,
-            cost: self.cost(r),
+            cost,
             constraint_violation: violation,
             kkt_residual: kkt,
             time: start.elapsed(),

@@ -270,6 +270,8 @@ struct Workspace<const NX: usize, const NU: usize> {
     terminal_grad: SVector<f64, NX>,
     /// P = L L^T.
     terminal_p: SMatrix<f64, NX, NX>,
+    /// The state part of the objective at the unconstrained optimum.
+    state_objective: f64,
 }
 
 impl<const NX: usize, const NU: usize> Workspace<NX, NU> {
@@ -309,6 +311,7 @@ impl<const NX: usize, const NU: usize> Workspace<NX, NU> {
             terminal: Block::sized(1),
             terminal_grad: SVector::zeros(),
             terminal_p: SMatrix::zeros(),
+            state_objective: 0.0,
         }
     }
 
@@ -616,11 +619,18 @@ impl<const NX: usize, const NU: usize> Workspace<NX, NU> {
             self.u[k] = -chol.backward(&chol.scale(&(mul(&self.kk[k], &self.x[k]) + self.kff[k])));
             self.x[k + 1] = mul(&qp.a[k], &self.x[k]) + mul(&qp.b[k], &self.u[k]) + qp.c[k];
         }
-        // Multipliers by the adjoint recursion of the state stationarity (as `solve_rhs`).
-        self.nu[n] = mul(&qp.q[n], &self.x[n]) + qp.qv[n];
+        // Multipliers by the adjoint recursion of the state stationarity (as `solve_rhs`),
+        // and the state part of the objective from the same Q x + q: 1/2 x^T Q x + q^T x
+        // = 1/2 (x^T (Q x + q) + q^T x).
+        let qx = mul(&qp.q[n], &self.x[n]) + qp.qv[n];
+        self.nu[n] = qx;
+        let mut objective = 0.5 * (self.x[n].dot(&qx) + qp.qv[n].dot(&self.x[n]));
         for k in (0..n).rev() {
-            self.nu[k] = mul(&qp.q[k], &self.x[k]) + qp.qv[k] + tr_mul(&qp.a[k], &self.nu[k + 1]);
+            let qx = mul(&qp.q[k], &self.x[k]) + qp.qv[k];
+            self.nu[k] = qx + tr_mul(&qp.a[k], &self.nu[k + 1]);
+            objective += 0.5 * (self.x[k].dot(&qx) + qp.qv[k].dot(&self.x[k]));
         }
+        self.state_objective = objective;
         Ok(())
     }
 
@@ -628,17 +638,22 @@ impl<const NX: usize, const NU: usize> Workspace<NX, NU> {
     /// rows are met by the multipliers' own recursion (only their rounding is left), so
     /// the input rows R u + r + B^T nu+ carry the residual. Returns the residual and its
     /// largest term, as [`Workspace::dual_residual`].
+    ///
+    /// Also returns the objective, its input part from the same R u + r (see
+    /// `unconstrained`).
     #[inline(always)]
-    fn unconstrained_stationarity(&self, qp: &OcpQp<NX, NU>) -> (f64, f64) {
+    fn unconstrained_stationarity(&self, qp: &OcpQp<NX, NU>) -> (f64, f64, f64) {
         let n = self.structure.horizon;
         let (mut r, mut scale): (f64, f64) = (0.0, 0.0);
+        let mut objective = self.state_objective;
         for k in 0..n {
             let fu = mul(&qp.r[k], &self.u[k]) + qp.rv[k];
             let bnu = tr_mul(&qp.b[k], &self.nu[k + 1]);
             r = r.max((fu + bnu).amax());
             scale = scale.max(fu.amax()).max(bnu.amax());
+            objective += 0.5 * (self.u[k].dot(&fu) + qp.rv[k].dot(&self.u[k]));
         }
-        (r, scale)
+        (r, scale, objective)
     }
 
     /// Solves the reduced QP for the current gradient (after `factor`): dx, du, nu_qp.
@@ -1126,15 +1141,17 @@ impl<const NX: usize, const NU: usize> RiccatiOcpSolver<NX, NU> {
             // clarabel's sign: its equality rows read x+ - A x - B u = c.
             *d = -v;
         }
-        sol.stationarity = if interior {
-            ws.dual_residual(qp).0
+        let (stationarity, objective) = if interior {
+            (ws.dual_residual(qp).0, qp.objective(&ws.x, &ws.u))
         } else {
-            ws.unconstrained_stationarity(qp).0
+            let (r, _, objective) = ws.unconstrained_stationarity(qp);
+            (r, objective)
         };
+        sol.stationarity = stationarity;
         Ok(QpInfo {
             status,
             iterations,
-            objective: qp.objective(&ws.x, &ws.u),
+            objective,
             time: start.elapsed(),
         })
     }

@@ -760,3 +760,40 @@ fn convergence_is_judged_per_block_so_a_large_state_does_not_hide_the_input_step
     // The answer is the optimum: the first input drives x2 towards 0 (u + u^3 < 0).
     assert!(u_small[0][0] < -0.5, "{u_small:?}");
 }
+
+/// A converged solve's statistics describe the plan it returns, recomputed here from the
+/// plan alone: the cost from the settings' weights, the constraint violation from model
+/// rollouts (defects) and the polytope margins. (In `Full` mode the converged plan is the
+/// iterate the last, tiny step was computed from; its figures come from the QP data.)
+#[test]
+fn converged_statistics_are_those_of_the_returned_plan() {
+    let (mut nmpc, polytope) = inner_nmpc(None);
+    let r = zero_reference();
+    let e0 = Vector5::new(-0.1, 0.05, 0.02, 0.01, 0.01);
+    nmpc.solve(&e0, 0, &r).unwrap();
+    // A warm solve from a nearby state: converged.
+    let e1 = nmpc.predicted_states()[1] + Vector5::new(1e-4, 0.0, 0.0, 0.0, 0.0);
+    let info = nmpc.solve(&e1, 1, &r).unwrap();
+    assert_eq!(info.status, SolveStatus::Converged, "{info:?}");
+    let (xs, us) = (nmpc.predicted_states(), nmpc.predicted_inputs());
+    let s = NmpcSettings::<5, 5>::default();
+    let mut cost = 0.0;
+    for k in 0..5 {
+        cost += (xs[k].transpose() * s.q * xs[k])[0] + (us[k].transpose() * s.r * us[k])[0];
+    }
+    cost += (xs[5].transpose() * s.p * xs[5])[0];
+    approx::assert_relative_eq!(info.cost, cost, max_relative = 1e-12);
+    let tau_ff = *nmpc.model().model().feed_forward();
+    let mut violation: f64 = (e1 - xs[0]).amax();
+    for k in 0..5 {
+        let next = nmpc.model().step(&xs[k], &us[k], 1 + k).unwrap();
+        violation = violation.max((next - xs[k + 1]).amax());
+        violation = violation.max(-polytope.margin(&(us[k] + tau_ff)));
+    }
+    approx::assert_relative_eq!(
+        info.constraint_violation,
+        violation.max(0.0),
+        epsilon = 1e-15
+    );
+    assert!(info.constraint_violation < 1e-6, "{info:?}");
+}
