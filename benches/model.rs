@@ -85,6 +85,29 @@ fn bench_model(c: &mut Criterion) {
     c.bench_function("5x5 matrix product (225 flops, nalgebra)", |b| {
         b.iter(|| black_box(&ma) * black_box(&mb))
     });
+    // The rate the AVX2 builds reach on this kind of code (the flop floor of
+    // docs/performance.md is stated against it): eight independent 5x5 products with the
+    // project's small-product kernel, compiled for AVX2 + FMA (run only where the CPU has
+    // them) and for the baseline target.
+    let eight: [nalgebra::Matrix5<f64>; 8] = core::array::from_fn(|k| {
+        nalgebra::Matrix5::from_fn(|i, j| 0.1 + (i * 5 + j + k) as f64 * 0.01)
+    });
+    let mut out = [nalgebra::Matrix5::<f64>::zeros(); 8];
+    #[cfg(target_arch = "x86_64")]
+    if control_core::avx2_fma() {
+        c.bench_function("8 independent 5x5 products (kernel, AVX2 build)", |b| {
+            b.iter(|| {
+                #[allow(unsafe_code)]
+                // SAFETY: `avx2_fma` reported AVX2 and FMA.
+                unsafe {
+                    eight_products_avx2(black_box(&eight), &mut out)
+                }
+            })
+        });
+    }
+    c.bench_function("8 independent 5x5 products (kernel, baseline build)", |b| {
+        b.iter(|| eight_products(black_box(&eight), &mut out))
+    });
     c.bench_function("error dynamics derivative (one stage point)", |b| {
         b.iter(|| {
             inner
@@ -93,6 +116,20 @@ fn bench_model(c: &mut Criterion) {
                 .unwrap()
         })
     });
+}
+
+/// out_i = m_i m_{i+1}: independent products (throughput, not latency).
+#[inline(always)]
+fn eight_products(m: &[nalgebra::Matrix5<f64>; 8], out: &mut [nalgebra::Matrix5<f64>; 8]) {
+    for i in 0..8 {
+        out[i] = control_core::kernels::mul(&m[i], &m[(i + 1) % 8]);
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+fn eight_products_avx2(m: &[nalgebra::Matrix5<f64>; 8], out: &mut [nalgebra::Matrix5<f64>; 8]) {
+    eight_products(m, out)
 }
 
 // Criterion's HTML plots need a system font, which the build avoids (rov-paper's plotters
