@@ -108,6 +108,20 @@ fn bench_model(c: &mut Criterion) {
     c.bench_function("8 independent 5x5 products (kernel, baseline build)", |b| {
         b.iter(|| eight_products(black_box(&eight), &mut out))
     });
+    // The latency of a chain (each product needs the previous one), as in a Riccati
+    // stage: c <- m_i c for seven matrices.
+    #[cfg(target_arch = "x86_64")]
+    if control_core::avx2_fma() {
+        c.bench_function("7 dependent 5x5 products (kernel, AVX2 build)", |b| {
+            b.iter(|| {
+                #[allow(unsafe_code)]
+                // SAFETY: `avx2_fma` reported AVX2 and FMA.
+                unsafe {
+                    chained_products_avx2(black_box(&eight))
+                }
+            })
+        });
+    }
     c.bench_function("error dynamics derivative (one stage point)", |b| {
         b.iter(|| {
             inner
@@ -124,6 +138,17 @@ fn eight_products(m: &[nalgebra::Matrix5<f64>; 8], out: &mut [nalgebra::Matrix5<
     for i in 0..8 {
         out[i] = control_core::kernels::mul(&m[i], &m[(i + 1) % 8]);
     }
+}
+
+/// m_7 (... (m_1 m_0)): each product waits for the previous one.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+fn chained_products_avx2(m: &[nalgebra::Matrix5<f64>; 8]) -> nalgebra::Matrix5<f64> {
+    let mut c = m[0];
+    for mi in &m[1..] {
+        c = control_core::kernels::mul(mi, &c);
+    }
+    c
 }
 
 #[cfg(target_arch = "x86_64")]

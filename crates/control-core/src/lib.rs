@@ -24,6 +24,9 @@
 //! - [`Polytope`]: { z : H z <= h } with containment, margin and radial scaling.
 //! - [`rng::SplitMix64`]: a tiny seeded generator for reproducible sampling and noise.
 //! - [`Error`]: one error type for model evaluation, shared by all crates that wrap it.
+//! - [`avx2_fma`] and [`kernels`]: the run-time choice of the AVX2 builds of the hot loops
+//!   (bit-identical to the portable code) and the small products inlined into them;
+//!   [`all_finite`], the branch-free finiteness test those loops check results with.
 //!
 //! ## Example: discretise and linearise a pendulum
 //! ```

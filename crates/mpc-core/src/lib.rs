@@ -56,6 +56,8 @@
 //! let u0 = mpc.predicted_inputs()[0][0];
 //! assert!(u0 < 0.0 && u0 >= -1.0 - 1e-7);
 //! ```
+// `unsafe` only where the AVX2 builds of the QP solve and the SQP loop are called, after
+// the CPU check (`control_core::avx2_fma`).
 #![deny(unsafe_code)]
 #![cfg_attr(docsrs, feature(doc_cfg))]
 
