@@ -6,6 +6,41 @@ use crate::{
 };
 use nalgebra::{SMatrix, SVector};
 
+/// A public method `$name` that runs `$avx2`, the AVX2 + FMA build of `$portable`, where
+/// the CPU has those instructions (`crate::avx2_fma`) and `$portable` elsewhere. Both
+/// builds run the same operations in the same order (Rust does not contract `a * b + c`
+/// into an FMA), so their results are bit-identical; `$portable` is `#[inline(always)]`
+/// so that it, and the model methods inlined into it, are compiled into each build.
+macro_rules! simd_dispatch {
+    ($(#[$doc:meta])* pub fn $name:ident / $avx2:ident / $portable:ident
+        ($($arg:ident: $ty:ty),*) -> $ret:ty where M: $bound:ident;) => {
+        $(#[$doc])*
+        pub fn $name<const NX: usize, const NU: usize>(&self, $($arg: $ty),*) -> $ret
+        where
+            M: $bound<NX, NU>,
+        {
+            #[cfg(all(feature = "std", target_arch = "x86_64"))]
+            {
+                if crate::avx2_fma() {
+                    #[allow(unsafe_code)]
+                    // SAFETY: the CPU reported AVX2 and FMA (`avx2_fma`).
+                    return unsafe { self.$avx2($($arg),*) };
+                }
+            }
+            self.$portable($($arg),*)
+        }
+
+        #[cfg(all(feature = "std", target_arch = "x86_64"))]
+        #[target_feature(enable = "avx2,fma")]
+        fn $avx2<const NX: usize, const NU: usize>(&self, $($arg: $ty),*) -> $ret
+        where
+            M: $bound<NX, NU>,
+        {
+            self.$portable($($arg),*)
+        }
+    };
+}
+
 /// Turns a continuous model into a discrete one: one sample of length `dt` is integrated by
 /// `substeps` classical RK4 steps with the input held constant (zero-order hold).
 ///
@@ -99,44 +134,19 @@ impl<M> Rk4<M> {
         self.t0 + k as f64 * self.dt
     }
 
-    /// Integrates one sample starting at absolute time `t` with the input held at `u`.
-    ///
-    /// # Errors
-    /// Whatever the model reports, or [`Error::NonFinite`] if the result is not finite.
-    pub fn integrate<const NX: usize, const NU: usize>(
-        &self,
-        x: &SVector<f64, NX>,
-        u: &SVector<f64, NU>,
-        t: f64,
-    ) -> Result<SVector<f64, NX>, Error>
-    where
-        M: ContinuousDynamics<NX, NU>,
-    {
-        #[cfg(all(feature = "std", target_arch = "x86_64"))]
-        {
-            if crate::avx2_fma() {
-                #[allow(unsafe_code)]
-                // SAFETY: the CPU reported AVX2 and FMA (`avx2_fma`).
-                return unsafe { self.integrate_avx2(x, u, t) };
-            }
-        }
-        self.integrate_portable(x, u, t)
-    }
-
-    /// The AVX2 + FMA build of [`Rk4::integrate`] (see [`crate::avx2_fma`]: the same
-    /// operations in the same order, bit-identical results).
-    #[cfg(all(feature = "std", target_arch = "x86_64"))]
-    #[target_feature(enable = "avx2,fma")]
-    fn integrate_avx2<const NX: usize, const NU: usize>(
-        &self,
-        x: &SVector<f64, NX>,
-        u: &SVector<f64, NU>,
-        t: f64,
-    ) -> Result<SVector<f64, NX>, Error>
-    where
-        M: ContinuousDynamics<NX, NU>,
-    {
-        self.integrate_portable(x, u, t)
+    simd_dispatch! {
+        /// Integrates one sample starting at absolute time `t` with the input held at `u`.
+        ///
+        /// # Errors
+        /// Whatever the model reports, or [`Error::NonFinite`] if the result is not finite.
+        pub fn integrate / integrate_avx2 / integrate_portable (
+            x: &SVector<f64,
+            NX>,
+            u: &SVector<f64,
+            NU>,
+            t: f64
+        ) -> Result<SVector<f64, NX>, Error>
+        where M: ContinuousDynamics;
     }
 
     #[inline(always)]
@@ -159,45 +169,19 @@ impl<M> Rk4<M> {
         Ok(x)
     }
 
-    /// Integrates one sample and returns the exact Jacobians of the RK4 map.
-    ///
-    /// # Errors
-    /// Whatever the model reports.
-    pub fn integrate_with_jacobian<const NX: usize, const NU: usize>(
-        &self,
-        x: &SVector<f64, NX>,
-        u: &SVector<f64, NU>,
-        t: f64,
-    ) -> Result<Linearization<NX, NU>, Error>
-    where
-        M: ContinuousJacobian<NX, NU>,
-    {
-        #[cfg(all(feature = "std", target_arch = "x86_64"))]
-        {
-            if crate::avx2_fma() {
-                #[allow(unsafe_code)]
-                // SAFETY: the CPU reported AVX2 and FMA (`avx2_fma`).
-                return unsafe { self.integrate_with_jacobian_avx2(x, u, t) };
-            }
-        }
-        self.integrate_with_jacobian_portable(x, u, t)
-    }
-
-    /// [`Rk4::integrate_with_jacobian`] compiled for AVX2 + FMA (the same operations in
-    /// the same order: Rust does not contract a * b + c into an FMA, so the results are
-    /// bit-identical to the portable build's).
-    #[cfg(all(feature = "std", target_arch = "x86_64"))]
-    #[target_feature(enable = "avx2,fma")]
-    fn integrate_with_jacobian_avx2<const NX: usize, const NU: usize>(
-        &self,
-        x: &SVector<f64, NX>,
-        u: &SVector<f64, NU>,
-        t: f64,
-    ) -> Result<Linearization<NX, NU>, Error>
-    where
-        M: ContinuousJacobian<NX, NU>,
-    {
-        self.integrate_with_jacobian_portable(x, u, t)
+    simd_dispatch! {
+        /// Integrates one sample and returns the exact Jacobians of the RK4 map.
+        ///
+        /// # Errors
+        /// Whatever the model reports.
+        pub fn integrate_with_jacobian / integrate_with_jacobian_avx2 / integrate_with_jacobian_portable (
+            x: &SVector<f64,
+            NX>,
+            u: &SVector<f64,
+            NU>,
+            t: f64
+        ) -> Result<Linearization<NX, NU>, Error>
+        where M: ContinuousJacobian;
     }
 
     #[inline(always)]
@@ -287,54 +271,29 @@ impl<M> Rk4<M> {
 }
 
 impl<M> Rk4<M> {
-    /// Integrates one sample and returns `(dF/dx)^T lambda` and `(dF/du)^T lambda` by a
-    /// reverse sweep through the RK4 stages (reverse-mode differentiation of the
-    /// integrator): per sub-step, four stage evaluations forward, then four continuous
-    /// vector-Jacobian products backward. No Jacobian matrix is formed or multiplied.
-    ///
-    /// With several sub-steps the states at the sub-step starts are recomputed from the
-    /// sample's start for each sub-step of the backward sweep (no tape, no allocation):
-    /// S (S + 1) / 2 forward sub-steps for S sub-steps; an MPC predicting with one sub-step
-    /// per sample pays one.
-    ///
-    /// # Errors
-    /// Whatever the model reports.
-    pub fn integrate_with_adjoint<const NX: usize, const NU: usize>(
-        &self,
-        x: &SVector<f64, NX>,
-        u: &SVector<f64, NU>,
-        t: f64,
-        lambda: &SVector<f64, NX>,
-    ) -> Result<Adjoint<NX, NU>, Error>
-    where
-        M: ContinuousAdjoint<NX, NU>,
-    {
-        #[cfg(all(feature = "std", target_arch = "x86_64"))]
-        {
-            if crate::avx2_fma() {
-                #[allow(unsafe_code)]
-                // SAFETY: the CPU reported AVX2 and FMA (`avx2_fma`).
-                return unsafe { self.integrate_with_adjoint_avx2(x, u, t, lambda) };
-            }
-        }
-        self.integrate_with_adjoint_portable(x, u, t, lambda)
-    }
-
-    /// The AVX2 + FMA build of [`Rk4::integrate_with_adjoint`] (see [`crate::avx2_fma`]: the same
-    /// operations in the same order, bit-identical results).
-    #[cfg(all(feature = "std", target_arch = "x86_64"))]
-    #[target_feature(enable = "avx2,fma")]
-    fn integrate_with_adjoint_avx2<const NX: usize, const NU: usize>(
-        &self,
-        x: &SVector<f64, NX>,
-        u: &SVector<f64, NU>,
-        t: f64,
-        lambda: &SVector<f64, NX>,
-    ) -> Result<Adjoint<NX, NU>, Error>
-    where
-        M: ContinuousAdjoint<NX, NU>,
-    {
-        self.integrate_with_adjoint_portable(x, u, t, lambda)
+    simd_dispatch! {
+        /// Integrates one sample and returns `(dF/dx)^T lambda` and `(dF/du)^T lambda` by a
+        /// reverse sweep through the RK4 stages (reverse-mode differentiation of the
+        /// integrator): per sub-step, four stage evaluations forward, then four continuous
+        /// vector-Jacobian products backward. No Jacobian matrix is formed or multiplied.
+        ///
+        /// With several sub-steps the states at the sub-step starts are recomputed from the
+        /// sample's start for each sub-step of the backward sweep (no tape, no allocation):
+        /// S (S + 1) / 2 forward sub-steps for S sub-steps; an MPC predicting with one sub-step
+        /// per sample pays one.
+        ///
+        /// # Errors
+        /// Whatever the model reports.
+        pub fn integrate_with_adjoint / integrate_with_adjoint_avx2 / integrate_with_adjoint_portable (
+            x: &SVector<f64,
+            NX>,
+            u: &SVector<f64,
+            NU>,
+            t: f64,
+            lambda: &SVector<f64,
+            NX>
+        ) -> Result<Adjoint<NX, NU>, Error>
+        where M: ContinuousAdjoint;
     }
 
     #[inline(always)]
