@@ -140,10 +140,8 @@ impl<M> Rk4<M> {
         /// # Errors
         /// Whatever the model reports, or [`Error::NonFinite`] if the result is not finite.
         pub fn integrate / integrate_avx2 / integrate_portable (
-            x: &SVector<f64,
-            NX>,
-            u: &SVector<f64,
-            NU>,
+            x: &SVector<f64, NX>,
+            u: &SVector<f64, NU>,
             t: f64
         ) -> Result<SVector<f64, NX>, Error>
         where M: ContinuousDynamics;
@@ -175,10 +173,8 @@ impl<M> Rk4<M> {
         /// # Errors
         /// Whatever the model reports.
         pub fn integrate_with_jacobian / integrate_with_jacobian_avx2 / integrate_with_jacobian_portable (
-            x: &SVector<f64,
-            NX>,
-            u: &SVector<f64,
-            NU>,
+            x: &SVector<f64, NX>,
+            u: &SVector<f64, NU>,
             t: f64
         ) -> Result<Linearization<NX, NU>, Error>
         where M: ContinuousJacobian;
@@ -285,13 +281,10 @@ impl<M> Rk4<M> {
         /// # Errors
         /// Whatever the model reports.
         pub fn integrate_with_adjoint / integrate_with_adjoint_avx2 / integrate_with_adjoint_portable (
-            x: &SVector<f64,
-            NX>,
-            u: &SVector<f64,
-            NU>,
+            x: &SVector<f64, NX>,
+            u: &SVector<f64, NU>,
             t: f64,
-            lambda: &SVector<f64,
-            NX>
+            lambda: &SVector<f64, NX>
         ) -> Result<Adjoint<NX, NU>, Error>
         where M: ContinuousAdjoint;
     }

@@ -205,10 +205,6 @@ pub struct Nmpc<M, const NX: usize, const NU: usize, S = OcpSolver<NX, NU>> {
     ubar: Vec<SVector<f64, NU>>,
     best_x: Vec<SVector<f64, NX>>,
     best_u: Vec<SVector<f64, NU>>,
-    /// The iterate before the last step: its merit is only evaluated when the SQP goes on
-    /// (a converged first iteration never needs it).
-    prev_x: Vec<SVector<f64, NX>>,
-    prev_u: Vec<SVector<f64, NU>>,
     has_solution: bool,
     k: usize,
     last: Option<SolveInfo>,
@@ -302,8 +298,6 @@ where
             ubar: vec![SVector::zeros(); n],
             best_x: vec![SVector::zeros(); n + 1],
             best_u: vec![SVector::zeros(); n],
-            prev_x: vec![SVector::zeros(); n + 1],
-            prev_u: vec![SVector::zeros(); n],
             has_solution: false,
             k: 0,
             last: None,
@@ -402,33 +396,28 @@ where
     /// Objective of the current iterate against `r`.
     #[inline]
     fn cost(&self, r: &Reference<NX, NU>) -> f64 {
-        self.cost_of(&self.xbar, &self.ubar, r)
-    }
-
-    /// Objective of a trajectory against `r`.
-    #[inline]
-    fn cost_of(
-        &self,
-        x: &[SVector<f64, NX>],
-        u: &[SVector<f64, NU>],
-        r: &Reference<NX, NU>,
-    ) -> f64 {
         let s = &self.settings;
         let n = s.horizon;
         let mut j = 0.0;
         for k in 0..n {
-            let dx = x[k] - r.x[k];
-            let du = u[k] - r.u[k];
+            let dx = self.xbar[k] - r.x[k];
+            let du = self.ubar[k] - r.u[k];
             j += dx.dot(&(s.q * dx)) + du.dot(&(s.r * du));
         }
-        let dx = x[n] - r.x[n];
+        let dx = self.xbar[n] - r.x[n];
         j + dx.dot(&(s.p * dx))
     }
 
     /// Largest violation of inputs, state box and terminal set by the current iterate.
     #[inline]
     fn path_violation(&self, r: &Reference<NX, NU>) -> f64 {
-        self.path_violation_of(&self.xbar, &self.ubar, r)
+        let mut v: f64 = 0.0;
+        if let Some(p) = &self.constraints.input {
+            for u in &self.ubar {
+                v = v.max(-p.margin(&(u + self.input_shift)));
+            }
+        }
+        v.max(self.state_violation(r))
     }
 
     /// Cost and path violation of the iterate the QP was just built at, from the QP's own
@@ -448,29 +437,13 @@ where
         if self.constraints.input.is_some() {
             v = self.qp.input_bounds.iter().fold(v, |m, h| m.max(-h));
         }
-        (j, v.max(self.state_violation_of(&self.xbar, r)))
+        (j, v.max(self.state_violation(r)))
     }
 
-    /// Largest violation of inputs, state box and terminal set by a trajectory.
+    /// The state-box and terminal-set part of [`Nmpc::path_violation`].
     #[inline]
-    fn path_violation_of(
-        &self,
-        xbar: &[SVector<f64, NX>],
-        ubar: &[SVector<f64, NU>],
-        r: &Reference<NX, NU>,
-    ) -> f64 {
-        let mut v: f64 = 0.0;
-        if let Some(p) = &self.constraints.input {
-            for u in ubar {
-                v = v.max(-p.margin(&(u + self.input_shift)));
-            }
-        }
-        v.max(self.state_violation_of(xbar, r))
-    }
-
-    /// The state-box and terminal-set part of [`Nmpc::path_violation_of`].
-    #[inline]
-    fn state_violation_of(&self, xbar: &[SVector<f64, NX>], r: &Reference<NX, NU>) -> f64 {
+    fn state_violation(&self, r: &Reference<NX, NU>) -> f64 {
+        let xbar = &self.xbar;
         let n = self.settings.horizon;
         let mut v: f64 = 0.0;
         if let Some(b) = &self.constraints.state_box {
@@ -483,6 +456,17 @@ where
             v = v.max((self.terminal_lt * e).norm() - t.alpha.sqrt());
         }
         v.max(0.0)
+    }
+
+    /// The largest dynamics defect of the current iterate from `x0` (one model step per
+    /// stage).
+    fn rollout_defect(&self, x0: &SVector<f64, NX>, k0: usize) -> Result<f64, control_core::Error> {
+        let mut defect: f64 = (x0 - self.xbar[0]).amax();
+        for k in 0..self.settings.horizon {
+            let next = self.model.step(&self.xbar[k], &self.ubar[k], k0 + k)?;
+            defect = defect.max((next - self.xbar[k + 1]).amax());
+        }
+        Ok(defect)
     }
 
     /// Linearises every stage at the current iterate and fills the QP in the step variables.
@@ -595,12 +579,6 @@ where
         let mut known_defect = None;
         for it in 0..max_iter {
             let defect = self.build_qp(x0, k0, r).map_err(|e| diverged(it, e))?;
-            // The iterate before the step competes for the best (kept for early exits) once
-            // the SQP goes on past it; a single real-time iteration never falls back.
-            if max_iter > 1 {
-                self.prev_x.copy_from_slice(&self.xbar);
-                self.prev_u.copy_from_slice(&self.ubar);
-            }
             let info = match self.solver.solve(&self.qp, &mut self.step) {
                 Err(e @ Error::Infeasible { .. }) => {
                     return Err(self.explain_infeasible(e));
@@ -638,6 +616,17 @@ where
                 known_defect = Some(defect);
                 break;
             }
+            if !converged && self.settings.mode == SqpMode::Full {
+                // The SQP goes on past this iterate: its exact-penalty merit competes for the
+                // best (kept for early exits); a real-time iteration never falls back.
+                let mu = 1e3 * (1.0 + self.settings.q.amax());
+                let merit = self.cost(r) + mu * (defect + self.path_violation(r));
+                if merit < best_merit {
+                    best_merit = merit;
+                    self.best_x.copy_from_slice(&self.xbar);
+                    self.best_u.copy_from_slice(&self.ubar);
+                }
+            }
             for k in 0..=n {
                 self.xbar[k] += self.step.x[k];
                 if k < n {
@@ -652,15 +641,6 @@ where
                 status = SolveStatus::RealTimeIteration;
                 break;
             }
-            // Exact-penalty merit of the iterate this step started from.
-            let mu = 1e3 * (1.0 + self.settings.q.amax());
-            let merit = self.cost_of(&self.prev_x, &self.prev_u, r)
-                + mu * (defect + self.path_violation_of(&self.prev_x, &self.prev_u, r));
-            if merit < best_merit {
-                best_merit = merit;
-                self.best_x.copy_from_slice(&self.prev_x);
-                self.best_u.copy_from_slice(&self.prev_u);
-            }
             if let Some(budget) = self.settings.time_budget
                 && start.elapsed() >= budget
             {
@@ -672,17 +652,9 @@ where
         // returned unchanged after its linearisation).
         let defect = match known_defect {
             Some(d) => d,
-            None => {
-                let mut defect: f64 = (x0 - self.xbar[0]).amax();
-                for k in 0..n {
-                    let next = self
-                        .model
-                        .step(&self.xbar[k], &self.ubar[k], k0 + k)
-                        .map_err(|e| diverged(iterations, e.into()))?;
-                    defect = defect.max((next - self.xbar[k + 1]).amax());
-                }
-                defect
-            }
+            None => self
+                .rollout_defect(x0, k0)
+                .map_err(|e| diverged(iterations, e.into()))?,
         };
         // The cost and the path violation of the returned plan (from the QP's data when the
         // plan is the iterate the QP was built at).
@@ -697,12 +669,7 @@ where
             if cost + mu * violation > best_merit {
                 self.xbar.copy_from_slice(&self.best_x);
                 self.ubar.copy_from_slice(&self.best_u);
-                let mut d: f64 = (x0 - self.xbar[0]).amax();
-                for k in 0..n {
-                    let next = self.model.step(&self.xbar[k], &self.ubar[k], k0 + k)?;
-                    d = d.max((next - self.xbar[k + 1]).amax());
-                }
-                violation = d.max(self.path_violation(r));
+                violation = self.rollout_defect(x0, k0)?.max(self.path_violation(r));
                 cost = self.cost(r);
             }
         }

@@ -257,7 +257,7 @@ struct Workspace<const NX: usize, const NU: usize> {
     kff: Vec<SVector<f64, NU>>,
     bpa: Vec<SMatrix<f64, NU, NX>>,
     /// L D L^T factors of R~ + B^T P B per stage (None before the first factorisation).
-    chol: Vec<Option<Ldl<NU>>>,
+    ldl: Vec<Option<Ldl<NU>>>,
     /// Input rows, stage-major (k * faces + i).
     input: Block,
     /// Upper box sides of x_{k+1}, stage-major (k * NX + j).
@@ -270,8 +270,6 @@ struct Workspace<const NX: usize, const NU: usize> {
     terminal_grad: SVector<f64, NX>,
     /// P = L L^T.
     terminal_p: SMatrix<f64, NX, NX>,
-    /// The state part of the objective at the unconstrained optimum.
-    state_objective: f64,
 }
 
 impl<const NX: usize, const NU: usize> Workspace<NX, NU> {
@@ -301,7 +299,7 @@ impl<const NX: usize, const NU: usize> Workspace<NX, NU> {
             kk: vec![SMatrix::zeros(); n],
             kff: vec![SVector::zeros(); n],
             bpa: vec![SMatrix::zeros(); n],
-            chol: vec![None; n],
+            ldl: vec![None; n],
             input: Block {
                 active: vec![true; n * s.input_faces],
                 ..Block::sized(n * s.input_faces)
@@ -311,7 +309,6 @@ impl<const NX: usize, const NU: usize> Workspace<NX, NU> {
             terminal: Block::sized(1),
             terminal_grad: SVector::zeros(),
             terminal_p: SMatrix::zeros(),
-            state_objective: 0.0,
         }
     }
 
@@ -527,14 +524,14 @@ impl<const NX: usize, const NU: usize> Workspace<NX, NU> {
             let pb = self.pm[k + 1] * b;
             let re = self.rt[k] + b.transpose() * pb;
             let bpa = pb.transpose() * a;
-            let Some(chol) = regularised_cholesky(re) else {
+            let Some(ldl) = regularised_ldl(re) else {
                 return Err(Error::QpFailed {
                     status: "Riccati factorisation: R + B^T P B is not positive definite"
                         .to_string(),
                     iterations: 0,
                 });
             };
-            self.kk[k] = -chol.solve(&bpa);
+            self.kk[k] = -ldl.solve(&bpa);
             if k > 0 {
                 // Joseph form Q + K^T R K + (A + B K)^T P (A + B K): a sum of positive
                 // semidefinite terms, so P stays semidefinite in floating point even when the
@@ -548,7 +545,7 @@ impl<const NX: usize, const NU: usize> Workspace<NX, NU> {
                 self.pm[k] = (p + p.transpose()) * 0.5;
             }
             self.bpa[k] = bpa;
-            self.chol[k] = Some(chol);
+            self.ldl[k] = Some(ldl);
         }
         Ok(())
     }
@@ -557,12 +554,12 @@ impl<const NX: usize, const NU: usize> Workspace<NX, NU> {
     /// one Riccati recursion on the QP's own data: x, u and the dynamics multipliers nu.
     ///
     /// The cost-to-go V_k(x) = 1/2 x^T P_k x + p_k^T x + const is swept backwards with the
-    /// short update P = Q + A^T P A + (B^T P A)^T K (no barrier weights here, so the Joseph
-    /// form the interior point needs is not), then the inputs are rolled forwards from x_0.
-    /// At stage 0 only u_0 is needed, so its gain is applied to x_0 directly (one solve of a
-    /// vector instead of an NU x NX matrix).
+    /// short update P = Q + A^T P A - (B^T P A)^T R~^-1 (B^T P A) (no barrier weights here,
+    /// so the Joseph form the interior point needs is not), then the inputs are rolled
+    /// forwards from x_0; at stage 0 only u_0 is solved for. Returns the state part of the
+    /// objective (see the multipliers' recursion).
     #[inline(always)]
-    fn unconstrained(&mut self, qp: &OcpQp<NX, NU>) -> Result<(), Error> {
+    fn unconstrained(&mut self, qp: &OcpQp<NX, NU>) -> Result<f64, Error> {
         let n = self.structure.horizon;
         self.pm[n] = qp.q[n];
         self.pv[n] = qp.qv[n];
@@ -572,7 +569,7 @@ impl<const NX: usize, const NU: usize> Workspace<NX, NU> {
             let p = &self.pm[k + 1];
             let pb = mul(p, b);
             let re = qp.r[k] + tr_mul(b, &pb);
-            let Some(chol) = regularised_cholesky(re) else {
+            let Some(ldl) = regularised_ldl(re) else {
                 return Err(Error::QpFailed {
                     status: "Riccati recursion: R + B^T P B is not positive definite".to_string(),
                     iterations: 0,
@@ -585,8 +582,8 @@ impl<const NX: usize, const NU: usize> Workspace<NX, NU> {
                 let v = mul(p, &w) + self.pv[1];
                 let g = qp.rv[0] + tr_mul(b, &v);
                 self.kk[0] = SMatrix::zeros();
-                self.kff[0] = chol.forward(&g);
-                self.chol[0] = Some(chol);
+                self.kff[0] = ldl.forward(&g);
+                self.ldl[0] = Some(ldl);
                 break;
             }
             let bpa = tr_mul(&pb, a);
@@ -597,26 +594,26 @@ impl<const NX: usize, const NU: usize> Workspace<NX, NU> {
             // u = -L^-T D^-1 (Y x + z) and the update P = Q + A^T P A - Y^T D^-1 Y (no
             // N x N back substitution for a gain matrix: the forward pass solves per
             // vector).
-            let y = chol.forward(&bpa);
-            let yd = chol.scale(&y);
-            let z = chol.forward(&g);
+            let y = ldl.forward(&bpa);
+            let yd = ldl.scale(&y);
+            let z = ldl.forward(&g);
             let pa = mul(p, a);
             let pn = qp.q[k] + tr_mul(a, &pa) - tr_mul(&y, &yd);
             self.pm[k] = (pn + pn.transpose()) * 0.5;
             self.pv[k] = qp.qv[k] + tr_mul(a, &v) - tr_mul(&yd, &z);
             self.kk[k] = y;
             self.kff[k] = z;
-            self.chol[k] = Some(chol);
+            self.ldl[k] = Some(ldl);
         }
         self.x[0] = qp.x0;
         for k in 0..n {
-            let Some(chol) = self.chol[k].as_ref() else {
+            let Some(ldl) = self.ldl[k].as_ref() else {
                 return Err(Error::QpFailed {
                     status: "Riccati forward pass before factorisation".to_string(),
                     iterations: 0,
                 });
             };
-            self.u[k] = -chol.backward(&chol.scale(&(mul(&self.kk[k], &self.x[k]) + self.kff[k])));
+            self.u[k] = -ldl.backward(&ldl.scale(&(mul(&self.kk[k], &self.x[k]) + self.kff[k])));
             self.x[k + 1] = mul(&qp.a[k], &self.x[k]) + mul(&qp.b[k], &self.u[k]) + qp.c[k];
         }
         // Multipliers by the adjoint recursion of the state stationarity (as `solve_rhs`),
@@ -630,30 +627,25 @@ impl<const NX: usize, const NU: usize> Workspace<NX, NU> {
             self.nu[k] = qx + tr_mul(&qp.a[k], &self.nu[k + 1]);
             objective += 0.5 * (self.x[k].dot(&qx) + qp.qv[k].dot(&self.x[k]));
         }
-        self.state_objective = objective;
-        Ok(())
+        Ok(objective)
     }
 
     /// ||grad_z L||_inf of the unconstrained optimum (no inequality multipliers): the state
     /// rows are met by the multipliers' own recursion (only their rounding is left), so
-    /// the input rows R u + r + B^T nu+ carry the residual. Returns the residual and its
-    /// largest term, as [`Workspace::dual_residual`].
-    ///
-    /// Also returns the objective, its input part from the same R u + r (see
-    /// `unconstrained`).
+    /// the input rows R u + r + B^T nu+ carry the residual. Also the whole objective: the
+    /// state part from `unconstrained` plus the input part from the same R u + r.
     #[inline(always)]
-    fn unconstrained_stationarity(&self, qp: &OcpQp<NX, NU>) -> (f64, f64, f64) {
+    fn unconstrained_stationarity(&self, qp: &OcpQp<NX, NU>, state_objective: f64) -> (f64, f64) {
         let n = self.structure.horizon;
-        let (mut r, mut scale): (f64, f64) = (0.0, 0.0);
-        let mut objective = self.state_objective;
+        let mut r: f64 = 0.0;
+        let mut objective = state_objective;
         for k in 0..n {
             let fu = mul(&qp.r[k], &self.u[k]) + qp.rv[k];
             let bnu = tr_mul(&qp.b[k], &self.nu[k + 1]);
             r = r.max((fu + bnu).amax());
-            scale = scale.max(fu.amax()).max(bnu.amax());
             objective += 0.5 * (self.u[k].dot(&fu) + qp.rv[k].dot(&self.u[k]));
         }
-        (r, scale, objective)
+        (r, objective)
     }
 
     /// Solves the reduced QP for the current gradient (after `factor`): dx, du, nu_qp.
@@ -663,13 +655,13 @@ impl<const NX: usize, const NU: usize> Workspace<NX, NU> {
         self.pv[n] = self.gx[n];
         for k in (0..n).rev() {
             let v = self.pm[k + 1] * self.r_dyn[k] + self.pv[k + 1];
-            let Some(chol) = self.chol[k].as_ref() else {
+            let Some(ldl) = self.ldl[k].as_ref() else {
                 return Err(Error::QpFailed {
                     status: "Riccati solve before factorisation".to_string(),
                     iterations: 0,
                 });
             };
-            self.kff[k] = -chol.solve(&(self.gu[k] + qp.b[k].transpose() * v));
+            self.kff[k] = -ldl.solve(&(self.gu[k] + qp.b[k].transpose() * v));
             if k > 0 {
                 self.pv[k] =
                     self.gx[k] + qp.a[k].transpose() * v + self.bpa[k].transpose() * self.kff[k];
@@ -708,13 +700,13 @@ impl<const NX: usize, const NU: usize> Workspace<NX, NU> {
         self.pv[n] = SVector::zeros();
         for k in (0..n).rev() {
             let v = self.pv[k + 1];
-            let Some(chol) = self.chol[k].as_ref() else {
+            let Some(ldl) = self.ldl[k].as_ref() else {
                 return Err(Error::QpFailed {
                     status: "Riccati refinement before factorisation".to_string(),
                     iterations: 0,
                 });
             };
-            self.kff[k] = -chol.solve(&(self.res_u[k] + qp.b[k].transpose() * v));
+            self.kff[k] = -ldl.solve(&(self.res_u[k] + qp.b[k].transpose() * v));
             if k > 0 {
                 self.pv[k] = qp.a[k].transpose() * v + self.bpa[k].transpose() * self.kff[k];
             }
@@ -821,10 +813,9 @@ impl<const NX: usize, const NU: usize> RiccatiOcpSolver<NX, NU> {
 /// The factorisation L D L^T (L unit lower triangular, D diagonal and positive) of a small
 /// symmetric positive-definite matrix, with the reciprocals of D. Without square roots
 /// the pivots form a chain of one division each (a Cholesky factor needs a square root
-/// and a division per pivot, in sequence: 80 ns against 49 ns for the 5 x 5 factorisation
-/// with a five-column solve in the AVX2 build). Fixed-size loops the compiler unrolls;
-/// nalgebra's general factorisation and triangular solves were a quarter of the Riccati
-/// QP's time at 5 x 5.
+/// and a division per pivot, in sequence; docs/performance.md has the measurement).
+/// Fixed-size loops the compiler unrolls; nalgebra's general factorisation and triangular
+/// solves were a quarter of the Riccati QP's time at 5 x 5.
 #[derive(Debug, Clone, Copy)]
 struct Ldl<const N: usize> {
     /// L below the diagonal (the diagonal is 1; the rest of the storage is not used).
@@ -916,7 +907,7 @@ impl<const N: usize> Ldl<N> {
 /// step, and the residuals are evaluated exactly, so the iteration still converges to the
 /// unperturbed optimum).
 #[inline(always)]
-fn regularised_cholesky<const NU: usize>(re: SMatrix<f64, NU, NU>) -> Option<Ldl<NU>> {
+fn regularised_ldl<const NU: usize>(re: SMatrix<f64, NU, NU>) -> Option<Ldl<NU>> {
     if let Some(c) = Ldl::new(&re) {
         return Some(c);
     }
@@ -1010,7 +1001,7 @@ impl<const NX: usize, const NU: usize> RiccatiOcpSolver<NX, NU> {
             b.clear_multipliers();
             b.y.iter_mut().for_each(|y| *y = 0.0);
         }
-        ws.unconstrained(qp)?;
+        let state_objective = ws.unconstrained(qp)?;
         ws.eval_constraints(qp);
         let mut iterations = 1u32;
         let feasible = ws
@@ -1144,8 +1135,7 @@ impl<const NX: usize, const NU: usize> RiccatiOcpSolver<NX, NU> {
         let (stationarity, objective) = if interior {
             (ws.dual_residual(qp).0, qp.objective(&ws.x, &ws.u))
         } else {
-            let (r, _, objective) = ws.unconstrained_stationarity(qp);
-            (r, objective)
+            ws.unconstrained_stationarity(qp, state_objective)
         };
         sol.stationarity = stationarity;
         Ok(QpInfo {

@@ -448,14 +448,13 @@ fn unconstrained_pass_solves_the_dense_kkt_system() {
                 max_relative = 1e-9
             );
         }
-        // Multipliers of the equality rows: the solution reports clarabel's sign, which is
-        // that of rows written x+ - A x - B u = c (the KKT's y up to the sign of H z + g).
+        // Multipliers of the equality rows: the solution reports clarabel's sign, that of
+        // rows written x+ - A x - B u = c, which is the KKT system's y as set up here.
         for k in 0..=n {
             let y = z.fixed_rows::<NX>(nz + k * NX).into_owned();
             let scale = 1.0 + y.amax();
             assert!(
-                (sol.dynamics_multipliers[k] + y).amax() < 1e-8 * scale
-                    || (sol.dynamics_multipliers[k] - y).amax() < 1e-8 * scale,
+                (sol.dynamics_multipliers[k] - y).amax() < 1e-8 * scale,
                 "multiplier {k}: {} vs {}",
                 sol.dynamics_multipliers[k],
                 y

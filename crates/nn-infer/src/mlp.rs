@@ -236,7 +236,7 @@ impl Simd {
     pub(crate) fn detect() -> Self {
         #[cfg(all(feature = "std", target_arch = "x86_64"))]
         {
-            if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma") {
+            if control_core::avx2_fma() {
                 return Self::Avx2Fma;
             }
         }

@@ -54,7 +54,7 @@ pub struct VelocityErrorDynamics<V, const N: usize> {
 }
 
 /// The diagonal of `m` if every off-diagonal entry is exactly zero.
-fn exact_diagonal<const N: usize>(m: &nalgebra::SMatrix<f64, N, N>) -> Option<SVector<f64, N>> {
+fn exact_diagonal<const N: usize>(m: &SMatrix<f64, N, N>) -> Option<SVector<f64, N>> {
     let off_zero = (0..N).all(|j| (0..N).all(|i| i == j || m[(i, j)] == 0.0));
     off_zero.then(|| m.diagonal())
 }
@@ -123,6 +123,28 @@ impl<V: FossenModel<N>, const N: usize> VelocityErrorDynamics<V, N> {
         match &self.minv_diagonal {
             Some(d) => d.component_mul(v),
             None => self.vehicle.mass_inverse() * v,
+        }
+    }
+
+    /// e_dot = M^-1 (tau - h - g(eta)) for the force that `u` stands for and the velocity
+    /// forces `h` at nu = e + nu_d.
+    #[inline(always)]
+    fn rate(&self, u: &SVector<f64, N>, h: &SVector<f64, N>) -> SVector<f64, N> {
+        self.mass_inverse_mul(&(self.force(u) - h - self.g_eta))
+    }
+
+    /// Ok when every result is finite; else the error of the first non-finite one, in the
+    /// order given, with its cause named by `diagnose`.
+    #[inline(always)]
+    fn check_results<const K: usize>(
+        &self,
+        e: &SVector<f64, N>,
+        u: &SVector<f64, N>,
+        results: [(&'static str, &[f64]); K],
+    ) -> Result<(), CoreError> {
+        match results.iter().find(|(_, r)| !control_core::all_finite(r)) {
+            None => Ok(()),
+            Some((what, r)) => Err(self.diagnose(e, u, what, r)),
         }
     }
 
@@ -199,11 +221,8 @@ impl<V: FossenModel<N>, const N: usize> ContinuousDynamics<N, N> for VelocityErr
         _t: f64,
     ) -> Result<SVector<f64, N>, CoreError> {
         let nu = e + self.nu_d;
-        let rhs = self.force(u) - self.vehicle.velocity_forces(&nu, &self.nu_c) - self.g_eta;
-        let value = self.mass_inverse_mul(&rhs);
-        if !control_core::all_finite(value.as_slice()) {
-            return Err(self.diagnose(e, u, "acceleration nu_dot", value.as_slice()));
-        }
+        let value = self.rate(u, &self.vehicle.velocity_forces(&nu, &self.nu_c));
+        self.check_results(e, u, [("acceleration nu_dot", value.as_slice())])?;
         Ok(value)
     }
 }
@@ -221,20 +240,20 @@ impl<V: FossenModel<N>, const N: usize> ContinuousJacobian<N, N> for VelocityErr
     ) -> Result<Linearization<N, N>, CoreError> {
         let nu = e + self.nu_d;
         let (h, dh) = self.vehicle.velocity_forces_with_jacobian(&nu, &self.nu_c);
-        let value = self.mass_inverse_mul(&(self.force(u) - h - self.g_eta));
+        let value = self.rate(u, &h);
         let minv = self.vehicle.mass_inverse();
         let a = match &self.minv_diagonal {
             Some(d) => SMatrix::from_fn(|i, j| -(d[i] * dh[(i, j)])),
             None => -(minv * dh),
         };
-        if !(control_core::all_finite(value.as_slice()) && control_core::all_finite(a.as_slice())) {
-            let bad = if control_core::all_finite(value.as_slice()) {
-                ("error dynamics Jacobian A", a.as_slice())
-            } else {
-                ("acceleration nu_dot", value.as_slice())
-            };
-            return Err(self.diagnose(e, u, bad.0, bad.1));
-        }
+        self.check_results(
+            e,
+            u,
+            [
+                ("acceleration nu_dot", value.as_slice()),
+                ("error dynamics Jacobian A", a.as_slice()),
+            ],
+        )?;
         Ok(Linearization { value, a, b: *minv })
     }
 }
@@ -252,23 +271,21 @@ impl<V: FossenModel<N>, const N: usize> ContinuousAdjoint<N, N> for VelocityErro
     ) -> Result<Adjoint<N, N>, CoreError> {
         let nu = e + self.nu_d;
         let (h, dh) = self.vehicle.velocity_forces_with_jacobian(&nu, &self.nu_c);
-        let value = self.mass_inverse_mul(&(self.force(u) - h - self.g_eta));
+        let value = self.rate(u, &h);
         let w = match &self.minv_diagonal {
             Some(d) => d.component_mul(lambda),
             None => self.vehicle.mass_inverse().tr_mul(lambda),
         };
         let x = -dh.tr_mul(&w);
-        if !(control_core::all_finite(value.as_slice())
-            && control_core::all_finite(x.as_slice())
-            && control_core::all_finite(w.as_slice()))
-        {
-            let bad = if control_core::all_finite(value.as_slice()) {
-                ("error dynamics adjoint", x.as_slice())
-            } else {
-                ("acceleration nu_dot", value.as_slice())
-            };
-            return Err(self.diagnose(e, u, bad.0, bad.1));
-        }
+        self.check_results(
+            e,
+            u,
+            [
+                ("acceleration nu_dot", value.as_slice()),
+                ("error dynamics adjoint", w.as_slice()),
+                ("error dynamics adjoint", x.as_slice()),
+            ],
+        )?;
         Ok(Adjoint { value, x, u: w })
     }
 }
