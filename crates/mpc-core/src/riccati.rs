@@ -164,10 +164,18 @@ impl Block {
     /// Largest g (0 when every row holds).
     #[inline]
     fn max_violation(&self) -> f64 {
-        self.g
-            .iter()
-            .zip(&self.active)
-            .fold(0.0, |m, (g, a)| if *a { m.max(*g) } else { m })
+        let mut m = [0.0f64; 4];
+        let (g, a) = (self.g.chunks_exact(4), self.active.chunks_exact(4));
+        let (g_rest, a_rest) = (g.remainder(), a.remainder());
+        for (g, a) in g.zip(a) {
+            for j in 0..4 {
+                m[j] = m[j].max(if a[j] { g[j] } else { 0.0 });
+            }
+        }
+        for (j, (g, a)) in g_rest.iter().zip(a_rest).enumerate() {
+            m[j] = m[j].max(if *a { *g } else { 0.0 });
+        }
+        m[0].max(m[1]).max(m[2].max(m[3]))
     }
 
     /// y_i = w_i (g_i + s_i) + (sigma mu - corr_i) / s_i with corr_i = ds_i dl_i of the
@@ -210,6 +218,8 @@ impl Block {
         }
     }
 
+    /// Starting slacks and multipliers of every row (the interior point's y are set by
+    /// `rhs_weights` before they are read, so nothing is left from an earlier solve).
     fn init(&mut self) {
         for i in 0..self.active.len() {
             if self.active[i] {
@@ -220,10 +230,6 @@ impl Block {
                 self.l[i] = 0.0;
             }
         }
-    }
-
-    fn clear_multipliers(&mut self) {
-        self.l.iter_mut().for_each(|l| *l = 0.0);
     }
 }
 
@@ -270,6 +276,14 @@ struct Workspace<const NX: usize, const NU: usize> {
     terminal_grad: SVector<f64, NX>,
     /// P = L L^T.
     terminal_p: SMatrix<f64, NX, NX>,
+    /// Whether the structure bounds any state (else the box blocks have no rows and are
+    /// skipped).
+    state_box: bool,
+    /// Number of inequality rows of the current QP (`mark_active`).
+    n_ineq: usize,
+    /// The polytope's normals column-major (`normals_t[j * faces + i]` = a_i[j]), so that
+    /// a stage's rows H u are columns of H scaled by the u_j (vectorises over the rows).
+    normals_t: Vec<f64>,
 }
 
 impl<const NX: usize, const NU: usize> Workspace<NX, NU> {
@@ -309,6 +323,9 @@ impl<const NX: usize, const NU: usize> Workspace<NX, NU> {
             terminal: Block::sized(1),
             terminal_grad: SVector::zeros(),
             terminal_p: SMatrix::zeros(),
+            state_box: s.state_box.iter().any(|b| *b),
+            n_ineq: 0,
+            normals_t: vec![0.0; s.input_faces * NU],
         }
     }
 
@@ -330,18 +347,55 @@ impl<const NX: usize, const NU: usize> Workspace<NX, NU> {
     fn mark_active(&mut self, qp: &OcpQp<NX, NU>) {
         let s = self.structure;
         let n = s.horizon;
+        let m = s.input_faces;
         // Input rows: every bound is finite (`check_qp_data` refuses others), so every row
         // exists; marked once when the workspace is sized.
-        for k in 0..n {
-            for j in 0..NX {
-                self.upper.active[k * NX + j] = s.state_box[j] && qp.state_upper[k][j].is_finite();
-                self.lower.active[k * NX + j] = s.state_box[j] && qp.state_lower[k][j].is_finite();
+        self.n_ineq = n * m;
+        if self.state_box {
+            for k in 0..n {
+                for j in 0..NX {
+                    let (up, lo) = (qp.state_upper[k][j], qp.state_lower[k][j]);
+                    self.upper.active[k * NX + j] = s.state_box[j] && up.is_finite();
+                    self.lower.active[k * NX + j] = s.state_box[j] && lo.is_finite();
+                }
             }
+            self.n_ineq += self.upper.count() + self.lower.count();
         }
         self.terminal.active[0] = s.terminal_ellipsoid && qp.terminal_radius.is_finite();
         if self.terminal.active[0] {
             self.terminal_p = qp.terminal_lt.transpose() * qp.terminal_lt;
+            self.n_ineq += 1;
         }
+        for (i, a) in qp.input_normals.iter().enumerate() {
+            for j in 0..NU {
+                self.normals_t[j * m + i] = a[j];
+            }
+        }
+    }
+
+    /// Whether the unconstrained pass's x, u, nu and input rows g are all finite.
+    #[inline]
+    fn unconstrained_finite(&self) -> bool {
+        let fin = |v: &[f64]| control_core::all_finite(v);
+        self.x.iter().fold(true, |ok, v| ok & fin(v.as_slice()))
+            & self.u.iter().fold(true, |ok, v| ok & fin(v.as_slice()))
+            & self.nu.iter().fold(true, |ok, v| ok & fin(v.as_slice()))
+            & fin(&self.input.g)
+    }
+
+    /// Largest violation g_i > 0 over every row (0 when all hold).
+    #[inline]
+    fn max_violation(&self) -> f64 {
+        let mut v = self.input.max_violation();
+        if self.state_box {
+            v = v
+                .max(self.upper.max_violation())
+                .max(self.lower.max_violation());
+        }
+        if self.terminal.active[0] {
+            v = v.max(self.terminal.g[0]);
+        }
+        v
     }
 
     /// g(z) of every row at the current iterate (and the terminal gradient).
@@ -351,9 +405,19 @@ impl<const NX: usize, const NU: usize> Workspace<NX, NU> {
         let n = s.horizon;
         let m = s.input_faces;
         for k in 0..n {
-            for (i, a) in qp.input_normals.iter().enumerate() {
-                let r = k * m + i;
-                self.input.g[r] = a.dot(&self.u[k]) - qp.input_bounds[r];
+            // g = H u_k - h_k, a column of H at a time.
+            let g = &mut self.input.g[k * m..(k + 1) * m];
+            for (g, h) in g.iter_mut().zip(&qp.input_bounds[k * m..(k + 1) * m]) {
+                *g = -h;
+            }
+            for j in 0..NU {
+                let uj = self.u[k][j];
+                for (g, a) in g.iter_mut().zip(&self.normals_t[j * m..(j + 1) * m]) {
+                    *g += a * uj;
+                }
+            }
+            if !self.state_box {
+                continue;
             }
             for j in 0..NX {
                 let r = k * NX + j;
@@ -922,6 +986,24 @@ fn amax_all<const D: usize>(v: &[SVector<f64, D>]) -> f64 {
     v.iter().fold(0.0, |m, x| m.max(x.amax()))
 }
 
+/// max(0, |v_0|, |v_1|, ...) by four running maxima: one running maximum makes the
+/// comparisons a dependent chain (a few cycles each, for the 60 polytope rows of the inner
+/// NMPC). The maximum does not depend on the order.
+#[inline(always)]
+fn max_abs(v: &[f64]) -> f64 {
+    let mut m = [0.0f64; 4];
+    let chunks = v.chunks_exact(4);
+    for (j, x) in chunks.remainder().iter().enumerate() {
+        m[j] = m[j].max(x.abs());
+    }
+    for c in chunks {
+        for j in 0..4 {
+            m[j] = m[j].max(c[j].abs());
+        }
+    }
+    m[0].max(m[1]).max(m[2].max(m[3]))
+}
+
 impl<const NX: usize, const NU: usize> OcpQpSolver<NX, NU> for RiccatiOcpSolver<NX, NU> {
     fn solve(
         &mut self,
@@ -974,7 +1056,6 @@ impl<const NX: usize, const NU: usize> RiccatiOcpSolver<NX, NU> {
                 what: "rate limits and soft state boxes in the Riccati QP backend (use clarabel)",
             });
         }
-        check_qp_data(qp)?;
         if self.ws.as_ref().map(|w| w.structure) != Some(structure) {
             self.ws = None;
         }
@@ -983,31 +1064,43 @@ impl<const NX: usize, const NU: usize> RiccatiOcpSolver<NX, NU> {
             .get_or_insert_with(|| Box::new(Workspace::new(structure)));
         let tol = self.settings.tolerance;
         ws.mark_active(qp);
-        let n_ineq: usize = ws.blocks().iter().map(|b| b.count()).sum();
+        let n_ineq = ws.n_ineq;
 
         // Scales of the tolerances: primal residuals against the constraint data, dual
         // residuals against the cost gradient.
         let p_scale = 1.0
-            + qp.x0.amax().max(amax_all(&qp.c)).max(
-                qp.input_bounds
-                    .iter()
-                    .filter(|h| h.is_finite())
-                    .fold(0.0, |m, h| m.max(h.abs())),
-            );
+            + qp.x0
+                .amax()
+                .max(amax_all(&qp.c))
+                .max(max_abs(&qp.input_bounds));
         let d_scale = 1.0 + amax_all(&qp.qv).max(amax_all(&qp.rv));
 
         // Equality-constrained optimum (dynamics only) by one recursion on the data.
-        for b in ws.blocks_mut() {
-            b.clear_multipliers();
-            b.y.iter_mut().for_each(|y| *y = 0.0);
-        }
-        let state_objective = ws.unconstrained(qp)?;
+        //
+        // The data are checked through its results (not value by value before): every
+        // datum reaches x, u, nu or the rows g through products and sums, where a NaN stays
+        // a NaN and an infinity gives an infinity or a NaN (0 * inf is NaN), and the strict
+        // upper triangle of R, which the factorisation does not read, reaches the
+        // stationarity. Only when a result is not finite, or the recursion fails, is the
+        // data searched for the value to name (`check_qp_data`).
+        let state_objective = match ws.unconstrained(qp) {
+            Ok(v) => v,
+            Err(e) => {
+                check_qp_data(qp)?;
+                return Err(e);
+            }
+        };
         ws.eval_constraints(qp);
+        if !ws.unconstrained_finite() {
+            check_qp_data(qp)?;
+            return Err(Error::QpFailed {
+                status: "Riccati recursion: non-finite result from finite data (overflow)"
+                    .to_string(),
+                iterations: 1,
+            });
+        }
         let mut iterations = 1u32;
-        let feasible = ws
-            .blocks()
-            .iter()
-            .all(|b| b.max_violation() <= tol * p_scale);
+        let feasible = ws.max_violation() <= tol * p_scale;
         let mut status = QpStatus::MaxIterations;
         // Whether the interior point ran (else the unconstrained optimum is the answer and
         // its residuals and constraint values are already known).
@@ -1016,6 +1109,7 @@ impl<const NX: usize, const NU: usize> RiccatiOcpSolver<NX, NU> {
             status = QpStatus::Solved;
         } else {
             interior = true;
+            check_qp_data(qp)?;
             for b in ws.blocks_mut() {
                 b.init();
             }
@@ -1135,7 +1229,16 @@ impl<const NX: usize, const NU: usize> RiccatiOcpSolver<NX, NU> {
         let (stationarity, objective) = if interior {
             (ws.dual_residual(qp).0, qp.objective(&ws.x, &ws.u))
         } else {
-            ws.unconstrained_stationarity(qp, state_objective)
+            let (stationarity, objective) = ws.unconstrained_stationarity(qp, state_objective);
+            if !(stationarity.is_finite() && objective.is_finite()) {
+                check_qp_data(qp)?;
+                return Err(Error::QpFailed {
+                    status: "Riccati recursion: non-finite objective from finite data (overflow)"
+                        .to_string(),
+                    iterations,
+                });
+            }
+            (stationarity, objective)
         };
         sol.stationarity = stationarity;
         Ok(QpInfo {

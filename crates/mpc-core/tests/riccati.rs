@@ -334,6 +334,140 @@ fn bad_settings_and_non_finite_data_are_errors() {
     };
     assert!(OcpSolver::<NX, NU>::new(forced).is_ok());
 }
+/// The unconstrained pass checks the data through its results (not entry by entry before
+/// the recursion): a NaN or an infinity in any entry of any datum it reads, on the
+/// unconstrained path and on the interior-point path, is still refused and named, with the
+/// entry's index.
+#[test]
+fn every_non_finite_entry_is_named_on_both_paths() {
+    use control_core::Error as CoreError;
+    let n = 3;
+    // Loose bounds: the unconstrained optimum answers. As generated: the interior point
+    // runs (checked below).
+    let mut loose = random_qp(11, n, false, 1.0);
+    for h in loose.input_bounds.iter_mut() {
+        *h = 1e3;
+    }
+    for k in 0..n {
+        loose.state_lower[k] = SVector::repeat(-1e3);
+        loose.state_upper[k] = SVector::repeat(1e3);
+    }
+    let tight = {
+        let mut qp = random_qp(11, n, false, 1.0);
+        for h in qp.input_bounds.iter_mut() {
+            *h *= 0.2;
+        }
+        qp
+    };
+    let mut r = RiccatiOcpSolver::new(RiccatiSettings::default()).unwrap();
+    let mut sol = OcpSolution::new(n);
+    assert_eq!(r.solve(&loose, &mut sol).unwrap().iterations, 1);
+    assert!(r.solve(&tight, &mut sol).unwrap().iterations > 1);
+    type Poke = fn(&mut OcpQp<NX, NU>, usize, f64) -> usize;
+    // (what the error names, setter of entry i returning the entry's index in that datum,
+    // number of entries).
+    let fields: [(&str, Poke, usize); 9] = [
+        (
+            "QP initial state",
+            |q, i, v| {
+                q.x0[i] = v;
+                i
+            },
+            NX,
+        ),
+        (
+            "QP dynamics A_k",
+            |q, i, v| {
+                q.a[i / (NX * NX)][i % (NX * NX)] = v;
+                i % (NX * NX)
+            },
+            n * NX * NX,
+        ),
+        (
+            "QP dynamics B_k",
+            |q, i, v| {
+                q.b[i / (NX * NU)][i % (NX * NU)] = v;
+                i % (NX * NU)
+            },
+            n * NX * NU,
+        ),
+        (
+            "QP dynamics c_k",
+            |q, i, v| {
+                q.c[i / NX][i % NX] = v;
+                i % NX
+            },
+            n * NX,
+        ),
+        (
+            "QP input weight R_k",
+            |q, i, v| {
+                q.r[i / (NU * NU)][i % (NU * NU)] = v;
+                i % (NU * NU)
+            },
+            n * NU * NU,
+        ),
+        (
+            "QP input gradient r_k",
+            |q, i, v| {
+                q.rv[i / NU][i % NU] = v;
+                i % NU
+            },
+            n * NU,
+        ),
+        (
+            "QP state weight Q_k",
+            |q, i, v| {
+                q.q[i / (NX * NX)][i % (NX * NX)] = v;
+                i % (NX * NX)
+            },
+            (n + 1) * NX * NX,
+        ),
+        (
+            "QP state gradient q_k",
+            |q, i, v| {
+                q.qv[i / NX][i % NX] = v;
+                i % NX
+            },
+            (n + 1) * NX,
+        ),
+        (
+            "QP input bounds",
+            |q, i, v| {
+                q.input_bounds[i] = v;
+                i
+            },
+            n * 5,
+        ),
+    ];
+    let mut cases = 0;
+    for base in [&loose, &tight] {
+        for (what, poke, len) in fields {
+            for i in 0..len {
+                for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
+                    let mut qp = base.clone();
+                    let index = poke(&mut qp, i, bad);
+                    match r.solve(&qp, &mut sol) {
+                        Err(Error::Core(CoreError::NonFinite {
+                            what: w, index: j, ..
+                        })) => {
+                            assert_eq!((w, j), (what, index), "{what}[{i}] = {bad}");
+                        }
+                        other => panic!("{what}[{i}] = {bad}: {other:?}"),
+                    }
+                    cases += 1;
+                }
+            }
+        }
+    }
+    assert_eq!(
+        cases,
+        2 * 3 * (NX + n * (NX * NX + NX * NU + NX + NU * NU + NU + 5) + (n + 1) * (NX * NX + NX))
+    );
+    // And the solver is not left in a bad state by the refusals.
+    assert_eq!(r.solve(&loose, &mut sol).unwrap().iterations, 1);
+}
+
 #[test]
 fn the_riccati_method_alone_solves_nearly_every_random_instance() {
     // 600 random feasible QPs (horizons 1-8, with and without the terminal ellipsoid,
