@@ -620,10 +620,10 @@ impl<const NX: usize, const NU: usize> Workspace<NX, NU> {
     /// The cost-to-go V_k(x) = 1/2 x^T P_k x + p_k^T x + const is swept backwards with the
     /// short update P = Q + A^T P A - (B^T P A)^T R~^-1 (B^T P A) (no barrier weights here,
     /// so the Joseph form the interior point needs is not), then the inputs are rolled
-    /// forwards from x_0; at stage 0 only u_0 is solved for. Returns the state part of the
-    /// objective (see the multipliers' recursion).
+    /// forwards from x_0; at stage 0 only u_0 is solved for. Returns ||grad_z L||_inf and
+    /// the objective of this optimum (see the multipliers' recursion).
     #[inline(always)]
-    fn unconstrained(&mut self, qp: &OcpQp<NX, NU>) -> Result<f64, Error> {
+    fn unconstrained(&mut self, qp: &OcpQp<NX, NU>) -> Result<(f64, f64), Error> {
         let n = self.structure.horizon;
         self.pm[n] = qp.q[n];
         self.pv[n] = qp.qv[n];
@@ -681,35 +681,26 @@ impl<const NX: usize, const NU: usize> Workspace<NX, NU> {
             self.x[k + 1] = mul(&qp.a[k], &self.x[k]) + mul(&qp.b[k], &self.u[k]) + qp.c[k];
         }
         // Multipliers by the adjoint recursion of the state stationarity (as `solve_rhs`),
-        // and the state part of the objective from the same Q x + q: 1/2 x^T Q x + q^T x
-        // = 1/2 (x^T (Q x + q) + q^T x).
+        // and the objective from the same Q x + q: 1/2 x^T Q x + q^T x = 1/2 (x^T (Q x + q)
+        // + q^T x), and likewise for the inputs. The state rows of grad_z L are met by the
+        // recursion itself (only their rounding is left), so the input rows
+        // R u + r + B^T nu+ carry the residual.
         let qx = mul(&qp.q[n], &self.x[n]) + qp.qv[n];
         self.nu[n] = qx;
         let mut objective = 0.5 * (self.x[n].dot(&qx) + qp.qv[n].dot(&self.x[n]));
+        let mut stationarity: f64 = 0.0;
         for k in (0..n).rev() {
+            let fu = mul(&qp.r[k], &self.u[k]) + qp.rv[k];
+            stationarity = stationarity.max((fu + tr_mul(&qp.b[k], &self.nu[k + 1])).amax());
             let qx = mul(&qp.q[k], &self.x[k]) + qp.qv[k];
             self.nu[k] = qx + tr_mul(&qp.a[k], &self.nu[k + 1]);
-            objective += 0.5 * (self.x[k].dot(&qx) + qp.qv[k].dot(&self.x[k]));
+            objective += 0.5
+                * (self.x[k].dot(&qx)
+                    + qp.qv[k].dot(&self.x[k])
+                    + self.u[k].dot(&fu)
+                    + qp.rv[k].dot(&self.u[k]));
         }
-        Ok(objective)
-    }
-
-    /// ||grad_z L||_inf of the unconstrained optimum (no inequality multipliers): the state
-    /// rows are met by the multipliers' own recursion (only their rounding is left), so
-    /// the input rows R u + r + B^T nu+ carry the residual. Also the whole objective: the
-    /// state part from `unconstrained` plus the input part from the same R u + r.
-    #[inline(always)]
-    fn unconstrained_stationarity(&self, qp: &OcpQp<NX, NU>, state_objective: f64) -> (f64, f64) {
-        let n = self.structure.horizon;
-        let mut r: f64 = 0.0;
-        let mut objective = state_objective;
-        for k in 0..n {
-            let fu = mul(&qp.r[k], &self.u[k]) + qp.rv[k];
-            let bnu = tr_mul(&qp.b[k], &self.nu[k + 1]);
-            r = r.max((fu + bnu).amax());
-            objective += 0.5 * (self.u[k].dot(&fu) + qp.rv[k].dot(&self.u[k]));
-        }
-        (r, objective)
+        Ok((stationarity, objective))
     }
 
     /// Solves the reduced QP for the current gradient (after `factor`): dx, du, nu_qp.
@@ -1066,14 +1057,13 @@ impl<const NX: usize, const NU: usize> RiccatiOcpSolver<NX, NU> {
         ws.mark_active(qp);
         let n_ineq = ws.n_ineq;
 
-        // Scales of the tolerances: primal residuals against the constraint data, dual
-        // residuals against the cost gradient.
+        // Scale of the primal tolerance: the constraint data (the dual residuals' scale, the
+        // cost gradient, is needed only by the interior point).
         let p_scale = 1.0
             + qp.x0
                 .amax()
                 .max(amax_all(&qp.c))
                 .max(max_abs(&qp.input_bounds));
-        let d_scale = 1.0 + amax_all(&qp.qv).max(amax_all(&qp.rv));
 
         // Equality-constrained optimum (dynamics only) by one recursion on the data.
         //
@@ -1083,7 +1073,7 @@ impl<const NX: usize, const NU: usize> RiccatiOcpSolver<NX, NU> {
         // upper triangle of R, which the factorisation does not read, reaches the
         // stationarity. Only when a result is not finite, or the recursion fails, is the
         // data searched for the value to name (`check_qp_data`).
-        let state_objective = match ws.unconstrained(qp) {
+        let (unconstrained_stationarity, unconstrained_objective) = match ws.unconstrained(qp) {
             Ok(v) => v,
             Err(e) => {
                 check_qp_data(qp)?;
@@ -1091,7 +1081,10 @@ impl<const NX: usize, const NU: usize> RiccatiOcpSolver<NX, NU> {
             }
         };
         ws.eval_constraints(qp);
-        if !ws.unconstrained_finite() {
+        if !(ws.unconstrained_finite()
+            && unconstrained_stationarity.is_finite()
+            && unconstrained_objective.is_finite())
+        {
             check_qp_data(qp)?;
             return Err(Error::QpFailed {
                 status: "Riccati recursion: non-finite result from finite data (overflow)"
@@ -1110,6 +1103,7 @@ impl<const NX: usize, const NU: usize> RiccatiOcpSolver<NX, NU> {
         } else {
             interior = true;
             check_qp_data(qp)?;
+            let d_scale = 1.0 + amax_all(&qp.qv).max(amax_all(&qp.rv));
             for b in ws.blocks_mut() {
                 b.init();
             }
@@ -1229,16 +1223,7 @@ impl<const NX: usize, const NU: usize> RiccatiOcpSolver<NX, NU> {
         let (stationarity, objective) = if interior {
             (ws.dual_residual(qp).0, qp.objective(&ws.x, &ws.u))
         } else {
-            let (stationarity, objective) = ws.unconstrained_stationarity(qp, state_objective);
-            if !(stationarity.is_finite() && objective.is_finite()) {
-                check_qp_data(qp)?;
-                return Err(Error::QpFailed {
-                    status: "Riccati recursion: non-finite objective from finite data (overflow)"
-                        .to_string(),
-                    iterations,
-                });
-            }
-            (stationarity, objective)
+            (unconstrained_stationarity, unconstrained_objective)
         };
         sol.stationarity = stationarity;
         Ok(QpInfo {
