@@ -202,6 +202,10 @@ pub struct InnerSettings {
     pub terminal_directions: usize,
     /// Whether the terminal set { e^T P e <= alpha } is imposed (the penalty P always is).
     pub terminal_constraint: bool,
+    /// One Gauss-Newton step per solve from the shifted previous plan (real-time
+    /// iteration) instead of SQP iterations to convergence (false, the default).
+    /// docs/performance.md compares the two in closed loop.
+    pub real_time_iteration: bool,
 }
 
 impl Default for InnerSettings {
@@ -269,6 +273,7 @@ impl<const N: usize> From<&DualLoopSettings<N>> for ControllerSettings {
                 force_weight: list(&s.force_weight),
                 terminal_directions: s.terminal_directions,
                 terminal_constraint: s.terminal_constraint.is_some(),
+                real_time_iteration: s.inner_mode == mpc_core::SqpMode::RealTimeIteration,
             },
             trigger: TriggerSettings { sigma: s.sigma },
         }
@@ -340,6 +345,11 @@ impl ControllerSettings {
             terminal_constraint: i
                 .terminal_constraint
                 .then_some(mpc_core::TerminalLevel::Verified),
+            inner_mode: if i.real_time_iteration {
+                mpc_core::SqpMode::RealTimeIteration
+            } else {
+                mpc_core::SqpMode::Full
+            },
             sigma: self.trigger.sigma,
             ..DualLoopSettings::default()
         })

@@ -459,6 +459,18 @@ fn the_file_form_of_the_settings_round_trips_and_builds_the_same_design() {
     };
     s.pose_weight[5] = 4.0;
     assert_eq!(ControllerSettings::from(&s).check::<6>().unwrap(), s);
+    // The inner NMPC's mode too, and its file key.
+    s.inner_mode = mpc_core::SqpMode::RealTimeIteration;
+    let file_form = ControllerSettings::from(&s);
+    assert!(file_form.inner.real_time_iteration);
+    assert_eq!(file_form.check::<6>().unwrap(), s);
+    let toml = include_str!("../../../examples/vehicles/paper_rov.toml")
+        .replace("real_time_iteration = false", "real_time_iteration = true");
+    let rti = VehicleFile::from_toml(&toml).unwrap();
+    assert_eq!(
+        rti.controller.check::<5>().unwrap().inner_mode,
+        mpc_core::SqpMode::RealTimeIteration
+    );
     // The shipped paper file is the paper's design.
     let file =
         VehicleFile::from_toml(include_str!("../../../examples/vehicles/paper_rov.toml")).unwrap();
