@@ -4,6 +4,7 @@ use crate::common::{check_horizon, check_input_polytope};
 use crate::linalg::{check_weight, cholesky_factor};
 use crate::qp::{OcpQp, OcpQpSolver, OcpSolution, OcpSolver, OcpStructure, QpSettings, QpStatus};
 use crate::{Error, Reference, SolveInfo, SolveStatus, StateBox, TerminalConstraint};
+use control_core::kernels::mul;
 use control_core::{Linearize, Policy, Polytope, Predictive};
 use nalgebra::{SMatrix, SVector};
 use std::time::{Duration, Instant};
@@ -363,7 +364,7 @@ where
         self.last = None;
     }
 
-    #[inline]
+    #[inline(always)]
     fn initial_guess(
         &mut self,
         x0: &SVector<f64, NX>,
@@ -394,7 +395,7 @@ where
     }
 
     /// Objective of the current iterate against `r`.
-    #[inline]
+    #[inline(always)]
     fn cost(&self, r: &Reference<NX, NU>) -> f64 {
         let s = &self.settings;
         let n = s.horizon;
@@ -402,10 +403,10 @@ where
         for k in 0..n {
             let dx = self.xbar[k] - r.x[k];
             let du = self.ubar[k] - r.u[k];
-            j += dx.dot(&(s.q * dx)) + du.dot(&(s.r * du));
+            j += dx.dot(&mul(&s.q, &dx)) + du.dot(&mul(&s.r, &du));
         }
         let dx = self.xbar[n] - r.x[n];
-        j + dx.dot(&(s.p * dx))
+        j + dx.dot(&mul(&s.p, &dx))
     }
 
     /// Largest violation of inputs, state box and terminal set by the current iterate.
@@ -424,7 +425,7 @@ where
     /// data: its cost gradients are 2 Q (x - r) (so (x - r)^T Q (x - r) is a dot product
     /// away, to the bit: the factor 2 is exact) and its input bounds h - H (u + s) are the
     /// face margins.
-    #[inline]
+    #[inline(always)]
     fn linearised_cost_and_violation(&self, r: &Reference<NX, NU>) -> (f64, f64) {
         let n = self.settings.horizon;
         let mut j = 0.0;
@@ -470,8 +471,9 @@ where
     }
 
     /// Linearises every stage at the current iterate and fills the QP in the step variables.
-    /// Returns the largest dynamics defect of the iterate.
-    #[inline]
+    /// Returns the largest dynamics defect of the iterate. (Always inlined, as the other
+    /// per-iteration helpers: so that it is part of the SQP loop's AVX2 build.)
+    #[inline(always)]
     fn build_qp(
         &mut self,
         x0: &SVector<f64, NX>,
@@ -490,10 +492,10 @@ where
         self.qp.x0 = x0 - self.xbar[0];
         let s = &self.settings;
         for k in 0..n {
-            self.qp.qv[k] = s.q * (self.xbar[k] - r.x[k]) * 2.0;
-            self.qp.rv[k] = s.r * (self.ubar[k] - r.u[k]) * 2.0;
+            self.qp.qv[k] = mul(&s.q, &(self.xbar[k] - r.x[k])) * 2.0;
+            self.qp.rv[k] = mul(&s.r, &(self.ubar[k] - r.u[k])) * 2.0;
         }
-        self.qp.qv[n] = s.p * (self.xbar[n] - r.x[n]) * 2.0;
+        self.qp.qv[n] = mul(&s.p, &(self.xbar[n] - r.x[n])) * 2.0;
         if let Some(p) = &self.constraints.input {
             let m = p.num_faces();
             for k in 0..n {
@@ -598,11 +600,11 @@ where
             for k in 0..=n {
                 dx = dx.max(self.step.x[k].amax());
                 x_size = x_size.max((self.xbar[k] + self.step.x[k]).amax());
-                hdz = hdz.max((self.qp.q[k] * self.step.x[k]).amax());
+                hdz = hdz.max(mul(&self.qp.q[k], &self.step.x[k]).amax());
                 if k < n {
                     du = du.max(self.step.u[k].amax());
                     u_size = u_size.max((self.ubar[k] + self.step.u[k]).amax());
-                    hdz = hdz.max((self.qp.r[k] * self.step.u[k]).amax());
+                    hdz = hdz.max(mul(&self.qp.r[k], &self.step.u[k]).amax());
                 }
             }
             kkt = hdz;

@@ -162,7 +162,7 @@ impl Block {
     }
 
     /// Largest g (0 when every row holds).
-    #[inline]
+    #[inline(always)]
     fn max_violation(&self) -> f64 {
         let mut m = [0.0f64; 4];
         let (g, a) = (self.g.chunks_exact(4), self.active.chunks_exact(4));
@@ -343,7 +343,7 @@ impl<const NX: usize, const NU: usize> Workspace<NX, NU> {
     }
 
     /// Which rows exist for this QP's data (finite bounds).
-    #[inline]
+    #[inline(always)]
     fn mark_active(&mut self, qp: &OcpQp<NX, NU>) {
         let s = self.structure;
         let n = s.horizon;
@@ -374,7 +374,7 @@ impl<const NX: usize, const NU: usize> Workspace<NX, NU> {
     }
 
     /// Whether the unconstrained pass's x, u, nu and input rows g are all finite.
-    #[inline]
+    #[inline(always)]
     fn unconstrained_finite(&self) -> bool {
         let fin = |v: &[f64]| control_core::all_finite(v);
         self.x.iter().fold(true, |ok, v| ok & fin(v.as_slice()))
@@ -384,7 +384,7 @@ impl<const NX: usize, const NU: usize> Workspace<NX, NU> {
     }
 
     /// Largest violation g_i > 0 over every row (0 when all hold).
-    #[inline]
+    #[inline(always)]
     fn max_violation(&self) -> f64 {
         let mut v = self.input.max_violation();
         if self.state_box {
@@ -399,7 +399,7 @@ impl<const NX: usize, const NU: usize> Workspace<NX, NU> {
     }
 
     /// g(z) of every row at the current iterate (and the terminal gradient).
-    #[inline]
+    #[inline(always)]
     fn eval_constraints(&mut self, qp: &OcpQp<NX, NU>) {
         let s = self.structure;
         let n = s.horizon;
