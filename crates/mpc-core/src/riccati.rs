@@ -348,8 +348,9 @@ impl<const NX: usize, const NU: usize> Workspace<NX, NU> {
         let s = self.structure;
         let n = s.horizon;
         let m = s.input_faces;
-        // Input rows: every bound is finite (`check_qp_data` refuses others), so every row
-        // exists; marked once when the workspace is sized.
+        // Input rows: every bound must be finite (a non-finite one makes its row g
+        // non-finite, which the solve refuses, naming it through `check_qp_data`), so every
+        // row exists; marked once when the workspace is sized.
         self.n_ineq = n * m;
         if self.state_box {
             for k in 0..n {
