@@ -364,71 +364,52 @@ fn every_non_finite_entry_is_named_on_both_paths() {
     assert_eq!(r.solve(&loose, &mut sol).unwrap().iterations, 1);
     assert!(r.solve(&tight, &mut sol).unwrap().iterations > 1);
     type Poke = fn(&mut OcpQp<NX, NU>, usize, f64) -> usize;
-    // (what the error names, setter of entry i returning the entry's index in that datum,
-    // number of entries).
+    /// Sets entry i of a list of matrices counted stage after stage; returns its index
+    /// inside its own matrix (what the error reports).
+    fn poke<const R: usize, const C: usize>(
+        m: &mut [SMatrix<f64, R, C>],
+        i: usize,
+        v: f64,
+    ) -> usize {
+        m[i / (R * C)][i % (R * C)] = v;
+        i % (R * C)
+    }
+    // (what the error names, setter of entry i, number of entries).
     let fields: [(&str, Poke, usize); 9] = [
         (
             "QP initial state",
-            |q, i, v| {
-                q.x0[i] = v;
-                i
-            },
+            |q, i, v| poke(std::slice::from_mut(&mut q.x0), i, v),
             NX,
         ),
         (
             "QP dynamics A_k",
-            |q, i, v| {
-                q.a[i / (NX * NX)][i % (NX * NX)] = v;
-                i % (NX * NX)
-            },
+            |q, i, v| poke(&mut q.a, i, v),
             n * NX * NX,
         ),
         (
             "QP dynamics B_k",
-            |q, i, v| {
-                q.b[i / (NX * NU)][i % (NX * NU)] = v;
-                i % (NX * NU)
-            },
+            |q, i, v| poke(&mut q.b, i, v),
             n * NX * NU,
         ),
-        (
-            "QP dynamics c_k",
-            |q, i, v| {
-                q.c[i / NX][i % NX] = v;
-                i % NX
-            },
-            n * NX,
-        ),
+        ("QP dynamics c_k", |q, i, v| poke(&mut q.c, i, v), n * NX),
         (
             "QP input weight R_k",
-            |q, i, v| {
-                q.r[i / (NU * NU)][i % (NU * NU)] = v;
-                i % (NU * NU)
-            },
+            |q, i, v| poke(&mut q.r, i, v),
             n * NU * NU,
         ),
         (
             "QP input gradient r_k",
-            |q, i, v| {
-                q.rv[i / NU][i % NU] = v;
-                i % NU
-            },
+            |q, i, v| poke(&mut q.rv, i, v),
             n * NU,
         ),
         (
             "QP state weight Q_k",
-            |q, i, v| {
-                q.q[i / (NX * NX)][i % (NX * NX)] = v;
-                i % (NX * NX)
-            },
+            |q, i, v| poke(&mut q.q, i, v),
             (n + 1) * NX * NX,
         ),
         (
             "QP state gradient q_k",
-            |q, i, v| {
-                q.qv[i / NX][i % NX] = v;
-                i % NX
-            },
+            |q, i, v| poke(&mut q.qv, i, v),
             (n + 1) * NX,
         ),
         (
