@@ -219,7 +219,8 @@ pub trait OcpQpSolver<const NX: usize, const NU: usize> {
     /// # Errors
     /// [`Error::Infeasible`] for a primal-infeasible QP, [`Error::QpFailed`] for numerical
     /// failures or dual infeasibility (an unbounded objective), [`Error::DimensionMismatch`]
-    /// when `sol` does not match the horizon.
+    /// when `sol` does not match the horizon, [`Error::Core`] (`NonFinite`) naming the datum
+    /// and the index of a NaN or infinity in the data.
     fn solve(&mut self, qp: &OcpQp<NX, NU>, sol: &mut OcpSolution<NX, NU>)
     -> Result<QpInfo, Error>;
 }
