@@ -281,6 +281,9 @@ struct Workspace<const NX: usize, const NU: usize> {
     state_box: bool,
     /// Number of inequality rows of the current QP (`mark_active`).
     n_ineq: usize,
+    /// Whether a bounded state component of the current QP has a NaN bound (an infinite
+    /// one is an absent row; a NaN is refused, `mark_active`).
+    nan_state_bound: bool,
     /// The polytope's normals column-major (`normals_t[j * faces + i]` = a_i[j]), so that
     /// a stage's rows H u are columns of H scaled by the u_j (vectorises over the rows).
     normals_t: Vec<f64>,
@@ -325,6 +328,7 @@ impl<const NX: usize, const NU: usize> Workspace<NX, NU> {
             terminal_p: SMatrix::zeros(),
             state_box: s.state_box.iter().any(|b| *b),
             n_ineq: 0,
+            nan_state_bound: false,
             normals_t: vec![0.0; s.input_faces * NU],
         }
     }
@@ -352,12 +356,14 @@ impl<const NX: usize, const NU: usize> Workspace<NX, NU> {
         // non-finite, which the solve refuses, naming it through `check_qp_data`), so every
         // row exists; marked once when the workspace is sized.
         self.n_ineq = n * m;
+        self.nan_state_bound = false;
         if self.state_box {
             for k in 0..n {
                 for j in 0..NX {
                     let (up, lo) = (qp.state_upper[k][j], qp.state_lower[k][j]);
                     self.upper.active[k * NX + j] = s.state_box[j] && up.is_finite();
                     self.lower.active[k * NX + j] = s.state_box[j] && lo.is_finite();
+                    self.nan_state_bound |= s.state_box[j] && (up.is_nan() || lo.is_nan());
                 }
             }
             self.n_ineq += self.upper.count() + self.lower.count();
@@ -1056,6 +1062,10 @@ impl<const NX: usize, const NU: usize> RiccatiOcpSolver<NX, NU> {
             .get_or_insert_with(|| Box::new(Workspace::new(structure)));
         let tol = self.settings.tolerance;
         ws.mark_active(qp);
+        if ws.nan_state_bound {
+            // Named by the data check (a NaN bound is no row, so no result would show it).
+            check_qp_data(qp)?;
+        }
         let n_ineq = ws.n_ineq;
 
         // Scale of the primal tolerance: the constraint data (the dual residuals' scale, the

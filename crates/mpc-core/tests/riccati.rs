@@ -422,6 +422,32 @@ fn every_non_finite_entry_is_named_on_both_paths() {
         ),
     ];
     let mut cases = 0;
+    // A NaN state bound of a bounded component (infinite is an absent side) on both
+    // paths and by clarabel: random_qp bounds components 0 and 2.
+    let mut clarabel = ClarabelOcpSolver::new(ClarabelSettings::default()).unwrap();
+    for base in [&loose, &tight] {
+        for (k, j, upper) in [(0, 0, true), (2, 2, false), (1, 2, true)] {
+            let mut qp = base.clone();
+            let (what, b) = if upper {
+                ("QP state upper bounds", &mut qp.state_upper)
+            } else {
+                ("QP state lower bounds", &mut qp.state_lower)
+            };
+            b[k][j] = f64::NAN;
+            for result in [r.solve(&qp, &mut sol), clarabel.solve(&qp, &mut sol)] {
+                match result {
+                    Err(Error::Core(CoreError::NonFinite { what: w, index, .. })) => {
+                        assert_eq!((w, index), (what, k * NX + j));
+                    }
+                    other => panic!("NaN state bound ({k}, {j}): {other:?}"),
+                }
+            }
+            // An unbounded component's bound is not read.
+            let mut qp = base.clone();
+            qp.state_upper[k][1] = f64::NAN;
+            assert!(r.solve(&qp, &mut sol).is_ok());
+        }
+    }
     for base in [&loose, &tight] {
         for (what, poke, len) in fields {
             for i in 0..len {

@@ -244,5 +244,24 @@ pub(crate) fn check_qp_data<const NX: usize, const NU: usize>(
         fin("QP state gradient q_k", qp.qv[k].as_slice())?;
     }
     fin("QP input bounds", &qp.input_bounds)?;
+    // A state bound may be infinite (that side is absent) but not NaN.
+    let s = qp.structure();
+    for (what, bounds) in [
+        ("QP state lower bounds", &qp.state_lower),
+        ("QP state upper bounds", &qp.state_upper),
+    ] {
+        for (k, b) in bounds.iter().enumerate() {
+            for j in (0..NX).filter(|j| s.state_box[*j]) {
+                if b[j].is_nan() {
+                    return Err(control_core::Error::NonFinite {
+                        what,
+                        index: k * NX + j,
+                        value: b[j],
+                    }
+                    .into());
+                }
+            }
+        }
+    }
     Ok(())
 }
