@@ -281,9 +281,9 @@ struct Workspace<const NX: usize, const NU: usize> {
     state_box: bool,
     /// Number of inequality rows of the current QP (`mark_active`).
     n_ineq: usize,
-    /// Whether a bounded state component of the current QP has a NaN bound (an infinite
-    /// one is an absent row; a NaN is refused, `mark_active`).
-    nan_state_bound: bool,
+    /// Whether a bounded state component or the terminal radius of the current QP is NaN
+    /// (an infinite one is an absent row; a NaN is refused, `mark_active`).
+    nan_bound: bool,
     /// The polytope's normals column-major (`normals_t[j * faces + i]` = a_i[j]), so that
     /// a stage's rows H u are columns of H scaled by the u_j (vectorises over the rows).
     normals_t: Vec<f64>,
@@ -328,7 +328,7 @@ impl<const NX: usize, const NU: usize> Workspace<NX, NU> {
             terminal_p: SMatrix::zeros(),
             state_box: s.state_box.iter().any(|b| *b),
             n_ineq: 0,
-            nan_state_bound: false,
+            nan_bound: false,
             normals_t: vec![0.0; s.input_faces * NU],
         }
     }
@@ -356,14 +356,14 @@ impl<const NX: usize, const NU: usize> Workspace<NX, NU> {
         // non-finite, which the solve refuses, naming it through `check_qp_data`), so every
         // row exists; marked once when the workspace is sized.
         self.n_ineq = n * m;
-        self.nan_state_bound = false;
+        self.nan_bound = s.terminal_ellipsoid && qp.terminal_radius.is_nan();
         if self.state_box {
             for k in 0..n {
                 for j in 0..NX {
                     let (up, lo) = (qp.state_upper[k][j], qp.state_lower[k][j]);
                     self.upper.active[k * NX + j] = s.state_box[j] && up.is_finite();
                     self.lower.active[k * NX + j] = s.state_box[j] && lo.is_finite();
-                    self.nan_state_bound |= s.state_box[j] && (up.is_nan() || lo.is_nan());
+                    self.nan_bound |= s.state_box[j] && (up.is_nan() || lo.is_nan());
                 }
             }
             self.n_ineq += self.upper.count() + self.lower.count();
@@ -380,14 +380,18 @@ impl<const NX: usize, const NU: usize> Workspace<NX, NU> {
         }
     }
 
-    /// Whether the unconstrained pass's x, u, nu and input rows g are all finite.
+    /// Whether the unconstrained pass's x, u, nu, input rows g and terminal row (with its
+    /// gradient) are all finite.
     #[inline(always)]
     fn unconstrained_finite(&self) -> bool {
         let fin = |v: &[f64]| control_core::all_finite(v);
+        let terminal = !self.terminal.active[0]
+            || (self.terminal.g[0].is_finite() && fin(self.terminal_grad.as_slice()));
         self.x.iter().fold(true, |ok, v| ok & fin(v.as_slice()))
             & self.u.iter().fold(true, |ok, v| ok & fin(v.as_slice()))
             & self.nu.iter().fold(true, |ok, v| ok & fin(v.as_slice()))
             & fin(&self.input.g)
+            & terminal
     }
 
     /// Largest violation g_i > 0 over every row (0 when all hold).
@@ -1062,7 +1066,7 @@ impl<const NX: usize, const NU: usize> RiccatiOcpSolver<NX, NU> {
             .get_or_insert_with(|| Box::new(Workspace::new(structure)));
         let tol = self.settings.tolerance;
         ws.mark_active(qp);
-        if ws.nan_state_bound {
+        if ws.nan_bound {
             // Named by the data check (a NaN bound is no row, so no result would show it).
             check_qp_data(qp)?;
         }

@@ -448,6 +448,37 @@ fn every_non_finite_entry_is_named_on_both_paths() {
             assert!(r.solve(&qp, &mut sol).is_ok());
         }
     }
+    // The terminal ellipsoid's data (an infinite radius is an absent row, a NaN one is
+    // refused).
+    let terminal = random_qp(11, n, true, 1.0);
+    assert!(r.solve(&terminal, &mut sol).is_ok());
+    for bad in [f64::NAN, f64::INFINITY] {
+        for i in 0..NX * NX + NX + 1 {
+            let mut qp = terminal.clone();
+            let (what, index) = if i < NX * NX {
+                qp.terminal_lt[i] = bad;
+                ("QP terminal ellipsoid L^T", i)
+            } else if i < NX * NX + NX {
+                qp.terminal_center[i - NX * NX] = bad;
+                ("QP terminal ellipsoid centre", i - NX * NX)
+            } else if bad.is_nan() {
+                qp.terminal_radius = bad;
+                ("QP terminal ellipsoid radius", 0)
+            } else {
+                continue;
+            };
+            for result in [r.solve(&qp, &mut sol), clarabel.solve(&qp, &mut sol)] {
+                match result {
+                    Err(Error::Core(CoreError::NonFinite {
+                        what: w, index: j, ..
+                    })) => {
+                        assert_eq!((w, j), (what, index));
+                    }
+                    other => panic!("{what}[{index}] = {bad}: {other:?}"),
+                }
+            }
+        }
+    }
     for base in [&loose, &tight] {
         for (what, poke, len) in fields {
             for i in 0..len {

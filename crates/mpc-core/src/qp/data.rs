@@ -244,8 +244,24 @@ pub(crate) fn check_qp_data<const NX: usize, const NU: usize>(
         fin("QP state gradient q_k", qp.qv[k].as_slice())?;
     }
     fin("QP input bounds", &qp.input_bounds)?;
-    // A state bound may be infinite (that side is absent) but not NaN.
+    // A state bound may be infinite (that side is absent) but not NaN; likewise the
+    // terminal radius.
     let s = qp.structure();
+    if s.terminal_ellipsoid {
+        fin("QP terminal ellipsoid L^T", qp.terminal_lt.as_slice())?;
+        fin(
+            "QP terminal ellipsoid centre",
+            qp.terminal_center.as_slice(),
+        )?;
+        if qp.terminal_radius.is_nan() {
+            return Err(control_core::Error::NonFinite {
+                what: "QP terminal ellipsoid radius",
+                index: 0,
+                value: qp.terminal_radius,
+            }
+            .into());
+        }
+    }
     for (what, bounds) in [
         ("QP state lower bounds", &qp.state_lower),
         ("QP state upper bounds", &qp.state_upper),
