@@ -620,9 +620,11 @@ where
             }
             if !converged && self.settings.mode == SqpMode::Full {
                 // The SQP goes on past this iterate: its exact-penalty merit competes for the
-                // best (kept for early exits); a real-time iteration never falls back.
+                // best (kept for early exits); a real-time iteration never falls back. Its cost
+                // and margins are those of the QP just built at it.
                 let mu = 1e3 * (1.0 + self.settings.q.amax());
-                let merit = self.cost(r) + mu * (defect + self.path_violation(r));
+                let (cost, path) = self.linearised_cost_and_violation(r);
+                let merit = cost + mu * (defect + path);
                 if merit < best_merit {
                     best_merit = merit;
                     self.best_x.copy_from_slice(&self.xbar);
