@@ -164,18 +164,19 @@ impl Block {
     /// Largest g (0 when every row holds).
     #[inline(always)]
     fn max_violation(&self) -> f64 {
-        let mut m = [0.0f64; 4];
-        let (g, a) = (self.g.chunks_exact(4), self.active.chunks_exact(4));
-        let (g_rest, a_rest) = (g.remainder(), a.remainder());
-        for (g, a) in g.zip(a) {
-            for j in 0..4 {
-                m[j] = m[j].max(if a[j] { g[j] } else { 0.0 });
-            }
-        }
-        for (j, (g, a)) in g_rest.iter().zip(a_rest).enumerate() {
-            m[j] = m[j].max(if *a { *g } else { 0.0 });
-        }
-        m[0].max(m[1]).max(m[2].max(m[3]))
+        self.g
+            .iter()
+            .zip(&self.active)
+            .fold(0.0, |m, (g, a)| if *a { m.max(*g) } else { m })
+    }
+
+    /// Whether g is finite on every present row.
+    #[inline(always)]
+    fn rows_finite(&self) -> bool {
+        self.g
+            .iter()
+            .zip(&self.active)
+            .fold(true, |ok, (g, a)| ok & (!*a | g.is_finite()))
     }
 
     /// y_i = w_i (g_i + s_i) + (sigma mu - corr_i) / s_i with corr_i = ds_i dl_i of the
@@ -281,9 +282,6 @@ struct Workspace<const NX: usize, const NU: usize> {
     state_box: bool,
     /// Number of inequality rows of the current QP (`mark_active`).
     n_ineq: usize,
-    /// Whether a bounded state component or the terminal radius of the current QP is NaN
-    /// (an infinite one is an absent row; a NaN is refused, `mark_active`).
-    nan_bound: bool,
     /// The polytope's normals column-major (`normals_t[j * faces + i]` = a_i[j]), so that
     /// a stage's rows H u are columns of H scaled by the u_j (vectorises over the rows).
     normals_t: Vec<f64>,
@@ -328,7 +326,6 @@ impl<const NX: usize, const NU: usize> Workspace<NX, NU> {
             terminal_p: SMatrix::zeros(),
             state_box: s.state_box.iter().any(|b| *b),
             n_ineq: 0,
-            nan_bound: false,
             normals_t: vec![0.0; s.input_faces * NU],
         }
     }
@@ -346,29 +343,29 @@ impl<const NX: usize, const NU: usize> Workspace<NX, NU> {
         [&self.input, &self.upper, &self.lower, &self.terminal]
     }
 
-    /// Which rows exist for this QP's data (finite bounds).
+    /// Which rows exist for this QP's data: a side with an infinite bound does not; a NaN
+    /// bound makes a row whose value is NaN, which the solve refuses (its results are
+    /// checked), naming the bound through `check_qp_data`.
     #[inline(always)]
     fn mark_active(&mut self, qp: &OcpQp<NX, NU>) {
         let s = self.structure;
         let n = s.horizon;
         let m = s.input_faces;
         // Input rows: every bound must be finite (a non-finite one makes its row g
-        // non-finite, which the solve refuses, naming it through `check_qp_data`), so every
-        // row exists; marked once when the workspace is sized.
+        // non-finite, refused likewise), so every row exists; marked once when the workspace
+        // is sized.
         self.n_ineq = n * m;
-        self.nan_bound = s.terminal_ellipsoid && qp.terminal_radius.is_nan();
         if self.state_box {
             for k in 0..n {
                 for j in 0..NX {
                     let (up, lo) = (qp.state_upper[k][j], qp.state_lower[k][j]);
-                    self.upper.active[k * NX + j] = s.state_box[j] && up.is_finite();
-                    self.lower.active[k * NX + j] = s.state_box[j] && lo.is_finite();
-                    self.nan_bound |= s.state_box[j] && (up.is_nan() || lo.is_nan());
+                    self.upper.active[k * NX + j] = s.state_box[j] && !up.is_infinite();
+                    self.lower.active[k * NX + j] = s.state_box[j] && !lo.is_infinite();
                 }
             }
             self.n_ineq += self.upper.count() + self.lower.count();
         }
-        self.terminal.active[0] = s.terminal_ellipsoid && qp.terminal_radius.is_finite();
+        self.terminal.active[0] = s.terminal_ellipsoid && !qp.terminal_radius.is_infinite();
         if self.terminal.active[0] {
             self.terminal_p = qp.terminal_lt.transpose() * qp.terminal_lt;
             self.n_ineq += 1;
@@ -380,17 +377,19 @@ impl<const NX: usize, const NU: usize> Workspace<NX, NU> {
         }
     }
 
-    /// Whether the unconstrained pass's x, u, nu, input rows g and terminal row (with its
-    /// gradient) are all finite.
+    /// Whether the unconstrained pass's x, u, nu, every present row's g and the terminal
+    /// gradient are all finite.
     #[inline(always)]
     fn unconstrained_finite(&self) -> bool {
         let fin = |v: &[f64]| control_core::all_finite(v);
+        let boxes = !self.state_box || (self.upper.rows_finite() && self.lower.rows_finite());
         let terminal = !self.terminal.active[0]
             || (self.terminal.g[0].is_finite() && fin(self.terminal_grad.as_slice()));
         self.x.iter().fold(true, |ok, v| ok & fin(v.as_slice()))
             & self.u.iter().fold(true, |ok, v| ok & fin(v.as_slice()))
             & self.nu.iter().fold(true, |ok, v| ok & fin(v.as_slice()))
             & fin(&self.input.g)
+            & boxes
             & terminal
     }
 
@@ -988,24 +987,6 @@ fn amax_all<const D: usize>(v: &[SVector<f64, D>]) -> f64 {
     v.iter().fold(0.0, |m, x| m.max(x.amax()))
 }
 
-/// max(0, |v_0|, |v_1|, ...) by four running maxima: one running maximum makes the
-/// comparisons a dependent chain (a few cycles each, for the 60 polytope rows of the inner
-/// NMPC). The maximum does not depend on the order.
-#[inline(always)]
-fn max_abs(v: &[f64]) -> f64 {
-    let mut m = [0.0f64; 4];
-    let chunks = v.chunks_exact(4);
-    for (j, x) in chunks.remainder().iter().enumerate() {
-        m[j] = m[j].max(x.abs());
-    }
-    for c in chunks {
-        for j in 0..4 {
-            m[j] = m[j].max(c[j].abs());
-        }
-    }
-    m[0].max(m[1]).max(m[2].max(m[3]))
-}
-
 impl<const NX: usize, const NU: usize> OcpQpSolver<NX, NU> for RiccatiOcpSolver<NX, NU> {
     fn solve(
         &mut self,
@@ -1066,10 +1047,6 @@ impl<const NX: usize, const NU: usize> RiccatiOcpSolver<NX, NU> {
             .get_or_insert_with(|| Box::new(Workspace::new(structure)));
         let tol = self.settings.tolerance;
         ws.mark_active(qp);
-        if ws.nan_bound {
-            // Named by the data check (a NaN bound is no row, so no result would show it).
-            check_qp_data(qp)?;
-        }
         let n_ineq = ws.n_ineq;
 
         // Scale of the primal tolerance: the constraint data (the dual residuals' scale, the
@@ -1078,7 +1055,7 @@ impl<const NX: usize, const NU: usize> RiccatiOcpSolver<NX, NU> {
             + qp.x0
                 .amax()
                 .max(amax_all(&qp.c))
-                .max(max_abs(&qp.input_bounds));
+                .max(qp.input_bounds.iter().fold(0.0, |m, h| m.max(h.abs())));
 
         // Equality-constrained optimum (dynamics only) by one recursion on the data.
         //

@@ -244,8 +244,14 @@ pub(crate) fn check_qp_data<const NX: usize, const NU: usize>(
         fin("QP state gradient q_k", qp.qv[k].as_slice())?;
     }
     fin("QP input bounds", &qp.input_bounds)?;
-    // A state bound may be infinite (that side is absent) but not NaN; likewise the
-    // terminal radius.
+    // A state bound or the terminal radius may be infinite (that side is absent) but not NaN.
+    let not_nan = |what, index, value: f64| {
+        if value.is_nan() {
+            Err(control_core::Error::NonFinite { what, index, value })
+        } else {
+            Ok(())
+        }
+    };
     let s = qp.structure();
     if s.terminal_ellipsoid {
         fin("QP terminal ellipsoid L^T", qp.terminal_lt.as_slice())?;
@@ -253,14 +259,7 @@ pub(crate) fn check_qp_data<const NX: usize, const NU: usize>(
             "QP terminal ellipsoid centre",
             qp.terminal_center.as_slice(),
         )?;
-        if qp.terminal_radius.is_nan() {
-            return Err(control_core::Error::NonFinite {
-                what: "QP terminal ellipsoid radius",
-                index: 0,
-                value: qp.terminal_radius,
-            }
-            .into());
-        }
+        not_nan("QP terminal ellipsoid radius", 0, qp.terminal_radius)?;
     }
     for (what, bounds) in [
         ("QP state lower bounds", &qp.state_lower),
@@ -268,14 +267,7 @@ pub(crate) fn check_qp_data<const NX: usize, const NU: usize>(
     ] {
         for (k, b) in bounds.iter().enumerate() {
             for j in (0..NX).filter(|j| s.state_box[*j]) {
-                if b[j].is_nan() {
-                    return Err(control_core::Error::NonFinite {
-                        what,
-                        index: k * NX + j,
-                        value: b[j],
-                    }
-                    .into());
-                }
+                not_nan(what, k * NX + j, b[j])?;
             }
         }
     }
