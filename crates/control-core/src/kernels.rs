@@ -51,8 +51,56 @@ pub fn mul<const R: usize, const K: usize, const C: usize>(
     b: &SMatrix<f64, K, C>,
 ) -> SMatrix<f64, R, C> {
     let mut c = SMatrix::<f64, R, C>::zeros();
-    gemm_acc(&mut c, 1.0, a, b);
+    if K == 0 {
+        return c;
+    }
+    // Each column starts from its first term rather than from 0 + (the compiler may not
+    // drop an addition of +0.0, which turns -0.0 into +0.0): one add per column and row
+    // fewer, the same value (up to the sign of an exact zero).
+    let (a, b) = (a.as_slice(), b.as_slice());
+    let cs = c.as_mut_slice();
+    for j in 0..C {
+        let s = b[j * K];
+        for i in 0..R {
+            cs[j * R + i] = a[i] * s;
+        }
+        for k in 1..K {
+            let s = b[j * K + k];
+            for i in 0..R {
+                cs[j * R + i] += a[k * R + i] * s;
+            }
+        }
+    }
     c
+}
+
+/// c += alpha a b^T (the column form with b's entries as the scalars: no transposed copy).
+///
+/// ```
+/// use control_core::kernels::gemm_nt_acc;
+/// use nalgebra::Matrix2;
+/// let (a, b) = (Matrix2::new(1.0, 2.0, 3.0, 4.0), Matrix2::new(0.5, -1.0, 2.0, 1.0));
+/// let mut c = Matrix2::identity();
+/// gemm_nt_acc(&mut c, -1.0, &a, &b);
+/// assert_eq!(c, Matrix2::identity() - a * b.transpose());
+/// ```
+#[inline(always)]
+pub fn gemm_nt_acc<const R: usize, const K: usize, const C: usize>(
+    c: &mut SMatrix<f64, R, C>,
+    alpha: f64,
+    a: &SMatrix<f64, R, K>,
+    b: &SMatrix<f64, C, K>,
+) {
+    let (a, b) = (a.as_slice(), b.as_slice());
+    let c = c.as_mut_slice();
+    for j in 0..C {
+        for k in 0..K {
+            let s = alpha * b[k * C + j];
+            for i in 0..R {
+                c[j * R + i] += a[k * R + i] * s;
+            }
+        }
+    }
 }
 
 /// a^T b (a transposed copy of a, then the column form).

@@ -365,5 +365,12 @@ proptest! {
         let mut c = c0;
         control_core::kernels::gemm_acc(&mut c, -0.7, &a, &b);
         assert_relative_eq!(c, c0 + a * b * -0.7, epsilon = 1e-14);
+        let bt = b.transpose();
+        let mut c = c0;
+        control_core::kernels::gemm_nt_acc(&mut c, 1.3, &a, &bt);
+        assert_relative_eq!(c, c0 + a * b * 1.3, epsilon = 1e-14);
+        // An empty inner dimension gives the zero matrix.
+        let e = control_core::kernels::mul(&SMatrix::<f64, 2, 0>::zeros(), &SMatrix::<f64, 0, 3>::zeros());
+        prop_assert_eq!(e, SMatrix::<f64, 2, 3>::zeros());
     }
 }

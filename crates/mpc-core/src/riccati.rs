@@ -32,7 +32,7 @@ use crate::Error;
 use crate::qp::data::{
     OcpQp, OcpQpSolver, OcpSolution, OcpStructure, QpInfo, QpStatus, check_qp_data,
 };
-use control_core::kernels::{mul, tr_mul};
+use control_core::kernels::{gemm_acc, gemm_nt_acc, mul};
 use nalgebra::{SMatrix, SVector};
 use std::time::Instant;
 
@@ -263,6 +263,11 @@ struct Workspace<const NX: usize, const NU: usize> {
     kk: Vec<SMatrix<f64, NU, NX>>,
     kff: Vec<SVector<f64, NU>>,
     bpa: Vec<SMatrix<f64, NU, NX>>,
+    /// A_k^T and B_k^T of the current QP, formed once per solve before the recursion (the
+    /// products that need them are then plain column-form products; transposing inside the
+    /// recursion measured 0.1 us slower over the sweep, docs/performance.md).
+    at: Vec<SMatrix<f64, NX, NX>>,
+    bt: Vec<SMatrix<f64, NU, NX>>,
     /// L D L^T factors of R~ + B^T P B per stage (None before the first factorisation).
     ldl: Vec<Option<Ldl<NU>>>,
     /// Input rows, stage-major (k * faces + i).
@@ -314,6 +319,8 @@ impl<const NX: usize, const NU: usize> Workspace<NX, NU> {
             kk: vec![SMatrix::zeros(); n],
             kff: vec![SVector::zeros(); n],
             bpa: vec![SMatrix::zeros(); n],
+            at: vec![SMatrix::zeros(); n],
+            bt: vec![SMatrix::zeros(); n],
             ldl: vec![None; n],
             input: Block {
                 active: vec![true; n * s.input_faces],
@@ -635,14 +642,20 @@ impl<const NX: usize, const NU: usize> Workspace<NX, NU> {
     #[inline(always)]
     fn unconstrained(&mut self, qp: &OcpQp<NX, NU>) -> Result<(f64, f64), Error> {
         let n = self.structure.horizon;
+        for k in 0..n {
+            self.at[k] = qp.a[k].transpose();
+            self.bt[k] = qp.b[k].transpose();
+        }
         self.pm[n] = qp.q[n];
         self.pv[n] = qp.qv[n];
         for k in (0..n).rev() {
             let a = &qp.a[k];
             let b = &qp.b[k];
+            let (at, bt) = (&self.at[k], &self.bt[k]);
             let p = &self.pm[k + 1];
             let pb = mul(p, b);
-            let re = qp.r[k] + tr_mul(b, &pb);
+            let mut re = qp.r[k];
+            gemm_acc(&mut re, 1.0, bt, &pb);
             let Some(ldl) = regularised_ldl(re) else {
                 return Err(Error::QpFailed {
                     status: "Riccati recursion: R + B^T P B is not positive definite".to_string(),
@@ -652,30 +665,47 @@ impl<const NX: usize, const NU: usize> Workspace<NX, NU> {
             if k == 0 {
                 // Only u_0 is needed: minimise 1/2 u^T R u + r^T u + V_1(A x_0 + B u + c)
                 // directly (no gain matrix at the first stage).
-                let w = mul(a, &qp.x0) + qp.c[0];
-                let v = mul(p, &w) + self.pv[1];
-                let g = qp.rv[0] + tr_mul(b, &v);
+                let mut w = qp.c[0];
+                gemm_acc(&mut w, 1.0, a, &qp.x0);
+                let mut v = self.pv[1];
+                gemm_acc(&mut v, 1.0, p, &w);
+                let mut g = qp.rv[0];
+                gemm_acc(&mut g, 1.0, bt, &v);
                 self.kk[0] = SMatrix::zeros();
                 self.kff[0] = ldl.forward(&g);
                 self.ldl[0] = Some(ldl);
                 break;
             }
-            let bpa = tr_mul(&pb, a);
             // Gradient of V_{k+1} at the affine part of the dynamics.
-            let v = mul(p, &qp.c[k]) + self.pv[k + 1];
-            let g = qp.rv[k] + tr_mul(b, &v);
+            let mut v = self.pv[k + 1];
+            gemm_acc(&mut v, 1.0, p, &qp.c[k]);
+            let mut g = qp.rv[k];
+            gemm_acc(&mut g, 1.0, bt, &v);
             // With R~ = L D L^T: Y = L^-1 B^T P A and z = L^-1 g give the gain and offset
             // u = -L^-T D^-1 (Y x + z) and the update P = Q + A^T P A - Y^T D^-1 Y (no
             // N x N back substitution for a gain matrix: the forward pass solves per
-            // vector).
-            let y = ldl.forward(&bpa);
-            let yd = ldl.scale(&y);
-            let z = ldl.forward(&g);
+            // vector). Y is formed transposed, Y^T = (A^T P B) L^-T, so that every product
+            // here is a column-form one with no transposed copy on the recursion's path.
             let pa = mul(p, a);
-            let pn = qp.q[k] + tr_mul(a, &pa) - tr_mul(&y, &yd);
-            self.pm[k] = (pn + pn.transpose()) * 0.5;
-            self.pv[k] = qp.qv[k] + tr_mul(a, &v) - tr_mul(&yd, &z);
-            self.kk[k] = y;
+            let yt = ldl.solve_right_transposed(&mul(at, &pb));
+            let ydt = ldl.scale_columns(&yt);
+            let z = ldl.forward(&g);
+            let mut pn = qp.q[k];
+            gemm_acc(&mut pn, 1.0, at, &pa);
+            gemm_nt_acc(&mut pn, -1.0, &ydt, &yt);
+            // Symmetric: its lower triangle, mirrored (the triangles differ by rounding;
+            // computing only the lower one measured no faster at 5 x 5).
+            for j in 1..NX {
+                for i in 0..j {
+                    pn[(i, j)] = pn[(j, i)];
+                }
+            }
+            self.pm[k] = pn;
+            let mut pv = qp.qv[k];
+            gemm_acc(&mut pv, 1.0, at, &v);
+            gemm_acc(&mut pv, -1.0, &ydt, &z);
+            self.pv[k] = pv;
+            self.kk[k] = yt.transpose();
             self.kff[k] = z;
             self.ldl[k] = Some(ldl);
         }
@@ -701,9 +731,13 @@ impl<const NX: usize, const NU: usize> Workspace<NX, NU> {
         let mut stationarity: f64 = 0.0;
         for k in (0..n).rev() {
             let fu = mul(&qp.r[k], &self.u[k]) + qp.rv[k];
-            stationarity = stationarity.max((fu + tr_mul(&qp.b[k], &self.nu[k + 1])).amax());
+            let mut ru = fu;
+            gemm_acc(&mut ru, 1.0, &self.bt[k], &self.nu[k + 1]);
+            stationarity = stationarity.max(ru.amax());
             let qx = mul(&qp.q[k], &self.x[k]) + qp.qv[k];
-            self.nu[k] = qx + tr_mul(&qp.a[k], &self.nu[k + 1]);
+            let mut nu = qx;
+            gemm_acc(&mut nu, 1.0, &self.at[k], &self.nu[k + 1]);
+            self.nu[k] = nu;
             objective += 0.5
                 * (self.x[k].dot(&qx)
                     + qp.qv[k].dot(&self.x[k])
@@ -941,6 +975,30 @@ impl<const N: usize> Ldl<N> {
         SMatrix::from_fn(|i, c| y[(i, c)] * self.inv_d[i])
     }
 
+    /// C L^-T (X L^T = C solved a column of X at a time, each a column-form update with
+    /// the strict lower triangle's entries as the scalars).
+    #[inline(always)]
+    fn solve_right_transposed<const R: usize>(&self, c: &SMatrix<f64, R, N>) -> SMatrix<f64, R, N> {
+        let l = self.l.as_slice();
+        let mut x = *c;
+        let xs = x.as_mut_slice();
+        for j in 1..N {
+            for i in 0..j {
+                let s = l[i * N + j];
+                for r in 0..R {
+                    xs[j * R + r] -= xs[i * R + r] * s;
+                }
+            }
+        }
+        x
+    }
+
+    /// Y D^-1 (columns scaled).
+    #[inline(always)]
+    fn scale_columns<const R: usize>(&self, y: &SMatrix<f64, R, N>) -> SMatrix<f64, R, N> {
+        SMatrix::from_fn(|r, j| y[(r, j)] * self.inv_d[j])
+    }
+
     /// L^-T Y by back substitution.
     #[inline(always)]
     fn backward<const C: usize>(&self, y: &SMatrix<f64, N, C>) -> SMatrix<f64, N, C> {
@@ -970,7 +1028,7 @@ impl<const N: usize> Ldl<N> {
 /// numerically indefinite; then a diagonal shift of 1e-14, 1e-12, ... 1e-8 times its
 /// largest diagonal entry is added (static regularisation: it perturbs only the Newton
 /// step, and the residuals are evaluated exactly, so the iteration still converges to the
-/// unperturbed optimum).
+/// unperturbed optimum). Only the lower triangle of `re` is read.
 #[inline(always)]
 fn regularised_ldl<const NU: usize>(re: SMatrix<f64, NU, NU>) -> Option<Ldl<NU>> {
     if let Some(c) = Ldl::new(&re) {
