@@ -403,7 +403,8 @@ impl<const NX: usize, const NU: usize> Workspace<NX, NU> {
     /// Largest violation g_i > 0 over every row (0 when all hold).
     #[inline(always)]
     fn max_violation(&self) -> f64 {
-        let mut v = self.input.max_violation();
+        // Every input row is present (`mark_active`).
+        let mut v = max_slice(&self.input.g, false);
         if self.state_box {
             v = v
                 .max(self.upper.max_violation())
@@ -422,16 +423,30 @@ impl<const NX: usize, const NU: usize> Workspace<NX, NU> {
         let n = s.horizon;
         let m = s.input_faces;
         for k in 0..n {
-            // g = H u_k - h_k, a column of H at a time.
+            // g = H u_k - h_k: four rows at a time, summed over the columns of H in
+            // registers (summing a column at a time into g made each column's pass wait
+            // for the previous one's stores).
+            let u = &self.u[k];
+            let h = &qp.input_bounds[k * m..(k + 1) * m];
             let g = &mut self.input.g[k * m..(k + 1) * m];
-            for (g, h) in g.iter_mut().zip(&qp.input_bounds[k * m..(k + 1) * m]) {
-                *g = -h;
-            }
-            for j in 0..NU {
-                let uj = self.u[k][j];
-                for (g, a) in g.iter_mut().zip(&self.normals_t[j * m..(j + 1) * m]) {
-                    *g += a * uj;
+            let mut r0 = 0;
+            while r0 + 4 <= m {
+                let mut acc = [-h[r0], -h[r0 + 1], -h[r0 + 2], -h[r0 + 3]];
+                for j in 0..NU {
+                    let col = &self.normals_t[j * m + r0..j * m + r0 + 4];
+                    for t in 0..4 {
+                        acc[t] += col[t] * u[j];
+                    }
                 }
+                g[r0..r0 + 4].copy_from_slice(&acc);
+                r0 += 4;
+            }
+            for r in r0..m {
+                let mut acc = -h[r];
+                for j in 0..NU {
+                    acc += self.normals_t[j * m + r] * u[j];
+                }
+                g[r] = acc;
             }
             if !self.state_box {
                 continue;
@@ -684,8 +699,10 @@ impl<const NX: usize, const NU: usize> Workspace<NX, NU> {
             // With R~ = L D L^T: Y = L^-1 B^T P A and z = L^-1 g give the gain and offset
             // u = -L^-T D^-1 (Y x + z) and the update P = Q + A^T P A - Y^T D^-1 Y (no
             // N x N back substitution for a gain matrix: the forward pass solves per
-            // vector). Y is formed transposed, Y^T = (A^T P B) L^-T, so that every product
-            // here is a column-form one with no transposed copy on the recursion's path.
+            // vector; forming the gain here measured 0.17 us slower over the recursion and
+            // 0.1 us faster over the forward pass). Y is formed transposed,
+            // Y^T = (A^T P B) L^-T, so that every product here is a column-form one with
+            // no transposed copy on the recursion's path.
             let pa = mul(p, a);
             let yt = ldl.solve_right_transposed(&mul(at, &pb));
             let ydt = ldl.scale_columns(&yt);
@@ -717,32 +734,37 @@ impl<const NX: usize, const NU: usize> Workspace<NX, NU> {
                     iterations: 0,
                 });
             };
-            self.u[k] = -ldl.backward(&ldl.scale(&(mul(&self.kk[k], &self.x[k]) + self.kff[k])));
-            self.x[k + 1] = mul(&qp.a[k], &self.x[k]) + mul(&qp.b[k], &self.u[k]) + qp.c[k];
+            let mut w = self.kff[k];
+            gemm_acc(&mut w, 1.0, &self.kk[k], &self.x[k]);
+            let u = -ldl.backward(&ldl.scale(&w));
+            let mut x = qp.c[k];
+            gemm_acc(&mut x, 1.0, &qp.a[k], &self.x[k]);
+            gemm_acc(&mut x, 1.0, &qp.b[k], &u);
+            self.u[k] = u;
+            self.x[k + 1] = x;
         }
         // Multipliers by the adjoint recursion of the state stationarity (as `solve_rhs`),
-        // and the objective from the same Q x + q: 1/2 x^T Q x + q^T x = 1/2 (x^T (Q x + q)
-        // + q^T x), and likewise for the inputs. The state rows of grad_z L are met by the
+        // and the objective from the same Q x + q: 1/2 x^T Q x + q^T x = 1/2 x^T (Q x + 2 q)
+        // (as x^T ((Q x + q) + q)), and likewise for the inputs. The state rows of grad_z L are met by the
         // recursion itself (only their rounding is left), so the input rows
         // R u + r + B^T nu+ carry the residual.
-        let qx = mul(&qp.q[n], &self.x[n]) + qp.qv[n];
+        let mut qx = qp.qv[n];
+        gemm_acc(&mut qx, 1.0, &qp.q[n], &self.x[n]);
         self.nu[n] = qx;
-        let mut objective = 0.5 * (self.x[n].dot(&qx) + qp.qv[n].dot(&self.x[n]));
+        let mut objective = 0.5 * self.x[n].dot(&(qx + qp.qv[n]));
         let mut stationarity: f64 = 0.0;
         for k in (0..n).rev() {
-            let fu = mul(&qp.r[k], &self.u[k]) + qp.rv[k];
+            let mut fu = qp.rv[k];
+            gemm_acc(&mut fu, 1.0, &qp.r[k], &self.u[k]);
             let mut ru = fu;
             gemm_acc(&mut ru, 1.0, &self.bt[k], &self.nu[k + 1]);
             stationarity = stationarity.max(ru.amax());
-            let qx = mul(&qp.q[k], &self.x[k]) + qp.qv[k];
+            let mut qx = qp.qv[k];
+            gemm_acc(&mut qx, 1.0, &qp.q[k], &self.x[k]);
             let mut nu = qx;
             gemm_acc(&mut nu, 1.0, &self.at[k], &self.nu[k + 1]);
             self.nu[k] = nu;
-            objective += 0.5
-                * (self.x[k].dot(&qx)
-                    + qp.qv[k].dot(&self.x[k])
-                    + self.u[k].dot(&fu)
-                    + qp.rv[k].dot(&self.u[k]));
+            objective += 0.5 * (self.x[k].dot(&(qx + qp.qv[k])) + self.u[k].dot(&(fu + qp.rv[k])));
         }
         Ok((stationarity, objective))
     }
@@ -1040,6 +1062,26 @@ fn regularised_ldl<const NU: usize>(re: SMatrix<f64, NU, NU>) -> Option<Ldl<NU>>
         .find_map(|eps| Ldl::new(&(re + SMatrix::identity() * (eps * scale))))
 }
 
+/// Largest entry of `v` and 0 (the comparison form `if x > m`, which ignores a NaN as
+/// `f64::max` does, in four running lanes: it vectorises, where a fold with `f64::max`
+/// over a slice of runtime length runs as scalar code).
+#[inline(always)]
+fn max_slice(v: &[f64], abs: bool) -> f64 {
+    let mut m = [0.0f64; 4];
+    let mut chunks = v.chunks_exact(4);
+    for c in &mut chunks {
+        for t in 0..4 {
+            let x = if abs { c[t].abs() } else { c[t] };
+            m[t] = if x > m[t] { x } else { m[t] };
+        }
+    }
+    for &x in chunks.remainder() {
+        let x = if abs { x.abs() } else { x };
+        m[0] = if x > m[0] { x } else { m[0] };
+    }
+    m[0].max(m[1]).max(m[2].max(m[3]))
+}
+
 /// Largest |entry| over a list of vectors.
 fn amax_all<const D: usize>(v: &[SVector<f64, D>]) -> f64 {
     v.iter().fold(0.0, |m, x| m.max(x.amax()))
@@ -1113,7 +1155,7 @@ impl<const NX: usize, const NU: usize> RiccatiOcpSolver<NX, NU> {
             + qp.x0
                 .amax()
                 .max(amax_all(&qp.c))
-                .max(qp.input_bounds.iter().fold(0.0, |m, h| m.max(h.abs())));
+                .max(max_slice(&qp.input_bounds, true));
 
         // Equality-constrained optimum (dynamics only) by one recursion on the data.
         //
