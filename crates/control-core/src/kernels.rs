@@ -3,8 +3,9 @@
 //! They are `#[inline(always)]`, so they are compiled into the caller, including into
 //! the AVX2 builds of the hot loops (see [`crate::avx2_fma`]), where nalgebra's general
 //! product routines stay separate functions compiled for the baseline target. The loops
-//! are the column (axpy) form, which the compiler vectorises; no FMA contraction, so the
-//! results equal those of the straightforward sums in this order.
+//! are the column (axpy) form, which the compiler vectorises; no FMA contraction, so every
+//! build (baseline or AVX2) gives the same results: those of the sums in the order each
+//! function states.
 
 use nalgebra::SMatrix;
 
@@ -54,21 +55,42 @@ pub fn mul<const R: usize, const K: usize, const C: usize>(
     if K == 0 {
         return c;
     }
-    // Each column starts from its first term rather than from 0 + (the compiler may not
-    // drop an addition of +0.0, which turns -0.0 into +0.0): one add per column and row
-    // fewer, the same value (up to the sign of an exact zero).
+    // Each entry is two running sums, of the even and of the odd terms, added at the end:
+    // half the chain of dependent additions. Each sum starts from its first term rather
+    // than from 0 + (the compiler may not drop an addition of +0.0, which turns -0.0 into
+    // +0.0).
     let (a, b) = (a.as_slice(), b.as_slice());
     let cs = c.as_mut_slice();
     for j in 0..C {
+        let mut e = [0.0f64; R];
+        let mut o = [0.0f64; R];
         let s = b[j * K];
         for i in 0..R {
-            cs[j * R + i] = a[i] * s;
+            e[i] = a[i] * s;
         }
-        for k in 1..K {
+        if K > 1 {
+            let s = b[j * K + 1];
+            for i in 0..R {
+                o[i] = a[R + i] * s;
+            }
+        }
+        let mut k = 2;
+        while k + 1 < K {
+            let (s0, s1) = (b[j * K + k], b[j * K + k + 1]);
+            for i in 0..R {
+                e[i] += a[k * R + i] * s0;
+                o[i] += a[(k + 1) * R + i] * s1;
+            }
+            k += 2;
+        }
+        if k < K {
             let s = b[j * K + k];
             for i in 0..R {
-                cs[j * R + i] += a[k * R + i] * s;
+                e[i] += a[k * R + i] * s;
             }
+        }
+        for i in 0..R {
+            cs[j * R + i] = if K > 1 { e[i] + o[i] } else { e[i] };
         }
     }
     c
