@@ -388,16 +388,15 @@ impl<const NX: usize, const NU: usize> Workspace<NX, NU> {
     /// gradient are all finite.
     #[inline(always)]
     fn unconstrained_finite(&self) -> bool {
-        let fin = |v: &[f64]| control_core::all_finite(v);
         let boxes = !self.state_box || (self.upper.rows_finite() && self.lower.rows_finite());
         let terminal = !self.terminal.active[0]
-            || (self.terminal.g[0].is_finite() && fin(self.terminal_grad.as_slice()));
-        self.x.iter().fold(true, |ok, v| ok & fin(v.as_slice()))
-            & self.u.iter().fold(true, |ok, v| ok & fin(v.as_slice()))
-            & self.nu.iter().fold(true, |ok, v| ok & fin(v.as_slice()))
-            & fin(&self.input.g)
-            & boxes
-            & terminal
+            || (self.terminal.g[0].is_finite()
+                && control_core::all_finite(self.terminal_grad.as_slice()));
+        let probe = finite_probe(&self.x)
+            + finite_probe(&self.u)
+            + finite_probe(&self.nu)
+            + finite_probe_slice(&self.input.g);
+        probe == 0.0 && boxes && terminal
     }
 
     /// Largest violation g_i > 0 over every row (0 when all hold).
@@ -1080,6 +1079,36 @@ fn max_slice(v: &[f64], abs: bool) -> f64 {
         m[0] = if x > m[0] { x } else { m[0] };
     }
     m[0].max(m[1]).max(m[2].max(m[3]))
+}
+
+/// The sum of v * 0 over every entry: 0 when all are finite, NaN otherwise (an infinity
+/// times 0 is NaN), summed in vector lanes: a vectorised `all_finite` over a list of
+/// vectors (one call of it per short vector cost 50 ns over the QP's results).
+#[inline(always)]
+fn finite_probe<const D: usize>(v: &[SVector<f64, D>]) -> f64 {
+    let mut acc = [0.0f64; D];
+    for x in v {
+        for i in 0..D {
+            acc[i] += x[i] * 0.0;
+        }
+    }
+    acc.iter().sum()
+}
+
+/// [`finite_probe`] over a slice, four lanes at a time.
+#[inline(always)]
+fn finite_probe_slice(v: &[f64]) -> f64 {
+    let mut acc = [0.0f64; 4];
+    let mut chunks = v.chunks_exact(4);
+    for c in &mut chunks {
+        for t in 0..4 {
+            acc[t] += c[t] * 0.0;
+        }
+    }
+    for &x in chunks.remainder() {
+        acc[0] += x * 0.0;
+    }
+    (acc[0] + acc[1]) + (acc[2] + acc[3])
 }
 
 /// Largest |entry| over a list of vectors.
