@@ -750,21 +750,39 @@ impl<const NX: usize, const NU: usize> Workspace<NX, NU> {
         let mut qx = qp.qv[n];
         gemm_acc(&mut qx, 1.0, &qp.q[n], &self.x[n]);
         self.nu[n] = qx;
-        let mut objective = 0.5 * self.x[n].dot(&(qx + qp.qv[n]));
-        let mut stationarity: f64 = 0.0;
+        let mut nu_next = qx;
+        // The objective's and the stationarity's terms gathered per component (vector
+        // lanes, no horizontal sums or maxima inside the loop: those cost 90 ns here).
+        let mut obj_x = self.x[n].component_mul(&(qx + qp.qv[n]));
+        let mut obj_u = SVector::<f64, NU>::zeros();
+        let mut stat = [0.0f64; NU];
         for k in (0..n).rev() {
             let mut fu = qp.rv[k];
             gemm_acc(&mut fu, 1.0, &qp.r[k], &self.u[k]);
             let mut ru = fu;
-            gemm_acc(&mut ru, 1.0, &self.bt[k], &self.nu[k + 1]);
-            stationarity = stationarity.max(ru.amax());
+            gemm_acc(&mut ru, 1.0, &self.bt[k], &nu_next);
+            for i in 0..NU {
+                let a = ru[i].abs();
+                // A NaN is kept (the result check must see it).
+                stat[i] = if a > stat[i] || a.is_nan() {
+                    a
+                } else {
+                    stat[i]
+                };
+            }
             let mut qx = qp.qv[k];
             gemm_acc(&mut qx, 1.0, &qp.q[k], &self.x[k]);
             let mut nu = qx;
-            gemm_acc(&mut nu, 1.0, &self.at[k], &self.nu[k + 1]);
+            gemm_acc(&mut nu, 1.0, &self.at[k], &nu_next);
             self.nu[k] = nu;
-            objective += 0.5 * (self.x[k].dot(&(qx + qp.qv[k])) + self.u[k].dot(&(fu + qp.rv[k])));
+            nu_next = nu;
+            obj_x += self.x[k].component_mul(&(qx + qp.qv[k]));
+            obj_u += self.u[k].component_mul(&(fu + qp.rv[k]));
         }
+        let objective = 0.5 * (obj_x.sum() + obj_u.sum());
+        let stationarity = stat
+            .iter()
+            .fold(0.0f64, |m, a| if *a > m || a.is_nan() { *a } else { m });
         Ok((stationarity, objective))
     }
 
