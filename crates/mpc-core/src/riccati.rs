@@ -667,9 +667,12 @@ impl<const NX: usize, const NU: usize> Workspace<NX, NU> {
             let b = &qp.b[k];
             let (at, bt) = (&self.at[k], &self.bt[k]);
             let p = &self.pm[k + 1];
-            let pb = mul(p, b);
+            // B^T P B as (B^T P) B: the column-form products take their scalars from P and
+            // B, which are in memory (broadcast loads), rather than from a product just
+            // formed in registers (lane shuffles on the vector units).
+            let bp = mul(bt, p);
             let mut re = qp.r[k];
-            gemm_acc(&mut re, 1.0, bt, &pb);
+            gemm_acc(&mut re, 1.0, &bp, b);
             let Some(ldl) = regularised_ldl(re) else {
                 return Err(Error::QpFailed {
                     status: "Riccati recursion: R + B^T P B is not positive definite".to_string(),
@@ -702,12 +705,12 @@ impl<const NX: usize, const NU: usize> Workspace<NX, NU> {
             // 0.1 us faster over the forward pass). Y is formed transposed,
             // Y^T = (A^T P B) L^-T, so that every product here is a column-form one with
             // no transposed copy on the recursion's path.
-            let pa = mul(p, a);
-            let yt = ldl.solve_right_transposed(&mul(at, &pb));
+            let ap = mul(at, p);
+            let yt = ldl.solve_right_transposed(&mul(&ap, b));
             let ydt = ldl.scale_columns(&yt);
             let z = ldl.forward(&g);
             let mut pn = qp.q[k];
-            gemm_acc(&mut pn, 1.0, at, &pa);
+            gemm_acc(&mut pn, 1.0, &ap, a);
             gemm_nt_acc(&mut pn, -1.0, &ydt, &yt);
             // Symmetric: its lower triangle, mirrored (the triangles differ by rounding;
             // computing only the lower one measured no faster at 5 x 5).
