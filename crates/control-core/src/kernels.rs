@@ -55,42 +55,24 @@ pub fn mul<const R: usize, const K: usize, const C: usize>(
     if K == 0 {
         return c;
     }
-    // Each entry is two running sums, of the even and of the odd terms, added at the end:
-    // half the chain of dependent additions. Each sum starts from its first term rather
-    // than from 0 + (the compiler may not drop an addition of +0.0, which turns -0.0 into
-    // +0.0).
+    // Each column starts from its first term rather than from 0 + (the compiler may not
+    // drop an addition of +0.0, which turns -0.0 into +0.0): one add per column and row
+    // fewer, the same value (up to the sign of an exact zero). Measured against the form
+    // c = 0, c += a b: one RK4 stage with Jacobians 431 -> 394 ns, seven dependent
+    // products 172 -> 141 ns, but eight independent ones 120 -> 179 ns (docs/performance.md).
+    // Two running sums per entry (even and odd terms) measured no better and were not kept.
     let (a, b) = (a.as_slice(), b.as_slice());
     let cs = c.as_mut_slice();
     for j in 0..C {
-        let mut e = [0.0f64; R];
-        let mut o = [0.0f64; R];
         let s = b[j * K];
         for i in 0..R {
-            e[i] = a[i] * s;
+            cs[j * R + i] = a[i] * s;
         }
-        if K > 1 {
-            let s = b[j * K + 1];
-            for i in 0..R {
-                o[i] = a[R + i] * s;
-            }
-        }
-        let mut k = 2;
-        while k + 1 < K {
-            let (s0, s1) = (b[j * K + k], b[j * K + k + 1]);
-            for i in 0..R {
-                e[i] += a[k * R + i] * s0;
-                o[i] += a[(k + 1) * R + i] * s1;
-            }
-            k += 2;
-        }
-        if k < K {
+        for k in 1..K {
             let s = b[j * K + k];
             for i in 0..R {
-                e[i] += a[k * R + i] * s;
+                cs[j * R + i] += a[k * R + i] * s;
             }
-        }
-        for i in 0..R {
-            cs[j * R + i] = if K > 1 { e[i] + o[i] } else { e[i] };
         }
     }
     c
