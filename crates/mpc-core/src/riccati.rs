@@ -264,8 +264,8 @@ struct Workspace<const NX: usize, const NU: usize> {
     kff: Vec<SVector<f64, NU>>,
     bpa: Vec<SMatrix<f64, NU, NX>>,
     /// A_k^T and B_k^T of the current QP, formed once per solve before the recursion (the
-    /// products that need them are then plain column-form products; transposing inside the
-    /// recursion measured 0.1 us slower over the sweep, docs/performance.md).
+    /// products that need them are then plain column-form products, and the multipliers'
+    /// pass reuses them; docs/performance.md, the fourth round).
     at: Vec<SMatrix<f64, NX, NX>>,
     bt: Vec<SMatrix<f64, NU, NX>>,
     /// L D L^T factors of R~ + B^T P B per stage (None before the first factorisation).
