@@ -669,7 +669,8 @@ impl<const NX: usize, const NU: usize> Workspace<NX, NU> {
             let p = &self.pm[k + 1];
             // B^T P B as (B^T P) B: the column-form products take their scalars from P and
             // B, which are in memory (broadcast loads), rather than from a product just
-            // formed in registers (lane shuffles on the vector units).
+            // formed in registers (lane shuffles on the vector units); likewise A^T P B and
+            // A^T P A below as (A^T P) B and (A^T P) A.
             let bp = mul(bt, p);
             let mut re = qp.r[k];
             gemm_acc(&mut re, 1.0, &bp, b);
@@ -747,15 +748,15 @@ impl<const NX: usize, const NU: usize> Workspace<NX, NU> {
         }
         // Multipliers by the adjoint recursion of the state stationarity (as `solve_rhs`),
         // and the objective from the same Q x + q: 1/2 x^T Q x + q^T x = 1/2 x^T (Q x + 2 q)
-        // (as x^T ((Q x + q) + q)), and likewise for the inputs. The state rows of grad_z L are met by the
-        // recursion itself (only their rounding is left), so the input rows
+        // (as x^T ((Q x + q) + q)), and likewise for the inputs. The state rows of grad_z L
+        // are met by the recursion itself (only their rounding is left), so the input rows
         // R u + r + B^T nu+ carry the residual.
         let mut qx = qp.qv[n];
         gemm_acc(&mut qx, 1.0, &qp.q[n], &self.x[n]);
         self.nu[n] = qx;
         let mut nu_next = qx;
         // The objective's and the stationarity's terms gathered per component (vector
-        // lanes, no horizontal sums or maxima inside the loop: those cost 90 ns here).
+        // lanes, no horizontal sums or maxima inside the loop: those cost about 50 ns here).
         let mut obj_x = self.x[n].component_mul(&(qx + qp.qv[n]));
         let mut obj_u = SVector::<f64, NU>::zeros();
         let mut stat = [0.0f64; NU];
@@ -1104,7 +1105,7 @@ fn max_slice(v: &[f64], abs: bool) -> f64 {
 
 /// The sum of v * 0 over every entry: 0 when all are finite, NaN otherwise (an infinity
 /// times 0 is NaN), summed in vector lanes: a vectorised `all_finite` over a list of
-/// vectors (one call of it per short vector cost 50 ns over the QP's results).
+/// vectors (one call of it per five-entry vector measured 40 ns slower over the QP).
 #[inline(always)]
 fn finite_probe<const D: usize>(v: &[SVector<f64, D>]) -> f64 {
     let mut acc = [0.0f64; D];
