@@ -52,29 +52,7 @@ pub fn mul<const R: usize, const K: usize, const C: usize>(
     b: &SMatrix<f64, K, C>,
 ) -> SMatrix<f64, R, C> {
     let mut c = SMatrix::<f64, R, C>::zeros();
-    if K == 0 {
-        return c;
-    }
-    // Each column starts from its first term rather than from 0 + (the compiler may not
-    // drop an addition of +0.0, which turns -0.0 into +0.0): one add per column and row
-    // fewer, the same value (up to the sign of an exact zero). Measured against the form
-    // c = 0, c += a b: one RK4 stage with Jacobians 431 -> 394 ns, seven dependent
-    // products 172 -> 141 ns, but eight independent ones 120 -> 179 ns (docs/performance.md).
-    // Two running sums per entry (even and odd terms) measured no better and were not kept.
-    let (a, b) = (a.as_slice(), b.as_slice());
-    let cs = c.as_mut_slice();
-    for j in 0..C {
-        let s = b[j * K];
-        for i in 0..R {
-            cs[j * R + i] = a[i] * s;
-        }
-        for k in 1..K {
-            let s = b[j * K + k];
-            for i in 0..R {
-                cs[j * R + i] += a[k * R + i] * s;
-            }
-        }
-    }
+    gemm_acc(&mut c, 1.0, a, b);
     c
 }
 
