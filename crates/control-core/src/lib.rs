@@ -20,6 +20,8 @@
 //! - [`Rk4`]: wraps a continuous model into a discrete one with sub-steps; its
 //!   linearisation is the exact derivative of the RK4 map, and its adjoint a reverse sweep
 //!   through the stages with matrix-vector products only.
+//! - [`Dof`] and [`DofSet`]: what each component of a vehicle's pose and velocity is
+//!   (surge ... yaw), so that code over any vehicle asks instead of assuming an ordering.
 //! - [`Policy`]: observation + reference -> output, the controller boundary.
 //! - [`Polytope`]: { z : H z <= h } with containment, margin and radial scaling.
 //! - [`rng::SplitMix64`]: a tiny seeded generator for reproducible sampling and noise.
@@ -54,11 +56,13 @@
 //! ## Features
 //! - `std` (default): links the standard library. Without it the crate is `no_std` + `alloc`
 //!   (nalgebra's `libm` backs the float functions).
+//! - `serde`: `Serialize`/`Deserialize` for [`Dof`].
 #![cfg_attr(not(feature = "std"), no_std)]
 #![cfg_attr(docsrs, feature(doc_cfg))]
 
 extern crate alloc;
 
+mod dof;
 mod dynamics;
 mod error;
 pub mod kernels;
@@ -68,6 +72,7 @@ mod rk4;
 pub mod rng;
 mod simd;
 
+pub use dof::{Dof, DofSet};
 pub use dynamics::{
     Adjoint, ContinuousAdjoint, ContinuousDynamics, ContinuousJacobian, DiscreteDynamics,
     Expansion, Linearization, Linearize, StepAdjoint, finite_difference,

@@ -69,6 +69,70 @@ pub enum Error {
         /// loop's velocity limits bound the measured velocity's successors).
         measured: Option<f64>,
     },
+    /// The vehicle's degrees of freedom do not fit the dual loop: no translation to
+    /// track, or a thruster layout that actuates other DOFs than the vehicle has.
+    #[error("vehicle DOFs: {0}")]
+    Dofs(String),
+    /// A mission whose sample time is not the design's (the controllers' models are
+    /// discretised at the design's sample time).
+    #[error(
+        "mission `{mission}` samples every {mission_ts} s but the design's sample_time is \
+         {design_ts} s: build the mission with the design's sample time"
+    )]
+    SampleTimeMismatch {
+        /// The mission's name.
+        mission: String,
+        /// The mission's sample time, s.
+        mission_ts: f64,
+        /// The design's `sample_time`, s.
+        design_ts: f64,
+    },
+    /// A design-time check found settings under which a layer cannot work for this
+    /// vehicle (names the setting and the numbers).
+    #[error("dual-loop setting `{field}`: {reason}")]
+    Design {
+        /// The setting to change, as named in [`crate::DualLoopSettings`].
+        field: &'static str,
+        /// What was found, with the numbers.
+        reason: String,
+    },
+    /// A run in which the controller failed on more samples than the settings'
+    /// `max_failure_share` allows ([`crate::DualLoopDesign::run_keeping_trace`] keeps the
+    /// trace of such a run).
+    #[error(
+        "{failures} of {samples} samples failed (more than the allowed share {max_share}); \
+         first at sample {first_sample}: {first}"
+    )]
+    RunFailed {
+        /// Failed samples.
+        failures: usize,
+        /// Samples run.
+        samples: usize,
+        /// The allowed share.
+        max_share: f64,
+        /// The first failed sample.
+        first_sample: usize,
+        /// Its message.
+        first: String,
+    },
+    /// The DAgger teacher (the outer LMPC) failed on more of a round's samples than
+    /// allowed: its labels would teach the network a failing controller.
+    #[error(
+        "DAgger round {round}: the teacher failed on {failures} of {samples} samples (more \
+         than the allowed share {max_share}); first: {first}"
+    )]
+    TeacherFailed {
+        /// The round (0: plain imitation).
+        round: usize,
+        /// Samples whose teacher solve failed.
+        failures: usize,
+        /// Samples the round ran.
+        samples: usize,
+        /// The allowed share.
+        max_share: f64,
+        /// The first failure's message.
+        first: String,
+    },
     /// A parallel worker failed without an error of its own (a panicking thread).
     #[error("worker thread failed: {0}")]
     Worker(&'static str),
@@ -86,20 +150,10 @@ fn describe(v: &mpc_core::ConstraintViolation, measured: Option<f64>) -> String 
     out
 }
 
-/// Names of the body-velocity components (surge, sway, heave, then the rates).
-pub(crate) fn velocity_name(n: usize, i: usize) -> String {
-    let rates: &[&str] = match n {
-        4 => &["yaw rate r"],
-        5 => &["pitch rate q", "yaw rate r"],
-        6 => &["roll rate p", "pitch rate q", "yaw rate r"],
-        _ => &[],
-    };
-    match i {
-        0 => "surge u".into(),
-        1 => "sway v".into(),
-        2 => "heave w".into(),
-        _ => rates
-            .get(i - 3)
-            .map_or_else(|| format!("velocity {i}"), |s| (*s).to_string()),
-    }
+/// Name of body-velocity component `i` of a vehicle with `dofs` (e.g. `"yaw rate r"`).
+pub(crate) fn velocity_name<const N: usize>(dofs: &control_core::DofSet<N>, i: usize) -> String {
+    dofs.dofs().get(i).map_or_else(
+        || format!("velocity {i}"),
+        |d| d.velocity_name().to_string(),
+    )
 }

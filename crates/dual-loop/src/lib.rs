@@ -111,6 +111,6 @@ pub use sim::{
 pub use vehicle::{
     DualLoopDesign, DualLoopSettings, EnmpcDualLoop, FeatureMap, Heading, Helix, HelixMission,
     HelixSampler, InnerNmpc, Mission, MissionResult, NmpcDualLoop, Outer, OuterDnn, OuterLmpc,
-    OuterLoop, OuterPolicy, Path, PathMission, SolvedLast, ThrusterActuator, TrackingReference,
-    Waypoints,
+    OuterLoop, OuterPolicy, Path, PathMission, Setpoint, SolvedLast, StationKeeping,
+    StoppedMission, ThrusterActuator, TrackingReference, Waypoints,
 };

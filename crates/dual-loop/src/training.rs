@@ -36,6 +36,10 @@ pub struct DaggerSettings {
     /// Optimiser settings. Default: Adam, lr 1e-3, 60 epochs, batch 64, 20 % validation,
     /// seed 2024 (the paper's optimiser and loss; epochs and batch are our choice).
     pub train: TrainSettings,
+    /// Largest share of a round's samples on which the teacher (the outer LMPC) or the
+    /// loop it drives may fail before training is refused with [`Error::TeacherFailed`]:
+    /// labels from a failing teacher teach a failing controller. Default 0.05.
+    pub max_teacher_failure_share: f64,
 }
 
 impl Default for DaggerSettings {
@@ -54,6 +58,7 @@ impl Default for DaggerSettings {
                 seed: 2024,
                 ..Default::default()
             },
+            max_teacher_failure_share: 0.05,
         }
     }
 }
@@ -65,8 +70,44 @@ pub struct DaggerReport {
     pub samples: usize,
     /// Samples added by each DAgger round.
     pub round_samples: Vec<usize>,
+    /// Per data round (0: plain imitation, then one per DAgger round): the samples run,
+    /// the teacher's failed solves (their labels are not in the data) and the loop's
+    /// other failures.
+    pub rounds: Vec<DataRound>,
     /// The final fit's report (losses per epoch).
     pub train: TrainReport,
+}
+
+/// One round of teacher data: what ran and what failed.
+#[derive(Debug, Clone, PartialEq, Eq, Default)]
+pub struct DataRound {
+    /// Samples run over the round's missions.
+    pub samples: usize,
+    /// Samples labelled (the teacher solved): the rows added to the data set.
+    pub labelled: usize,
+    /// Samples whose teacher solve failed (no label recorded).
+    pub teacher_failures: usize,
+    /// Samples on which the loop (inner NMPC, or the student) failed otherwise.
+    pub loop_failures: usize,
+    /// The first failure's message, if any.
+    pub first_failure: Option<String>,
+}
+
+impl DataRound {
+    /// Failed samples (teacher or loop) over samples run.
+    pub fn failure_share(&self) -> f64 {
+        (self.teacher_failures + self.loop_failures) as f64 / self.samples.max(1) as f64
+    }
+
+    fn add(&mut self, other: DataRound) {
+        self.samples += other.samples;
+        self.labelled += other.labelled;
+        self.teacher_failures += other.teacher_failures;
+        self.loop_failures += other.loop_failures;
+        if self.first_failure.is_none() {
+            self.first_failure = other.first_failure;
+        }
+    }
 }
 
 /// Records (features, LMPC increment) pairs. Without a student it acts as the LMPC; with
@@ -80,6 +121,8 @@ struct Recorder<V, const N: usize, const NX: usize> {
     inputs: Vec<f64>,
     targets: Vec<f64>,
     shadow: Option<Shadow<N>>,
+    teacher_failures: usize,
+    first_failure: Option<String>,
 }
 
 struct Shadow<const N: usize> {
@@ -102,7 +145,25 @@ where
         r: &TrackingReference<N, NX>,
     ) -> Result<SVector<f64, N>, Error> {
         let t0 = std::time::Instant::now();
-        let label = self.lmpc.increment(x, &r.poses)?;
+        let label = match self.lmpc.increment(x, &r.poses) {
+            Ok(label) => label,
+            Err(e) => {
+                // No label from a failed solve. Without a student the failure is the loop's
+                // (the simulator holds the last command); with one, the student drives on.
+                self.teacher_failures += 1;
+                if self.first_failure.is_none() {
+                    self.first_failure = Some(format!("teacher (outer LMPC): {e}"));
+                }
+                let Some((mlp, out)) = &mut self.student else {
+                    return Err(e);
+                };
+                let VehicleState { eta, nu } = VehicleState::from_vector(x);
+                let f = self.map.features(&eta, &nu, &r.poses[0])?;
+                mlp.forward(f, out.as_mut_slice())?;
+                control_core::check_finite("student network output", out.as_slice())?;
+                return Ok(*out);
+            }
+        };
         let lmpc_time = t0.elapsed().as_secs_f64();
         let VehicleState { eta, nu } = VehicleState::from_vector(x);
         let f = self.map.features(&eta, &nu, &r.poses[0])?;
@@ -127,13 +188,13 @@ where
 }
 
 /// Runs the dual loop with `recorder` as the outer loop and the design's inner NMPC on
-/// `mission`, and returns the recorder. A student's run that leaves the model's domain
-/// ends early and keeps what it recorded.
+/// `mission`, and returns the recorder with the round's counts. A student's run that
+/// leaves the model's domain ends early and keeps what it recorded.
 fn record<Mi, V, const N: usize, const NX: usize, const M: usize>(
     mission: &Mi,
     design: &DualLoopDesign<V, N, NX, M>,
     recorder: Recorder<V, N, NX>,
-) -> Result<Recorder<V, N, NX>, Error>
+) -> Result<(Recorder<V, N, NX>, DataRound), Error>
 where
     Mi: Mission<N>,
     V: FossenModel<N> + Clone,
@@ -145,18 +206,40 @@ where
         measured_velocity::<N, NX> as fn(&SVector<f64, NX>) -> SVector<f64, N>,
     );
     let mut policy = DualLoop::new(outer, design.inner_nmpc()?);
-    match design.simulate(
+    design.check_mission(mission)?;
+    let trace = match crate::vehicle::simulate_mission_keeping_trace(
         mission,
+        design.vehicle(),
         mission.sample_count(),
         &mut policy,
+        &mut design.actuator(),
         &mut NoDisturbance,
+        design.reference(),
+        |x, _k, obs| *obs = *x,
         |_| true,
     ) {
-        Ok(_) => {}
-        Err(Error::Sim(crate::SimError::Plant { .. })) if has_student => {}
-        Err(e) => return Err(e),
-    }
-    Ok(policy.into_parts().0.into_inner())
+        Ok(trace) => trace,
+        Err(stopped) => match stopped.error {
+            Error::Sim(crate::SimError::Plant { .. }) if has_student => stopped.trace,
+            e => return Err(e),
+        },
+    };
+    let rec = policy.into_parts().0.into_inner();
+    // Without a student a teacher failure is also a failed loop sample: count it once.
+    let teacher_in_trace = if has_student { 0 } else { rec.teacher_failures };
+    let round = DataRound {
+        samples: trace.t.len(),
+        labelled: rec.targets.len() / N,
+        teacher_failures: rec.teacher_failures,
+        loop_failures: trace.failures.len().saturating_sub(teacher_in_trace),
+        first_failure: rec.first_failure.clone().or_else(|| {
+            trace
+                .failures
+                .first()
+                .map(|(k, m)| format!("sample {k}: {m}"))
+        }),
+    };
+    Ok((rec, round))
 }
 
 fn recorder<V: FossenModel<N> + Clone, const N: usize, const NX: usize, const M: usize>(
@@ -173,6 +256,8 @@ where
         map: FeatureMap::new(design.vehicle().clone()),
         inputs: Vec::new(),
         targets: Vec::new(),
+        teacher_failures: 0,
+        first_failure: None,
         shadow: shadow.map(|(m, name)| Shadow {
             mlp: m.clone(),
             out: SVector::zeros(),
@@ -186,12 +271,12 @@ where
     })
 }
 
-/// One mission's (inputs, targets), row-major.
-type Samples = (Vec<f64>, Vec<f64>);
+/// One mission's (inputs, targets), row-major, and its counts.
+type Samples = (Vec<f64>, Vec<f64>, DataRound);
 
 /// Runs the dual loop of `design` on every mission (on up to `threads` threads) and
 /// collects the DNN's data set: features [nu(k-1), e(k-1), e(k), nu(k)] (4N) -> the LMPC's
-/// dnu(k) (N), in mission order.
+/// dnu(k) (N), in mission order. Samples whose teacher solve failed carry no label.
 ///
 /// With `student = None` the LMPC drives (plain imitation); with a network, the network
 /// drives and the LMPC labels every visited state (DAgger). A run that leaves the model's
@@ -210,6 +295,25 @@ where
     V: FossenModel<N> + Clone + Send + Sync,
     Const<N>: StateSize<NX>,
 {
+    generate_dataset_counted(design, missions, threads, student).map(|(data, _)| data)
+}
+
+/// [`generate_dataset`] with the round's counts: samples run, labelled, and the teacher's
+/// and the loop's failures.
+///
+/// # Errors
+/// As [`generate_dataset`].
+pub fn generate_dataset_counted<Mi, V, const N: usize, const NX: usize, const M: usize>(
+    design: &DualLoopDesign<V, N, NX, M>,
+    missions: &[Mi],
+    threads: usize,
+    student: Option<&Mlp>,
+) -> Result<(Dataset, DataRound), Error>
+where
+    Mi: Mission<N> + Sync,
+    V: FossenModel<N> + Clone + Send + Sync,
+    Const<N>: StateSize<NX>,
+{
     let per_thread = missions.len().div_ceil(threads.max(1)).max(1);
     let results: Vec<Result<Vec<Samples>, Error>> = std::thread::scope(|scope| {
         let handles: Vec<_> = missions
@@ -218,8 +322,8 @@ where
                 scope.spawn(move || -> Result<Vec<Samples>, Error> {
                     let mut entries = Vec::with_capacity(chunk.len());
                     for mission in chunk {
-                        let r = record(mission, design, recorder(design, student, None)?)?;
-                        entries.push((r.inputs, r.targets));
+                        let (r, round) = record(mission, design, recorder(design, student, None)?)?;
+                        entries.push((r.inputs, r.targets, round));
                     }
                     Ok(entries)
                 })
@@ -232,13 +336,15 @@ where
     });
     let mut xs = Vec::new();
     let mut ys = Vec::new();
+    let mut counts = DataRound::default();
     for entries in results {
-        for (x, y) in entries? {
+        for (x, y, round) in entries? {
             xs.extend(x);
             ys.extend(y);
+            counts.add(round);
         }
     }
-    Ok(Dataset::new(xs, ys, 4 * N, N)?)
+    Ok((Dataset::new(xs, ys, 4 * N, N)?, counts))
 }
 
 /// Trains a 4N -> `width` x `layers` (ReLU) -> N network on `data` and clips its output to
@@ -399,7 +505,32 @@ where
             &mut |p| observer(DaggerProgress::Epoch { fit, progress: *p }),
         )
     };
-    let mut data = generate_dataset(design, missions, settings.threads, None)?;
+    let max_share = settings.max_teacher_failure_share;
+    if !(0.0..=1.0).contains(&max_share) {
+        return Err(Error::InvalidSetting {
+            field: "max_teacher_failure_share",
+            value: max_share,
+            reason: "must be in [0, 1] (a share of a round's samples)",
+        });
+    }
+    let check = |round: usize, counts: &DataRound| -> Result<(), Error> {
+        if counts.failure_share() > max_share || counts.labelled == 0 {
+            return Err(Error::TeacherFailed {
+                round,
+                failures: counts.teacher_failures + counts.loop_failures,
+                samples: counts.samples,
+                max_share,
+                first: counts
+                    .first_failure
+                    .clone()
+                    .unwrap_or_else(|| "no sample was labelled".into()),
+            });
+        }
+        Ok(())
+    };
+    let (mut data, counts) = generate_dataset_counted(design, missions, settings.threads, None)?;
+    check(0, &counts)?;
+    let mut round_counts = vec![counts];
     observer(DaggerProgress::Data {
         round: 0,
         rounds,
@@ -408,7 +539,16 @@ where
     let mut round_samples = Vec::with_capacity(rounds);
     for round in 0..rounds {
         let (student, _) = fit(&data, round, observer)?;
-        let extra = generate_dataset(design, missions, settings.threads, Some(&student))?;
+        let (extra, counts) =
+            generate_dataset_counted(design, missions, settings.threads, Some(&student))?;
+        // A student may fail where the teacher would not (that is what DAgger corrects):
+        // only the teacher's own failures are refused in the DAgger rounds.
+        let teacher_only = DataRound {
+            loop_failures: 0,
+            ..counts.clone()
+        };
+        check(round + 1, &teacher_only)?;
+        round_counts.push(counts);
         round_samples.push(extra.len());
         data.inputs.extend(extra.inputs);
         data.targets.extend(extra.targets);
@@ -424,6 +564,7 @@ where
         DaggerReport {
             samples: data.len(),
             round_samples,
+            rounds: round_counts,
             train,
         },
     ))
@@ -460,7 +601,7 @@ where
 {
     let mut out = Vec::with_capacity(missions.len());
     for mission in missions {
-        let mut rec = record(
+        let (mut rec, _) = record(
             mission,
             design,
             recorder(design, None, Some((dnn, mission.name())))?,

@@ -142,12 +142,14 @@ fn bad_settings_name_their_field() {
     assert!(matches!(s.validate(), Err(Error::Trigger(_))));
 }
 
-/// A 3-DOF planar vehicle (surge, sway, yaw): too few DOFs for the dual loop, which
-/// tracks three positions and yaw.
+/// A 3-DOF vehicle whose DOFs are declared by the test.
 #[derive(Debug, Clone)]
-struct Planar(Matrix3<f64>);
+struct Planar(Matrix3<f64>, control_core::DofSet<3>);
 
 impl FossenModel<3> for Planar {
+    fn dofs(&self) -> control_core::DofSet<3> {
+        self.1
+    }
     fn mass(&self) -> &Matrix3<f64> {
         &self.0
     }
@@ -171,33 +173,52 @@ impl FossenModel<3> for Planar {
     }
 }
 
-#[test]
-fn a_vehicle_with_fewer_than_four_dofs_is_refused() {
+fn planar_layout(dofs: [Dof; 3]) -> ThrusterLayout<3, 3> {
     let t = |y: f64, d: Vector3<f64>| Thruster::symmetric(Vector3::new(0.0, y, 0.0), d, 10.0);
-    let layout = ThrusterLayout::from_geometry(
+    ThrusterLayout::from_geometry(
         &[
             t(0.2, Vector3::x()),
             t(-0.2, Vector3::x()),
-            t(0.0, Vector3::y()),
+            t(0.3, Vector3::y()),
         ],
-        [Dof::Surge, Dof::Sway, Dof::Yaw],
+        dofs,
     )
-    .unwrap();
+    .unwrap()
+}
+
+#[test]
+fn a_vehicle_without_translations_or_with_another_layouts_dofs_is_refused() {
+    use control_core::DofSet;
+    let spinner = DofSet::new([Dof::Roll, Dof::Pitch, Dof::Yaw]).unwrap();
     let err = DualLoopDesign::new(
-        Planar(Matrix3::identity()),
-        layout,
+        Planar(Matrix3::identity(), spinner),
+        planar_layout([Dof::Surge, Dof::Sway, Dof::Yaw]),
         DualLoopSettings::default(),
     )
     .unwrap_err();
     assert!(
-        matches!(
-            err,
-            Error::Size {
-                expected: 4,
-                got: 3,
-                ..
-            }
-        ),
+        matches!(&err, Error::Dofs(m) if m.contains("no translation")),
+        "{err}"
+    );
+    // The vessel is (surge, sway, yaw) but the layout's tau is (surge, sway, heave).
+    let t = |y: f64, d: Vector3<f64>| Thruster::symmetric(Vector3::new(0.0, y, 0.0), d, 10.0);
+    let heave = ThrusterLayout::from_geometry(
+        &[
+            t(0.2, Vector3::x()),
+            t(-0.2, Vector3::y()),
+            t(0.0, Vector3::z()),
+        ],
+        [Dof::Surge, Dof::Sway, Dof::Heave],
+    )
+    .unwrap();
+    let err = DualLoopDesign::new(
+        Planar(Matrix3::identity(), DofSet::SURFACE),
+        heave,
+        DualLoopSettings::default(),
+    )
+    .unwrap_err();
+    assert!(
+        matches!(&err, Error::Dofs(m) if m.contains("layout")),
         "{err}"
     );
 }

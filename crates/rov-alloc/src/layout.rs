@@ -4,42 +4,7 @@ use crate::Error;
 use control_core::Polytope;
 use nalgebra::{DMatrix, SMatrix, SVector, Vector3};
 
-/// A rigid-body degree of freedom, in Fossen's order [X, Y, Z, K, M, N].
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
-#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
-pub enum Dof {
-    /// Surge force X.
-    Surge,
-    /// Sway force Y.
-    Sway,
-    /// Heave force Z.
-    Heave,
-    /// Roll moment K.
-    Roll,
-    /// Pitch moment M.
-    Pitch,
-    /// Yaw moment N.
-    Yaw,
-}
-
-impl Dof {
-    /// Index of this DOF in a 6-vector [X, Y, Z, K, M, N].
-    pub fn index(self) -> usize {
-        self as usize
-    }
-
-    /// The 5-DOF ordering of the paper (roll dropped): [X, Y, Z, M, N].
-    pub const FIVE_DOF: [Dof; 5] = [Dof::Surge, Dof::Sway, Dof::Heave, Dof::Pitch, Dof::Yaw];
-    /// All six DOFs.
-    pub const SIX_DOF: [Dof; 6] = [
-        Dof::Surge,
-        Dof::Sway,
-        Dof::Heave,
-        Dof::Roll,
-        Dof::Pitch,
-        Dof::Yaw,
-    ];
-}
+pub use control_core::Dof;
 
 /// One thruster: where it sits, where it pushes and how hard it can push.
 #[derive(Debug, Clone, Copy, PartialEq)]

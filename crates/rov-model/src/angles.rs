@@ -1,5 +1,6 @@
 //! Angle wrapping and pose errors.
 
+use control_core::DofSet;
 use core::f64::consts::PI;
 use nalgebra::SVector;
 
@@ -30,17 +31,28 @@ pub fn wrap_angle(a: f64) -> f64 {
     w
 }
 
-/// Pose error e = eta - eta_d with every Euler-angle component (index >= 3, Fossen's
-/// ordering of positions first) wrapped to (-pi, pi].
+/// Pose error e = eta - eta_d with every Euler-angle component (the rotations of `dofs`)
+/// wrapped to (-pi, pi].
 ///
 /// The paper's outer loop feeds this error to its DNN (Sec. 3.1.1); yaw is unwrapped in the
 /// state, so a plain difference would jump by 2 pi.
+///
+/// ```
+/// use control_core::DofSet;
+/// use rov_model::pose_error;
+/// use nalgebra::Vector3;
+/// use std::f64::consts::PI;
+/// // A surface vessel [x, y, psi]: the heading is the third component and is wrapped.
+/// let e = pose_error(&DofSet::SURFACE, &Vector3::new(1.0, 0.0, 2.0 * PI + 0.1), &Vector3::new(0.0, 0.0, 0.0));
+/// assert!((e[0] - 1.0).abs() < 1e-12 && (e[2] - 0.1).abs() < 1e-12);
+/// ```
 pub fn pose_error<const N: usize>(
+    dofs: &DofSet<N>,
     eta: &SVector<f64, N>,
     eta_d: &SVector<f64, N>,
 ) -> SVector<f64, N> {
     let mut e = eta - eta_d;
-    for i in 3..N {
+    for i in dofs.angular() {
         e[i] = wrap_angle(e[i]);
     }
     e

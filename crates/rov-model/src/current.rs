@@ -2,8 +2,9 @@
 //! reach the body through the vehicle's attitude.
 
 use crate::FossenModel;
+use control_core::DofSet;
 use control_core::Error as CoreError;
-use nalgebra::{Matrix3, SVector, Vector3};
+use nalgebra::{SVector, Vector3};
 
 /// An earth-fixed (NED) current: the water's velocity over the ground at time t and depth
 /// z (m, positive down, the pose's third component):
@@ -12,9 +13,12 @@ use nalgebra::{Matrix3, SVector, Vector3};
 /// v_e(t, z) = velocity + shear * z + amplitude .* sin(omega t + phase)    (m/s, NED)
 /// ```
 ///
-/// It acts on the vehicle as the body-frame current nu_c = [R(eta)^T v_e; 0] (no angular
-/// part), with R the rotation block of the vehicle's J(eta): turning the vehicle turns the
-/// current it feels, as in the sea.
+/// It acts on the vehicle as the body-frame current nu_c = R(eta)^T v_e on the vehicle's
+/// translations (no angular part), with R the block of the vehicle's J(eta) on its
+/// translations ([`control_core::DofSet::linear`]): turning the vehicle turns the current
+/// it feels, as in the sea. The depth z is the heave component of the pose; a vehicle
+/// without heave (a surface vessel) feels the current at z = 0, and the components of
+/// v_e along axes it has no DOF for (the vertical, for a surface vessel) do not act on it.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct EarthCurrent {
     /// Mean velocity at z = 0, m/s (NED).
@@ -66,7 +70,7 @@ pub enum OceanCurrent<const N: usize> {
         phase: SVector<f64, N>,
     },
     /// Earth-fixed (NED), possibly varying with depth and time; reaches the body through
-    /// the attitude (see [`EarthCurrent`]). Needs N >= 3 (three linear DOFs first).
+    /// the attitude (see [`EarthCurrent`]). Needs a vehicle with at least one translation.
     EarthFixed(EarthCurrent),
 }
 
@@ -76,9 +80,9 @@ impl<const N: usize> OceanCurrent<N> {
         matches!(self, Self::EarthFixed(_))
     }
 
-    /// The body-frame current at time t of a body-frame current. For an earth-fixed one
-    /// this is its value for a vehicle at depth 0 with body axes along NED (zero Euler
-    /// angles); use [`OceanCurrent::body_velocity`] for the value a vehicle feels.
+    /// The body-frame current at time t of a body-frame current. An earth-fixed one acts
+    /// through the vehicle's pose and DOFs, so it has no value here (zero is returned):
+    /// use [`OceanCurrent::body_velocity`] for the value a vehicle feels.
     #[inline]
     pub fn velocity(&self, t: f64) -> SVector<f64, N> {
         match self {
@@ -96,13 +100,15 @@ impl<const N: usize> OceanCurrent<N> {
                     amplitude[i] * (omega[i] * t + phase[i]).sin()
                 }
             }),
-            Self::EarthFixed(c) => linear_part(&c.at(t, 0.0)),
+            Self::EarthFixed(_) => SVector::zeros(),
         }
     }
 
     /// The body-frame current nu_c that `vehicle` feels at pose `eta` and time t: the
     /// body-frame variants as [`OceanCurrent::velocity`]; an earth-fixed one rotated into
-    /// the body by the rotation block R of J(eta): nu_c = [R^T v_e(t, eta_z); 0].
+    /// the body by the block R of J(eta) on the vehicle's translations: nu_c = R^T v_e(t,
+    /// z) on the translations, 0 on the rotations (z: the heave component, 0 without
+    /// one).
     ///
     /// # Errors
     /// The vehicle's kinematics errors (Euler-angle singularity) for earth-fixed currents.
@@ -115,20 +121,47 @@ impl<const N: usize> OceanCurrent<N> {
     ) -> Result<SVector<f64, N>, CoreError> {
         match self {
             Self::EarthFixed(c) => {
+                let dofs = vehicle.dofs();
                 let j = vehicle.kinematics(eta)?;
-                let r: Matrix3<f64> = j.fixed_view::<3, 3>(0, 0).into_owned();
-                Ok(linear_part(&(r.transpose() * c.at(t, eta[2]))))
+                let z = dofs.depth().map_or(0.0, |i| eta[i]);
+                let v_e = c.at(t, z);
+                // nu_c,i = sum over translations j of R_ji v_e(axis of j), R = J on them.
+                let mut nu_c = SVector::zeros();
+                for i in dofs.linear() {
+                    nu_c[i] = dofs
+                        .linear()
+                        .map(|r| j[(r, i)] * v_e[dofs.get(r).index()])
+                        .sum();
+                }
+                Ok(nu_c)
             }
             _ => Ok(self.velocity(t)),
         }
     }
 
-    /// Checks that every number is finite (and that an earth-fixed current has the three
-    /// linear DOFs it acts on).
+    /// Checks that every number is finite and, for an earth-fixed current, that the
+    /// vehicle of `dofs` has a translation for it to act on.
     ///
     /// # Errors
     /// [`control_core::Error::NonFinite`] naming the offending field;
-    /// [`control_core::Error::DimensionMismatch`] for an earth-fixed current with N < 3.
+    /// [`control_core::Error::DimensionMismatch`] for an earth-fixed current on a vehicle
+    /// without translations.
+    pub fn validate_for(&self, dofs: &DofSet<N>) -> Result<(), control_core::Error> {
+        if matches!(self, Self::EarthFixed(_)) && dofs.linear_count() == 0 {
+            return Err(control_core::Error::DimensionMismatch {
+                what: "earth-fixed current (needs a translation: surge, sway or heave)",
+                expected: 1,
+                got: 0,
+            });
+        }
+        self.validate()
+    }
+
+    /// Checks that every number is finite (see [`OceanCurrent::validate_for`] for the
+    /// check against a vehicle's DOFs).
+    ///
+    /// # Errors
+    /// [`control_core::Error::NonFinite`] naming the offending field.
     pub fn validate(&self) -> Result<(), control_core::Error> {
         match self {
             Self::None => Ok(()),
@@ -143,13 +176,6 @@ impl<const N: usize> OceanCurrent<N> {
                 control_core::check_finite("current phase", phase.as_slice())
             }
             Self::EarthFixed(c) => {
-                if N < 3 {
-                    return Err(control_core::Error::DimensionMismatch {
-                        what: "earth-fixed current (needs surge, sway, heave)",
-                        expected: 3,
-                        got: N,
-                    });
-                }
                 control_core::check_finite("earth current velocity", c.velocity.as_slice())?;
                 control_core::check_finite("earth current shear", c.shear.as_slice())?;
                 control_core::check_finite("earth current amplitude", c.amplitude.as_slice())?;
@@ -158,11 +184,6 @@ impl<const N: usize> OceanCurrent<N> {
             }
         }
     }
-}
-
-/// [v; 0] in N DOFs (the first three components linear).
-fn linear_part<const N: usize>(v: &Vector3<f64>) -> SVector<f64, N> {
-    SVector::from_fn(|i, _| if i < 3 { v[i] } else { 0.0 })
 }
 
 impl OceanCurrent<5> {

@@ -1,6 +1,6 @@
 //! The Fossen-form vehicle trait: M nu_dot + C(nu) nu + D(nu) nu + g(eta) = tau (eq. 5).
 
-use control_core::{Error as CoreError, finite_difference};
+use control_core::{DofSet, Error as CoreError, finite_difference};
 use nalgebra::{SMatrix, SVector};
 
 /// Jacobian of a one-argument vector function by central differences (no input part).
@@ -35,19 +35,24 @@ fn fd_jacobian<const N: usize, const M: usize>(
 /// kinematic Jacobians default to central finite differences and should be overridden
 /// with closed forms where available (the paper's ROV does).
 ///
-/// Poses are ordered positions first, then Euler angles (Fossen's convention); a 5-DOF
-/// vehicle drops roll, a 6-DOF one keeps it.
+/// Which DOFs the vehicle has is declared by [`FossenModel::dofs`], in Fossen's order
+/// (positions first, then Euler angles): a 3-DOF surface vessel is (surge, sway, yaw) with
+/// eta = [x, y, psi], the paper's ROV drops roll, a 6-DOF one has all. Code over any
+/// vehicle (currents, errors, controllers, metrics) asks the set what a component means.
+/// J's block on the translations (rows and columns of [`control_core::DofSet::linear`]) is
+/// the body-to-NED rotation restricted to them.
 ///
 /// # Example: your own vehicle
 /// A 4-DOF vehicle (surge, sway, heave, yaw), neutrally buoyant, with diagonal mass and
 /// linear damping; the plant, the error dynamics and every controller of the workspace
 /// follow from these seven methods.
 /// ```
-/// use control_core::Error;
+/// use control_core::{DofSet, Error};
 /// use nalgebra::{Matrix4, Vector4};
 /// use rov_model::FossenModel;
 /// struct Skid { m: Matrix4<f64>, m_inv: Matrix4<f64> }
 /// impl FossenModel<4> for Skid {
+///     fn dofs(&self) -> DofSet<4> { DofSet::XYZ_YAW }
 ///     fn mass(&self) -> &Matrix4<f64> { &self.m }
 ///     fn mass_inverse(&self) -> &Matrix4<f64> { &self.m_inv }
 ///     fn coriolis_rigid(&self, nu: &Vector4<f64>) -> Matrix4<f64> {
@@ -74,6 +79,8 @@ fn fd_jacobian<const N: usize, const M: usize>(
 /// assert!((nu.transpose() * skid.coriolis(&nu) * nu)[0].abs() < 1e-12);
 /// ```
 pub trait FossenModel<const N: usize> {
+    /// What each component of eta and nu is (surge ... yaw), in Fossen's order.
+    fn dofs(&self) -> DofSet<N>;
     /// M = M_RB + M_A, symmetric positive definite.
     fn mass(&self) -> &SMatrix<f64, N, N>;
     /// M^-1, cached by the implementation.
@@ -231,6 +238,10 @@ fn linear_coriolis_jacobian<const N: usize>(
 }
 
 impl<V: FossenModel<N> + ?Sized, const N: usize> FossenModel<N> for &V {
+    #[inline]
+    fn dofs(&self) -> DofSet<N> {
+        (**self).dofs()
+    }
     #[inline]
     fn mass(&self) -> &SMatrix<f64, N, N> {
         (**self).mass()

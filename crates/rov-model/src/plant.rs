@@ -40,7 +40,7 @@ impl<V: FossenModel<N>, const N: usize, const NX: usize> VehiclePlant<V, N, NX> 
         if NX != 2 * N {
             return Err(Error::StateDimension { ndof: N, nx: NX });
         }
-        current.validate()?;
+        current.validate_for(&vehicle.dofs())?;
         Ok(Self { vehicle, current })
     }
 
@@ -59,7 +59,7 @@ impl<V: FossenModel<N>, const N: usize, const NX: usize> VehiclePlant<V, N, NX> 
     /// # Errors
     /// Non-finite current parameters.
     pub fn set_current(&mut self, current: OceanCurrent<N>) -> Result<(), Error> {
-        current.validate()?;
+        current.validate_for(&self.vehicle.dofs())?;
         self.current = current;
         Ok(())
     }

@@ -384,6 +384,10 @@ impl Rov5Dof {
 }
 
 impl FossenModel<5> for Rov5Dof {
+    /// Surge, sway, heave, pitch, yaw (roll dropped, the paper's Sec. 2).
+    fn dofs(&self) -> control_core::DofSet<5> {
+        control_core::DofSet::NO_ROLL
+    }
     fn mass(&self) -> &Matrix5<f64> {
         &self.mass
     }

@@ -289,6 +289,10 @@ impl Rov6Dof {
 }
 
 impl FossenModel<6> for Rov6Dof {
+    /// All six DOFs.
+    fn dofs(&self) -> control_core::DofSet<6> {
+        control_core::DofSet::ALL
+    }
     fn mass(&self) -> &M6 {
         &self.m
     }

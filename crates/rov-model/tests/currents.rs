@@ -2,10 +2,11 @@
 //! includes their dependence on the pose.
 
 use approx::assert_relative_eq;
-use control_core::{ContinuousJacobian, finite_difference_continuous};
+use control_core::{ContinuousJacobian, Dof, finite_difference_continuous};
 use nalgebra::{SVector, Vector3, Vector5, Vector6};
 use rov_model::{
-    EarthCurrent, OceanCurrent, Rov5Dof, Rov6Dof, StateSize, VehiclePlant, VehicleState,
+    EarthCurrent, FossenModel, OceanCurrent, Rov5Dof, Rov6Dof, StateSize, VehiclePlant,
+    VehicleState,
 };
 use std::f64::consts::FRAC_PI_2;
 
@@ -92,16 +93,77 @@ fn bad_earth_currents_are_errors() {
         ..Default::default()
     };
     assert!(OceanCurrent::<5>::EarthFixed(shear).validate().is_err());
-    // Two DOFs cannot carry a 3-D current.
+    // A vehicle without translations has nothing for an earth-fixed current to act on.
     let c = OceanCurrent::<2>::EarthFixed(EarthCurrent::uniform(Vector3::new(0.1, 0.0, 0.0)));
+    let rotations = control_core::DofSet::new([Dof::Pitch, Dof::Yaw]).unwrap();
     assert!(matches!(
-        c.validate(),
+        c.validate_for(&rotations),
         Err(control_core::Error::DimensionMismatch {
-            expected: 3,
-            got: 2,
+            expected: 1,
+            got: 0,
             ..
         })
     ));
+    assert!(c.validate().is_ok());
+}
+
+/// A surface vessel (surge, sway, yaw): J is the planar rotation about z.
+struct Vessel(nalgebra::Matrix3<f64>);
+
+impl FossenModel<3> for Vessel {
+    fn dofs(&self) -> control_core::DofSet<3> {
+        control_core::DofSet::SURFACE
+    }
+    fn mass(&self) -> &nalgebra::Matrix3<f64> {
+        &self.0
+    }
+    fn mass_inverse(&self) -> &nalgebra::Matrix3<f64> {
+        &self.0
+    }
+    fn coriolis_rigid(&self, _nu: &Vector3<f64>) -> nalgebra::Matrix3<f64> {
+        nalgebra::Matrix3::zeros()
+    }
+    fn coriolis_added(&self, _nu: &Vector3<f64>) -> nalgebra::Matrix3<f64> {
+        nalgebra::Matrix3::zeros()
+    }
+    fn damping(&self, _nu: &Vector3<f64>) -> nalgebra::Matrix3<f64> {
+        nalgebra::Matrix3::identity()
+    }
+    fn restoring(&self, _eta: &Vector3<f64>) -> Vector3<f64> {
+        Vector3::zeros()
+    }
+    fn kinematics(
+        &self,
+        eta: &Vector3<f64>,
+    ) -> Result<nalgebra::Matrix3<f64>, control_core::Error> {
+        let (s, c) = eta[2].sin_cos();
+        Ok(nalgebra::Matrix3::new(c, -s, 0.0, s, c, 0.0, 0.0, 0.0, 1.0))
+    }
+}
+
+#[test]
+fn a_surface_vessel_feels_the_horizontal_current_in_its_body_axes_and_no_yaw_rate() {
+    let vessel = Vessel(nalgebra::Matrix3::identity());
+    // 0.1 m/s north plus a vertical component (which a surface vessel does not have), and
+    // a shear that must not read the heading as depth.
+    let c = OceanCurrent::<3>::EarthFixed(EarthCurrent {
+        velocity: Vector3::new(0.1, 0.0, 0.3),
+        shear: Vector3::new(1.0, 0.0, 0.0),
+        ..Default::default()
+    });
+    // Heading east (psi = pi/2): the northward current comes from the vessel's left, -v.
+    let eta = Vector3::new(5.0, 2.0, std::f64::consts::FRAC_PI_2);
+    let nu_c = c.body_velocity(&vessel, &eta, 0.0).unwrap();
+    assert!((nu_c[0] - 0.0).abs() < 1e-12, "{nu_c}");
+    assert!((nu_c[1] + 0.1).abs() < 1e-12, "{nu_c}");
+    assert_eq!(nu_c[2], 0.0, "no yaw-rate current");
+    // The speed is that of the horizontal current whatever the heading.
+    for psi in [0.0, 0.7, 2.0, -2.5] {
+        let nu_c = c
+            .body_velocity(&vessel, &Vector3::new(0.0, 0.0, psi), 0.0)
+            .unwrap();
+        assert!((nu_c[0].hypot(nu_c[1]) - 0.1).abs() < 1e-12);
+    }
 }
 
 fn round_trip<const N: usize, const NX: usize>(x: SVector<f64, NX>)

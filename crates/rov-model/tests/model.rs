@@ -157,7 +157,7 @@ proptest! {
         prop_assert!(w > -PI && w <= PI);
         let k = (a - b - w) / (2.0 * PI);
         prop_assert!((k - k.round()).abs() < 1e-9);
-        let e = pose_error(&Vector5::new(1.0, 2.0, 3.0, 0.1, a), &Vector5::new(0.5, 2.0, 3.0, 0.0, b));
+        let e = pose_error(&control_core::DofSet::NO_ROLL, &Vector5::new(1.0, 2.0, 3.0, 0.1, a), &Vector5::new(0.5, 2.0, 3.0, 0.0, b));
         prop_assert_eq!(e[0], 0.5);
         prop_assert_eq!(e[4], w);
     }

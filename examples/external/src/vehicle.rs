@@ -54,6 +54,9 @@ fn planar_coriolis(mu: f64, mv: f64, nu: &Vector4<f64>) -> Matrix4<f64> {
 }
 
 impl FossenModel<4> for InspectionRov {
+    fn dofs(&self) -> control_core::DofSet<4> {
+        control_core::DofSet::XYZ_YAW
+    }
     fn mass(&self) -> &Matrix4<f64> {
         &self.mass
     }

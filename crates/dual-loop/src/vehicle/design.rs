@@ -120,18 +120,30 @@ where
     /// dynamics at rest, LQR gain, eq. 32's P, the polytope level and the level verified on
     /// the nonlinear model).
     ///
+    /// Then checks the design ([`DualLoopDesign::check`]).
+    ///
     /// # Errors
-    /// Invalid settings, fewer than 4 DOFs, a vehicle whose inertia matrix M fails
+    /// Invalid settings; [`Error::Dofs`] for a vehicle without translations or a layout
+    /// whose DOFs are not the vehicle's; a vehicle whose inertia matrix M fails
     /// [`rov_model::check_spd`] (not symmetric positive definite, or ill-conditioned), a
     /// layout without a bounded polytope, terminal synthesis errors (e.g. an
-    /// unstabilisable linearisation).
+    /// unstabilisable linearisation); the errors of [`DualLoopDesign::check`].
     pub fn new(
         vehicle: V,
         layout: ThrusterLayout<N, M>,
         settings: DualLoopSettings<N>,
     ) -> Result<Self, Error> {
         settings.validate()?;
-        check_dofs::<N>()?;
+        let dofs = vehicle.dofs();
+        check_dofs(&dofs)?;
+        if layout.dofs() != dofs.dofs() {
+            return Err(Error::Dofs(format!(
+                "the vehicle has {:?} but the thruster layout actuates {:?} (tau's order must \
+                 be the vehicle's)",
+                dofs.dofs(),
+                layout.dofs()
+            )));
+        }
         // A user's model may hold any M: refuse a singular or ill-conditioned one here,
         // before it turns into a late "unstabilisable" or a NaN acceleration.
         rov_model::check_spd(vehicle.mass())?;
@@ -147,13 +159,93 @@ where
                 ..Default::default()
             },
         )?;
-        Ok(Self {
+        let design = Self {
             vehicle,
             layout,
             polytope,
             settings,
             terminal,
-        })
+        };
+        design.check()?;
+        Ok(design)
+    }
+
+    /// The design-time check: from rest at the zero pose, with the nominal feed-forward,
+    /// the inner NMPC must be able to answer a step of the desired velocity by one full
+    /// increment (`increment_limit[i]`, both signs, on every DOF): the first sample of any
+    /// run asks exactly that. Settings under which it cannot (the terminal set smaller
+    /// than what the thrusters can reach in the horizon, a feed-forward outside the thrust
+    /// polytope) are refused here instead of failing every sample of a run.
+    ///
+    /// # Errors
+    /// [`Error::Design`] naming the setting and the numbers.
+    pub fn check(&self) -> Result<(), Error> {
+        let dofs = self.vehicle.dofs();
+        let s = &self.settings;
+        let mut inner = self.inner_nmpc()?;
+        let eta = SVector::<f64, N>::zeros();
+        let nu = SVector::<f64, N>::zeros();
+        for i in 0..N {
+            for sign in [1.0, -1.0] {
+                let mut nu_d = SVector::<f64, N>::zeros();
+                nu_d[i] = sign * s.increment_limit[i];
+                Policy::reset(&mut inner);
+                if let Err(e) = inner.force(&eta, &nu, &nu_d) {
+                    let step = format!(
+                        "from rest, a desired-velocity step of {}{} on {} (one increment_limit) \
+                         cannot be answered by the inner NMPC within inner_horizon = {} \
+                         samples of {} s",
+                        if sign < 0.0 { "-" } else { "" },
+                        s.increment_limit[i],
+                        dofs.get(i).velocity_name(),
+                        s.inner_horizon,
+                        s.sample_time
+                    );
+                    let terminal = matches!(
+                        &e,
+                        Error::Infeasible { violation, .. }
+                            if violation.family == mpc_core::ConstraintFamily::TerminalSet
+                    );
+                    return Err(if terminal {
+                        Error::Design {
+                            field: "increment_limit",
+                            reason: format!(
+                                "{step}: {e}. The terminal set (alpha = {:.3e}) is smaller than \
+                                 what the thrusters reach in the horizon: lower increment_limit, \
+                                 raise force_weight (a larger terminal set), lengthen \
+                                 inner_horizon, or start from DualLoopSettings::for_vehicle",
+                                self.terminal.alpha_verified
+                            ),
+                        }
+                    } else {
+                        Error::Design {
+                            field: "increment_limit",
+                            reason: format!(
+                                "{step}: {e}. Check the thrusters' limits against the vehicle's \
+                                 restoring forces and the increment limit"
+                            ),
+                        }
+                    });
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Refuses a mission this design cannot run as given.
+    ///
+    /// # Errors
+    /// [`Error::SampleTimeMismatch`] when the mission's sample time is not the design's.
+    pub fn check_mission<Mi: Mission<N>>(&self, mission: &Mi) -> Result<(), Error> {
+        let (m, d) = (mission.sample_time(), self.settings.sample_time);
+        if (m - d).abs() > 1e-9 * d {
+            return Err(Error::SampleTimeMismatch {
+                mission: mission.name().to_string(),
+                mission_ts: m,
+                design_ts: d,
+            });
+        }
+        Ok(())
     }
 
     /// The same design with other settings; the terminal set is synthesised again only
@@ -171,6 +263,7 @@ where
             settings.validate()?;
             let mut d = self.clone();
             d.settings = settings;
+            d.check()?;
             Ok(d)
         } else {
             Self::new(self.vehicle.clone(), self.layout.clone(), settings)
@@ -246,9 +339,11 @@ where
         )
     }
 
-    /// A fresh inner NMPC behind the paper's velocity-deviation trigger (eq. 35-36 on
-    /// surge, sway and heave of the measured velocity against nu_d, threshold `sigma`,
-    /// hold policy from the settings' `events`).
+    /// A fresh inner NMPC behind the paper's velocity-deviation trigger (eq. 35-36 on the
+    /// linear velocities the vehicle has, surge, sway and heave for the paper's ROV, surge
+    /// and sway for a surface vessel, and on every rate too with `trigger_on_rates`; the
+    /// measured velocity against nu_d, threshold `sigma`, hold policy from the settings'
+    /// `events`).
     ///
     /// # Errors
     /// Construction errors.
@@ -256,7 +351,15 @@ where
         &self,
     ) -> Result<EventTriggered<InnerNmpc<V, N, NX>, VelocityDeviation>, Error> {
         // The observation is x = [eta; nu]: the measured velocity starts at index N.
-        let trigger = VelocityDeviation::new(self.settings.sigma)?.with_measured_offset(N);
+        let dofs = self.vehicle.dofs();
+        let watched: Vec<usize> = if self.settings.trigger_on_rates {
+            (0..N).collect()
+        } else {
+            dofs.linear().collect()
+        };
+        let trigger = VelocityDeviation::new(self.settings.sigma)?
+            .with_measured_offset(N)
+            .with_components(&watched);
         Ok(EventTriggered::new(
             self.inner_nmpc()?,
             trigger,
@@ -297,8 +400,11 @@ where
     /// measured exactly, and evaluates the tracking.
     ///
     /// # Errors
-    /// A run that had to stop (the plant left its domain). Controller failures inside the
-    /// run are recorded in the trace, not raised.
+    /// [`Error::SampleTimeMismatch`] for a mission at another sample time; a run that had
+    /// to stop (the plant left its domain); [`Error::RunFailed`] when the controller failed
+    /// on more than the settings' `max_failure_share` of the samples (a failed sample
+    /// holds the last command, so such a run is not a tracking result).
+    /// [`DualLoopDesign::run_keeping_trace`] returns the trace with the error.
     pub fn run<Mi, P>(&self, mission: &Mi, policy: &mut P) -> Result<MissionResult<NX, N>, Error>
     where
         Mi: Mission<N>,
@@ -306,14 +412,59 @@ where
             + SolvedLast,
         P::Error: core::fmt::Display,
     {
-        let trace = self.simulate(
+        self.run_keeping_trace(mission, policy)
+            .map_err(|stopped| stopped.error)
+    }
+
+    /// [`DualLoopDesign::run`], keeping the record of a run that stopped or failed: the
+    /// error comes with every sample recorded.
+    ///
+    /// # Errors
+    /// As [`DualLoopDesign::run`], in a [`StoppedMission`] with the trace.
+    pub fn run_keeping_trace<Mi, P>(
+        &self,
+        mission: &Mi,
+        policy: &mut P,
+    ) -> Result<MissionResult<NX, N>, Box<StoppedMission<NX, N>>>
+    where
+        Mi: Mission<N>,
+        P: Policy<Obs = SVector<f64, NX>, Ref = TrackingReference<N, NX>, Out = SVector<f64, N>>
+            + SolvedLast,
+        P::Error: core::fmt::Display,
+    {
+        self.check_mission(mission).map_err(|error| {
+            Box::new(StoppedMission {
+                trace: Trace::default(),
+                error,
+            })
+        })?;
+        let trace = simulate_mission_keeping_trace(
             mission,
+            &self.vehicle,
             mission.sample_count(),
             policy,
+            &mut self.actuator(),
             &mut NoDisturbance,
+            self.reference(),
+            |x, _k, obs| *obs = *x,
             |p| p.solved_last(),
         )?;
-        Ok(MissionResult::evaluate(mission, trace))
+        let result = MissionResult::evaluate(mission, trace);
+        let max_share = self.settings.max_failure_share;
+        if result.failure_rate() > max_share {
+            let (first_sample, first) = result.trace.failures[0].clone();
+            return Err(Box::new(StoppedMission {
+                error: Error::RunFailed {
+                    failures: result.failure_count(),
+                    samples: result.samples(),
+                    max_share,
+                    first_sample,
+                    first,
+                },
+                trace: result.trace,
+            }));
+        }
+        Ok(result)
     }
 
     /// Runs `policy` on `mission` for `samples` samples with this design's actuator and
@@ -321,7 +472,8 @@ where
     /// says whether the policy solved at a sample. See [`simulate_mission`].
     ///
     /// # Errors
-    /// A run that had to stop.
+    /// [`Error::SampleTimeMismatch`] for a mission at another sample time; a run that had
+    /// to stop.
     pub fn simulate<Mi, P, D>(
         &self,
         mission: &Mi,
@@ -336,6 +488,7 @@ where
         P::Error: core::fmt::Display,
         D: Disturbance<N>,
     {
+        self.check_mission(mission)?;
         simulate_mission(
             mission,
             &self.vehicle,
@@ -500,34 +653,54 @@ where
     })
 }
 
-/// A run and its tracking evaluation.
+/// A run and its tracking evaluation: the position error over the vehicle's translations,
+/// the heading error (if it has a yaw), the solves and the failures. `Display` prints the
+/// one-line summary every example prints, failures included.
 #[derive(Debug, Clone)]
 pub struct MissionResult<const NX: usize, const N: usize> {
     /// The mission's name.
     pub name: String,
     /// Every recorded signal.
     pub trace: Trace<NX, N>,
-    /// Desired positions per sample (and one more at the end, for the final state).
+    /// Desired NED positions per sample (and one more at the end, for the final state); a
+    /// translation the vehicle does not have is 0.
     pub desired: Vec<[f64; 3]>,
-    /// 3D position error ||p - p_d|| per recorded state (samples 0..=N), m.
+    /// Position error ||p - p_d|| over the vehicle's translations per recorded state
+    /// (samples 0..=N), m.
     pub position_error: Vec<f64>,
+    /// Heading error |psi - psi_d| wrapped to [0, pi] per recorded state, rad; empty for a
+    /// vehicle without yaw.
+    pub heading_error: Vec<f64>,
     /// Optimisations solved (the paper's iteration counter).
     pub solves: usize,
 }
 
 impl<const NX: usize, const N: usize> MissionResult<NX, N> {
-    /// Evaluates a trace of `mission`.
+    /// Evaluates a trace of `mission` (what each component means comes from the mission's
+    /// vehicle, [`rov_model::FossenModel::dofs`]).
     pub fn evaluate<Mi: Mission<N>>(mission: &Mi, trace: Trace<NX, N>) -> Self {
+        let dofs = mission.plant_vehicle().dofs();
         let desired: Vec<[f64; 3]> = (0..trace.x.len())
-            .map(|k| {
-                let e = mission.desired_pose(k);
-                [e[0], e[1], e[2]]
-            })
+            .map(|k| dofs.position(mission.desired_pose(k).as_slice()))
             .collect();
-        let actual: Vec<[f64; 3]> = trace.x.iter().map(|x| [x[0], x[1], x[2]]).collect();
+        let actual: Vec<[f64; 3]> = trace
+            .x
+            .iter()
+            .map(|x| dofs.position(&x.as_slice()[..N]))
+            .collect();
+        let heading_error = match dofs.heading() {
+            Some(h) => trace
+                .x
+                .iter()
+                .enumerate()
+                .map(|(k, x)| rov_model::wrap_angle(x[h] - mission.desired_pose(k)[h]).abs())
+                .collect(),
+            None => Vec::new(),
+        };
         Self {
             name: mission.name().to_string(),
             position_error: distance_series(&actual, &desired),
+            heading_error,
             solves: trace.solves(),
             desired,
             trace,
@@ -544,9 +717,64 @@ impl<const NX: usize, const N: usize> MissionResult<NX, N> {
         self.stats(t0, f64::INFINITY)
     }
 
+    /// Avg / Max / Min / RMSE of the heading error (rad) over t in [t0, t1); `None` for a
+    /// vehicle without yaw or an empty window.
+    pub fn heading_stats(&self, t0: f64, t1: f64) -> Option<ErrorStats> {
+        window_stats(&self.trace.t, &self.heading_error, t0, t1)
+    }
+
     /// The position error after the last sample, m.
     pub fn final_error(&self) -> f64 {
         self.position_error.last().copied().unwrap_or(f64::NAN)
+    }
+
+    /// Samples run.
+    pub fn samples(&self) -> usize {
+        self.trace.t.len()
+    }
+
+    /// Samples on which the controller failed (the previous command was held).
+    pub fn failure_count(&self) -> usize {
+        self.trace.failures.len()
+    }
+
+    /// Failed samples over samples run (0 for an empty run).
+    pub fn failure_rate(&self) -> f64 {
+        self.failure_count() as f64 / self.samples().max(1) as f64
+    }
+
+    /// Largest magnitude of any actuator channel (thruster force) over the run.
+    pub fn max_actuator(&self) -> f64 {
+        self.trace
+            .actuators
+            .iter()
+            .flatten()
+            .fold(0.0, |m: f64, v| m.max(v.abs()))
+    }
+}
+
+impl<const NX: usize, const N: usize> core::fmt::Display for MissionResult<NX, N> {
+    /// `helix: position error avg 0.0123 m, max 0.4567 m, final 0.0100 m; heading max 1.2
+    /// deg; 340/800 solves; 0 failures (0.0 %); max thrust 12.3`.
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        write!(f, "{}: position error ", self.name)?;
+        match self.stats(f64::NEG_INFINITY, f64::INFINITY) {
+            Some(s) => write!(f, "avg {:.4} m, max {:.4} m", s.avg, s.max)?,
+            None => write!(f, "not finite")?,
+        }
+        write!(f, ", final {:.4} m", self.final_error())?;
+        if let Some(h) = self.heading_stats(f64::NEG_INFINITY, f64::INFINITY) {
+            write!(f, "; heading max {:.2} deg", h.max.to_degrees())?;
+        }
+        write!(
+            f,
+            "; {}/{} solves; {} failures ({:.1} %); max thrust {:.3}",
+            self.solves,
+            self.samples(),
+            self.failure_count(),
+            100.0 * self.failure_rate(),
+            self.max_actuator()
+        )
     }
 }
 

@@ -5,12 +5,12 @@ use crate::error::velocity_name;
 use crate::vehicle::mission::Mission;
 use crate::vehicle::settings::DualLoopSettings;
 use crate::{Actuator, Error};
-use control_core::{Policy, Polytope, Predictive, Rk4, Signal};
+use control_core::{DofSet, Policy, Polytope, Predictive, Rk4, Signal};
 use mpc_core::{
     Lmpc, LmpcConstraints, LmpcSettings, Nmpc, NmpcConstraints, NmpcSettings, QpSettings,
     Reference, StateBox, TerminalSet,
 };
-use nalgebra::{Const, SMatrix, SVector, Vector3};
+use nalgebra::{Const, SMatrix, SVector};
 use nn_infer::Mlp;
 use rov_alloc::ThrustAllocator;
 use rov_model::{
@@ -87,26 +87,27 @@ where
     VehicleState::<N>::from_vector(x).nu
 }
 
-/// A vehicle with fewer than four DOFs has no (3 positions + yaw) to track.
-pub(crate) fn check_dofs<const N: usize>() -> Result<(), Error> {
-    if N >= 4 {
+/// The dual loop tracks positions: a vehicle needs at least one translation.
+pub(crate) fn check_dofs<const N: usize>(dofs: &DofSet<N>) -> Result<(), Error> {
+    if dofs.linear_count() > 0 {
         Ok(())
     } else {
-        Err(Error::Size {
-            what: "vehicle DOFs (the dual loop tracks 3 positions + yaw)",
-            expected: 4,
-            got: N,
-        })
+        Err(Error::Dofs(format!(
+            "{:?} has no translation (surge, sway or heave): the dual loop tracks positions",
+            dofs.dofs()
+        )))
     }
 }
 
 /// The outer LMPC (eq. 13-20 of the paper): x = [eta; nu(k-1)] with the *measured* nu as
 /// nu(k-1), input dnu, J frozen at the current pose, cost sum ||eta - eta_d||^2_Qo +
-/// ||dnu||^2_Ro, box limits on dnu and on nu. The reference yaw is shifted by whole turns
-/// next to the vehicle's ([`yaw_shift`]), so an unwrapped yaw never sends it around.
+/// ||dnu||^2_Ro, box limits on dnu and on nu. Every reference angle (the vehicle's
+/// rotations, [`DofSet::angular`]) is shifted by whole turns next to the vehicle's
+/// ([`yaw_shift`]), so an unwrapped heading never sends it around.
 pub struct OuterLmpc<V, const N: usize, const NX: usize> {
     lmpc: Lmpc<FrozenKinematics<N, NX>, NX, N, N>,
     kin: OuterKinematicModel<V, N, NX>,
+    dofs: DofSet<N>,
     y_ref: Vec<SVector<f64, N>>,
 }
 
@@ -117,10 +118,11 @@ where
     /// The outer LMPC for `vehicle` with `settings` (checked here).
     ///
     /// # Errors
-    /// Invalid settings, fewer than 4 DOFs, construction errors of the LMPC.
+    /// Invalid settings, a vehicle without translations, construction errors of the LMPC.
     pub fn new(vehicle: V, settings: &DualLoopSettings<N>) -> Result<Self, Error> {
         settings.validate()?;
-        check_dofs::<N>()?;
+        let dofs = vehicle.dofs();
+        check_dofs(&dofs)?;
         let kin = OuterKinematicModel::<_, N, NX>::new(vehicle, settings.sample_time)?;
         let model = kin.frozen_at(&SVector::zeros())?;
         let input = Polytope::symmetric_box(&settings.increment_limit)?;
@@ -152,6 +154,7 @@ where
         Ok(Self {
             lmpc: Lmpc::new(model, c, lmpc_settings, constraints)?,
             kin,
+            dofs,
             y_ref: vec![SVector::zeros(); settings.outer_horizon],
         })
     }
@@ -180,10 +183,14 @@ where
         }
         let VehicleState { eta, nu } = VehicleState::from_vector(x);
         *self.lmpc.model_mut() = self.kin.frozen_at(&eta)?;
-        let shift = yaw_shift(eta[N - 1], poses[0][N - 1]);
         for (i, y) in self.y_ref.iter_mut().enumerate() {
             *y = poses[i + 1];
-            y[N - 1] += shift;
+        }
+        for a in self.dofs.angular() {
+            let shift = yaw_shift(eta[a], poses[0][a]);
+            for y in self.y_ref.iter_mut() {
+                y[a] += shift;
+            }
         }
         let x0 = OuterKinematicModel::<V, N, NX>::state(&eta, &nu);
         match self.lmpc.solve(&x0, 0, &self.y_ref) {
@@ -194,7 +201,7 @@ where
                     mpc_core::ConstraintFamily::StateBox if violation.index >= N => (
                         format!(
                             "velocity limit on {}",
-                            velocity_name(N, violation.index - N)
+                            velocity_name(&self.dofs, violation.index - N)
                         ),
                         Some(x0[violation.index]),
                     ),
@@ -238,14 +245,18 @@ where
 /// The DNN's input (Sec. 3.1.1 of the paper), 4N numbers: [nu(k-1), e(k-1), e(k), nu(k)].
 ///
 /// e = eta - eta_d with the angles wrapped, and its **position part expressed in the body
-/// frame** of the current attitude: e_p = J1(eta)^T (p - p_d), with J1 the position block
-/// of the vehicle's own J(eta). The paper leaves the frame open; in the earth frame the map
+/// frame** of the current attitude: e_p = J1(eta)^T (p - p_d), with J1 the block of the
+/// vehicle's own J(eta) on its translations ([`DofSet::linear`]; the 3x3 rotation for a
+/// vehicle with surge, sway and heave, the planar one for a surface vessel). Which
+/// components are angles comes from the vehicle's [`DofSet`]. The paper leaves the frame
+/// open; in the earth frame the map
 /// from error to body-velocity increment depends on the heading, which is not an input
 /// (measured on the paper's ROV: earth-frame features diverged in closed loop).
 /// docs/reproduction.md records the choice.
 #[derive(Debug, Clone)]
 pub struct FeatureMap<V, const N: usize> {
     vehicle: V,
+    dofs: DofSet<N>,
     prev: Option<(SVector<f64, N>, SVector<f64, N>)>,
     features: Vec<f64>,
 }
@@ -254,6 +265,7 @@ impl<V: FossenModel<N>, const N: usize> FeatureMap<V, N> {
     /// The feature map of `vehicle` (only its kinematics J(eta) are used).
     pub fn new(vehicle: V) -> Self {
         Self {
+            dofs: vehicle.dofs(),
             vehicle,
             prev: None,
             features: vec![0.0; 4 * N],
@@ -282,17 +294,17 @@ impl<V: FossenModel<N>, const N: usize> FeatureMap<V, N> {
         nu: &SVector<f64, N>,
         eta_d: &SVector<f64, N>,
     ) -> Result<&[f64], Error> {
-        let e = pose_error(eta, eta_d);
+        let dofs = &self.dofs;
+        let e = pose_error(dofs, eta, eta_d);
         let (nu_prev, e_prev) = self.prev.unwrap_or((*nu, e));
         self.prev = Some((*nu, e));
         let j = self.vehicle.kinematics(eta)?;
-        let r = j.fixed_view::<3, 3>(0, 0).into_owned();
+        // e_p,body = J1^T e_p with J1 = J on the translations (rows and columns).
         let to_body = |e: &SVector<f64, N>| -> SVector<f64, N> {
-            let p = r.transpose() * Vector3::new(e[0], e[1], e[2]);
             let mut out = *e;
-            out[0] = p[0];
-            out[1] = p[1];
-            out[2] = p[2];
+            for c in dofs.linear() {
+                out[c] = dofs.linear().map(|r| j[(r, c)] * e[r]).sum();
+            }
             out
         };
         let f = &mut self.features;
@@ -324,9 +336,10 @@ where
     /// Wraps a 4N -> ... -> N network for `vehicle`.
     ///
     /// # Errors
-    /// [`Error::Size`] when the network's widths are not 4N and N, or N < 4.
+    /// [`Error::Size`] when the network's widths are not 4N and N; [`Error::Dofs`] for a
+    /// vehicle without translations.
     pub fn new(vehicle: V, mlp: Mlp) -> Result<Self, Error> {
-        check_dofs::<N>()?;
+        check_dofs(&vehicle.dofs())?;
         if mlp.inputs() != 4 * N {
             return Err(Error::Size {
                 what: "outer DNN inputs (4 N)",
@@ -428,6 +441,7 @@ pub(crate) fn inner_model<V: FossenModel<N>, const N: usize>(
 /// (one object, so they cannot drift apart) and optionally its level set. Output: tau.
 pub struct InnerNmpc<V, const N: usize, const NX: usize> {
     nmpc: Nmpc<Rk4<VelocityErrorDynamics<V, N>>, N, N>,
+    dofs: DofSet<N>,
     zero: Reference<N, N>,
     planned: Vec<SVector<f64, N>>,
 }
@@ -448,6 +462,7 @@ where
         settings: &DualLoopSettings<N>,
     ) -> Result<Self, Error> {
         settings.validate()?;
+        let dofs = vehicle.dofs();
         let model = inner_model(vehicle, settings.sample_time)?;
         let nmpc_settings = NmpcSettings {
             horizon: settings.inner_horizon,
@@ -466,6 +481,7 @@ where
         let n = settings.inner_horizon;
         Ok(Self {
             nmpc: Nmpc::new(model, nmpc_settings, constraints)?,
+            dofs,
             zero: Reference::constant(SVector::zeros(), SVector::zeros(), n),
             planned: Vec::with_capacity(n),
         })
@@ -501,7 +517,7 @@ where
                         mpc_core::ConstraintFamily::TerminalSet => {
                             "terminal set e^T P e <= alpha (Theorem 1)".into()
                         }
-                        f => format!("{f} on {}", velocity_name(N, violation.index)),
+                        f => format!("{f} on {}", velocity_name(&self.dofs, violation.index)),
                     },
                     violation,
                     measured: None,

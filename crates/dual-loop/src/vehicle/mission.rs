@@ -325,9 +325,11 @@ fn heading_table<P: Path>(path: &P, heading: Heading, ts: f64, n: usize) -> Vec<
 /// Extra samples of reference prepared beyond a mission for the controllers' preview.
 pub const PREVIEW_SAMPLES: usize = 64;
 
-/// A path-following task for any vehicle with N >= 4 DOFs in Fossen's ordering: positions
-/// from the path, yaw (the last component) from the heading rule, every other angle zero,
-/// body velocity J(eta_d)^-1 eta_d_dot from the vehicle's kinematics.
+/// A path-following task for any vehicle: the path's position on the vehicle's
+/// translations (a surface vessel takes x and y and has no depth), the heading rule on its
+/// yaw (if it has one), every other angle zero, body velocity J(eta_d)^-1 eta_d_dot from
+/// the vehicle's kinematics. Which component is which comes from the vehicle's
+/// [`control_core::DofSet`].
 #[derive(Debug, Clone, PartialEq)]
 pub struct PathMission<V, P, const N: usize> {
     /// Short name used in file names.
@@ -427,12 +429,12 @@ impl<V: FossenModel<N> + Clone, P: Path, const N: usize> PathMission<V, P, N> {
     /// Desired pose rate at sample k (earth frame).
     pub fn pose_rate(&self, k: usize) -> SVector<f64, N> {
         let t = k as f64 * self.ts;
-        let v = self.path.velocity(t);
-        let mut r = SVector::zeros();
-        r[0] = v[0];
-        r[1] = v[1];
-        r[2] = v[2];
-        r[N - 1] = self.heading_rate(t);
+        let dofs = self.vehicle.dofs();
+        let mut r = SVector::<f64, N>::zeros();
+        dofs.set_position(r.as_mut_slice(), self.path.velocity(t));
+        if let Some(h) = dofs.heading() {
+            r[h] = self.heading_rate(t);
+        }
         r
     }
 }
@@ -458,12 +460,12 @@ impl<V: FossenModel<N> + Clone, P: Path, const N: usize> Mission<N> for PathMiss
         self.samples
     }
     fn desired_pose(&self, k: usize) -> SVector<f64, N> {
-        let p = self.position(k);
-        let mut eta = SVector::zeros();
-        eta[0] = p[0];
-        eta[1] = p[1];
-        eta[2] = p[2];
-        eta[N - 1] = self.psi_at(k);
+        let dofs = self.vehicle.dofs();
+        let mut eta = SVector::<f64, N>::zeros();
+        dofs.set_position(eta.as_mut_slice(), self.position(k));
+        if let Some(h) = dofs.heading() {
+            eta[h] = self.psi_at(k);
+        }
         eta
     }
     fn desired_body_velocity(&self, k: usize) -> SVector<f64, N> {
@@ -478,7 +480,8 @@ impl<V: FossenModel<N> + Clone, P: Path, const N: usize> Mission<N> for PathMiss
 
 /// Random helix missions for the DNN's training data ("random and typical trajectories",
 /// Sec. 3.1.1 of the paper): helix amplitudes, frequencies and climb rates drawn uniformly
-/// from the ranges, the start offset from the path's start in position and yaw, and an
+/// from the ranges, the start offset from the path's start in position and angles (on the
+/// vehicle's own DOFs: a surface vessel gets no depth offset and no climb), and an
 /// earth-fixed uniform current of random direction. Seeded: the same seed gives the same
 /// missions. `Default` suits a vehicle of a few metres' scale at about 0.1 m/s.
 #[derive(Debug, Clone, PartialEq)]
@@ -541,12 +544,19 @@ impl HelixSampler {
                 };
                 let p = helix.position(0.0);
                 let (dp, dz, da) = (self.position_offset, self.depth_offset, self.angle_offset);
+                // The three position offsets are drawn whatever the vehicle (a surface
+                // vessel's depth offset is dropped), then one per angle in the vehicle's
+                // order: the same sequence as before DOFs were declared, for 4-6 DOFs.
+                let offset = [draw((-dp, dp)), draw((-dp, dp)), draw((-dz, dz))];
+                let dofs = vehicle.dofs();
                 let mut start = SVector::<f64, N>::zeros();
-                start[0] = p[0] + draw((-dp, dp));
-                start[1] = p[1] + draw((-dp, dp));
-                start[2] = p[2] + draw((-dz, dz));
-                for a in 3..N {
-                    let lim = if a == N - 1 { da } else { da / 3.0 };
+                dofs.set_position(start.as_mut_slice(), [0, 1, 2].map(|c| p[c] + offset[c]));
+                for a in dofs.angular() {
+                    let lim = if dofs.get(a) == control_core::Dof::Yaw {
+                        da
+                    } else {
+                        da / 3.0
+                    };
                     start[a] = draw((-lim, lim));
                 }
                 let c = self.current_speed;
@@ -568,5 +578,232 @@ impl HelixSampler {
                 )
             })
             .collect()
+    }
+}
+
+/// One set point of a [`StationKeeping`] mission: where to go, which way to face, how
+/// long the move takes and how long to hold there.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Setpoint {
+    /// NED position, m (a translation the vehicle does not have is ignored: a surface
+    /// vessel holds x and y).
+    pub position: [f64; 3],
+    /// Heading psi, rad (for a vehicle with yaw). The move turns the shorter way.
+    pub heading: f64,
+    /// Duration of the move from the previous set point (or the start), s (> 0).
+    pub move_time: f64,
+    /// Dwell at the set point after arriving, s (>= 0).
+    pub hold_time: f64,
+}
+
+/// A station-keeping (dynamic-positioning) task: a sequence of set points, each reached by
+/// a smooth move (position and heading along a C1 smoothstep 3 s^2 - 2 s^3, at rest at both
+/// ends) and then held for its dwell time; the classic DP "box" is four set points at the
+/// corners of a square with a heading turn at each. After the last hold the last set point
+/// is held. Implements [`Mission`] for any vehicle: positions land on the vehicle's
+/// translations and the heading on its yaw, every other angle is zero.
+///
+/// ```
+/// use dual_loop::{Mission, Setpoint, StationKeeping};
+/// use rov_model::{OceanCurrent, Rov5Dof};
+/// use nalgebra::Vector5;
+/// use std::f64::consts::FRAC_PI_2;
+/// let corner = |x: f64, y: f64, psi: f64| Setpoint { position: [x, y, 2.0], heading: psi, move_time: 20.0, hold_time: 30.0 };
+/// let dp = StationKeeping::new("box", Rov5Dof::paper(), Vector5::new(0.0, 0.0, 2.0, 0.0, 0.0),
+///     vec![corner(4.0, 0.0, 0.0), corner(4.0, 4.0, FRAC_PI_2)], OceanCurrent::None, 0.5)?;
+/// assert_eq!(dp.sample_count(), 200);                 // 2 x (20 + 30) s at 0.5 s
+/// assert_eq!(dp.desired_pose(60)[0], 4.0);            // t = 30 s: holding the first corner
+/// assert_eq!(dp.hold_windows()[1], (70.0, 100.0));    // the second hold, s
+/// # Ok::<(), dual_loop::Error>(())
+/// ```
+#[derive(Debug, Clone, PartialEq)]
+pub struct StationKeeping<V, const N: usize> {
+    /// Short name used in file names.
+    pub name: String,
+    /// The plant's vehicle (and the reference's kinematics).
+    pub vehicle: V,
+    /// Initial pose (the vehicle starts at rest; the first move starts here).
+    pub start: SVector<f64, N>,
+    /// The plant's current.
+    pub current: OceanCurrent<N>,
+    /// Sample time, s.
+    pub ts: f64,
+    /// Number of samples (the moves and holds, rounded up to whole samples).
+    pub samples: usize,
+    legs: Vec<Leg>,
+}
+
+/// A move from `from` to `to` over [t0, t0 + move_time], then a hold until `t_end`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Leg {
+    from: ([f64; 3], f64),
+    to: ([f64; 3], f64),
+    t0: f64,
+    move_time: f64,
+    t_end: f64,
+}
+
+impl<V: FossenModel<N> + Clone, const N: usize> StationKeeping<V, N> {
+    /// The mission through `setpoints` from `start`, sampled every `ts` seconds.
+    ///
+    /// # Errors
+    /// [`crate::Error::Size`] for no set points; [`crate::Error::InvalidSetting`] for a
+    /// non-finite position, heading or start, a move time that is not finite and > 0, a
+    /// negative or non-finite hold time, or a sample time that is not finite and > 0.
+    pub fn new(
+        name: &str,
+        vehicle: V,
+        start: SVector<f64, N>,
+        setpoints: Vec<Setpoint>,
+        current: OceanCurrent<N>,
+        ts: f64,
+    ) -> Result<Self, crate::Error> {
+        let bad = |field, value, reason| crate::Error::InvalidSetting {
+            field,
+            value,
+            reason,
+        };
+        if setpoints.is_empty() {
+            return Err(crate::Error::Size {
+                what: "station-keeping set points",
+                expected: 1,
+                got: 0,
+            });
+        }
+        if !(ts.is_finite() && ts > 0.0) {
+            return Err(bad("ts", ts, "sample time must be finite and > 0"));
+        }
+        if let Some(v) = start.iter().find(|v| !v.is_finite()) {
+            return Err(bad("start", *v, "must be finite"));
+        }
+        let dofs = vehicle.dofs();
+        let mut from = (
+            dofs.position(start.as_slice()),
+            dofs.heading().map_or(0.0, |h| start[h]),
+        );
+        let mut t0 = 0.0;
+        let mut legs = Vec::with_capacity(setpoints.len());
+        for sp in &setpoints {
+            if let Some(v) = sp.position.iter().find(|v| !v.is_finite()) {
+                return Err(bad("setpoint.position", *v, "must be finite"));
+            }
+            if !sp.heading.is_finite() {
+                return Err(bad("setpoint.heading", sp.heading, "must be finite"));
+            }
+            if !(sp.move_time.is_finite() && sp.move_time > 0.0) {
+                return Err(bad(
+                    "setpoint.move_time",
+                    sp.move_time,
+                    "must be finite and > 0",
+                ));
+            }
+            if !(sp.hold_time.is_finite() && sp.hold_time >= 0.0) {
+                return Err(bad(
+                    "setpoint.hold_time",
+                    sp.hold_time,
+                    "must be finite and >= 0",
+                ));
+            }
+            // The heading turns the shorter way; the reference stays unwrapped.
+            let psi = from.1 + rov_model::wrap_angle(sp.heading - from.1);
+            let mut to = sp.position;
+            // Translations the vehicle lacks stay where they were (0 for a vessel's z).
+            let mut eta = SVector::<f64, N>::zeros();
+            dofs.set_position(eta.as_mut_slice(), to);
+            to = dofs.position(eta.as_slice());
+            let t_end = t0 + sp.move_time + sp.hold_time;
+            legs.push(Leg {
+                from,
+                to: (to, psi),
+                t0,
+                move_time: sp.move_time,
+                t_end,
+            });
+            from = (to, psi);
+            t0 = t_end;
+        }
+        let samples = (t0 / ts - 1e-9).ceil().max(1.0) as usize;
+        Ok(Self {
+            name: name.to_string(),
+            vehicle,
+            start,
+            current,
+            ts,
+            samples,
+            legs,
+        })
+    }
+
+    /// The holds as time windows [arrival, departure), s: the steady windows for the
+    /// metrics ([`crate::MissionResult::stats`]).
+    pub fn hold_windows(&self) -> Vec<(f64, f64)> {
+        self.legs
+            .iter()
+            .map(|l| (l.t0 + l.move_time, l.t_end))
+            .collect()
+    }
+
+    /// Desired position, heading, and their rates at time t.
+    fn at(&self, t: f64) -> ([f64; 3], f64, [f64; 3], f64) {
+        let i = self.legs.partition_point(|l| l.t_end <= t);
+        let Some(leg) = self.legs.get(i) else {
+            let last = self.legs[self.legs.len() - 1];
+            return (last.to.0, last.to.1, [0.0; 3], 0.0);
+        };
+        let tau = ((t - leg.t0) / leg.move_time).clamp(0.0, 1.0);
+        let s = tau * tau * (3.0 - 2.0 * tau);
+        let ds = 6.0 * tau * (1.0 - tau) / leg.move_time;
+        let (p0, psi0) = leg.from;
+        let (p1, psi1) = leg.to;
+        let p = [0, 1, 2].map(|c| p0[c] + s * (p1[c] - p0[c]));
+        let v = [0, 1, 2].map(|c| ds * (p1[c] - p0[c]));
+        (p, psi0 + s * (psi1 - psi0), v, ds * (psi1 - psi0))
+    }
+}
+
+impl<V: FossenModel<N> + Clone, const N: usize> Mission<N> for StationKeeping<V, N> {
+    type Vehicle = V;
+    fn name(&self) -> &str {
+        &self.name
+    }
+    fn plant_vehicle(&self) -> V {
+        self.vehicle.clone()
+    }
+    fn plant_current(&self) -> OceanCurrent<N> {
+        self.current.clone()
+    }
+    fn start_pose(&self) -> SVector<f64, N> {
+        self.start
+    }
+    fn sample_time(&self) -> f64 {
+        self.ts
+    }
+    fn sample_count(&self) -> usize {
+        self.samples
+    }
+    fn desired_pose(&self, k: usize) -> SVector<f64, N> {
+        let dofs = self.vehicle.dofs();
+        let (p, psi, _, _) = self.at(k as f64 * self.ts);
+        let mut eta = SVector::<f64, N>::zeros();
+        dofs.set_position(eta.as_mut_slice(), p);
+        if let Some(h) = dofs.heading() {
+            eta[h] = psi;
+        }
+        eta
+    }
+    fn desired_body_velocity(&self, k: usize) -> SVector<f64, N> {
+        let dofs = self.vehicle.dofs();
+        let (_, _, v, r) = self.at(k as f64 * self.ts);
+        let mut rate = SVector::<f64, N>::zeros();
+        dofs.set_position(rate.as_mut_slice(), v);
+        if let Some(h) = dofs.heading() {
+            rate[h] = r;
+        }
+        let eta = self.desired_pose(k);
+        let j = self
+            .vehicle
+            .kinematics(&eta)
+            .unwrap_or_else(|_| SMatrix::identity());
+        j.try_inverse().unwrap_or_else(SMatrix::identity) * rate
     }
 }

@@ -30,9 +30,9 @@ pub use layers::{
 };
 pub use mission::{
     Heading, Helix, HelixMission, HelixSampler, Mission, PREVIEW_SAMPLES, Path, PathMission,
-    Waypoints,
+    Setpoint, StationKeeping, Waypoints,
 };
 pub use settings::{
-    DualLoopSettings, MAX_HORIZON, MAX_TERMINAL_DIRECTIONS, PLAUSIBLE_SAMPLE_TIME, PLAUSIBLE_SPEED,
-    PLAUSIBLE_WEIGHT,
+    DERIVED_DRAG_SHARE, DERIVED_INCREMENT_SHARE, DualLoopSettings, MAX_HORIZON,
+    MAX_TERMINAL_DIRECTIONS, PLAUSIBLE_SAMPLE_TIME, PLAUSIBLE_SPEED, PLAUSIBLE_WEIGHT,
 };

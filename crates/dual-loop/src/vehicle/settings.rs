@@ -1,19 +1,25 @@
 //! Settings of the vehicle dual loop: one source for every coupled parameter.
 
 use crate::Error;
+use control_core::DofSet;
 use event_trigger::EventSettings;
 use mpc_core::{QpBackend, SqpMode, TerminalLevel};
 use nalgebra::SVector;
+use rov_alloc::ThrusterLayout;
+use rov_model::FossenModel;
 
 /// Everything the dual loop needs besides the vehicle and its thrusters: the sample time
 /// and the settings of the three layers (outer LMPC, inner NMPC with its terminal
 /// ingredients, trigger). Vectors have one entry per DOF in the vehicle's order (Fossen's:
 /// positions or linear velocities first, then angles or rates, yaw last).
 ///
-/// `Default` is the paper's configuration for any number of DOFs: the paper's scalar
-/// weights on every DOF and its limits on the linear (first three) and angular DOFs; for
-/// N = 5 it is exactly the configuration of docs/reproduction.md (Sec. 3 of the paper and
-/// the values the paper leaves open).
+/// `Default` is the paper's configuration (a 4-tonne ROV with kilonewton thrusters): the
+/// paper's scalar weights on every DOF and its limits on the translations and rotations of
+/// Fossen's conventional DOF set for N (see [`DualLoopSettings::paper_for`]); for N = 5 it
+/// is exactly the configuration of docs/reproduction.md (Sec. 3 of the paper and the
+/// values the paper leaves open). For another vehicle start from
+/// [`DualLoopSettings::for_vehicle`], which derives weights and limits from the vehicle,
+/// its thrusters and the sample time.
 ///
 /// Each parameter exists here once: the NMPC's weights are those the terminal set was
 /// synthesised with (the set carries them, see [`mpc_core::TerminalSet::q`]), and the
@@ -63,18 +69,51 @@ pub struct DualLoopSettings<const N: usize> {
     /// Velocity-deviation trigger threshold sigma on ||(u, v, w) - (u_d, v_d, w_d)||, m/s
     /// (eq. 35-36). Default 0.01 (the paper).
     pub sigma: f64,
+    /// Whether the trigger also watches the angular rates (rad/s, counted like m/s in the
+    /// norm): the paper's rule watches the linear velocities only, which leaves a held
+    /// yaw moment free to turn a vehicle with little yaw damping while it holds station.
+    /// Default false (the paper); [`DualLoopSettings::for_vehicle`] sets it.
+    pub trigger_on_rates: bool,
     /// Hold policy and limits of the event-triggered inner loop. Default: hold the last
     /// output, no maximum inter-event time, history recorded.
     pub events: EventSettings,
     /// QP backend of both MPC layers. Default [`QpBackend::Auto`] (the Riccati interior
     /// point, clarabel where it cannot answer).
     pub backend: QpBackend,
+    /// Largest share of a run's samples on which the controller may fail before
+    /// [`crate::DualLoopDesign::run`] returns [`Error::RunFailed`] instead of a result.
+    /// Default 0.05 (our choice: the paper's runs fail on none; a run that fails on one
+    /// sample in twenty is not a tracking result).
+    pub max_failure_share: f64,
 }
 
 impl<const N: usize> Default for DualLoopSettings<N> {
     fn default() -> Self {
+        Self::paper_with(conventional_is_angle::<N>)
+    }
+}
+
+/// Whether component i is a rotation in Fossen's conventional DOF set for N components
+/// (what `Default` places the paper's limits on): 3 a surface vessel (surge, sway, yaw), 4
+/// (surge, sway, heave, yaw), 5 the paper's (no roll), 6 all; otherwise translations first.
+fn conventional_is_angle<const N: usize>(i: usize) -> bool {
+    match N {
+        3 => i == 2,
+        _ => i >= 3,
+    }
+}
+
+impl<const N: usize> DualLoopSettings<N> {
+    /// The paper's values placed by meaning on a vehicle with `dofs`: increment limits
+    /// 0.2 m/s on translations and 0.1 rad/s on rotations, velocity limits 0.6 m/s and 0.2
+    /// rad/s, the paper's scalar weights on every DOF.
+    pub fn paper_for(dofs: &DofSet<N>) -> Self {
+        Self::paper_with(|i| dofs.is_angle(i))
+    }
+
+    fn paper_with(is_angle: impl Fn(usize) -> bool) -> Self {
         let linear_angular =
-            |lin: f64, ang: f64| SVector::from_fn(|i, _| if i < 3 { lin } else { ang });
+            |lin: f64, ang: f64| SVector::from_fn(|i, _| if is_angle(i) { ang } else { lin });
         Self {
             sample_time: 0.5,
             outer_horizon: 10,
@@ -90,8 +129,10 @@ impl<const N: usize> Default for DualLoopSettings<N> {
             terminal_directions: 100,
             terminal_constraint: Some(TerminalLevel::Verified),
             sigma: 0.01,
+            trigger_on_rates: false,
             events: EventSettings::default(),
             backend: QpBackend::Auto,
+            max_failure_share: 0.05,
         }
     }
 }
@@ -114,7 +155,129 @@ pub const PLAUSIBLE_WEIGHT: (f64, f64) = (1e-9, 1e9);
 /// Plausible range of the sample time, s.
 pub const PLAUSIBLE_SAMPLE_TIME: (f64, f64) = (1e-4, 1e3);
 
+/// Share of the thrust along a DOF that the derived velocity limit may spend on drag
+/// ([`DualLoopSettings::for_vehicle`]); the rest is the margin for accelerating,
+/// disturbances and the other DOFs.
+pub const DERIVED_DRAG_SHARE: f64 = 0.5;
+/// Share of one sample's reachable velocity change (full thrust along the DOF for one
+/// sample) that the derived increment limit asks of the inner loop.
+pub const DERIVED_INCREMENT_SHARE: f64 = 1.0;
+
 impl<const N: usize> DualLoopSettings<N> {
+    /// A working starting point derived from the vehicle, its thrusters and the sample
+    /// time Ts, for a vehicle unlike the paper's ROV (whose values are `Default`). Per DOF
+    /// i, with e_i the unit vector:
+    ///
+    /// - thrust capacity `c_i` = the largest pure force or moment along +e_i and -e_i
+    ///   that the allocation delivers (the feasible-wrench polytope's radial extent, the
+    ///   smaller of the two), less the restoring force at rest |g_i(0)| it must also hold;
+    /// - reachable acceleration `a_i = (M^-1)_ii c_i`;
+    /// - `velocity_limit_i` = the speed v at which the drag [D(v e_i) v e_i]_i takes
+    ///   [`DERIVED_DRAG_SHARE`] of `c_i` (the thrust-drag balance; at most `20 s * a_i` for
+    ///   a vehicle without drag on that DOF);
+    /// - `increment_limit_i` = min([`DERIVED_INCREMENT_SHARE`] `a_i Ts`, `velocity_limit_i`
+    ///   / 2): a velocity step the thrusters reach within one sample;
+    /// - weights by Bryson's rule (each term 1 at its expected magnitude): inner
+    ///   `velocity_weight_i = 1 / increment_limit_i^2` (the inner loop's error is about one
+    ///   increment), `force_weight_i = 1 / c_i^2`; outer `pose_weight_i = 1 / (velocity_limit_i
+    ///   Ts)^2` (a pose error of one sample's travel at the limit) and `increment_weight_i =
+    ///   1 / increment_limit_i^2`;
+    /// - `sigma` = 5 % of the smallest translational increment limit (the paper's 0.01 m/s
+    ///   against its 0.2 m/s), with the angular rates watched too (`trigger_on_rates`);
+    /// - horizons, trigger events, terminal settings and the backend: the paper's.
+    ///
+    /// The result is validated and, through [`crate::DualLoopDesign::new`], checked for
+    /// feasibility from rest. docs/own-vehicle.md shows what it gives on a 3-DOF surface
+    /// vessel and the 4-DOF example.
+    ///
+    /// # Errors
+    /// [`Error::InvalidSetting`] for a sample time that is not finite and > 0;
+    /// [`Error::Design`] for a DOF the thrusters cannot push along (no capacity left after
+    /// the restoring force); the layout's polytope errors; the settings' validation.
+    pub fn for_vehicle<V: FossenModel<N>, const M: usize>(
+        vehicle: &V,
+        layout: &ThrusterLayout<N, M>,
+        sample_time: f64,
+    ) -> Result<Self, Error> {
+        if !(sample_time.is_finite() && sample_time > 0.0) {
+            return Err(Error::InvalidSetting {
+                field: "sample_time",
+                value: sample_time,
+                reason: "must be finite and > 0",
+            });
+        }
+        let dofs = vehicle.dofs();
+        let polytope = layout.feasible_tau_polytope()?;
+        let g0 = vehicle.restoring(&SVector::zeros());
+        let m_inv = vehicle.mass_inverse();
+        let mut s = Self::paper_for(&dofs);
+        s.sample_time = sample_time;
+        for i in 0..N {
+            let mut e = SVector::<f64, N>::zeros();
+            e[i] = 1.0;
+            let reach = polytope.scaling(&e)?.min(polytope.scaling(&(-e))?);
+            let capacity = reach - g0[i].abs();
+            let accel = m_inv[(i, i)] * capacity;
+            if !(capacity.is_finite() && capacity > 0.0 && accel.is_finite() && accel > 0.0) {
+                return Err(Error::Design {
+                    field: "thrusters",
+                    reason: format!(
+                        "the thrusters reach {reach:.4} along {} but the restoring force at \
+                         rest is {:.4}: no capacity is left to control that DOF",
+                        dofs.get(i).force_name(),
+                        g0[i]
+                    ),
+                });
+            }
+            let drag = |v: f64| (vehicle.damping(&(e * v)) * (e * v))[i];
+            let target = DERIVED_DRAG_SHARE * capacity;
+            let cap = 20.0 * accel;
+            let v_max = if drag(cap) <= target {
+                cap
+            } else {
+                // drag(v) is increasing for a dissipative D: bisect drag(v) = target.
+                let (mut lo, mut hi) = (0.0, cap);
+                for _ in 0..100 {
+                    let mid = 0.5 * (lo + hi);
+                    if drag(mid) < target {
+                        lo = mid;
+                    } else {
+                        hi = mid;
+                    }
+                }
+                0.5 * (lo + hi)
+            };
+            // The outer LMPC freezes J(eta) over its horizon: at most 1 rad of rotation over
+            // it (the paper's 0.2 rad/s over 10 samples of 0.5 s).
+            let v_max = if dofs.is_angle(i) {
+                v_max.min(1.0 / (s.outer_horizon as f64 * sample_time))
+            } else {
+                v_max
+            };
+            let dnu = (DERIVED_INCREMENT_SHARE * accel * sample_time).min(0.5 * v_max);
+            s.velocity_limit[i] = v_max;
+            s.increment_limit[i] = dnu;
+            s.velocity_weight[i] = 1.0 / (dnu * dnu);
+            s.force_weight[i] = 1.0 / (capacity * capacity);
+            s.pose_weight[i] = 1.0 / (v_max * sample_time).powi(2);
+            s.increment_weight[i] = 1.0 / (dnu * dnu);
+        }
+        // Earth-frame position errors reach the body along any heading: every translation
+        // gets the weight of the slowest one (isotropic in space).
+        let slowest = dofs.linear().map(|i| s.pose_weight[i]).fold(0.0, f64::max);
+        for i in dofs.linear() {
+            s.pose_weight[i] = slowest;
+        }
+        s.trigger_on_rates = true;
+        s.sigma = 0.05
+            * dofs
+                .linear()
+                .map(|i| s.increment_limit[i])
+                .fold(f64::INFINITY, f64::min);
+        s.validate()?;
+        Ok(s)
+    }
+
     /// The paper's settings (the same as `Default`).
     pub fn paper() -> Self {
         Self::default()
@@ -220,6 +383,13 @@ impl<const N: usize> DualLoopSettings<N> {
                 self.sigma,
                 "beyond the plausible 100 m/s: the trigger would never fire (use a \
                  time-triggered loop instead)",
+            );
+        }
+        if !(0.0..=1.0).contains(&self.max_failure_share) {
+            return bad(
+                "max_failure_share",
+                self.max_failure_share,
+                "must be in [0, 1] (a share of the run's samples)",
             );
         }
         self.events.validate()?;

@@ -1,0 +1,303 @@
+//! Declared DOF meanings: a 3-DOF surface vessel, the paper's 5-DOF ROV and the 6-DOF
+//! BlueROV2 Heavy through the same design, missions, metrics and checks; design-time
+//! checks and runs that fail.
+
+#[path = "common/vessel.rs"]
+mod vessel;
+
+use control_core::{DofSet, Policy};
+use dual_loop::training::{DaggerSettings, train_outer_dnn};
+use dual_loop::{
+    DualLoopDesign, DualLoopSettings, Error, HelixSampler, Mission, Outer, Setpoint, SolvedLast,
+    StationKeeping, TrackingReference,
+};
+use nalgebra::SVector;
+use rov_alloc::ThrusterLayout;
+use rov_model::{FossenModel, OceanCurrent, Rov5Dof, Rov6Dof};
+use std::f64::consts::{FRAC_PI_2, PI};
+use vessel::Vessel;
+
+/// The DP box: four corners of a square at `depth`, a 90 deg heading turn at each, 30 s
+/// moves and 40 s holds.
+fn dp_box<V: FossenModel<N> + Clone, const N: usize>(
+    vehicle: V,
+    side: f64,
+    depth: f64,
+) -> StationKeeping<V, N> {
+    let corner = |x: f64, y: f64, psi: f64| Setpoint {
+        position: [x, y, depth],
+        heading: psi,
+        move_time: 30.0,
+        hold_time: 40.0,
+    };
+    let mut start = SVector::<f64, N>::zeros();
+    vehicle
+        .dofs()
+        .set_position(start.as_mut_slice(), [0.0, 0.0, depth]);
+    StationKeeping::new(
+        "dp-box",
+        vehicle,
+        start,
+        vec![
+            corner(side, 0.0, 0.0),
+            corner(side, side, FRAC_PI_2),
+            corner(0.0, side, PI),
+            corner(0.0, 0.0, -FRAC_PI_2),
+        ],
+        OceanCurrent::None,
+        0.5,
+    )
+    .unwrap()
+}
+
+/// Worst average and maximum position error over the holds (their last 30 s), and the
+/// worst heading error there (rad).
+fn hold_errors<V: FossenModel<N> + Clone, const N: usize, const NX: usize>(
+    mission: &StationKeeping<V, N>,
+    r: &dual_loop::MissionResult<NX, N>,
+) -> (f64, f64, f64) {
+    let mut worst = (0.0f64, 0.0f64, 0.0f64);
+    for (a, b) in mission.hold_windows() {
+        let s = r.stats(a + 10.0, b).unwrap();
+        let h = r.heading_stats(a + 10.0, b).unwrap();
+        worst = (worst.0.max(s.avg), worst.1.max(s.max), worst.2.max(h.max));
+    }
+    worst
+}
+
+#[test]
+fn a_surface_vessel_holds_a_dp_box_with_derived_settings_on_the_first_run() {
+    let ship = Vessel::cybership2();
+    let settings = DualLoopSettings::for_vehicle(&ship, &Vessel::layout(), 0.5).unwrap();
+    // The yaw limits are the rotation's (rad/s), not a linear velocity's.
+    assert!(
+        settings.velocity_limit[2] < 0.5,
+        "{}",
+        settings.velocity_limit
+    );
+    let design = DualLoopDesign::new(ship.clone(), Vessel::layout(), settings).unwrap();
+    let mission = dp_box(ship, 2.0, 0.0);
+    // The components mean what the vessel says: [x, y, psi], no depth.
+    let at_second_hold = mission.desired_pose(2 * 120);
+    assert_eq!(
+        (at_second_hold[0], at_second_hold[1], at_second_hold[2]),
+        (2.0, 2.0, FRAC_PI_2)
+    );
+    let r = design
+        .run(&mission, &mut design.enmpc_loop(Outer::Lmpc).unwrap())
+        .unwrap();
+    assert_eq!(r.failure_count(), 0, "{r}");
+    assert_eq!(r.heading_error.len(), r.position_error.len());
+    let (avg, max, heading) = hold_errors(&mission, &r);
+    assert!(avg < 0.005 && max < 0.02, "holds: avg {avg} max {max}\n{r}");
+    assert!(heading < 1f64.to_radians(), "heading {heading} rad");
+    // The trigger watches surge and sway: holding still saves solves.
+    assert!(r.solves < r.samples() * 9 / 10, "{r}");
+    assert!(r.to_string().contains("0 failures"), "{r}");
+}
+
+#[test]
+fn the_same_box_runs_on_the_paper_rov_and_the_bluerov2() {
+    // The paper's ROV with the paper's settings, 2 m down.
+    let rov = Rov5Dof::paper();
+    let design = DualLoopDesign::new(
+        rov.clone(),
+        ThrusterLayout::paper(),
+        DualLoopSettings::paper(),
+    )
+    .unwrap();
+    let mission = dp_box(rov, 2.0, 2.0);
+    assert_eq!(
+        mission.desired_pose(0)[2],
+        2.0,
+        "depth is the heave component"
+    );
+    assert_eq!(
+        mission.desired_pose(2 * 120)[4],
+        FRAC_PI_2,
+        "yaw is the fifth"
+    );
+    let r = design
+        .run(&mission, &mut design.enmpc_loop(Outer::Lmpc).unwrap())
+        .unwrap();
+    let (avg, max, heading) = hold_errors(&mission, &r);
+    assert_eq!(r.failure_count(), 0, "{r}");
+    assert!(
+        avg < 0.01 && max < 0.05,
+        "paper ROV holds: avg {avg} max {max}\n{r}"
+    );
+    assert!(heading < 2f64.to_radians(), "{heading}");
+
+    // The BlueROV2 Heavy (6 DOF, roll included) with settings derived from it.
+    let heavy = Rov6Dof::bluerov2_heavy();
+    let layout = ThrusterLayout::bluerov2_heavy();
+    let settings = DualLoopSettings::for_vehicle(&heavy, &layout, 0.5).unwrap();
+    let design = DualLoopDesign::new(heavy.clone(), layout, settings).unwrap();
+    let mission = dp_box(heavy, 2.0, 2.0);
+    assert_eq!(
+        mission.desired_pose(2 * 120)[5],
+        FRAC_PI_2,
+        "yaw is the sixth"
+    );
+    let r = design
+        .run(&mission, &mut design.enmpc_loop(Outer::Lmpc).unwrap())
+        .unwrap();
+    let (avg, max, heading) = hold_errors(&mission, &r);
+    assert_eq!(r.failure_count(), 0, "{r}");
+    assert!(
+        avg < 0.01 && max < 0.05,
+        "BlueROV2 holds: avg {avg} max {max}\n{r}"
+    );
+    assert!(heading < 2f64.to_radians(), "{heading}");
+}
+
+#[test]
+fn the_paper_defaults_on_a_small_vessel_are_refused_at_design_time_naming_the_setting() {
+    // The paper's settings are for a 4-tonne ROV: on a 24 kg vessel with 1-2 N thrusters
+    // the terminal set cannot be reached from one increment (every sample would fail).
+    let err = DualLoopDesign::new(
+        Vessel::cybership2(),
+        Vessel::layout(),
+        DualLoopSettings::default(),
+    )
+    .unwrap_err();
+    match &err {
+        Error::Design { field, reason } => {
+            assert_eq!(*field, "increment_limit");
+            assert!(
+                reason.contains("terminal set") && reason.contains("sway v"),
+                "{reason}"
+            );
+            assert!(reason.contains("for_vehicle"), "{reason}");
+        }
+        other => panic!("expected a design error, got {other}"),
+    }
+}
+
+#[test]
+fn a_mission_at_another_sample_time_is_refused() {
+    let ship = Vessel::cybership2();
+    let settings = DualLoopSettings::for_vehicle(&ship, &Vessel::layout(), 0.5).unwrap();
+    let design = DualLoopDesign::new(ship.clone(), Vessel::layout(), settings).unwrap();
+    let mut mission = dp_box(ship, 1.0, 0.0);
+    mission.ts = 0.25;
+    let err = design
+        .run(&mission, &mut design.enmpc_loop(Outer::Lmpc).unwrap())
+        .unwrap_err();
+    assert!(
+        matches!(err, Error::SampleTimeMismatch { mission_ts, design_ts, .. }
+            if mission_ts == 0.25 && design_ts == 0.5),
+        "{err}"
+    );
+}
+
+/// A controller that fails on every sample after the first `ok` ones.
+struct Failing {
+    calls: usize,
+    ok: usize,
+}
+
+impl Policy for Failing {
+    type Obs = SVector<f64, 6>;
+    type Ref = TrackingReference<3, 6>;
+    type Out = SVector<f64, 3>;
+    type Error = Error;
+    fn act(&mut self, _x: &SVector<f64, 6>, _r: &Self::Ref) -> Result<SVector<f64, 3>, Error> {
+        self.calls += 1;
+        if self.calls <= self.ok {
+            Ok(SVector::zeros())
+        } else {
+            Err(Error::Worker("the test's solver gave up"))
+        }
+    }
+}
+
+impl SolvedLast for Failing {
+    fn solved_last(&self) -> bool {
+        true
+    }
+}
+
+#[test]
+fn a_run_that_fails_most_samples_is_an_error_that_keeps_its_trace() {
+    let ship = Vessel::cybership2();
+    let settings = DualLoopSettings::for_vehicle(&ship, &Vessel::layout(), 0.5).unwrap();
+    let design = DualLoopDesign::new(ship.clone(), Vessel::layout(), settings).unwrap();
+    let mission = dp_box(ship, 1.0, 0.0);
+    let n = mission.sample_count();
+    let stopped = design
+        .run_keeping_trace(&mission, &mut Failing { calls: 0, ok: 10 })
+        .unwrap_err();
+    match stopped.error {
+        Error::RunFailed {
+            failures,
+            samples,
+            first_sample,
+            ..
+        } => {
+            assert_eq!((failures, samples, first_sample), (n - 10, n, 10));
+        }
+        ref other => panic!("expected RunFailed, got {other}"),
+    }
+    assert_eq!(
+        stopped.trace.t.len(),
+        n,
+        "the whole trace comes with the error"
+    );
+    // Within the allowed share a run is a result, and its failures are printed.
+    let ok = n - n / 50;
+    let r = design.run(&mission, &mut Failing { calls: 0, ok }).unwrap();
+    assert_eq!(r.failure_count(), n - ok);
+    assert!(
+        r.to_string().contains(&format!("{} failures", n - ok)),
+        "{r}"
+    );
+}
+
+#[test]
+fn dagger_refuses_to_learn_from_a_failing_teacher() {
+    // A cross current of up to 0.3 m/s pushes the vessel beyond its sway limit (it has
+    // 0.8 N of sway thrust): the teacher's hard velocity box is infeasible on most samples.
+    let ship = Vessel::cybership2();
+    let settings = DualLoopSettings::for_vehicle(&ship, &Vessel::layout(), 0.5).unwrap();
+    let design = DualLoopDesign::new(ship.clone(), Vessel::layout(), settings).unwrap();
+    let missions = HelixSampler {
+        samples: 80,
+        current_speed: 0.3,
+        ..Default::default()
+    }
+    .missions(&ship, 2, 5);
+    let settings = DaggerSettings {
+        hidden_width: 8,
+        hidden_layers: 1,
+        rounds: 1,
+        train: nn_infer::train::TrainSettings {
+            epochs: 2,
+            ..DaggerSettings::default().train
+        },
+        ..Default::default()
+    };
+    let err = train_outer_dnn(&design, &missions, &settings).unwrap_err();
+    match err {
+        Error::TeacherFailed {
+            round,
+            failures,
+            samples,
+            ..
+        } => {
+            assert_eq!(round, 0);
+            assert!(failures * 20 > samples, "{failures} of {samples}");
+        }
+        other => panic!("expected TeacherFailed, got {other}"),
+    }
+}
+
+#[test]
+fn dof_sets_say_what_each_component_is() {
+    assert_eq!(Vessel::cybership2().dofs(), DofSet::SURFACE);
+    assert_eq!(Rov5Dof::paper().dofs().heading(), Some(4));
+    assert_eq!(Rov6Dof::bluerov2_heavy().dofs().depth(), Some(2));
+    assert_eq!(DofSet::SURFACE.depth(), None);
+    let lin: Vec<usize> = DofSet::SURFACE.linear().collect();
+    assert_eq!(lin, [0, 1]);
+}
