@@ -109,8 +109,28 @@ pub use sim::{
     SimSettings, StepRecord, StoppedRun, Trace,
 };
 pub use vehicle::{
-    DualLoopDesign, DualLoopSettings, EnmpcDualLoop, FeatureMap, Heading, Helix, HelixMission,
-    HelixSampler, InnerNmpc, Mission, MissionResult, NmpcDualLoop, Outer, OuterDnn, OuterLmpc,
-    OuterLoop, OuterPolicy, Path, PathMission, Setpoint, SolvedLast, StationKeeping,
-    StoppedMission, ThrusterActuator, TrackingReference, Waypoints,
+    DualLoopDesign, DualLoopDesign3, DualLoopDesign4, DualLoopDesign5, DualLoopDesign6,
+    DualLoopSettings, EnmpcDualLoop, FallbackCounts, FeatureMap, Heading, Helix, HelixMission,
+    HelixSampler, InnerFallback, InnerNmpc, InnerOutcome, Mission, MissionResult, NmpcDualLoop,
+    Outer, OuterDnn, OuterLmpc, OuterLoop, OuterPolicy, Path, PathMission, Setpoint, SolvedLast,
+    StationKeeping, StoppedMission, ThrusterActuator, TrackingReference, Waypoints,
 };
+
+/// The model-evaluation error a [`FossenModel`] returns (control-core's).
+pub use control_core::Error as CoreError;
+/// The types a user names in [`DualLoopSettings`], [`training::DaggerSettings`] and a
+/// vehicle model, re-exported so that a project depending on `dual-loop` alone needs no
+/// other crate of the workspace to configure a loop.
+#[doc(inline)]
+pub use control_core::{Dof, DofSet};
+#[doc(inline)]
+pub use event_trigger::{EventSettings, HoldPolicy, ReplayFallback};
+#[doc(inline)]
+pub use mpc_core::{QpBackend, SqpMode, TerminalLevel, TerminalSet};
+#[cfg(feature = "train")]
+#[doc(inline)]
+pub use nn_infer::train::TrainSettings;
+#[doc(inline)]
+pub use rov_alloc::{Thruster, ThrusterLayout};
+#[doc(inline)]
+pub use rov_model::{EarthCurrent, FossenModel, OceanCurrent};

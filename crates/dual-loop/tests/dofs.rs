@@ -301,3 +301,60 @@ fn dof_sets_say_what_each_component_is() {
     let lin: Vec<usize> = DofSet::SURFACE.linear().collect();
     assert_eq!(lin, [0, 1]);
 }
+
+#[test]
+fn a_failed_inner_solve_goes_down_the_fallback_chain_and_says_which_level_acted() {
+    use dual_loop::{InnerFallback, InnerOutcome};
+    let ship = Vessel::cybership2();
+    let settings = DualLoopSettings::for_vehicle(&ship, &Vessel::layout(), 0.5).unwrap();
+    let design = DualLoopDesign::new(ship, Vessel::layout(), settings.clone()).unwrap();
+    // A desired surge ten increments away: the terminal set cannot be reached in the
+    // horizon (the design check asks for one increment only).
+    let (eta, nu) = (SVector::zeros(), SVector::zeros());
+    let nu_d = SVector::<f64, 3>::new(10.0 * settings.increment_limit[0], 0.0, 0.0);
+    let polytope = design.polytope().clone();
+
+    let mut inner = design.inner_nmpc().unwrap();
+    let tau = inner.force(&eta, &nu, &nu_d).unwrap();
+    assert!(
+        matches!(
+            inner.last_outcome(),
+            Some(InnerOutcome::WithoutTerminalSet(_))
+        ),
+        "{:?}",
+        inner.last_outcome()
+    );
+    assert!(polytope.contains(&tau, 1e-9) && tau[0] > 0.0, "{tau}");
+    assert!(inner.solved_last());
+
+    let only_gain = DualLoopSettings {
+        inner_fallback: InnerFallback {
+            without_terminal_set: false,
+            terminal_gain: true,
+        },
+        ..settings.clone()
+    };
+    let mut inner = design
+        .with_settings(only_gain)
+        .unwrap()
+        .inner_nmpc()
+        .unwrap();
+    let tau = inner.force(&eta, &nu, &nu_d).unwrap();
+    assert_eq!(inner.last_outcome(), Some(InnerOutcome::TerminalGain));
+    assert!(!inner.solved_last(), "the gain solves nothing");
+    // K e pushes towards nu_d and stays in the polytope (on its boundary here).
+    assert!(tau[0] > 0.0 && polytope.contains(&tau, 1e-9), "{tau}");
+    assert!(
+        polytope.margin(&tau).abs() < 1e-9,
+        "scaled onto the boundary: {tau}"
+    );
+
+    let none = DualLoopSettings {
+        inner_fallback: InnerFallback::NONE,
+        ..settings
+    };
+    let mut inner = design.with_settings(none).unwrap().inner_nmpc().unwrap();
+    let err = inner.force(&eta, &nu, &nu_d).unwrap_err();
+    assert!(matches!(err, Error::Infeasible { .. }), "{err}");
+    assert_eq!(inner.last_outcome(), None);
+}

@@ -6,27 +6,26 @@
 mod vehicle;
 
 use dual_loop::training::{DaggerSettings, train_outer_dnn};
-use dual_loop::{DualLoopDesign, DualLoopSettings, Helix, HelixSampler, Mission, Outer};
-use dual_loop::{PathMission, Waypoints};
+use dual_loop::{Dof, DualLoopDesign, DualLoopDesign4, DualLoopSettings, EarthCurrent, Helix, HelixSampler, Mission, OceanCurrent, Outer};
+use dual_loop::{PathMission, ThrusterLayout, Waypoints};
 use nalgebra::{Vector3, Vector4};
-use rov_alloc::{Dof, ThrusterLayout};
-use rov_model::{EarthCurrent, OceanCurrent};
 use vehicle::InspectionRov;
 
-type Design = DualLoopDesign<InspectionRov, 4, 8, 6>;
+type Design = DualLoopDesign4<InspectionRov, 6>;
 
 /// Closes the loop on `mission` and prints one line.
 fn report<M: Mission<4>>(design: &Design, method: &str, outer: Outer, mission: &M) -> Result<(), dual_loop::Error> {
     let r = design.run(mission, &mut design.enmpc_loop(outer)?)?;
     let w = r.stats_from(100.0).expect("the run reaches the steady window");
     println!(
-        "{method:<10} {:<9} avg {:.4} m  max {:.4} m  (t >= 100 s)  {} NMPC solves / {} samples, {} failures",
+        "{method:<10} {:<9} avg {:.4} m  max {:.4} m  (t >= 100 s)  {} NMPC solves / {} samples, {} failures, max thrust {:.1} N",
         mission.name(),
         w.avg,
         w.max,
         r.solves,
-        r.trace.t.len(),
-        r.trace.failures.len()
+        r.samples(),
+        r.failure_count(),
+        r.max_actuator()
     );
     Ok(())
 }
@@ -35,7 +34,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let rov = InspectionRov::new();
     let dofs = [Dof::Surge, Dof::Sway, Dof::Heave, Dof::Yaw];
     let layout = ThrusterLayout::from_geometry(&InspectionRov::thrusters(), dofs)?;
-    let settings = DualLoopSettings { sigma: 0.005, ..Default::default() };
+    let settings = DualLoopSettings::for_vehicle(&rov, &layout, 0.5)?;
     let design = DualLoopDesign::new(rov.clone(), layout, settings)?;
     let t = design.terminal();
     println!("terminal set: alpha {:.3e}, radius of A + B K {:.3}", t.alpha_verified, t.closed_loop_radius);

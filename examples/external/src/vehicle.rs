@@ -2,10 +2,8 @@
 //! neutrally buoyant, in Fossen's form. This is the part a user writes from their
 //! vehicle's data sheet; it is not glue.
 
-use control_core::Error;
+use dual_loop::{CoreError as Error, DofSet, FossenModel, Thruster};
 use nalgebra::{Matrix4, Vector3, Vector4};
-use rov_alloc::Thruster;
-use rov_model::FossenModel;
 
 /// eta = [x, y, z (m, NED), psi (rad)], nu = [u, v, w (m/s), r (rad/s)].
 #[derive(Debug, Clone)]
@@ -54,8 +52,8 @@ fn planar_coriolis(mu: f64, mv: f64, nu: &Vector4<f64>) -> Matrix4<f64> {
 }
 
 impl FossenModel<4> for InspectionRov {
-    fn dofs(&self) -> control_core::DofSet<4> {
-        control_core::DofSet::XYZ_YAW
+    fn dofs(&self) -> DofSet<4> {
+        DofSet::XYZ_YAW
     }
     fn mass(&self) -> &Matrix4<f64> {
         &self.mass

@@ -2,8 +2,8 @@
 
 use crate::metrics::{ErrorStats, distance_series, window_stats};
 use crate::vehicle::layers::{
-    InnerNmpc, OuterDnn, OuterLmpc, OuterPolicy, ThrusterActuator, TrackingReference, check_dofs,
-    inner_model, measured_velocity,
+    InnerNmpc, InnerOutcome, OuterDnn, OuterLmpc, OuterPolicy, ThrusterActuator, TrackingReference,
+    check_dofs, inner_model, measured_velocity,
 };
 use crate::vehicle::mission::Mission;
 use crate::vehicle::settings::DualLoopSettings;
@@ -32,6 +32,16 @@ pub type NmpcDualLoop<V, const N: usize, const NX: usize> =
 pub type EnmpcDualLoop<V, const N: usize, const NX: usize> =
     DualLoop<OuterLoop<V, N, NX>, EventTriggered<InnerNmpc<V, N, NX>, VelocityDeviation>>;
 
+/// The design of a 3-DOF vehicle (a surface vessel) with M thrusters: the state size is
+/// implied, so a user's function names `DualLoopDesign3<Ship, 3>`.
+pub type DualLoopDesign3<V, const M: usize> = DualLoopDesign<V, 3, 6, M>;
+/// The design of a 4-DOF vehicle with M thrusters.
+pub type DualLoopDesign4<V, const M: usize> = DualLoopDesign<V, 4, 8, M>;
+/// The design of a 5-DOF vehicle (the paper's ROV) with M thrusters.
+pub type DualLoopDesign5<V, const M: usize> = DualLoopDesign<V, 5, 10, M>;
+/// The design of a 6-DOF vehicle with M thrusters.
+pub type DualLoopDesign6<V, const M: usize> = DualLoopDesign<V, 6, 12, M>;
+
 /// Which outer policy a dual loop uses.
 #[derive(Debug, Clone)]
 pub enum Outer {
@@ -42,26 +52,45 @@ pub enum Outer {
 }
 
 /// Says whether a controller solved an optimisation at its last sample (the paper's
-/// iteration counter counts these). The simulator asks it after every sample.
+/// iteration counter counts these) and, for the designed loops, how the inner loop
+/// produced its output. The simulator asks it after every sample that did not fail.
 pub trait SolvedLast {
     /// Whether the last `act` solved.
     fn solved_last(&self) -> bool;
+    /// How the inner loop produced the last output, if it solved at this sample
+    /// (`None`: held by a trigger, or a controller that does not report it). Default
+    /// `None`.
+    fn inner_outcome(&self) -> Option<InnerOutcome> {
+        None
+    }
 }
 
-impl<V, const N: usize, const NX: usize> SolvedLast for InnerNmpc<V, N, NX> {
+impl<V, const N: usize, const NX: usize> SolvedLast for InnerNmpc<V, N, NX>
+where
+    V: FossenModel<N>,
+    Const<N>: StateSize<NX>,
+{
+    /// An optimisation was solved (the full problem or the one without the terminal
+    /// set); the terminal-gain fallback solves none.
     fn solved_last(&self) -> bool {
-        true
+        !matches!(self.last_outcome(), Some(InnerOutcome::TerminalGain))
+    }
+    fn inner_outcome(&self) -> Option<InnerOutcome> {
+        self.last_outcome()
     }
 }
 
 impl<P, T> SolvedLast for EventTriggered<P, T>
 where
-    P: control_core::Predictive,
+    P: control_core::Predictive + SolvedLast,
     P::Out: Clone,
     T: event_trigger::Trigger,
 {
     fn solved_last(&self) -> bool {
-        self.last_reason().is_some()
+        self.last_reason().is_some() && self.inner().solved_last()
+    }
+    fn inner_outcome(&self) -> Option<InnerOutcome> {
+        self.last_reason().and(self.inner().inner_outcome())
     }
 }
 
@@ -73,6 +102,9 @@ where
 {
     fn solved_last(&self) -> bool {
         self.inner().solved_last()
+    }
+    fn inner_outcome(&self) -> Option<InnerOutcome> {
+        self.inner().inner_outcome()
     }
 }
 
@@ -182,7 +214,16 @@ where
     pub fn check(&self) -> Result<(), Error> {
         let dofs = self.vehicle.dofs();
         let s = &self.settings;
-        let mut inner = self.inner_nmpc()?;
+        // The full problem must be feasible: the fallback levels are for surprises.
+        let mut inner = InnerNmpc::new(
+            self.vehicle.clone(),
+            &self.terminal,
+            self.polytope.clone(),
+            &DualLoopSettings {
+                inner_fallback: crate::vehicle::InnerFallback::NONE,
+                ..s.clone()
+            },
+        )?;
         let eta = SVector::<f64, N>::zeros();
         let nu = SVector::<f64, N>::zeros();
         for i in 0..N {
@@ -438,6 +479,8 @@ where
                 error,
             })
         })?;
+        // The probe runs on every sample that did not fail, in order.
+        let mut outcomes = Vec::with_capacity(mission.sample_count());
         let trace = simulate_mission_keeping_trace(
             mission,
             &self.vehicle,
@@ -447,9 +490,25 @@ where
             &mut NoDisturbance,
             self.reference(),
             |x, _k, obs| *obs = *x,
-            |p| p.solved_last(),
+            |p| {
+                outcomes.push(p.inner_outcome());
+                p.solved_last()
+            },
         )?;
-        let result = MissionResult::evaluate(mission, trace);
+        let mut result = MissionResult::evaluate(mission, trace);
+        let mut reported = outcomes.into_iter();
+        result.inner_outcomes = result
+            .trace
+            .steps
+            .iter()
+            .map(|step| {
+                if step.failed {
+                    None
+                } else {
+                    reported.next().flatten()
+                }
+            })
+            .collect();
         let max_share = self.settings.max_failure_share;
         if result.failure_rate() > max_share {
             let (first_sample, first) = result.trace.failures[0].clone();
@@ -673,9 +732,38 @@ pub struct MissionResult<const NX: usize, const N: usize> {
     pub heading_error: Vec<f64>,
     /// Optimisations solved (the paper's iteration counter).
     pub solves: usize,
+    /// Per sample, how the inner loop produced its output where it solved (`None`: held
+    /// by the trigger, failed, or not reported); filled by [`DualLoopDesign::run`], empty
+    /// from [`MissionResult::evaluate`].
+    pub inner_outcomes: Vec<Option<InnerOutcome>>,
+}
+
+/// How often each fallback level acted in a run ([`MissionResult::fallbacks`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct FallbackCounts {
+    /// Full-problem solves that stopped at a limit (their best iterate was applied).
+    pub not_converged: usize,
+    /// Samples answered by the problem without the terminal set.
+    pub without_terminal_set: usize,
+    /// Samples answered by the terminal gain.
+    pub terminal_gain: usize,
 }
 
 impl<const NX: usize, const N: usize> MissionResult<NX, N> {
+    /// How often each fallback level acted.
+    pub fn fallbacks(&self) -> FallbackCounts {
+        let mut c = FallbackCounts::default();
+        for o in self.inner_outcomes.iter().flatten() {
+            match o {
+                InnerOutcome::Solved(_) if o.is_nominal() => {}
+                InnerOutcome::Solved(_) => c.not_converged += 1,
+                InnerOutcome::WithoutTerminalSet(_) => c.without_terminal_set += 1,
+                InnerOutcome::TerminalGain => c.terminal_gain += 1,
+            }
+        }
+        c
+    }
+
     /// Evaluates a trace of `mission` (what each component means comes from the mission's
     /// vehicle, [`rov_model::FossenModel::dofs`]).
     pub fn evaluate<Mi: Mission<N>>(mission: &Mi, trace: Trace<NX, N>) -> Self {
@@ -702,6 +790,7 @@ impl<const NX: usize, const N: usize> MissionResult<NX, N> {
             position_error: distance_series(&actual, &desired),
             heading_error,
             solves: trace.solves(),
+            inner_outcomes: Vec::new(),
             desired,
             trace,
         }
@@ -768,13 +857,21 @@ impl<const NX: usize, const N: usize> core::fmt::Display for MissionResult<NX, N
         }
         write!(
             f,
-            "; {}/{} solves; {} failures ({:.1} %); max thrust {:.3}",
+            "; {}/{} solves; {} failures ({:.1} %)",
             self.solves,
             self.samples(),
             self.failure_count(),
             100.0 * self.failure_rate(),
-            self.max_actuator()
-        )
+        )?;
+        let fb = self.fallbacks();
+        if fb != FallbackCounts::default() {
+            write!(
+                f,
+                "; fallbacks: {} without terminal set, {} terminal gain, {} not converged",
+                fb.without_terminal_set, fb.terminal_gain, fb.not_converged
+            )?;
+        }
+        write!(f, "; max thrust {:.3}", self.max_actuator())
     }
 }
 

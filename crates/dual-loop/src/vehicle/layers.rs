@@ -8,7 +8,7 @@ use crate::{Actuator, Error};
 use control_core::{DofSet, Policy, Polytope, Predictive, Rk4, Signal};
 use mpc_core::{
     Lmpc, LmpcConstraints, LmpcSettings, Nmpc, NmpcConstraints, NmpcSettings, QpSettings,
-    Reference, StateBox, TerminalSet,
+    Reference, SolveStatus, StateBox, TerminalSet,
 };
 use nalgebra::{Const, SMatrix, SVector};
 use nn_infer::Mlp;
@@ -435,15 +435,62 @@ pub(crate) fn inner_model<V: FossenModel<N>, const N: usize>(
     Ok(Rk4::new(err, ts, 1)?)
 }
 
+/// How the inner loop produced its output at a sample (see [`InnerNmpc`]'s fallback
+/// chain and [`crate::vehicle::InnerFallback`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum InnerOutcome {
+    /// The full problem (terminal set included) was solved; the status says whether it
+    /// converged or stopped at a limit with its best iterate.
+    Solved(SolveStatus),
+    /// The full problem failed and the problem without the terminal-set constraint (the
+    /// terminal penalty P kept) was solved.
+    WithoutTerminalSet(SolveStatus),
+    /// Both failed: the terminal LQR gain on the error around the feed-forward, tau =
+    /// tau_ff + s K (nu - nu_d), with s in [0, 1] the largest that keeps tau in the thrust
+    /// polytope.
+    TerminalGain,
+}
+
+impl InnerOutcome {
+    /// Whether an optimisation was solved to convergence with every constraint.
+    pub fn is_nominal(&self) -> bool {
+        matches!(
+            self,
+            Self::Solved(SolveStatus::Converged | SolveStatus::RealTimeIteration)
+        )
+    }
+}
+
+/// Which problem the inner loop's last output came from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Active {
+    Full,
+    Relaxed,
+    Gain,
+}
+
 /// The inner velocity NMPC (eq. 24-30, dtau reading): error dynamics about nu_d at the
 /// measured pose, input dtau = tau - tau_ff(nu_d) (the input polytope is shifted by tau_ff
 /// every solve, so it bounds the total force), Q, R and P from the Theorem-1 terminal set
 /// (one object, so they cannot drift apart) and optionally its level set. Output: tau.
+///
+/// A failed solve goes down the fallback chain of the settings' `inner_fallback`: the
+/// problem without the terminal-set constraint, then the terminal gain K on the error;
+/// only when every enabled level fails is the error returned (and the simulator holds the
+/// last command). [`InnerNmpc::last_outcome`] says which level acted.
 pub struct InnerNmpc<V, const N: usize, const NX: usize> {
     nmpc: Nmpc<Rk4<VelocityErrorDynamics<V, N>>, N, N>,
+    /// The same problem without the terminal-set constraint (fallback level 1).
+    relaxed: Option<Box<Nmpc<Rk4<VelocityErrorDynamics<V, N>>, N, N>>>,
+    /// The terminal gain K for the last fallback level (`None`: disabled).
+    gain: Option<SMatrix<f64, N, N>>,
+    polytope: Polytope<N>,
     dofs: DofSet<N>,
     zero: Reference<N, N>,
     planned: Vec<SVector<f64, N>>,
+    planned_dtau: Vec<SVector<f64, N>>,
+    active: Active,
+    last: Option<InnerOutcome>,
 }
 
 impl<V: FossenModel<N>, const N: usize, const NX: usize> InnerNmpc<V, N, NX>
@@ -460,10 +507,12 @@ where
         terminal: &TerminalSet<N, N>,
         polytope: Polytope<N>,
         settings: &DualLoopSettings<N>,
-    ) -> Result<Self, Error> {
+    ) -> Result<Self, Error>
+    where
+        V: Clone,
+    {
         settings.validate()?;
         let dofs = vehicle.dofs();
-        let model = inner_model(vehicle, settings.sample_time)?;
         let nmpc_settings = NmpcSettings {
             horizon: settings.inner_horizon,
             qp: qp_settings(settings),
@@ -471,19 +520,38 @@ where
             ..Default::default()
         }
         .with_terminal_set(terminal);
-        let constraints = NmpcConstraints {
-            input: Some(polytope),
+        let constraints = |with_terminal: bool| NmpcConstraints {
+            input: Some(polytope.clone()),
             state_box: None,
             terminal: settings
                 .terminal_constraint
+                .filter(|_| with_terminal)
                 .map(|level| terminal.constraint(level)),
         };
+        let fallback = settings.inner_fallback;
+        let relaxed = if fallback.without_terminal_set && settings.terminal_constraint.is_some() {
+            let model = inner_model(vehicle.clone(), settings.sample_time)?;
+            Some(Box::new(Nmpc::new(
+                model,
+                nmpc_settings,
+                constraints(false),
+            )?))
+        } else {
+            None
+        };
+        let model = inner_model(vehicle, settings.sample_time)?;
         let n = settings.inner_horizon;
         Ok(Self {
-            nmpc: Nmpc::new(model, nmpc_settings, constraints)?,
+            nmpc: Nmpc::new(model, nmpc_settings, constraints(true))?,
+            relaxed,
+            gain: fallback.terminal_gain.then_some(terminal.k),
+            polytope,
             dofs,
             zero: Reference::constant(SVector::zeros(), SVector::zeros(), n),
             planned: Vec::with_capacity(n),
+            planned_dtau: Vec::with_capacity(n),
+            active: Active::Full,
+            last: None,
         })
     }
 
@@ -492,44 +560,135 @@ where
         &self.nmpc
     }
 
-    /// One solve: the force for pose eta, velocity nu and desired velocity nu_d.
+    /// How the last call produced its output (`None` before the first call and after a
+    /// call in which every level failed).
+    pub fn last_outcome(&self) -> Option<InnerOutcome> {
+        self.last
+    }
+
+    /// One solve: the force for pose eta, velocity nu and desired velocity nu_d, down the
+    /// fallback chain if the full problem fails.
     ///
     /// # Errors
-    /// Model and solver errors.
+    /// Model and solver errors of the full problem, when every enabled fallback level
+    /// failed too.
     pub fn force(
         &mut self,
         eta: &SVector<f64, N>,
         nu: &SVector<f64, N>,
         nu_d: &SVector<f64, N>,
     ) -> Result<SVector<f64, N>, Error> {
-        self.nmpc
-            .model_mut()
-            .model_mut()
-            .set_operating_point(*nu_d, *eta)?;
-        let tau_ff = *self.nmpc.model().model().feed_forward();
-        self.nmpc.set_input_shift(tau_ff)?;
-        if let Err(e) = self.nmpc.solve(&(nu - nu_d), 0, &self.zero) {
-            return Err(match e {
-                mpc_core::Error::InfeasibleConstraint { violation, .. } => Error::Infeasible {
-                    layer: "inner NMPC",
-                    constraint: match violation.family {
-                        mpc_core::ConstraintFamily::InputPolytope => "thrust polytope".into(),
-                        mpc_core::ConstraintFamily::TerminalSet => {
-                            "terminal set e^T P e <= alpha (Theorem 1)".into()
+        self.last = None;
+        let e = nu - nu_d;
+        let full = solve_inner(&mut self.nmpc, &self.dofs, eta, nu_d, &e, &self.zero);
+        let (tau_ff, _) = match full {
+            Ok(v) => {
+                self.active = Active::Full;
+                self.last = Some(InnerOutcome::Solved(v.1));
+                v
+            }
+            Err(err) => {
+                let dofs = self.dofs;
+                let relaxed = self
+                    .relaxed
+                    .as_deref_mut()
+                    .map(|r| solve_inner(r, &dofs, eta, nu_d, &e, &self.zero));
+                match relaxed {
+                    Some(Ok(v)) => {
+                        self.active = Active::Relaxed;
+                        self.last = Some(InnerOutcome::WithoutTerminalSet(v.1));
+                        v
+                    }
+                    _ => match self.gain {
+                        Some(k) => {
+                            let tau_ff = *self.nmpc.model().model().feed_forward();
+                            let tau = self.gain_output(&tau_ff, &(k * e));
+                            self.active = Active::Gain;
+                            self.last = Some(InnerOutcome::TerminalGain);
+                            self.planned.clear();
+                            self.planned.push(tau);
+                            self.planned_dtau.clear();
+                            self.planned_dtau.push(tau - tau_ff);
+                            return Ok(tau);
                         }
-                        f => format!("{f} on {}", velocity_name(&self.dofs, violation.index)),
+                        None => return Err(err),
                     },
-                    violation,
-                    measured: None,
-                },
-                e => e.into(),
-            });
-        }
+                }
+            }
+        };
+        let solver = match self.active {
+            Active::Relaxed => self.relaxed.as_deref().unwrap_or(&self.nmpc),
+            _ => &self.nmpc,
+        };
+        self.planned_dtau.clear();
+        self.planned_dtau
+            .extend_from_slice(solver.predicted_inputs());
         self.planned.clear();
         self.planned
-            .extend(self.nmpc.predicted_inputs().iter().map(|d| d + tau_ff));
+            .extend(self.planned_dtau.iter().map(|d| d + tau_ff));
         Ok(self.planned[0])
     }
+
+    /// tau_ff + s dtau with the largest s in [0, 1] inside the polytope; if tau_ff itself
+    /// is outside, tau_ff scaled radially onto the polytope.
+    fn gain_output(&self, tau_ff: &SVector<f64, N>, dtau: &SVector<f64, N>) -> SVector<f64, N> {
+        if self.polytope.margin(tau_ff) < 0.0 {
+            let s = self.polytope.scaling(tau_ff).unwrap_or(0.0).min(1.0);
+            return tau_ff * s;
+        }
+        let s = self
+            .polytope
+            .faces()
+            .filter_map(|(a, h)| {
+                let ad = a.dot(dtau);
+                (ad > 0.0).then(|| (h - a.dot(tau_ff)) / ad)
+            })
+            .fold(1.0, f64::min)
+            .max(0.0);
+        tau_ff + dtau * s
+    }
+}
+
+/// An inner NMPC's error in the vehicle's terms.
+fn name_inner_error<const N: usize>(dofs: &DofSet<N>, e: mpc_core::Error) -> Error {
+    {
+        match e {
+            mpc_core::Error::InfeasibleConstraint { violation, .. } => Error::Infeasible {
+                layer: "inner NMPC",
+                constraint: match violation.family {
+                    mpc_core::ConstraintFamily::InputPolytope => "thrust polytope".into(),
+                    mpc_core::ConstraintFamily::TerminalSet => {
+                        "terminal set e^T P e <= alpha (Theorem 1)".into()
+                    }
+                    f => format!("{f} on {}", velocity_name(dofs, violation.index)),
+                },
+                violation,
+                measured: None,
+            },
+            e => e.into(),
+        }
+    }
+}
+
+/// One solve of an inner NMPC at the operating point (nu_d, eta): returns tau_ff and the
+/// solve's status.
+fn solve_inner<V: FossenModel<N>, const N: usize>(
+    nmpc: &mut Nmpc<Rk4<VelocityErrorDynamics<V, N>>, N, N>,
+    dofs: &DofSet<N>,
+    eta: &SVector<f64, N>,
+    nu_d: &SVector<f64, N>,
+    e: &SVector<f64, N>,
+    zero: &Reference<N, N>,
+) -> Result<(SVector<f64, N>, SolveStatus), Error> {
+    nmpc.model_mut()
+        .model_mut()
+        .set_operating_point(*nu_d, *eta)?;
+    let tau_ff = *nmpc.model().model().feed_forward();
+    nmpc.set_input_shift(tau_ff)?;
+    let info = nmpc
+        .solve(e, 0, zero)
+        .map_err(|err| name_inner_error(dofs, err))?;
+    Ok((tau_ff, info.status))
 }
 
 impl<V: FossenModel<N>, const N: usize, const NX: usize> Policy for InnerNmpc<V, N, NX>
@@ -550,7 +709,13 @@ where
     }
     fn reset(&mut self) {
         self.nmpc.reset();
+        if let Some(r) = self.relaxed.as_deref_mut() {
+            r.reset();
+        }
         self.planned.clear();
+        self.planned_dtau.clear();
+        self.active = Active::Full;
+        self.last = None;
     }
 }
 
@@ -562,7 +727,11 @@ where
         &self.planned
     }
     fn planned_state(&self, i: usize) -> Option<&[f64]> {
-        self.nmpc.planned_state(i)
+        match self.active {
+            Active::Full => self.nmpc.planned_state(i),
+            Active::Relaxed => self.relaxed.as_deref()?.planned_state(i),
+            Active::Gain => None,
+        }
     }
     /// The output is tau = tau_ff(nu_d) + dtau: the decision is dtau.
     fn separates_decision(&self) -> bool {
@@ -575,10 +744,7 @@ where
         nu_d: &SVector<f64, N>,
         i: usize,
     ) -> Option<Result<SVector<f64, N>, Error>> {
-        let dtau = *self.nmpc.predicted_inputs().get(i)?;
-        if self.planned.is_empty() {
-            return None; // no solve yet
-        }
+        let dtau = *self.planned_dtau.get(i)?;
         let eta = VehicleState::<N>::from_vector(x).eta;
         let vehicle = self.nmpc.model().model().vehicle();
         let tau_ff = vehicle.feed_forward(&eta, nu_d, &SVector::zeros());

@@ -21,18 +21,19 @@ mod mission;
 mod settings;
 
 pub use design::{
-    DualLoopDesign, EnmpcDualLoop, MissionResult, NmpcDualLoop, Outer, OuterLoop, SolvedLast,
+    DualLoopDesign, DualLoopDesign3, DualLoopDesign4, DualLoopDesign5, DualLoopDesign6,
+    EnmpcDualLoop, FallbackCounts, MissionResult, NmpcDualLoop, Outer, OuterLoop, SolvedLast,
     StoppedMission, simulate_mission, simulate_mission_keeping_trace,
 };
 pub use layers::{
-    FeatureMap, InnerNmpc, OuterDnn, OuterLmpc, OuterPolicy, ThrusterActuator, TrackingReference,
-    measured_velocity,
+    FeatureMap, InnerNmpc, InnerOutcome, OuterDnn, OuterLmpc, OuterPolicy, ThrusterActuator,
+    TrackingReference, measured_velocity,
 };
 pub use mission::{
     Heading, Helix, HelixMission, HelixSampler, Mission, PREVIEW_SAMPLES, Path, PathMission,
     Setpoint, StationKeeping, Waypoints,
 };
 pub use settings::{
-    DERIVED_DRAG_SHARE, DERIVED_INCREMENT_SHARE, DualLoopSettings, MAX_HORIZON,
+    DERIVED_DRAG_SHARE, DERIVED_INCREMENT_SHARE, DualLoopSettings, InnerFallback, MAX_HORIZON,
     MAX_TERMINAL_DIRECTIONS, PLAUSIBLE_SAMPLE_TIME, PLAUSIBLE_SPEED, PLAUSIBLE_WEIGHT,
 };

@@ -69,6 +69,8 @@ pub struct DualLoopSettings<const N: usize> {
     /// Velocity-deviation trigger threshold sigma on ||(u, v, w) - (u_d, v_d, w_d)||, m/s
     /// (eq. 35-36). Default 0.01 (the paper).
     pub sigma: f64,
+    /// The inner loop's fallback chain when a solve fails. Default: both levels on.
+    pub inner_fallback: InnerFallback,
     /// Whether the trigger also watches the angular rates (rad/s, counted like m/s in the
     /// norm): the paper's rule watches the linear velocities only, which leaves a held
     /// yaw moment free to turn a vehicle with little yaw damping while it holds station.
@@ -130,11 +132,45 @@ impl<const N: usize> DualLoopSettings<N> {
             terminal_constraint: Some(TerminalLevel::Verified),
             sigma: 0.01,
             trigger_on_rates: false,
+            inner_fallback: InnerFallback::default(),
             events: EventSettings::default(),
             backend: QpBackend::Auto,
             max_failure_share: 0.05,
         }
     }
+}
+
+/// What the inner NMPC does when a solve fails, in order (each level only if the one
+/// before failed; when every enabled level fails the error is returned and the simulator
+/// holds the last command, counted as a failure). Each sample's level is reported
+/// ([`crate::vehicle::InnerOutcome`], [`crate::MissionResult::inner_outcomes`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct InnerFallback {
+    /// Solve again without the terminal-set constraint (the terminal penalty P kept):
+    /// an initial error the set cannot be reached from in the horizon (a push, a current
+    /// step) then still gets an optimised input within the thrust polytope. Default true.
+    pub without_terminal_set: bool,
+    /// Then apply the terminal LQR gain K on the velocity error around the feed-forward,
+    /// scaled into the thrust polytope. Default true.
+    pub terminal_gain: bool,
+}
+
+impl Default for InnerFallback {
+    fn default() -> Self {
+        Self {
+            without_terminal_set: true,
+            terminal_gain: true,
+        }
+    }
+}
+
+impl InnerFallback {
+    /// No fallback: a failed solve is the loop's failure (the simulator holds the last
+    /// command).
+    pub const NONE: Self = Self {
+        without_terminal_set: false,
+        terminal_gain: false,
+    };
 }
 
 /// Largest horizon accepted: the OCPs allocate per stage, and a horizon beyond this is a
