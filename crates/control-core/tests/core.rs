@@ -374,3 +374,82 @@ proptest! {
         prop_assert_eq!(e, SMatrix::<f64, 2, 3>::zeros());
     }
 }
+
+/// Every one of the 63 non-empty subsets of the six DOFs, in Fossen's order, is a valid set
+/// (checked exhaustively for the sizes 1 to 6), and no permutation out of order is.
+#[test]
+fn dof_sets_are_exactly_the_ordered_subsets() {
+    use control_core::{Dof, DofSet};
+    fn check<const N: usize>() {
+        let mut valid = 0;
+        for mask in 1u32..64 {
+            if mask.count_ones() as usize != N {
+                continue;
+            }
+            let picked: Vec<Dof> = Dof::ALL
+                .iter()
+                .copied()
+                .filter(|d| mask & (1 << d.index()) != 0)
+                .collect();
+            let dofs: [Dof; N] = picked.clone().try_into().unwrap();
+            let set = DofSet::new(dofs).unwrap();
+            valid += 1;
+            // Positions map to the NED axes of the translations, and back.
+            let eta: Vec<f64> = (0..N).map(|i| 1.0 + i as f64).collect();
+            let p = set.position(&eta);
+            let mut back = vec![0.0; N];
+            set.set_position(&mut back, p);
+            for i in 0..N {
+                assert_eq!(set.is_angle(i), !picked[i].is_linear());
+                if picked[i].is_linear() {
+                    assert_eq!(back[i], eta[i]);
+                    assert_eq!(p[picked[i].index()], eta[i]);
+                } else {
+                    assert_eq!(back[i], 0.0);
+                }
+            }
+            assert_eq!(set.linear_count() + set.angular().count(), N);
+            assert_eq!(
+                set.heading().map(|i| set.get(i)),
+                picked.contains(&Dof::Yaw).then_some(Dof::Yaw)
+            );
+            assert_eq!(
+                set.depth().map(|i| set.get(i)),
+                picked.contains(&Dof::Heave).then_some(Dof::Heave)
+            );
+            // Reversed (for N >= 2) it is refused.
+            if N >= 2 {
+                let mut rev = dofs;
+                rev.reverse();
+                assert!(DofSet::new(rev).is_err());
+            }
+        }
+        // C(6, N) ordered subsets.
+        let binom = (0..N).fold(1usize, |acc, k| acc * (6 - k) / (k + 1));
+        assert_eq!(valid, binom);
+    }
+    check::<1>();
+    check::<2>();
+    check::<3>();
+    check::<4>();
+    check::<5>();
+    check::<6>();
+    assert!(
+        DofSet::new([Dof::Surge, Dof::Surge]).is_err(),
+        "a DOF twice"
+    );
+    assert!(DofSet::<0>::new([]).is_err());
+    assert_eq!(
+        DofSet::new(*DofSet::SURFACE.dofs()).unwrap(),
+        DofSet::SURFACE
+    );
+    assert_eq!(
+        DofSet::new(*DofSet::XYZ_YAW.dofs()).unwrap(),
+        DofSet::XYZ_YAW
+    );
+    assert_eq!(
+        DofSet::new(*DofSet::NO_ROLL.dofs()).unwrap(),
+        DofSet::NO_ROLL
+    );
+    assert_eq!(DofSet::new(*DofSet::ALL.dofs()).unwrap(), DofSet::ALL);
+}

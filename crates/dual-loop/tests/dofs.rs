@@ -358,3 +358,72 @@ fn a_failed_inner_solve_goes_down_the_fallback_chain_and_says_which_level_acted(
     assert!(matches!(err, Error::Infeasible { .. }), "{err}");
     assert_eq!(inner.last_outcome(), None);
 }
+
+#[test]
+fn station_keeping_moves_smoothly_turns_the_short_way_and_refuses_bad_set_points() {
+    let ship = Vessel::cybership2();
+    let sp = |x: f64, psi: f64| Setpoint {
+        position: [x, 0.0, 7.0], // a vessel has no depth: z is not represented
+        heading: psi,
+        move_time: 10.0,
+        hold_time: 5.0,
+    };
+    // From psi = 3.0 to -3.0 rad: the short way is +0.28 rad through pi, not -6 rad.
+    let start = SVector::<f64, 3>::new(0.0, 0.0, 3.0);
+    let m = StationKeeping::new(
+        "turn",
+        ship.clone(),
+        start,
+        vec![sp(2.0, -3.0)],
+        OceanCurrent::None,
+        0.5,
+    )
+    .unwrap();
+    assert_eq!(m.sample_count(), 30);
+    let end = m.desired_pose(29);
+    assert!((end[2] - (2.0 * PI - 3.0)).abs() < 1e-12, "{end}");
+    // At rest at both ends of the move, the peak speed 1.5 x the mean at mid-move.
+    assert_eq!(m.desired_body_velocity(0), SVector::<f64, 3>::zeros());
+    assert!(m.desired_body_velocity(20).norm() < 1e-12);
+    let mid = m.desired_body_velocity(10);
+    assert!(
+        (mid.rows(0, 2).norm() - 1.5 * 2.0 / 10.0).abs() < 1e-12,
+        "{mid}"
+    );
+    // The position over the move is monotone (no overshoot in the reference).
+    let xs: Vec<f64> = (0..=20).map(|k| m.desired_pose(k)[0]).collect();
+    assert!(xs.windows(2).all(|w| w[1] >= w[0]));
+    for bad in [
+        Setpoint {
+            move_time: 0.0,
+            ..sp(1.0, 0.0)
+        },
+        Setpoint {
+            hold_time: -1.0,
+            ..sp(1.0, 0.0)
+        },
+        Setpoint {
+            heading: f64::NAN,
+            ..sp(1.0, 0.0)
+        },
+        Setpoint {
+            position: [f64::INFINITY, 0.0, 0.0],
+            ..sp(1.0, 0.0)
+        },
+    ] {
+        let err = StationKeeping::new(
+            "bad",
+            ship.clone(),
+            start,
+            vec![bad],
+            OceanCurrent::None,
+            0.5,
+        )
+        .unwrap_err();
+        assert!(matches!(err, Error::InvalidSetting { .. }), "{err}");
+    }
+    assert!(matches!(
+        StationKeeping::new("none", ship, start, vec![], OceanCurrent::None, 0.5),
+        Err(Error::Size { .. })
+    ));
+}

@@ -322,6 +322,19 @@ fn heading_table<P: Path>(path: &P, heading: Heading, ts: f64, n: usize) -> Vec<
     table
 }
 
+/// A heading schedule's psi and rate at t (linear between points, held outside them).
+fn schedule_at(points: &[(f64, f64)], t: f64) -> (f64, f64) {
+    let i = points.partition_point(|(ti, _)| *ti <= t);
+    match (i.checked_sub(1).map(|j| points[j]), points.get(i)) {
+        (Some((t0, p0)), Some(&(t1, p1))) => {
+            let rate = (p1 - p0) / (t1 - t0);
+            (p0 + rate * (t - t0), rate)
+        }
+        (Some((_, p)), None) | (None, Some(&(_, p))) => (p, 0.0),
+        (None, None) => (0.0, 0.0),
+    }
+}
+
 /// Extra samples of reference prepared beyond a mission for the controllers' preview.
 pub const PREVIEW_SAMPLES: usize = 64;
 
@@ -349,6 +362,8 @@ pub struct PathMission<V, P, const N: usize> {
     /// Number of samples.
     pub samples: usize,
     psi_table: Vec<f64>,
+    /// (t, psi) points of a heading schedule (empty: the heading rule).
+    schedule: Vec<(f64, f64)>,
 }
 
 /// A helix-tracking mission.
@@ -392,14 +407,70 @@ impl<V: FossenModel<N> + Clone, P: Path, const N: usize> PathMission<V, P, N> {
             ts,
             samples,
             psi_table,
+            schedule: Vec::new(),
         }
     }
 
-    /// Uses another heading rule.
+    /// Uses another heading rule (and drops a heading schedule).
     pub fn with_heading(mut self, heading: Heading) -> Self {
         self.heading = heading;
+        self.schedule.clear();
         self.psi_table = heading_table(&self.path, heading, self.ts, self.psi_table.len());
         self
+    }
+
+    /// Follows a heading schedule instead of the heading rule: psi_d(t) interpolated
+    /// linearly between the `(t, psi)` points (s, rad, unwrapped as given), held before
+    /// the first and after the last. E.g. a survey line flown crabbing at a fixed angle,
+    /// then a turn on the spot: `[(0.0, 0.0), (100.0, 0.0), (130.0, FRAC_PI_2)]`.
+    ///
+    /// ```
+    /// use dual_loop::{Mission, PathMission, Waypoints};
+    /// use rov_model::{OceanCurrent, Rov5Dof};
+    /// use nalgebra::Vector5;
+    /// let line = Waypoints::new(vec![[0.0, 0.0, 2.0], [10.0, 0.0, 2.0]], 0.1, 0.0)?;
+    /// let m = PathMission::new("line", Rov5Dof::paper(), line, Vector5::new(0.0, 0.0, 2.0, 0.0, 0.0),
+    ///     OceanCurrent::None, 0.5, 200)
+    ///     .with_heading_schedule(vec![(0.0, 0.0), (20.0, 0.0), (40.0, 1.0)])?;
+    /// assert_eq!(m.desired_pose(60)[4], 0.5);   // t = 30 s: half-way through the turn
+    /// assert!((m.desired_body_velocity(60)[4] - 0.05).abs() < 1e-12); // 1 rad over 20 s
+    /// # Ok::<(), dual_loop::Error>(())
+    /// ```
+    ///
+    /// # Errors
+    /// [`crate::Error::Size`] for no point; [`crate::Error::InvalidSetting`] for a
+    /// non-finite point or times that do not increase.
+    pub fn with_heading_schedule(mut self, points: Vec<(f64, f64)>) -> Result<Self, crate::Error> {
+        if points.is_empty() {
+            return Err(crate::Error::Size {
+                what: "heading schedule points",
+                expected: 1,
+                got: 0,
+            });
+        }
+        if let Some(&(t, psi)) = points
+            .iter()
+            .find(|(t, p)| !(t.is_finite() && p.is_finite()))
+        {
+            return Err(crate::Error::InvalidSetting {
+                field: "heading schedule",
+                value: if t.is_finite() { psi } else { t },
+                reason: "every (t, psi) must be finite",
+            });
+        }
+        if let Some(w) = points.windows(2).find(|w| w[1].0 <= w[0].0) {
+            return Err(crate::Error::InvalidSetting {
+                field: "heading schedule",
+                value: w[1].0,
+                reason: "the times must increase strictly",
+            });
+        }
+        self.schedule = points;
+        let n = self.psi_table.len();
+        self.psi_table = (0..n)
+            .map(|k| schedule_at(&self.schedule, k as f64 * self.ts).0)
+            .collect();
+        Ok(self)
     }
 
     /// Desired yaw at sample k from the table, continued beyond it by the local rate.
@@ -415,6 +486,9 @@ impl<V: FossenModel<N> + Clone, P: Path, const N: usize> PathMission<V, P, N> {
     }
 
     fn heading_rate(&self, t: f64) -> f64 {
+        if !self.schedule.is_empty() {
+            return schedule_at(&self.schedule, t).1;
+        }
         match self.heading {
             Heading::Tangent => tangent_rate(self.path.velocity(t), self.path.acceleration(t)),
             Heading::Constant(_) => 0.0,

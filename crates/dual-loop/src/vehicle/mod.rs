@@ -11,9 +11,11 @@
 //! shift the input polytope by tau_ff, set P in two places, unwrap yaw, count the
 //! trigger's observation offset, or write NX = 2N.
 //!
-//! Conventions (Fossen's ordering): eta = [x, y, z (m, NED earth frame); Euler angles
-//! (rad)], nu = [u, v, w (m/s, body); angular rates (rad/s, body)], yaw last; tau in N and
-//! N m (body).
+//! Conventions (Fossen's ordering, on the DOFs the vehicle declares with
+//! [`rov_model::FossenModel::dofs`]): eta = [positions (m, NED earth frame); Euler angles
+//! (rad)], nu = [linear velocities (m/s, body); angular rates (rad/s, body)]; tau in N and
+//! N m (body). A surface vessel is eta = [x, y, psi]; nothing here assumes which
+//! component is which.
 
 mod design;
 mod layers;

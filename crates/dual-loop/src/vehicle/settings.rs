@@ -10,8 +10,8 @@ use rov_model::FossenModel;
 
 /// Everything the dual loop needs besides the vehicle and its thrusters: the sample time
 /// and the settings of the three layers (outer LMPC, inner NMPC with its terminal
-/// ingredients, trigger). Vectors have one entry per DOF in the vehicle's order (Fossen's:
-/// positions or linear velocities first, then angles or rates, yaw last).
+/// ingredients, trigger). Vectors have one entry per DOF in the vehicle's order (its
+/// [`control_core::DofSet`]: translations first, then rotations).
 ///
 /// `Default` is the paper's configuration (a 4-tonne ROV with kilonewton thrusters): the
 /// paper's scalar weights on every DOF and its limits on the translations and rotations of
