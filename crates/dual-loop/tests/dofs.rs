@@ -96,16 +96,34 @@ fn a_surface_vessel_holds_a_dp_box_with_derived_settings_on_the_first_run() {
     assert!(r.to_string().contains("0 failures"), "{r}");
 }
 
+/// Runs the DP box with LMPC + ENMPC and checks the holds: no failure, average and
+/// maximum error, heading error (rad).
+fn holds_the_box<V, const N: usize, const NX: usize, const M: usize>(
+    design: &DualLoopDesign<V, N, NX, M>,
+    mission: &StationKeeping<V, N>,
+    (max_avg, max_max, max_heading): (f64, f64, f64),
+) where
+    V: FossenModel<N> + Clone,
+    nalgebra::Const<N>: rov_model::StateSize<NX>,
+{
+    let r = design
+        .run(mission, &mut design.enmpc_loop(Outer::Lmpc).unwrap())
+        .unwrap();
+    let (avg, max, heading) = hold_errors(mission, &r);
+    assert_eq!(r.failure_count(), 0, "{r}");
+    assert!(
+        avg < max_avg && max < max_max,
+        "holds: avg {avg} max {max}\n{r}"
+    );
+    assert!(heading < max_heading, "heading {heading} rad\n{r}");
+}
+
 #[test]
 fn the_same_box_runs_on_the_paper_rov_and_the_bluerov2() {
     // The paper's ROV with the paper's settings, 2 m down.
     let rov = Rov5Dof::paper();
-    let design = DualLoopDesign::new(
-        rov.clone(),
-        ThrusterLayout::paper(),
-        DualLoopSettings::paper(),
-    )
-    .unwrap();
+    let paper = DualLoopSettings::paper();
+    let design = DualLoopDesign::new(rov.clone(), ThrusterLayout::paper(), paper).unwrap();
     let mission = dp_box(rov, 2.0, 2.0);
     assert_eq!(
         mission.desired_pose(0)[2],
@@ -117,16 +135,7 @@ fn the_same_box_runs_on_the_paper_rov_and_the_bluerov2() {
         FRAC_PI_2,
         "yaw is the fifth"
     );
-    let r = design
-        .run(&mission, &mut design.enmpc_loop(Outer::Lmpc).unwrap())
-        .unwrap();
-    let (avg, max, heading) = hold_errors(&mission, &r);
-    assert_eq!(r.failure_count(), 0, "{r}");
-    assert!(
-        avg < 0.01 && max < 0.05,
-        "paper ROV holds: avg {avg} max {max}\n{r}"
-    );
-    assert!(heading < 2f64.to_radians(), "{heading}");
+    holds_the_box(&design, &mission, (0.01, 0.05, 2f64.to_radians()));
 
     // The BlueROV2 Heavy (6 DOF, roll included) with settings derived from it.
     let heavy = Rov6Dof::bluerov2_heavy();
@@ -139,16 +148,7 @@ fn the_same_box_runs_on_the_paper_rov_and_the_bluerov2() {
         FRAC_PI_2,
         "yaw is the sixth"
     );
-    let r = design
-        .run(&mission, &mut design.enmpc_loop(Outer::Lmpc).unwrap())
-        .unwrap();
-    let (avg, max, heading) = hold_errors(&mission, &r);
-    assert_eq!(r.failure_count(), 0, "{r}");
-    assert!(
-        avg < 0.01 && max < 0.05,
-        "BlueROV2 holds: avg {avg} max {max}\n{r}"
-    );
-    assert!(heading < 2f64.to_radians(), "{heading}");
+    holds_the_box(&design, &mission, (0.01, 0.05, 2f64.to_radians()));
 }
 
 #[test]

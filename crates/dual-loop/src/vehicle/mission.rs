@@ -1,5 +1,6 @@
 //! Missions: what a tracking run needs to know about its task, and reference paths.
 
+use control_core::DofSet;
 use nalgebra::{SMatrix, SVector};
 use rov_model::{FossenModel, OceanCurrent};
 
@@ -503,13 +504,11 @@ impl<V: FossenModel<N> + Clone, P: Path, const N: usize> PathMission<V, P, N> {
     /// Desired pose rate at sample k (earth frame).
     pub fn pose_rate(&self, k: usize) -> SVector<f64, N> {
         let t = k as f64 * self.ts;
-        let dofs = self.vehicle.dofs();
-        let mut r = SVector::<f64, N>::zeros();
-        dofs.set_position(r.as_mut_slice(), self.path.velocity(t));
-        if let Some(h) = dofs.heading() {
-            r[h] = self.heading_rate(t);
-        }
-        r
+        pose_of(
+            &self.vehicle.dofs(),
+            self.path.velocity(t),
+            self.heading_rate(t),
+        )
     }
 }
 
@@ -534,22 +533,34 @@ impl<V: FossenModel<N> + Clone, P: Path, const N: usize> Mission<N> for PathMiss
         self.samples
     }
     fn desired_pose(&self, k: usize) -> SVector<f64, N> {
-        let dofs = self.vehicle.dofs();
-        let mut eta = SVector::<f64, N>::zeros();
-        dofs.set_position(eta.as_mut_slice(), self.position(k));
-        if let Some(h) = dofs.heading() {
-            eta[h] = self.psi_at(k);
-        }
-        eta
+        pose_of(&self.vehicle.dofs(), self.position(k), self.psi_at(k))
     }
     fn desired_body_velocity(&self, k: usize) -> SVector<f64, N> {
-        let eta = self.desired_pose(k);
-        let j = self
-            .vehicle
-            .kinematics(&eta)
-            .unwrap_or_else(|_| SMatrix::identity());
-        j.try_inverse().unwrap_or_else(SMatrix::identity) * self.pose_rate(k)
+        body_velocity(&self.vehicle, &self.desired_pose(k), &self.pose_rate(k))
     }
+}
+
+/// The pose (or pose rate) of a vehicle with `dofs` at NED position `p` and heading `psi`
+/// (or their rates): `p` on the translations, `psi` on the yaw, every other angle 0.
+fn pose_of<const N: usize>(dofs: &DofSet<N>, p: [f64; 3], psi: f64) -> SVector<f64, N> {
+    let mut eta = SVector::<f64, N>::zeros();
+    dofs.set_position(eta.as_mut_slice(), p);
+    if let Some(h) = dofs.heading() {
+        eta[h] = psi;
+    }
+    eta
+}
+
+/// The body velocity J(eta)^-1 eta_dot of a reference pose and its rate.
+fn body_velocity<V: FossenModel<N>, const N: usize>(
+    vehicle: &V,
+    eta: &SVector<f64, N>,
+    eta_dot: &SVector<f64, N>,
+) -> SVector<f64, N> {
+    let j = vehicle
+        .kinematics(eta)
+        .unwrap_or_else(|_| SMatrix::identity());
+    j.try_inverse().unwrap_or_else(SMatrix::identity) * eta_dot
 }
 
 /// Random helix missions for the DNN's training data ("random and typical trajectories",
@@ -780,11 +791,8 @@ impl<V: FossenModel<N> + Clone, const N: usize> StationKeeping<V, N> {
             }
             // The heading turns the shorter way; the reference stays unwrapped.
             let psi = from.1 + rov_model::wrap_angle(sp.heading - from.1);
-            let mut to = sp.position;
-            // Translations the vehicle lacks stay where they were (0 for a vessel's z).
-            let mut eta = SVector::<f64, N>::zeros();
-            dofs.set_position(eta.as_mut_slice(), to);
-            to = dofs.position(eta.as_slice());
+            // A translation the vehicle lacks is not represented (0 for a vessel's z).
+            let to = dofs.position(pose_of(&dofs, sp.position, psi).as_slice());
             let t_end = t0 + sp.move_time + sp.hold_time;
             legs.push(Leg {
                 from,
@@ -856,28 +864,16 @@ impl<V: FossenModel<N> + Clone, const N: usize> Mission<N> for StationKeeping<V,
         self.samples
     }
     fn desired_pose(&self, k: usize) -> SVector<f64, N> {
-        let dofs = self.vehicle.dofs();
         let (p, psi, _, _) = self.at(k as f64 * self.ts);
-        let mut eta = SVector::<f64, N>::zeros();
-        dofs.set_position(eta.as_mut_slice(), p);
-        if let Some(h) = dofs.heading() {
-            eta[h] = psi;
-        }
-        eta
+        pose_of(&self.vehicle.dofs(), p, psi)
     }
     fn desired_body_velocity(&self, k: usize) -> SVector<f64, N> {
         let dofs = self.vehicle.dofs();
-        let (_, _, v, r) = self.at(k as f64 * self.ts);
-        let mut rate = SVector::<f64, N>::zeros();
-        dofs.set_position(rate.as_mut_slice(), v);
-        if let Some(h) = dofs.heading() {
-            rate[h] = r;
-        }
-        let eta = self.desired_pose(k);
-        let j = self
-            .vehicle
-            .kinematics(&eta)
-            .unwrap_or_else(|_| SMatrix::identity());
-        j.try_inverse().unwrap_or_else(SMatrix::identity) * rate
+        let (p, psi, v, r) = self.at(k as f64 * self.ts);
+        body_velocity(
+            &self.vehicle,
+            &pose_of(&dofs, p, psi),
+            &pose_of(&dofs, v, r),
+        )
     }
 }
