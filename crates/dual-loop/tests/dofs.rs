@@ -2,6 +2,8 @@
 //! BlueROV2 Heavy through the same design, missions, metrics and checks; design-time
 //! checks and runs that fail.
 
+#[path = "common/four_dof.rs"]
+mod four_dof;
 #[path = "common/vessel.rs"]
 mod vessel;
 
@@ -119,7 +121,25 @@ fn holds_the_box<V, const N: usize, const NX: usize, const M: usize>(
 }
 
 #[test]
-fn the_same_box_runs_on_the_paper_rov_and_the_bluerov2() {
+fn the_same_box_runs_on_a_4_dof_vehicle_the_paper_rov_and_the_bluerov2() {
+    // A 4-DOF vehicle (surge, sway, heave, yaw) with derived settings, 2 m down.
+    let four = four_dof::FourDof::new();
+    let layout = four_dof::FourDof::layout();
+    let settings = DualLoopSettings::for_vehicle(&four, &layout, 0.5).unwrap();
+    let design = DualLoopDesign::new(four.clone(), layout, settings).unwrap();
+    let mission = dp_box(four, 2.0, 2.0);
+    assert_eq!(
+        mission.desired_pose(0)[2],
+        2.0,
+        "depth is the heave component"
+    );
+    assert_eq!(
+        mission.desired_pose(2 * 120)[3],
+        FRAC_PI_2,
+        "yaw is the fourth"
+    );
+    holds_the_box(&design, &mission, (0.01, 0.05, 2f64.to_radians()));
+
     // The paper's ROV with the paper's settings, 2 m down.
     let rov = Rov5Dof::paper();
     let paper = DualLoopSettings::paper();
