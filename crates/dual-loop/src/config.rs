@@ -436,6 +436,10 @@ fn design_error(vehicle_section: &str, e: crate::Error) -> crate::Error {
         )
         .into(),
         crate::Error::Alloc(a) => ConfigError::invalid("thrusters", a.to_string()).into(),
+        // The design check names a settings field: give its path in the file.
+        crate::Error::Design { field, reason } => {
+            ConfigError::invalid(settings_field_path(field), reason).into()
+        }
         other => other,
     }
 }

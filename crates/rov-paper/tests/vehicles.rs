@@ -439,6 +439,14 @@ fn implausible_values_and_design_failures_name_the_file_field() {
             "thrusters.lower[2]",
             "MAX_THRUST",
         ),
+        // Settings the design check refuses (one increment the inner NMPC cannot answer
+        // from rest with its terminal set): named by their file path.
+        (
+            "increment_limit = [0.2,",
+            "increment_limit = [20.0,",
+            "controller.outer.increment_limit",
+            "cannot be answered",
+        ),
         // A DOF only nominally actuated (pitch arm 1e-7 m): ill-conditioned, on `thrusters`.
         (
             "[0.0, 0.0, 0.0, 0.0, -1.55, 1.55]",
