@@ -105,8 +105,8 @@ pub mod vehicle;
 pub use compose::{DualLoop, DualLoopError, IncrementOnMeasured};
 pub use error::Error;
 pub use sim::{
-    Actuator, ClosedLoop, Disturbance, GaussianDisturbance, IdealActuator, NoDisturbance, SimError,
-    SimSettings, StepRecord, StoppedRun, Trace,
+    Actuator, ClosedLoop, Disturbance, GaussianDisturbance, IdealActuator, MAX_SAMPLES,
+    MAX_SUBSTEPS, NoDisturbance, SimError, SimSettings, StepRecord, StoppedRun, Trace,
 };
 pub use vehicle::{
     DualLoopDesign, DualLoopDesign3, DualLoopDesign4, DualLoopDesign5, DualLoopDesign6,

@@ -49,6 +49,13 @@ pub enum SimError {
     },
 }
 
+/// Largest number of samples [`ClosedLoop::new`] accepts: the trace holds every sample in
+/// memory (a few hundred bytes each), so more than this is a unit error, not a run (at
+/// 0.5 s it is 58 days of simulated time).
+pub const MAX_SAMPLES: usize = 10_000_000;
+/// Largest number of RK4 sub-steps per sample [`ClosedLoop::new`] accepts.
+pub const MAX_SUBSTEPS: usize = 10_000;
+
 /// Settings of a closed-loop run.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SimSettings {
@@ -261,13 +268,21 @@ where
     /// A simulation of `plant`.
     ///
     /// # Errors
-    /// A non-positive sample time, zero sub-steps or zero samples.
+    /// A non-positive sample time, zero sub-steps or zero samples, more than
+    /// [`MAX_SAMPLES`] samples or [`MAX_SUBSTEPS`] sub-steps.
     pub fn new(plant: M, settings: SimSettings) -> Result<Self, SimError> {
-        if settings.samples == 0 {
+        if settings.samples == 0 || settings.samples > MAX_SAMPLES {
             return Err(SimError::InvalidSetting {
                 name: "samples",
-                value: 0.0,
-                reason: "at least one sample",
+                value: settings.samples as f64,
+                reason: "at least one sample and at most MAX_SAMPLES = 1e7",
+            });
+        }
+        if settings.substeps > MAX_SUBSTEPS {
+            return Err(SimError::InvalidSetting {
+                name: "substeps",
+                value: settings.substeps as f64,
+                reason: "at most MAX_SUBSTEPS = 1e4 RK4 sub-steps per sample",
             });
         }
         let plant = Rk4::new(plant, settings.dt, settings.substeps).map_err(|_| {
@@ -496,6 +511,8 @@ where
                         .map_err(plant_error)?;
                         mean += dj / m as f64;
                     }
+                    // The same finiteness check as the per-sample branch's integrate.
+                    control_core::check_finite("RK4 result", xn.as_slice()).map_err(plant_error)?;
                     mean
                 } else {
                     let d = disturbance.at(k, t);

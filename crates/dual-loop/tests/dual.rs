@@ -535,3 +535,94 @@ fn a_disturbance_redrawn_every_substep_is_integrated_substep_by_substep() {
     assert_relative_eq!(fine.disturbance[0][0], 0.2, epsilon = 1e-12);
     assert_relative_eq!(fine.disturbance[1][0], 0.7, epsilon = 1e-12);
 }
+
+#[test]
+fn a_plant_that_turns_non_finite_stops_the_run_in_both_disturbance_modes() {
+    /// Finite until x passes 2, then a NaN derivative without an error of its own.
+    struct NanPlant;
+    impl ContinuousDynamics<1, 1> for NanPlant {
+        fn derivative(
+            &self,
+            x: &Vector1<f64>,
+            _u: &Vector1<f64>,
+            _t: f64,
+        ) -> Result<Vector1<f64>, CoreError> {
+            Ok(Vector1::new(if x[0] > 2.0 { f64::NAN } else { 1.0 }))
+        }
+    }
+    for per_substep in [false, true] {
+        let s = ClosedLoop::new(
+            NanPlant,
+            SimSettings {
+                dt: 0.5,
+                substeps: 4,
+                samples: 20,
+            },
+        )
+        .unwrap()
+        .with_disturbance_per_substep(per_substep);
+        let mut p = Flaky {
+            calls: 0,
+            fail_on: vec![],
+        };
+        let stopped = s
+            .run_keeping_trace(
+                Vector1::zeros(),
+                &mut p,
+                &mut IdealActuator,
+                &mut NoDisturbance,
+                Vector1::zeros(),
+                0.0,
+                |x, _, _, o| *o = *x,
+                |_, _, _| {},
+                |_| true,
+            )
+            .unwrap_err();
+        assert!(
+            matches!(stopped.error, SimError::Plant { .. }),
+            "per sub-step {per_substep}: {}",
+            stopped.error
+        );
+        assert!(
+            stopped.trace.x.iter().all(|x| x[0].is_finite()),
+            "per sub-step {per_substep}: no NaN state is recorded"
+        );
+    }
+}
+
+#[test]
+fn sample_and_substep_counts_beyond_their_bounds_are_refused() {
+    for (samples, substeps) in [
+        (usize::MAX, 10),
+        (1_000_000_000, 10),
+        (dual_loop::MAX_SAMPLES + 1, 10),
+        (100, usize::MAX),
+        (100, dual_loop::MAX_SUBSTEPS + 1),
+        (0, 10),
+        (100, 0),
+    ] {
+        let r = ClosedLoop::<Decay, 1, 1>::new(
+            Decay,
+            SimSettings {
+                dt: 0.5,
+                substeps,
+                samples,
+            },
+        );
+        assert!(
+            matches!(r, Err(SimError::InvalidSetting { .. })),
+            "samples {samples}, substeps {substeps}"
+        );
+    }
+    assert!(
+        ClosedLoop::<Decay, 1, 1>::new(
+            Decay,
+            SimSettings {
+                dt: 0.5,
+                substeps: dual_loop::MAX_SUBSTEPS,
+                samples: dual_loop::MAX_SAMPLES,
+            },
+        )
+        .is_ok()
+    );
+}
