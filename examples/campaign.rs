@@ -14,7 +14,7 @@ mod cli;
 mod progress;
 
 use clap::Parser;
-use rov_paper::campaign::{CampaignSettings, MissionOutcome, run_campaign};
+use rov_paper::campaign::{CampaignSettings, run_campaign};
 use std::fmt::Write as _;
 
 /// Randomised missions through the dual loop; every outcome typed and counted.
@@ -73,65 +73,7 @@ fn work() -> Result<(), Box<dyn std::error::Error>> {
         start.elapsed().as_secs_f64(),
         settings.threads
     );
-    let mut csv = String::from(
-        "index,implausible,outer,disabled_thruster,model_mismatch,current_speed,noise_sigma,failure_rate,start_offset,outcome,detail,avg_error,max_error,final_error,samples_kept\n",
-    );
-    for (d, o) in &report.missions {
-        let (outcome, detail, avg, max, fin, kept) = match o {
-            MissionOutcome::Rejected { stage, reason, .. } => (
-                "rejected",
-                format!("{stage}: {reason}"),
-                f64::NAN,
-                f64::NAN,
-                f64::NAN,
-                0,
-            ),
-            MissionOutcome::Completed {
-                avg_error,
-                max_error,
-                final_error,
-                samples_kept,
-                failures,
-                ..
-            } => (
-                "completed",
-                format!("{} controller failures", failures.values().sum::<usize>()),
-                *avg_error,
-                *max_error,
-                *final_error,
-                *samples_kept,
-            ),
-            MissionOutcome::Stopped {
-                kind, samples_kept, ..
-            } => (
-                "stopped",
-                kind.clone(),
-                f64::NAN,
-                f64::NAN,
-                f64::NAN,
-                *samples_kept,
-            ),
-            MissionOutcome::Panicked { message } => {
-                ("panicked", message.clone(), f64::NAN, f64::NAN, f64::NAN, 0)
-            }
-        };
-        let _ = writeln!(
-            csv,
-            "{},{},{},{},{},{:.4},{:.2},{:.4},{:.4},{outcome},\"{}\",{avg:.6},{max:.6},{fin:.6},{kept}",
-            d.index,
-            d.implausible.unwrap_or(""),
-            d.outer,
-            d.disabled_thruster
-                .map(|i| i.to_string())
-                .unwrap_or_default(),
-            d.model_mismatch,
-            d.current_speed,
-            d.noise_sigma,
-            d.failure_rate,
-            d.start_offset,
-            detail.replace('"', "'"),
-        );
-    }
+    let csv = report.csv()?;
     let dir = cli.output.out.join("campaign");
     rov_paper::report::write(&dir, "campaign.md", &md)?;
     rov_paper::report::write(&dir, "campaign.csv", &csv)?;

@@ -149,6 +149,99 @@ pub struct CampaignReport {
 }
 
 impl CampaignReport {
+    /// `campaign.csv`: one row per mission, written by a CSV writer (a field with a comma,
+    /// a quote or a line break is quoted), every row with the header's 15 fields.
+    ///
+    /// # Errors
+    /// [`PaperError::Io`] if the writer fails (it writes to memory).
+    pub fn csv(&self) -> Result<String, PaperError> {
+        let mut w = csv::WriterBuilder::new()
+            .quote_style(csv::QuoteStyle::Necessary)
+            .from_writer(Vec::new());
+        let io = |e: csv::Error| PaperError::Io(format!("campaign.csv: {e}"));
+        w.write_record([
+            "index",
+            "implausible",
+            "outer",
+            "disabled_thruster",
+            "model_mismatch",
+            "current_speed",
+            "noise_sigma",
+            "failure_rate",
+            "start_offset",
+            "outcome",
+            "detail",
+            "avg_error",
+            "max_error",
+            "final_error",
+            "samples_kept",
+        ])
+        .map_err(io)?;
+        for (d, o) in &self.missions {
+            let (outcome, detail, avg, max, fin, kept) = match o {
+                MissionOutcome::Rejected { stage, reason, .. } => (
+                    "rejected",
+                    format!("{stage}: {reason}"),
+                    f64::NAN,
+                    f64::NAN,
+                    f64::NAN,
+                    0,
+                ),
+                MissionOutcome::Completed {
+                    avg_error,
+                    max_error,
+                    final_error,
+                    samples_kept,
+                    failures,
+                    ..
+                } => (
+                    "completed",
+                    format!("{} controller failures", failures.values().sum::<usize>()),
+                    *avg_error,
+                    *max_error,
+                    *final_error,
+                    *samples_kept,
+                ),
+                MissionOutcome::Stopped {
+                    kind, samples_kept, ..
+                } => (
+                    "stopped",
+                    kind.clone(),
+                    f64::NAN,
+                    f64::NAN,
+                    f64::NAN,
+                    *samples_kept,
+                ),
+                MissionOutcome::Panicked { message } => {
+                    ("panicked", message.clone(), f64::NAN, f64::NAN, f64::NAN, 0)
+                }
+            };
+            w.write_record([
+                d.index.to_string(),
+                d.implausible.unwrap_or("").to_string(),
+                d.outer.to_string(),
+                d.disabled_thruster
+                    .map(|i| i.to_string())
+                    .unwrap_or_default(),
+                d.model_mismatch.to_string(),
+                format!("{:.4}", d.current_speed),
+                format!("{:.2}", d.noise_sigma),
+                format!("{:.4}", d.failure_rate),
+                format!("{:.4}", d.start_offset),
+                outcome.to_string(),
+                detail,
+                format!("{avg:.6}"),
+                format!("{max:.6}"),
+                format!("{fin:.6}"),
+                kept.to_string(),
+            ])
+            .map_err(io)?;
+        }
+        let bytes = w
+            .into_inner()
+            .map_err(|e| PaperError::Io(format!("campaign.csv: {e}")))?;
+        String::from_utf8(bytes).map_err(|e| PaperError::Io(format!("campaign.csv: {e}")))
+    }
     /// Missions rejected, by stage and reason.
     pub fn rejected_by_reason(&self) -> BTreeMap<String, usize> {
         let mut m = BTreeMap::new();

@@ -81,4 +81,7 @@ pub enum PaperError {
     /// Anything else that prevents setting up a run.
     #[error("setup: {0}")]
     Setup(String),
+    /// Writing an output (a CSV writer's failure).
+    #[error("output: {0}")]
+    Io(String),
 }

@@ -16,6 +16,25 @@ fn a_bounded_campaign_finds_no_panic_and_rejects_every_implausible_input() {
     };
     let report = run_campaign(settings, &|_| {}).unwrap();
     assert_eq!(report.missions.len(), 48);
+    // campaign.csv parses back with the header's 15 fields on every row, the labels with
+    // commas (e.g. "ill-conditioned inertia (I_y 1e-6, no added inertia)") intact.
+    let csv = report.csv().unwrap();
+    let mut reader = csv::ReaderBuilder::new().from_reader(csv.as_bytes());
+    assert_eq!(reader.headers().unwrap().len(), 15);
+    let rows: Vec<csv::StringRecord> = reader.records().map(|r| r.unwrap()).collect();
+    assert_eq!(rows.len(), 48);
+    for (row, (d, _)) in rows.iter().zip(&report.missions) {
+        assert_eq!(row.len(), 15, "{row:?}");
+        assert_eq!(&row[0], d.index.to_string());
+        assert_eq!(&row[1], d.implausible.unwrap_or(""));
+    }
+    assert!(
+        report
+            .missions
+            .iter()
+            .any(|(d, _)| d.implausible.is_some_and(|l| l.contains(','))),
+        "the test draws a label with a comma"
+    );
     assert_eq!(report.panics(), 0, "{:?}", report.missions);
     assert!(
         report.implausible_accepted().is_empty(),
