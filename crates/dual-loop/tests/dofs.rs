@@ -447,3 +447,37 @@ fn station_keeping_moves_smoothly_turns_the_short_way_and_refuses_bad_set_points
         Err(Error::Size { .. })
     ));
 }
+
+#[test]
+fn the_dnn_outer_loop_is_held_to_the_increment_and_velocity_limits() {
+    use dual_loop::{OuterDnn, TrackingReference};
+    use nn_infer::{Activation, Mlp};
+    let ship = Vessel::cybership2();
+    let mut settings = DualLoopSettings::for_vehicle(&ship, &Vessel::layout(), 0.5).unwrap();
+    settings.velocity_limit = SVector::<f64, 3>::new(0.01, 0.01, 0.02);
+    // An untrained network: its outputs are whatever its random weights give.
+    let mlp = Mlp::random(&[12, 16, 3], Activation::Relu, Activation::Identity, 3).unwrap();
+    let mut dnn = OuterDnn::<_, 3, 6>::new(ship, mlp, &settings).unwrap();
+    let mut reference = TrackingReference::<3, 6>::for_settings(&settings);
+    for (k, p) in reference.poses.iter_mut().enumerate() {
+        *p = SVector::<f64, 3>::new(5.0 + k as f64, -4.0, 1.0); // far away: big outputs
+    }
+    for nu in [
+        SVector::<f64, 3>::zeros(),
+        SVector::<f64, 3>::new(0.008, -0.009, 0.01),
+        SVector::<f64, 3>::new(0.05, 0.0, -0.1), // pushed beyond the box
+    ] {
+        let x = SVector::<f64, 6>::from_fn(|i, _| if i < 3 { 0.0 } else { nu[i - 3] });
+        let dnu = dnn.act(&x, &reference).unwrap();
+        for i in 0..3 {
+            let (d, v) = (settings.increment_limit[i], settings.velocity_limit[i]);
+            assert!(dnu[i].abs() <= d + 1e-15, "increment {i}: {dnu}");
+            let next = nu[i] + dnu[i];
+            if nu[i].abs() <= v {
+                assert!(next.abs() <= v + 1e-15, "velocity {i}: {next}");
+            } else {
+                assert!(next.abs() < nu[i].abs(), "back towards the box {i}: {next}");
+            }
+        }
+    }
+}

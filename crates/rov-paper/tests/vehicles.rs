@@ -271,7 +271,7 @@ fn sizes_that_do_not_fit_the_vehicle_are_errors() {
     // The paper's 20 -> 5 network on the 6-DOF vehicle.
     let paper_net = rov_paper::dnn::committed_network().unwrap();
     assert!(matches!(
-        OuterDnn::<_, 6, 12>::new(v, paper_net),
+        OuterDnn::<_, 6, 12>::new(v, paper_net, &f.controller.check::<6>().unwrap()),
         Err(dual_loop::Error::Size {
             expected: 24,
             got: 20,

@@ -344,12 +344,12 @@ where
         OuterLmpc::new(self.vehicle.clone(), &self.settings)
     }
 
-    /// The outer DNN around `mlp`.
+    /// The outer DNN around `mlp`, held to the settings' increment and velocity limits.
     ///
     /// # Errors
     /// Width mismatch.
     pub fn outer_dnn(&self, mlp: Mlp) -> Result<OuterDnn<V, N, NX>, Error> {
-        OuterDnn::new(self.vehicle.clone(), mlp)
+        OuterDnn::new(self.vehicle.clone(), mlp, &self.settings)
     }
 
     /// The outer loop nu_d = nu + dnu around the chosen policy.

@@ -321,24 +321,32 @@ impl<V: FossenModel<N>, const N: usize> FeatureMap<V, N> {
     }
 }
 
-/// The outer DNN (Sec. 3.1.1): [`FeatureMap`] -> network -> dnu. A non-finite network
-/// output is an error, not a command.
+/// The outer DNN (Sec. 3.1.1): [`FeatureMap`] -> network -> dnu, held to the same limits
+/// as the LMPC it replaces: |dnu_i| <= `increment_limit_i`, and the next velocity nu + dnu
+/// inside |nu_i| <= `velocity_limit_i` (approached at the increment rate when the measured
+/// velocity is outside, the least violation a soft box would also choose). A non-finite
+/// network output is an error, not a command. The LMPC's weights and horizon act on the
+/// DNN through its teacher (training), not at run time.
 pub struct OuterDnn<V, const N: usize, const NX: usize> {
     mlp: Mlp,
     map: FeatureMap<V, N>,
     out: SVector<f64, N>,
+    increment_limit: SVector<f64, N>,
+    velocity_limit: SVector<f64, N>,
 }
 
 impl<V: FossenModel<N>, const N: usize, const NX: usize> OuterDnn<V, N, NX>
 where
     Const<N>: StateSize<NX>,
 {
-    /// Wraps a 4N -> ... -> N network for `vehicle`.
+    /// Wraps a 4N -> ... -> N network for `vehicle`, limited by `settings`' increment and
+    /// velocity limits.
     ///
     /// # Errors
     /// [`Error::Size`] when the network's widths are not 4N and N; [`Error::Dofs`] for a
-    /// vehicle without translations.
-    pub fn new(vehicle: V, mlp: Mlp) -> Result<Self, Error> {
+    /// vehicle without translations; invalid settings.
+    pub fn new(vehicle: V, mlp: Mlp, settings: &DualLoopSettings<N>) -> Result<Self, Error> {
+        settings.validate()?;
         check_dofs(&vehicle.dofs())?;
         if mlp.inputs() != 4 * N {
             return Err(Error::Size {
@@ -358,6 +366,8 @@ where
             mlp,
             map: FeatureMap::new(vehicle),
             out: SVector::zeros(),
+            increment_limit: settings.increment_limit,
+            velocity_limit: settings.velocity_limit,
         })
     }
 
@@ -384,6 +394,11 @@ where
         let f = self.map.features(&eta, &nu, &r.poses[0])?;
         self.mlp.forward(f, self.out.as_mut_slice())?;
         control_core::check_finite("outer DNN output", self.out.as_slice())?;
+        for i in 0..N {
+            let (dnu, v) = (self.increment_limit[i], self.velocity_limit[i]);
+            let next = (nu[i] + self.out[i]).clamp(-v, v);
+            self.out[i] = (next - nu[i]).clamp(-dnu, dnu);
+        }
         Ok(self.out)
     }
     fn reset(&mut self) {
