@@ -56,7 +56,8 @@
 //! ## Features
 //! - `std` (default): links the standard library. Without it the crate is `no_std` + `alloc`
 //!   (nalgebra's `libm` backs the float functions).
-//! - `serde`: `Serialize`/`Deserialize` for [`Dof`].
+//! - `serde`: `Serialize`/`Deserialize` for [`Dof`]; `serde_exact` for fixed-size arrays
+//!   that refuse extra or missing entries.
 #![cfg_attr(not(feature = "std"), no_std)]
 #![cfg_attr(docsrs, feature(doc_cfg))]
 
@@ -70,6 +71,9 @@ mod policy;
 mod polytope;
 mod rk4;
 pub mod rng;
+#[cfg(feature = "serde")]
+#[cfg_attr(docsrs, doc(cfg(feature = "serde")))]
+pub mod serde_exact;
 mod simd;
 
 pub use dof::{Dof, DofSet};

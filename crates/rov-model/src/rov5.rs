@@ -36,8 +36,10 @@ pub struct Rov5DofParams {
     /// Added inertia N_r_dot, kg m^2 (negative; Table 1's first "N_r" row).
     pub nr_dot: f64,
     /// Linear damping D_L = diag(X_u, Y_v, Z_w, M_q, N_r), positive (eq. 9 without K_p).
+    #[cfg_attr(feature = "serde", serde(with = "control_core::serde_exact"))]
     pub linear_damping: [f64; 5],
     /// Quadratic damping coefficients of D_N = diag(X_|u|u |u|, ...), positive (eq. 10).
+    #[cfg_attr(feature = "serde", serde(with = "control_core::serde_exact"))]
     pub quadratic_damping: [f64; 5],
     /// Whether D_N is included (default true: eq. 8 and Table 1 include it, the text's
     /// "nonlinear damping is neglected" notwithstanding).

@@ -19,10 +19,13 @@ pub struct Rov6DofParams {
     /// Mass m, kg.
     pub mass: f64,
     /// Moments of inertia about the centre of gravity [I_x, I_y, I_z], kg m^2.
+    #[cfg_attr(feature = "serde", serde(with = "control_core::serde_exact"))]
     pub inertia: [f64; 3],
     /// Centre of gravity in the body frame r_g, m.
+    #[cfg_attr(feature = "serde", serde(with = "control_core::serde_exact"))]
     pub center_of_gravity: [f64; 3],
     /// Centre of buoyancy in the body frame r_b, m.
+    #[cfg_attr(feature = "serde", serde(with = "control_core::serde_exact"))]
     pub center_of_buoyancy: [f64; 3],
     /// Weight W = m g, N.
     pub weight: f64,
@@ -30,10 +33,13 @@ pub struct Rov6DofParams {
     pub buoyancy: f64,
     /// Added mass [X_udot, Y_vdot, Z_wdot, K_pdot, M_qdot, N_rdot] as positive numbers (kg,
     /// kg m^2).
+    #[cfg_attr(feature = "serde", serde(with = "control_core::serde_exact"))]
     pub added_mass: [f64; 6],
     /// Linear damping [X_u, Y_v, Z_w, K_p, M_q, N_r] as positive numbers.
+    #[cfg_attr(feature = "serde", serde(with = "control_core::serde_exact"))]
     pub linear_damping: [f64; 6],
     /// Quadratic damping [X_u|u|, ..., N_r|r|] as positive numbers.
+    #[cfg_attr(feature = "serde", serde(with = "control_core::serde_exact"))]
     pub quadratic_damping: [f64; 6],
 }
 

@@ -482,3 +482,54 @@ fn implausible_values_and_design_failures_name_the_file_field() {
     // "terminal alpha = 0") are now refused by the plausibility bounds above; a synthesis
     // that still fails names the fields it depends on (config::tests).
 }
+
+#[test]
+fn fixed_size_arrays_with_extra_entries_are_refused_naming_the_field() {
+    for (from, to, field, words) in [
+        (
+            "inertia = [0.26, 0.23, 0.37]",
+            "inertia = [0.26, 0.23, 0.37, 999.0, \"junk\"]",
+            "six_dof.inertia[4]",
+            "invalid type",
+        ),
+        (
+            "inertia = [0.26, 0.23, 0.37]",
+            "inertia = [0.26, 0.23, 0.37, 999.0]",
+            "six_dof.inertia",
+            "invalid length 4, expected an array of length 3",
+        ),
+        (
+            "inertia = [0.26, 0.23, 0.37]",
+            "inertia = [0.26, 0.23]",
+            "six_dof.inertia",
+            "invalid length 2",
+        ),
+    ] {
+        assert!(HEAVY_FILE.contains(from), "{from}");
+        let e = VehicleFile::from_toml(&HEAVY_FILE.replacen(from, to, 1)).unwrap_err();
+        assert_eq!(e.field(), field, "{to}: {e}");
+        assert!(e.to_string().contains(words), "{to}: {e}");
+    }
+    // Every fixed-size list of both shipped files takes exactly its length.
+    for (file, key) in [
+        (HEAVY_FILE, "added_mass = ["),
+        (HEAVY_FILE, "linear_damping = ["),
+        (HEAVY_FILE, "center_of_buoyancy = ["),
+        (PAPER_FILE, "linear_damping = ["),
+        (PAPER_FILE, "quadratic_damping = ["),
+    ] {
+        let text = file.replacen(key, &format!("{key}1.0, "), 1);
+        let e = VehicleFile::from_toml(&text).unwrap_err();
+        assert!(e.to_string().contains("invalid length"), "{key}: {e}");
+    }
+}
+
+#[test]
+fn thruster_vectors_with_extra_entries_are_refused() {
+    let from = "position = [0.156, 0.111, 0.085]";
+    assert!(HEAVY_FILE.contains(from));
+    let text = HEAVY_FILE.replacen(from, "position = [0.156, 0.111, 0.085, 9.0]", 1);
+    let e = VehicleFile::from_toml(&text).unwrap_err();
+    assert!(e.field().starts_with("thrusters.geometry"), "{e}");
+    assert!(e.to_string().contains("length"), "{e}");
+}
