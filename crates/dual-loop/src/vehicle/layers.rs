@@ -617,7 +617,11 @@ where
                     _ => match self.gain {
                         Some(k) => {
                             let tau_ff = *self.nmpc.model().model().feed_forward();
-                            let tau = self.gain_output(&tau_ff, &(k * e));
+                            // A gain output that cannot be formed is the chain's failure:
+                            // the full problem's error is the one reported.
+                            let Ok(tau) = self.gain_output(&tau_ff, &(k * e)) else {
+                                return Err(err);
+                            };
                             self.active = Active::Gain;
                             self.last = Some(InnerOutcome::TerminalGain);
                             self.planned.clear();
@@ -646,10 +650,19 @@ where
 
     /// tau_ff + s dtau with the largest s in [0, 1] inside the polytope; if tau_ff itself
     /// is outside, tau_ff scaled radially onto the polytope.
-    fn gain_output(&self, tau_ff: &SVector<f64, N>, dtau: &SVector<f64, N>) -> SVector<f64, N> {
+    ///
+    /// # Errors
+    /// A non-finite tau_ff or dtau (the radial scaling's error).
+    fn gain_output(
+        &self,
+        tau_ff: &SVector<f64, N>,
+        dtau: &SVector<f64, N>,
+    ) -> Result<SVector<f64, N>, control_core::Error> {
+        control_core::check_finite("terminal-gain fallback tau_ff", tau_ff.as_slice())?;
+        control_core::check_finite("terminal-gain fallback dtau", dtau.as_slice())?;
         if self.polytope.margin(tau_ff) < 0.0 {
-            let s = self.polytope.scaling(tau_ff).unwrap_or(0.0).min(1.0);
-            return tau_ff * s;
+            let s = self.polytope.scaling(tau_ff)?.min(1.0);
+            return Ok(tau_ff * s);
         }
         let s = self
             .polytope
@@ -660,7 +673,7 @@ where
             })
             .fold(1.0, f64::min)
             .max(0.0);
-        tau_ff + dtau * s
+        Ok(tau_ff + dtau * s)
     }
 }
 
