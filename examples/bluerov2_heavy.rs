@@ -100,12 +100,16 @@ fn work() -> Result<(), Box<dyn std::error::Error>> {
         )?;
         bar.finish("trained");
         if cli.write_weights {
-            let p = concat!(
+            let dir = std::path::Path::new(concat!(
                 env!("CARGO_MANIFEST_DIR"),
-                "/crates/rov-paper/data/bluerov2_heavy_m30.json"
-            );
-            std::fs::write(p, mlp.to_json())?;
-            progress(&format!("wrote {p}"));
+                "/crates/rov-paper/data"
+            ));
+            // Atomically: a killed run never leaves a truncated committed network.
+            rov_paper::report::write(dir, "bluerov2_heavy_m30.json", &mlp.to_json())?;
+            progress(&format!(
+                "wrote {}",
+                dir.join("bluerov2_heavy_m30.json").display()
+            ));
         }
         mlp
     } else {

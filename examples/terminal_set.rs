@@ -85,8 +85,7 @@ fn work() -> Result<(), Box<dyn std::error::Error>> {
         ts.alpha_verified,
         ts.eps
     );
-    std::fs::create_dir_all(&cli.output.out)?;
-    std::fs::write(cli.output.out.join("terminal.json"), &json)?;
+    rov_paper::report::write(&cli.output.out, "terminal.json", &json)?;
 
     println!("Inner-loop terminal ingredients (Theorem 1), convention tau - tau_ff = K e");
     println!("A = {}", diag(&ts.a));

@@ -194,14 +194,27 @@ impl Mlp {
         Self::from_json(&text)
     }
 
-    /// Writes a JSON weight file.
+    /// Writes a JSON weight file atomically: to a temporary file beside it, then renamed
+    /// over it, so that a crash or a full disk never leaves a truncated weight file in
+    /// place of the previous one.
     ///
     /// # Errors
-    /// [`Error::Format`] when the file cannot be written.
+    /// [`Error::Format`] when the file cannot be written (the temporary file is removed).
     pub fn save_json(&self, path: impl AsRef<Path>) -> Result<(), Error> {
         let p = path.as_ref();
-        std::fs::write(p, self.to_json())
-            .map_err(|e| Error::Format(format!("{}: {e}", p.display())))
+        let fail = |e: std::io::Error| Error::Format(format!("{}: {e}", p.display()));
+        let name = p
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_default();
+        let tmp = p.with_file_name(format!(".{name}.{}.tmp", std::process::id()));
+        let result = std::fs::write(&tmp, self.to_json())
+            .and_then(|()| std::fs::rename(&tmp, p))
+            .map_err(fail);
+        if result.is_err() {
+            let _ = std::fs::remove_file(&tmp);
+        }
+        result
     }
 
     /// Imports a network saved from PyTorch with

@@ -383,3 +383,32 @@ fn an_overflowing_network_is_an_error_not_an_output() {
     mlp.forward(&[1e-310, 0.0], &mut y).unwrap();
     assert!(y[0].is_finite());
 }
+
+#[test]
+fn save_json_is_atomic_and_round_trips() {
+    let dir = std::env::temp_dir().join(format!("nn-infer-save-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("net.json");
+    let mlp = nn_infer::Mlp::random(
+        &[3, 4, 2],
+        nn_infer::Activation::Relu,
+        nn_infer::Activation::Identity,
+        9,
+    )
+    .unwrap();
+    mlp.save_json(&path).unwrap();
+    assert_eq!(
+        nn_infer::Mlp::load_json(&path).unwrap().to_json(),
+        mlp.to_json()
+    );
+    let names: Vec<_> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name())
+        .collect();
+    assert_eq!(names, ["net.json"], "no temporary file left");
+    // A folder that does not exist: an error naming the path, nothing written.
+    let missing = dir.join("no/such/dir/net.json");
+    let err = mlp.save_json(&missing).unwrap_err();
+    assert!(err.to_string().contains("no/such/dir"), "{err}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}

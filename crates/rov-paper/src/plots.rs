@@ -78,28 +78,59 @@ pub fn line_chart(
         std::fs::create_dir_all(dir).map_err(err(path))?;
     }
     let size = (900, 520);
-    draw_line_chart(
-        SVGBackend::new(path, size).into_drawing_area(),
-        path,
-        title,
-        x_label,
-        y_label,
-        lines,
-        hlines,
-        log_y,
-    )?;
+    atomic_figure(path, |tmp| {
+        draw_line_chart(
+            SVGBackend::new(tmp, size).into_drawing_area(),
+            path,
+            title,
+            x_label,
+            y_label,
+            lines,
+            hlines,
+            log_y,
+        )
+    })?;
     // The same figure as PNG beside the SVG, for viewers that do not render SVG.
     let png = path.with_extension("png");
-    draw_line_chart(
-        BitMapBackend::new(&png, size).into_drawing_area(),
-        &png,
-        title,
-        x_label,
-        y_label,
-        lines,
-        hlines,
-        log_y,
-    )
+    atomic_figure(&png, |tmp| {
+        draw_line_chart(
+            BitMapBackend::new(tmp, size).into_drawing_area(),
+            &png,
+            title,
+            x_label,
+            y_label,
+            lines,
+            hlines,
+            log_y,
+        )
+    })
+}
+
+/// Draws a figure into a temporary file beside `path` (same extension, so that the
+/// backend picks the same format) and renames it over `path`: a run killed or a disk
+/// filled half-way leaves the previous figure (or none), never a truncated one, and no
+/// temporary file on an error.
+///
+/// # Errors
+/// The drawing's error, or the rename's.
+pub(crate) fn atomic_figure(
+    path: &Path,
+    draw: impl FnOnce(&Path) -> Result<(), PaperError>,
+) -> Result<(), PaperError> {
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "figure".into());
+    let ext = path
+        .extension()
+        .map(|e| e.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let tmp = path.with_file_name(format!(".{name}.{}.tmp.{ext}", std::process::id()));
+    let result = draw(&tmp).and_then(|()| std::fs::rename(&tmp, path).map_err(err(path)));
+    if result.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    result
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -225,19 +256,23 @@ pub fn trajectory_3d(path: &Path, title: &str, lines: &[Line3]) -> Result<(), Pa
         std::fs::create_dir_all(dir).map_err(err(path))?;
     }
     let size = (800, 700);
-    draw_trajectory_3d(
-        SVGBackend::new(path, size).into_drawing_area(),
-        path,
-        title,
-        lines,
-    )?;
+    atomic_figure(path, |tmp| {
+        draw_trajectory_3d(
+            SVGBackend::new(tmp, size).into_drawing_area(),
+            path,
+            title,
+            lines,
+        )
+    })?;
     let png = path.with_extension("png");
-    draw_trajectory_3d(
-        BitMapBackend::new(&png, size).into_drawing_area(),
-        &png,
-        title,
-        lines,
-    )
+    atomic_figure(&png, |tmp| {
+        draw_trajectory_3d(
+            BitMapBackend::new(tmp, size).into_drawing_area(),
+            &png,
+            title,
+            lines,
+        )
+    })
 }
 
 fn draw_trajectory_3d<DB: DrawingBackend>(
@@ -294,4 +329,46 @@ where
         .map_err(err(path))?;
     root.present().map_err(err(path))?;
     Ok(())
+}
+
+#[cfg(test)]
+mod atomic_tests {
+    use super::*;
+
+    #[test]
+    fn a_figure_that_fails_half_way_leaves_the_previous_one_and_no_temporary_file() {
+        let dir = std::env::temp_dir().join(format!("rov-paper-atomic-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("fig.svg");
+        std::fs::write(&path, "previous figure").unwrap();
+        let err = atomic_figure(&path, |tmp| {
+            std::fs::write(tmp, "<svg half-writ").unwrap(); // then the disk fills up
+            Err(PaperError::Setup("no space left on device".into()))
+        })
+        .unwrap_err();
+        assert!(err.to_string().contains("no space"), "{err}");
+        assert_eq!(std::fs::read_to_string(&path).unwrap(), "previous figure");
+        let names: Vec<String> = std::fs::read_dir(&dir)
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .collect();
+        assert_eq!(names, ["fig.svg"], "no temporary file left");
+        // A real chart replaces it whole, and the PNG keeps its format.
+        let line = Line {
+            name: "a".into(),
+            points: vec![(0.0, 1.0), (1.0, 2.0)],
+            color: RED,
+        };
+        line_chart(&path, "t", "x", "y", &[line], &[], false).unwrap();
+        assert!(std::fs::read_to_string(&path).unwrap().starts_with("<svg"));
+        let png = std::fs::read(dir.join("fig.png")).unwrap();
+        assert_eq!(&png[1..4], b"PNG");
+        let mut names: Vec<String> = std::fs::read_dir(&dir)
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .collect();
+        names.sort();
+        assert_eq!(names, ["fig.png", "fig.svg"]);
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 }
