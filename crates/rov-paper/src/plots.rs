@@ -78,7 +78,7 @@ pub fn line_chart(
         std::fs::create_dir_all(dir).map_err(err(path))?;
     }
     let size = (900, 520);
-    atomic_figure(path, |tmp| {
+    crate::report::replace_atomically(path, |tmp| {
         draw_line_chart(
             SVGBackend::new(tmp, size).into_drawing_area(),
             path,
@@ -92,7 +92,7 @@ pub fn line_chart(
     })?;
     // The same figure as PNG beside the SVG, for viewers that do not render SVG.
     let png = path.with_extension("png");
-    atomic_figure(&png, |tmp| {
+    crate::report::replace_atomically(&png, |tmp| {
         draw_line_chart(
             BitMapBackend::new(tmp, size).into_drawing_area(),
             &png,
@@ -104,33 +104,6 @@ pub fn line_chart(
             log_y,
         )
     })
-}
-
-/// Draws a figure into a temporary file beside `path` (same extension, so that the
-/// backend picks the same format) and renames it over `path`: a run killed or a disk
-/// filled half-way leaves the previous figure (or none), never a truncated one, and no
-/// temporary file on an error.
-///
-/// # Errors
-/// The drawing's error, or the rename's.
-pub(crate) fn atomic_figure(
-    path: &Path,
-    draw: impl FnOnce(&Path) -> Result<(), PaperError>,
-) -> Result<(), PaperError> {
-    let name = path
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_else(|| "figure".into());
-    let ext = path
-        .extension()
-        .map(|e| e.to_string_lossy().into_owned())
-        .unwrap_or_default();
-    let tmp = path.with_file_name(format!(".{name}.{}.tmp.{ext}", std::process::id()));
-    let result = draw(&tmp).and_then(|()| std::fs::rename(&tmp, path).map_err(err(path)));
-    if result.is_err() {
-        let _ = std::fs::remove_file(&tmp);
-    }
-    result
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -256,7 +229,7 @@ pub fn trajectory_3d(path: &Path, title: &str, lines: &[Line3]) -> Result<(), Pa
         std::fs::create_dir_all(dir).map_err(err(path))?;
     }
     let size = (800, 700);
-    atomic_figure(path, |tmp| {
+    crate::report::replace_atomically(path, |tmp| {
         draw_trajectory_3d(
             SVGBackend::new(tmp, size).into_drawing_area(),
             path,
@@ -265,7 +238,7 @@ pub fn trajectory_3d(path: &Path, title: &str, lines: &[Line3]) -> Result<(), Pa
         )
     })?;
     let png = path.with_extension("png");
-    atomic_figure(&png, |tmp| {
+    crate::report::replace_atomically(&png, |tmp| {
         draw_trajectory_3d(
             BitMapBackend::new(tmp, size).into_drawing_area(),
             &png,
@@ -341,7 +314,7 @@ mod atomic_tests {
         std::fs::create_dir_all(&dir).unwrap();
         let path = dir.join("fig.svg");
         std::fs::write(&path, "previous figure").unwrap();
-        let err = atomic_figure(&path, |tmp| {
+        let err = crate::report::replace_atomically(&path, |tmp| {
             std::fs::write(tmp, "<svg half-writ").unwrap(); // then the disk fills up
             Err(PaperError::Setup("no space left on device".into()))
         })

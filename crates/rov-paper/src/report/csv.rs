@@ -87,13 +87,39 @@ pub fn write(dir: &Path, name: &str, text: &str) -> Result<(), PaperError> {
     std::fs::create_dir_all(dir)
         .map_err(|e| PaperError::Setup(format!("{}: {e}", dir.display())))?;
     let p = dir.join(name);
-    let tmp = dir.join(format!(".{name}.{}.tmp", std::process::id()));
-    let fail = |e: std::io::Error| PaperError::Setup(format!("{}: {e}", p.display()));
-    std::fs::write(&tmp, text).map_err(fail)?;
-    std::fs::rename(&tmp, &p).map_err(|e| {
-        let _ = std::fs::remove_file(&tmp);
-        fail(e)
+    replace_atomically(&p, |tmp| {
+        std::fs::write(tmp, text).map_err(|e| PaperError::Setup(format!("{}: {e}", p.display())))
     })
+}
+
+/// Produces `path` through `make`, which writes a temporary file beside it (same
+/// extension, so that a plotting backend picks the same format), then renames that over
+/// `path`: a crash or a full disk half-way leaves the previous file (or none), never a
+/// truncated one, and no temporary file on an error.
+///
+/// # Errors
+/// `make`'s error, or the rename's ([`PaperError::Setup`] with the path).
+pub fn replace_atomically(
+    path: &Path,
+    make: impl FnOnce(&Path) -> Result<(), PaperError>,
+) -> Result<(), PaperError> {
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let ext = path
+        .extension()
+        .map(|e| e.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let tmp = path.with_file_name(format!(".{name}.{}.tmp.{ext}", std::process::id()));
+    let result = make(&tmp).and_then(|()| {
+        std::fs::rename(&tmp, path)
+            .map_err(|e| PaperError::Setup(format!("{}: {e}", path.display())))
+    });
+    if result.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    result
 }
 
 pub(crate) fn fmt_stats(st: Option<ErrorStats>) -> String {
