@@ -19,6 +19,74 @@ pub struct Threads {
     pub threads: u16,
 }
 
+/// An exclusive claim on an output folder for one run: `DIR/.lock` holds the run's process
+/// id, created with `create_new` (atomic), removed when the run ends (ok or not). A second
+/// run into the same folder is refused while the first is alive; a lock whose process is
+/// gone (a run killed with -9) is taken over. Two runs into one folder used to mix their
+/// files while each STATUS said "complete ... from this run".
+#[allow(dead_code)] // not every example writes files
+pub struct FolderLock {
+    path: PathBuf,
+}
+
+#[allow(dead_code)]
+impl FolderLock {
+    /// Takes the lock on `dir` (created if needed).
+    ///
+    /// # Errors
+    /// Another live run holds it, or the folder or lock file cannot be written.
+    pub fn take(dir: &std::path::Path) -> Result<Self, Box<dyn std::error::Error>> {
+        use std::io::Write as _;
+        std::fs::create_dir_all(dir)?;
+        let path = dir.join(".lock");
+        let me = std::process::id();
+        for _ in 0..2 {
+            match std::fs::OpenOptions::new()
+                .write(true)
+                .create_new(true)
+                .open(&path)
+            {
+                Ok(mut f) => {
+                    writeln!(f, "{me}")?;
+                    return Ok(Self { path });
+                }
+                Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
+                    let holder = std::fs::read_to_string(&path)
+                        .ok()
+                        .and_then(|t| t.trim().parse::<u32>().ok());
+                    // Where /proc exists (Linux) a dead holder is detected; elsewhere the
+                    // lock is respected and the message says how to clear it.
+                    let alive = match holder {
+                        Some(pid) if std::path::Path::new("/proc/self").exists() => {
+                            std::path::Path::new(&format!("/proc/{pid}")).exists()
+                        }
+                        _ => true,
+                    };
+                    if alive {
+                        return Err(format!(
+                            "{}: another run (process {}) is writing to this folder; wait for it, \
+                             use another --out, or remove {} if no run is active",
+                            dir.display(),
+                            holder.map_or_else(|| "unknown".to_string(), |p| p.to_string()),
+                            path.display()
+                        )
+                        .into());
+                    }
+                    std::fs::remove_file(&path)?; // stale: its run is gone
+                }
+                Err(e) => return Err(e.into()),
+            }
+        }
+        Err(format!("{}: could not take the folder lock", path.display()).into())
+    }
+}
+
+impl Drop for FolderLock {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_file(&self.path);
+    }
+}
+
 /// Runs an example's work with a status file `STATUS-<example>.txt` in `dir`: "running"
 /// while it works, "complete" when it succeeded, "FAILED" with the error when it did not.
 /// The outputs of an earlier run stay in `dir` after a failure (they may be all a user
@@ -38,6 +106,7 @@ pub fn run_marked<T>(
             .unwrap_or(0)
     };
     let started = now();
+    let _lock = FolderLock::take(dir)?;
     rov_paper::report::write(
         dir,
         &name,
