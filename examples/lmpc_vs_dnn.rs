@@ -33,7 +33,7 @@ fn work() -> Result<(), Box<dyn std::error::Error>> {
     let t = rov_paper::report::lmpc_vs_dnn(&dnn, cli.sets, &cli.output.out)?;
     print!(
         "{}",
-        std::fs::read_to_string(cli.output.out.join("lmpc_vs_dnn/timing.csv"))?
+        rov_paper::report::read_text(&cli.output.out.join("lmpc_vs_dnn/timing.csv"))?
     );
     println!("RMS difference per channel: {:?}", t.rms_difference);
     Ok(())

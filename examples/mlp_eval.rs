@@ -11,15 +11,22 @@
 //! F32 or F64. Hidden layers use ReLU, the last layer is linear. Each stdin line holds one
 //! input row (comma-separated, no header); each stdout line holds the outputs, printed with
 //! the shortest representation that round-trips the f64 exactly. Output is all or nothing:
-//! on a bad line the program prints the error and no rows, and exits with status 1.
+//! on a bad line the program prints the error and no rows, and exits with status 1. A line
+//! over 1 MiB or more than 10^7 rows are refused the same way (an endless stream does not
+//! exhaust memory).
 
 #[path = "support/cli.rs"]
 mod cli;
 
 use clap::Parser;
 use nn_infer::{Activation, Mlp};
-use std::io::{BufRead, Write};
+use std::io::Write;
 use std::process::ExitCode;
+
+/// The longest input line read (1 MiB: tens of thousands of inputs).
+const MAX_LINE_BYTES: u64 = 1 << 20;
+/// The most input rows evaluated in one call.
+const MAX_ROWS: usize = 10_000_000;
 
 /// Evaluate a PyTorch safetensors network on CSV rows read from stdin.
 #[derive(Parser)]
@@ -42,8 +49,24 @@ fn run() -> Result<(), String> {
     // All or nothing: the rows are collected and printed only when every line evaluated,
     // so a failure at line 1000 does not leave 999 rows on stdout that look like a result.
     let mut out = String::new();
-    for (n, line) in stdin.lock().lines().enumerate() {
-        let line = line.map_err(|e| format!("stdin: {e}"))?;
+    // Bounded input: a line longer than MAX_LINE_BYTES (an endless line) and more than
+    // MAX_ROWS rows (an endless stream, whose rows would be held for the all-or-nothing
+    // output) are refused instead of growing memory until it runs out.
+    let mut reader = stdin.lock();
+    let mut line = String::new();
+    for n in 0.. {
+        line.clear();
+        let more =
+            control_core::files::read_line_bounded(&mut reader, &mut line, MAX_LINE_BYTES, "stdin")
+                .map_err(|e| format!("line {}: {e}", n + 1))?;
+        if !more {
+            break;
+        }
+        if n >= MAX_ROWS {
+            return Err(format!(
+                "more than {MAX_ROWS} input rows: split the input (the output is all or nothing and is held until the end)"
+            ));
+        }
         if line.trim().is_empty() {
             continue;
         }

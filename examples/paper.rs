@@ -130,7 +130,7 @@ fn work() -> Result<(), Box<dyn std::error::Error>> {
     let timing = lmpc_vs_dnn(&dnn, 20, out)?;
     stages.inc();
     // Figs. 4, 5: the loss history written above.
-    let losses = std::fs::read_to_string(out.join("dnn_training/loss.csv"))
+    let losses = rov_paper::report::read_text(&out.join("dnn_training/loss.csv"))
         .ok()
         .map(|csv| {
             // Last epoch per m.

@@ -33,7 +33,7 @@ fn work() -> Result<(), Box<dyn std::error::Error>> {
     rov_paper::report::threshold_sweep(&dnn, &sigmas, &cli.output.out)?;
     print!(
         "{}",
-        std::fs::read_to_string(cli.output.out.join("threshold_sweep/sweep.csv"))?
+        rov_paper::report::read_text(&cli.output.out.join("threshold_sweep/sweep.csv"))?
     );
     Ok(())
 }

@@ -51,7 +51,7 @@ impl FolderLock {
                     return Ok(Self { path });
                 }
                 Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
-                    let holder = std::fs::read_to_string(&path)
+                    let holder = control_core::files::read_text_bounded(&path, 64)
                         .ok()
                         .and_then(|t| t.trim().parse::<u32>().ok());
                     // Where /proc exists (Linux) a dead holder is detected; elsewhere the

@@ -25,6 +25,8 @@
 //! - [`Policy`]: observation + reference -> output, the controller boundary.
 //! - [`Polytope`]: { z : H z <= h } with containment, margin and radial scaling.
 //! - [`rng::SplitMix64`]: a tiny seeded generator for reproducible sampling and noise.
+//! - [`files`] (with `std`): input files read with a size limit, regular files only (no
+//!   FIFO or device can hang a reader), and lines from streams with a length limit.
 //! - [`Error`]: one error type for model evaluation, shared by all crates that wrap it.
 //! - [`avx2_fma`] and [`kernels`]: the run-time choice of the AVX2 builds of the hot loops
 //!   (bit-identical to the portable code) and the small products inlined into them;
@@ -66,6 +68,9 @@ extern crate alloc;
 mod dof;
 mod dynamics;
 mod error;
+#[cfg(feature = "std")]
+#[cfg_attr(docsrs, doc(cfg(feature = "std")))]
+pub mod files;
 pub mod kernels;
 mod policy;
 mod polytope;

@@ -110,19 +110,27 @@ pub fn parse_toml<T: serde::de::DeserializeOwned>(text: &str) -> Result<T, Confi
     })
 }
 
+/// The largest vehicle or settings file read (1 MiB; the shipped ones are under 4 kB).
+pub const MAX_FILE_BYTES: u64 = 1 << 20;
+
+/// A vehicle or settings file's text: a regular file (a FIFO or a device is refused before
+/// it is opened, so nothing blocks), at most [`MAX_FILE_BYTES`], UTF-8.
+fn read_file(path: &std::path::Path) -> Result<String, ConfigError> {
+    control_core::files::read_text_bounded(path, MAX_FILE_BYTES).map_err(|e| ConfigError::Io {
+        path: path.display().to_string(),
+        message: e.problem(),
+    })
+}
+
 /// Reads and parses a TOML file (see [`parse_toml`]).
 ///
 /// # Errors
-/// [`ConfigError::Io`], then those of [`parse_toml`].
+/// [`ConfigError::Io`] (also for a path that is not a regular file, or a file over
+/// [`MAX_FILE_BYTES`]), then those of [`parse_toml`].
 pub fn load_toml<T: serde::de::DeserializeOwned>(
     path: impl AsRef<std::path::Path>,
 ) -> Result<T, ConfigError> {
-    let path = path.as_ref();
-    let text = std::fs::read_to_string(path).map_err(|e| ConfigError::Io {
-        path: path.display().to_string(),
-        message: e.to_string(),
-    })?;
-    parse_toml(&text)
+    parse_toml(&read_file(path.as_ref())?)
 }
 
 /// A fixed-size vector from a file's list, checking its length and finiteness.
@@ -540,14 +548,10 @@ impl VehicleFile {
     /// Reads a vehicle file from disk.
     ///
     /// # Errors
-    /// [`ConfigError::Io`], then those of [`VehicleFile::from_toml`].
+    /// [`ConfigError::Io`] (also for a path that is not a regular file, or a file over
+    /// [`MAX_FILE_BYTES`]), then those of [`VehicleFile::from_toml`].
     pub fn load(path: impl AsRef<std::path::Path>) -> Result<Self, ConfigError> {
-        let path = path.as_ref();
-        let text = std::fs::read_to_string(path).map_err(|e| ConfigError::Io {
-            path: path.display().to_string(),
-            message: e.to_string(),
-        })?;
-        Self::from_toml(&text)
+        Self::from_toml(&read_file(path.as_ref())?)
     }
 
     /// Serialises the file (the inverse of [`VehicleFile::from_toml`]).

@@ -616,3 +616,39 @@ fn a_mission_can_ask_for_its_disturbance_per_substep() {
     .unwrap();
     assert_eq!(count.0, 4);
 }
+
+#[cfg(unix)]
+#[test]
+fn vehicle_and_settings_paths_that_would_block_never_end_or_are_huge_are_refused() {
+    use dual_loop::config::{ConfigError, MAX_FILE_BYTES, VehicleFile, load_toml};
+    let dir = std::env::temp_dir().join(format!("dual-loop-paths-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let fifo = dir.join("vehicle.toml");
+    let made = std::process::Command::new("mkfifo")
+        .arg(&fifo)
+        .status()
+        .is_ok_and(|s| s.success());
+    let mut paths = vec![(std::path::PathBuf::from("/dev/zero"), "a character device")];
+    if made {
+        paths.push((fifo.clone(), "a FIFO"));
+    }
+    for (p, kind) in &paths {
+        for e in [
+            VehicleFile::load(p).unwrap_err(),
+            load_toml::<dual_loop::config::ControllerSettings>(p).unwrap_err(),
+        ] {
+            assert!(matches!(e, ConfigError::Io { .. }), "{e}");
+            assert!(e.to_string().contains(kind), "{e}");
+        }
+    }
+    // A file one byte over the limit: refused from its size, not parsed.
+    let big = dir.join("big.toml");
+    let mut text = String::from("# padding\n");
+    while text.len() as u64 <= MAX_FILE_BYTES {
+        text.push_str("# ................................................................\n");
+    }
+    std::fs::write(&big, &text).unwrap();
+    let e = VehicleFile::load(&big).unwrap_err().to_string();
+    assert!(e.contains("larger than the limit of 1048576 bytes"), "{e}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}

@@ -11,6 +11,11 @@ pub const JSON_FORMAT: &str = "rov-control-mlp";
 /// Current JSON format version.
 pub const JSON_VERSION: u32 = 1;
 
+/// The largest weight file read (2 GiB): above one layer of [`crate::MAX_LAYER_WEIGHTS`] in
+/// F64 safetensors; a larger path, or one that is not a regular file (a FIFO, a device), is
+/// refused before it is read.
+pub const MAX_WEIGHT_FILE_BYTES: u64 = 1 << 31;
+
 /// One layer in the JSON format.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -186,11 +191,12 @@ impl Mlp {
     /// Reads a JSON weight file.
     ///
     /// # Errors
-    /// [`Error::Format`] when the file cannot be read, then as [`Mlp::from_json`].
+    /// [`Error::Format`] when the file cannot be read (also for a path that is not a regular
+    /// file, or a file over [`MAX_WEIGHT_FILE_BYTES`]), then as [`Mlp::from_json`].
     pub fn load_json(path: impl AsRef<Path>) -> Result<Self, Error> {
         let p = path.as_ref();
-        let text = std::fs::read_to_string(p)
-            .map_err(|e| Error::Format(format!("{}: {e}", p.display())))?;
+        let text = control_core::files::read_text_bounded(p, MAX_WEIGHT_FILE_BYTES)
+            .map_err(|e| Error::Format(e.to_string()))?;
         Self::from_json(&text)
     }
 
@@ -347,7 +353,8 @@ impl Mlp {
     /// Reads a safetensors file from disk; see [`Mlp::from_safetensors`].
     ///
     /// # Errors
-    /// [`Error::Format`] when the file cannot be read, then as [`Mlp::from_safetensors`].
+    /// [`Error::Format`] when the file cannot be read (also for a path that is not a regular
+    /// file, or a file over [`MAX_WEIGHT_FILE_BYTES`]), then as [`Mlp::from_safetensors`].
     pub fn load_safetensors(
         path: impl AsRef<Path>,
         prefix: &str,
@@ -355,7 +362,8 @@ impl Mlp {
         output: Activation,
     ) -> Result<Self, Error> {
         let p = path.as_ref();
-        let bytes = std::fs::read(p).map_err(|e| Error::Format(format!("{}: {e}", p.display())))?;
+        let bytes = control_core::files::read_bounded(p, MAX_WEIGHT_FILE_BYTES)
+            .map_err(|e| Error::Format(e.to_string()))?;
         Self::from_safetensors(&bytes, prefix, hidden, output)
     }
 

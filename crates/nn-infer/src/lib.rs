@@ -59,5 +59,5 @@ pub mod train;
 
 pub use error::Error;
 #[cfg(feature = "std")]
-pub use io::{JSON_FORMAT, JSON_VERSION, LayerFile, MlpFile};
+pub use io::{JSON_FORMAT, JSON_VERSION, LayerFile, MAX_WEIGHT_FILE_BYTES, MlpFile};
 pub use mlp::{Activation, Affine, Bounds, Dense, MAX_LAYER_WEIGHTS, MAX_SCALE, MIN_SCALE, Mlp};

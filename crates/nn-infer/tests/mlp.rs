@@ -412,3 +412,37 @@ fn save_json_is_atomic_and_round_trips() {
     assert!(err.to_string().contains("no/such/dir"), "{err}");
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[cfg(unix)]
+#[test]
+fn weight_paths_that_would_block_or_never_end_are_refused() {
+    use nn_infer::{Activation, Mlp};
+    // /dev/zero never ends; a FIFO without a writer blocks on open: both refused from the
+    // path's type before anything is read.
+    for load in [
+        |p: &std::path::Path| Mlp::load_json(p).map(|_| ()),
+        |p: &std::path::Path| {
+            Mlp::load_safetensors(p, "", Activation::Relu, Activation::Identity).map(|_| ())
+        },
+    ] {
+        let e = load(std::path::Path::new("/dev/zero"))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("not a regular file (a character device)"), "{e}");
+        let dir = std::env::temp_dir().join(format!("nn-infer-fifo-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let fifo = dir.join("w.json");
+        let _ = std::fs::remove_file(&fifo);
+        if std::process::Command::new("mkfifo")
+            .arg(&fifo)
+            .status()
+            .is_ok_and(|s| s.success())
+        {
+            let e = load(&fifo).unwrap_err().to_string();
+            assert!(e.contains("a FIFO"), "{e}");
+        }
+        let e = load(&dir).unwrap_err().to_string();
+        assert!(e.contains("a directory"), "{e}");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}

@@ -47,16 +47,24 @@ fn err<E: std::fmt::Display>(path: &Path) -> impl Fn(E) -> PaperError + '_ {
     move |e| PaperError::Setup(format!("figure {}: {e}", path.display()))
 }
 
+/// The largest value a log axis shows.
+const BIG_LOG: f64 = 1e300;
+
 fn range(values: impl Iterator<Item = f64>) -> (f64, f64) {
     let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
-    for v in values.filter(|v| v.is_finite()) {
+    // Values are clamped to +-1e300 so that the span and the pad stay finite, and the pad
+    // is relative to the values' size so that a constant 1e12 still gets a range (an empty
+    // or infinite axis range makes the plotting library's tick search run forever).
+    const BIG: f64 = 1e300;
+    for v in values.filter(|v| v.is_finite()).map(|v| v.clamp(-BIG, BIG)) {
         lo = lo.min(v);
         hi = hi.max(v);
     }
     if !lo.is_finite() {
         return (0.0, 1.0);
     }
-    let pad = ((hi - lo) * 0.05).max(1e-9);
+    let scale = lo.abs().max(hi.abs()).max(1.0);
+    let pad = ((hi - lo) * 0.05).max(scale * 1e-9);
     (lo - pad, hi + pad)
 }
 
@@ -133,17 +141,23 @@ where
             .flat_map(|l| l.points.iter().map(|p| p.1))
             .filter(|v| *v > 0.0)
             .fold(f64::INFINITY, f64::min);
+        // A finite range of at most 30 decades, never subnormal at the bottom: a subnormal
+        // bottom (a loss of 5e-324 in a loss file) or an infinite top made the log axis's
+        // tick search loop forever. Points outside are drawn on the range's edges.
         y0 = if pos_min.is_finite() {
-            pos_min * 0.8
+            pos_min.min(BIG_LOG) * 0.8
         } else {
             1e-6
         };
+        let top = y1.clamp(f64::MIN_POSITIVE, BIG_LOG);
+        y0 = y0.max(top * 1e-30).max(1e-300);
+        let y_top = top.max(y0 * 10.0);
         let mut chart = ChartBuilder::on(&root)
             .caption(title, ("sans-serif", 22))
             .margin(12)
             .x_label_area_size(40)
             .y_label_area_size(70)
-            .build_cartesian_2d(x0..x1, (y0..y1.max(y0 * 10.0)).log_scale())
+            .build_cartesian_2d(x0..x1, (y0..y_top).log_scale())
             .map_err(err(path))?;
         chart
             .configure_mesh()
@@ -155,7 +169,11 @@ where
             let c = l.color;
             chart
                 .draw_series(LineSeries::new(
-                    l.points.iter().copied().filter(|p| p.1 > 0.0),
+                    l.points
+                        .iter()
+                        .copied()
+                        .filter(|p| p.0.is_finite() && p.1 > 0.0 && p.1.is_finite())
+                        .map(|p| (p.0.clamp(x0, x1), p.1.clamp(y0, y_top))),
                     c.stroke_width(2),
                 ))
                 .map_err(err(path))?
@@ -188,7 +206,7 @@ where
         for h in hlines {
             chart
                 .draw_series(DashedLineSeries::new(
-                    vec![(x0, *h), (x1, *h)],
+                    vec![(x0, h.clamp(y0, y1)), (x1, h.clamp(y0, y1))],
                     8,
                     6,
                     BLACK.stroke_width(1),
@@ -198,7 +216,15 @@ where
         for l in lines {
             let c = l.color;
             chart
-                .draw_series(LineSeries::new(l.points.iter().copied(), c.stroke_width(2)))
+                .draw_series(LineSeries::new(
+                    // Inside the axes' range (which stops at +-1e300): a point at f64::MAX
+                    // would overflow the backend's pixel coordinates.
+                    l.points
+                        .iter()
+                        .filter(|p| p.0.is_finite() && p.1.is_finite())
+                        .map(|p| (p.0.clamp(x0, x1), p.1.clamp(y0, y1))),
+                    c.stroke_width(2),
+                ))
                 .map_err(err(path))?
                 .label(l.name.clone())
                 .legend(move |(x, y)| {
@@ -287,7 +313,9 @@ where
         let c = *c;
         chart
             .draw_series(LineSeries::new(
-                pts.iter().map(|p| (p.0, p.2, p.1)),
+                pts.iter()
+                    .filter(|p| p.0.is_finite() && p.1.is_finite() && p.2.is_finite())
+                    .map(|p| (p.0.clamp(x0, x1), p.2.clamp(z0, z1), p.1.clamp(y0, y1))),
                 c.stroke_width(2),
             ))
             .map_err(err(path))?
@@ -342,6 +370,54 @@ mod atomic_tests {
             .collect();
         names.sort();
         assert_eq!(names, ["fig.png", "fig.svg"]);
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn extreme_values_draw_instead_of_looping_or_overflowing() {
+        // Each of these once hung the log axis's tick search (a subnormal or infinite
+        // range) or overflowed the backend's pixel coordinates (a point at f64::MAX).
+        let dir = std::env::temp_dir().join(format!("rov-paper-extreme-{}", std::process::id()));
+        std::fs::create_dir_all(dir.join("dnn_training")).unwrap();
+        for v in ["5e-324", "1e-310", "1e-300", "1e300", "1.7e308", "0"] {
+            std::fs::write(
+                dir.join("dnn_training/loss.csv"),
+                format!("m,epoch,train_loss,test_loss\n10,1,{v},0.5\n10,2,0.1,0.2\n"),
+            )
+            .unwrap();
+            crate::report::loss_figures(&dir).unwrap();
+            assert!(
+                std::fs::read_to_string(dir.join("dnn_training/fig04_train_loss.svg"))
+                    .unwrap()
+                    .starts_with("<svg")
+            );
+        }
+        let sets = [
+            vec![(0.0, 1e300), (1.0, -1e300)],
+            vec![(0.0, 1e12), (1.0, 1e12)],
+            vec![(1e15, 1.0), (1e15, 1.0 + 1e-12)],
+            vec![(0.0, 5e-324), (1.0, -5e-324)],
+            vec![(f64::MAX, f64::MIN), (f64::MIN, f64::MAX)],
+            vec![(0.0, f64::NAN), (1.0, f64::INFINITY), (2.0, 1.0)],
+        ];
+        for pts in sets {
+            for log in [false, true] {
+                let line = Line {
+                    name: "a".into(),
+                    color: RGBColor(0, 0, 0),
+                    points: pts.clone(),
+                };
+                line_chart(&dir.join("x.svg"), "t", "x", "y", &[line], &[f64::MAX], log)
+                    .unwrap_or_else(|e| panic!("{pts:?} (log {log}): {e}"));
+            }
+            let l3: Line3 = (
+                "a".into(),
+                pts.iter().map(|p| (p.0, p.1, -p.1)).collect(),
+                RGBColor(0, 0, 0),
+            );
+            trajectory_3d(&dir.join("y.svg"), "t", &[l3])
+                .unwrap_or_else(|e| panic!("{pts:?} (3-D): {e}"));
+        }
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }

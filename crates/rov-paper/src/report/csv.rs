@@ -77,6 +77,20 @@ pub fn trace_csv<const NX: usize, const NU: usize>(
     s
 }
 
+/// The largest output file read back (256 MiB; the largest the paper run writes is a few
+/// MB).
+pub const MAX_READ_BYTES: u64 = 256 << 20;
+
+/// Reads back a text file of a run's output folder: a regular file (a FIFO or device put
+/// in its place is refused before it is opened), at most [`MAX_READ_BYTES`], UTF-8.
+///
+/// # Errors
+/// [`PaperError::Setup`] naming the path and the cause.
+pub fn read_text(path: &Path) -> Result<String, PaperError> {
+    control_core::files::read_text_bounded(path, MAX_READ_BYTES)
+        .map_err(|e| PaperError::Setup(e.to_string()))
+}
+
 /// Writes `text` to `dir/name` atomically, creating `dir`: the text goes to a temporary
 /// file beside the target, which is then renamed over it, so a reader (or a run that is
 /// killed half-way) never sees a half-written file.

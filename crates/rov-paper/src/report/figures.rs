@@ -292,8 +292,7 @@ fn printable(s: &str) -> String {
 /// A missing or malformed loss file ([`parse_loss_csv`]), drawing errors.
 pub fn loss_figures(out: &Path) -> Result<(), PaperError> {
     let path = out.join("dnn_training/loss.csv");
-    let text = std::fs::read_to_string(&path)
-        .map_err(|e| PaperError::Setup(format!("{}: {e}", path.display())))?;
+    let text = crate::report::read_text(&path)?;
     let curves =
         parse_loss_csv(&text).map_err(|e| PaperError::Setup(format!("{}: {e}", path.display())))?;
     let colors = [
