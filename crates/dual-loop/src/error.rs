@@ -87,6 +87,18 @@ pub enum Error {
         /// The design's `sample_time`, s.
         design_ts: f64,
     },
+    /// A mission whose reference cannot be formed at some sample: a non-finite pose or
+    /// rate, or a pose where the vehicle's kinematics J(eta_d) fails or is singular (so
+    /// that the desired body velocity J(eta_d)^-1 eta_d_dot does not exist).
+    #[error("mission `{mission}`, reference at sample {sample}: {reason}")]
+    Reference {
+        /// The mission's name.
+        mission: String,
+        /// The first sample whose reference cannot be formed.
+        sample: usize,
+        /// Why.
+        reason: String,
+    },
     /// A design-time check found settings under which a layer cannot work for this
     /// vehicle (names the setting and the numbers).
     #[error("dual-loop setting `{field}`: {reason}")]

@@ -481,3 +481,136 @@ fn the_dnn_outer_loop_is_held_to_the_increment_and_velocity_limits() {
         }
     }
 }
+
+/// The vessel with a kinematics that breaks past a heading of 1 rad: singular (a zero yaw
+/// row) or failing, to stand for a user's vehicle whose J(eta) has a singular pose.
+#[derive(Clone)]
+struct BrokenKinematics {
+    ship: Vessel,
+    fail: bool,
+}
+
+impl FossenModel<3> for BrokenKinematics {
+    fn dofs(&self) -> DofSet<3> {
+        self.ship.dofs()
+    }
+    fn mass(&self) -> &nalgebra::Matrix3<f64> {
+        self.ship.mass()
+    }
+    fn mass_inverse(&self) -> &nalgebra::Matrix3<f64> {
+        self.ship.mass_inverse()
+    }
+    fn coriolis_rigid(&self, nu: &nalgebra::Vector3<f64>) -> nalgebra::Matrix3<f64> {
+        self.ship.coriolis_rigid(nu)
+    }
+    fn coriolis_added(&self, nu: &nalgebra::Vector3<f64>) -> nalgebra::Matrix3<f64> {
+        self.ship.coriolis_added(nu)
+    }
+    fn damping(&self, nu: &nalgebra::Vector3<f64>) -> nalgebra::Matrix3<f64> {
+        self.ship.damping(nu)
+    }
+    fn restoring(&self, eta: &nalgebra::Vector3<f64>) -> nalgebra::Vector3<f64> {
+        self.ship.restoring(eta)
+    }
+    fn kinematics(
+        &self,
+        eta: &nalgebra::Vector3<f64>,
+    ) -> Result<nalgebra::Matrix3<f64>, control_core::Error> {
+        let mut j = self.ship.kinematics(eta)?;
+        if eta[2] > 1.0 {
+            if self.fail {
+                return Err(control_core::Error::OutOfDomain {
+                    what: "test heading",
+                    value: eta[2],
+                    reason: "this vehicle's kinematics stop at 1 rad",
+                });
+            }
+            j.row_mut(2).fill(0.0);
+        }
+        Ok(j)
+    }
+}
+
+#[test]
+fn a_reference_that_does_not_exist_is_refused_before_the_run_naming_the_sample() {
+    // Before: J(eta_d)^-1 fell back to the identity without a word (a singular or failing
+    // J), and a path's NaN reached the controllers.
+    for fail in [false, true] {
+        let v = BrokenKinematics {
+            ship: Vessel::cybership2(),
+            fail,
+        };
+        let settings = DualLoopSettings::for_vehicle(&v, &Vessel::layout(), 0.5).unwrap();
+        let design = DualLoopDesign::new(v.clone(), Vessel::layout(), settings).unwrap();
+        let mission = dp_box(v.clone(), 2.0, 0.0);
+        // The first sample whose heading passes 1 rad (the second corner's turn).
+        let first = (0..mission.sample_count())
+            .find(|&k| mission.desired_pose(k)[2] > 1.0)
+            .unwrap();
+        assert!(
+            mission
+                .desired_body_velocity(first)
+                .iter()
+                .all(|x| x.is_nan())
+        );
+        match design.run(&mission, &mut design.enmpc_loop(Outer::Lmpc).unwrap()) {
+            Err(Error::Reference {
+                mission: name,
+                sample,
+                reason,
+            }) => {
+                assert_eq!(name, "dp-box");
+                assert_eq!(sample, first);
+                let expect = if fail {
+                    "kinematics J(eta_d) failed"
+                } else {
+                    "singular"
+                };
+                assert!(reason.contains(expect), "{reason}");
+            }
+            other => panic!(
+                "expected Error::Reference, got {:?}",
+                other.map(|r| r.to_string())
+            ),
+        }
+    }
+    // A path that returns NaN from t = 10 s on.
+    struct Broken;
+    impl dual_loop::Path for Broken {
+        fn position(&self, t: f64) -> [f64; 3] {
+            if t >= 10.0 {
+                [f64::NAN, 0.0, 0.0]
+            } else {
+                [0.1 * t, 0.0, 0.0]
+            }
+        }
+        fn velocity(&self, _t: f64) -> [f64; 3] {
+            [0.1, 0.0, 0.0]
+        }
+    }
+    let ship = Vessel::cybership2();
+    let settings = DualLoopSettings::for_vehicle(&ship, &Vessel::layout(), 0.5).unwrap();
+    let design = DualLoopDesign::new(ship.clone(), Vessel::layout(), settings).unwrap();
+    let m = dual_loop::PathMission::new(
+        "nan-path",
+        ship,
+        Broken,
+        SVector::zeros(),
+        OceanCurrent::None,
+        0.5,
+        60,
+    );
+    match design.run(&m, &mut design.enmpc_loop(Outer::Lmpc).unwrap()) {
+        Err(Error::Reference { sample, reason, .. }) => {
+            assert_eq!(sample, 20);
+            assert!(
+                reason.contains("desired pose component 0 is NaN"),
+                "{reason}"
+            );
+        }
+        other => panic!(
+            "expected Error::Reference, got {:?}",
+            other.map(|r| r.to_string())
+        ),
+    }
+}

@@ -171,14 +171,17 @@ pub trait FossenModel<const N: usize> {
         linear_coriolis_jacobian(|v| self.coriolis_added(v), nu_r)
     }
 
-    /// d(D(nu_r) nu_r)/dnu_r. Default: central finite differences.
+    /// d(D(nu_r) nu_r)/dnu_r. Default: central finite differences; where the damping is not
+    /// finite around nu_r the result is all NaN (never a stand-in matrix), which the
+    /// plant's linearisation refuses with [`CoreError::NonFinite`].
     fn damping_jacobian(&self, nu_r: &SVector<f64, N>) -> SMatrix<f64, N, N> {
-        fd_jacobian(|v| Ok(self.damping(v) * v), nu_r).unwrap_or_else(|_| self.damping(nu_r))
+        fd_jacobian(|v| Ok(self.damping(v) * v), nu_r).unwrap_or_else(|_| SMatrix::repeat(f64::NAN))
     }
 
-    /// dg/deta. Default: central finite differences.
+    /// dg/deta. Default: central finite differences; all NaN where g is not finite around
+    /// eta (see [`FossenModel::damping_jacobian`]).
     fn restoring_jacobian(&self, eta: &SVector<f64, N>) -> SMatrix<f64, N, N> {
-        fd_jacobian(|e| Ok(self.restoring(e)), eta).unwrap_or_else(|_| SMatrix::zeros())
+        fd_jacobian(|e| Ok(self.restoring(e)), eta).unwrap_or_else(|_| SMatrix::repeat(f64::NAN))
     }
 
     /// d(J(eta) nu)/deta at fixed nu. Default: central finite differences.

@@ -149,6 +149,10 @@ impl<V: FossenModel<N>, const N: usize, const NX: usize> ContinuousJacobian<NX, 
                 b[(N + r, c)] = minv[(r, c)];
             }
         }
+        // A Jacobian the model could not form (its defaults return NaN rather than a
+        // stand-in) is an error here, not a silently wrong linearisation.
+        control_core::check_finite("plant linearisation A", a.as_slice())?;
+        control_core::check_finite("plant linearisation B", b.as_slice())?;
         Ok(Linearization { value, a, b })
     }
 }

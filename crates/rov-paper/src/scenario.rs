@@ -223,6 +223,9 @@ impl Mission<5> for Scenario {
     fn desired_body_velocity(&self, k: usize) -> Vector5<f64> {
         self.body_velocity(k)
     }
+    fn reference_at(&self, k: usize) -> Result<(Vector5<f64>, Vector5<f64>), String> {
+        self.reference.reference_at(k)
+    }
     fn disturbance_per_substep(&self) -> bool {
         matches!(
             self.disturbance,

@@ -275,8 +275,14 @@ where
 
     /// Refuses a mission this design cannot run as given.
     ///
+    /// Every sample's reference that a run uses (the samples and the controllers' preview
+    /// beyond the last) is formed once ([`Mission::reference_at`]): a path that returns a
+    /// NaN, or a pose at which the vehicle's J(eta_d) fails or is singular, is refused
+    /// here with the sample and the cause instead of reaching the controllers.
+    ///
     /// # Errors
-    /// [`Error::SampleTimeMismatch`] when the mission's sample time is not the design's.
+    /// [`Error::SampleTimeMismatch`] when the mission's sample time is not the design's;
+    /// [`Error::Reference`] for the first sample whose reference cannot be formed.
     pub fn check_mission<Mi: Mission<N>>(&self, mission: &Mi) -> Result<(), Error> {
         let (m, d) = (mission.sample_time(), self.settings.sample_time);
         if (m - d).abs() > 1e-9 * d {
@@ -285,6 +291,14 @@ where
                 mission_ts: m,
                 design_ts: d,
             });
+        }
+        let preview = self.settings.outer_horizon.max(self.settings.inner_horizon) + 1;
+        for k in 0..mission.sample_count().saturating_add(preview) {
+            mission.reference_at(k).map_err(|reason| Error::Reference {
+                mission: mission.name().to_string(),
+                sample: k,
+                reason,
+            })?;
         }
         Ok(())
     }

@@ -1,7 +1,7 @@
 //! Missions: what a tracking run needs to know about its task, and reference paths.
 
 use control_core::DofSet;
-use nalgebra::{SMatrix, SVector};
+use nalgebra::SVector;
 use rov_model::{FossenModel, OceanCurrent};
 
 /// What a tracking run needs to know about its task: the plant's vehicle and current, the
@@ -27,8 +27,22 @@ pub trait Mission<const N: usize> {
     /// Desired pose at sample k (earth frame, yaw unwrapped). Called beyond
     /// `sample_count` for the controllers' preview.
     fn desired_pose(&self, k: usize) -> SVector<f64, N>;
-    /// Desired body velocity at sample k, J(eta_d)^-1 eta_d_dot.
+    /// Desired body velocity at sample k, J(eta_d)^-1 eta_d_dot. Where it does not exist
+    /// (J(eta_d) fails or is singular) the provided missions return NaN here and say why
+    /// in [`Mission::reference_at`].
     fn desired_body_velocity(&self, k: usize) -> SVector<f64, N>;
+    /// The desired pose and body velocity at sample k, or why they cannot be formed
+    /// ([`crate::DualLoopDesign::check_mission`] asks this of every sample a run and its
+    /// previews use, so a run never starts on a reference that does not exist). Provided:
+    /// the two methods above, refused when either is not finite; override it to give the
+    /// cause.
+    ///
+    /// # Errors
+    /// A message saying why (the caller adds the mission and the sample).
+    fn reference_at(&self, k: usize) -> Result<(SVector<f64, N>, SVector<f64, N>), String> {
+        let (eta, nu) = (self.desired_pose(k), self.desired_body_velocity(k));
+        finite_reference(eta, nu)
+    }
     /// Whether the input disturbance is redrawn at every plant sub-step rather than once
     /// per sample ([`crate::ClosedLoop::with_disturbance_per_substep`]). Default: per sample.
     fn disturbance_per_substep(&self) -> bool {
@@ -538,6 +552,12 @@ impl<V: FossenModel<N> + Clone, P: Path, const N: usize> Mission<N> for PathMiss
     fn desired_body_velocity(&self, k: usize) -> SVector<f64, N> {
         body_velocity(&self.vehicle, &self.desired_pose(k), &self.pose_rate(k))
     }
+    fn reference_at(&self, k: usize) -> Result<(SVector<f64, N>, SVector<f64, N>), String> {
+        let (eta, rate) = (self.desired_pose(k), self.pose_rate(k));
+        finite_reference(eta, rate).map_err(|e| format!("{e} (from the path)"))?;
+        let nu = try_body_velocity(&self.vehicle, &eta, &rate)?;
+        finite_reference(eta, nu)
+    }
 }
 
 /// The pose (or pose rate) of a vehicle with `dofs` at NED position `p` and heading `psi`
@@ -551,16 +571,45 @@ fn pose_of<const N: usize>(dofs: &DofSet<N>, p: [f64; 3], psi: f64) -> SVector<f
     eta
 }
 
-/// The body velocity J(eta)^-1 eta_dot of a reference pose and its rate.
+/// A reference pose and body velocity, refused when either is not finite.
+fn finite_reference<const N: usize>(
+    eta: SVector<f64, N>,
+    nu: SVector<f64, N>,
+) -> Result<(SVector<f64, N>, SVector<f64, N>), String> {
+    if let Some(i) = eta.iter().position(|v| !v.is_finite()) {
+        return Err(format!("desired pose component {i} is {}", eta[i]));
+    }
+    if let Some(i) = nu.iter().position(|v| !v.is_finite()) {
+        return Err(format!("desired body velocity component {i} is {}", nu[i]));
+    }
+    Ok((eta, nu))
+}
+
+/// The body velocity J(eta)^-1 eta_dot of a reference pose and its rate, or why it does
+/// not exist.
+fn try_body_velocity<V: FossenModel<N>, const N: usize>(
+    vehicle: &V,
+    eta: &SVector<f64, N>,
+    eta_dot: &SVector<f64, N>,
+) -> Result<SVector<f64, N>, String> {
+    let j = vehicle
+        .kinematics(eta)
+        .map_err(|e| format!("the kinematics J(eta_d) failed: {e}"))?;
+    let inv = j
+        .try_inverse()
+        .ok_or_else(|| "J(eta_d) is singular: no body velocity gives eta_d_dot".to_string())?;
+    Ok(inv * eta_dot)
+}
+
+/// [`try_body_velocity`], NaN where it does not exist (never a stand-in such as the
+/// identity: [`Mission::reference_at`] gives the cause, and a NaN reaches no controller
+/// unnoticed).
 fn body_velocity<V: FossenModel<N>, const N: usize>(
     vehicle: &V,
     eta: &SVector<f64, N>,
     eta_dot: &SVector<f64, N>,
 ) -> SVector<f64, N> {
-    let j = vehicle
-        .kinematics(eta)
-        .unwrap_or_else(|_| SMatrix::identity());
-    j.try_inverse().unwrap_or_else(SMatrix::identity) * eta_dot
+    try_body_velocity(vehicle, eta, eta_dot).unwrap_or_else(|_| SVector::repeat(f64::NAN))
 }
 
 /// Random helix missions for the DNN's training data ("random and typical trajectories",
@@ -875,5 +924,13 @@ impl<V: FossenModel<N> + Clone, const N: usize> Mission<N> for StationKeeping<V,
             &pose_of(&dofs, p, psi),
             &pose_of(&dofs, v, r),
         )
+    }
+    fn reference_at(&self, k: usize) -> Result<(SVector<f64, N>, SVector<f64, N>), String> {
+        let dofs = self.vehicle.dofs();
+        let (p, psi, v, r) = self.at(k as f64 * self.ts);
+        let (eta, rate) = (pose_of(&dofs, p, psi), pose_of(&dofs, v, r));
+        finite_reference(eta, rate).map_err(|e| format!("{e} (from the set points)"))?;
+        let nu = try_body_velocity(&self.vehicle, &eta, &rate)?;
+        finite_reference(eta, nu)
     }
 }
