@@ -79,6 +79,104 @@ impl FolderLock {
         }
         Err(format!("{}: could not take the folder lock", path.display()).into())
     }
+
+    /// Takes the lock on `dir` and refuses when a live run holds a folder nested with it:
+    /// an ancestor (the paper run into `out/` while `tracking` writes `out/tracking`) or a
+    /// descendant up to two levels down. The own lock is taken first and dropped on a
+    /// conflict, so two runs starting together cannot both go ahead.
+    ///
+    /// # Errors
+    /// As [`FolderLock::take`], and a live run on a nested folder.
+    pub fn take_nested(dir: &std::path::Path) -> Result<Self, Box<dyn std::error::Error>> {
+        let lock = Self::take(dir)?;
+        let me = std::process::id();
+        let here = std::fs::canonicalize(dir)?;
+        let mut nested: Vec<PathBuf> = here.ancestors().skip(1).map(PathBuf::from).collect();
+        descendants(&here, 2, &mut nested);
+        for other in nested {
+            if let Some(pid) = live_holder(&other.join(".lock")).filter(|p| *p != me) {
+                // `lock` is dropped on return: its file is removed.
+                return Err(format!(
+                    "{}: another run (process {pid}) is writing to {}, which holds or lies \
+                     inside this folder; wait for it or use another --out",
+                    dir.display(),
+                    other.display()
+                )
+                .into());
+            }
+        }
+        Ok(lock)
+    }
+}
+
+/// The process holding the lock file `path`, if it is alive (where /proc tells; elsewhere
+/// a lock with a pid is taken as alive).
+fn live_holder(path: &std::path::Path) -> Option<u32> {
+    let pid = control_core::files::read_text_bounded(path, 64)
+        .ok()?
+        .trim()
+        .parse::<u32>()
+        .ok()?;
+    let alive = !std::path::Path::new("/proc/self").exists()
+        || std::path::Path::new(&format!("/proc/{pid}")).exists();
+    alive.then_some(pid)
+}
+
+/// Sub-folders of `dir` down to `depth` levels (symbolic links not followed).
+fn descendants(dir: &std::path::Path, depth: usize, out: &mut Vec<PathBuf>) {
+    if depth == 0 {
+        return;
+    }
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return;
+    };
+    for e in entries.flatten() {
+        if e.file_type().is_ok_and(|t| t.is_dir()) {
+            out.push(e.path());
+            descendants(&e.path(), depth - 1, out);
+        }
+    }
+}
+
+/// Adds a line to every other example's STATUS file in the folders nested with `dir`
+/// (two levels up and down): this run is about to overwrite files that those status files
+/// call theirs (the paper run rewrites `out/tracking/`, whose STATUS-tracking.txt said
+/// "from this run"; `tracking` rewrites a sub-folder of the paper run's output).
+fn mark_nested_status(
+    dir: &std::path::Path,
+    example: &str,
+    started: u64,
+) -> Result<(), Box<dyn std::error::Error>> {
+    let here = std::fs::canonicalize(dir)?;
+    let mut folders: Vec<PathBuf> = here
+        .ancestors()
+        .skip(1)
+        .take(2)
+        .map(PathBuf::from)
+        .collect();
+    descendants(&here, 2, &mut folders);
+    let own = format!("STATUS-{example}.txt");
+    for folder in folders {
+        let Ok(entries) = std::fs::read_dir(&folder) else {
+            continue;
+        };
+        for e in entries.flatten() {
+            let name = e.file_name().to_string_lossy().into_owned();
+            if !(name.starts_with("STATUS-") && name.ends_with(".txt")) || name == own {
+                continue;
+            }
+            let Ok(text) = control_core::files::read_text_bounded(&e.path(), 1 << 16) else {
+                continue;
+            };
+            let note = format!(
+                "superseded in part: `{example}` started at unix time {started} writing into \
+                 {}; files there are no longer from the run described above\n",
+                dir.display()
+            );
+            rov_paper::report::write(&folder, &name, &format!("{text}{note}"))?;
+        }
+    }
+    Ok(())
 }
 
 impl Drop for FolderLock {
@@ -106,7 +204,8 @@ pub fn run_marked<T>(
             .unwrap_or(0)
     };
     let started = now();
-    let _lock = FolderLock::take(dir)?;
+    let _lock = FolderLock::take_nested(dir)?;
+    mark_nested_status(dir, example, started)?;
     rov_paper::report::write(
         dir,
         &name,

@@ -444,6 +444,11 @@ fn design_error(vehicle_section: &str, e: crate::Error) -> crate::Error {
         )
         .into(),
         crate::Error::Alloc(a) => ConfigError::invalid("thrusters", a.to_string()).into(),
+        crate::Error::Vehicle { quantity, reason } => ConfigError::invalid(
+            format!("{vehicle_section}.weight, {vehicle_section}.buoyancy, thrusters"),
+            format!("{quantity}: {reason}"),
+        )
+        .into(),
         // The design check names a settings field: give its path in the file.
         crate::Error::Design { field, reason } => {
             ConfigError::invalid(settings_field_path(field), reason).into()

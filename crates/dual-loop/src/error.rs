@@ -99,6 +99,15 @@ pub enum Error {
         /// Why.
         reason: String,
     },
+    /// A vehicle (model and thrusters) that the dual loop cannot control under any
+    /// settings, found at design time: names the vehicle's quantity and the numbers.
+    #[error("vehicle {quantity}: {reason}")]
+    Vehicle {
+        /// The vehicle's quantity at fault.
+        quantity: &'static str,
+        /// What was found, with the numbers.
+        reason: String,
+    },
     /// A design-time check found settings under which a layer cannot work for this
     /// vehicle (names the setting and the numbers).
     #[error("dual-loop setting `{field}`: {reason}")]

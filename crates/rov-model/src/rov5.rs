@@ -88,7 +88,8 @@ impl Rov5DofParams {
     ///
     /// # Errors
     /// [`Error::Core`] for a non-finite value, [`Error::InvalidParameter`] for a
-    /// non-positive mass, inertia, weight or buoyancy or a negative damping coefficient,
+    /// non-positive mass, inertia, weight or buoyancy, a weight or buoyancy implausible
+    /// for the mass ([`PLAUSIBLE_GRAVITY`]) or a negative damping coefficient,
     /// and the mass-matrix errors of [`Rov5DofParams::mass_matrix_checked`].
     pub fn validate(&self) -> Result<(), Error> {
         let scalars = [
@@ -131,6 +132,12 @@ impl Rov5DofParams {
                 reason: "outside the plausible range PLAUSIBLE_MASS = [1e-3, 1e8] kg",
             });
         }
+        check_weight_and_buoyancy(
+            self.mass,
+            self.weight,
+            self.buoyancy,
+            ("weight W", "buoyancy B"),
+        )?;
         const DAMPING: [&str; 5] = ["X_u", "Y_v", "Z_w", "M_q", "N_r"];
         const QUAD: [&str; 5] = ["X_|u|u", "Y_|v|v", "Z_|w|w", "M_|q|q", "N_|r|r"];
         for i in 0..5 {
@@ -236,6 +243,34 @@ pub const MAX_MASS_CONDITION: f64 = 1e8;
 /// submarine). Masses outside it are unit errors and give late, unnamed failures (a mass
 /// of 5e-324 kg made the accelerations NaN).
 pub const PLAUSIBLE_MASS: (f64, f64) = (1e-3, 1e8);
+
+/// Plausible range of weight / mass and of buoyancy / mass, m/s^2: half to twice standard
+/// gravity. Weight is m g; buoyancy rho g V is within a few per cent of it for an ROV (the
+/// paper's is neutral, the BlueROV2 Heavy 0.7 % light). Outside this band the numbers are
+/// unit errors (a weight in N where kN was meant, a buoyancy of 1e7 N on a 13.5 kg
+/// vehicle) that otherwise surface late as a thrust the thrusters cannot give or a NaN.
+pub const PLAUSIBLE_GRAVITY: (f64, f64) = (4.903325, 19.6133);
+
+/// Refuses a weight or buoyancy implausible for the mass ([`PLAUSIBLE_GRAVITY`]).
+fn check_weight_and_buoyancy(
+    mass: f64,
+    weight: f64,
+    buoyancy: f64,
+    names: (&'static str, &'static str),
+) -> Result<(), Error> {
+    for (name, v) in [(names.0, weight), (names.1, buoyancy)] {
+        let g = v / mass;
+        if !(PLAUSIBLE_GRAVITY.0..=PLAUSIBLE_GRAVITY.1).contains(&g) {
+            return Err(Error::InvalidParameter {
+                name,
+                value: v,
+                reason: "implausible for the mass: it must lie between m g/2 and 2 m g \
+                         (PLAUSIBLE_GRAVITY = [4.9, 19.6] m/s^2 per kg of mass)",
+            });
+        }
+    }
+    Ok(())
+}
 
 impl Default for Rov5DofParams {
     fn default() -> Self {

@@ -79,7 +79,8 @@ impl Rov6DofParams {
     ///
     /// # Errors
     /// [`CoreError::InvalidParameter`] naming the field: a non-finite value, a
-    /// non-positive mass, inertia, weight or buoyancy, or a negative added-mass or damping
+    /// non-positive mass, inertia, weight or buoyancy, a weight or buoyancy implausible for
+    /// the mass ([`crate::PLAUSIBLE_GRAVITY`]), or a negative added-mass or damping
     /// coefficient.
     pub fn validate(&self) -> Result<(), CoreError> {
         let positive = |name: &'static str, v: f64| {
@@ -125,6 +126,17 @@ impl Rov6DofParams {
         }
         positive("weight", self.weight)?;
         positive("buoyancy", self.buoyancy)?;
+        for (name, v) in [("weight", self.weight), ("buoyancy", self.buoyancy)] {
+            let g = v / self.mass;
+            if !(crate::PLAUSIBLE_GRAVITY.0..=crate::PLAUSIBLE_GRAVITY.1).contains(&g) {
+                return Err(CoreError::InvalidParameter {
+                    what: name,
+                    value: v,
+                    reason: "implausible for the mass: it must lie between m g/2 and 2 m g \
+                             (PLAUSIBLE_GRAVITY = [4.9, 19.6] m/s^2 per kg of mass)",
+                });
+            }
+        }
         for v in self.inertia {
             positive("inertia", v)?;
         }

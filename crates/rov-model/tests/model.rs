@@ -733,3 +733,54 @@ proptest! {
         }
     }
 }
+
+#[test]
+fn weight_and_buoyancy_far_from_m_g_are_named_errors() {
+    // PLAUSIBLE_GRAVITY: W / m and B / m within [g/2, 2 g]. Before, a buoyancy of 1e7 N on
+    // a 13.5 kg vehicle was accepted and failed as a NaN acceleration.
+    let paper = Rov5DofParams::paper();
+    let g = paper.weight / paper.mass;
+    for (w, b, name) in [
+        (paper.weight * 2.1, paper.buoyancy, "weight W"),
+        (paper.weight * 0.49, paper.buoyancy, "weight W"),
+        (paper.weight, paper.weight * 1e3, "buoyancy B"),
+        (paper.weight, 1e-3, "buoyancy B"),
+    ] {
+        let err = Rov5Dof::new(Rov5DofParams {
+            weight: w,
+            buoyancy: b,
+            ..paper.clone()
+        })
+        .unwrap_err();
+        assert!(
+            matches!(err, Error::InvalidParameter { name: n, .. } if n == name),
+            "{w} {b}: {err}"
+        );
+    }
+    // The band's edges are accepted (half and twice the paper's g).
+    for k in [0.5 * 9.80665 / g * 1.000001, 2.0 * 9.80665 / g * 0.999999] {
+        Rov5Dof::new(Rov5DofParams {
+            weight: paper.weight * k,
+            buoyancy: paper.weight * k,
+            ..paper.clone()
+        })
+        .unwrap();
+    }
+    let heavy = rov_model::Rov6Dof::bluerov2_heavy().params().clone();
+    for (w, b, name) in [
+        (1e12, heavy.buoyancy, "weight"),
+        (heavy.weight, 1e7, "buoyancy"),
+    ] {
+        let err = rov_model::Rov6Dof::new(rov_model::Rov6DofParams {
+            weight: w,
+            buoyancy: b,
+            ..heavy.clone()
+        })
+        .unwrap_err();
+        let text = err.to_string();
+        assert!(
+            text.contains(name) && text.contains("implausible for the mass"),
+            "{text}"
+        );
+    }
+}

@@ -36,13 +36,14 @@ pub type HeavyMission = HelixMission<Rov6Dof, 6>;
 /// [`PaperError::Config`] naming the field for a file that does not describe a 6-DOF
 /// vehicle with eight thrusters and valid settings; synthesis errors.
 pub fn design_from(file: &VehicleFile, backend: QpBackend) -> Result<HeavyDesign, PaperError> {
-    let mut settings = file.controller.check::<6>()?;
+    // Through the file's design, so that every failure names its field in the file.
+    let design = file.six_dof_design::<8>().map_err(|e| match e {
+        dual_loop::Error::Config(c) => PaperError::Config(c),
+        other => other.into(),
+    })?;
+    let mut settings = design.settings().clone();
     settings.backend = backend;
-    Ok(DualLoopDesign::new(
-        file.six_dof_vehicle()?,
-        file.thruster_layout::<6, 8>()?,
-        settings,
-    )?)
+    Ok(design.with_settings(settings)?)
 }
 
 /// The design from the shipped file.

@@ -533,3 +533,93 @@ fn thruster_vectors_with_extra_entries_are_refused() {
     assert!(e.field().starts_with("thrusters.geometry"), "{e}");
     assert!(e.to_string().contains("length"), "{e}");
 }
+
+/// The design's result for the BlueROV2 file with `edits` applied (each a replacen of a
+/// whole line's start).
+fn heavy_with(edits: &[(&str, &str)]) -> Result<(), dual_loop::Error> {
+    let mut text = HEAVY_FILE.to_string();
+    for (from, to) in edits {
+        assert!(text.contains(from), "{from}");
+        text = text.replacen(from, to, 1);
+    }
+    VehicleFile::from_toml(&text)?
+        .six_dof_design::<8>()
+        .map(|_| ())
+}
+
+#[test]
+fn vehicles_the_design_cannot_control_are_refused_naming_the_cause_and_the_field() {
+    // Issue #28 class 3: each was reported under another name before (an "unstabilisable"
+    // linearisation with no field, a terminal level of 0, a NaN acceleration).
+    let invalid = |r: Result<(), dual_loop::Error>| match r {
+        Err(dual_loop::Error::Config(ConfigError::Invalid { field, problem })) => (field, problem),
+        other => panic!("expected ConfigError::Invalid, got {other:?}"),
+    };
+    // A tiny pitch inertia with no added inertia: M q_dot = -0.8 q / 0.001, a mode at
+    // 800 1/s that one RK4 step of 0.5 s amplifies 1e9 times (cond(M) is about 3e4, far
+    // inside MAX_MASS_CONDITION). RK4 is stable on the negative real axis up to
+    // h |lambda| = 2.785293563..., so the longest sample time is 2.7853 / 800 s.
+    let (field, problem) = invalid(heavy_with(&[
+        (
+            "inertia = [0.26, 0.23, 0.37]",
+            "inertia = [0.26, 0.001, 0.37]",
+        ),
+        (
+            "added_mass = [6.36, 7.12, 18.68, 0.189, 0.135, 0.222]",
+            "added_mass = [6.36, 7.12, 18.68, 0.189, 0.0, 0.222]",
+        ),
+    ]));
+    assert_eq!(field, "controller.sample_time");
+    assert!(problem.contains("pitch rate q"), "{problem}");
+    assert!(problem.contains("rate 8.0000e2 1/s"), "{problem}");
+    let limit = 2.785_293_563_405_282 / 800.0;
+    assert!(
+        problem.contains(&format!("sample_time <= {limit:.4e} s")),
+        "{problem}"
+    );
+    // That sample time is then accepted by this check (the design may still refuse the
+    // settings for other reasons, but not the step).
+    let r = heavy_with(&[
+        (
+            "inertia = [0.26, 0.23, 0.37]",
+            "inertia = [0.26, 0.001, 0.37]",
+        ),
+        (
+            "added_mass = [6.36, 7.12, 18.68, 0.189, 0.135, 0.222]",
+            "added_mass = [6.36, 7.12, 18.68, 0.189, 0.0, 0.222]",
+        ),
+        (
+            "sample_time = 0.5",
+            &format!("sample_time = {}", 0.99 * limit),
+        ),
+    ]);
+    if let Err(e) = &r {
+        assert!(!e.to_string().contains("RK4 step"), "{e}");
+    }
+    // A sample time of 1000 s: the same cause (was `Unstabilisable` with no field).
+    let (field, problem) = invalid(heavy_with(&[("sample_time = 0.5", "sample_time = 1000.0")]));
+    assert_eq!(field, "controller.sample_time");
+    assert!(problem.contains("RK4 step"), "{problem}");
+    // Weight and buoyancy far from m g: refused when the file is read (a weight of 1e12 N
+    // reached the inner NMPC as a terminal level of 0; a buoyancy of 1e7 N as a NaN).
+    for (from, to, name) in [
+        ("weight = 132.57 ", "weight = 1e12 ", "six_dof.weight"),
+        ("buoyancy = 131.588 ", "buoyancy = 1e7 ", "six_dof.buoyancy"),
+    ] {
+        let (field, problem) = invalid(heavy_with(&[(from, to)]));
+        assert_eq!(field, name);
+        assert!(problem.contains("implausible for the mass"), "{problem}");
+    }
+    // Plausible on their own, but 196 N net weight against 161 N of upward thrust: the
+    // thrusters cannot hold it at rest.
+    let (field, problem) = invalid(heavy_with(&[
+        ("weight = 132.57 ", "weight = 263.0 "),
+        ("buoyancy = 131.588 ", "buoyancy = 66.9 "),
+    ]));
+    assert_eq!(field, "six_dof.weight, six_dof.buoyancy, thrusters");
+    assert!(
+        problem.contains("cannot hold the vehicle at rest"),
+        "{problem}"
+    );
+    assert!(problem.contains("heave force Z"), "{problem}");
+}

@@ -179,7 +179,13 @@ where
         // A user's model may hold any M: refuse a singular or ill-conditioned one here,
         // before it turns into a late "unstabilisable" or a NaN acceleration.
         rov_model::check_spd(vehicle.mass())?;
+        // Causes that would otherwise surface late and under another name (an
+        // "unstabilisable" linearisation, a terminal level of 0): the inner model's RK4
+        // step must be stable for the vehicle's fastest velocity mode, and the thrusters
+        // must hold the vehicle at rest.
+        check_inner_step(&vehicle, settings.sample_time)?;
         let polytope = layout.feasible_tau_polytope()?;
+        check_holds_at_rest(&vehicle, &polytope)?;
         let model = inner_model(vehicle.clone(), settings.sample_time)?;
         let terminal = TerminalSet::at_rest(
             &model,
@@ -723,6 +729,111 @@ where
             trace,
             error: error.into(),
         })
+    })
+}
+
+/// The gain of one classical RK4 step on y' = lambda y: R(z) = 1 + z + z^2/2 + z^3/6 +
+/// z^4/24 with z = h lambda.
+fn rk4_gain(z: nalgebra::Complex<f64>) -> f64 {
+    let one = nalgebra::Complex::new(1.0, 0.0);
+    (one + z * (one + z * (one / 2.0 + z * (one / 6.0 + z / 24.0)))).norm()
+}
+
+/// The inner NMPC predicts the velocity error with one RK4 step per sample. A velocity
+/// mode faster than that step (a tiny inertia beside its damping, or a long sample time)
+/// makes the step's prediction grow without bound where the vehicle decays: the terminal
+/// synthesis then fails as "unstabilisable". Checked on the continuous velocity dynamics
+/// at rest, d nu_dot / d nu = -M^-1 dh/dnu (every eigenvalue lambda must give
+/// |R(ts lambda)| <= 1), with the DOF, its rate and the longest sample time that works.
+fn check_inner_step<V: FossenModel<N>, const N: usize>(vehicle: &V, ts: f64) -> Result<(), Error> {
+    let zero = SVector::<f64, N>::zeros();
+    let a = -vehicle.mass_inverse() * vehicle.velocity_forces_jacobian(&zero, &zero);
+    if !a.iter().all(|v| v.is_finite()) {
+        return Err(Error::Design {
+            field: "sample_time",
+            reason: "the vehicle's velocity dynamics at rest (-M^-1 dh/dnu) are not finite".into(),
+        });
+    }
+    let eig = mpc_core::linalg::eigenvalues(&a);
+    let unstable = |h: f64| {
+        eig.iter()
+            .filter(|l| l.re <= 0.0)
+            .any(|l| rk4_gain(*l * h) > 1.0 + 1e-9)
+    };
+    if !unstable(ts) {
+        return Ok(());
+    }
+    // The longest stable sample time (the stable interval of each ray from 0 in RK4's
+    // stability region), by bisection.
+    let (mut lo, mut hi) = (0.0, ts);
+    for _ in 0..100 {
+        let mid = 0.5 * (lo + hi);
+        if unstable(mid) {
+            hi = mid;
+        } else {
+            lo = mid;
+        }
+    }
+    let fastest = eig
+        .iter()
+        .filter(|l| l.re <= 0.0)
+        .map(|l| l.norm())
+        .fold(0.0, f64::max);
+    // The DOF the fastest rate belongs to, by the diagonal of -M^-1 dh/dnu.
+    let dofs = vehicle.dofs();
+    let i = (0..N)
+        .max_by(|&i, &j| a[(i, i)].abs().total_cmp(&a[(j, j)].abs()))
+        .unwrap_or(0);
+    Err(Error::Design {
+        field: "sample_time",
+        reason: format!(
+            "the inner NMPC predicts with one RK4 step of sample_time = {ts} s, but the \
+             vehicle's fastest velocity mode (mostly {}, rate {fastest:.4e} 1/s from its \
+             inertia and damping, M and D) makes that step unstable (gain {:.3e} > 1): use \
+             sample_time <= {lo:.4e} s, or check the vehicle's inertia and added mass on \
+             that DOF against its damping",
+            dofs.dofs()[i].velocity_name(),
+            eig.iter()
+                .filter(|l| l.re <= 0.0)
+                .map(|l| rk4_gain(*l * ts))
+                .fold(0.0, f64::max),
+        ),
+    })
+}
+
+/// The thrusters must hold the vehicle at rest at the zero pose: the inner loop's
+/// feed-forward there is the restoring force g(0) (weight minus buoyancy, and the moments
+/// of their centres), which must lie inside the thrust polytope.
+fn check_holds_at_rest<V: FossenModel<N>, const N: usize>(
+    vehicle: &V,
+    polytope: &Polytope<N>,
+) -> Result<(), Error> {
+    let g = vehicle.restoring(&SVector::zeros());
+    let margin = polytope.margin(&g);
+    if margin.is_finite() && margin > 0.0 {
+        return Ok(());
+    }
+    let dofs = vehicle.dofs();
+    let i = g.iamax();
+    Err(Error::Vehicle {
+        quantity: "restoring forces (weight, buoyancy, centres of gravity and buoyancy) against the thrusters",
+        reason: format!(
+            "the thrusters cannot hold the vehicle at rest at the zero pose: that needs \
+             tau = g(0) = {:?} (largest: {} {:.6e}), {} the thrust polytope{}",
+            g.as_slice(),
+            dofs.dofs()[i].force_name(),
+            g[i],
+            if margin.is_finite() {
+                "outside"
+            } else {
+                "not comparable with"
+            },
+            if margin.is_finite() {
+                format!(" by {:.6e}", -margin)
+            } else {
+                String::new()
+            }
+        ),
     })
 }
 
