@@ -102,10 +102,24 @@ pub fn parse_toml<T: serde::de::DeserializeOwned>(text: &str) -> Result<T, Confi
     serde_path_to_error::deserialize(de).map_err(|e| {
         let field = e.path().to_string();
         let inner = e.into_inner();
+        let mut field = if field == "." { String::new() } else { field };
+        // serde reports a missing key at its table: name the key itself
+        // (`thrusters`, not the whole file; `controller.outer.horizon`, not its table).
+        let problem = inner.message().to_string();
+        if let Some(key) = problem
+            .strip_prefix("missing field `")
+            .and_then(|r| r.strip_suffix('`'))
+        {
+            field = if field.is_empty() {
+                key.to_string()
+            } else {
+                format!("{field}.{key}")
+            };
+        }
         ConfigError::Parse {
-            field: if field == "." { String::new() } else { field },
+            field,
             line: line_of(inner.span()),
-            problem: inner.message().to_string(),
+            problem,
         }
     })
 }

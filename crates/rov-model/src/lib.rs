@@ -73,7 +73,8 @@ pub use fossen::FossenModel;
 pub use kinematic::{FrozenKinematics, OuterKinematicModel};
 pub use plant::VehiclePlant;
 pub use rov5::{
-    MAX_MASS_CONDITION, PLAUSIBLE_GRAVITY, PLAUSIBLE_MASS, Rov5Dof, Rov5DofParams, check_spd,
+    MAX_MASS_CONDITION, PLAUSIBLE_GRAVITY, PLAUSIBLE_LENGTH, PLAUSIBLE_MASS, Rov5Dof,
+    Rov5DofParams, check_spd,
 };
 pub use rov6::{Rov6Dof, Rov6DofParams};
 pub use state::{StateSize, VehicleState};

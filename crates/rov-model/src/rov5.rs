@@ -138,6 +138,15 @@ impl Rov5DofParams {
             self.buoyancy,
             ("weight W", "buoyancy B"),
         )?;
+        for (name, v) in [("GM_L", self.gm_l), ("x_g", self.x_g), ("z_g", self.z_g)] {
+            if v.abs() > PLAUSIBLE_LENGTH {
+                return Err(Error::InvalidParameter {
+                    name,
+                    value: v,
+                    reason: "longer than PLAUSIBLE_LENGTH = 1000 m (a unit error)",
+                });
+            }
+        }
         const DAMPING: [&str; 5] = ["X_u", "Y_v", "Z_w", "M_q", "N_r"];
         const QUAD: [&str; 5] = ["X_|u|u", "Y_|v|v", "Z_|w|w", "M_|q|q", "N_|r|r"];
         for i in 0..5 {
@@ -243,6 +252,11 @@ pub const MAX_MASS_CONDITION: f64 = 1e8;
 /// submarine). Masses outside it are unit errors and give late, unnamed failures (a mass
 /// of 5e-324 kg made the accelerations NaN).
 pub const PLAUSIBLE_MASS: (f64, f64) = (1e-3, 1e8);
+
+/// Largest plausible length of a vehicle's offsets (centres of gravity and buoyancy, the
+/// metacentric height), m: a 1 km offset is a unit error (a GM_L of 1e300 m was accepted
+/// and made the first acceleration NaN).
+pub const PLAUSIBLE_LENGTH: f64 = 1e3;
 
 /// Plausible range of weight / mass and of buoyancy / mass, m/s^2: half to twice standard
 /// gravity. Weight is m g; buoyancy rho g V is within a few per cent of it for an ROV (the

@@ -140,11 +140,20 @@ impl Rov6DofParams {
         for v in self.inertia {
             positive("inertia", v)?;
         }
-        for v in self.center_of_gravity {
-            finite("center_of_gravity", v)?;
-        }
-        for v in self.center_of_buoyancy {
-            finite("center_of_buoyancy", v)?;
+        for (name, centre) in [
+            ("center_of_gravity", self.center_of_gravity),
+            ("center_of_buoyancy", self.center_of_buoyancy),
+        ] {
+            for v in centre {
+                finite(name, v)?;
+                if v.abs() > crate::PLAUSIBLE_LENGTH {
+                    return Err(CoreError::InvalidParameter {
+                        what: name,
+                        value: v,
+                        reason: "longer than PLAUSIBLE_LENGTH = 1000 m (a unit error)",
+                    });
+                }
+            }
         }
         for v in self.added_mass {
             non_negative("added_mass", v)?;

@@ -783,4 +783,22 @@ fn weight_and_buoyancy_far_from_m_g_are_named_errors() {
             "{text}"
         );
     }
+    // Offsets beyond PLAUSIBLE_LENGTH (1 km) are unit errors: a GM_L of 1e300 m was
+    // accepted and made the first acceleration NaN.
+    for (gm_l, z_g) in [(1e300, 0.0), (-1e300, 0.0), (0.0, 1001.0)] {
+        let err = Rov5Dof::new(Rov5DofParams {
+            gm_l,
+            z_g,
+            ..paper.clone()
+        })
+        .unwrap_err();
+        assert!(err.to_string().contains("PLAUSIBLE_LENGTH"), "{err}");
+    }
+    let mut p = heavy.clone();
+    p.center_of_buoyancy[2] = -1e7;
+    let err = rov_model::Rov6Dof::new(p).unwrap_err();
+    assert!(
+        err.to_string().contains("center_of_buoyancy") && err.to_string().contains("1000 m"),
+        "{err}"
+    );
 }

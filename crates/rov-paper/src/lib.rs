@@ -31,6 +31,7 @@ pub mod controllers;
 pub mod dnn;
 pub mod experiment;
 pub mod faults;
+pub mod hostile;
 pub mod plots;
 pub mod report;
 mod scenario;

@@ -96,7 +96,7 @@ fn malformed_files_name_the_field_and_the_problem() {
         (
             "inertia = [0.26, 0.23, 0.37]",
             "",
-            "six_dof",
+            "six_dof.inertia", // the key itself, not its table
             "missing field `inertia`",
         ),
         // Wrong length of a fixed-size field.
