@@ -47,7 +47,17 @@ impl FolderLock {
                 .open(&path)
             {
                 Ok(mut f) => {
-                    writeln!(f, "{me}")?;
+                    // A lock without its pid (a full disk) would block every later run:
+                    // remove it and say why.
+                    if let Err(e) = writeln!(f, "{me}").and_then(|()| f.sync_all()) {
+                        drop(f);
+                        let _ = std::fs::remove_file(&path);
+                        return Err(format!(
+                            "{}: cannot write the folder lock: {e}",
+                            path.display()
+                        )
+                        .into());
+                    }
                     return Ok(Self { path });
                 }
                 Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
@@ -210,8 +220,10 @@ pub fn run_marked<T>(
         dir,
         &name,
         &format!(
-            "running: `{example}` started at unix time {started} and has not finished; \
-             the files of `{example}` here may be from an earlier run\n"
+            "running: `{example}` (process {}) started at unix time {started} and has not \
+             finished; the files of `{example}` here may be from an earlier run (if that \
+             process is gone, the run was killed)\n",
+            std::process::id()
         ),
     )?;
     match work() {
@@ -237,7 +249,19 @@ pub fn run_marked<T>(
             // The error is what the user must see; a status file that cannot be written
             // is reported beside it, not instead of it.
             if let Err(w) = rov_paper::report::write(dir, &name, &status) {
-                eprintln!("could not mark {} as failed: {w}", dir.display());
+                // A full disk: the status cannot be rewritten, and "running" would then
+                // outlive the run. Removing the file needs no space; no status file
+                // claims nothing.
+                let removed = std::fs::remove_file(dir.join(&name)).is_ok();
+                eprintln!(
+                    "could not mark {} as failed: {w}{}",
+                    dir.display(),
+                    if removed {
+                        format!("; {name} removed (it said \"running\")")
+                    } else {
+                        String::new()
+                    }
+                );
             }
             Err(e)
         }
