@@ -79,10 +79,10 @@
 //! nmpc.model_mut().model_mut().set_operating_point(nu_d, eta)?;
 //! let tau_ff = *nmpc.model().model().feed_forward();
 //! nmpc.set_input_shift(tau_ff)?;
-//! let zero = mpc_core::Reference::constant(Vector5::zeros(), Vector5::zeros(), 5);
+//! let zero = Reference::constant(Vector5::zeros(), Vector5::zeros(), 5);
 //! let info = nmpc.solve(&(nu - nu_d), 0, &zero)?;
 //! let tau = tau_ff + nmpc.predicted_inputs()[0];
-//! assert_eq!(info.status, mpc_core::SolveStatus::Converged);
+//! assert_eq!(info.status, SolveStatus::Converged);
 //! assert!(tau[0] > 0.0); // pushes forward to reach 0.12 m/s
 //! # Ok::<(), Box<dyn std::error::Error>>(())
 //! ```

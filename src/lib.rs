@@ -79,7 +79,7 @@ pub mod prelude {
     };
     pub use mpc_core::{
         Lmpc, LmpcConstraints, LmpcSettings, Nmpc, NmpcConstraints, NmpcSettings, QpBackend,
-        TerminalLevel, TerminalSet, TerminalSettings,
+        Reference, SolveInfo, SolveStatus, TerminalLevel, TerminalSet, TerminalSettings,
     };
     pub use nn_infer::{Activation, Mlp};
     pub use rov_alloc::{

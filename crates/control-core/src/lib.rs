@@ -95,3 +95,9 @@ pub use simd::avx2_fma;
 
 /// Re-export of nalgebra so that users name the same version of its types.
 pub use nalgebra;
+
+/// The README's examples, compiled and run as doctests (so the crate page on crates.io
+/// never shows a snippet that does not build).
+#[cfg(doctest)]
+#[doc = include_str!("../README.md")]
+struct ReadmeDoctests;

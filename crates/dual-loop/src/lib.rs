@@ -134,3 +134,9 @@ pub use nn_infer::train::TrainSettings;
 pub use rov_alloc::{Thruster, ThrusterLayout};
 #[doc(inline)]
 pub use rov_model::{EarthCurrent, FossenModel, OceanCurrent};
+
+/// The README's examples, compiled and run as doctests (so the crate page on crates.io
+/// never shows a snippet that does not build).
+#[cfg(doctest)]
+#[doc = include_str!("../README.md")]
+struct ReadmeDoctests;

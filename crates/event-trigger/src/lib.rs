@@ -70,3 +70,9 @@ pub use triggers::{
 pub use wrapper::{
     EventSettings, EventTriggered, HoldPolicy, ReplayFallback, SolveReason, TriggerStats,
 };
+
+/// The README's examples, compiled and run as doctests (so the crate page on crates.io
+/// never shows a snippet that does not build).
+#[cfg(doctest)]
+#[doc = include_str!("../README.md")]
+struct ReadmeDoctests;

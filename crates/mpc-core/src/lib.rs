@@ -81,3 +81,9 @@ pub use nmpc::{Nmpc, NmpcConstraints, NmpcSettings, SqpMode};
 pub use qp::{ClarabelOcpSolver, ClarabelSettings, OcpSolver, QpBackend, QpSettings};
 pub use riccati::{RiccatiOcpSolver, RiccatiSettings};
 pub use terminal::{TerminalLevel, TerminalSet, TerminalSettings};
+
+/// The README's examples, compiled and run as doctests (so the crate page on crates.io
+/// never shows a snippet that does not build).
+#[cfg(doctest)]
+#[doc = include_str!("../README.md")]
+struct ReadmeDoctests;

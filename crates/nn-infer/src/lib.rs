@@ -61,3 +61,9 @@ pub use error::Error;
 #[cfg(feature = "std")]
 pub use io::{JSON_FORMAT, JSON_VERSION, LayerFile, MAX_WEIGHT_FILE_BYTES, MlpFile};
 pub use mlp::{Activation, Affine, Bounds, Dense, MAX_LAYER_WEIGHTS, MAX_SCALE, MIN_SCALE, Mlp};
+
+/// The README's examples, compiled and run as doctests (so the crate page on crates.io
+/// never shows a snippet that does not build).
+#[cfg(doctest)]
+#[doc = include_str!("../README.md")]
+struct ReadmeDoctests;

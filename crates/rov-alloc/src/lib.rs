@@ -75,3 +75,9 @@ pub use allocators::{
 };
 pub use error::Error;
 pub use layout::{Dof, Thruster, ThrusterLayout};
+
+/// The README's examples, compiled and run as doctests (so the crate page on crates.io
+/// never shows a snippet that does not build).
+#[cfg(doctest)]
+#[doc = include_str!("../README.md")]
+struct ReadmeDoctests;

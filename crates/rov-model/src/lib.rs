@@ -78,3 +78,9 @@ pub use rov5::{
 };
 pub use rov6::{Rov6Dof, Rov6DofParams};
 pub use state::{StateSize, VehicleState};
+
+/// The README's examples, compiled and run as doctests (so the crate page on crates.io
+/// never shows a snippet that does not build).
+#[cfg(doctest)]
+#[doc = include_str!("../README.md")]
+struct ReadmeDoctests;

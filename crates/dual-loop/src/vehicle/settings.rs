@@ -24,6 +24,14 @@ use rov_model::FossenModel;
 /// Each parameter exists here once: the NMPC's weights are those the terminal set was
 /// synthesised with (the set carries them, see [`mpc_core::TerminalSet::q`]), and the
 /// trigger threshold is `sigma` only.
+///
+/// Which loop each acts on: `outer_horizon`, `pose_weight`, `increment_weight` and
+/// `velocity_limit_penalty` shape the outer LMPC's problem, and reach the DNN outer loop
+/// only through its training (the LMPC is its teacher: a network trained under other
+/// weights does not change with them); `increment_limit` and `velocity_limit` bound both
+/// outer loops (the DNN's output is clipped to them); the inner settings act on every inner
+/// loop; `sigma`, `trigger_on_rates` and `events` on the event-triggered ones (`enmpc_loop`,
+/// not `nmpc_loop`, which solves every sample by construction).
 #[derive(Debug, Clone, PartialEq)]
 pub struct DualLoopSettings<const N: usize> {
     /// Controller sample time Ts, s. Default 0.5 (the paper).
