@@ -404,9 +404,10 @@ fn the_teacher_data_does_not_depend_on_the_thread_count() {
 
 #[test]
 fn the_shipped_vehicle_file_copy_is_the_preset() {
+    // The package's copy of examples/vehicles/bluerov2_heavy.toml (rov-paper's tests check
+    // that the copies equal the shipped files; this package must build from its tarball,
+    // so it includes nothing outside itself).
     let copy = include_str!("data/bluerov2_heavy.toml");
-    let shipped = include_str!("../../../examples/vehicles/bluerov2_heavy.toml");
-    assert_eq!(copy, shipped);
     let f = dual_loop::config::VehicleFile::from_toml(copy).unwrap();
     assert_eq!(f.six_dof, Some(rov_model::Rov6DofParams::bluerov2_heavy()));
 }
@@ -485,7 +486,7 @@ fn the_file_form_of_the_settings_round_trips_and_builds_the_same_design() {
     let file_form = ControllerSettings::from(&s);
     assert!(file_form.inner.real_time_iteration);
     assert_eq!(file_form.check::<6>().unwrap(), s);
-    let toml = include_str!("../../../examples/vehicles/paper_rov.toml")
+    let toml = include_str!("data/paper_rov.toml")
         .replace("real_time_iteration = false", "real_time_iteration = true");
     let rti = VehicleFile::from_toml(&toml).unwrap();
     assert_eq!(
@@ -494,7 +495,7 @@ fn the_file_form_of_the_settings_round_trips_and_builds_the_same_design() {
     );
     // The shipped paper file is the paper's design.
     let file =
-        VehicleFile::from_toml(include_str!("../../../examples/vehicles/paper_rov.toml")).unwrap();
+        VehicleFile::from_toml(include_str!("data/paper_rov.toml")).unwrap();
     let from_file = file.five_dof_design::<6>().unwrap();
     assert_eq!(from_file.terminal(), paper().terminal());
     // A file of another thruster count is a typed, named error.

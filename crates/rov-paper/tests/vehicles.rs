@@ -623,3 +623,21 @@ fn vehicles_the_design_cannot_control_are_refused_naming_the_cause_and_the_field
     );
     assert!(problem.contains("heave force Z"), "{problem}");
 }
+
+#[test]
+fn the_published_crates_copies_of_the_vehicle_files_are_the_shipped_files() {
+    // dual-loop's tests and docs use copies inside its package (a published package cannot
+    // include files outside itself); they must not drift from examples/vehicles.
+    for (copy, shipped) in [
+        (
+            include_str!("../../dual-loop/tests/data/bluerov2_heavy.toml"),
+            HEAVY_FILE,
+        ),
+        (
+            include_str!("../../dual-loop/tests/data/paper_rov.toml"),
+            PAPER_FILE,
+        ),
+    ] {
+        assert_eq!(copy, shipped);
+    }
+}
