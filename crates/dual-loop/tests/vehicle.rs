@@ -494,8 +494,7 @@ fn the_file_form_of_the_settings_round_trips_and_builds_the_same_design() {
         mpc_core::SqpMode::RealTimeIteration
     );
     // The shipped paper file is the paper's design.
-    let file =
-        VehicleFile::from_toml(include_str!("data/paper_rov.toml")).unwrap();
+    let file = VehicleFile::from_toml(include_str!("data/paper_rov.toml")).unwrap();
     let from_file = file.five_dof_design::<6>().unwrap();
     assert_eq!(from_file.terminal(), paper().terminal());
     // A file of another thruster count is a typed, named error.
@@ -652,4 +651,31 @@ fn vehicle_and_settings_paths_that_would_block_never_end_or_are_huge_are_refused
     let e = VehicleFile::load(&big).unwrap_err().to_string();
     assert!(e.contains("larger than the limit of 1048576 bytes"), "{e}");
     std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn a_run_exports_as_csv_that_reads_back_to_the_same_numbers() {
+    let d = paper();
+    let m = eq40(12);
+    let run = d.run(&m, &mut d.enmpc_loop(Outer::Lmpc).unwrap()).unwrap();
+    let csv = run.to_csv();
+    let mut lines = csv.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    // t, 10 states, 3 desired, 5 + 5 forces, 2 errors, 2 flags.
+    assert_eq!(header.len(), 1 + 10 + 3 + 10 + 2 + 2);
+    let rows: Vec<Vec<f64>> = lines
+        .map(|l| l.split(',').map(|f| f.parse::<f64>().unwrap()).collect())
+        .collect();
+    assert_eq!(rows.len(), 12);
+    for (k, r) in rows.iter().enumerate() {
+        assert_eq!(r[0], run.trace.t[k]);
+        assert_eq!(&r[1..11], run.trace.x[k].as_slice());
+        assert_eq!(&r[11..14], &run.desired[k]);
+        assert_eq!(&r[14..19], run.trace.commanded[k].as_slice());
+        assert_eq!(&r[19..24], run.trace.realised[k].as_slice());
+        assert_eq!(r[24], run.position_error[k]);
+        assert_eq!(r[25], run.heading_error[k]);
+        assert_eq!(r[26] == 1.0, run.trace.steps[k].solved);
+        assert_eq!(r[27] == 1.0, run.trace.steps[k].failed);
+    }
 }

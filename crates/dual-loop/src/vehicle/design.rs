@@ -875,6 +875,85 @@ pub struct FallbackCounts {
 }
 
 impl<const NX: usize, const N: usize> MissionResult<NX, N> {
+    /// The run as CSV, one row per sample k (the final state has no command and is not a
+    /// row): `t`, the state (`eta0` .. `eta{N-1}`, `nu0` .. `nu{N-1}`, in the vehicle's DOF
+    /// order), the desired position (`xd, yd, zd`), the commanded and realised forces
+    /// (`tau_cmd*`, `tau*`), `position_error`, `heading_error` (empty for a vehicle without
+    /// yaw), `solved` and `failed` (0/1). Numbers are printed so that they read back to the
+    /// same f64.
+    ///
+    /// # Example
+    /// ```
+    /// use dual_loop::{DualLoopDesign, DualLoopSettings, Helix, Outer, PathMission};
+    /// use rov_alloc::ThrusterLayout;
+    /// use rov_model::{OceanCurrent, Rov5Dof};
+    /// use nalgebra::Vector5;
+    /// let design = DualLoopDesign::new(Rov5Dof::paper(), ThrusterLayout::paper(), DualLoopSettings::paper())?;
+    /// let mission = PathMission::new("eq40", Rov5Dof::paper(), Helix::eq40(),
+    ///     Vector5::new(-1.0, 7.0, 0.0, 0.0, 0.0), OceanCurrent::None, 0.5, 10);
+    /// let run = design.run(&mission, &mut design.enmpc_loop(Outer::Lmpc)?)?;
+    /// let csv = run.to_csv();
+    /// let mut lines = csv.lines();
+    /// assert!(lines.next().unwrap().starts_with("t,eta0,eta1,eta2,eta3,eta4,nu0,"));
+    /// assert_eq!(lines.count(), 10); // one row per sample
+    /// // std::fs::write("run.csv", csv)?; to keep it
+    /// # Ok::<(), dual_loop::Error>(())
+    /// ```
+    pub fn to_csv(&self) -> String {
+        use core::fmt::Write as _;
+        let n = N;
+        let mut out = String::from("t");
+        for i in 0..n {
+            let _ = write!(out, ",eta{i}");
+        }
+        for i in 0..NX.saturating_sub(n) {
+            let _ = write!(out, ",nu{i}");
+        }
+        out.push_str(",xd,yd,zd");
+        for i in 0..n {
+            let _ = write!(out, ",tau_cmd{i}");
+        }
+        for i in 0..n {
+            let _ = write!(out, ",tau{i}");
+        }
+        out.push_str(",position_error,heading_error,solved,failed\n");
+        let rows = self
+            .trace
+            .t
+            .len()
+            .min(self.trace.commanded.len())
+            .min(self.trace.realised.len());
+        for k in 0..rows {
+            let _ = write!(out, "{:?}", self.trace.t[k]);
+            if let Some(x) = self.trace.x.get(k) {
+                for v in x.iter() {
+                    let _ = write!(out, ",{v:?}");
+                }
+            }
+            let d = self.desired.get(k).copied().unwrap_or([f64::NAN; 3]);
+            let _ = write!(out, ",{:?},{:?},{:?}", d[0], d[1], d[2]);
+            for v in self.trace.commanded[k].iter() {
+                let _ = write!(out, ",{v:?}");
+            }
+            for v in self.trace.realised[k].iter() {
+                let _ = write!(out, ",{v:?}");
+            }
+            let e = self.position_error.get(k).copied().unwrap_or(f64::NAN);
+            let _ = write!(out, ",{e:?},");
+            if let Some(h) = self.heading_error.get(k) {
+                let _ = write!(out, "{h:?}");
+            }
+            let step = self.trace.steps.get(k);
+            let _ = writeln!(
+                out,
+                ",{},{}",
+                u8::from(step.is_some_and(|s| s.solved)),
+                u8::from(step.is_some_and(|s| s.failed))
+            );
+        }
+        out
+    }
+
     /// How often each fallback level acted.
     pub fn fallbacks(&self) -> FallbackCounts {
         let mut c = FallbackCounts::default();
