@@ -17,6 +17,36 @@ pub struct TriggerInput<'a> {
 
 /// A rule that decides whether to re-solve. `fire` is called on samples where the wrapper
 /// has a stored solution to fall back on; the first sample always solves.
+///
+/// # Example: a trigger of your own
+/// Re-solve when the first component (say, the depth) has moved more than 5 cm from its
+/// desired value, or after 10 samples without a solve, whichever comes first:
+/// ```
+/// use event_trigger::{Error, Trigger, TriggerInput};
+///
+/// struct DepthOrAge { band: f64, max_age: usize }
+///
+/// impl Trigger for DepthOrAge {
+///     fn fire(&mut self, input: &TriggerInput<'_>) -> Result<bool, Error> {
+///         let (Some(z), Some(zd)) = (input.measured.first(), input.desired.first()) else {
+///             // Name the missing component instead of guessing (the wrapper reports it).
+///             return Err(Error::ComponentOutOfRange { index: 0, len: input.measured.len() });
+///         };
+///         Ok((z - zd).abs() > self.band || input.samples_since_solve >= self.max_age)
+///     }
+/// }
+///
+/// let mut t = DepthOrAge { band: 0.05, max_age: 10 };
+/// let mut at = |z: f64, age: usize| {
+///     let input = TriggerInput { measured: &[z], desired: &[0.0], predicted: None, samples_since_solve: age };
+///     t.fire(&input).unwrap()
+/// };
+/// assert!(!at(0.01, 3)); // inside the band, recently solved: hold
+/// assert!(at(0.08, 3));  // out of the band: solve
+/// assert!(at(0.0, 10));  // too long without a solve: solve
+/// ```
+/// Wrap any controller with it through [`crate::EventTriggered::new`], and combine it with
+/// the provided rules through [`TriggerExt::or`] / [`TriggerExt::and`].
 pub trait Trigger {
     /// Whether the controller must solve at this sample.
     ///

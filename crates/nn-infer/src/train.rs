@@ -365,6 +365,32 @@ fn normalized(x: &[f64], norm: &Affine, out: &mut [f64]) {
 /// # Errors
 /// Invalid settings, a data set whose widths do not match the network, or too few samples
 /// for the split.
+///
+/// # Example: fit your own data
+/// A network 2 -> 16 -> 16 -> 1 learns y = sin(x0) + 0.5 x1 from 400 samples (your own
+/// rows go into [`Dataset::new`] the same way: inputs and targets row after row):
+/// ```
+/// use nn_infer::train::{train, Dataset, TrainSettings};
+/// use nn_infer::{Activation, Mlp};
+/// let mut rng = control_core::rng::SplitMix64::new(1);
+/// let (mut x, mut y) = (Vec::new(), Vec::new());
+/// for _ in 0..400 {
+///     let (a, b) = (rng.uniform_in(-2.0, 2.0), rng.uniform_in(-1.0, 1.0));
+///     x.extend([a, b]);
+///     y.push(a.sin() + 0.5 * b);
+/// }
+/// let data = Dataset::new(x, y, 2, 1)?;
+/// let mut net = Mlp::random(&[2, 16, 16, 1], Activation::Tanh, Activation::Identity, 3)?;
+/// let settings = TrainSettings { epochs: 300, learning_rate: 1e-2, ..Default::default() };
+/// let report = train(&mut net, &data, &settings)?;
+/// // The validation split (held out, seeded) is fitted too, to a small error.
+/// let last = *report.validation_loss.last().unwrap();
+/// assert!(last < 0.05 * report.validation_loss[0], "{last}");
+/// let mut out = [0.0];
+/// net.forward(&[1.0, 0.0], &mut out)?;
+/// assert!((out[0] - 1.0f64.sin()).abs() < 0.1, "{}", out[0]);
+/// # Ok::<(), nn_infer::Error>(())
+/// ```
 pub fn train(
     mlp: &mut Mlp,
     data: &Dataset,
