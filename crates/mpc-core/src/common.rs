@@ -6,6 +6,43 @@ use nalgebra::{SMatrix, SVector};
 use std::time::Duration;
 
 /// A state and input reference over a horizon of N: x_ref_0..x_ref_N and u_ref_0..u_ref_{N-1}.
+///
+/// # Example: a time-varying reference
+/// A double integrator following a ramp p(t) = 0.5 t (velocity 0.5): stage i of the solve
+/// at sample k gets the ramp's value at t = (k + i) Ts, and the input reference is the
+/// feed-forward (0 here: a ramp needs no acceleration). Refill it every sample.
+/// ```
+/// use control_core::{ContinuousDynamics, ContinuousJacobian, Error as CoreError, Polytope, Rk4};
+/// use mpc_core::{Nmpc, NmpcConstraints, NmpcSettings, Reference, SolveStatus};
+/// use nalgebra::{Vector1, Vector2};
+/// struct DoubleIntegrator;
+/// impl ContinuousDynamics<2, 1> for DoubleIntegrator {
+///     fn derivative(&self, x: &Vector2<f64>, u: &Vector1<f64>, _t: f64) -> Result<Vector2<f64>, CoreError> {
+///         Ok(Vector2::new(x[1], u[0]))
+///     }
+/// }
+/// impl ContinuousJacobian<2, 1> for DoubleIntegrator {}
+/// let (ts, n) = (0.1, 20);
+/// let mut nmpc = Nmpc::new(
+///     Rk4::new(DoubleIntegrator, ts, 1)?,
+///     NmpcSettings { horizon: n, ..Default::default() },
+///     NmpcConstraints { input: Some(Polytope::symmetric_box(&Vector1::new(2.0))?), state_box: None, terminal: None },
+/// )?;
+/// let ramp = |t: f64| Vector2::new(0.5 * t, 0.5);
+/// let mut reference = Reference::constant(Vector2::zeros(), Vector1::zeros(), n);
+/// let mut x = Vector2::zeros();
+/// for k in 0..60 {
+///     for (i, xr) in reference.x.iter_mut().enumerate() {
+///         *xr = ramp((k + i) as f64 * ts);
+///     }
+///     let info = nmpc.solve(&x, k, &reference)?;
+///     assert_eq!(info.status, SolveStatus::Converged);
+///     let u = nmpc.predicted_inputs()[0];
+///     x = Vector2::new(x[0] + ts * x[1] + 0.5 * ts * ts * u[0], x[1] + ts * u[0]); // the plant
+/// }
+/// assert!((x[0] - ramp(6.0)[0]).abs() < 0.05 && (x[1] - 0.5).abs() < 0.05); // on the ramp
+/// # Ok::<(), Box<dyn std::error::Error>>(())
+/// ```
 #[derive(Debug, Clone, PartialEq)]
 pub struct Reference<const NX: usize, const NU: usize> {
     /// State reference, N + 1 entries.

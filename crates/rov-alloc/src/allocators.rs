@@ -63,6 +63,28 @@ pub struct Allocation<const N: usize, const M: usize> {
 }
 
 /// Maps a desired wrench tau to thruster forces that respect the limits.
+///
+/// # Example
+/// The paper's six thrusters asked for more surge force than they have: clipping each
+/// thruster turns the wrench, scaling keeps its direction, and the report says which
+/// thrusters saturated and what was not realised.
+/// ```
+/// use rov_alloc::{PseudoInverse, Saturation, ThrustAllocator, ThrusterLayout};
+/// use nalgebra::Vector5;
+/// let tau = Vector5::new(20_000.0, 0.0, 0.0, 0.0, 500.0); // N, N m
+/// let mut scaled = PseudoInverse::new(ThrusterLayout::paper(), Saturation::ScaleDirection);
+/// let a = scaled.allocate(&tau)?;
+/// assert!(a.scale < 1.0 && a.saturation.saturated.iter().any(|s| *s));
+/// assert!((a.realised - tau * a.scale).norm() < 1e-6 * tau.norm()); // same direction
+/// let (lo, hi) = (scaled.layout().lower(), scaled.layout().upper());
+/// assert!((0..6).all(|i| lo[i] - 1e-9 <= a.forces[i] && a.forces[i] <= hi[i] + 1e-9));
+/// assert!((a.realised + a.unrealised - tau).norm() < 1e-9 * tau.norm());
+/// // Within the limits nothing changes: realised = requested.
+/// let small = Vector5::new(500.0, 0.0, 0.0, 0.0, 0.0);
+/// let b = scaled.allocate(&small)?;
+/// assert!(b.scale == 1.0 && (b.realised - small).norm() < 1e-9);
+/// # Ok::<(), rov_alloc::Error>(())
+/// ```
 pub trait ThrustAllocator<const N: usize, const M: usize> {
     /// The layout being allocated on.
     fn layout(&self) -> &ThrusterLayout<N, M>;
