@@ -61,6 +61,9 @@ struct Cli {
     /// two minutes) instead of using the committed network.
     #[arg(long)]
     retrain: bool,
+    /// Print the whole report (about 250 lines) to stdout, not only the paper's claims.
+    #[arg(long)]
+    print_report: bool,
 }
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
@@ -101,8 +104,10 @@ fn work() -> Result<(), Box<dyn std::error::Error>> {
     } else {
         committed_network()?
     };
-    // Eight stages; the bar (or, off a terminal, one line per stage) shows the time left.
-    let mut stages = progress::Progress::new("paper", 8);
+    // Eight stages, weighted by their measured share of the run (0.1 s units on this
+    // 2-core machine: the DAgger step is most of it), so that the time left is honest;
+    // the bar (or, off a terminal, one line per stage) shows it.
+    let mut stages = progress::Progress::weighted("paper", &[6, 1, 1, 1, 2, 185, 9, 2]);
     stages.step("Tables 2-4: 3 scenarios x 8 methods");
     let t = tracking(&dnn, out, &mut |_| {})?;
     stages.inc();
@@ -167,7 +172,22 @@ fn work() -> Result<(), Box<dyn std::error::Error>> {
     stages.finish(&format!("{:.1} s", start.elapsed().as_secs_f64()));
     let report = format!("{report}\n{heavy}");
     write(out, "report.md", &report)?;
-    println!("{report}");
+    if Cli::parse().print_report {
+        println!("{report}");
+    } else {
+        // The verdicts only; the tables are in the file.
+        let claims: String = report
+            .split("\n## ")
+            .find(|s| s.starts_with("The paper's claims"))
+            .map(|s| format!("## {s}"))
+            .unwrap_or_default();
+        println!(
+            "{}\nThe whole report ({} lines, every table): {} (or --print-report)",
+            claims.trim_end(),
+            report.lines().count(),
+            out.join("report.md").display()
+        );
+    }
     eprintln!(
         "[{:5.1} s] wrote {}",
         start.elapsed().as_secs_f64(),

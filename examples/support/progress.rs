@@ -6,13 +6,15 @@ use indicatif::{ProgressBar, ProgressStyle};
 use std::io::IsTerminal;
 use std::time::Instant;
 
-/// A counted task: `total` steps.
+/// A counted task: `total` steps, optionally of unequal weights.
 pub struct Progress {
     bar: Option<ProgressBar>,
     label: String,
     total: u64,
     done: u64,
     start: Instant,
+    /// Per step's weight (empty: every step weighs 1).
+    weights: Vec<u64>,
 }
 
 impl Progress {
@@ -36,6 +38,35 @@ impl Progress {
             total,
             done: 0,
             start: Instant::now(),
+            weights: Vec::new(),
+        }
+    }
+
+    /// A task of `weights.len()` steps whose expected durations are in the ratio of
+    /// `weights` (measured): the time left is estimated from the weights done, not the
+    /// step count, so one long step does not make it wrong.
+    #[allow(dead_code)] // not every example has unequal steps
+    pub fn weighted(label: &str, weights: &[u64]) -> Self {
+        let mut p = Self::new(label, weights.len() as u64);
+        p.weights = weights.iter().map(|w| (*w).max(1)).collect();
+        if let Some(b) = &p.bar {
+            b.set_length(p.weights.iter().sum());
+        }
+        p
+    }
+
+    /// The weight of step `i` (1 without weights).
+    fn weight(&self, i: u64) -> u64 {
+        self.weights.get(i as usize).copied().unwrap_or(1)
+    }
+
+    /// The weights done and in all.
+    fn weighted_done(&self) -> (u64, u64) {
+        if self.weights.is_empty() {
+            (self.done, self.total)
+        } else {
+            let done = (0..self.done).map(|i| self.weight(i)).sum();
+            (done, self.weights.iter().sum())
         }
     }
 
@@ -45,10 +76,11 @@ impl Progress {
             Some(b) => b.set_message(what.to_string()),
             None => {
                 let t = self.start.elapsed().as_secs_f64();
-                let left = if self.done > 0 {
+                let (done, all) = self.weighted_done();
+                let left = if done > 0 {
                     format!(
                         ", about {:.0} s left",
-                        t / self.done as f64 * (self.total - self.done) as f64
+                        t / done as f64 * (all - done) as f64
                     )
                 } else {
                     String::new()
@@ -65,9 +97,10 @@ impl Progress {
 
     /// Marks one step done.
     pub fn inc(&mut self) {
+        let w = self.weight(self.done);
         self.done = (self.done + 1).min(self.total);
         if let Some(b) = &self.bar {
-            b.inc(1);
+            b.inc(w);
         }
     }
 
