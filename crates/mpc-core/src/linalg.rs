@@ -113,6 +113,9 @@ pub const KRONECKER_MAX_N: usize = 6;
 ///
 /// # Errors
 /// As [`dlyap_kronecker`] and [`dlyap_doubling`].
+#[doc(alias = "Lyapunov")]
+#[doc(alias = "lyapunov")]
+#[doc(alias = "Stein equation")]
 pub fn dlyap<const N: usize>(
     a: &SMatrix<f64, N, N>,
     q: &SMatrix<f64, N, N>,
@@ -133,6 +136,7 @@ pub fn dlyap<const N: usize>(
 /// [`Error::Core`] for non-finite input; [`Error::NotSchurStable`] when A has spectral
 /// radius >= 1 (the solution is then not unique or not positive); [`Error::EquationFailed`]
 /// when the relative residual exceeds 1e-10.
+#[doc(alias = "Lyapunov")]
 pub fn dlyap_kronecker<const N: usize>(
     a: &SMatrix<f64, N, N>,
     q: &SMatrix<f64, N, N>,
@@ -176,6 +180,7 @@ pub fn dlyap_kronecker<const N: usize>(
 ///
 /// # Errors
 /// As [`dlyap`]; [`Error::EquationFailed`] if 64 doublings do not converge.
+#[doc(alias = "Lyapunov")]
 pub fn dlyap_doubling<const N: usize>(
     a: &SMatrix<f64, N, N>,
     q: &SMatrix<f64, N, N>,
@@ -221,6 +226,8 @@ pub fn dlyap_doubling<const N: usize>(
 ///
 /// # Errors
 /// [`Error::Unstabilisable`] naming the first uncontrollable unstable mode.
+#[doc(alias = "stabilizable")]
+#[doc(alias = "PBH")]
 pub fn check_stabilisable<const NX: usize, const NU: usize>(
     a: &SMatrix<f64, NX, NX>,
     b: &SMatrix<f64, NX, NU>,
@@ -257,6 +264,8 @@ pub fn check_stabilisable<const NX: usize, const NU: usize>(
 
 /// The stabilising solution of the discrete algebraic Riccati equation and its LQR gain.
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[doc(alias = "LQR")]
+#[doc(alias = "DARE")]
 pub struct LqrSolution<const NX: usize, const NU: usize> {
     /// P = A^T P A - A^T P B (R + B^T P B)^-1 B^T P A + Q, symmetric positive semidefinite.
     pub p: SMatrix<f64, NX, NX>,
@@ -295,6 +304,10 @@ fn dare_residual<const NX: usize, const NU: usize>(
 /// when (A, B) has an uncontrollable unstable mode, [`Error::EquationFailed`] when the
 /// iteration does not converge to a residual below 1e-9 (e.g. an undetectable mode on the
 /// unit circle), [`Error::NotSchurStable`] if the resulting closed loop is not stable.
+#[doc(alias = "LQR")]
+#[doc(alias = "lqr")]
+#[doc(alias = "DARE")]
+#[doc(alias = "Riccati")]
 pub fn dlqr<const NX: usize, const NU: usize>(
     a: &SMatrix<f64, NX, NX>,
     b: &SMatrix<f64, NX, NU>,

@@ -82,6 +82,9 @@ pub enum TerminalLevel {
 /// Terminal penalty, gain and region for an NMPC about an equilibrium (x_eq, u_eq):
 /// K from discrete LQR (u - u_eq = K (x - x_eq)), P from eq. 32 and the level alpha.
 #[derive(Debug, Clone, PartialEq)]
+#[doc(alias = "terminal constraint")]
+#[doc(alias = "Lyapunov")]
+#[doc(alias = "LQR")]
 pub struct TerminalSet<const NX: usize, const NU: usize> {
     /// The state weight Q the ingredients were synthesised for (an NMPC that uses this P
     /// must use this Q: [`crate::NmpcSettings::with_terminal_set`] takes both from here).
