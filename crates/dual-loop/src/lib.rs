@@ -108,6 +108,9 @@ pub use sim::{
     Actuator, ClosedLoop, Disturbance, GaussianDisturbance, IdealActuator, MAX_SAMPLES,
     MAX_SUBSTEPS, NoDisturbance, SimError, SimSettings, StepRecord, StoppedRun, Trace,
 };
+// Inlined: the main types are listed under Structs / Traits / Enums of the crate's page,
+// not only as re-exports of `vehicle`.
+#[doc(inline)]
 pub use vehicle::{
     DualLoopDesign, DualLoopDesign3, DualLoopDesign4, DualLoopDesign5, DualLoopDesign6,
     DualLoopSettings, EnmpcDualLoop, FallbackCounts, FeatureMap, Heading, Helix, HelixMission,

@@ -75,10 +75,13 @@ pub use common::{
     StateBox, TerminalConstraint,
 };
 pub use error::Error;
+#[doc(inline)]
 pub use linalg::{KRONECKER_MAX_N, LqrSolution, dlqr, dlyap, dlyap_doubling, dlyap_kronecker};
 pub use lmpc::{LinearizationMode, Lmpc, LmpcConstraints, LmpcSettings};
 pub use nmpc::{Nmpc, NmpcConstraints, NmpcSettings, SqpMode};
+#[doc(inline)]
 pub use qp::{ClarabelOcpSolver, ClarabelSettings, OcpSolver, QpBackend, QpSettings};
+#[doc(inline)]
 pub use riccati::{RiccatiOcpSolver, RiccatiSettings};
 pub use terminal::{TerminalLevel, TerminalSet, TerminalSettings};
 
