@@ -41,9 +41,11 @@
 //!
 //! let polytope = ThrusterLayout::paper().feasible_tau_polytope()?;  // |B+ tau| <= f_max
 //! let error_model = Rk4::new(
+//!     // vehicle, desired velocity nu_d, measured pose eta (the operating point; the NMPC
+//!     // sets both every sample, zeros here: at rest)
 //!     VelocityErrorDynamics::new(Rov5Dof::paper(), Vector5::zeros(), Vector5::zeros())?,
-//!     0.5,
-//!     1,
+//!     0.5, // sample time Ts, s
+//!     1,   // RK4 sub-steps per sample
 //! )?;
 //! let q = Matrix5::identity() * 300.0; // the paper's Q
 //! let r = Matrix5::identity() * 0.01;  // the paper's R
@@ -95,6 +97,8 @@
 //! ```
 //! use rov_control::prelude::*;
 //! let design = DualLoopDesign::new(Rov5Dof::paper(), ThrusterLayout::paper(), DualLoopSettings::paper())?;
+//! // sigma = 0.01 m/s on ||(u, v, w) - (u_d, v_d, w_d)||; the inner observation is the state
+//! // x = [eta; nu] of a 5-DOF vehicle, so the velocities start at index 5 (N = 5).
 //! let trigger = VelocityDeviation::new(0.01)?.with_measured_offset(5);
 //! let settings = EventSettings { hold: HoldPolicy::HoldDecision, ..Default::default() };
 //! let inner = EventTriggered::new(design.inner_nmpc()?, trigger, settings)?;
@@ -114,8 +118,15 @@
 //! // A network with the right widths (20 -> ... -> 5); training: dual_loop::training.
 //! let mlp = Mlp::random(&[20, 30, 30, 30, 30, 5], Activation::Relu, Activation::Identity, 7)?;
 //! let mut dnn_outer = design.outer(Outer::dnn(mlp))?;
-//! let mission = PathMission::new("eq40", Rov5Dof::paper(), Helix::eq40(),
-//!     Vector5::new(-1.0, 7.0, 0.0, 0.0, 0.0), OceanCurrent::None, 0.5, 10);
+//! let mission = PathMission::new(
+//!     "eq40",                                   // name (in results and files)
+//!     Rov5Dof::paper(),                         // the plant's vehicle (may differ from the design's)
+//!     Helix::eq40(),                            // the path
+//!     Vector5::new(-1.0, 7.0, 0.0, 0.0, 0.0),   // start pose eta_0
+//!     OceanCurrent::None,                       // the plant's current
+//!     0.5,                                      // sample time, s (must be the design's)
+//!     10,                                       // samples
+//! );
 //! let mut reference = design.reference();
 //! reference.fill(&mission, design.vehicle(), 0);
 //! let x = rov_control::model::VehicleState::at_rest(mission.start_pose()).to_vector();
