@@ -493,13 +493,17 @@ pub fn run_mission(
         fly(settings, &draw, &mut rng, dnn)
     }))
     .unwrap_or_else(|p| MissionOutcome::Panicked {
-        message: p
-            .downcast_ref::<String>()
-            .cloned()
-            .or_else(|| p.downcast_ref::<&str>().map(|s| s.to_string()))
-            .unwrap_or_else(|| "non-string panic".into()),
+        message: panic_message(p.as_ref()),
     });
     (draw, outcome)
+}
+
+/// The message of a caught panic (`String` or `&str` payloads; others named as such).
+pub(crate) fn panic_message(p: &(dyn std::any::Any + Send)) -> String {
+    p.downcast_ref::<String>()
+        .cloned()
+        .or_else(|| p.downcast_ref::<&str>().map(|s| s.to_string()))
+        .unwrap_or_else(|| "non-string panic".into())
 }
 
 fn draw_mission(settings: &CampaignSettings, index: usize, rng: &mut SplitMix64) -> MissionDraw {

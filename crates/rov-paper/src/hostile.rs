@@ -23,6 +23,17 @@ use toml::Value;
 /// The paper's 5-DOF ROV file as shipped.
 pub const PAPER_FILE: &str = include_str!("../../../examples/vehicles/paper_rov.toml");
 
+/// The outcome classes, in the order the summary counts them.
+const CLASSES: [&str; 7] = [
+    "accepted and tracked",
+    "refused when read, naming the field",
+    "refused by the design, naming the field",
+    "failed at run time with a named cause",
+    "refused without a field",
+    "accepted and failed every solve",
+    "panicked",
+];
+
 /// How one hostile file ended.
 #[derive(Debug, Clone, PartialEq)]
 pub enum FileOutcome {
@@ -68,15 +79,15 @@ pub enum FileOutcome {
 impl FileOutcome {
     /// A short class name for the counts.
     pub fn class(&self) -> &'static str {
-        match self {
-            Self::Tracked { .. } => "accepted and tracked",
-            Self::RefusedAtRead { .. } => "refused when read, naming the field",
-            Self::RefusedAtDesign { .. } => "refused by the design, naming the field",
-            Self::RefusedWithoutField { .. } => "refused without a field",
-            Self::FailedAtRun { .. } => "failed at run time with a named cause",
-            Self::AcceptedFailedEverySolve => "accepted and failed every solve",
-            Self::Panicked { .. } => "panicked",
-        }
+        CLASSES[match self {
+            Self::Tracked { .. } => 0,
+            Self::RefusedAtRead { .. } => 1,
+            Self::RefusedAtDesign { .. } => 2,
+            Self::FailedAtRun { .. } => 3,
+            Self::RefusedWithoutField { .. } => 4,
+            Self::AcceptedFailedEverySolve => 5,
+            Self::Panicked { .. } => 6,
+        }]
     }
 
     /// Whether the outcome is a defect the campaign must not have.
@@ -132,11 +143,7 @@ pub fn run_file(seed: u64, index: usize) -> HostileFile {
     let start = std::time::Instant::now();
     let outcome = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| fly(&text)))
         .unwrap_or_else(|p| FileOutcome::Panicked {
-            message: p
-                .downcast_ref::<String>()
-                .cloned()
-                .or_else(|| p.downcast_ref::<&str>().map(|s| s.to_string()))
-                .unwrap_or_else(|| "non-string panic".into()),
+            message: crate::campaign::panic_message(p.as_ref()),
         });
     HostileFile {
         index,
@@ -148,17 +155,19 @@ pub fn run_file(seed: u64, index: usize) -> HostileFile {
     }
 }
 
-/// The refusal of a read error: with its field, or without (then the whole file).
-fn refused_at_read(e: &ConfigError) -> FileOutcome {
+/// A file error as a refusal: with its field (`named` builds the outcome), or without.
+fn refusal(e: &ConfigError, named: fn(String) -> FileOutcome) -> FileOutcome {
     if e.field().is_empty() {
         FileOutcome::RefusedWithoutField {
             message: e.to_string(),
         }
     } else {
-        FileOutcome::RefusedAtRead {
-            field: e.field().to_string(),
-        }
+        named(e.field().to_string())
     }
+}
+
+fn refused_at_read(e: &ConfigError) -> FileOutcome {
+    refusal(e, |field| FileOutcome::RefusedAtRead { field })
 }
 
 /// Reads, designs and flies one file as a user would.
@@ -188,17 +197,7 @@ fn fly(text: &str) -> FileOutcome {
 
 fn design_refusal(e: dual_loop::Error) -> FileOutcome {
     match e {
-        dual_loop::Error::Config(c) => {
-            if c.field().is_empty() {
-                FileOutcome::RefusedWithoutField {
-                    message: c.to_string(),
-                }
-            } else {
-                FileOutcome::RefusedAtDesign {
-                    field: c.field().to_string(),
-                }
-            }
-        }
+        dual_loop::Error::Config(c) => refusal(&c, |field| FileOutcome::RefusedAtDesign { field }),
         other => FileOutcome::RefusedWithoutField {
             message: other.to_string(),
         },
@@ -514,16 +513,7 @@ pub fn csv(results: &[HostileFile]) -> Result<String, crate::PaperError> {
 
 /// Counts the outcomes of a set of files.
 pub fn summarise(results: &[HostileFile]) -> HostileSummary {
-    let classes = [
-        "accepted and tracked",
-        "refused when read, naming the field",
-        "refused by the design, naming the field",
-        "failed at run time with a named cause",
-        "refused without a field",
-        "accepted and failed every solve",
-        "panicked",
-    ];
-    let mut counts: Vec<(&'static str, usize)> = classes.iter().map(|c| (*c, 0)).collect();
+    let mut counts: Vec<(&'static str, usize)> = CLASSES.iter().map(|c| (*c, 0)).collect();
     let mut fields = std::collections::BTreeMap::<String, usize>::new();
     let mut causes = std::collections::BTreeMap::<String, usize>::new();
     for r in results {
