@@ -47,16 +47,18 @@ fn err<E: std::fmt::Display>(path: &Path) -> impl Fn(E) -> PaperError + '_ {
     move |e| PaperError::Setup(format!("figure {}: {e}", path.display()))
 }
 
-/// The largest value a log axis shows.
-const BIG_LOG: f64 = 1e300;
+/// The largest magnitude an axis shows (linear and log alike): spans and pads stay finite.
+const AXIS_LIMIT: f64 = 1e300;
 
 fn range(values: impl Iterator<Item = f64>) -> (f64, f64) {
     let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
     // Values are clamped to +-1e300 so that the span and the pad stay finite, and the pad
     // is relative to the values' size so that a constant 1e12 still gets a range (an empty
     // or infinite axis range makes the plotting library's tick search run forever).
-    const BIG: f64 = 1e300;
-    for v in values.filter(|v| v.is_finite()).map(|v| v.clamp(-BIG, BIG)) {
+    for v in values
+        .filter(|v| v.is_finite())
+        .map(|v| v.clamp(-AXIS_LIMIT, AXIS_LIMIT))
+    {
         lo = lo.min(v);
         hi = hi.max(v);
     }
@@ -145,11 +147,11 @@ where
         // bottom (a loss of 5e-324 in a loss file) or an infinite top made the log axis's
         // tick search loop forever. Points outside are drawn on the range's edges.
         y0 = if pos_min.is_finite() {
-            pos_min.min(BIG_LOG) * 0.8
+            pos_min.min(AXIS_LIMIT) * 0.8
         } else {
             1e-6
         };
-        let top = y1.clamp(f64::MIN_POSITIVE, BIG_LOG);
+        let top = y1.clamp(f64::MIN_POSITIVE, AXIS_LIMIT);
         y0 = y0.max(top * 1e-30).max(1e-300);
         let y_top = top.max(y0 * 10.0);
         let mut chart = ChartBuilder::on(&root)
