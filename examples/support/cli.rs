@@ -100,10 +100,7 @@ impl FolderLock {
     pub fn take_nested(dir: &std::path::Path) -> Result<Self, Box<dyn std::error::Error>> {
         let lock = Self::take(dir)?;
         let me = std::process::id();
-        let here = std::fs::canonicalize(dir)?;
-        let mut nested: Vec<PathBuf> = here.ancestors().skip(1).map(PathBuf::from).collect();
-        descendants(&here, 2, &mut nested);
-        for other in nested {
+        for other in nested_folders(dir, usize::MAX)? {
             if let Some(pid) = live_holder(&other.join(".lock")).filter(|p| *p != me) {
                 // `lock` is dropped on return: its file is removed.
                 return Err(format!(
@@ -132,6 +129,20 @@ fn live_holder(path: &std::path::Path) -> Option<u32> {
     alive.then_some(pid)
 }
 
+/// The folders nested with `dir`: its ancestors up to `up` levels, then its sub-folders
+/// down to two levels.
+fn nested_folders(dir: &std::path::Path, up: usize) -> std::io::Result<Vec<PathBuf>> {
+    let here = std::fs::canonicalize(dir)?;
+    let mut folders: Vec<PathBuf> = here
+        .ancestors()
+        .skip(1)
+        .take(up)
+        .map(PathBuf::from)
+        .collect();
+    descendants(&here, 2, &mut folders);
+    Ok(folders)
+}
+
 /// Sub-folders of `dir` down to `depth` levels (symbolic links not followed).
 fn descendants(dir: &std::path::Path, depth: usize, out: &mut Vec<PathBuf>) {
     if depth == 0 {
@@ -157,14 +168,7 @@ fn mark_nested_status(
     example: &str,
     started: u64,
 ) -> Result<(), Box<dyn std::error::Error>> {
-    let here = std::fs::canonicalize(dir)?;
-    let mut folders: Vec<PathBuf> = here
-        .ancestors()
-        .skip(1)
-        .take(2)
-        .map(PathBuf::from)
-        .collect();
-    descendants(&here, 2, &mut folders);
+    let folders = nested_folders(dir, 2)?;
     let own = format!("STATUS-{example}.txt");
     for folder in folders {
         let Ok(entries) = std::fs::read_dir(&folder) else {
