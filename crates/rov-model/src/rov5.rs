@@ -132,18 +132,22 @@ impl Rov5DofParams {
                 reason: "outside the plausible range PLAUSIBLE_MASS = [1e-3, 1e8] kg",
             });
         }
-        check_weight_and_buoyancy(
-            self.mass,
-            self.weight,
-            self.buoyancy,
-            ("weight W", "buoyancy B"),
-        )?;
-        for (name, v) in [("GM_L", self.gm_l), ("x_g", self.x_g), ("z_g", self.z_g)] {
-            if v.abs() > PLAUSIBLE_LENGTH {
+        let forces = [("weight W", self.weight), ("buoyancy B", self.buoyancy)];
+        let offsets = [("GM_L", self.gm_l), ("x_g", self.x_g), ("z_g", self.z_g)];
+        let problems = forces
+            .iter()
+            .map(|&(name, v)| (name, v, force_problem(self.mass, v)))
+            .chain(
+                offsets
+                    .iter()
+                    .map(|&(name, v)| (name, v, length_problem(v))),
+            );
+        for (name, value, problem) in problems {
+            if let Some(reason) = problem {
                 return Err(Error::InvalidParameter {
                     name,
-                    value: v,
-                    reason: "longer than PLAUSIBLE_LENGTH = 1000 m (a unit error)",
+                    value,
+                    reason,
                 });
             }
         }
@@ -265,25 +269,18 @@ pub const PLAUSIBLE_LENGTH: f64 = 1e3;
 /// vehicle) that otherwise surface late as a thrust the thrusters cannot give or a NaN.
 pub const PLAUSIBLE_GRAVITY: (f64, f64) = (4.903325, 19.6133);
 
-/// Refuses a weight or buoyancy implausible for the mass ([`PLAUSIBLE_GRAVITY`]).
-fn check_weight_and_buoyancy(
-    mass: f64,
-    weight: f64,
-    buoyancy: f64,
-    names: (&'static str, &'static str),
-) -> Result<(), Error> {
-    for (name, v) in [(names.0, weight), (names.1, buoyancy)] {
-        let g = v / mass;
-        if !(PLAUSIBLE_GRAVITY.0..=PLAUSIBLE_GRAVITY.1).contains(&g) {
-            return Err(Error::InvalidParameter {
-                name,
-                value: v,
-                reason: "implausible for the mass: it must lie between m g/2 and 2 m g \
-                         (PLAUSIBLE_GRAVITY = [4.9, 19.6] m/s^2 per kg of mass)",
-            });
-        }
-    }
-    Ok(())
+/// Why a weight or buoyancy is implausible for the mass ([`PLAUSIBLE_GRAVITY`]), if it is.
+pub(crate) fn force_problem(mass: f64, force: f64) -> Option<&'static str> {
+    (!(PLAUSIBLE_GRAVITY.0..=PLAUSIBLE_GRAVITY.1).contains(&(force / mass))).then_some(
+        "implausible for the mass: it must lie between m g/2 and 2 m g \
+         (PLAUSIBLE_GRAVITY = [4.9, 19.6] m/s^2 per kg of mass)",
+    )
+}
+
+/// Why an offset is implausible ([`PLAUSIBLE_LENGTH`]), if it is.
+pub(crate) fn length_problem(length: f64) -> Option<&'static str> {
+    (length.abs() > PLAUSIBLE_LENGTH)
+        .then_some("longer than PLAUSIBLE_LENGTH = 1000 m (a unit error)")
 }
 
 impl Default for Rov5DofParams {

@@ -127,13 +127,11 @@ impl Rov6DofParams {
         positive("weight", self.weight)?;
         positive("buoyancy", self.buoyancy)?;
         for (name, v) in [("weight", self.weight), ("buoyancy", self.buoyancy)] {
-            let g = v / self.mass;
-            if !(crate::PLAUSIBLE_GRAVITY.0..=crate::PLAUSIBLE_GRAVITY.1).contains(&g) {
+            if let Some(reason) = crate::rov5::force_problem(self.mass, v) {
                 return Err(CoreError::InvalidParameter {
                     what: name,
                     value: v,
-                    reason: "implausible for the mass: it must lie between m g/2 and 2 m g \
-                             (PLAUSIBLE_GRAVITY = [4.9, 19.6] m/s^2 per kg of mass)",
+                    reason,
                 });
             }
         }
@@ -146,11 +144,11 @@ impl Rov6DofParams {
         ] {
             for v in centre {
                 finite(name, v)?;
-                if v.abs() > crate::PLAUSIBLE_LENGTH {
+                if let Some(reason) = crate::rov5::length_problem(v) {
                     return Err(CoreError::InvalidParameter {
                         what: name,
                         value: v,
-                        reason: "longer than PLAUSIBLE_LENGTH = 1000 m (a unit error)",
+                        reason,
                     });
                 }
             }
