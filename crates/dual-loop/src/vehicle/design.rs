@@ -183,10 +183,10 @@ where
         // "unstabilisable" linearisation, a terminal level of 0): the inner model's RK4
         // step must be stable for the vehicle's fastest velocity mode, and the thrusters
         // must hold the vehicle at rest.
-        check_inner_step(&vehicle, settings.sample_time)?;
+        let model = inner_model(vehicle.clone(), settings.sample_time)?;
+        check_inner_step(&vehicle, model.dt(), model.substeps())?;
         let polytope = layout.feasible_tau_polytope()?;
         check_holds_at_rest(&vehicle, &polytope)?;
-        let model = inner_model(vehicle.clone(), settings.sample_time)?;
         let terminal = TerminalSet::at_rest(
             &model,
             &SMatrix::from_diagonal(&settings.velocity_weight),
@@ -745,7 +745,11 @@ fn rk4_gain(z: nalgebra::Complex<f64>) -> f64 {
 /// synthesis then fails as "unstabilisable". Checked on the continuous velocity dynamics
 /// at rest, d nu_dot / d nu = -M^-1 dh/dnu (every eigenvalue lambda must give
 /// |R(ts lambda)| <= 1), with the DOF, its rate and the longest sample time that works.
-fn check_inner_step<V: FossenModel<N>, const N: usize>(vehicle: &V, ts: f64) -> Result<(), Error> {
+fn check_inner_step<V: FossenModel<N>, const N: usize>(
+    vehicle: &V,
+    ts: f64,
+    substeps: usize,
+) -> Result<(), Error> {
     let zero = SVector::<f64, N>::zeros();
     let a = -vehicle.mass_inverse() * vehicle.velocity_forces_jacobian(&zero, &zero);
     if !a.iter().all(|v| v.is_finite()) {
@@ -754,12 +758,19 @@ fn check_inner_step<V: FossenModel<N>, const N: usize>(vehicle: &V, ts: f64) -> 
             reason: "the vehicle's velocity dynamics at rest (-M^-1 dh/dnu) are not finite".into(),
         });
     }
-    let eig = mpc_core::linalg::eigenvalues(&a);
-    let unstable = |h: f64| {
+    // Only decaying modes: a mode that grows in continuous time is the vehicle's, not the
+    // step's, and the terminal synthesis judges it.
+    let eig: Vec<_> = mpc_core::linalg::eigenvalues(&a)
+        .into_iter()
+        .filter(|l| l.re <= 0.0)
+        .collect();
+    // The gain of one sample, `substeps` RK4 steps of ts / substeps.
+    let gain = |ts: f64| {
         eig.iter()
-            .filter(|l| l.re <= 0.0)
-            .any(|l| rk4_gain(*l * h) > 1.0 + 1e-9)
+            .map(|l| rk4_gain(*l * (ts / substeps as f64)).powi(substeps as i32))
+            .fold(0.0, f64::max)
     };
+    let unstable = |ts: f64| gain(ts) > 1.0 + 1e-9;
     if !unstable(ts) {
         return Ok(());
     }
@@ -774,11 +785,7 @@ fn check_inner_step<V: FossenModel<N>, const N: usize>(vehicle: &V, ts: f64) -> 
             lo = mid;
         }
     }
-    let fastest = eig
-        .iter()
-        .filter(|l| l.re <= 0.0)
-        .map(|l| l.norm())
-        .fold(0.0, f64::max);
+    let fastest = eig.iter().map(|l| l.norm()).fold(0.0, f64::max);
     // The DOF the fastest rate belongs to, by the diagonal of -M^-1 dh/dnu.
     let dofs = vehicle.dofs();
     let i = (0..N)
@@ -793,10 +800,7 @@ fn check_inner_step<V: FossenModel<N>, const N: usize>(vehicle: &V, ts: f64) -> 
              sample_time <= {lo:.4e} s, or check the vehicle's inertia and added mass on \
              that DOF against its damping",
             dofs.dofs()[i].velocity_name(),
-            eig.iter()
-                .filter(|l| l.re <= 0.0)
-                .map(|l| rk4_gain(*l * ts))
-                .fold(0.0, f64::max),
+            gain(ts),
         ),
     })
 }
