@@ -3,9 +3,7 @@
 //!
 //! Run: `cargo bench --bench model`
 
-use control_core::{
-    ContinuousDynamics, ContinuousJacobian, DiscreteDynamics, Linearize, Rk4, StepAdjoint,
-};
+use control_core::{ContinuousDynamics, ContinuousJacobian, DiscreteDynamics, Linearize, Rk4};
 use criterion::{Criterion, criterion_group, criterion_main};
 use nalgebra::{SVector, Vector5};
 use rov_model::{OceanCurrent, Rov5Dof, VehiclePlant, VelocityErrorDynamics};

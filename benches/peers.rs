@@ -25,7 +25,7 @@
 //!
 //! **OpEn at its best.** Its gradient is what its users get from CasADi: reverse mode. A
 //! single-shooting rollout, then the adjoint sweep pushing lambda back through each RK4
-//! step by vector-Jacobian products (`control_core::StepAdjoint`: four stage evaluations
+//! step by vector-Jacobian products (`control_core::Linearize::step_adjoint`: four stage evaluations
 //! forward, four continuous VJPs backward, no Jacobian matrix formed; for the error
 //! dynamics the VJP is M^-T lambda and one transpose product), times T^T for the thrusts.
 //! L-BFGS memory 10 (OpEn's default is 5; 10 took fewer iterations here).
@@ -40,7 +40,7 @@
 //!
 //! Run: `cargo bench --bench peers`
 
-use control_core::{DiscreteDynamics, Policy, Rk4, StepAdjoint};
+use control_core::{DiscreteDynamics, Linearize, Policy, Rk4};
 use criterion::{Criterion, criterion_group, criterion_main};
 use mpc_core::{Nmpc, NmpcConstraints, NmpcSettings, Reference};
 use nalgebra::{SMatrix, SVector, Vector5};
@@ -115,7 +115,7 @@ struct OpenBuffers<const NX: usize> {
     x: Vec<SVector<f64, NX>>,
 }
 
-fn open_cost<Mo: StepAdjoint<NX, 5>, const NX: usize>(
+fn open_cost<Mo: Linearize<NX, 5>, const NX: usize>(
     ocp: &Ocp<NX>,
     inst: &Instance<Mo, NX>,
     f: &[f64],
@@ -140,9 +140,9 @@ fn open_cost<Mo: StepAdjoint<NX, 5>, const NX: usize>(
 
 /// OpEn's gradient as its users get it (reverse mode, what CasADi generates for OpEn): a
 /// forward rollout, then the adjoint sweep pushing lambda back through each RK4 step with
-/// vector-Jacobian products (`StepAdjoint`: four stage evaluations forward, four
+/// vector-Jacobian products (`Linearize::step_adjoint`: four stage evaluations forward, four
 /// continuous VJPs backward, no Jacobian matrix formed), times T^T for the thrusts.
-fn open_gradient<Mo: StepAdjoint<NX, 5>, const NX: usize>(
+fn open_gradient<Mo: Linearize<NX, 5>, const NX: usize>(
     ocp: &Ocp<NX>,
     inst: &Instance<Mo, NX>,
     f: &[f64],
@@ -195,7 +195,7 @@ impl<const NX: usize> OpenSolver<NX> {
     }
 
     /// Shift the previous solution by one stage (last stage held) and solve.
-    fn solve<Mo: StepAdjoint<NX, 5>>(&mut self, ocp: &Ocp<NX>, inst: &Instance<Mo, NX>) -> usize {
+    fn solve<Mo: Linearize<NX, 5>>(&mut self, ocp: &Ocp<NX>, inst: &Instance<Mo, NX>) -> usize {
         self.f.copy_within(M.., 0);
         let bounds = Rectangle::new(Some(&ocp.lower), Some(&ocp.upper));
         let bufs = &self.bufs;

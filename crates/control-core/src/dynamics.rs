@@ -82,46 +82,12 @@ pub trait ContinuousJacobian<const NX: usize, const NU: usize>: ContinuousDynami
     ) -> Result<Linearization<NX, NU>, Error> {
         finite_difference_continuous(self, x, u, t)
     }
-}
 
-/// Jacobians of a discrete model (the `A`, `B` that linear MPC and SQP use). The provided
-/// method uses central finite differences; [`crate::Rk4`] overrides it with the exact
-/// derivative of the RK4 map when its continuous model implements [`ContinuousJacobian`].
-pub trait Linearize<const NX: usize, const NU: usize>: DiscreteDynamics<NX, NU> {
-    /// Returns F(x, u, k) and its Jacobians.
-    ///
-    /// # Errors
-    /// Whatever [`DiscreteDynamics::step`] reports at the point or its perturbations.
-    fn linearize(
-        &self,
-        x: &SVector<f64, NX>,
-        u: &SVector<f64, NU>,
-        k: usize,
-    ) -> Result<Linearization<NX, NU>, Error> {
-        finite_difference_discrete(self, x, u, k)
-    }
-}
-
-/// A model's value with a vector-Jacobian product: for a co-vector `lambda` on the output,
-/// `x = (df/dx)^T lambda` and `u = (df/du)^T lambda`. This is what reverse-mode
-/// differentiation pushes back through a model (an adjoint sweep), at the cost of a few
-/// model evaluations and matrix-vector products instead of whole Jacobians.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Adjoint<const NX: usize, const NU: usize> {
-    /// The model's value at the point.
-    pub value: SVector<f64, NX>,
-    /// (df/dx)^T lambda.
-    pub x: SVector<f64, NX>,
-    /// (df/du)^T lambda.
-    pub u: SVector<f64, NU>,
-}
-
-/// Vector-Jacobian products of a continuous model. The provided method forms the Jacobians
-/// ([`ContinuousJacobian::jacobian`]) and multiplies by their transposes; a model whose
-/// Jacobian has structure overrides it (the error dynamics: M^-T lambda, then one
-/// transpose product).
-pub trait ContinuousAdjoint<const NX: usize, const NU: usize>: ContinuousJacobian<NX, NU> {
-    /// Returns f(x, u, t), (df/dx)^T lambda and (df/du)^T lambda.
+    /// Returns f(x, u, t), (df/dx)^T lambda and (df/du)^T lambda: the vector-Jacobian
+    /// product a reverse-mode (adjoint) sweep pushes back through the model. The provided
+    /// method forms the Jacobians ([`ContinuousJacobian::jacobian`]) and multiplies by their
+    /// transposes; a model whose Jacobian has structure overrides it (the error dynamics:
+    /// M^-T lambda, then one transpose product).
     ///
     /// # Errors
     /// As [`ContinuousJacobian::jacobian`].
@@ -141,13 +107,28 @@ pub trait ContinuousAdjoint<const NX: usize, const NU: usize>: ContinuousJacobia
     }
 }
 
-/// Vector-Jacobian products of a discrete model: the step a reverse-mode (adjoint)
-/// gradient of a multiple- or single-shooting cost needs per stage. The provided method
-/// forms the Jacobians ([`Linearize::linearize`]); [`crate::Rk4`] overrides it with a
-/// reverse sweep through its stages when its continuous model implements
-/// [`ContinuousAdjoint`], which needs matrix-vector products only.
-pub trait StepAdjoint<const NX: usize, const NU: usize>: Linearize<NX, NU> {
-    /// Returns F(x, u, k), (dF/dx)^T lambda and (dF/du)^T lambda.
+/// Jacobians of a discrete model (the `A`, `B` that linear MPC and SQP use). The provided
+/// method uses central finite differences; [`crate::Rk4`] overrides it with the exact
+/// derivative of the RK4 map when its continuous model implements [`ContinuousJacobian`].
+pub trait Linearize<const NX: usize, const NU: usize>: DiscreteDynamics<NX, NU> {
+    /// Returns F(x, u, k) and its Jacobians.
+    ///
+    /// # Errors
+    /// Whatever [`DiscreteDynamics::step`] reports at the point or its perturbations.
+    fn linearize(
+        &self,
+        x: &SVector<f64, NX>,
+        u: &SVector<f64, NU>,
+        k: usize,
+    ) -> Result<Linearization<NX, NU>, Error> {
+        finite_difference_discrete(self, x, u, k)
+    }
+
+    /// Returns F(x, u, k), (dF/dx)^T lambda and (dF/du)^T lambda: the step a reverse-mode
+    /// (adjoint) gradient of a shooting cost needs per stage. The provided method forms the
+    /// Jacobians ([`Linearize::linearize`]); [`crate::Rk4`] overrides it with a reverse
+    /// sweep through its stages using its continuous model's
+    /// [`ContinuousJacobian::derivative_adjoint`], which needs matrix-vector products only.
     ///
     /// # Errors
     /// As [`Linearize::linearize`].
@@ -165,6 +146,20 @@ pub trait StepAdjoint<const NX: usize, const NU: usize>: Linearize<NX, NU> {
             u: l.b.tr_mul(lambda),
         })
     }
+}
+
+/// A model's value with a vector-Jacobian product: for a co-vector `lambda` on the output,
+/// `x = (df/dx)^T lambda` and `u = (df/du)^T lambda`. This is what reverse-mode
+/// differentiation pushes back through a model (an adjoint sweep), at the cost of a few
+/// model evaluations and matrix-vector products instead of whole Jacobians.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Adjoint<const NX: usize, const NU: usize> {
+    /// The model's value at the point.
+    pub value: SVector<f64, NX>,
+    /// (df/dx)^T lambda.
+    pub x: SVector<f64, NX>,
+    /// (df/du)^T lambda.
+    pub u: SVector<f64, NU>,
 }
 
 /// Central-difference step for a coordinate of magnitude `x`: cbrt(machine eps) scaled by

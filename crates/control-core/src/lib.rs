@@ -14,9 +14,10 @@
 //! - [`ContinuousDynamics`] (x_dot = f(x, u, t)) and [`DiscreteDynamics`] (x+ = F(x, u, k)),
 //!   with const-generic dimensions so that vehicle-sized vectors live on the stack.
 //! - [`ContinuousJacobian`] and [`Linearize`]: first-order expansions, central finite
-//!   differences by default, overridable with analytic Jacobians.
-//! - [`ContinuousAdjoint`] and [`StepAdjoint`]: vector-Jacobian products (what a reverse-mode
-//!   gradient pushes back through a model), by default from the Jacobians.
+//!   differences by default, overridable with analytic Jacobians, and vector-Jacobian
+//!   products ([`ContinuousJacobian::derivative_adjoint`], [`Linearize::step_adjoint`]:
+//!   what a reverse-mode gradient pushes back through a model), by default from the
+//!   Jacobians.
 //! - [`Rk4`]: wraps a continuous model into a discrete one with sub-steps; its
 //!   linearisation is the exact derivative of the RK4 map, and its adjoint a reverse sweep
 //!   through the stages with matrix-vector products only.
@@ -83,9 +84,8 @@ mod simd;
 
 pub use dof::{Dof, DofSet};
 pub use dynamics::{
-    Adjoint, ContinuousAdjoint, ContinuousDynamics, ContinuousJacobian, DiscreteDynamics,
-    Expansion, Linearization, Linearize, StepAdjoint, finite_difference,
-    finite_difference_continuous, finite_difference_discrete,
+    Adjoint, ContinuousDynamics, ContinuousJacobian, DiscreteDynamics, Expansion, Linearization,
+    Linearize, finite_difference, finite_difference_continuous, finite_difference_discrete,
 };
 pub use error::{Error, all_finite, check_finite, check_positive};
 pub use policy::{Policy, Predictive, Signal};

@@ -1,8 +1,8 @@
 //! Classical fourth-order Runge-Kutta discretisation with sub-steps.
 
 use crate::{
-    Adjoint, ContinuousAdjoint, ContinuousDynamics, ContinuousJacobian, DiscreteDynamics, Error,
-    Linearization, Linearize, StepAdjoint,
+    Adjoint, ContinuousDynamics, ContinuousJacobian, DiscreteDynamics, Error, Linearization,
+    Linearize,
 };
 use nalgebra::{SMatrix, SVector};
 
@@ -286,7 +286,7 @@ impl<M> Rk4<M> {
             t: f64,
             lambda: &SVector<f64, NX>
         ) -> Result<Adjoint<NX, NU>, Error>
-        where M: ContinuousAdjoint;
+        where M: ContinuousJacobian;
     }
 
     #[inline(always)]
@@ -298,7 +298,7 @@ impl<M> Rk4<M> {
         lambda: &SVector<f64, NX>,
     ) -> Result<Adjoint<NX, NU>, Error>
     where
-        M: ContinuousAdjoint<NX, NU>,
+        M: ContinuousJacobian<NX, NU>,
     {
         let h = self.dt / self.substeps as f64;
         // The value is the last sub-step's result, assembled in the first backward pass.
@@ -341,24 +341,6 @@ impl<M> Rk4<M> {
             x: gx,
             u: gu,
         })
-    }
-}
-
-impl<M, const NX: usize, const NU: usize> StepAdjoint<NX, NU> for Rk4<M>
-where
-    M: ContinuousAdjoint<NX, NU>,
-{
-    fn step_adjoint(
-        &self,
-        x: &SVector<f64, NX>,
-        u: &SVector<f64, NU>,
-        k: usize,
-        lambda: &SVector<f64, NX>,
-    ) -> Result<Adjoint<NX, NU>, Error> {
-        crate::check_finite("adjoint state", x.as_slice())?;
-        crate::check_finite("adjoint input", u.as_slice())?;
-        crate::check_finite("adjoint co-vector", lambda.as_slice())?;
-        self.integrate_with_adjoint(x, u, self.time_of(k), lambda)
     }
 }
 
@@ -424,6 +406,20 @@ where
         crate::check_finite("linearisation input", u.as_slice())?;
         self.integrate_with_jacobian(x, u, self.time_of(k))
     }
+
+    /// The reverse sweep through the RK4 stages ([`Rk4::integrate_with_adjoint`]).
+    fn step_adjoint(
+        &self,
+        x: &SVector<f64, NX>,
+        u: &SVector<f64, NU>,
+        k: usize,
+        lambda: &SVector<f64, NX>,
+    ) -> Result<Adjoint<NX, NU>, Error> {
+        crate::check_finite("adjoint state", x.as_slice())?;
+        crate::check_finite("adjoint input", u.as_slice())?;
+        crate::check_finite("adjoint co-vector", lambda.as_slice())?;
+        self.integrate_with_adjoint(x, u, self.time_of(k), lambda)
+    }
 }
 
 #[cfg(test)]
@@ -461,7 +457,6 @@ mod tests {
             })
         }
     }
-    impl ContinuousAdjoint<2, 1> for Pendulum {}
 
     /// The AVX2 builds compute the same operations in the same order as the portable
     /// code, so their results are bit-identical (not merely close).

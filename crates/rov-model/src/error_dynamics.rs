@@ -2,8 +2,7 @@
 
 use crate::FossenModel;
 use control_core::{
-    Adjoint, ContinuousAdjoint, ContinuousDynamics, ContinuousJacobian, Error as CoreError,
-    Linearization,
+    Adjoint, ContinuousDynamics, ContinuousJacobian, Error as CoreError, Linearization,
 };
 use nalgebra::{SMatrix, SVector};
 
@@ -256,9 +255,7 @@ impl<V: FossenModel<N>, const N: usize> ContinuousJacobian<N, N> for VelocityErr
         )?;
         Ok(Linearization { value, a, b: *minv })
     }
-}
 
-impl<V: FossenModel<N>, const N: usize> ContinuousAdjoint<N, N> for VelocityErrorDynamics<V, N> {
     /// Analytic: with w = M^-T lambda, (df/de)^T lambda = -(dh/dnu)^T w and
     /// (df/du)^T lambda = w (no N x N x N product).
     #[inline(always)]

@@ -1,9 +1,7 @@
 //! A Fossen model as a continuous-time plant with state x = [eta; nu] and input tau.
 
 use crate::{Error, FossenModel, OceanCurrent};
-use control_core::{
-    ContinuousAdjoint, ContinuousDynamics, ContinuousJacobian, Error as CoreError, Linearization,
-};
+use control_core::{ContinuousDynamics, ContinuousJacobian, Error as CoreError, Linearization};
 use nalgebra::{SMatrix, SVector};
 
 /// x = [eta; nu] (NX = 2 N states), u = tau (N inputs), with an ocean current.
@@ -95,12 +93,6 @@ impl<V: FossenModel<N>, const N: usize, const NX: usize> ContinuousDynamics<NX, 
         let eta_dot = self.vehicle.pose_rate(&eta, &nu)?;
         Ok(Self::join(&eta_dot, &nu_dot))
     }
-}
-
-/// Vector-Jacobian products from the analytic Jacobians (the provided method).
-impl<V: FossenModel<N>, const N: usize, const NX: usize> ContinuousAdjoint<NX, N>
-    for VehiclePlant<V, N, NX>
-{
 }
 
 impl<V: FossenModel<N>, const N: usize, const NX: usize> ContinuousJacobian<NX, N>

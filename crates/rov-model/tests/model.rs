@@ -2,8 +2,8 @@
 
 use approx::assert_relative_eq;
 use control_core::{
-    ContinuousAdjoint, ContinuousDynamics, ContinuousJacobian, DiscreteDynamics,
-    Error as CoreError, Linearize, Rk4, finite_difference_continuous,
+    ContinuousDynamics, ContinuousJacobian, DiscreteDynamics, Error as CoreError, Linearize, Rk4,
+    finite_difference_continuous,
 };
 use nalgebra::{Matrix5, SVector, Vector5};
 use proptest::prelude::*;
@@ -653,7 +653,7 @@ proptest! {
         lambda in prop::array::uniform5(-10.0f64..10.0),
         substeps in 1usize..4,
     ) {
-        use control_core::{StepAdjoint, finite_difference_discrete};
+        use control_core::{Linearize, finite_difference_discrete};
         let rov = Rov5Dof::paper_com_shift();
         let err = VelocityErrorDynamics::new(&rov, nu_d, eta).unwrap()
             .with_current(Vector5::new(0.1, -0.05, 0.02, 0.0, 0.0)).unwrap();
@@ -679,7 +679,6 @@ proptest! {
         eta in pose(), nu in velocity(), tau in prop::array::uniform5(-3000.0f64..3000.0),
         lambda in prop::array::uniform::<_, 10>(-10.0f64..10.0),
     ) {
-        use control_core::StepAdjoint;
         let plant = Plant::new(Rov5Dof::paper(), OceanCurrent::paper_eq42()).unwrap();
         let model = Rk4::new(plant, 0.5, 10).unwrap();
         let x = Plant::join(&eta, &nu);
@@ -696,7 +695,6 @@ proptest! {
 
 #[test]
 fn adjoint_rejects_non_finite_co_vectors() {
-    use control_core::StepAdjoint;
     let rov = Rov5Dof::paper();
     let err = VelocityErrorDynamics::new(&rov, Vector5::zeros(), Vector5::zeros()).unwrap();
     let model = Rk4::new(err, 0.5, 1).unwrap();
