@@ -35,15 +35,24 @@ fn bench_closed_loop(c: &mut Criterion) {
     }
     // The loop alone: the design (terminal-set synthesis) made once and a fresh controller
     // built from it outside the timer for every run, so only the 800 samples are timed.
-    for (name, mode) in [
-        ("DNN+ENMPC, loop only", mpc_core::SqpMode::Full),
+    // The third: the full SQP with a looser inner step tolerance (1e-5 instead of 1e-7),
+    // where more solves end at the converged warm start.
+    for (name, mode, tolerance) in [
+        ("DNN+ENMPC, loop only", mpc_core::SqpMode::Full, 1e-7),
         (
             "DNN+ENMPC, loop only (inner RTI)",
             mpc_core::SqpMode::RealTimeIteration,
+            1e-7,
+        ),
+        (
+            "DNN+ENMPC, loop only (inner tolerance 1e-5)",
+            mpc_core::SqpMode::Full,
+            1e-5,
         ),
     ] {
         let mut settings = dual_loop::vehicle::DualLoopSettings::paper();
         settings.inner_mode = mode;
+        settings.inner_step_tolerance = tolerance;
         let design =
             rov_paper::controllers::design_for(rov_model::Rov5Dof::paper(), settings).unwrap();
         group.bench_function(name, |b| {

@@ -65,6 +65,41 @@ const KN: f64 = 1000.0;
 const OPEN_TOL: f64 = 1e-6;
 const SQP_TOL: f64 = 2e-6;
 
+/// The project's step tolerance: [`SQP_TOL`], or `PEERS_SQP_TOL` from the environment (to
+/// replay the bench at another accuracy).
+fn sqp_tol() -> f64 {
+    std::env::var("PEERS_SQP_TOL")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(SQP_TOL)
+}
+
+/// The exact first input of every instance: a cold, tight solve (step tolerance 1e-11, no
+/// early exit, no warm start) of the same OCP, to measure how far each solver's answer is
+/// from the optimum.
+fn exact_first_inputs(
+    len: usize,
+    mut solve: impl FnMut(usize) -> (Vector5<f64>, mpc_core::SolveInfo),
+) -> Vec<Vector5<f64>> {
+    (0..len)
+        .map(|i| {
+            let (u, info) = solve(i);
+            assert_eq!(info.status, mpc_core::SolveStatus::Converged, "{info:?}");
+            u
+        })
+        .collect()
+}
+
+fn exact_settings<const NX: usize>(s: NmpcSettings<NX, 5>) -> NmpcSettings<NX, 5> {
+    NmpcSettings {
+        step_tolerance: 1e-11,
+        max_sqp_iter: 100,
+        warm_start: false,
+        early_exit: false,
+        ..s
+    }
+}
+
 /// One OCP instance: the model at this sample, start state, references and input shift s
 /// (model input w = T f - s; cost on w - w_ref).
 struct Instance<Mo, const NX: usize> {
@@ -337,12 +372,14 @@ struct Side<'a> {
 fn compare<'a>(
     c: &mut Criterion,
     name: &str,
-    len: usize,
+    exact: &[Vector5<f64>],
     ours: Side<'a>,
     open: Side<'a>,
     iter_name: &str,
 ) {
+    let len = exact.len();
     let mut worst: f64 = 0.0;
+    let (mut err_o, mut err_p): (f64, f64) = (0.0, 0.0);
     let (mut to, mut tp) = (Vec::new(), Vec::new());
     let (mut it_o, mut it_p) = (Vec::new(), Vec::new());
     for pass in 0..3 {
@@ -363,9 +400,12 @@ fn compare<'a>(
                 it_p.push(ip);
             }
             worst = worst.max((uo - up).amax());
+            err_o = err_o.max((uo - exact[i]).amax());
+            err_p = err_p.max((up - exact[i]).amax());
         }
     }
     let n = to.len() as f64;
+    let exits = it_o.iter().filter(|&&i| i == 0).count();
     let mean = |v: &[usize]| v.iter().sum::<usize>() as f64 / n;
     let median = |v: &mut Vec<usize>| {
         v.sort_unstable();
@@ -376,9 +416,11 @@ fn compare<'a>(
     let (om, op) = percentiles(to);
     let (pm, pp) = percentiles(tp);
     println!(
-        "{name} (N = {N}): project median {om:.2?} p99 {op:.2?} | OpEn median {pm:.2?} p99 {pp:.2?} | ratio median {:.2} p99 {:.2} | mean (median) iterations: project {mo:.2} ({dn_o}) {iter_name}, OpEn {mp:.2} ({dn_p}) PANOC | {len} instances x 2 timed passes | largest |tau difference| {worst:.2e} N",
+        "{name} (N = {N}): project median {om:.2?} p99 {op:.2?} | OpEn median {pm:.2?} p99 {pp:.2?} | ratio median {:.2} p99 {:.2} | mean (median) iterations: project {mo:.2} ({dn_o}) {iter_name}, OpEn {mp:.2} ({dn_p}) PANOC | {len} instances x 2 timed passes | largest |tau difference| {worst:.2e} N | largest distance from the optimum: project {err_o:.2e} N, OpEn {err_p:.2e} N | project solves ending at the warm start (0 iterations): {exits} of {} | project step tolerance {:e}",
         om.as_secs_f64() / pm.as_secs_f64(),
         op.as_secs_f64() / pp.as_secs_f64(),
+        it_o.len(),
+        sqp_tol(),
     );
     for (side, label) in [
         (ours, "project (Riccati SQP)"),
@@ -414,7 +456,7 @@ fn bench_inner(c: &mut Criterion) {
     let settings = NmpcSettings {
         horizon: N,
         p: ts.p,
-        step_tolerance: SQP_TOL,
+        step_tolerance: sqp_tol(),
         ..Default::default()
     };
     let constraints = NmpcConstraints {
@@ -439,13 +481,21 @@ fn bench_inner(c: &mut Criterion) {
             }
         })
         .collect();
+    let mut tight =
+        Nmpc::new(model.clone(), exact_settings(settings), constraints.clone()).unwrap();
+    let exact = exact_first_inputs(instances.len(), |i| {
+        tight.model_mut().clone_from(&instances[i].model);
+        tight.set_input_shift(instances[i].shift).unwrap();
+        let info = tight.solve(&instances[i].x0, 0, &zero).unwrap();
+        (tight.predicted_inputs()[0] + instances[i].shift, info)
+    });
     let ours = RefCell::new(Nmpc::new(model.clone(), settings, constraints).unwrap());
     let open = RefCell::new(OpenSolver::<5>::new());
     let current = std::cell::Cell::new(0usize);
     compare(
         c,
         "inner NMPC",
-        instances.len(),
+        &exact,
         Side {
             prepare: &mut |i| {
                 let mut o = ours.borrow_mut();
@@ -489,7 +539,7 @@ fn bench_single(c: &mut Criterion) {
         horizon: N,
         q,
         p: ts.p,
-        step_tolerance: SQP_TOL,
+        step_tolerance: sqp_tol(),
         ..Default::default()
     };
     let constraints = NmpcConstraints {
@@ -506,13 +556,20 @@ fn bench_single(c: &mut Criterion) {
             shift: Vector5::zeros(),
         })
         .collect();
+    let mut tight =
+        Nmpc::new(model.clone(), exact_settings(settings), constraints.clone()).unwrap();
+    let exact = exact_first_inputs(seq.len(), |i| {
+        let (x, r) = &seq[i];
+        let info = tight.solve(x, 0, r).unwrap();
+        (tight.predicted_inputs()[0], info)
+    });
     let ours = RefCell::new(Nmpc::new(model.clone(), settings, constraints).unwrap());
     let open = RefCell::new(OpenSolver::<10>::new());
     let current = std::cell::Cell::new(0usize);
     compare(
         c,
         "single-loop NMPC",
-        instances.len(),
+        &exact,
         Side {
             prepare: &mut |i| current.set(i),
             solve: &mut || {

@@ -98,6 +98,18 @@ fn bad_settings_name_their_field() {
         ("outer_horizon", Box::new(|s| s.outer_horizon = 0)),
         ("inner_horizon", Box::new(|s| s.inner_horizon = usize::MAX)),
         (
+            "inner_step_tolerance",
+            Box::new(|s| s.inner_step_tolerance = 0.0),
+        ),
+        (
+            "inner_step_tolerance",
+            Box::new(|s| s.inner_step_tolerance = f64::NAN),
+        ),
+        (
+            "inner_step_tolerance",
+            Box::new(|s| s.inner_step_tolerance = 1.0),
+        ),
+        (
             "terminal_directions",
             Box::new(|s| s.terminal_directions = 1_000_000_000),
         ),

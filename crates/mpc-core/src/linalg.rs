@@ -47,6 +47,12 @@ pub fn check_matrix<const R: usize, const C: usize>(
     Ok(())
 }
 
+/// The smallest eigenvalue of the symmetric part of `m` (construction time only: it
+/// allocates).
+pub(crate) fn min_symmetric_eigenvalue<const N: usize>(m: &SMatrix<f64, N, N>) -> f64 {
+    to_dyn(&symmetrise(m)).symmetric_eigenvalues().min()
+}
+
 /// Checks that a weight matrix is finite, symmetric and positive definite (`definite`) or
 /// semidefinite.
 ///

@@ -1,7 +1,7 @@
 //! Nonlinear MPC by Gauss-Newton SQP with multiple shooting.
 
 use crate::common::{check_horizon, check_input_polytope};
-use crate::linalg::{check_weight, cholesky_factor};
+use crate::linalg::{check_weight, cholesky_factor, min_symmetric_eigenvalue};
 use crate::qp::{OcpQp, OcpQpSolver, OcpSolution, OcpSolver, OcpStructure, QpSettings, QpStatus};
 use crate::{Error, Reference, SolveInfo, SolveStatus, StateBox, TerminalConstraint};
 use control_core::kernels::mul;
@@ -54,6 +54,15 @@ pub struct NmpcSettings<const NX: usize, const NU: usize> {
     pub time_budget: Option<Duration>,
     /// Start from the shifted previous solution when there is one. Default true.
     pub warm_start: bool,
+    /// Return a converged warm start without linearising (default true, our choice; see
+    /// the type-level section *Converged warm start*): before the first SQP iteration of a
+    /// warm-started solve, one rollout of the shifted inputs and one adjoint sweep
+    /// ([`control_core::Linearize::step_adjoint`]) bound the Gauss-Newton step; when the
+    /// bound passes the SQP's own convergence test ([`NmpcSettings::step_tolerance`]) the
+    /// rolled-out plan is returned with 0 SQP iterations. It needs Q and P positive
+    /// definite (with a singular Q or P the state step has no bound, and every solve
+    /// linearises; [`Nmpc::early_exit_active`] says which applies).
+    pub early_exit: bool,
     /// QP solver settings. Default [`QpSettings::default`]: backend
     /// [`crate::qp::QpBackend::Auto`] (the Riccati interior point, clarabel for what it
     /// cannot do).
@@ -73,6 +82,7 @@ impl<const NX: usize, const NU: usize> Default for NmpcSettings<NX, NU> {
             step_tolerance: 1e-7,
             time_budget: None,
             warm_start: true,
+            early_exit: true,
             qp: QpSettings::default(),
         }
     }
@@ -188,6 +198,24 @@ pub struct NmpcConstraints<const NX: usize, const NU: usize> {
 /// Lagrangian-gradient norm at the last linearisation point with the QP's multipliers (it
 /// is 0 exactly when the step is 0).
 ///
+/// # Converged warm start
+/// With [`NmpcSettings::early_exit`] (default) a warm-started solve first asks whether the
+/// shifted previous plan already is the answer, without linearising. It rolls the shifted
+/// inputs u out from `x0` (single shooting: zero defects) and takes the reduced gradient
+/// g = dJ/du by one adjoint sweep ([`control_core::Linearize::step_adjoint`]). At a
+/// feasible plan the Gauss-Newton QP has the zero step feasible, and its solution d then
+/// satisfies d^T H d <= -g^T d, with d^T H d >= 2 lambda_min(R) ||du||^2 + 2 lambda_min(Q,
+/// P) ||dx_k||^2; so ||du|| <= ||g|| / (2 lambda_min(R)) and ||dx_k|| <= ||g|| / (2
+/// sqrt(lambda_min(R) lambda_min(Q, P))). When both bounds pass the SQP's convergence test
+/// (step below `step_tolerance (1 + size)`), the rolled-out plan is returned: exactly the
+/// iterate at which a full solve's first Gauss-Newton step would stop it. The statistics
+/// say 0 SQP and 0 QP iterations, `kkt_residual` = ||g||_inf. A failed test costs one
+/// rollout and part of one adjoint sweep (it stops at the first stage that exceeds the
+/// bound) and leaves the SQP's path exactly as without it. The plan returned differs from
+/// the one the SQP would return from the multiple-shooting warm start by less than the
+/// tolerance (that SQP keeps the warm start's small defects; this plan has none). The test
+/// needs Q and P positive definite; otherwise every solve linearises.
+///
 /// # Allocation
 /// `new` allocates the QP data, the trajectories and the warm-start buffers; the first
 /// solve builds the QP solver's workspace. Later solves reuse them: with the default
@@ -206,6 +234,12 @@ pub struct Nmpc<M, const NX: usize, const NU: usize, S = OcpSolver<NX, NU>> {
     ubar: Vec<SVector<f64, NU>>,
     best_x: Vec<SVector<f64, NX>>,
     best_u: Vec<SVector<f64, NU>>,
+    /// The converged-warm-start test's rollout (kept apart from the iterate, so that a
+    /// failed test leaves the SQP's path exactly as without it).
+    roll_x: Vec<SVector<f64, NX>>,
+    /// The step bounds per unit of reduced-gradient norm: ||du||_inf <= exit_u ||g||_2 and
+    /// ||dx||_inf <= exit_x ||g||_2 (None: the early exit does not apply).
+    exit_gains: Option<(f64, f64)>,
     has_solution: bool,
     k: usize,
     last: Option<SolveInfo>,
@@ -299,6 +333,8 @@ where
             ubar: vec![SVector::zeros(); n],
             best_x: vec![SVector::zeros(); n + 1],
             best_u: vec![SVector::zeros(); n],
+            roll_x: vec![SVector::zeros(); n + 1],
+            exit_gains: exit_gains(&settings),
             has_solution: false,
             k: 0,
             last: None,
@@ -350,6 +386,12 @@ where
     /// Predicted inputs u_0..u_{N-1} of the last solve.
     pub fn predicted_inputs(&self) -> &[SVector<f64, NU>] {
         &self.ubar
+    }
+
+    /// Whether the converged-warm-start exit can fire: [`NmpcSettings::early_exit`] is set
+    /// and Q, P are positive definite (see the type-level section *Converged warm start*).
+    pub fn early_exit_active(&self) -> bool {
+        self.exit_gains.is_some()
     }
 
     /// Statistics of the last solve.
@@ -444,7 +486,12 @@ where
     /// The state-box and terminal-set part of [`Nmpc::path_violation`].
     #[inline]
     fn state_violation(&self, r: &Reference<NX, NU>) -> f64 {
-        let xbar = &self.xbar;
+        self.trajectory_state_violation(&self.xbar, r)
+    }
+
+    /// The state-box and terminal-set violation of the states `xbar`.
+    #[inline(always)]
+    fn trajectory_state_violation(&self, xbar: &[SVector<f64, NX>], r: &Reference<NX, NU>) -> f64 {
         let n = self.settings.horizon;
         let mut v: f64 = 0.0;
         if let Some(b) = &self.constraints.state_box {
@@ -468,6 +515,79 @@ where
             defect = defect.max((next - self.xbar[k + 1]).amax());
         }
         Ok(defect)
+    }
+
+    /// The converged-warm-start test (see the type-level section *Converged warm start*):
+    /// rolls the warm start's inputs out from `x0` into `roll_x`, and when that plan is
+    /// feasible and its reduced gradient (one adjoint sweep) bounds the Gauss-Newton step
+    /// below the convergence test, makes it the iterate and returns its (cost, gradient
+    /// infinity norm). `None` leaves the iterate untouched (any model error included: the
+    /// SQP then meets it, or not, on its own path).
+    #[inline(always)]
+    fn converged_plan(
+        &mut self,
+        x0: &SVector<f64, NX>,
+        k0: usize,
+        r: &Reference<NX, NU>,
+    ) -> Option<(f64, f64)> {
+        let (gain_u, gain_x) = self.exit_gains?;
+        let s = &self.settings;
+        let n = s.horizon;
+        // Forward: the single-shooting rollout (zero defects) and its cost.
+        self.roll_x[0] = *x0;
+        let mut cost = 0.0;
+        let mut x_size = x0.amax();
+        let mut u_size: f64 = 0.0;
+        for k in 0..n {
+            let dx = self.roll_x[k] - r.x[k];
+            let du = self.ubar[k] - r.u[k];
+            cost += dx.dot(&mul(&s.q, &dx)) + du.dot(&mul(&s.r, &du));
+            self.roll_x[k + 1] = self
+                .model
+                .step(&self.roll_x[k], &self.ubar[k], k0 + k)
+                .ok()?;
+            x_size = x_size.max(self.roll_x[k + 1].amax());
+            u_size = u_size.max(self.ubar[k].amax());
+        }
+        let dx = self.roll_x[n] - r.x[n];
+        cost += dx.dot(&mul(&s.p, &dx));
+        // The QP from this plan must have the zero step feasible: inputs, box, terminal set.
+        if let Some(p) = &self.constraints.input
+            && self
+                .ubar
+                .iter()
+                .any(|u| !(p.margin(&(u + self.input_shift)) >= 0.0))
+        {
+            return None;
+        }
+        if !(self.trajectory_state_violation(&self.roll_x, r) <= 0.0) {
+            return None;
+        }
+        // The largest reduced-gradient norm whose step bounds pass the SQP's test
+        // dz <= tol (1 + ||z + dz||_inf), with ||z + dz|| >= ||z|| - bound.
+        let tol = s.step_tolerance;
+        let g_max = (tol * (1.0 + u_size) / (gain_u * (1.0 + tol)))
+            .min(tol * (1.0 + x_size) / (gain_x * (1.0 + tol)));
+        let g_max_sq = g_max * g_max;
+        // Backward: the adjoint sweep, stopped as soon as the gradient is too large (the
+        // tail, least optimal after the shift, comes first).
+        let mut lambda = mul(&s.p, &dx) * 2.0;
+        let (mut g_sq, mut g_inf) = (0.0f64, 0.0f64);
+        for k in (0..n).rev() {
+            let adj = self
+                .model
+                .step_adjoint(&self.roll_x[k], &self.ubar[k], k0 + k, &lambda)
+                .ok()?;
+            let g = mul(&s.r, &(self.ubar[k] - r.u[k])) * 2.0 + adj.u;
+            g_sq += g.norm_squared();
+            g_inf = g_inf.max(g.amax());
+            if !(g_sq <= g_max_sq) {
+                return None;
+            }
+            lambda = mul(&s.q, &(self.roll_x[k] - r.x[k])) * 2.0 + adj.x;
+        }
+        std::mem::swap(&mut self.xbar, &mut self.roll_x);
+        Some((cost, g_inf))
     }
 
     /// Linearises every stage at the current iterate and fills the QP in the step variables.
@@ -567,7 +687,21 @@ where
         control_core::check_finite("NMPC initial state", x0.as_slice())?;
         let n = self.settings.horizon;
         r.validate(n)?;
+        let warm = self.has_solution && self.settings.warm_start;
         self.initial_guess(x0, k0, r)?;
+        if warm && let Some((cost, gradient)) = self.converged_plan(x0, k0, r) {
+            let info = SolveInfo {
+                status: SolveStatus::Converged,
+                sqp_iterations: 0,
+                qp_iterations: 0,
+                cost,
+                constraint_violation: 0.0,
+                kkt_residual: gradient,
+                time: start.elapsed(),
+            };
+            self.last = Some(info);
+            return Ok(info);
+        }
         let max_iter = match self.settings.mode {
             SqpMode::Full => self.settings.max_sqp_iter,
             SqpMode::RealTimeIteration => 1,
@@ -579,6 +713,8 @@ where
         let mut iterations = 0;
         let mut qp_early = false;
         let mut known_defect = None;
+        // The cost of a plan the converged-plan test returned (no defect, feasible).
+        let mut confirmed = None;
         for it in 0..max_iter {
             let defect = self.build_qp(x0, k0, r).map_err(|e| diverged(it, e))?;
             let info = match self.solver.solve(&self.qp, &mut self.step) {
@@ -645,6 +781,20 @@ where
                 status = SolveStatus::RealTimeIteration;
                 break;
             }
+            // A step this small puts the SQP in its fast local convergence: the next step
+            // is likely below the tolerance, which the rollout-and-adjoint test confirms
+            // for less than a linearisation and a QP.
+            let near = tol.sqrt();
+            if self.exit_gains.is_some()
+                && dx <= near * (1.0 + x_size)
+                && du <= near * (1.0 + u_size)
+                && let Some((c, g)) = self.converged_plan(x0, k0, r)
+            {
+                status = SolveStatus::Converged;
+                kkt = g;
+                confirmed = Some(c);
+                break;
+            }
             if let Some(budget) = self.settings.time_budget
                 && start.elapsed() >= budget
             {
@@ -654,7 +804,7 @@ where
         }
         // Final feasibility of the returned trajectory (already known for an iterate
         // returned unchanged after its linearisation).
-        let defect = match known_defect {
+        let defect = match known_defect.or(confirmed.map(|_| 0.0)) {
             Some(d) => d,
             None => self
                 .rollout_defect(x0, k0)
@@ -662,7 +812,9 @@ where
         };
         // The cost and the path violation of the returned plan (from the QP's data when the
         // plan is the iterate the QP was built at).
-        let (mut cost, path) = if known_defect.is_some() {
+        let (mut cost, path) = if let Some(c) = confirmed {
+            (c, 0.0)
+        } else if known_defect.is_some() {
             self.linearised_cost_and_violation(r)
         } else {
             (self.cost(r), self.path_violation(r))
@@ -693,6 +845,30 @@ where
         self.last = Some(info);
         Ok(info)
     }
+}
+
+/// The converged-warm-start gains (||du|| <= g_u ||g||, ||dx_k|| <= g_x ||g||), from the
+/// smallest eigenvalues of R and of the state weights on x_1..x_N (Q for k < N, P at N);
+/// `None` when the exit is off or a weight is singular.
+fn exit_gains<const NX: usize, const NU: usize>(s: &NmpcSettings<NX, NU>) -> Option<(f64, f64)> {
+    if !s.early_exit {
+        return None;
+    }
+    // Eigenvalues are accurate to about eps ||W||; the margin keeps the bounds on the safe
+    // side of that.
+    let lower = |w: f64, norm: f64| w - 1e-12 * norm;
+    let lr = lower(min_symmetric_eigenvalue(&s.r), s.r.amax() * NU as f64);
+    let mut lx = lower(min_symmetric_eigenvalue(&s.p), s.p.amax() * NX as f64);
+    if s.horizon > 1 {
+        lx = lx.min(lower(
+            min_symmetric_eigenvalue(&s.q),
+            s.q.amax() * NX as f64,
+        ));
+    }
+    if !(lr > 0.0 && lx > 0.0) {
+        return None;
+    }
+    Some((1.0 / (2.0 * lr), 1.0 / (2.0 * (lr * lx).sqrt())))
 }
 
 /// A model failure at SQP iteration `it` >= 1 comes from an iterate the Gauss-Newton steps
@@ -770,5 +946,171 @@ where
             return None;
         }
         self.xbar.get(i).map(|x| x.as_slice())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use control_core::rng::SplitMix64;
+    use control_core::{DiscreteDynamics, Rk4};
+    use nalgebra::Vector5;
+    use rov_alloc::ThrusterLayout;
+    use rov_model::{Rov5Dof, VelocityErrorDynamics};
+
+    type Inner = Nmpc<Rk4<VelocityErrorDynamics<Rov5Dof, 5>>, 5, 5>;
+
+    fn inner(early_exit: bool, tol: f64) -> Inner {
+        let nu_d = Vector5::new(0.13, 0.0, -0.04, 0.0, -0.02);
+        let err = VelocityErrorDynamics::new(Rov5Dof::paper(), nu_d, Vector5::zeros()).unwrap();
+        let shift = *err.feed_forward();
+        let constraints = NmpcConstraints {
+            input: Some(ThrusterLayout::paper().feasible_tau_polytope().unwrap()),
+            ..Default::default()
+        };
+        let settings = NmpcSettings {
+            early_exit,
+            step_tolerance: tol,
+            ..Default::default()
+        };
+        let mut nmpc = Nmpc::new(Rk4::new(err, 0.5, 1).unwrap(), settings, constraints).unwrap();
+        nmpc.set_input_shift(shift).unwrap();
+        nmpc
+    }
+
+    /// Along a closed loop with disturbances of every size (none, 1e-9 .. 1e-2 m/s per
+    /// sample), every early exit returns a plan at which the full solve's first
+    /// Gauss-Newton step (the QP built and solved there) passes the SQP's convergence test,
+    /// and the plan equals, within the tolerance, what the SQP without the exit returns
+    /// from the same warm start.
+    #[test]
+    fn an_early_exit_returns_a_plan_the_sqp_would_stop_at() {
+        for tol in [1e-7, 2e-6] {
+            let mut a = inner(true, tol);
+            let mut b = inner(false, tol);
+            assert!(a.early_exit_active() && !b.early_exit_active());
+            let r = Reference::constant(Vector5::zeros(), Vector5::zeros(), 5);
+            let mut rng = SplitMix64::new(7);
+            let mut e = Vector5::new(-0.3, 0.1, 0.05, 0.02, 0.03);
+            let (mut exits, mut full) = (0, 0);
+            for k in 0..400 {
+                // The same warm start for both.
+                b.xbar.clone_from(&a.xbar);
+                b.ubar.clone_from(&a.ubar);
+                b.has_solution = a.has_solution;
+                let ia = a.solve(&e, k, &r).unwrap();
+                let ib = b.solve(&e, k, &r).unwrap();
+                assert_eq!(ia.status, SolveStatus::Converged, "{ia:?}");
+                assert!(ib.sqp_iterations >= 1);
+                let u_size = a.ubar.iter().fold(0.0f64, |m, u| m.max(u.amax()));
+                let x_size = a.xbar.iter().fold(0.0f64, |m, x| m.max(x.amax()));
+                if ia.sqp_iterations == 0 {
+                    exits += 1;
+                    assert_eq!(ia.qp_iterations, 0);
+                    assert!(k > 0, "a cold start never exits");
+                    // The rolled-out plan has no defect.
+                    assert!(a.rollout_defect(&e, k).unwrap() <= 1e-15 * (1.0 + x_size));
+                } else {
+                    full += 1;
+                }
+                // Every converged plan (the early exit's, the in-loop test's and the SQP's
+                // own) is one at which the QP step built and solved there is below the
+                // tolerance.
+                a.build_qp(&e, k, &r).unwrap();
+                a.solver.solve(&a.qp, &mut a.step).unwrap();
+                let dx = a.step.x.iter().fold(0.0f64, |m, d| m.max(d.amax()));
+                let du = a.step.u.iter().fold(0.0f64, |m, d| m.max(d.amax()));
+                assert!(du <= tol * (1.0 + u_size), "du {du:e} at sample {k}");
+                assert!(dx <= tol * (1.0 + x_size), "dx {dx:e} at sample {k}");
+                // Within the tolerance of the SQP's own answer from the same warm start.
+                for (ua, ub) in a.ubar.iter().zip(&b.ubar) {
+                    assert!(
+                        (ua - ub).amax() <= 10.0 * tol * (1.0 + u_size),
+                        "sample {k}: {:e}",
+                        (ua - ub).amax()
+                    );
+                }
+                // The plant: the model, plus on samples 150-169 and 250-254 a disturbance of
+                // a random decade (1e-9 .. 1e-2); in between the error decays to rest.
+                let decade = rng.below(8) as i32;
+                let pushed = (150..170).contains(&k) || (250..255).contains(&k);
+                let size = if pushed { 10f64.powi(-decade - 2) } else { 0.0 };
+                let d = Vector5::from_fn(|_, _| rng.uniform_in(-size, size));
+                e = a.model().step(&e, &a.ubar[0], k).unwrap() + d;
+            }
+            assert!(
+                exits > 20 && full > 20,
+                "tol {tol:e}: {exits} exits, {full} full solves"
+            );
+        }
+    }
+
+    /// The exit needs positive definite state weights: with a singular Q it is inactive and
+    /// a converged warm start is still checked by a linearisation.
+    #[test]
+    fn a_singular_state_weight_turns_the_early_exit_off() {
+        let mut q = SMatrix::<f64, 5, 5>::identity() * 300.0;
+        q[(4, 4)] = 0.0;
+        let settings = NmpcSettings::<5, 5> {
+            q,
+            ..Default::default()
+        };
+        assert!(exit_gains(&settings).is_none());
+        let settings = NmpcSettings::<5, 5> {
+            early_exit: false,
+            ..Default::default()
+        };
+        assert!(exit_gains(&settings).is_none());
+        // The gains of the defaults (R = 0.01 I, Q = P = 300 I): 1 / (2 0.01) and
+        // 1 / (2 sqrt(0.01 * 300)).
+        let (gu, gx) = exit_gains(&NmpcSettings::<5, 5>::default()).unwrap();
+        approx::assert_relative_eq!(gu, 50.0, max_relative = 1e-9);
+        approx::assert_relative_eq!(gx, 1.0 / (2.0 * 3f64.sqrt()), max_relative = 1e-9);
+    }
+
+    /// A double integrator resting at its goal with zero inputs: the optimum is the warm
+    /// start itself, and the second solve returns it without a QP.
+    #[test]
+    fn a_resting_double_integrator_exits_at_its_optimum() {
+        struct DoubleIntegrator;
+        impl control_core::ContinuousDynamics<2, 1> for DoubleIntegrator {
+            fn derivative(
+                &self,
+                x: &SVector<f64, 2>,
+                u: &SVector<f64, 1>,
+                _t: f64,
+            ) -> Result<SVector<f64, 2>, control_core::Error> {
+                Ok(SVector::<f64, 2>::new(x[1], u[0]))
+            }
+        }
+        impl control_core::ContinuousJacobian<2, 1> for DoubleIntegrator {}
+        let model = Rk4::new(DoubleIntegrator, 0.1, 1).unwrap();
+        let mut nmpc = Nmpc::new(
+            model,
+            NmpcSettings {
+                q: SMatrix::identity(),
+                r: SMatrix::identity() * 0.1,
+                p: SMatrix::identity() * 10.0,
+                ..Default::default()
+            },
+            NmpcConstraints::default(),
+        )
+        .unwrap();
+        let goal = Reference::constant(SVector::<f64, 2>::new(1.0, 0.0), SVector::zeros(), 5);
+        let at_goal = SVector::<f64, 2>::new(1.0, 0.0);
+        let first = nmpc.solve(&at_goal, 0, &goal).unwrap();
+        assert!(first.sqp_iterations >= 1);
+        let second = nmpc.solve(&at_goal, 1, &goal).unwrap();
+        assert_eq!((second.sqp_iterations, second.qp_iterations), (0, 0));
+        assert_eq!(second.status, SolveStatus::Converged);
+        approx::assert_abs_diff_eq!(second.cost, 0.0, epsilon = 1e-20);
+        for u in nmpc.predicted_inputs() {
+            approx::assert_abs_diff_eq!(u[0], 0.0, epsilon = 1e-12);
+        }
+        // Moved off the goal, the warm start is no longer optimal: the SQP runs.
+        let moved = nmpc
+            .solve(&SVector::<f64, 2>::new(0.9, 0.0), 2, &goal)
+            .unwrap();
+        assert!(moved.sqp_iterations >= 1);
     }
 }

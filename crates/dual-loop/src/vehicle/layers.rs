@@ -532,6 +532,7 @@ where
             horizon: settings.inner_horizon,
             qp: qp_settings(settings),
             mode: settings.inner_mode,
+            step_tolerance: settings.inner_step_tolerance,
             ..Default::default()
         }
         .with_terminal_set(terminal);

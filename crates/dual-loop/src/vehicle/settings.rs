@@ -62,6 +62,13 @@ pub struct DualLoopSettings<const N: usize> {
     /// shifted previous plan ([`SqpMode::RealTimeIteration`]; docs/performance.md compares
     /// the two in closed loop).
     pub inner_mode: SqpMode,
+    /// The inner NMPC's SQP step tolerance ([`mpc_core::NmpcSettings::step_tolerance`]:
+    /// converged when the step is below it times 1 + the iterate's size, dtau in newtons
+    /// and velocity errors in m/s or rad/s). Default 1e-7 (our choice, the NMPC's default).
+    /// Looser values end more solves at the converged warm start: 1e-5 takes the 400 s
+    /// DNN+ENMPC loop from about 12 to about 9 ms (docs/performance.md) and leaves the
+    /// paper's Tables 2-4 unchanged at printed precision. Must be finite, > 0 and < 1.
+    pub inner_step_tolerance: f64,
     /// Diagonal of the inner velocity-error weight Q. Default 300 (the paper).
     pub velocity_weight: SVector<f64, N>,
     /// Diagonal of the inner force weight R (on dtau = tau - tau_ff). Default 0.01 (the
@@ -134,6 +141,7 @@ impl<const N: usize> DualLoopSettings<N> {
             velocity_limit_penalty: None,
             inner_horizon: 5,
             inner_mode: SqpMode::Full,
+            inner_step_tolerance: 1e-7,
             velocity_weight: SVector::repeat(300.0),
             force_weight: SVector::repeat(0.01),
             terminal_directions: 100,
@@ -352,6 +360,13 @@ impl<const N: usize> DualLoopSettings<N> {
                 "sample_time",
                 self.sample_time,
                 "outside the plausible range PLAUSIBLE_SAMPLE_TIME = [1e-4, 1e3] s",
+            );
+        }
+        if !(self.inner_step_tolerance > 0.0 && self.inner_step_tolerance < 1.0) {
+            return bad(
+                "inner_step_tolerance",
+                self.inner_step_tolerance,
+                "must be finite, > 0 and < 1",
             );
         }
         for (field, h, max) in [
