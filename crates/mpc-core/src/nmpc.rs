@@ -553,14 +553,15 @@ where
         cost += dx.dot(&mul(&s.p, &dx));
         // The QP from this plan must have the zero step feasible: inputs, box, terminal set.
         if let Some(p) = &self.constraints.input
-            && self
+            && !self
                 .ubar
                 .iter()
-                .any(|u| !(p.margin(&(u + self.input_shift)) >= 0.0))
+                .all(|u| p.margin(&(u + self.input_shift)) >= 0.0)
         {
             return None;
         }
-        if !(self.trajectory_state_violation(&self.roll_x, r) <= 0.0) {
+        let violation = self.trajectory_state_violation(&self.roll_x, r);
+        if violation.is_nan() || violation > 0.0 {
             return None;
         }
         // The largest reduced-gradient norm whose step bounds pass the SQP's test
@@ -581,7 +582,7 @@ where
             let g = mul(&s.r, &(self.ubar[k] - r.u[k])) * 2.0 + adj.u;
             g_sq += g.norm_squared();
             g_inf = g_inf.max(g.amax());
-            if !(g_sq <= g_max_sq) {
+            if g_sq.is_nan() || g_sq > g_max_sq {
                 return None;
             }
             lambda = mul(&s.q, &(self.roll_x[k] - r.x[k])) * 2.0 + adj.x;
