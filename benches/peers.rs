@@ -31,12 +31,20 @@
 //! L-BFGS memory 10 (OpEn's default is 5; 10 took fewer iterations here).
 //!
 //! **Units and tolerance.** OpEn's tolerance is absolute on its fixed-point residual, so
-//! its thrusts are scaled to kN and the tolerance is 1e-6 (about 1e-3 N). The project's SQP
-//! stops when its step is below `step_tolerance * (1 + ||u||_inf)`; with forces of a few
-//! hundred newtons, 2e-6 gives the same ~1e-3 N.
+//! its thrusts are scaled to kN and the tolerance is 1e-6 (a projected-gradient step of
+//! about 1e-3 N). The project's SQP stops when its Gauss-Newton step is below
+//! `step_tolerance * (1 + ||u||_inf)`. The inner NMPC's input is the deviation dtau from
+//! the feed-forward (about 1 N or less), not the force, so 2e-6 asks for a step of a few
+//! 1e-6 N: far tighter than OpEn's. What the two deliver is measured, not assumed: the
+//! bench solves every instance cold to 1e-11 and prints each solver's largest distance
+//! from that optimum (project 2.0e-6 N, OpEn 1.0e-2 N on the inner instances).
+//! `PEERS_SQP_TOL=1e-4` replays the bench at a tolerance whose answers are still about
+//! 90 times closer to the optimum than OpEn's (1.2e-4 N).
 //!
 //! Prints one line per OCP: medians, 99th percentiles, their ratios and the mean
-//! iterations of both, over two timed passes of the 800 instances (a first pass warms up).
+//! iterations of both, over two timed passes of the 800 instances (a first pass warms up),
+//! the distances from the optimum and how many of the project's solves ended at the
+//! converged warm start (0 SQP iterations, `mpc_core::NmpcSettings::early_exit`).
 //!
 //! Run: `cargo bench --bench peers`
 
