@@ -533,15 +533,11 @@ where
         let (gain_u, gain_x) = self.exit_gains?;
         let s = &self.settings;
         let n = s.horizon;
-        // Forward: the single-shooting rollout (zero defects) and its cost.
+        // Forward: the single-shooting rollout (zero defects).
         self.roll_x[0] = *x0;
-        let mut cost = 0.0;
         let mut x_size = x0.amax();
         let mut u_size: f64 = 0.0;
         for k in 0..n {
-            let dx = self.roll_x[k] - r.x[k];
-            let du = self.ubar[k] - r.u[k];
-            cost += dx.dot(&mul(&s.q, &dx)) + du.dot(&mul(&s.r, &du));
             self.roll_x[k + 1] = self
                 .model
                 .step(&self.roll_x[k], &self.ubar[k], k0 + k)
@@ -549,8 +545,6 @@ where
             x_size = x_size.max(self.roll_x[k + 1].amax());
             u_size = u_size.max(self.ubar[k].amax());
         }
-        let dx = self.roll_x[n] - r.x[n];
-        cost += dx.dot(&mul(&s.p, &dx));
         // The QP from this plan must have the zero step feasible: inputs, box, terminal set.
         if let Some(p) = &self.constraints.input
             && !self
@@ -572,7 +566,7 @@ where
         let g_max_sq = g_max * g_max;
         // Backward: the adjoint sweep, stopped as soon as the gradient is too large (the
         // tail, least optimal after the shift, comes first).
-        let mut lambda = mul(&s.p, &dx) * 2.0;
+        let mut lambda = mul(&s.p, &(self.roll_x[n] - r.x[n])) * 2.0;
         let (mut g_sq, mut g_inf) = (0.0f64, 0.0f64);
         for k in (0..n).rev() {
             let adj = self
@@ -587,8 +581,9 @@ where
             }
             lambda = mul(&s.q, &(self.roll_x[k] - r.x[k])) * 2.0 + adj.x;
         }
+        // The cost only for a plan that is returned (Nmpc::cost, on the new iterate).
         std::mem::swap(&mut self.xbar, &mut self.roll_x);
-        Some((cost, g_inf))
+        Some((self.cost(r), g_inf))
     }
 
     /// Linearises every stage at the current iterate and fills the QP in the step variables.
