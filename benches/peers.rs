@@ -24,11 +24,16 @@
 //! the largest difference of the applied tau over the sequence).
 //!
 //! **OpEn at its best.** Its gradient is what its users get from CasADi: reverse mode. A
-//! single-shooting rollout, then the adjoint sweep pushing lambda back through each RK4
-//! step by vector-Jacobian products (`control_core::Linearize::step_adjoint`: four stage evaluations
-//! forward, four continuous VJPs backward, no Jacobian matrix formed; for the error
-//! dynamics the VJP is M^-T lambda and one transpose product), times T^T for the thrusts.
-//! L-BFGS memory 10 (OpEn's default is 5; 10 took fewer iterations here).
+//! single-shooting rollout that tapes every RK4 stage's evaluation points, then the adjoint
+//! sweep pushing lambda back through each RK4 step by four continuous vector-Jacobian
+//! products at the taped points (no forward recomputation, no Jacobian matrix formed; for
+//! the error dynamics the VJP is M^-T lambda and one transpose product), times T^T for the
+//! thrusts. A cost and a gradient asked at the same point share one rollout (PANOC asks
+//! for both at each new iterate). Rollout and sweep are compiled for AVX2 + FMA where the
+//! CPU has them, as the project's kernels are. L-BFGS memory 10 (OpEn's default is 5; 10
+//! took fewer iterations here). Before issue #26 the sweep recomputed each stage's forward
+//! evaluations and the cost had a rollout of its own: the same iterations and answers at
+//! about twice the time (docs/performance.md).
 //!
 //! **Units and tolerance.** OpEn's tolerance is absolute on its fixed-point residual, so
 //! its thrusts are scaled to kN and the tolerance is 1e-6 (a projected-gradient step of
@@ -48,7 +53,7 @@
 //!
 //! Run: `cargo bench --bench peers`
 
-use control_core::{DiscreteDynamics, Linearize, Policy, Rk4};
+use control_core::{ContinuousJacobian, DiscreteDynamics, Policy, Rk4};
 use criterion::{Criterion, criterion_group, criterion_main};
 use mpc_core::{Nmpc, NmpcConstraints, NmpcSettings, Reference};
 use nalgebra::{SMatrix, SVector, Vector5};
@@ -153,70 +158,217 @@ impl<const NX: usize> Ocp<NX> {
     }
 }
 
-/// OpEn's workspace (the closures are `Fn`, so buffers sit in a RefCell).
+/// OpEn's workspace (the closures are `Fn`, so buffers sit in a RefCell): the rollout's
+/// states and its tape (the three inner RK4 evaluation points of every stage; the first is
+/// the stage's state), with the decision it was taken at and its cost, so that a cost and
+/// a gradient asked at the same point share one rollout, and the reverse sweep recomputes
+/// nothing forward.
 struct OpenBuffers<const NX: usize> {
     x: Vec<SVector<f64, NX>>,
+    tape: Vec<[SVector<f64, NX>; 3]>,
+    at: Vec<f64>,
+    cost: f64,
+    valid: bool,
 }
 
-fn open_cost<Mo: Linearize<NX, 5>, const NX: usize>(
+impl<const NX: usize> OpenBuffers<NX> {
+    fn new() -> Self {
+        Self {
+            x: vec![SVector::zeros(); N + 1],
+            tape: vec![[SVector::zeros(); 3]; N],
+            at: vec![0.0; N * M],
+            cost: 0.0,
+            valid: false,
+        }
+    }
+}
+
+/// The OCP's model must be one RK4 sub-step per sample for the taped sweep.
+fn rk4_step_length<C>(model: &Rk4<C>) -> f64 {
+    assert_eq!(
+        model.substeps(),
+        1,
+        "the taped sweep is written for one RK4 sub-step"
+    );
+    model.dt()
+}
+
+/// The rollout from x0 with the tape and the cost, unless the tape is already at `f`.
+/// The RK4 arithmetic is `control_core::rk4_step`'s, operation for operation (the same
+/// discrete model as the project's).
+#[inline(always)]
+fn open_rollout<C: ContinuousJacobian<NX, 5>, const NX: usize>(
     ocp: &Ocp<NX>,
-    inst: &Instance<Mo, NX>,
+    inst: &Instance<Rk4<C>, NX>,
     f: &[f64],
-    bufs: &RefCell<OpenBuffers<NX>>,
-) -> Result<f64, SolverError> {
-    let mut b = bufs.borrow_mut();
+    b: &mut OpenBuffers<NX>,
+) -> Result<(), SolverError> {
+    if b.valid && b.at == f {
+        return Ok(());
+    }
+    b.valid = false;
+    let h = rk4_step_length(&inst.model);
+    let c = inst.model.model();
+    let bad = |_| SolverError::NotFiniteComputation("model step");
     b.x[0] = inst.x0;
     let mut j = 0.0;
     for k in 0..N {
         let w = ocp.input(f, k, &inst.shift);
-        let e = b.x[k] - inst.x_ref[k];
+        let x = b.x[k];
+        let e = x - inst.x_ref[k];
         let dw = w - inst.w_ref[k];
         j += (e.transpose() * ocp.q * e)[0] + (dw.transpose() * ocp.r * dw)[0];
-        b.x[k + 1] = inst
-            .model
-            .step(&b.x[k], &w, k)
-            .map_err(|_| SolverError::NotFiniteComputation("model step"))?;
+        let t = inst.model.time_of(k);
+        let k1 = c.derivative(&x, &w, t).map_err(bad)?;
+        let x2 = x + k1 * (h / 2.0);
+        let k2 = c.derivative(&x2, &w, t + h / 2.0).map_err(bad)?;
+        let x3 = x + k2 * (h / 2.0);
+        let k3 = c.derivative(&x3, &w, t + h / 2.0).map_err(bad)?;
+        let x4 = x + k3 * h;
+        let k4 = c.derivative(&x4, &w, t + h).map_err(bad)?;
+        let next = x + (k1 + k2 * 2.0 + k3 * 2.0 + k4) * (h / 6.0);
+        if !next.iter().all(|v| v.is_finite()) {
+            return Err(SolverError::NotFiniteComputation("model step"));
+        }
+        b.tape[k] = [x2, x3, x4];
+        b.x[k + 1] = next;
     }
     let e = b.x[N] - inst.x_ref[N];
-    Ok(j + (e.transpose() * ocp.p * e)[0])
+    b.cost = j + (e.transpose() * ocp.p * e)[0];
+    b.at.copy_from_slice(f);
+    b.valid = true;
+    Ok(())
 }
 
-/// OpEn's gradient as its users get it (reverse mode, what CasADi generates for OpEn): a
-/// forward rollout, then the adjoint sweep pushing lambda back through each RK4 step with
-/// vector-Jacobian products (`Linearize::step_adjoint`: four stage evaluations forward, four
-/// continuous VJPs backward, no Jacobian matrix formed), times T^T for the thrusts.
-fn open_gradient<Mo: Linearize<NX, 5>, const NX: usize>(
+/// OpEn's cost: from the tape when the gradient was just taken at the same point.
+fn open_cost<C: ContinuousJacobian<NX, 5>, const NX: usize>(
     ocp: &Ocp<NX>,
-    inst: &Instance<Mo, NX>,
+    inst: &Instance<Rk4<C>, NX>,
+    f: &[f64],
+    bufs: &RefCell<OpenBuffers<NX>>,
+) -> Result<f64, SolverError> {
+    let mut b = bufs.borrow_mut();
+    dispatch_rollout(ocp, inst, f, &mut b)?;
+    Ok(b.cost)
+}
+
+/// OpEn's gradient as its users get it at their best (reverse mode, what CasADi generates
+/// for OpEn, with the forward pass taped): the rollout (shared with the cost at the same
+/// point), then the adjoint sweep pushing lambda back through each RK4 step with four
+/// continuous vector-Jacobian products at the taped points (no forward recomputation, no
+/// Jacobian matrix formed; for the error dynamics the VJP is M^-T lambda and one
+/// transpose product), times T^T for the thrusts.
+fn open_gradient<C: ContinuousJacobian<NX, 5>, const NX: usize>(
+    ocp: &Ocp<NX>,
+    inst: &Instance<Rk4<C>, NX>,
     f: &[f64],
     grad: &mut [f64],
     bufs: &RefCell<OpenBuffers<NX>>,
 ) -> Result<(), SolverError> {
     let mut guard = bufs.borrow_mut();
-    let b = &mut *guard;
-    b.x[0] = inst.x0;
-    for k in 0..N {
-        let w = ocp.input(f, k, &inst.shift);
-        b.x[k + 1] = inst
-            .model
-            .step(&b.x[k], &w, k)
-            .map_err(|_| SolverError::NotFiniteComputation("model step"))?;
-    }
-    // Adjoint: lambda_N = 2 P e_N; grad_w_k = 2 R dw_k + B_k^T lambda_{k+1};
-    // lambda_k = 2 Q e_k + A_k^T lambda_{k+1}.
+    dispatch_rollout(ocp, inst, f, &mut guard)?;
+    dispatch_sweep(ocp, inst, f, grad, &guard)
+}
+
+/// The reverse sweep over the tape: lambda_N = 2 P e_N; per stage, backwards through
+/// RK4's four evaluations (the arithmetic of `Rk4::integrate_with_adjoint` with its
+/// recomputed forward stages replaced by the tape), grad_w_k = 2 R dw_k + B_k^T
+/// lambda_{k+1}, lambda_k = 2 Q e_k + A_k^T lambda_{k+1}.
+#[inline(always)]
+fn open_sweep<C: ContinuousJacobian<NX, 5>, const NX: usize>(
+    ocp: &Ocp<NX>,
+    inst: &Instance<Rk4<C>, NX>,
+    f: &[f64],
+    grad: &mut [f64],
+    b: &OpenBuffers<NX>,
+) -> Result<(), SolverError> {
+    let h = rk4_step_length(&inst.model);
+    let c = inst.model.model();
+    let bad = |_| SolverError::NotFiniteComputation("model adjoint");
     let mut lambda = ocp.p * (b.x[N] - inst.x_ref[N]) * 2.0;
     for k in (0..N).rev() {
         let w = ocp.input(f, k, &inst.shift);
-        let adj = inst
-            .model
-            .step_adjoint(&b.x[k], &w, k, &lambda)
-            .map_err(|_| SolverError::NotFiniteComputation("model adjoint"))?;
-        let gw = ocp.r * (w - inst.w_ref[k]) * 2.0 + adj.u;
+        let t = inst.model.time_of(k);
+        let [x2, x3, x4] = &b.tape[k];
+        let gx = lambda;
+        let a4 = c
+            .derivative_adjoint(x4, &w, t + h, &(gx * (h / 6.0)))
+            .map_err(bad)?;
+        let g3 = gx * (h / 3.0) + a4.x * h;
+        let a3 = c
+            .derivative_adjoint(x3, &w, t + h / 2.0, &g3)
+            .map_err(bad)?;
+        let g2 = gx * (h / 3.0) + a3.x * (h / 2.0);
+        let a2 = c
+            .derivative_adjoint(x2, &w, t + h / 2.0, &g2)
+            .map_err(bad)?;
+        let g1 = gx * (h / 6.0) + a2.x * (h / 2.0);
+        let a1 = c.derivative_adjoint(&b.x[k], &w, t, &g1).map_err(bad)?;
+        let adj_x = gx + a4.x + a3.x + a2.x + a1.x;
+        let adj_u = a4.u + a3.u + a2.u + a1.u;
+        let gw = ocp.r * (w - inst.w_ref[k]) * 2.0 + adj_u;
         let gf = ocp.t.tr_mul(&gw) * KN;
         grad[k * M..(k + 1) * M].copy_from_slice(gf.as_slice());
-        lambda = ocp.q * (b.x[k] - inst.x_ref[k]) * 2.0 + adj.x;
+        lambda = ocp.q * (b.x[k] - inst.x_ref[k]) * 2.0 + adj_x;
     }
     Ok(())
+}
+
+/// The rollout compiled for AVX2 + FMA where the CPU has them, as the project's kernels
+/// are (`control_core::avx2_fma`): OpEn's generated C would be built with the same flags.
+fn dispatch_rollout<C: ContinuousJacobian<NX, 5>, const NX: usize>(
+    ocp: &Ocp<NX>,
+    inst: &Instance<Rk4<C>, NX>,
+    f: &[f64],
+    b: &mut OpenBuffers<NX>,
+) -> Result<(), SolverError> {
+    #[cfg(target_arch = "x86_64")]
+    {
+        #[target_feature(enable = "avx2,fma")]
+        fn avx2<C: ContinuousJacobian<NX, 5>, const NX: usize>(
+            ocp: &Ocp<NX>,
+            inst: &Instance<Rk4<C>, NX>,
+            f: &[f64],
+            b: &mut OpenBuffers<NX>,
+        ) -> Result<(), SolverError> {
+            open_rollout(ocp, inst, f, b)
+        }
+        if control_core::avx2_fma() {
+            #[allow(unsafe_code)]
+            // SAFETY: the CPU reported AVX2 and FMA.
+            return unsafe { avx2(ocp, inst, f, b) };
+        }
+    }
+    open_rollout(ocp, inst, f, b)
+}
+
+/// The sweep, dispatched as [`dispatch_rollout`].
+fn dispatch_sweep<C: ContinuousJacobian<NX, 5>, const NX: usize>(
+    ocp: &Ocp<NX>,
+    inst: &Instance<Rk4<C>, NX>,
+    f: &[f64],
+    grad: &mut [f64],
+    b: &OpenBuffers<NX>,
+) -> Result<(), SolverError> {
+    #[cfg(target_arch = "x86_64")]
+    {
+        #[target_feature(enable = "avx2,fma")]
+        fn avx2<C: ContinuousJacobian<NX, 5>, const NX: usize>(
+            ocp: &Ocp<NX>,
+            inst: &Instance<Rk4<C>, NX>,
+            f: &[f64],
+            grad: &mut [f64],
+            b: &OpenBuffers<NX>,
+        ) -> Result<(), SolverError> {
+            open_sweep(ocp, inst, f, grad, b)
+        }
+        if control_core::avx2_fma() {
+            #[allow(unsafe_code)]
+            // SAFETY: the CPU reported AVX2 and FMA.
+            return unsafe { avx2(ocp, inst, f, grad, b) };
+        }
+    }
+    open_sweep(ocp, inst, f, grad, b)
 }
 
 /// OpEn solver state: cache, warm start and buffers.
@@ -231,15 +383,19 @@ impl<const NX: usize> OpenSolver<NX> {
         Self {
             cache: PANOCCache::new(N * M, OPEN_TOL, 10),
             f: vec![0.0; N * M],
-            bufs: RefCell::new(OpenBuffers {
-                x: vec![SVector::zeros(); N + 1],
-            }),
+            bufs: RefCell::new(OpenBuffers::new()),
         }
     }
 
     /// Shift the previous solution by one stage (last stage held) and solve.
-    fn solve<Mo: Linearize<NX, 5>>(&mut self, ocp: &Ocp<NX>, inst: &Instance<Mo, NX>) -> usize {
+    fn solve<C: ContinuousJacobian<NX, 5>>(
+        &mut self,
+        ocp: &Ocp<NX>,
+        inst: &Instance<Rk4<C>, NX>,
+    ) -> usize {
         self.f.copy_within(M.., 0);
+        // A new instance (model, x0): the tape of the last one does not apply.
+        self.bufs.borrow_mut().valid = false;
         let bounds = Rectangle::new(Some(&ocp.lower), Some(&ocp.upper));
         let bufs = &self.bufs;
         let problem = Problem::new(

@@ -147,6 +147,13 @@ pub trait Predictive: Policy {
     ) -> Option<Result<Self::Out, Self::Error>> {
         None
     }
+
+    /// Tells the policy that its next call comes `samples` samples after its last one (1
+    /// is the next sample, as without a wrapper): an event-triggered wrapper that held or
+    /// replayed the plan in between calls it before solving again, so that a policy with a
+    /// warm start can start from its plan shifted by the samples that really passed (and
+    /// a sample counter stays on time). Default: ignored.
+    fn resume_after(&mut self, _samples: usize) {}
 }
 
 impl<P: Predictive + ?Sized> Predictive for &mut P {
@@ -166,5 +173,8 @@ impl<P: Predictive + ?Sized> Predictive for &mut P {
         i: usize,
     ) -> Option<Result<Self::Out, Self::Error>> {
         (**self).decision_output(obs, reference, i)
+    }
+    fn resume_after(&mut self, samples: usize) {
+        (**self).resume_after(samples);
     }
 }

@@ -152,6 +152,9 @@ where
             Err(_) => Some(Ok(self.safe.safe(obs, reference))),
         }
     }
+    fn resume_after(&mut self, samples: usize) {
+        self.inner.resume_after(samples);
+    }
 }
 
 /// Injects solver failures: on a seeded fraction of calls it returns an error instead of
@@ -240,6 +243,9 @@ impl<P: Predictive> Predictive for InjectFailures<P> {
         self.inner
             .decision_output(obs, reference, i)
             .map(|r| r.map_err(InjectedError::Inner))
+    }
+    fn resume_after(&mut self, samples: usize) {
+        self.inner.resume_after(samples);
     }
 }
 

@@ -388,6 +388,11 @@ where
                 (u, None)
             }
             (reason, _) => {
+                if self.held.is_some() {
+                    // s samples have passed since the plan was made (held or replayed in
+                    // between): a warm-started policy shifts its plan by as many.
+                    self.inner.resume_after(s);
+                }
                 let u = self
                     .inner
                     .act(obs, reference)

@@ -17,6 +17,8 @@ struct Planner {
     plan: Vec<f64>,
     states: Vec<Vec<f64>>,
     fail_on: Option<usize>,
+    /// The samples each `resume_after` reported.
+    resumed: Vec<usize>,
 }
 
 impl Planner {
@@ -28,6 +30,7 @@ impl Planner {
             plan: vec![],
             states: vec![],
             fail_on: None,
+            resumed: vec![],
         }
     }
 }
@@ -57,6 +60,9 @@ impl Predictive for Planner {
     }
     fn planned_state(&self, i: usize) -> Option<&[f64]> {
         self.states.get(i).map(|v| v.as_slice())
+    }
+    fn resume_after(&mut self, samples: usize) {
+        self.resumed.push(samples);
     }
 }
 
@@ -167,6 +173,9 @@ fn max_inter_event_time_forces_a_solve() {
     );
     assert_eq!(etc.stats().forced, 2);
     assert_eq!(etc.last_reason(), Some(SolveReason::MaxInterEvent));
+    // Before each solve after the first, the policy heard how many samples had passed
+    // since its last one (its warm start shifts by as many).
+    assert_eq!(etc.inner().resumed, vec![3, 3]);
     etc.reset();
     assert_eq!(etc.stats().samples, 0);
 }

@@ -241,6 +241,9 @@ pub struct Nmpc<M, const NX: usize, const NU: usize, S = OcpSolver<NX, NU>> {
     /// ||dx||_inf <= exit_x ||g||_2 (None: the early exit does not apply).
     exit_gains: Option<(f64, f64)>,
     has_solution: bool,
+    /// Samples the next warm start shifts the plan by (1 unless a wrapper that held the
+    /// plan said otherwise, [`Nmpc::set_samples_since_solve`]); reset to 1 by each solve.
+    warm_shift: usize,
     k: usize,
     last: Option<SolveInfo>,
 }
@@ -336,6 +339,7 @@ where
             roll_x: vec![SVector::zeros(); n + 1],
             exit_gains: exit_gains(&settings),
             has_solution: false,
+            warm_shift: 1,
             k: 0,
             last: None,
         })
@@ -402,8 +406,52 @@ where
     /// Forgets the warm start and resets the sample counter.
     pub fn reset(&mut self) {
         self.has_solution = false;
+        self.warm_shift = 1;
         self.k = 0;
         self.last = None;
+    }
+
+    /// Says that the next solve comes `samples` samples after the last one (default 1):
+    /// its warm start is the last plan shifted by that many samples (the inputs past the
+    /// horizon hold the last planned input), instead of by one. An event-triggered
+    /// wrapper that held or replayed the plan in between calls it through
+    /// [`Predictive::resume_after`]; 0 re-solves from the unshifted plan (the same sample
+    /// again). It affects only the next solve's warm start (and, through
+    /// [`Policy::act`], the sample counter); a cold start ignores it.
+    ///
+    /// ```
+    /// use control_core::{ContinuousDynamics, ContinuousJacobian, Error, Policy, Predictive, Rk4};
+    /// use mpc_core::{Nmpc, NmpcConstraints, NmpcSettings, Reference, SolveStatus};
+    /// use nalgebra::{SMatrix, SVector, Vector1, Vector2};
+    /// struct DoubleIntegrator;
+    /// impl ContinuousDynamics<2, 1> for DoubleIntegrator {
+    ///     fn derivative(&self, x: &SVector<f64, 2>, u: &SVector<f64, 1>, _t: f64)
+    ///         -> Result<SVector<f64, 2>, Error> {
+    ///         Ok(Vector2::new(x[1], u[0]))
+    ///     }
+    /// }
+    /// impl ContinuousJacobian<2, 1> for DoubleIntegrator {}
+    /// let model = Rk4::new(DoubleIntegrator, 0.1, 1)?;
+    /// let settings = NmpcSettings::<2, 1> {
+    ///     horizon: 10,
+    ///     q: SMatrix::identity(),
+    ///     r: SMatrix::identity() * 0.1,
+    ///     p: SMatrix::identity() * 10.0,
+    ///     ..Default::default()
+    /// };
+    /// let mut nmpc = Nmpc::new(model, settings, NmpcConstraints::default())?;
+    /// let goal = Reference::constant(Vector2::new(1.0, 0.0), Vector1::zeros(), 10);
+    /// nmpc.act(&Vector2::zeros(), &goal)?;
+    /// // An event trigger held the plan for three samples, and the vehicle is where the plan
+    /// // put it: the next solve starts from the plan three samples on.
+    /// let x3 = Vector2::from_column_slice(nmpc.planned_state(3).unwrap());
+    /// nmpc.set_samples_since_solve(3);
+    /// nmpc.act(&x3, &goal)?;
+    /// assert_eq!(nmpc.last_info().unwrap().status, SolveStatus::Converged);
+    /// # Ok::<(), Box<dyn std::error::Error>>(())
+    /// ```
+    pub fn set_samples_since_solve(&mut self, samples: usize) {
+        self.warm_shift = samples;
     }
 
     #[inline(always)]
@@ -414,18 +462,24 @@ where
         r: &Reference<NX, NU>,
     ) -> Result<(), Error> {
         let n = self.settings.horizon;
+        let shift = core::mem::replace(&mut self.warm_shift, 1).min(n);
         if self.has_solution && self.settings.warm_start {
-            // Shift by one sample; extend with the last input held.
-            for k in 0..n - 1 {
-                self.ubar[k] = self.ubar[k + 1];
-            }
+            // Shift by the samples since the last solve (one unless a wrapper held the
+            // plan); extend with the last input held. Reads are at indices >= the write,
+            // so the ascending copy is in place.
             for k in 0..n {
-                self.xbar[k] = self.xbar[k + 1];
+                self.ubar[k] = self.ubar[(k + shift).min(n - 1)];
             }
-            self.xbar[n] = self
-                .model
-                .step(&self.xbar[n - 1], &self.ubar[n - 1], k0 + n - 1)?;
+            for k in 0..=n - shift {
+                self.xbar[k] = self.xbar[k + shift];
+            }
+            // Before the tail: a plan that ran out entirely (shift = n) rolls out from x0.
             self.xbar[0] = *x0;
+            for k in n - shift + 1..=n {
+                self.xbar[k] = self
+                    .model
+                    .step(&self.xbar[k - 1], &self.ubar[k - 1], k0 + k - 1)?;
+            }
         } else {
             self.ubar.copy_from_slice(&r.u);
             self.xbar[0] = *x0;
@@ -917,7 +971,10 @@ where
     /// Solves from the observed state at the internal sample counter (advanced per call)
     /// and returns the first input u_0.
     fn act(&mut self, x: &Self::Obs, reference: &Self::Ref) -> Result<Self::Out, Error> {
-        let k = self.k;
+        // The counter advances by the samples since the last solve (one unless a wrapper
+        // held the plan, `set_samples_since_solve`).
+        let k = (self.k + self.warm_shift).saturating_sub(1);
+        self.k = k;
         self.solve(x, k, reference)?;
         self.k += 1;
         Ok(self.ubar[0])
@@ -942,6 +999,11 @@ where
             return None;
         }
         self.xbar.get(i).map(|x| x.as_slice())
+    }
+
+    /// The next warm start shifts the plan by `samples` ([`Nmpc::set_samples_since_solve`]).
+    fn resume_after(&mut self, samples: usize) {
+        self.set_samples_since_solve(samples);
     }
 }
 
@@ -1062,6 +1124,79 @@ mod tests {
         let (gu, gx) = exit_gains(&NmpcSettings::<5, 5>::default()).unwrap();
         approx::assert_relative_eq!(gu, 50.0, max_relative = 1e-9);
         approx::assert_relative_eq!(gx, 1.0 / (2.0 * 3f64.sqrt()), max_relative = 1e-9);
+    }
+
+    /// After `set_samples_since_solve(s)`, the warm start is the last plan shifted by s
+    /// samples (inputs past the horizon hold the last one, their states rolled out), the
+    /// sample counter of `act` moves by s, and the solve after that shifts by one again.
+    #[test]
+    fn the_warm_start_shifts_by_the_samples_since_the_last_solve() {
+        struct DoubleIntegrator;
+        impl control_core::ContinuousDynamics<2, 1> for DoubleIntegrator {
+            fn derivative(
+                &self,
+                x: &SVector<f64, 2>,
+                u: &SVector<f64, 1>,
+                _t: f64,
+            ) -> Result<SVector<f64, 2>, control_core::Error> {
+                Ok(SVector::<f64, 2>::new(x[1], u[0]))
+            }
+        }
+        impl control_core::ContinuousJacobian<2, 1> for DoubleIntegrator {}
+        let model = Rk4::new(DoubleIntegrator, 0.1, 1).unwrap();
+        let n = 8;
+        let mut nmpc = Nmpc::new(
+            model,
+            NmpcSettings {
+                horizon: n,
+                q: SMatrix::identity(),
+                r: SMatrix::identity() * 0.1,
+                p: SMatrix::identity() * 10.0,
+                ..Default::default()
+            },
+            NmpcConstraints::default(),
+        )
+        .unwrap();
+        let goal = Reference::constant(SVector::<f64, 2>::new(1.0, 0.0), SVector::zeros(), n);
+        let x0 = SVector::<f64, 2>::zeros();
+        nmpc.act(&x0, &goal).unwrap();
+        let (u_old, x_old) = (nmpc.ubar.clone(), nmpc.xbar.clone());
+        for shift in [0, 1, 3, n, n + 4] {
+            nmpc.ubar.copy_from_slice(&u_old);
+            nmpc.xbar.copy_from_slice(&x_old);
+            nmpc.set_samples_since_solve(shift);
+            let x_now = SVector::<f64, 2>::new(0.05, 0.1);
+            nmpc.initial_guess(&x_now, 0, &goal).unwrap();
+            let s = shift.min(n);
+            for k in 0..n {
+                assert_eq!(
+                    nmpc.ubar[k],
+                    u_old[(k + s).min(n - 1)],
+                    "shift {shift}, u_{k}"
+                );
+            }
+            assert_eq!(nmpc.xbar[0], x_now);
+            for k in 1..=n {
+                let expect = if k + s <= n {
+                    x_old[k + s]
+                } else {
+                    nmpc.model
+                        .step(&nmpc.xbar[k - 1], &nmpc.ubar[k - 1], k - 1)
+                        .unwrap()
+                };
+                assert_eq!(nmpc.xbar[k], expect, "shift {shift}, x_{k}");
+            }
+            // Consumed: the next warm start shifts by one.
+            assert_eq!(nmpc.warm_shift, 1);
+        }
+        // The counter: one solve at sample 0, then three samples held.
+        nmpc.reset();
+        nmpc.act(&x0, &goal).unwrap();
+        nmpc.set_samples_since_solve(3);
+        nmpc.act(&x0, &goal).unwrap();
+        assert_eq!(nmpc.k, 4); // solved at sample 3, next call is sample 4
+        nmpc.act(&x0, &goal).unwrap();
+        assert_eq!(nmpc.k, 5);
     }
 
     /// A double integrator resting at its goal with zero inputs: the optimum is the warm

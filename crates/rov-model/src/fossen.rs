@@ -147,6 +147,65 @@ pub trait FossenModel<const N: usize> {
         Ok(self.kinematics(eta)? * nu)
     }
 
+    /// Both halves of the state derivative at once, (eta_dot, nu_dot) =
+    /// ([`FossenModel::pose_rate`], [`FossenModel::acceleration`]): the simulator's hot
+    /// path ([`crate::VehiclePlant`] calls it at every RK4 stage). The default calls the
+    /// two; a vehicle whose J(eta) and g(eta) share terms (the attitude's sines and
+    /// cosines) overrides it to compute them once, with the same values and errors.
+    ///
+    /// # Errors
+    /// As [`FossenModel::acceleration`] (checked first), then as
+    /// [`FossenModel::kinematics`].
+    #[inline(always)]
+    fn state_rates(
+        &self,
+        eta: &SVector<f64, N>,
+        nu: &SVector<f64, N>,
+        nu_c: &SVector<f64, N>,
+        tau: &SVector<f64, N>,
+    ) -> Result<(SVector<f64, N>, SVector<f64, N>), CoreError> {
+        let nu_dot = self.acceleration(eta, nu, nu_c, tau)?;
+        Ok((self.pose_rate(eta, nu)?, nu_dot))
+    }
+
+    /// The body velocity that gives the pose rate eta_dot at pose eta,
+    /// nu = J(eta)^-1 eta_dot (the inverse of [`FossenModel::pose_rate`]; a mission's
+    /// desired body velocity from its path). The default solves J(eta) nu = eta_dot by LU
+    /// with partial pivoting; a vehicle whose J has a closed-form inverse (a rotation
+    /// block, whose inverse is its transpose) overrides it.
+    ///
+    /// ```
+    /// use rov_model::{FossenModel, Rov5Dof};
+    /// use nalgebra::Vector5;
+    /// let rov = Rov5Dof::paper();
+    /// let eta = Vector5::new(1.0, 2.0, 3.0, 0.2, 0.7);
+    /// let eta_dot = Vector5::new(0.3, -0.1, 0.05, 0.01, 0.02);
+    /// let nu = rov.body_velocity(&eta, &eta_dot)?;
+    /// let back = rov.pose_rate(&eta, &nu)?;
+    /// assert!((back - eta_dot).amax() < 1e-15);
+    /// # Ok::<(), control_core::Error>(())
+    /// ```
+    ///
+    /// # Errors
+    /// [`CoreError::NonFinite`] for a non-finite eta_dot (or result); as
+    /// [`FossenModel::kinematics`]; [`CoreError::Singular`] when J(eta) cannot be inverted.
+    fn body_velocity(
+        &self,
+        eta: &SVector<f64, N>,
+        eta_dot: &SVector<f64, N>,
+    ) -> Result<SVector<f64, N>, CoreError> {
+        control_core::check_finite("pose rate eta_dot", eta_dot.as_slice())?;
+        let j = self.kinematics(eta)?;
+        // nalgebra's LU solve needs type-level dimension bounds a generic N does not carry;
+        // its inverse (LU with partial pivoting too) does not.
+        let nu = j.try_inverse().ok_or(CoreError::Singular {
+            what: "kinematics J(eta)",
+        })? * eta_dot;
+        // LU reports only exact zero pivots: a nearly singular J shows as a non-finite nu.
+        control_core::check_finite("body velocity J(eta)^-1 eta_dot", nu.as_slice())?;
+        Ok(nu)
+    }
+
     /// Feed-forward force that holds nu = nu_d at pose eta in a current nu_c:
     /// tau_ff = C_RB(nu_d) nu_d + (C_A(nu_dr) + D(nu_dr)) nu_dr + g(eta), nu_dr = nu_d - nu_c.
     /// With nu_c = 0 this is docs/reproduction.md's tau_ff = (C(nu_d) + D(nu_d)) nu_d + g(eta).
@@ -324,6 +383,24 @@ impl<V: FossenModel<N> + ?Sized, const N: usize> FossenModel<N> for &V {
         nu: &SVector<f64, N>,
     ) -> Result<SVector<f64, N>, CoreError> {
         (**self).pose_rate(eta, nu)
+    }
+    #[inline(always)]
+    fn state_rates(
+        &self,
+        eta: &SVector<f64, N>,
+        nu: &SVector<f64, N>,
+        nu_c: &SVector<f64, N>,
+        tau: &SVector<f64, N>,
+    ) -> Result<(SVector<f64, N>, SVector<f64, N>), CoreError> {
+        (**self).state_rates(eta, nu, nu_c, tau)
+    }
+    #[inline]
+    fn body_velocity(
+        &self,
+        eta: &SVector<f64, N>,
+        eta_dot: &SVector<f64, N>,
+    ) -> Result<SVector<f64, N>, CoreError> {
+        (**self).body_velocity(eta, eta_dot)
     }
     #[inline]
     fn feed_forward(

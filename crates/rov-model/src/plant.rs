@@ -89,8 +89,7 @@ impl<V: FossenModel<N>, const N: usize, const NX: usize> ContinuousDynamics<NX, 
     ) -> Result<SVector<f64, NX>, CoreError> {
         let (eta, nu) = Self::split(x);
         let nu_c = self.current.body_velocity(&self.vehicle, &eta, t)?;
-        let nu_dot = self.vehicle.acceleration(&eta, &nu, &nu_c, tau)?;
-        let eta_dot = self.vehicle.pose_rate(&eta, &nu)?;
+        let (eta_dot, nu_dot) = self.vehicle.state_rates(&eta, &nu, &nu_c, tau)?;
         Ok(Self::join(&eta_dot, &nu_dot))
     }
 }

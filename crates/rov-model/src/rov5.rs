@@ -412,6 +412,34 @@ impl Rov5Dof {
         (dl, dn)
     }
 
+    /// g(eta) of eq. 11 from sin and cos of the pitch.
+    #[inline(always)]
+    fn restoring_at(&self, s: f64, c: f64) -> Vector5<f64> {
+        let p = &self.params;
+        let wb = p.weight - p.buoyancy;
+        Vector5::new(
+            wb * s,
+            0.0,
+            -wb * c,
+            p.weight * (p.gm_l + p.z_g) * s + p.weight * p.x_g * c,
+            0.0,
+        )
+    }
+
+    /// J(eta) of eq. 2-4 from sin and cos of pitch (st, ct) and yaw (sp, cp).
+    #[inline(always)]
+    fn kinematics_at(st: f64, ct: f64, sp: f64, cp: f64) -> Matrix5<f64> {
+        #[rustfmt::skip]
+        let j = Matrix5::new(
+            ct * cp, -sp, st * cp, 0.0, 0.0,
+            ct * sp, cp,  st * sp, 0.0, 0.0,
+            -st,     0.0, ct,      0.0, 0.0,
+            0.0,     0.0, 0.0,     1.0, 0.0,
+            0.0,     0.0, 0.0,     0.0, 1.0 / ct,
+        );
+        j
+    }
+
     fn check_pitch(theta: f64) -> Result<(), CoreError> {
         if !theta.is_finite() {
             return Err(CoreError::NonFinite {
@@ -484,16 +512,8 @@ impl FossenModel<5> for Rov5Dof {
 
     #[inline(always)]
     fn restoring(&self, eta: &Vector5<f64>) -> Vector5<f64> {
-        let p = &self.params;
         let (s, c) = eta[3].sin_cos();
-        let wb = p.weight - p.buoyancy;
-        Vector5::new(
-            wb * s,
-            0.0,
-            -wb * c,
-            p.weight * (p.gm_l + p.z_g) * s + p.weight * p.x_g * c,
-            0.0,
-        )
+        self.restoring_at(s, c)
     }
 
     /// Eq. 2-4.
@@ -503,15 +523,52 @@ impl FossenModel<5> for Rov5Dof {
         control_core::check_finite("yaw psi", &[eta[4]])?;
         let (st, ct) = eta[3].sin_cos();
         let (sp, cp) = eta[4].sin_cos();
-        #[rustfmt::skip]
-        let j = Matrix5::new(
-            ct * cp, -sp, st * cp, 0.0, 0.0,
-            ct * sp, cp,  st * sp, 0.0, 0.0,
-            -st,     0.0, ct,      0.0, 0.0,
-            0.0,     0.0, 0.0,     1.0, 0.0,
-            0.0,     0.0, 0.0,     0.0, 1.0 / ct,
-        );
-        Ok(j)
+        Ok(Self::kinematics_at(st, ct, sp, cp))
+    }
+
+    /// The generic pair with the pitch's sine and cosine taken once (g(eta) and J(eta)
+    /// both need them): the same values and errors, in the same order.
+    #[inline(always)]
+    fn state_rates(
+        &self,
+        eta: &Vector5<f64>,
+        nu: &Vector5<f64>,
+        nu_c: &Vector5<f64>,
+        tau: &Vector5<f64>,
+    ) -> Result<(Vector5<f64>, Vector5<f64>), CoreError> {
+        control_core::check_finite("pose eta", eta.as_slice())?;
+        control_core::check_finite("velocity nu", nu.as_slice())?;
+        control_core::check_finite("current nu_c", nu_c.as_slice())?;
+        control_core::check_finite("force tau", tau.as_slice())?;
+        let (st, ct) = eta[3].sin_cos();
+        let rhs = tau - self.velocity_forces(nu, nu_c) - self.restoring_at(st, ct);
+        let nu_dot = self.mass_inverse() * rhs;
+        control_core::check_finite("acceleration nu_dot", nu_dot.as_slice())?;
+        Self::check_pitch(eta[3])?;
+        let (sp, cp) = eta[4].sin_cos();
+        Ok((Self::kinematics_at(st, ct, sp, cp) * nu, nu_dot))
+    }
+
+    /// Closed form: J = diag(R(theta, psi), 1, 1/cos(theta)) with R a rotation, so
+    /// nu = (R^T p_dot, theta_dot, cos(theta) psi_dot).
+    fn body_velocity(
+        &self,
+        eta: &Vector5<f64>,
+        eta_dot: &Vector5<f64>,
+    ) -> Result<Vector5<f64>, CoreError> {
+        control_core::check_finite("pose rate eta_dot", eta_dot.as_slice())?;
+        Self::check_pitch(eta[3])?;
+        control_core::check_finite("yaw psi", &[eta[4]])?;
+        let (st, ct) = eta[3].sin_cos();
+        let (sp, cp) = eta[4].sin_cos();
+        let (x, y, z) = (eta_dot[0], eta_dot[1], eta_dot[2]);
+        Ok(Vector5::new(
+            ct * cp * x + ct * sp * y - st * z,
+            -sp * x + cp * y,
+            st * cp * x + st * sp * y + ct * z,
+            eta_dot[3],
+            ct * eta_dot[4],
+        ))
     }
 
     /// Closed form of C_RB(nu) nu + C_A(nu_r) nu_r + D(nu_r) nu_r (eq. 6-10 multiplied

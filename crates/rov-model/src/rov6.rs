@@ -313,6 +313,86 @@ impl Rov6Dof {
     }
 }
 
+impl Rov6Dof {
+    /// g(eta) (eq. 4.6) from sin and cos of roll and pitch.
+    #[inline(always)]
+    fn restoring_at(&self, sphi: f64, cphi: f64, sth: f64, cth: f64) -> V6 {
+        let p = &self.params;
+        let (w, b) = (p.weight, p.buoyancy);
+        let (xg, yg, zg) = (
+            p.center_of_gravity[0],
+            p.center_of_gravity[1],
+            p.center_of_gravity[2],
+        );
+        let (xb, yb, zb) = (
+            p.center_of_buoyancy[0],
+            p.center_of_buoyancy[1],
+            p.center_of_buoyancy[2],
+        );
+        // Eq. 4.6.
+        V6::new(
+            (w - b) * sth,
+            -(w - b) * cth * sphi,
+            -(w - b) * cth * cphi,
+            -(yg * w - yb * b) * cth * cphi + (zg * w - zb * b) * cth * sphi,
+            (zg * w - zb * b) * sth + (xg * w - xb * b) * cth * cphi,
+            -(xg * w - xb * b) * cth * sphi - (yg * w - yb * b) * sth,
+        )
+    }
+
+    /// J(eta) from sin and cos of roll, pitch and yaw.
+    #[inline(always)]
+    fn kinematics_at(sphi: f64, cphi: f64, sth: f64, cth: f64, spsi: f64, cpsi: f64) -> M6 {
+        let r = Matrix3::new(
+            cpsi * cth,
+            -spsi * cphi + cpsi * sth * sphi,
+            spsi * sphi + cpsi * cphi * sth,
+            spsi * cth,
+            cpsi * cphi + sphi * sth * spsi,
+            -cpsi * sphi + sth * spsi * cphi,
+            -sth,
+            cth * sphi,
+            cth * cphi,
+        );
+        let tth = sth / cth;
+        let t = Matrix3::new(
+            1.0,
+            sphi * tth,
+            cphi * tth,
+            0.0,
+            cphi,
+            -sphi,
+            0.0,
+            sphi / cth,
+            cphi / cth,
+        );
+        let mut j = M6::zeros();
+        j.fixed_view_mut::<3, 3>(0, 0).copy_from(&r);
+        j.fixed_view_mut::<3, 3>(3, 3).copy_from(&t);
+        j
+    }
+    /// Pitch inside (-pi/2, pi/2).
+    fn check_pitch(theta: f64) -> Result<(), CoreError> {
+        // As the 5-DOF model: pitch must stay inside (-pi/2, pi/2), the domain of the zyx
+        // Euler angles; a run that reaches +-90 deg is stopped, not carried through it.
+        if !theta.is_finite() {
+            return Err(CoreError::NonFinite {
+                what: "pitch theta",
+                index: 4,
+                value: theta,
+            });
+        }
+        if theta.abs() >= core::f64::consts::FRAC_PI_2 - 1e-9 {
+            return Err(CoreError::OutOfDomain {
+                what: "pitch theta",
+                value: theta,
+                reason: "|theta| must stay below pi/2 (Euler-angle singularity of J(eta))",
+            });
+        }
+        Ok(())
+    }
+}
+
 impl FossenModel<6> for Rov6Dof {
     /// All six DOFs.
     fn dofs(&self) -> control_core::DofSet<6> {
@@ -345,80 +425,66 @@ impl FossenModel<6> for Rov6Dof {
         self.d_l + M6::from_diagonal(&V6::from_fn(|i, _| 2.0 * q[i] * nu_r[i].abs()))
     }
 
+    #[inline(always)]
     fn restoring(&self, eta: &V6) -> V6 {
-        let p = &self.params;
-        let (w, b) = (p.weight, p.buoyancy);
-        let (xg, yg, zg) = (
-            p.center_of_gravity[0],
-            p.center_of_gravity[1],
-            p.center_of_gravity[2],
-        );
-        let (xb, yb, zb) = (
-            p.center_of_buoyancy[0],
-            p.center_of_buoyancy[1],
-            p.center_of_buoyancy[2],
-        );
         let (sphi, cphi) = eta[3].sin_cos();
         let (sth, cth) = eta[4].sin_cos();
-        // Eq. 4.6.
-        V6::new(
-            (w - b) * sth,
-            -(w - b) * cth * sphi,
-            -(w - b) * cth * cphi,
-            -(yg * w - yb * b) * cth * cphi + (zg * w - zb * b) * cth * sphi,
-            (zg * w - zb * b) * sth + (xg * w - xb * b) * cth * cphi,
-            -(xg * w - xb * b) * cth * sphi - (yg * w - yb * b) * sth,
-        )
+        self.restoring_at(sphi, cphi, sth, cth)
     }
 
+    #[inline(always)]
     fn kinematics(&self, eta: &V6) -> Result<M6, CoreError> {
         let (sphi, cphi) = eta[3].sin_cos();
         let (sth, cth) = eta[4].sin_cos();
         let (spsi, cpsi) = eta[5].sin_cos();
-        // As the 5-DOF model: pitch must stay inside (-pi/2, pi/2), the domain of the zyx
-        // Euler angles; a run that reaches +-90 deg is stopped, not carried through it.
-        let theta = eta[4];
-        if !theta.is_finite() {
-            return Err(CoreError::NonFinite {
-                what: "pitch theta",
-                index: 4,
-                value: theta,
-            });
-        }
-        if theta.abs() >= core::f64::consts::FRAC_PI_2 - 1e-9 {
-            return Err(CoreError::OutOfDomain {
-                what: "pitch theta",
-                value: theta,
-                reason: "|theta| must stay below pi/2 (Euler-angle singularity of J(eta))",
-            });
-        }
-        let r = Matrix3::new(
-            cpsi * cth,
-            -spsi * cphi + cpsi * sth * sphi,
-            spsi * sphi + cpsi * cphi * sth,
-            spsi * cth,
-            cpsi * cphi + sphi * sth * spsi,
-            -cpsi * sphi + sth * spsi * cphi,
-            -sth,
-            cth * sphi,
-            cth * cphi,
-        );
-        let tth = sth / cth;
-        let t = Matrix3::new(
-            1.0,
-            sphi * tth,
-            cphi * tth,
-            0.0,
-            cphi,
-            -sphi,
-            0.0,
-            sphi / cth,
-            cphi / cth,
-        );
-        let mut j = M6::zeros();
-        j.fixed_view_mut::<3, 3>(0, 0).copy_from(&r);
-        j.fixed_view_mut::<3, 3>(3, 3).copy_from(&t);
-        Ok(j)
+        Self::check_pitch(eta[4])?;
+        Ok(Self::kinematics_at(sphi, cphi, sth, cth, spsi, cpsi))
+    }
+
+    /// The generic pair with roll's and pitch's sines and cosines taken once (g(eta) and
+    /// J(eta) both need them): the same values and errors, in the same order.
+    #[inline(always)]
+    fn state_rates(&self, eta: &V6, nu: &V6, nu_c: &V6, tau: &V6) -> Result<(V6, V6), CoreError> {
+        control_core::check_finite("pose eta", eta.as_slice())?;
+        control_core::check_finite("velocity nu", nu.as_slice())?;
+        control_core::check_finite("current nu_c", nu_c.as_slice())?;
+        control_core::check_finite("force tau", tau.as_slice())?;
+        let (sphi, cphi) = eta[3].sin_cos();
+        let (sth, cth) = eta[4].sin_cos();
+        let rhs = tau - self.velocity_forces(nu, nu_c) - self.restoring_at(sphi, cphi, sth, cth);
+        let nu_dot = self.mass_inverse() * rhs;
+        control_core::check_finite("acceleration nu_dot", nu_dot.as_slice())?;
+        Self::check_pitch(eta[4])?;
+        let (spsi, cpsi) = eta[5].sin_cos();
+        Ok((
+            Self::kinematics_at(sphi, cphi, sth, cth, spsi, cpsi) * nu,
+            nu_dot,
+        ))
+    }
+
+    /// Closed form: J = diag(R, T) with R a rotation (inverse R^T) and
+    /// T^-1 = [1 0 -s(theta); 0 c(phi) c(theta)s(phi); 0 -s(phi) c(theta)c(phi)]
+    /// (Fossen 2011, eq. 2.29).
+    fn body_velocity(&self, eta: &V6, eta_dot: &V6) -> Result<V6, CoreError> {
+        control_core::check_finite("pose rate eta_dot", eta_dot.as_slice())?;
+        control_core::check_finite("pose eta", eta.as_slice())?;
+        Self::check_pitch(eta[4])?;
+        let (sphi, cphi) = eta[3].sin_cos();
+        let (sth, cth) = eta[4].sin_cos();
+        let (spsi, cpsi) = eta[5].sin_cos();
+        let r = Self::kinematics_at(sphi, cphi, sth, cth, spsi, cpsi)
+            .fixed_view::<3, 3>(0, 0)
+            .into_owned();
+        let v = r.transpose() * eta_dot.fixed_rows::<3>(0);
+        let (dphi, dth, dpsi) = (eta_dot[3], eta_dot[4], eta_dot[5]);
+        Ok(V6::new(
+            v[0],
+            v[1],
+            v[2],
+            dphi - sth * dpsi,
+            cphi * dth + cth * sphi * dpsi,
+            -sphi * dth + cth * cphi * dpsi,
+        ))
     }
 }
 

@@ -211,4 +211,7 @@ impl Predictive for SingleLoopNmpc {
     fn planned_state(&self, i: usize) -> Option<&[f64]> {
         self.nmpc.planned_state(i)
     }
+    fn resume_after(&mut self, samples: usize) {
+        self.nmpc.set_samples_since_solve(samples);
+    }
 }

@@ -783,6 +783,14 @@ where
                 .map_err(Error::from),
         )
     }
+    /// Both NMPCs (the full problem and its relaxed fallback) shift their warm starts by
+    /// the samples that passed ([`Nmpc::set_samples_since_solve`]).
+    fn resume_after(&mut self, samples: usize) {
+        self.nmpc.set_samples_since_solve(samples);
+        if let Some(r) = self.relaxed.as_deref_mut() {
+            r.set_samples_since_solve(samples);
+        }
+    }
 }
 
 /// Any thrust allocator of rov-alloc in front of the plant: the plant receives the wrench

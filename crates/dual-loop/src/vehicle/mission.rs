@@ -592,13 +592,14 @@ fn try_body_velocity<V: FossenModel<N>, const N: usize>(
     eta: &SVector<f64, N>,
     eta_dot: &SVector<f64, N>,
 ) -> Result<SVector<f64, N>, String> {
-    let j = vehicle
-        .kinematics(eta)
-        .map_err(|e| format!("the kinematics J(eta_d) failed: {e}"))?;
-    let inv = j
-        .try_inverse()
-        .ok_or_else(|| "J(eta_d) is singular: no body velocity gives eta_d_dot".to_string())?;
-    Ok(inv * eta_dot)
+    // The vehicle's own inverse (a closed form for the shipped ROVs, an LU inverse by
+    // default): this runs for every previewed sample of every control step.
+    vehicle.body_velocity(eta, eta_dot).map_err(|e| match e {
+        control_core::Error::Singular { .. } => {
+            "J(eta_d) is singular: no body velocity gives eta_d_dot".to_string()
+        }
+        e => format!("the kinematics J(eta_d) failed: {e}"),
+    })
 }
 
 /// [`try_body_velocity`], NaN where it does not exist (never a stand-in such as the
