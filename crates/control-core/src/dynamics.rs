@@ -146,6 +146,67 @@ pub trait Linearize<const NX: usize, const NU: usize>: DiscreteDynamics<NX, NU> 
             u: l.b.tr_mul(lambda),
         })
     }
+
+    /// [`DiscreteDynamics::step`] that also records in `tape` what
+    /// [`Linearize::step_adjoint_taped`] needs to go back through the step without
+    /// recomputing it: a shooting gradient's forward rollout. The provided method records
+    /// nothing (`tape.recorded = false`); [`crate::Rk4`] with one sub-step records its
+    /// first three stage derivatives.
+    ///
+    /// # Errors
+    /// As [`DiscreteDynamics::step`].
+    #[inline(always)]
+    fn step_taped(
+        &self,
+        x: &SVector<f64, NX>,
+        u: &SVector<f64, NU>,
+        k: usize,
+        tape: &mut StepTape<NX>,
+    ) -> Result<SVector<f64, NX>, Error> {
+        tape.recorded = false;
+        self.step(x, u, k)
+    }
+
+    /// [`Linearize::step_adjoint`] at the point a [`Linearize::step_taped`] call recorded
+    /// `tape` at (the same `x`, `u`, `k`): the same values, without the forward
+    /// recomputation where the tape holds it. The provided method ignores the tape.
+    ///
+    /// # Errors
+    /// As [`Linearize::step_adjoint`].
+    #[inline(always)]
+    fn step_adjoint_taped(
+        &self,
+        x: &SVector<f64, NX>,
+        u: &SVector<f64, NU>,
+        k: usize,
+        lambda: &SVector<f64, NX>,
+        tape: &StepTape<NX>,
+    ) -> Result<Adjoint<NX, NU>, Error> {
+        let _ = tape;
+        self.step_adjoint(x, u, k, lambda)
+    }
+}
+
+/// What a taped step ([`Linearize::step_taped`]) keeps for its reverse sweep: for an RK4
+/// step, the stage derivatives k1, k2, k3 (the fourth comes back with the first
+/// vector-Jacobian product). Fixed size, so a rollout's tapes live in a buffer allocated
+/// once.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StepTape<const NX: usize> {
+    /// The recorded vectors (their meaning is the recording model's).
+    pub stages: [SVector<f64, NX>; 3],
+    /// Whether the last `step_taped` recorded anything (a model without a tape, or an RK4
+    /// with several sub-steps, does not).
+    pub recorded: bool,
+}
+
+impl<const NX: usize> Default for StepTape<NX> {
+    fn default() -> Self {
+        Self {
+            stages: [SVector::zeros(); 3],
+            recorded: false,
+        }
+    }
 }
 
 /// A model's value with a vector-Jacobian product: for a co-vector `lambda` on the output,

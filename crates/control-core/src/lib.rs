@@ -85,7 +85,8 @@ mod simd;
 pub use dof::{Dof, DofSet};
 pub use dynamics::{
     Adjoint, ContinuousDynamics, ContinuousJacobian, DiscreteDynamics, Expansion, Linearization,
-    Linearize, finite_difference, finite_difference_continuous, finite_difference_discrete,
+    Linearize, StepTape, finite_difference, finite_difference_continuous,
+    finite_difference_discrete,
 };
 pub use error::{Error, all_finite, check_finite, check_positive};
 pub use policy::{Policy, Predictive, Signal};

@@ -2,7 +2,7 @@
 
 use crate::{
     Adjoint, ContinuousDynamics, ContinuousJacobian, DiscreteDynamics, Error, Linearization,
-    Linearize,
+    Linearize, StepTape,
 };
 use nalgebra::{SMatrix, SVector};
 
@@ -344,6 +344,117 @@ impl<M> Rk4<M> {
     }
 }
 
+impl<M> Rk4<M> {
+    simd_dispatch! {
+        /// [`Rk4::integrate`] that records k1, k2, k3 in `tape` for
+        /// [`Rk4::integrate_with_adjoint_taped`] (one sub-step; with several it records
+        /// nothing and integrates as `integrate`). The same value to the bit.
+        ///
+        /// # Errors
+        /// As [`Rk4::integrate`].
+        pub fn integrate_taped / integrate_taped_avx2 / integrate_taped_portable (
+            x: &SVector<f64, NX>,
+            u: &SVector<f64, NU>,
+            t: f64,
+            tape: &mut StepTape<NX>
+        ) -> Result<SVector<f64, NX>, Error>
+        where M: ContinuousDynamics;
+    }
+
+    #[inline(always)]
+    fn integrate_taped_portable<const NX: usize, const NU: usize>(
+        &self,
+        x: &SVector<f64, NX>,
+        u: &SVector<f64, NU>,
+        t: f64,
+        tape: &mut StepTape<NX>,
+    ) -> Result<SVector<f64, NX>, Error>
+    where
+        M: ContinuousDynamics<NX, NU>,
+    {
+        tape.recorded = false;
+        if self.substeps != 1 {
+            return self.integrate_portable(x, u, t);
+        }
+        // rk4_step's operations in its order, keeping the stages.
+        let h = self.dt / self.substeps as f64;
+        let k1 = self.model.derivative(x, u, t)?;
+        let k2 = self
+            .model
+            .derivative(&(x + k1 * (h / 2.0)), u, t + h / 2.0)?;
+        let k3 = self
+            .model
+            .derivative(&(x + k2 * (h / 2.0)), u, t + h / 2.0)?;
+        let k4 = self.model.derivative(&(x + k3 * h), u, t + h)?;
+        let value = x + (k1 + k2 * 2.0 + k3 * 2.0 + k4) * (h / 6.0);
+        crate::check_finite("RK4 result", value.as_slice())?;
+        tape.stages = [k1, k2, k3];
+        tape.recorded = true;
+        Ok(value)
+    }
+
+    simd_dispatch! {
+        /// [`Rk4::integrate_with_adjoint`] from a tape that [`Rk4::integrate_taped`]
+        /// recorded at the same `x`, `u`, `t`: the four vector-Jacobian products only, no
+        /// forward stage recomputed; the same values to the bit. Without a recorded tape it
+        /// is `integrate_with_adjoint`.
+        ///
+        /// # Errors
+        /// As [`Rk4::integrate_with_adjoint`].
+        pub fn integrate_with_adjoint_taped / integrate_with_adjoint_taped_avx2 / integrate_with_adjoint_taped_portable (
+            x: &SVector<f64, NX>,
+            u: &SVector<f64, NU>,
+            t: f64,
+            lambda: &SVector<f64, NX>,
+            tape: &StepTape<NX>
+        ) -> Result<Adjoint<NX, NU>, Error>
+        where M: ContinuousJacobian;
+    }
+
+    #[inline(always)]
+    fn integrate_with_adjoint_taped_portable<const NX: usize, const NU: usize>(
+        &self,
+        x: &SVector<f64, NX>,
+        u: &SVector<f64, NU>,
+        t: f64,
+        lambda: &SVector<f64, NX>,
+        tape: &StepTape<NX>,
+    ) -> Result<Adjoint<NX, NU>, Error>
+    where
+        M: ContinuousJacobian<NX, NU>,
+    {
+        if self.substeps != 1 || !tape.recorded {
+            return self.integrate_with_adjoint_portable(x, u, t, lambda);
+        }
+        // integrate_with_adjoint's sweep for one sub-step, its stages from the tape.
+        let h = self.dt / self.substeps as f64;
+        let [k1, k2, k3] = tape.stages;
+        let x2 = x + k1 * (h / 2.0);
+        let x3 = x + k2 * (h / 2.0);
+        let x4 = x + k3 * h;
+        let mut gx = *lambda;
+        let g4 = gx * (h / 6.0);
+        let a4 = self.model.derivative_adjoint(&x4, u, t + h, &g4)?;
+        let value = x + (k1 + k2 * 2.0 + k3 * 2.0 + a4.value) * (h / 6.0);
+        crate::check_finite("RK4 result", value.as_slice())?;
+        let g3 = gx * (h / 3.0) + a4.x * h;
+        let a3 = self.model.derivative_adjoint(&x3, u, t + h / 2.0, &g3)?;
+        let g2 = gx * (h / 3.0) + a3.x * (h / 2.0);
+        let a2 = self.model.derivative_adjoint(&x2, u, t + h / 2.0, &g2)?;
+        let g1 = gx * (h / 6.0) + a2.x * (h / 2.0);
+        let a1 = self.model.derivative_adjoint(x, u, t, &g1)?;
+        gx += a4.x + a3.x + a2.x + a1.x;
+        let gu = SVector::<f64, NU>::zeros() + (a4.u + a3.u + a2.u + a1.u);
+        crate::check_finite("RK4 adjoint", gx.as_slice())?;
+        crate::check_finite("RK4 adjoint", gu.as_slice())?;
+        Ok(Adjoint {
+            value,
+            x: gx,
+            u: gu,
+        })
+    }
+}
+
 /// out = w (k1 + 2 k2 + 2 k3 + k4), entry by entry (slices of equal length).
 #[inline]
 fn weighted_stage_sum(out: &mut [f64], k: [&[f64]; 4], w: f64) {
@@ -419,6 +530,35 @@ where
         crate::check_finite("adjoint input", u.as_slice())?;
         crate::check_finite("adjoint co-vector", lambda.as_slice())?;
         self.integrate_with_adjoint(x, u, self.time_of(k), lambda)
+    }
+
+    /// [`Rk4::integrate_taped`]: with one sub-step the tape holds k1, k2, k3.
+    #[inline(always)]
+    fn step_taped(
+        &self,
+        x: &SVector<f64, NX>,
+        u: &SVector<f64, NU>,
+        k: usize,
+        tape: &mut StepTape<NX>,
+    ) -> Result<SVector<f64, NX>, Error> {
+        self.integrate_taped(x, u, self.time_of(k), tape)
+    }
+
+    /// [`Rk4::integrate_with_adjoint_taped`]: four vector-Jacobian products, no forward
+    /// stage recomputed.
+    #[inline(always)]
+    fn step_adjoint_taped(
+        &self,
+        x: &SVector<f64, NX>,
+        u: &SVector<f64, NU>,
+        k: usize,
+        lambda: &SVector<f64, NX>,
+        tape: &StepTape<NX>,
+    ) -> Result<Adjoint<NX, NU>, Error> {
+        crate::check_finite("adjoint state", x.as_slice())?;
+        crate::check_finite("adjoint input", u.as_slice())?;
+        crate::check_finite("adjoint co-vector", lambda.as_slice())?;
+        self.integrate_with_adjoint_taped(x, u, self.time_of(k), lambda, tape)
     }
 }
 

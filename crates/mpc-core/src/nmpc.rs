@@ -5,7 +5,7 @@ use crate::linalg::{check_weight, cholesky_factor, min_symmetric_eigenvalue};
 use crate::qp::{OcpQp, OcpQpSolver, OcpSolution, OcpSolver, OcpStructure, QpSettings, QpStatus};
 use crate::{Error, Reference, SolveInfo, SolveStatus, StateBox, TerminalConstraint};
 use control_core::kernels::mul;
-use control_core::{Linearize, Policy, Polytope, Predictive};
+use control_core::{Linearize, Policy, Polytope, Predictive, StepTape};
 use nalgebra::{SMatrix, SVector};
 use std::time::{Duration, Instant};
 
@@ -216,6 +216,17 @@ pub struct NmpcConstraints<const NX: usize, const NU: usize> {
 /// tolerance (that SQP keeps the warm start's small defects; this plan has none). The test
 /// needs Q and P positive definite; otherwise every solve linearises.
 ///
+/// The rollout tapes each step ([`control_core::Linearize::step_taped`]), so the sweep
+/// recomputes no forward stage. The test is tried only when the last solve's warm start
+/// was near its answer (it ended there, or its first Gauss-Newton step was below
+/// sqrt(tolerance), the criterion by which the SQP also confirms an iterate early): where
+/// the problem moves every sample (an inner loop re-linearised about a new desired
+/// velocity), warm starts are never converged and the test would only cost. On the
+/// recorded inner-loop sequence of `benches/peers.rs` this skips no solve that would have
+/// ended at its warm start (784 of 1600 either way); in the 400 s DNN+ENMPC loop, which
+/// has no such solve at the default tolerance, it saves every test. A new solver (or one
+/// after [`Nmpc::reset`]) tries it.
+///
 /// # Allocation
 /// `new` allocates the QP data, the trajectories and the warm-start buffers; the first
 /// solve builds the QP solver's workspace. Later solves reuse them: with the default
@@ -237,6 +248,9 @@ pub struct Nmpc<M, const NX: usize, const NU: usize, S = OcpSolver<NX, NU>> {
     /// The converged-warm-start test's rollout (kept apart from the iterate, so that a
     /// failed test leaves the SQP's path exactly as without it).
     roll_x: Vec<SVector<f64, NX>>,
+    /// The rollout's tapes (one per stage), so that the adjoint sweep recomputes no forward
+    /// stage ([`Linearize::step_taped`]).
+    roll_tape: Vec<StepTape<NX>>,
     /// The step bounds per unit of reduced-gradient norm: ||du||_inf <= exit_u ||g||_2 and
     /// ||dx||_inf <= exit_x ||g||_2 (None: the early exit does not apply).
     exit_gains: Option<(f64, f64)>,
@@ -244,6 +258,10 @@ pub struct Nmpc<M, const NX: usize, const NU: usize, S = OcpSolver<NX, NU>> {
     /// Samples the next warm start shifts the plan by (1 unless a wrapper that held the
     /// plan said otherwise, [`Nmpc::set_samples_since_solve`]); reset to 1 by each solve.
     warm_shift: usize,
+    /// Whether the last solve's warm start was near its answer (it ended there, or its
+    /// first Gauss-Newton step was below sqrt(tol)): only then does the next solve try the
+    /// converged-warm-start test before linearising.
+    warm_was_near: bool,
     k: usize,
     last: Option<SolveInfo>,
 }
@@ -337,9 +355,11 @@ where
             best_x: vec![SVector::zeros(); n + 1],
             best_u: vec![SVector::zeros(); n],
             roll_x: vec![SVector::zeros(); n + 1],
+            roll_tape: vec![StepTape::default(); n],
             exit_gains: exit_gains(&settings),
             has_solution: false,
             warm_shift: 1,
+            warm_was_near: true,
             k: 0,
             last: None,
         })
@@ -407,6 +427,7 @@ where
     pub fn reset(&mut self) {
         self.has_solution = false;
         self.warm_shift = 1;
+        self.warm_was_near = true;
         self.k = 0;
         self.last = None;
     }
@@ -594,7 +615,12 @@ where
         for k in 0..n {
             self.roll_x[k + 1] = self
                 .model
-                .step(&self.roll_x[k], &self.ubar[k], k0 + k)
+                .step_taped(
+                    &self.roll_x[k],
+                    &self.ubar[k],
+                    k0 + k,
+                    &mut self.roll_tape[k],
+                )
                 .ok()?;
             x_size = x_size.max(self.roll_x[k + 1].amax());
             u_size = u_size.max(self.ubar[k].amax());
@@ -625,7 +651,13 @@ where
         for k in (0..n).rev() {
             let adj = self
                 .model
-                .step_adjoint(&self.roll_x[k], &self.ubar[k], k0 + k, &lambda)
+                .step_adjoint_taped(
+                    &self.roll_x[k],
+                    &self.ubar[k],
+                    k0 + k,
+                    &lambda,
+                    &self.roll_tape[k],
+                )
                 .ok()?;
             let g = mul(&s.r, &(self.ubar[k] - r.u[k])) * 2.0 + adj.u;
             g_sq += g.norm_squared();
@@ -739,7 +771,14 @@ where
         r.validate(n)?;
         let warm = self.has_solution && self.settings.warm_start;
         self.initial_guess(x0, k0, r)?;
-        if warm && let Some((cost, gradient)) = self.converged_plan(x0, k0, r) {
+        // The test is tried when the last warm start was near its answer: warm starts
+        // drift with the problem, and one whose predecessor needed a large first step (a
+        // reference or operating point moving every sample) fails it every time.
+        if warm
+            && self.warm_was_near
+            && let Some((cost, gradient)) = self.converged_plan(x0, k0, r)
+        {
+            self.warm_was_near = true;
             let info = SolveInfo {
                 status: SolveStatus::Converged,
                 sqp_iterations: 0,
@@ -796,6 +835,10 @@ where
             kkt = hdz;
             let tol = self.settings.step_tolerance;
             let converged = dx <= tol * (1.0 + x_size) && du <= tol * (1.0 + u_size);
+            if it == 0 {
+                let near = tol.sqrt();
+                self.warm_was_near = dx <= near * (1.0 + x_size) && du <= near * (1.0 + u_size);
+            }
             if converged && self.settings.mode == SqpMode::Full {
                 // The Gauss-Newton step from this iterate is below tolerance: the iterate is
                 // the answer (as a KKT test before the step would have found), and its
