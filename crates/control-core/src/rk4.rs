@@ -598,6 +598,74 @@ mod tests {
         }
     }
 
+    /// A taped step gives the plain step's value to the bit and records k1, k2, k3 (with
+    /// one sub-step); the sweep from the tape gives the recomputing sweep's value and
+    /// products to the bit. With several sub-steps nothing is recorded and both fall back.
+    #[test]
+    fn taped_steps_and_sweeps_equal_the_recomputing_ones_to_the_bit() {
+        let lambda = Vector2::new(1.5, -0.25);
+        for substeps in [1, 3] {
+            let rk = Rk4::new(Pendulum, 0.2, substeps).unwrap();
+            for (x, u, k) in [
+                (Vector2::new(0.7, -1.3), Vector1::new(0.4), 0),
+                (Vector2::new(-2.9, 0.8), Vector1::new(-1.7), 5),
+            ] {
+                let mut tape = StepTape::default();
+                let taped = rk.step_taped(&x, &u, k, &mut tape).unwrap();
+                assert_eq!(taped, rk.step(&x, &u, k).unwrap());
+                assert_eq!(tape.recorded, substeps == 1);
+                if substeps == 1 {
+                    let k1 = Pendulum.derivative(&x, &u, rk.time_of(k)).unwrap();
+                    assert_eq!(tape.stages[0], k1);
+                }
+                let from_tape = rk.step_adjoint_taped(&x, &u, k, &lambda, &tape).unwrap();
+                let recomputed = rk.step_adjoint(&x, &u, k, &lambda).unwrap();
+                assert_eq!(from_tape, recomputed);
+                assert_eq!(from_tape.value, taped);
+            }
+        }
+        // The provided methods (a model that is not an RK4) record nothing and recompute.
+        struct Linear;
+        impl DiscreteDynamics<2, 1> for Linear {
+            fn sample_time(&self) -> f64 {
+                0.1
+            }
+            fn step(
+                &self,
+                x: &Vector2<f64>,
+                u: &Vector1<f64>,
+                _k: usize,
+            ) -> Result<Vector2<f64>, Error> {
+                Ok(Vector2::new(x[0] + 0.1 * x[1], x[1] + 0.1 * u[0]))
+            }
+        }
+        impl Linearize<2, 1> for Linear {}
+        let mut tape = StepTape {
+            recorded: true,
+            ..Default::default()
+        };
+        let (x, u) = (Vector2::new(1.0, 2.0), Vector1::new(3.0));
+        assert_eq!(
+            Linear.step_taped(&x, &u, 0, &mut tape).unwrap(),
+            Linear.step(&x, &u, 0).unwrap()
+        );
+        assert!(!tape.recorded);
+        assert_eq!(
+            Linear
+                .step_adjoint_taped(&x, &u, 0, &lambda, &tape)
+                .unwrap(),
+            Linear.step_adjoint(&x, &u, 0, &lambda).unwrap()
+        );
+        // A non-finite co-vector is refused as by step_adjoint.
+        let rk = Rk4::new(Pendulum, 0.2, 1).unwrap();
+        let mut tape = StepTape::default();
+        rk.step_taped(&x, &u, 0, &mut tape).unwrap();
+        assert!(matches!(
+            rk.step_adjoint_taped(&x, &u, 0, &Vector2::new(f64::NAN, 0.0), &tape),
+            Err(Error::NonFinite { .. })
+        ));
+    }
+
     /// The AVX2 builds compute the same operations in the same order as the portable
     /// code, so their results are bit-identical (not merely close).
     #[test]

@@ -1242,6 +1242,57 @@ mod tests {
         assert_eq!(nmpc.k, 5);
     }
 
+    /// The warm-start test is skipped after a solve whose first step was large, and tried
+    /// again once a warm start was near: re-solving the same sample from the same state
+    /// (`set_samples_since_solve(0)`, the plan unshifted, so the warm start is the
+    /// optimum) takes one SQP iteration right after a far solve, and none after that.
+    #[test]
+    fn the_warm_start_test_waits_for_a_warm_start_that_was_near() {
+        struct DoubleIntegrator;
+        impl control_core::ContinuousDynamics<2, 1> for DoubleIntegrator {
+            fn derivative(
+                &self,
+                x: &SVector<f64, 2>,
+                u: &SVector<f64, 1>,
+                _t: f64,
+            ) -> Result<SVector<f64, 2>, control_core::Error> {
+                Ok(SVector::<f64, 2>::new(x[1], u[0]))
+            }
+        }
+        impl control_core::ContinuousJacobian<2, 1> for DoubleIntegrator {}
+        let model = Rk4::new(DoubleIntegrator, 0.1, 1).unwrap();
+        let mut nmpc = Nmpc::new(
+            model,
+            NmpcSettings {
+                q: SMatrix::identity(),
+                r: SMatrix::identity() * 0.1,
+                p: SMatrix::identity() * 10.0,
+                ..Default::default()
+            },
+            NmpcConstraints::default(),
+        )
+        .unwrap();
+        let goal = Reference::constant(SVector::<f64, 2>::new(1.0, 0.0), SVector::zeros(), 5);
+        let far = SVector::<f64, 2>::new(-3.0, 0.5);
+        let first = nmpc.solve(&far, 0, &goal).unwrap();
+        assert!(first.sqp_iterations >= 1);
+        assert!(!nmpc.warm_was_near);
+        nmpc.set_samples_since_solve(0);
+        let again = nmpc.solve(&far, 0, &goal).unwrap();
+        assert_eq!(
+            again.sqp_iterations, 1,
+            "the test is skipped after a far solve"
+        );
+        assert!(nmpc.warm_was_near);
+        nmpc.set_samples_since_solve(0);
+        let third = nmpc.solve(&far, 0, &goal).unwrap();
+        assert_eq!((third.sqp_iterations, third.qp_iterations), (0, 0));
+        approx::assert_relative_eq!(third.cost, again.cost, max_relative = 1e-9);
+        // A reset forgets the history: a new warm start is tested again.
+        nmpc.reset();
+        assert!(nmpc.warm_was_near);
+    }
+
     /// A double integrator resting at its goal with zero inputs: the optimum is the warm
     /// start itself, and the second solve returns it without a QP.
     #[test]
