@@ -313,26 +313,17 @@ impl<M> Rk4<M> {
             }
             let ts = t + s as f64 * h;
             let k1 = self.model.derivative(&xs, u, ts)?;
-            let x2 = xs + k1 * (h / 2.0);
-            let k2 = self.model.derivative(&x2, u, ts + h / 2.0)?;
-            let x3 = xs + k2 * (h / 2.0);
-            let k3 = self.model.derivative(&x3, u, ts + h / 2.0)?;
-            let x4 = xs + k3 * h;
-            // x+ = xs + h/6 (k1 + 2 k2 + 2 k3 + k4); adjoints of the stages:
-            let g4 = gx * (h / 6.0);
-            let a4 = self.model.derivative_adjoint(&x4, u, ts + h, &g4)?;
-            if s + 1 == self.substeps {
-                value = xs + (k1 + k2 * 2.0 + k3 * 2.0 + a4.value) * (h / 6.0);
-                crate::check_finite("RK4 result", value.as_slice())?;
+            let k2 = self
+                .model
+                .derivative(&(xs + k1 * (h / 2.0)), u, ts + h / 2.0)?;
+            let k3 = self
+                .model
+                .derivative(&(xs + k2 * (h / 2.0)), u, ts + h / 2.0)?;
+            let last = s + 1 == self.substeps;
+            let end = self.sweep_substep(&xs, [k1, k2, k3], u, ts, h, last, &mut gx, &mut gu)?;
+            if last {
+                value = end;
             }
-            let g3 = gx * (h / 3.0) + a4.x * h;
-            let a3 = self.model.derivative_adjoint(&x3, u, ts + h / 2.0, &g3)?;
-            let g2 = gx * (h / 3.0) + a3.x * (h / 2.0);
-            let a2 = self.model.derivative_adjoint(&x2, u, ts + h / 2.0, &g2)?;
-            let g1 = gx * (h / 6.0) + a2.x * (h / 2.0);
-            let a1 = self.model.derivative_adjoint(&xs, u, ts, &g1)?;
-            gx += a4.x + a3.x + a2.x + a1.x;
-            gu += a4.u + a3.u + a2.u + a1.u;
         }
         crate::check_finite("RK4 adjoint", gx.as_slice())?;
         crate::check_finite("RK4 adjoint", gu.as_slice())?;
@@ -345,6 +336,48 @@ impl<M> Rk4<M> {
 }
 
 impl<M> Rk4<M> {
+    /// One RK4 sub-step of length `h` from `xs` at `ts`, backwards: given its first three
+    /// stage derivatives, the four vector-Jacobian products push the co-vector `gx` on the
+    /// sub-step's end back to its start (in place) and add the input part to `gu`.
+    /// Returns the sub-step's end state xs + h/6 (k1 + 2 k2 + 2 k3 + k4), checked finite
+    /// right after k4 when `check_end` (the sample's value).
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)] // private: the sweep's state, passed in place
+    fn sweep_substep<const NX: usize, const NU: usize>(
+        &self,
+        xs: &SVector<f64, NX>,
+        [k1, k2, k3]: [SVector<f64, NX>; 3],
+        u: &SVector<f64, NU>,
+        ts: f64,
+        h: f64,
+        check_end: bool,
+        gx: &mut SVector<f64, NX>,
+        gu: &mut SVector<f64, NU>,
+    ) -> Result<SVector<f64, NX>, Error>
+    where
+        M: ContinuousJacobian<NX, NU>,
+    {
+        let x2 = xs + k1 * (h / 2.0);
+        let x3 = xs + k2 * (h / 2.0);
+        let x4 = xs + k3 * h;
+        // x+ = xs + h/6 (k1 + 2 k2 + 2 k3 + k4); adjoints of the stages:
+        let g4 = *gx * (h / 6.0);
+        let a4 = self.model.derivative_adjoint(&x4, u, ts + h, &g4)?;
+        let end = xs + (k1 + k2 * 2.0 + k3 * 2.0 + a4.value) * (h / 6.0);
+        if check_end {
+            crate::check_finite("RK4 result", end.as_slice())?;
+        }
+        let g3 = *gx * (h / 3.0) + a4.x * h;
+        let a3 = self.model.derivative_adjoint(&x3, u, ts + h / 2.0, &g3)?;
+        let g2 = *gx * (h / 3.0) + a3.x * (h / 2.0);
+        let a2 = self.model.derivative_adjoint(&x2, u, ts + h / 2.0, &g2)?;
+        let g1 = *gx * (h / 6.0) + a2.x * (h / 2.0);
+        let a1 = self.model.derivative_adjoint(xs, u, ts, &g1)?;
+        *gx += a4.x + a3.x + a2.x + a1.x;
+        *gu += a4.u + a3.u + a2.u + a1.u;
+        Ok(end)
+    }
+
     simd_dispatch! {
         /// [`Rk4::integrate`] that records k1, k2, k3 in `tape` for
         /// [`Rk4::integrate_with_adjoint_taped`] (one sub-step; with several it records
@@ -428,23 +461,9 @@ impl<M> Rk4<M> {
         }
         // integrate_with_adjoint's sweep for one sub-step, its stages from the tape.
         let h = self.dt / self.substeps as f64;
-        let [k1, k2, k3] = tape.stages;
-        let x2 = x + k1 * (h / 2.0);
-        let x3 = x + k2 * (h / 2.0);
-        let x4 = x + k3 * h;
         let mut gx = *lambda;
-        let g4 = gx * (h / 6.0);
-        let a4 = self.model.derivative_adjoint(&x4, u, t + h, &g4)?;
-        let value = x + (k1 + k2 * 2.0 + k3 * 2.0 + a4.value) * (h / 6.0);
-        crate::check_finite("RK4 result", value.as_slice())?;
-        let g3 = gx * (h / 3.0) + a4.x * h;
-        let a3 = self.model.derivative_adjoint(&x3, u, t + h / 2.0, &g3)?;
-        let g2 = gx * (h / 3.0) + a3.x * (h / 2.0);
-        let a2 = self.model.derivative_adjoint(&x2, u, t + h / 2.0, &g2)?;
-        let g1 = gx * (h / 6.0) + a2.x * (h / 2.0);
-        let a1 = self.model.derivative_adjoint(x, u, t, &g1)?;
-        gx += a4.x + a3.x + a2.x + a1.x;
-        let gu = SVector::<f64, NU>::zeros() + (a4.u + a3.u + a2.u + a1.u);
+        let mut gu = SVector::<f64, NU>::zeros();
+        let value = self.sweep_substep(x, tape.stages, u, t, h, true, &mut gx, &mut gu)?;
         crate::check_finite("RK4 adjoint", gx.as_slice())?;
         crate::check_finite("RK4 adjoint", gu.as_slice())?;
         Ok(Adjoint {

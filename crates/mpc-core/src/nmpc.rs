@@ -1061,6 +1061,37 @@ mod tests {
 
     type Inner = Nmpc<Rk4<VelocityErrorDynamics<Rov5Dof, 5>>, 5, 5>;
 
+    struct DoubleIntegrator;
+    impl control_core::ContinuousDynamics<2, 1> for DoubleIntegrator {
+        fn derivative(
+            &self,
+            x: &SVector<f64, 2>,
+            u: &SVector<f64, 1>,
+            _t: f64,
+        ) -> Result<SVector<f64, 2>, control_core::Error> {
+            Ok(SVector::<f64, 2>::new(x[1], u[0]))
+        }
+    }
+    impl control_core::ContinuousJacobian<2, 1> for DoubleIntegrator {}
+
+    /// A double integrator (0.1 s, one RK4 sub-step) with Q = I, R = 0.1 I, P = 10 I and
+    /// no constraints, over `horizon` samples.
+    fn double_integrator(horizon: usize) -> Nmpc<Rk4<DoubleIntegrator>, 2, 1> {
+        let model = Rk4::new(DoubleIntegrator, 0.1, 1).unwrap();
+        Nmpc::new(
+            model,
+            NmpcSettings {
+                horizon,
+                q: SMatrix::identity(),
+                r: SMatrix::identity() * 0.1,
+                p: SMatrix::identity() * 10.0,
+                ..Default::default()
+            },
+            NmpcConstraints::default(),
+        )
+        .unwrap()
+    }
+
     fn inner(early_exit: bool, tol: f64) -> Inner {
         let nu_d = Vector5::new(0.13, 0.0, -0.04, 0.0, -0.02);
         let err = VelocityErrorDynamics::new(Rov5Dof::paper(), nu_d, Vector5::zeros()).unwrap();
@@ -1174,32 +1205,8 @@ mod tests {
     /// sample counter of `act` moves by s, and the solve after that shifts by one again.
     #[test]
     fn the_warm_start_shifts_by_the_samples_since_the_last_solve() {
-        struct DoubleIntegrator;
-        impl control_core::ContinuousDynamics<2, 1> for DoubleIntegrator {
-            fn derivative(
-                &self,
-                x: &SVector<f64, 2>,
-                u: &SVector<f64, 1>,
-                _t: f64,
-            ) -> Result<SVector<f64, 2>, control_core::Error> {
-                Ok(SVector::<f64, 2>::new(x[1], u[0]))
-            }
-        }
-        impl control_core::ContinuousJacobian<2, 1> for DoubleIntegrator {}
-        let model = Rk4::new(DoubleIntegrator, 0.1, 1).unwrap();
         let n = 8;
-        let mut nmpc = Nmpc::new(
-            model,
-            NmpcSettings {
-                horizon: n,
-                q: SMatrix::identity(),
-                r: SMatrix::identity() * 0.1,
-                p: SMatrix::identity() * 10.0,
-                ..Default::default()
-            },
-            NmpcConstraints::default(),
-        )
-        .unwrap();
+        let mut nmpc = double_integrator(n);
         let goal = Reference::constant(SVector::<f64, 2>::new(1.0, 0.0), SVector::zeros(), n);
         let x0 = SVector::<f64, 2>::zeros();
         nmpc.act(&x0, &goal).unwrap();
@@ -1248,30 +1255,7 @@ mod tests {
     /// optimum) takes one SQP iteration right after a far solve, and none after that.
     #[test]
     fn the_warm_start_test_waits_for_a_warm_start_that_was_near() {
-        struct DoubleIntegrator;
-        impl control_core::ContinuousDynamics<2, 1> for DoubleIntegrator {
-            fn derivative(
-                &self,
-                x: &SVector<f64, 2>,
-                u: &SVector<f64, 1>,
-                _t: f64,
-            ) -> Result<SVector<f64, 2>, control_core::Error> {
-                Ok(SVector::<f64, 2>::new(x[1], u[0]))
-            }
-        }
-        impl control_core::ContinuousJacobian<2, 1> for DoubleIntegrator {}
-        let model = Rk4::new(DoubleIntegrator, 0.1, 1).unwrap();
-        let mut nmpc = Nmpc::new(
-            model,
-            NmpcSettings {
-                q: SMatrix::identity(),
-                r: SMatrix::identity() * 0.1,
-                p: SMatrix::identity() * 10.0,
-                ..Default::default()
-            },
-            NmpcConstraints::default(),
-        )
-        .unwrap();
+        let mut nmpc = double_integrator(5);
         let goal = Reference::constant(SVector::<f64, 2>::new(1.0, 0.0), SVector::zeros(), 5);
         let far = SVector::<f64, 2>::new(-3.0, 0.5);
         let first = nmpc.solve(&far, 0, &goal).unwrap();
@@ -1297,30 +1281,7 @@ mod tests {
     /// start itself, and the second solve returns it without a QP.
     #[test]
     fn a_resting_double_integrator_exits_at_its_optimum() {
-        struct DoubleIntegrator;
-        impl control_core::ContinuousDynamics<2, 1> for DoubleIntegrator {
-            fn derivative(
-                &self,
-                x: &SVector<f64, 2>,
-                u: &SVector<f64, 1>,
-                _t: f64,
-            ) -> Result<SVector<f64, 2>, control_core::Error> {
-                Ok(SVector::<f64, 2>::new(x[1], u[0]))
-            }
-        }
-        impl control_core::ContinuousJacobian<2, 1> for DoubleIntegrator {}
-        let model = Rk4::new(DoubleIntegrator, 0.1, 1).unwrap();
-        let mut nmpc = Nmpc::new(
-            model,
-            NmpcSettings {
-                q: SMatrix::identity(),
-                r: SMatrix::identity() * 0.1,
-                p: SMatrix::identity() * 10.0,
-                ..Default::default()
-            },
-            NmpcConstraints::default(),
-        )
-        .unwrap();
+        let mut nmpc = double_integrator(5);
         let goal = Reference::constant(SVector::<f64, 2>::new(1.0, 0.0), SVector::zeros(), 5);
         let at_goal = SVector::<f64, 2>::new(1.0, 0.0);
         let first = nmpc.solve(&at_goal, 0, &goal).unwrap();
