@@ -7,12 +7,27 @@
 use clap::Parser;
 use nalgebra::{SVector, Vector5};
 use rov_control::prelude::*;
+use std::io::Write;
+
+/// The longest run accepted: one day of simulated time (1.7 million RK4 steps).
+const MAX_DURATION: f64 = 86_400.0;
+
+/// `--duration`: a finite number of seconds in [0, one day].
+fn duration(text: &str) -> Result<f64, String> {
+    let d: f64 = text.parse().map_err(|e| format!("{e}"))?;
+    if !d.is_finite() || !(0.0..=MAX_DURATION).contains(&d) {
+        return Err(format!(
+            "must be a finite number of seconds from 0 to {MAX_DURATION} (one day), got {text}"
+        ));
+    }
+    Ok(d)
+}
 
 /// The paper's ROV under a constant wrench, open loop, as CSV on stdout (one row per 10 s).
 #[derive(Parser)]
 struct Cli {
     /// Simulated time, s.
-    #[arg(long, value_name = "SECONDS", default_value_t = 60.0)]
+    #[arg(long, value_name = "SECONDS", default_value_t = 60.0, value_parser = duration)]
     duration: f64,
 }
 
@@ -25,15 +40,31 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let tau = Vector5::new(1000.0, 500.0, -300.0, 50.0, 20.0);
     let mut x = SVector::<f64, 10>::zeros();
     let steps_per_row = 200; // 10 s
-    println!("t,xi,eta,zeta,theta,psi,u,v,w,q,r");
-    let steps = (cli.duration.max(0.0) / dt).round() as usize;
+    let mut out = std::io::stdout().lock();
+    // A reader that closes the pipe early (`| head`) ends the run quietly.
+    let quiet = |e: std::io::Error| -> Result<(), Box<dyn std::error::Error>> {
+        if e.kind() == std::io::ErrorKind::BrokenPipe {
+            Ok(())
+        } else {
+            Err(e.into())
+        }
+    };
+    if let Err(e) = writeln!(out, "t,xi,eta,zeta,theta,psi,u,v,w,q,r") {
+        return quiet(e);
+    }
+    let steps = (cli.duration / dt).round() as usize;
     for k in 0..=steps {
         if k % steps_per_row == 0 {
             let t = k as f64 * dt;
             let row: Vec<String> = x.iter().map(|v| format!("{v:.6}")).collect();
-            println!("{t:.1},{}", row.join(","));
+            if let Err(e) = writeln!(out, "{t:.1},{}", row.join(",")) {
+                return quiet(e);
+            }
         }
         x = sim.step(&x, &tau, k)?;
+    }
+    if let Err(e) = out.flush() {
+        return quiet(e);
     }
     Ok(())
 }
