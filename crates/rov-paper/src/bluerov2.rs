@@ -378,10 +378,13 @@ pub fn write_outputs(out: &Path, runs: &[HeavyRun]) -> Result<String, PaperError
             line_chart(
                 &out.join(format!("{tag}_{mission}_thrusters.svg")),
                 &format!("BlueROV2 Heavy {name}, {mission}: thruster forces"),
-                "t [s]",
-                "f [N]",
+                "t (s)",
+                "f (N)",
                 &forces,
-                &[-40.207265, 51.4849125],
+                &[
+                    (51.4849125, "forward limit 51.5 N"),
+                    (-40.207265, "reverse limit -40.2 N"),
+                ],
                 false,
             )?;
         }
@@ -393,8 +396,8 @@ pub fn write_outputs(out: &Path, runs: &[HeavyRun]) -> Result<String, PaperError
         line_chart(
             &out.join(format!("{mission}_error.svg")),
             &format!("BlueROV2 Heavy, {mission}: position error"),
-            "t [s]",
-            "error [m]",
+            "t (s)",
+            "error (m)",
             &errors,
             &[],
             false,
@@ -402,8 +405,8 @@ pub fn write_outputs(out: &Path, runs: &[HeavyRun]) -> Result<String, PaperError
         line_chart(
             &out.join(format!("{mission}_attitude.svg")),
             &format!("BlueROV2 Heavy, {mission}: roll and pitch"),
-            "t [s]",
-            "angle [deg]",
+            "t (s)",
+            "angle (deg)",
             &attitude,
             &[],
             false,

@@ -3,6 +3,7 @@
 
 use crate::PaperError;
 use plotters::prelude::*;
+use plotters::style::text_anchor::{HPos, Pos, VPos};
 use std::path::Path;
 use std::sync::Once;
 
@@ -34,6 +35,7 @@ pub fn method_color(name: &str) -> RGBColor {
 }
 
 /// One line of a chart.
+#[derive(Debug, Clone, PartialEq)]
 pub struct Line {
     /// Legend label.
     pub name: String,
@@ -70,7 +72,14 @@ fn range(values: impl Iterator<Item = f64>) -> (f64, f64) {
     (lo - pad, hi + pad)
 }
 
-/// A 2D line chart with optional horizontal reference lines (e.g. thrust limits).
+/// A horizontal reference line (a thrust limit, a threshold) and its label, written at the
+/// line's right end.
+pub type HLine<'a> = (f64, &'a str);
+
+/// A 2D line chart with optional labelled horizontal reference lines (e.g. thrust
+/// limits). A series that hides under an earlier one (within 0.5 % of the axis span, on a
+/// log axis of its decades, at 95 % of the points or more) is drawn dashed, legend
+/// included, so that both stay visible.
 ///
 /// # Errors
 /// Drawing or file errors.
@@ -80,7 +89,7 @@ pub fn line_chart(
     x_label: &str,
     y_label: &str,
     lines: &[Line],
-    hlines: &[f64],
+    hlines: &[HLine<'_>],
     log_y: bool,
 ) -> Result<(), PaperError> {
     init_font();
@@ -124,7 +133,7 @@ fn draw_line_chart<DB: DrawingBackend>(
     x_label: &str,
     y_label: &str,
     lines: &[Line],
-    hlines: &[f64],
+    hlines: &[HLine<'_>],
     log_y: bool,
 ) -> Result<(), PaperError>
 where
@@ -135,7 +144,7 @@ where
     let ys = lines
         .iter()
         .flat_map(|l| l.points.iter().map(|p| p.1))
-        .chain(hlines.iter().copied());
+        .chain(hlines.iter().map(|h| h.0));
     let (mut y0, y1) = range(ys);
     if log_y {
         let pos_min = lines
@@ -167,22 +176,19 @@ where
             .y_desc(y_label)
             .draw()
             .map_err(err(path))?;
-        for l in lines {
-            let c = l.color;
-            chart
-                .draw_series(LineSeries::new(
-                    l.points
-                        .iter()
-                        .copied()
-                        .filter(|p| p.0.is_finite() && p.1 > 0.0 && p.1.is_finite())
-                        .map(|p| (p.0.clamp(x0, x1), p.1.clamp(y0, y_top))),
-                    c.stroke_width(2),
-                ))
-                .map_err(err(path))?
-                .label(l.name.clone())
-                .legend(move |(x, y)| {
-                    PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2))
-                });
+        let decades = (y_top / y0).log10();
+        let dashed = coinciding(lines, |a, b| {
+            a > 0.0 && b > 0.0 && (a / b).log10().abs() <= 0.005 * decades
+        });
+        for (l, dashed) in lines.iter().zip(dashed) {
+            let points: Vec<(f64, f64)> = l
+                .points
+                .iter()
+                .copied()
+                .filter(|p| p.0.is_finite() && p.1 > 0.0 && p.1.is_finite())
+                .map(|p| (p.0.clamp(x0, x1), p.1.clamp(y0, y_top)))
+                .collect();
+            draw_series(&mut chart, points, l, dashed).map_err(err(path))?;
         }
         chart
             .configure_series_labels()
@@ -204,34 +210,38 @@ where
             .y_desc(y_label)
             .draw()
             .map_err(err(path))?;
-        // Limits (thrust, thresholds) are dashed, as in the paper's figures.
-        for h in hlines {
+        // Limits (thrust, thresholds) are dashed, as in the paper's figures, and labelled
+        // at their right ends.
+        let tag = ("sans-serif", 13)
+            .into_font()
+            .color(&BLACK)
+            .pos(Pos::new(HPos::Right, VPos::Bottom));
+        for (h, name) in hlines {
+            let h = h.clamp(y0, y1);
             chart
                 .draw_series(DashedLineSeries::new(
-                    vec![(x0, h.clamp(y0, y1)), (x1, h.clamp(y0, y1))],
+                    vec![(x0, h), (x1, h)],
                     8,
                     6,
                     BLACK.stroke_width(1),
                 ))
                 .map_err(err(path))?;
-        }
-        for l in lines {
-            let c = l.color;
             chart
-                .draw_series(LineSeries::new(
-                    // Inside the axes' range (which stops at +-1e300): a point at f64::MAX
-                    // would overflow the backend's pixel coordinates.
-                    l.points
-                        .iter()
-                        .filter(|p| p.0.is_finite() && p.1.is_finite())
-                        .map(|p| (p.0.clamp(x0, x1), p.1.clamp(y0, y1))),
-                    c.stroke_width(2),
-                ))
-                .map_err(err(path))?
-                .label(l.name.clone())
-                .legend(move |(x, y)| {
-                    PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2))
-                });
+                .draw_series([Text::new(name.to_string(), (x1, h), tag.clone())])
+                .map_err(err(path))?;
+        }
+        let span = y1 - y0;
+        let dashed = coinciding(lines, |a, b| (a - b).abs() <= 0.005 * span);
+        for (l, dashed) in lines.iter().zip(dashed) {
+            // Inside the axes' range (which stops at +-1e300): a point at f64::MAX would
+            // overflow the backend's pixel coordinates.
+            let points: Vec<(f64, f64)> = l
+                .points
+                .iter()
+                .filter(|p| p.0.is_finite() && p.1.is_finite())
+                .map(|p| (p.0.clamp(x0, x1), p.1.clamp(y0, y1)))
+                .collect();
+            draw_series(&mut chart, points, l, dashed).map_err(err(path))?;
         }
         chart
             .configure_series_labels()
@@ -241,6 +251,64 @@ where
             .map_err(err(path))?;
     }
     root.present().map_err(err(path))?;
+    Ok(())
+}
+
+/// For each line, the earlier line it hides under, if any: the same abscissae, and
+/// `close` ordinates (within a line's width on the axis) at 95 % of the points or more.
+fn coinciding(lines: &[Line], close: impl Fn(f64, f64) -> bool) -> Vec<Option<&str>> {
+    (0..lines.len())
+        .map(|i| {
+            let a = &lines[i].points;
+            let under = lines[..i].iter().find(|earlier| {
+                let b = &earlier.points;
+                if a.is_empty() || a.len() != b.len() || a.iter().zip(b).any(|(p, q)| p.0 != q.0) {
+                    return false;
+                }
+                let near = a.iter().zip(b).filter(|(p, q)| close(p.1, q.1)).count();
+                near * 100 >= a.len() * 95
+            });
+            under.map(|l| l.name.as_str())
+        })
+        .collect()
+}
+
+/// One series with its legend entry: solid, or dashed over the earlier series `over` it
+/// coincides with (named in its legend entry).
+fn draw_series<'a, DB, X, Y>(
+    chart: &mut ChartContext<'a, DB, Cartesian2d<X, Y>>,
+    points: Vec<(f64, f64)>,
+    line: &Line,
+    over: Option<&str>,
+) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>>
+where
+    DB: DrawingBackend + 'a,
+    X: Ranged<ValueType = f64>,
+    Y: Ranged<ValueType = f64>,
+{
+    let c = line.color;
+    let style = c.stroke_width(2);
+    let dashed = over.is_some();
+    let series = if dashed {
+        chart.draw_series(DashedLineSeries::new(points, 10, 8, style))?
+    } else {
+        chart.draw_series(LineSeries::new(points, style))?
+    };
+    let name = match over {
+        Some(under) => format!("{} (dashed: on {under})", line.name),
+        None => line.name.clone(),
+    };
+    series.label(name).legend(move |(x, y)| {
+        if dashed {
+            EmptyElement::at((x, y))
+                + PathElement::new(vec![(0, 0), (6, 0)], style)
+                + PathElement::new(vec![(12, 0), (18, 0)], style)
+        } else {
+            EmptyElement::at((x, y))
+                + PathElement::new(vec![(0, 0), (20, 0)], style)
+                + PathElement::new(vec![(0, 0), (0, 0)], style)
+        }
+    });
     Ok(())
 }
 
@@ -288,27 +356,39 @@ where
     root.fill(&WHITE).map_err(err(path))?;
     let (x0, x1) = range(lines.iter().flat_map(|l| l.1.iter().map(|p| p.0)));
     let (y0, y1) = range(lines.iter().flat_map(|l| l.1.iter().map(|p| p.1)));
-    let (z0, z1) = range(lines.iter().flat_map(|l| l.1.iter().map(|p| p.2)));
+    // The vertical axis is the height h = -z (NED's z points down), so that down is drawn
+    // down; its ticks are labelled with z itself.
+    let (h0, h1) = range(lines.iter().flat_map(|l| l.1.iter().map(|p| -p.2)));
     let mut chart = ChartBuilder::on(&root)
         .caption(title, ("sans-serif", 22))
         .margin(10)
-        .build_cartesian_3d(x0..x1, z0..z1, y0..y1)
+        .build_cartesian_3d(x0..x1, h0..h1, y0..y1)
         .map_err(err(path))?;
     chart.with_projection(|mut p| {
         p.yaw = 0.6;
         p.pitch = 0.35;
-        p.scale = 0.85;
+        p.scale = 0.8;
         p.into_matrix()
     });
-    chart.configure_axes().draw().map_err(err(path))?;
-    // Axis titles at the axes' far ends (plotters' 3-D axes have no description field).
-    // Chart coordinates are (north, down, east): the figure's vertical axis is depth.
+    let depth_ticks = |h: &f64| format!("{:.1}", -h + 0.0);
+    chart
+        .configure_axes()
+        .y_formatter(&depth_ticks)
+        .draw()
+        .map_err(err(path))?;
+    // Axis titles beyond the axes' far ends (plotters' 3-D axes have no description
+    // field), clear of the tick labels. Chart coordinates are (north, height, east).
     let label = ("sans-serif", 16).into_font().color(&BLACK);
+    // With this projection the north axis is drawn along the edge at east = y1 and the
+    // east axis along the edge at north = x1: each title sits at its edge's middle,
+    // pushed outwards past the tick labels.
+    let (dx, dy) = ((x1 - x0) * 0.3, (y1 - y0) * 0.3);
+    let (xm, ym) = ((x0 + x1) / 2.0, (y0 + y1) / 2.0);
     chart
         .draw_series([
-            Text::new("x north (m)", (x1, z0, y0), label.clone()),
-            Text::new("y east (m)", (x0, z0, y1), label.clone()),
-            Text::new("z down (m)", (x0, z1, y0), label),
+            Text::new("x north (m)", (xm, h0, y1 + dy), label.clone()),
+            Text::new("y east (m)", (x1 + dx, h0, ym), label.clone()),
+            Text::new("z (m), positive down", (x0, h1, y0), label),
         ])
         .map_err(err(path))?;
     for (name, pts, c) in lines {
@@ -317,7 +397,7 @@ where
             .draw_series(LineSeries::new(
                 pts.iter()
                     .filter(|p| p.0.is_finite() && p.1.is_finite() && p.2.is_finite())
-                    .map(|p| (p.0.clamp(x0, x1), p.2.clamp(z0, z1), p.1.clamp(y0, y1))),
+                    .map(|p| (p.0.clamp(x0, x1), (-p.2).clamp(h0, h1), p.1.clamp(y0, y1))),
                 c.stroke_width(2),
             ))
             .map_err(err(path))?
@@ -409,8 +489,16 @@ mod atomic_tests {
                     color: RGBColor(0, 0, 0),
                     points: pts.clone(),
                 };
-                line_chart(&dir.join("x.svg"), "t", "x", "y", &[line], &[f64::MAX], log)
-                    .unwrap_or_else(|e| panic!("{pts:?} (log {log}): {e}"));
+                line_chart(
+                    &dir.join("x.svg"),
+                    "t",
+                    "x",
+                    "y",
+                    &[line],
+                    &[(f64::MAX, "max")],
+                    log,
+                )
+                .unwrap_or_else(|e| panic!("{pts:?} (log {log}): {e}"));
             }
             let l3: Line3 = (
                 "a".into(),
@@ -421,5 +509,31 @@ mod atomic_tests {
                 .unwrap_or_else(|e| panic!("{pts:?} (3-D): {e}"));
         }
         std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    /// A series that lies on an earlier one (as the DNN + NMPC and dtau-hold errors of
+    /// Fig. 14 do) is found, naming the one it hides under; one that leaves it on more than
+    /// 5 % of the points, or has other abscissae, is not.
+    #[test]
+    fn a_series_hidden_under_an_earlier_one_is_found() {
+        let line = |name: &str, f: &dyn Fn(usize) -> f64| Line {
+            name: name.into(),
+            points: (0..100).map(|i| (i as f64, f(i))).collect(),
+            color: BLACK,
+        };
+        let lines = [
+            line("a", &|i| i as f64),
+            line("b", &|i| 50.0 - i as f64),
+            line("a again", &|i| i as f64 + if i < 4 { 30.0 } else { 0.1 }),
+            line("a apart", &|i| i as f64 + if i >= 94 { 30.0 } else { 0.0 }),
+        ];
+        let close = |a: f64, b: f64| (a - b).abs() <= 0.5;
+        assert_eq!(coinciding(&lines, close), vec![None, None, Some("a"), None]);
+        let mut shifted = line("a shifted", &|i| i as f64);
+        shifted.points.iter_mut().for_each(|p| p.0 += 0.5);
+        assert_eq!(
+            coinciding(&[lines[0].clone(), shifted], close),
+            vec![None, None]
+        );
     }
 }

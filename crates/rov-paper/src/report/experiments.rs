@@ -559,7 +559,7 @@ pub fn com_shift(dnn: &Mlp, out: &Path) -> Result<Vec<(bool, Method, Outcome)>, 
         "t (s)",
         "force (N)",
         &thrust,
-        &[2600.0, -2600.0],
+        &[(2600.0, "limit +2600 N"), (-2600.0, "limit -2600 N")],
         false,
     )?;
     let iv: Vec<Line> = ok

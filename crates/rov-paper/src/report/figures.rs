@@ -171,7 +171,12 @@ pub fn tracking_figures(
             "t (s)",
             "force (N)",
             &lines,
-            &[3600.0, -3600.0, 2600.0, -2600.0],
+            &[
+                (3600.0, "f1-f4 limit +3600 N"),
+                (-3600.0, "f1-f4 limit -3600 N"),
+                (2600.0, "f5, f6 limit +2600 N"),
+                (-2600.0, "f5, f6 limit -2600 N"),
+            ],
             false,
         )?;
         files.push(f);
