@@ -97,6 +97,22 @@ impl<const NX: usize, const NU: usize> control_core::Signal for Reference<NX, NU
 }
 
 /// A box lo <= x <= up on some state components (infinite bounds mean "none").
+///
+/// ```
+/// use mpc_core::StateBox;
+/// use nalgebra::Vector3;
+/// // Depth between 0 and 50 m, the other components free.
+/// let inf = f64::INFINITY;
+/// let b = StateBox {
+///     lower: Vector3::new(-inf, -inf, 0.0),
+///     upper: Vector3::new(inf, inf, 50.0),
+/// };
+/// b.validate()?;
+/// assert_eq!(b.mask(), [false, false, true]);
+/// assert_eq!(b.violation(&Vector3::new(1e6, 0.0, 52.5)), 2.5);
+/// assert_eq!(b.violation(&Vector3::new(0.0, 0.0, 10.0)), 0.0);
+/// # Ok::<(), mpc_core::Error>(())
+/// ```
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct StateBox<const NX: usize> {
     /// Lower bounds (-inf = none).

@@ -56,6 +56,20 @@ pub(crate) fn min_symmetric_eigenvalue<const N: usize>(m: &SMatrix<f64, N, N>) -
 /// Checks that a weight matrix is finite, symmetric and positive definite (`definite`) or
 /// semidefinite.
 ///
+/// ```
+/// use mpc_core::{Error, linalg::check_weight};
+/// use nalgebra::Matrix2;
+/// assert!(check_weight("Q", &Matrix2::new(2.0, 1.0, 1.0, 2.0), true).is_ok());
+/// let lopsided = Matrix2::new(2.0, 1.0, 0.0, 2.0);
+/// assert!(matches!(check_weight("Q", &lopsided, true), Err(Error::NotSymmetric { .. })));
+/// // Eigenvalues 3 and -1: indefinite, refused even as semidefinite.
+/// let indefinite = Matrix2::new(1.0, 2.0, 2.0, 1.0);
+/// assert!(matches!(
+///     check_weight("Q", &indefinite, false),
+///     Err(Error::NotPositiveDefinite { .. })
+/// ));
+/// ```
+///
 /// # Errors
 /// [`Error::Core`] (non-finite), [`Error::NotSymmetric`], [`Error::NotPositiveDefinite`].
 pub fn check_weight<const N: usize>(
@@ -92,6 +106,15 @@ pub fn eigenvalues<const N: usize>(a: &SMatrix<f64, N, N>) -> Vec<Complex<f64>> 
 }
 
 /// Largest eigenvalue modulus.
+///
+/// ```
+/// use mpc_core::linalg::spectral_radius;
+/// use nalgebra::Matrix2;
+/// // A rotation by 0.3 rad scaled by 0.9: eigenvalues 0.9 e^(+-0.3 i).
+/// let (s, c) = 0.3f64.sin_cos();
+/// let a = Matrix2::new(c, -s, s, c) * 0.9;
+/// assert!((spectral_radius(&a) - 0.9).abs() < 1e-12);
+/// ```
 pub fn spectral_radius<const N: usize>(a: &SMatrix<f64, N, N>) -> f64 {
     eigenvalues(a).iter().map(|l| l.norm()).fold(0.0, f64::max)
 }
@@ -116,6 +139,20 @@ pub const KRONECKER_MAX_N: usize = 6;
 /// [`KRONECKER_MAX_N`] states, by [`dlyap_doubling`] above (O(n^3) instead of O(n^6), for
 /// the 12-state single loop, 6-DOF error dynamics and larger user models). Both
 /// symmetrise the result and check its residual.
+///
+/// # Example
+/// A = 0.5, Q = 1: 0.25 X - X + 1 = 0, so X = 4/3; for a matrix, the residual vanishes.
+/// ```
+/// use mpc_core::dlyap;
+/// use nalgebra::{Matrix1, Matrix2};
+/// let x = dlyap(&Matrix1::new(0.5), &Matrix1::new(1.0))?;
+/// assert!((x[(0, 0)] - 4.0 / 3.0).abs() < 1e-12);
+/// let a = Matrix2::new(0.9, 0.2, -0.1, 0.7);
+/// let q = Matrix2::identity();
+/// let x = dlyap(&a, &q)?;
+/// assert!((a.transpose() * x * a - x + q).amax() < 1e-12);
+/// # Ok::<(), mpc_core::Error>(())
+/// ```
 ///
 /// # Errors
 /// As [`dlyap_kronecker`] and [`dlyap_doubling`].
@@ -230,6 +267,16 @@ pub fn dlyap_doubling<const N: usize>(
 /// Checks stabilisability of (A, B) by the PBH test: for every eigenvalue lambda of A with
 /// |lambda| >= 1, [A - lambda I, B] must have full row rank.
 ///
+/// ```
+/// use mpc_core::{Error, linalg::check_stabilisable};
+/// use nalgebra::{Matrix2, Matrix2x1};
+/// // An unstable mode (1.2) the input cannot reach, and one it can.
+/// let a = Matrix2::new(1.2, 0.0, 0.0, 0.5);
+/// let err = check_stabilisable(&a, &Matrix2x1::new(0.0, 1.0)).unwrap_err();
+/// assert!(matches!(err, Error::Unstabilisable { modulus, .. } if (modulus - 1.2).abs() < 1e-12));
+/// assert!(check_stabilisable(&a, &Matrix2x1::new(1.0, 0.0)).is_ok());
+/// ```
+///
 /// # Errors
 /// [`Error::Unstabilisable`] naming the first uncontrollable unstable mode.
 #[doc(alias = "stabilizable")]
@@ -304,6 +351,21 @@ fn dare_residual<const NX: usize, const NU: usize>(
 
 /// Discrete LQR: solves the DARE by the structure-preserving doubling algorithm (SDA,
 /// quadratically convergent) and returns P, the gain K for **u = K x**, and the closed loop.
+///
+/// # Example
+/// The scalar x+ = x + u with Q = R = 1 has the closed form P = (1 + sqrt 5) / 2 (the
+/// golden ratio: P^2 = P + 1) and K = -P / (1 + P):
+/// ```
+/// use mpc_core::dlqr;
+/// use nalgebra::Matrix1;
+/// let one = Matrix1::new(1.0);
+/// let lqr = dlqr(&one, &one, &one, &one)?;
+/// let phi = (1.0 + 5f64.sqrt()) / 2.0;
+/// assert!((lqr.p[(0, 0)] - phi).abs() < 1e-12);
+/// assert!((lqr.k[(0, 0)] + phi / (1.0 + phi)).abs() < 1e-12);
+/// assert!(lqr.closed_loop_radius < 1.0 && lqr.residual < 1e-12);
+/// # Ok::<(), mpc_core::Error>(())
+/// ```
 ///
 /// # Errors
 /// Weight errors (Q must be symmetric PSD, R symmetric PD), [`Error::Unstabilisable`]

@@ -939,6 +939,44 @@ pub struct RiccatiOcpSolver<const NX: usize, const NU: usize> {
 impl<const NX: usize, const NU: usize> RiccatiOcpSolver<NX, NU> {
     /// A solver with the given settings (the workspace is sized on the first solve).
     ///
+    /// # Example
+    /// One stage, x1 = x0 + u0 from x0 = 1, cost (x1^2 + u0^2) / 2: the optimum is
+    /// u0 = -1/2 (set the derivative (1 + u) + u to zero); with the input bound u >= -0.2
+    /// (the face -u <= 0.2) it is the bound.
+    /// ```
+    /// use mpc_core::qp::{OcpQp, OcpQpSolver, OcpSolution, OcpStructure};
+    /// use mpc_core::{RiccatiOcpSolver, RiccatiSettings};
+    /// use nalgebra::{Matrix1, Vector1};
+    /// let structure = |faces| OcpStructure::<1> {
+    ///     horizon: 1,
+    ///     input_faces: faces,
+    ///     state_box: [false],
+    ///     rate_limits: false,
+    ///     terminal_ellipsoid: false,
+    ///     soft_state_box: false,
+    /// };
+    /// let mut qp = OcpQp::<1, 1>::new(structure(0));
+    /// qp.x0 = Vector1::new(1.0);
+    /// qp.a[0] = Matrix1::new(1.0);
+    /// qp.b[0] = Matrix1::new(1.0);
+    /// qp.q[1] = Matrix1::new(1.0); // terminal weight; Q_0 = 0, R_0 = 1 by default
+    /// let mut solver = RiccatiOcpSolver::new(RiccatiSettings::default())?;
+    /// let mut sol = OcpSolution::new(1);
+    /// solver.solve(&qp, &mut sol)?;
+    /// assert!((sol.u[0][0] + 0.5).abs() < 1e-9 && (sol.x[1][0] - 0.5).abs() < 1e-9);
+    ///
+    /// let mut bounded = OcpQp::<1, 1>::new(structure(1));
+    /// bounded.x0 = qp.x0;
+    /// bounded.a = qp.a.clone();
+    /// bounded.b = qp.b.clone();
+    /// bounded.q = qp.q.clone();
+    /// bounded.input_normals[0] = Vector1::new(-1.0);
+    /// bounded.input_bounds[0] = 0.2;
+    /// solver.solve(&bounded, &mut sol)?;
+    /// assert!((sol.u[0][0] + 0.2).abs() < 1e-6);
+    /// # Ok::<(), mpc_core::Error>(())
+    /// ```
+    ///
     /// # Errors
     /// Invalid settings.
     pub fn new(settings: RiccatiSettings) -> Result<Self, Error> {

@@ -378,7 +378,31 @@ impl<const NX: usize, const NU: usize> TerminalSet<NX, NU> {
         )
     }
 
-    /// The terminal constraint { e^T P e <= alpha } at the chosen level.
+    /// The terminal constraint { e^T P e <= alpha } at the chosen level: the
+    /// [`TerminalLevel::Verified`] one (sampled decrease of the Lyapunov function) or the
+    /// larger [`TerminalLevel::Polytope`] one (the input constraints alone), for
+    /// [`crate::NmpcConstraints::terminal`].
+    ///
+    /// ```
+    /// # use control_core::{ContinuousDynamics, ContinuousJacobian, Error, Polytope, Rk4};
+    /// # use mpc_core::{TerminalLevel, TerminalSet, TerminalSettings};
+    /// # use nalgebra::{Matrix1, Matrix2, SVector, Vector1, Vector2};
+    /// # struct DoubleIntegrator;
+    /// # impl ContinuousDynamics<2, 1> for DoubleIntegrator {
+    /// #     fn derivative(&self, x: &SVector<f64, 2>, u: &SVector<f64, 1>, _t: f64)
+    /// #         -> Result<SVector<f64, 2>, Error> { Ok(Vector2::new(x[1], u[0])) }
+    /// # }
+    /// # impl ContinuousJacobian<2, 1> for DoubleIntegrator {}
+    /// # let model = Rk4::new(DoubleIntegrator, 0.1, 1)?;
+    /// # let input = Polytope::symmetric_box(&Vector1::new(1.0))?;
+    /// let ts = TerminalSet::at_rest(&model, &Matrix2::identity(), &Matrix1::new(0.1), &input,
+    ///     &TerminalSettings::default())?;
+    /// let verified = ts.constraint(TerminalLevel::Verified);
+    /// let polytope = ts.constraint(TerminalLevel::Polytope);
+    /// assert_eq!(verified.p, ts.p);
+    /// assert!(verified.alpha <= polytope.alpha);
+    /// # Ok::<(), Box<dyn std::error::Error>>(())
+    /// ```
     pub fn constraint(&self, level: TerminalLevel) -> crate::TerminalConstraint<NX> {
         crate::TerminalConstraint {
             p: self.p,
@@ -391,6 +415,33 @@ impl<const NX: usize, const NU: usize> TerminalSet<NX, NU> {
 
     /// The point of { e^T P e <= alpha } that goes furthest along the face normal g:
     /// e* = sqrt(alpha) P^-1 g / sqrt(g^T P^-1 g) (where g^T e reaches its maximum).
+    ///
+    /// ```
+    /// use control_core::{ContinuousDynamics, ContinuousJacobian, Error, Polytope, Rk4};
+    /// use mpc_core::{TerminalSet, TerminalSettings};
+    /// use nalgebra::{Matrix2, SVector, Vector1, Vector2};
+    /// struct DoubleIntegrator;
+    /// impl ContinuousDynamics<2, 1> for DoubleIntegrator {
+    ///     fn derivative(&self, x: &SVector<f64, 2>, u: &SVector<f64, 1>, _t: f64)
+    ///         -> Result<SVector<f64, 2>, Error> {
+    ///         Ok(Vector2::new(x[1], u[0]))
+    ///     }
+    /// }
+    /// impl ContinuousJacobian<2, 1> for DoubleIntegrator {}
+    /// let model = Rk4::new(DoubleIntegrator, 0.1, 1)?;
+    /// let input = Polytope::symmetric_box(&Vector1::new(1.0))?;
+    /// let ts = TerminalSet::at_rest(&model, &Matrix2::identity(), &nalgebra::Matrix1::new(0.1),
+    ///     &input, &TerminalSettings::default())?;
+    /// let g = Vector2::new(1.0, 0.0);
+    /// let e = ts.extreme_point(&g, ts.alpha_verified).unwrap();
+    /// // On the ellipsoid's boundary, and no point of it goes further along g: the
+    /// // maximum of g^T e over e^T P e <= alpha is sqrt(alpha g^T P^-1 g).
+    /// assert!(((e.transpose() * ts.p * e)[0] - ts.alpha_verified).abs() < 1e-9 * ts.alpha_verified);
+    /// let p_inv = ts.p.try_inverse().unwrap();
+    /// let reach = (ts.alpha_verified * (g.transpose() * p_inv * g)[0]).sqrt();
+    /// assert!((g.dot(&e) - reach).abs() < 1e-12 * reach);
+    /// # Ok::<(), Box<dyn std::error::Error>>(())
+    /// ```
     pub fn extreme_point(&self, g: &SVector<f64, NX>, alpha: f64) -> Option<SVector<f64, NX>> {
         let p_inv = self.p.try_inverse()?;
         let pg = p_inv * g;

@@ -168,6 +168,60 @@ proptest! {
     fn same_optimum_with_inputs_in_newtons(seed in any::<u64>(), n in 1usize..7) {
         assert_same_optimum(&random_qp(seed, n, true, 100.0), 100.0);
     }
+
+    /// One-sided and absent box sides (an infinite bound: "depth >= 0"): clarabel used to
+    /// put the infinite bound into its cone and report an infeasible point as solved.
+    #[test]
+    fn same_optimum_with_one_sided_state_bounds(seed in any::<u64>(), n in 1usize..9) {
+        let mut qp = random_qp(seed, n, false, 1.0);
+        let mut coin = SplitMix64::new(seed ^ 0x5eed);
+        for k in 0..n {
+            for j in [0, 2] {
+                match coin.uniform_in(0.0, 4.0) as u32 {
+                    0 => qp.state_upper[k][j] = f64::INFINITY,
+                    1 => qp.state_lower[k][j] = f64::NEG_INFINITY,
+                    2 => {
+                        qp.state_upper[k][j] = f64::INFINITY;
+                        qp.state_lower[k][j] = f64::NEG_INFINITY;
+                    }
+                    _ => {}
+                }
+            }
+        }
+        assert_same_optimum(&qp, 1.0);
+        let mut cs = ClarabelOcpSolver::new(ClarabelSettings::default()).unwrap();
+        let mut sol = OcpSolution::new(n);
+        cs.solve(&qp, &mut sol).unwrap();
+        prop_assert!(qp.violation(&sol.x, &sol.u) <= 1e-7);
+    }
+}
+
+/// The closed form with a one-sided bound: one stage x1 = x0 + u0 from x0 = 1, cost
+/// (x1^2 + u0^2) / 2, x1 >= 0.6 (no upper bound): u0 = -0.4 from both backends (clarabel
+/// returned u0 = 0, x1 = 0 "solved", violating the dynamics by 1).
+#[test]
+fn a_one_sided_state_bound_gives_the_closed_form_on_both_backends() {
+    let mut qp = OcpQp::<1, 1>::new(OcpStructure {
+        horizon: 1,
+        input_faces: 0,
+        state_box: [true],
+        rate_limits: false,
+        terminal_ellipsoid: false,
+        soft_state_box: false,
+    });
+    qp.x0 = SVector::from([1.0]);
+    qp.a[0] = SMatrix::identity();
+    qp.b[0] = SMatrix::identity();
+    qp.q[1] = SMatrix::identity();
+    qp.state_lower[0] = SVector::from([0.6]);
+    let mut sol = OcpSolution::new(1);
+    let mut cs = ClarabelOcpSolver::new(ClarabelSettings::default()).unwrap();
+    cs.solve(&qp, &mut sol).unwrap();
+    assert_relative_eq!(sol.u[0][0], -0.4, epsilon = 1e-6);
+    assert_relative_eq!(sol.x[1][0], 0.6, epsilon = 1e-6);
+    let mut rs = RiccatiOcpSolver::new(RiccatiSettings::default()).unwrap();
+    rs.solve(&qp, &mut sol).unwrap();
+    assert_relative_eq!(sol.u[0][0], -0.4, epsilon = 1e-6);
 }
 
 #[test]

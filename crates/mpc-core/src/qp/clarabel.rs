@@ -141,6 +141,35 @@ impl<const NX: usize, const NU: usize> core::fmt::Debug for ClarabelOcpSolver<NX
 impl<const NX: usize, const NU: usize> ClarabelOcpSolver<NX, NU> {
     /// A solver with the given settings (nothing is allocated until the first solve).
     ///
+    /// # Example
+    /// The QP of [`crate::RiccatiOcpSolver::new`]'s example, with the state box
+    /// x1 >= 0.6 that the Riccati solver does not take: the optimum moves onto it
+    /// (u0 = -0.4).
+    /// ```
+    /// use mpc_core::qp::{OcpQp, OcpQpSolver, OcpSolution, OcpStructure};
+    /// use mpc_core::{ClarabelOcpSolver, ClarabelSettings};
+    /// use nalgebra::{Matrix1, Vector1};
+    /// let mut qp = OcpQp::<1, 1>::new(OcpStructure {
+    ///     horizon: 1,
+    ///     input_faces: 0,
+    ///     state_box: [true],
+    ///     rate_limits: false,
+    ///     terminal_ellipsoid: false,
+    ///     soft_state_box: false,
+    /// });
+    /// qp.x0 = Vector1::new(1.0);
+    /// qp.a[0] = Matrix1::new(1.0);
+    /// qp.b[0] = Matrix1::new(1.0);
+    /// qp.q[1] = Matrix1::new(1.0);
+    /// qp.state_lower[0] = Vector1::new(0.6);
+    /// let mut solver = ClarabelOcpSolver::new(ClarabelSettings::default())?;
+    /// let mut sol = OcpSolution::new(1);
+    /// let info = solver.solve(&qp, &mut sol)?;
+    /// assert!((sol.u[0][0] + 0.4).abs() < 1e-6 && (sol.x[1][0] - 0.6).abs() < 1e-6);
+    /// assert!((info.objective - qp.objective(&sol.x, &sol.u)).abs() < 1e-6);
+    /// # Ok::<(), mpc_core::Error>(())
+    /// ```
+    ///
     /// # Errors
     /// Invalid settings.
     pub fn new(settings: ClarabelSettings) -> Result<Self, Error> {
@@ -260,11 +289,15 @@ impl<const NX: usize, const NU: usize> ClarabelOcpSolver<NX, NU> {
                     buf.push((j, 1.0)); // x_0 = x_init
                 } else {
                     buf.push((NX * k + j, 1.0)); // +x_k in dynamics k-1
-                    // State box on x_k (stage k-1 of the box block).
+                    // State box on x_k (stage k-1 of the box block). An infinite side
+                    // keeps its row (the pattern stays fixed) as 0 <= 1 (`fill_b`): an
+                    // infinite b in the nonnegative cone broke the interior point, which
+                    // then reported an infeasible point as solved.
                     if let Some(pos) = box_idx.iter().position(|i| *i == j) {
                         let base = r.boxes + (k - 1) * 2 * r.nbox;
-                        buf.push((base + pos, 1.0));
-                        buf.push((base + r.nbox + pos, -1.0));
+                        let on = |b: f64, sign: f64| if b.is_finite() { sign } else { 0.0 };
+                        buf.push((base + pos, on(qp.state_upper[k - 1][j], 1.0)));
+                        buf.push((base + r.nbox + pos, on(qp.state_lower[k - 1][j], -1.0)));
                     }
                 }
                 if k < n {
@@ -348,8 +381,10 @@ impl<const NX: usize, const NU: usize> ClarabelOcpSolver<NX, NU> {
         for (pos, i) in box_idx.enumerate() {
             for k in 0..n {
                 let base = r.boxes + k * 2 * r.nbox;
-                b[base + pos] = qp.state_upper[k][i];
-                b[base + r.nbox + pos] = -qp.state_lower[k][i];
+                // An absent (infinite) side is the trivial row 0 <= 1 (`walk_a`).
+                let (up, lo) = (qp.state_upper[k][i], qp.state_lower[k][i]);
+                b[base + pos] = if up.is_finite() { up } else { 1.0 };
+                b[base + r.nbox + pos] = if lo.is_finite() { -lo } else { 1.0 };
             }
         }
         if s.rate_limits {
