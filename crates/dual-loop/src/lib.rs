@@ -17,6 +17,21 @@
 //! # Ok::<(), dual_loop::Error>(())
 //! ```
 //!
+//! **The inner problem** (eq. 24-30, the dtau reading of docs/reproduction.md; rendered
+//! with KaTeX on docs.rs): at each solve, about the desired velocity $`\nu_d`$ from the
+//! outer loop and the measured pose $`\eta`$, with the velocity error $`e = \nu - \nu_d`$
+//! and the feed-forward $`\tau_{ff}(\nu_d, \eta)`$ that holds $`\nu_d`$,
+//! ```math
+//! \min_{\Delta\tau_0, \dots, \Delta\tau_{N-1}} \sum_{k=0}^{N-1} \left( e_k^\top Q e_k + \Delta\tau_k^\top R \Delta\tau_k \right) + e_N^\top P e_N
+//! ```
+//! ```math
+//! \text{s.t.} \quad e_{k+1} = F(e_k, \Delta\tau_k), \qquad \tau_{ff} + \Delta\tau_k \in \mathcal{T} = \lbrace B f : f_{\min} \le f \le f_{\max} \rbrace, \qquad e_N^\top P e_N \le \alpha
+//! ```
+//! and the force applied is $`\tau = \tau_{ff} + \Delta\tau_0`$; F is one RK4 step of the
+//! error dynamics, and Q, R, P, alpha come from one Theorem-1 terminal set
+//! ([`mpc_core::TerminalSet`]). The event trigger solves only when
+//! $`\lVert (u, v, w) - (u_d, v_d, w_d) \rVert_2 \ge \sigma`$ (eq. 35-36).
+//!
 //! Part of rov-control, built around the paper "Optimized Trajectory Tracking for ROVs
 //! Using DNN + ENMPC Strategy" (equation, table and figure numbers below are the paper's;
 //! the project's copy of the paper carries no author list, venue or year, so it is cited

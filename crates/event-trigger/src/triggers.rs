@@ -96,7 +96,11 @@ fn deviation(a: &[f64], b: &[f64], components: &[usize], offset: usize) -> Resul
     Ok(s.sqrt())
 }
 
-/// The paper's rule (eq. 35-36): fire when ||(u, v, w) - (u_d, v_d, w_d)||_2 >= sigma,
+/// The paper's rule (eq. 35-36; rendered with KaTeX on docs.rs):
+/// ```math
+/// \text{solve at sample } k \iff \left\lVert (u, v, w)_k - (u_d, v_d, w_d)_k \right\rVert_2 \ge \sigma
+/// ```
+/// that is, fire when ||(u, v, w) - (u_d, v_d, w_d)||_2 >= sigma,
 /// i.e. the Euclidean norm of the selected components of measured - desired reaches the
 /// threshold. Default components 0, 1, 2 (surge, sway, heave velocities when the
 /// measurement is nu = [u, v, w, q, r]); sigma = 0.01 for DNN + ENMPC.

@@ -135,7 +135,11 @@ fn relative_lyapunov_residual<const N: usize>(
 /// they cross near n = 6 (measured in `benches/mpc.rs`, docs/performance.md).
 pub const KRONECKER_MAX_N: usize = 6;
 
-/// Solves **A^T X A - X + Q = 0** for a Schur-stable A: by [`dlyap_kronecker`] up to
+/// Solves **A^T X A - X + Q = 0** for a Schur-stable A,
+/// ```math
+/// A^\top X A - X + Q = 0,
+/// ```
+/// by [`dlyap_kronecker`] up to
 /// [`KRONECKER_MAX_N`] states, by [`dlyap_doubling`] above (O(n^3) instead of O(n^6), for
 /// the 12-state single loop, 6-DOF error dynamics and larger user models). Both
 /// symmetrise the result and check its residual.
@@ -350,7 +354,10 @@ fn dare_residual<const NX: usize, const NU: usize>(
 }
 
 /// Discrete LQR: solves the DARE by the structure-preserving doubling algorithm (SDA,
-/// quadratically convergent) and returns P, the gain K for **u = K x**, and the closed loop.
+/// quadratically convergent) and returns P, the gain K for **u = K x**, and the closed loop:
+/// ```math
+/// P = A^\top P A - A^\top P B (R + B^\top P B)^{-1} B^\top P A + Q, \qquad K = -(R + B^\top P B)^{-1} B^\top P A
+/// ```
 ///
 /// # Example
 /// The scalar x+ = x + u with Q = R = 1 has the closed form P = (1 + sqrt 5) / 2 (the

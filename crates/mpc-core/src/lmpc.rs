@@ -84,14 +84,20 @@ pub struct LmpcConstraints<const NX: usize, const NU: usize> {
     pub state_box_penalty: Option<f64>,
 }
 
-/// Linear MPC tracking an output reference:
+/// Linear MPC tracking an output reference (the paper's outer loop, eq. 13-20, is one
+/// instance; rendered with KaTeX on docs.rs):
 ///
-/// ```text
-/// min   sum_{k=1..N} ||C x_k - y_ref,k||^2_Qo + sum_{k=0..N-1} ||u_k - u_ref||^2_Ro
-/// s.t.  x_{k+1} = A_k x_k + B_k u_k + c_k
-///       H u_k <= h                        (input polytope)
-///       |u_k - u_{k-1}| <= d              (rate limits, u_{-1} the previous input)
-///       lo <= x_k <= up                   (state box, hard or soft)
+/// ```math
+/// \min_{u_0, \dots, u_{N-1}} \sum_{k=1}^{N} \lVert C x_k - y^{\mathrm{ref}}_k \rVert^2_{Q_o} + \sum_{k=0}^{N-1} \lVert u_k - u^{\mathrm{ref}} \rVert^2_{R_o}
+/// ```
+/// subject to
+/// ```math
+/// \begin{aligned}
+/// & x_{k+1} = A_k x_k + B_k u_k + c_k && \\
+/// & H u_k \le h && \text{(input polytope)} \\
+/// & \lvert u_k - u_{k-1} \rvert \le d && \text{(rate limits, } u_{-1} \text{ the previous input)} \\
+/// & \underline{x} \le x_k \le \overline{x} && \text{(state box, hard or soft)}
+/// \end{aligned}
 /// ```
 ///
 /// # Example

@@ -144,16 +144,22 @@ pub struct NmpcConstraints<const NX: usize, const NU: usize> {
     pub terminal: Option<TerminalConstraint<NX>>,
 }
 
-/// Gauss-Newton SQP NMPC for any discrete model with [`Linearize`]:
+/// Gauss-Newton SQP NMPC for any discrete model with [`Linearize`] (rendered with KaTeX on
+/// docs.rs; the blocks are LaTeX source elsewhere):
 ///
-/// ```text
-/// min   sum_{k<N} ( ||x_k - x_ref,k||^2_Q + ||u_k - u_ref,k||^2_R ) + ||x_N - x_ref,N||^2_P
-/// s.t.  x_0 = x_measured
-///       x_{k+1} = F(x_k, u_k, k0 + k)                       k = 0..N-1
-///       H (u_k + s) <= h                                    (input polytope, shift s)
-///       lo <= x_k <= up                                     (state box, k = 1..N)
-///       (x_N - x_ref,N)^T P_f (x_N - x_ref,N) <= alpha      (terminal set)
+/// ```math
+/// \min_{x_0, \dots, x_N,\ u_0, \dots, u_{N-1}} \sum_{k=0}^{N-1} \left( \lVert x_k - x^{\mathrm{ref}}_k \rVert^2_Q + \lVert u_k - u^{\mathrm{ref}}_k \rVert^2_R \right) + \lVert x_N - x^{\mathrm{ref}}_N \rVert^2_P
 /// ```
+/// subject to
+/// ```math
+/// \begin{aligned}
+/// & x_0 = x_{\mathrm{measured}}, \qquad x_{k+1} = F(x_k, u_k, k_0 + k), && k = 0, \dots, N-1 \\
+/// & H (u_k + s) \le h && \text{(input polytope, shift } s) \\
+/// & \underline{x} \le x_k \le \overline{x}, && k = 1, \dots, N \ \text{(state box)} \\
+/// & (x_N - x^{\mathrm{ref}}_N)^\top P_f (x_N - x^{\mathrm{ref}}_N) \le \alpha && \text{(terminal set)}
+/// \end{aligned}
+/// ```
+/// with $`\lVert v \rVert^2_W = v^\top W v`$.
 ///
 /// # Example
 /// A double integrator driven to position 1 with |u| <= 2, a terminal penalty from

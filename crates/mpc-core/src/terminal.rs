@@ -81,6 +81,17 @@ pub enum TerminalLevel {
 
 /// Terminal penalty, gain and region for an NMPC about an equilibrium (x_eq, u_eq):
 /// K from discrete LQR (u - u_eq = K (x - x_eq)), P from eq. 32 and the level alpha.
+///
+/// Theorem 1's conditions, as the fields hold them (e = x - x_eq, A and B the
+/// linearisation, V(e) = e^T P e; rendered with KaTeX on docs.rs):
+/// ```math
+/// A_K = A + B K \ \text{Schur stable}, \qquad A_K^\top P A_K - P + \varepsilon Q^\star = 0, \qquad Q^\star = Q + K^\top R K, \quad \varepsilon > 1
+/// ```
+/// ```math
+/// \alpha_{\mathrm{polytope}} = \min_i \frac{h_i^2}{g_i^\top P^{-1} g_i}, \qquad V(F(e, K e)) - V(e) \le -e^\top Q^\star e \quad \text{on } \lbrace e : e^\top P e \le \alpha_{\mathrm{verified}} \rbrace
+/// ```
+/// where each face $`g_i^\top e \le h_i`$ is an input face through K (or a state-box face)
+/// at the equilibrium.
 #[derive(Debug, Clone, PartialEq)]
 #[doc(alias = "terminal constraint")]
 #[doc(alias = "Lyapunov")]

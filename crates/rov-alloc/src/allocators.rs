@@ -107,7 +107,11 @@ pub enum Saturation {
     ScaleDirection,
 }
 
-/// f = B+ tau (eq. 37 with the Moore-Penrose pseudo-inverse), then clipping or
+/// Eq. 37 with the Moore-Penrose pseudo-inverse (rendered with KaTeX on docs.rs):
+/// ```math
+/// f = B^{+} \tau, \qquad B^{+} = B^\top (B B^\top)^{-1}
+/// ```
+/// that is, f = B+ tau, then clipping or
 /// direction-preserving scaling. Closed form, no allocation.
 ///
 /// ```

@@ -12,12 +12,14 @@ fn fd_jacobian<const N: usize, const M: usize>(
     Ok(a)
 }
 
-/// A marine vehicle in Fossen's matrix-vector form with `N` degrees of freedom:
+/// A marine vehicle in Fossen's matrix-vector form with `N` degrees of freedom (eq. 1 and
+/// eq. 5 with a current; rendered with KaTeX on docs.rs):
 ///
-/// ```text
-/// eta_dot = J(eta) nu                                                       (eq. 1)
-/// M nu_dot + C_RB(nu) nu + C_A(nu_r) nu_r + D(nu_r) nu_r + g(eta) = tau      (eq. 5, with current)
-/// nu_r = nu - nu_c
+/// ```math
+/// \dot\eta = J(\eta)\, \nu
+/// ```
+/// ```math
+/// M \dot\nu + C_{RB}(\nu)\, \nu + C_A(\nu_r)\, \nu_r + D(\nu_r)\, \nu_r + g(\eta) = \tau, \qquad \nu_r = \nu - \nu_c
 /// ```
 ///
 /// where nu_c is the velocity of a (slowly varying) current in the body frame: the
