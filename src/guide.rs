@@ -4,7 +4,7 @@
 //! the dual loop of "Optimized Trajectory Tracking for ROVs Using DNN + ENMPC Strategy" for
 //! the paper's 5-DOF ROV by hand, layer by layer, so that each piece is visible; step 6
 //! shows the one call ([`dual_loop::DualLoopDesign`]) that does the same wiring for any
-//! vehicle. The project's reading of the paper (every choice where it is silent or
+//! vehicle, and step 7 trains the DNN outer loop and closes DNN + ENMPC. The project's reading of the paper (every choice where it is silent or
 //! inconsistent) is `docs/reproduction.md` in the repository.
 //!
 //! Conventions everywhere: SI units; pose eta = [x, y, z (m, earth-fixed NED: north, east,
@@ -156,6 +156,58 @@
 //! let thrusts = &run.trace.actuators;                       // six thruster forces, N
 //! assert!(thrusts.iter().flatten().all(|f| f.abs() <= 3600.0));
 //! assert!(run.trace.failures.is_empty());
+//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
+//!
+//! ## 7. Training the DNN outer loop and closing DNN + ENMPC
+//! The DNN imitates the LMPC teacher (Sec. 3.1.1-3.1.2): teacher data on random helices
+//! ([`dual_loop::HelixSampler`]), DAgger rounds that fly the student and label its states
+//! with the teacher, one fit ([`dual_loop::training::train_outer_dnn`]). The design's
+//! trigger settings choose what the inner loop applies between solves:
+//! [`HoldPolicy::HoldLast`](event_trigger::HoldPolicy::HoldLast) (the default: the last
+//! force, the literal reading of "maintain the previous optimal solution") or
+//! [`HoldPolicy::HoldDecision`](event_trigger::HoldPolicy::HoldDecision) (the optimiser's
+//! dtau* with the feed-forward recomputed every sample, the "dtau hold" of the report:
+//! 126 solves instead of 583 in the paper's 400 s run, docs/reproduction.md).
+//! ```
+//! use rov_control::prelude::*;
+//! use rov_control::nn::train::TrainSettings;
+//! use nalgebra::Vector5;
+//! let mut settings = DualLoopSettings::paper();
+//! settings.events.hold = HoldPolicy::HoldDecision;           // the dtau hold
+//! let design = DualLoopDesign::new(Rov5Dof::paper(), ThrusterLayout::paper(), settings)?;
+//! // Twelve random helices of 80 samples (40 s) from seed 3, each from a perturbed start.
+//! let missions = HelixSampler { samples: 80, ..Default::default() }
+//!     .missions(design.vehicle(), 12, 3);
+//! // A small network (two hidden layers of 16), one DAgger round, 60 epochs: about half a
+//! // second in a release build. The paper's network is `DaggerSettings::default()` (four
+//! // layers of 30, two rounds) on a few dozen missions.
+//! let dagger = DaggerSettings {
+//!     hidden_width: 16,
+//!     hidden_layers: 2,
+//!     rounds: 1,
+//!     train: TrainSettings { epochs: 60, ..DaggerSettings::default().train },
+//!     ..Default::default()
+//! };
+//! let (mlp, report) = train_outer_dnn(&design, &missions, &dagger)?;
+//! // Imitation data, then one DAgger round; a round whose teacher failed on more than
+//! // `max_teacher_failure_share` (5 %) of its samples would have been an error.
+//! assert_eq!(report.rounds.len(), 2);
+//! assert!(report.rounds.iter().all(|r| r.failure_share() <= 0.05));
+//! // The trained DNN + ENMPC and its LMPC teacher on the paper's helix (eq. 40), 80 s.
+//! let mission = PathMission::new("eq40", Rov5Dof::paper(), Helix::eq40(),
+//!     Vector5::new(-1.0, 7.0, 0.0, 0.0, 0.0), OceanCurrent::None, 0.5, 160);
+//! // Saved as JSON for an onboard build that does not train (`Mlp::save_json` /
+//! // `load_json` for files); the weights come back exactly.
+//! let json = mlp.to_json();
+//! assert_eq!(Mlp::from_json(&json)?.to_json(), json);
+//! let dnn = design.run(&mission, &mut design.enmpc_loop(Outer::dnn(mlp))?)?;
+//! let lmpc = design.run(&mission, &mut design.enmpc_loop(Outer::Lmpc)?)?;
+//! let (dnn_late, lmpc_late) = (dnn.stats_from(60.0).unwrap(), lmpc.stats_from(60.0).unwrap());
+//! assert!(dnn.trace.failures.is_empty());
+//! // From 1.41 m off to about 5 cm with this small student (its teacher: about 7 mm).
+//! assert!(dnn.final_error() < 0.1 && dnn_late.avg < 0.1);
+//! assert!(lmpc_late.avg < dnn_late.avg);
 //! # Ok::<(), Box<dyn std::error::Error>>(())
 //! ```
 //!
