@@ -127,9 +127,15 @@ fn work() -> Result<(), Box<dyn std::error::Error>> {
     stages.step("sensitivity rows");
     sens.extend(sensitivity(&dnn, out)?);
     stages.inc();
-    stages.step("Figs. 4-5: teacher data + one DAgger round, widths 10-40");
+    let what = "Figs. 4-5: teacher data + one DAgger round, widths 10-40";
+    stages.step(what);
+    // Inside the step: the data is about a tenth of it, the four fits the rest (per epoch).
+    let within = stages.within_step(what);
     let data = rov_paper::dnn::loss_curve_data(&dnn, threads)?;
-    rov_paper::dnn::loss_curves(&data, out)?;
+    within.set(0.1);
+    rov_paper::dnn::loss_curves_observed(&data, out, &|done, total| {
+        within.set(0.1 + 0.9 * done as f64 / total as f64);
+    })?;
     stages.inc();
     stages.step("LMPC vs DNN on 20 sets x 800 inputs (one thread)");
     let timing = lmpc_vs_dnn(&dnn, 20, out)?;

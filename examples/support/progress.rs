@@ -97,10 +97,27 @@ impl Progress {
 
     /// Marks one step done.
     pub fn inc(&mut self) {
-        let w = self.weight(self.done);
         self.done = (self.done + 1).min(self.total);
         if let Some(b) = &self.bar {
-            b.inc(w);
+            // A position, not an increment: progress within the step may have moved it.
+            b.set_position(self.weighted_done().0);
+        }
+    }
+
+    /// A handle that moves the bar within the step now running, from any thread
+    /// ([`StepProgress::set`] with the step's done fraction), so that a long step keeps
+    /// the bar and the time left moving; off a terminal it prints a line at each quarter.
+    #[allow(dead_code)] // not every example has a long step
+    pub fn within_step(&self, what: &str) -> StepProgress {
+        let (done, all) = self.weighted_done();
+        StepProgress {
+            bar: self.bar.clone(),
+            label: format!("{} {}/{}: {what}", self.label, self.done + 1, self.total),
+            base: done,
+            weight: self.weight(self.done),
+            all,
+            start: self.start,
+            quarters: std::sync::atomic::AtomicU64::new(0),
         }
     }
 
@@ -110,6 +127,50 @@ impl Progress {
         match &self.bar {
             Some(b) => b.finish_with_message(msg.to_string()),
             None => eprintln!("[{t:6.1} s] {} done: {msg}", self.label),
+        }
+    }
+}
+
+/// Progress inside one step of a [`Progress`] (see [`Progress::within_step`]).
+#[allow(dead_code)] // not every example has a long step
+pub struct StepProgress {
+    bar: Option<ProgressBar>,
+    label: String,
+    base: u64,
+    weight: u64,
+    all: u64,
+    start: Instant,
+    /// Quarters of the step already reported on plain lines.
+    quarters: std::sync::atomic::AtomicU64,
+}
+
+#[allow(dead_code)] // not every example has a long step
+impl StepProgress {
+    /// The step is `fraction` done (clamped to [0, 1]).
+    pub fn set(&self, fraction: f64) {
+        let fraction = if fraction.is_finite() {
+            fraction.clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
+        let at = self.base + (fraction * self.weight as f64) as u64;
+        match &self.bar {
+            Some(b) => b.set_position(at),
+            None => {
+                let quarter = (fraction * 4.0).floor() as u64;
+                let seen = self
+                    .quarters
+                    .fetch_max(quarter, std::sync::atomic::Ordering::Relaxed);
+                if quarter > seen && quarter < 4 {
+                    let t = self.start.elapsed().as_secs_f64();
+                    let left = t / at.max(1) as f64 * (self.all - at) as f64;
+                    eprintln!(
+                        "[{t:6.1} s] {} ({}% of the step), about {left:.0} s left",
+                        self.label,
+                        quarter * 25
+                    );
+                }
+            }
         }
     }
 }

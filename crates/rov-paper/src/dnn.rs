@@ -137,13 +137,41 @@ pub fn loss_curves(
     data: &Dataset,
     out: &std::path::Path,
 ) -> Result<(LossSummary, Mlp), PaperError> {
+    loss_curves_observed(data, out, &|_, _| {})
+}
+
+/// [`loss_curves`] with `on_epoch(done, total)` called after every epoch of every width
+/// (from the training threads: the widths train in parallel). The work is counted in
+/// epochs weighted by m^2 (an epoch's cost grows with the square of the width), so that
+/// `done / total` is the share of the training done.
+///
+/// # Errors
+/// As [`loss_curves`].
+pub fn loss_curves_observed(
+    data: &Dataset,
+    out: &std::path::Path,
+    on_epoch: &(dyn Fn(usize, usize) + Sync),
+) -> Result<(LossSummary, Mlp), PaperError> {
     use rayon::prelude::*;
     use std::fmt::Write as _;
     let settings = paper_train_settings();
-    // The four widths train independently (own seeds) on the current rayon pool.
-    let fits: Vec<Result<(usize, Mlp, TrainReport), PaperError>> = [10usize, 20, 30, 40]
+    let widths = [10usize, 20, 30, 40];
+    let total = widths.iter().map(|m| m * m).sum::<usize>() * settings.epochs;
+    let done = std::sync::atomic::AtomicUsize::new(0);
+    let limit = dual_loop::DualLoopSettings::<5>::paper().increment_limit;
+    // The four widths train independently (own seeds) on the current rayon pool; the
+    // same fits as `train_network`'s, observed.
+    let fits: Vec<Result<(usize, Mlp, TrainReport), PaperError>> = widths
         .into_par_iter()
-        .map(|m| train_network(data, m, &settings).map(|(mlp, r)| (m, mlp, r)))
+        .map(|m| {
+            let mut tick = |_: &nn_infer::train::EpochProgress| {
+                let d = done.fetch_add(m * m, std::sync::atomic::Ordering::Relaxed) + m * m;
+                on_epoch(d, total);
+            };
+            training::train_network_observed(data, m, 4, 7 + m as u64, &settings, &limit, &mut tick)
+                .map(|(mlp, r)| (m, mlp, r))
+                .map_err(PaperError::from)
+        })
         .collect();
     let mut csv = String::from("m,epoch,train_loss,test_loss\n");
     let mut summary = Vec::new();
