@@ -276,6 +276,24 @@ where
 
 /// Central finite-difference Jacobians of a continuous model.
 ///
+/// ```
+/// use control_core::{ContinuousDynamics, Error, finite_difference_continuous};
+/// use nalgebra::{Matrix2, Matrix2x1, Vector1, Vector2};
+/// // A damped pendulum x = (angle, rate): df/dx = [0 1; -cos(angle) -0.5], df/du = [0; 1].
+/// struct Pendulum;
+/// impl ContinuousDynamics<2, 1> for Pendulum {
+///     fn derivative(&self, x: &Vector2<f64>, u: &Vector1<f64>, _t: f64) -> Result<Vector2<f64>, Error> {
+///         Ok(Vector2::new(x[1], -x[0].sin() - 0.5 * x[1] + u[0]))
+///     }
+/// }
+/// let x = Vector2::new(0.4, -0.2);
+/// let l = finite_difference_continuous(&Pendulum, &x, &Vector1::new(0.3), 0.0)?;
+/// let a = Matrix2::new(0.0, 1.0, -(0.4f64).cos(), -0.5);
+/// assert!((l.a - a).amax() < 1e-9);
+/// assert!((l.b - Matrix2x1::new(0.0, 1.0)).amax() < 1e-9);
+/// # Ok::<(), Error>(())
+/// ```
+///
 /// # Errors
 /// Non-finite (x, u), or whatever the model reports.
 pub fn finite_difference_continuous<M, const NX: usize, const NU: usize>(

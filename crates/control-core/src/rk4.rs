@@ -484,6 +484,26 @@ fn weighted_stage_sum(out: &mut [f64], k: [&[f64]; 4], w: f64) {
 
 /// One classical RK4 step of length `h` from time `t` with the input held at `u`.
 ///
+/// # Example
+/// x_dot = -x from 1 over h = 0.1: RK4 is the degree-4 Taylor polynomial of e^-h, so it
+/// misses e^-0.1 by about h^5 / 120.
+/// ```
+/// use control_core::{ContinuousDynamics, Error, rk4_step};
+/// use nalgebra::Vector1;
+/// struct Decay;
+/// impl ContinuousDynamics<1, 1> for Decay {
+///     fn derivative(&self, x: &Vector1<f64>, _u: &Vector1<f64>, _t: f64) -> Result<Vector1<f64>, Error> {
+///         Ok(-x)
+///     }
+/// }
+/// let h = 0.1;
+/// let x1 = rk4_step(&Decay, &Vector1::new(1.0), &Vector1::zeros(), 0.0, h)?;
+/// let taylor = 1.0 - h + h * h / 2.0 - h.powi(3) / 6.0 + h.powi(4) / 24.0;
+/// assert!((x1[0] - taylor).abs() < 1e-15);
+/// assert!((x1[0] - (-h).exp()).abs() < h.powi(5) / 120.0 * 1.01);
+/// # Ok::<(), Error>(())
+/// ```
+///
 /// # Errors
 /// Whatever the model reports at one of the four stages.
 #[inline(always)]

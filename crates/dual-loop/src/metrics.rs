@@ -17,6 +17,18 @@ pub struct ErrorStats {
 
 /// Statistics of `values[k]` over the samples with `t0 <= t[k] < t1`; `None` when the
 /// window holds no sample or a value is not finite.
+///
+/// ```
+/// use dual_loop::metrics::window_stats;
+/// let t = [0.0, 0.5, 1.0, 1.5, 2.0];
+/// let e = [9.0, 3.0, 4.0, 0.0, 9.0];
+/// // The window [0.5, 2.0) holds 3, 4, 0.
+/// let s = window_stats(&t, &e, 0.5, 2.0).unwrap();
+/// assert_eq!((s.count, s.max, s.min), (3, 4.0, 0.0));
+/// assert!((s.avg - 7.0 / 3.0).abs() < 1e-15);
+/// assert!((s.rmse - (25.0f64 / 3.0).sqrt()).abs() < 1e-15);
+/// assert!(window_stats(&t, &e, 5.0, 6.0).is_none());
+/// ```
 pub fn window_stats(t: &[f64], values: &[f64], t0: f64, t1: f64) -> Option<ErrorStats> {
     let mut sum = 0.0;
     let mut sq = 0.0;

@@ -457,6 +457,19 @@ impl Mlp {
     /// `hidden` activation on every hidden layer and `output` on the last, initialised like
     /// PyTorch's `nn.Linear` (uniform in +-1/sqrt(fan_in)) from a seed.
     ///
+    /// ```
+    /// use nn_infer::{Activation, Mlp};
+    /// let mut a = Mlp::random(&[4, 8, 2], Activation::Relu, Activation::Identity, 7)?;
+    /// let mut b = Mlp::random(&[4, 8, 2], Activation::Relu, Activation::Identity, 7)?;
+    /// assert_eq!((a.inputs(), a.outputs()), (4, 2));
+    /// let (mut ya, mut yb) = ([0.0; 2], [0.0; 2]);
+    /// a.forward(&[0.1, -0.2, 0.3, 0.4], &mut ya)?;
+    /// b.forward(&[0.1, -0.2, 0.3, 0.4], &mut yb)?;
+    /// assert_eq!(ya, yb); // the same seed, the same weights
+    /// assert!(Mlp::random(&[4], Activation::Relu, Activation::Identity, 7).is_err());
+    /// # Ok::<(), nn_infer::Error>(())
+    /// ```
+    ///
     /// # Errors
     /// Fewer than two sizes or a zero size.
     pub fn random(

@@ -71,6 +71,25 @@ pub struct ThrusterLayout<const N: usize, const M: usize> {
 impl<const N: usize, const M: usize> ThrusterLayout<N, M> {
     /// A layout from its configuration matrix and per-thruster limits `lower <= f <= upper`.
     ///
+    /// ```
+    /// use rov_alloc::{Dof, PseudoInverse, Saturation, ThrustAllocator, ThrusterLayout};
+    /// use nalgebra::{SMatrix, Vector3, Vector4};
+    /// // A surface vessel (surge, sway, yaw) with four thrusters: two aft (surge, yawing
+    /// // by +-0.5 m lever), a bow and a stern tunnel thruster (sway at +-2 m).
+    /// let b = SMatrix::<f64, 3, 4>::new(
+    ///     1.0, 1.0, 0.0, 0.0,
+    ///     0.0, 0.0, 1.0, 1.0,
+    ///     -0.5, 0.5, 2.0, -2.0,
+    /// );
+    /// let limits = Vector4::repeat(100.0);
+    /// let layout = ThrusterLayout::from_matrix(b, -limits, limits, [Dof::Surge, Dof::Sway, Dof::Yaw])?;
+    /// let mut alloc = PseudoInverse::new(layout, Saturation::Clip);
+    /// let tau = Vector3::new(50.0, 10.0, 5.0);
+    /// let a = alloc.allocate(&tau)?;
+    /// assert!((b * a.forces - tau).amax() < 1e-12); // within limits: exactly tau
+    /// # Ok::<(), rov_alloc::Error>(())
+    /// ```
+    ///
     /// # Errors
     /// Non-finite entries, [`Error::InvalidLimit`] unless `lower_i <= 0 <= upper_i` and
     /// `lower_i < upper_i` with both within +-[`crate::MAX_THRUST`] and a range of at

@@ -660,6 +660,21 @@ impl Default for HelixSampler {
 
 impl HelixSampler {
     /// `count` missions for `vehicle` from `seed`, named `random0`, `random1`, ...
+    ///
+    /// ```
+    /// use dual_loop::{HelixSampler, Mission};
+    /// use rov_model::Rov5Dof;
+    /// let sampler = HelixSampler { samples: 100, ..Default::default() };
+    /// let a = sampler.missions(&Rov5Dof::paper(), 3, 42);
+    /// assert_eq!(a.len(), 3);
+    /// assert_eq!(a[2].name(), "random2");
+    /// // The same seed gives the same missions; another seed, others.
+    /// assert_eq!(a, sampler.missions(&Rov5Dof::paper(), 3, 42));
+    /// assert_ne!(a, sampler.missions(&Rov5Dof::paper(), 3, 43));
+    /// // Each starts off its path and is sampled as asked.
+    /// assert_eq!(a[0].sample_count(), 100);
+    /// assert!((a[0].start_pose() - a[0].desired_pose(0)).norm() > 0.0);
+    /// ```
     pub fn missions<V: FossenModel<N> + Clone, const N: usize>(
         &self,
         vehicle: &V,
