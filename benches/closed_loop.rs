@@ -85,7 +85,7 @@ fn bench_bluerov2(c: &mut Criterion) {
     use rov_paper::bluerov2::{HeavyMethod, committed_network, design, mission, run};
     let design = design().unwrap();
     let dnn = committed_network().unwrap();
-    let m = mission(design.vehicle(), true, 600);
+    let m = mission(design.vehicle(), true, 600).unwrap();
     let mut group = c.benchmark_group("BlueROV2 Heavy 300 s closed loop");
     group.sample_size(10);
     for method in [HeavyMethod::LmpcEnmpc, HeavyMethod::DnnEnmpc] {

@@ -74,7 +74,7 @@ fn work() -> Result<(), Box<dyn std::error::Error>> {
     ));
     let dnn = if cli.retrain {
         progress("training the DNN (imitation + 2 DAgger rounds)");
-        let missions = training_missions(design.vehicle(), 30, 17);
+        let missions = training_missions(design.vehicle(), 30, 17)?;
         // 3 fits (2 DAgger students + the final network) of 60 epochs each.
         let epochs = dual_loop::training::DaggerSettings::default().train.epochs as u64;
         let mut bar = progress::Progress::new("training epochs", 3 * epochs);
@@ -117,7 +117,7 @@ fn work() -> Result<(), Box<dyn std::error::Error>> {
     };
     let mut runs = Vec::new();
     for with_current in [false, true] {
-        let m = mission(design.vehicle(), with_current, samples);
+        let m = mission(design.vehicle(), with_current, samples)?;
         for method in [HeavyMethod::LmpcEnmpc, HeavyMethod::DnnEnmpc] {
             progress(&format!("{} on {}", method.name(), m.name));
             runs.push(run(&design, method, &m, Some(&dnn))?);

@@ -35,7 +35,7 @@ fn bluerov2_section(out: &std::path::Path) -> Result<String, Box<dyn std::error:
     let dnn = committed_network()?;
     let mut runs = Vec::new();
     for with_current in [false, true] {
-        let m = mission(design.vehicle(), with_current, 600);
+        let m = mission(design.vehicle(), with_current, 600)?;
         for method in [HeavyMethod::LmpcEnmpc, HeavyMethod::DnnEnmpc] {
             runs.push(run(&design, method, &m, Some(&dnn))?);
         }

@@ -118,15 +118,16 @@
 //! // A network with the right widths (20 -> ... -> 5); training: dual_loop::training.
 //! let mlp = Mlp::random(&[20, 30, 30, 30, 30, 5], Activation::Relu, Activation::Identity, 7)?;
 //! let mut dnn_outer = design.outer(Outer::dnn(mlp))?;
-//! let mission = PathMission::new(
+//! let mission = PathMission::builder(
 //!     "eq40",                                   // name (in results and files)
 //!     Rov5Dof::paper(),                         // the plant's vehicle (may differ from the design's)
 //!     Helix::eq40(),                            // the path
-//!     Vector5::new(-1.0, 7.0, 0.0, 0.0, 0.0),   // start pose eta_0
-//!     OceanCurrent::None,                       // the plant's current
-//!     0.5,                                      // sample time, s (must be the design's)
-//!     10,                                       // samples
-//! );
+//! )
+//! .start(Vector5::new(-1.0, 7.0, 0.0, 0.0, 0.0)) // eta_0, at rest (default: on the path)
+//! .current(OceanCurrent::None)                  // the plant's current (the default)
+//! .sample_time(0.5)                             // s, must be the design's
+//! .samples(10)
+//! .build()?;
 //! let mut reference = design.reference();
 //! reference.fill(&mission, design.vehicle(), 0);
 //! let x = rov_control::model::VehicleState::at_rest(mission.start_pose()).to_vector();
@@ -144,8 +145,11 @@
 //! use rov_control::prelude::*;
 //! use nalgebra::Vector5;
 //! let design = DualLoopDesign::new(Rov5Dof::paper(), ThrusterLayout::paper(), DualLoopSettings::paper())?;
-//! let mission = PathMission::new("eq40", Rov5Dof::paper(), Helix::eq40(),
-//!     Vector5::new(-1.0, 7.0, 0.0, 0.0, 0.0), OceanCurrent::None, 0.5, 120);
+//! let mission = PathMission::builder("eq40", Rov5Dof::paper(), Helix::eq40())
+//!     .start(Vector5::new(-1.0, 7.0, 0.0, 0.0, 0.0))
+//!     .sample_time(0.5)
+//!     .samples(120)
+//!     .build()?;
 //! // By hand: DualLoop::new(design.outer(Outer::Lmpc)?, design.triggered_inner_nmpc()?);
 //! let mut lmpc_enmpc = design.enmpc_loop(Outer::Lmpc)?;
 //! let run = design.run(&mission, &mut lmpc_enmpc)?;
@@ -195,8 +199,11 @@
 //! assert_eq!(report.rounds.len(), 2);
 //! assert!(report.rounds.iter().all(|r| r.failure_share() <= 0.05));
 //! // The trained DNN + ENMPC and its LMPC teacher on the paper's helix (eq. 40), 80 s.
-//! let mission = PathMission::new("eq40", Rov5Dof::paper(), Helix::eq40(),
-//!     Vector5::new(-1.0, 7.0, 0.0, 0.0, 0.0), OceanCurrent::None, 0.5, 160);
+//! let mission = PathMission::builder("eq40", Rov5Dof::paper(), Helix::eq40())
+//!     .start(Vector5::new(-1.0, 7.0, 0.0, 0.0, 0.0))
+//!     .sample_time(0.5)
+//!     .samples(160)
+//!     .build()?;
 //! // Saved as JSON for an onboard build that does not train (`Mlp::save_json` /
 //! // `load_json` for files); the weights come back exactly.
 //! let json = mlp.to_json();

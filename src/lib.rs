@@ -39,8 +39,12 @@
 //! use nalgebra::Vector5;
 //!
 //! let design = DualLoopDesign::new(Rov5Dof::paper(), ThrusterLayout::paper(), DualLoopSettings::paper())?;
-//! let mission = PathMission::new("eq40", Rov5Dof::paper(), Helix::eq40(),
-//!     Vector5::new(-1.0, 7.0, 0.0, 0.0, 0.0), OceanCurrent::paper_eq42(), 0.5, 20);
+//! let mission = PathMission::builder("eq40", Rov5Dof::paper(), Helix::eq40())
+//!     .start(Vector5::new(-1.0, 7.0, 0.0, 0.0, 0.0))
+//!     .current(OceanCurrent::paper_eq42())
+//!     .sample_time(0.5)
+//!     .samples(20)
+//!     .build()?;
 //! let mut lmpc_enmpc = design.enmpc_loop(Outer::Lmpc)?;
 //! let run = design.run(&mission, &mut lmpc_enmpc)?;
 //! assert_eq!(run.trace.t.len(), 20);

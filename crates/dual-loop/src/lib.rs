@@ -10,8 +10,11 @@
 //! use nalgebra::Vector5;
 //! // Vehicle + thrusters + settings -> every layer, the terminal set synthesised once.
 //! let design = DualLoopDesign::new(Rov5Dof::paper(), ThrusterLayout::paper(), DualLoopSettings::paper())?;
-//! let mission = PathMission::new("eq40", Rov5Dof::paper(), Helix::eq40(),
-//!     Vector5::new(-1.0, 7.0, 0.0, 0.0, 0.0), OceanCurrent::None, 0.5, 60);
+//! let mission = PathMission::builder("eq40", Rov5Dof::paper(), Helix::eq40())
+//!     .start(Vector5::new(-1.0, 7.0, 0.0, 0.0, 0.0))
+//!     .sample_time(0.5)
+//!     .samples(60)
+//!     .build()?;
 //! let result = design.run(&mission, &mut design.enmpc_loop(Outer::Lmpc)?)?;
 //! assert!(result.final_error() < result.position_error[0]);
 //! # Ok::<(), dual_loop::Error>(())
@@ -130,8 +133,9 @@ pub use vehicle::{
     DualLoopDesign, DualLoopDesign3, DualLoopDesign4, DualLoopDesign5, DualLoopDesign6,
     DualLoopSettings, EnmpcDualLoop, FallbackCounts, FeatureMap, Heading, Helix, HelixMission,
     HelixSampler, InnerFallback, InnerNmpc, InnerOutcome, Mission, MissionResult, NmpcDualLoop,
-    Outer, OuterDnn, OuterLmpc, OuterLoop, OuterPolicy, Path, PathMission, Setpoint, SolvedLast,
-    StationKeeping, StoppedMission, ThrusterActuator, TrackingReference, Waypoints,
+    Outer, OuterDnn, OuterLmpc, OuterLoop, OuterPolicy, Path, PathMission, PathMissionBuilder,
+    Setpoint, SolvedLast, StationKeeping, StoppedMission, ThrusterActuator, TrackingReference,
+    Waypoints,
 };
 
 /// The model-evaluation error a [`FossenModel`] returns (control-core's).

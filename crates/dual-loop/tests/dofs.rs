@@ -591,15 +591,12 @@ fn a_reference_that_does_not_exist_is_refused_before_the_run_naming_the_sample()
     let ship = Vessel::cybership2();
     let settings = DualLoopSettings::for_vehicle(&ship, &Vessel::layout(), 0.5).unwrap();
     let design = DualLoopDesign::new(ship.clone(), Vessel::layout(), settings).unwrap();
-    let m = dual_loop::PathMission::new(
-        "nan-path",
-        ship,
-        Broken,
-        SVector::zeros(),
-        OceanCurrent::None,
-        0.5,
-        60,
-    );
+    let m = dual_loop::PathMission::builder("nan-path", ship, Broken)
+        .start(SVector::zeros())
+        .sample_time(0.5)
+        .samples(60)
+        .build()
+        .unwrap();
     match design.run(&m, &mut design.enmpc_loop(Outer::Lmpc).unwrap()) {
         Err(Error::Reference { sample, reason, .. }) => {
             assert_eq!(sample, 20);

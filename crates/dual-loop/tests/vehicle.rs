@@ -23,15 +23,12 @@ fn paper() -> DualLoopDesign<Rov5Dof, 5, 10, 6> {
 }
 
 fn eq40(samples: usize) -> PathMission<Rov5Dof, Helix, 5> {
-    PathMission::new(
-        "eq40",
-        Rov5Dof::paper(),
-        Helix::eq40(),
-        Vector5::new(-1.0, 7.0, 0.0, 0.0, 0.0),
-        OceanCurrent::None,
-        0.5,
-        samples,
-    )
+    PathMission::builder("eq40", Rov5Dof::paper(), Helix::eq40())
+        .start(Vector5::new(-1.0, 7.0, 0.0, 0.0, 0.0))
+        .sample_time(0.5)
+        .samples(samples)
+        .build()
+        .unwrap()
 }
 
 #[test]
@@ -343,15 +340,12 @@ fn a_path_mission_faces_along_the_path_and_unwraps_its_yaw() {
     let mut pts = sq.clone();
     pts.extend_from_slice(&sq[1..]);
     let path = Waypoints::new(pts, 0.4, 3.0).unwrap();
-    let m = PathMission::new(
-        "square",
-        Rov5Dof::paper(),
-        path,
-        Vector5::zeros(),
-        OceanCurrent::None,
-        0.5,
-        160,
-    );
+    let m = PathMission::builder("square", Rov5Dof::paper(), path)
+        .start(Vector5::zeros())
+        .sample_time(0.5)
+        .samples(160)
+        .build()
+        .unwrap();
     let mut prev = m.desired_pose(0)[4];
     for k in 1..160 {
         let psi = m.desired_pose(k)[4];
@@ -690,4 +684,67 @@ fn a_run_exports_as_csv_that_reads_back_to_the_same_numbers() {
         assert_eq!(r[26] == 1.0, run.trace.steps[k].solved);
         assert_eq!(r[27] == 1.0, run.trace.steps[k].failed);
     }
+}
+
+/// The builder names every setting: the same mission as the positional constructor, the
+/// start defaulting to the path's first pose, and each missing or invalid setting refused
+/// by its name.
+#[test]
+fn the_path_mission_builder_names_and_checks_its_settings() {
+    let helix = Helix::eq40();
+    let start = Vector5::new(-1.0, 7.0, 0.0, 0.0, 0.0);
+    let built = PathMission::builder("eq40", Rov5Dof::paper(), helix)
+        .start(start)
+        .current(OceanCurrent::paper_eq42())
+        .sample_time(0.5)
+        .samples(40)
+        .build()
+        .unwrap();
+    #[allow(deprecated)] // the old signature, kept for a release: the same mission
+    let positional = PathMission::new(
+        "eq40",
+        Rov5Dof::paper(),
+        helix,
+        start,
+        OceanCurrent::paper_eq42(),
+        0.5,
+        40,
+    );
+    assert_eq!(built, positional);
+    // No start: at rest on the path's first pose.
+    let on_path = PathMission::builder("eq40", Rov5Dof::paper(), helix)
+        .sample_time(0.5)
+        .samples(40)
+        .build()
+        .unwrap();
+    assert_eq!(on_path.start_pose(), on_path.desired_pose(0));
+    // A constant heading is honoured.
+    let fixed = PathMission::builder("eq40", Rov5Dof::paper(), helix)
+        .heading(dual_loop::Heading::Constant(0.3))
+        .sample_time(0.5)
+        .samples(40)
+        .build()
+        .unwrap();
+    assert_eq!(fixed.desired_pose(17)[4], 0.3);
+    let field = |r: Result<PathMission<Rov5Dof, Helix, 5>, Error>| match r {
+        Err(Error::InvalidSetting { field, .. }) => field,
+        other => panic!("expected InvalidSetting, got {:?}", other.map(|m| m.name)),
+    };
+    let b = || PathMission::builder("eq40", Rov5Dof::paper(), helix);
+    assert_eq!(field(b().samples(40).build()), "sample_time");
+    assert_eq!(field(b().sample_time(0.5).build()), "samples");
+    assert_eq!(
+        field(b().sample_time(-0.5).samples(40).build()),
+        "sample_time"
+    );
+    assert_eq!(
+        field(b().sample_time(f64::NAN).samples(40).build()),
+        "sample_time"
+    );
+    assert_eq!(field(b().sample_time(0.5).samples(0).build()), "samples");
+    let nan_start = Vector5::new(0.0, f64::NAN, 0.0, 0.0, 0.0);
+    assert_eq!(
+        field(b().start(nan_start).sample_time(0.5).samples(40).build()),
+        "start"
+    );
 }

@@ -79,34 +79,41 @@ pub fn current() -> OceanCurrent<6> {
 
 /// The evaluation mission: the helix from 0.5 m off its start, at rest, level, facing
 /// along the path, `samples` samples of 0.5 s, with or without the current.
-pub fn mission(vehicle: &Rov6Dof, with_current: bool, samples: usize) -> HeavyMission {
+pub fn mission(
+    vehicle: &Rov6Dof,
+    with_current: bool,
+    samples: usize,
+) -> Result<HeavyMission, PaperError> {
     let h = helix();
     let p0 = h.position(0.0);
     let start = SVector::<f64, 6>::new(p0[0] - 0.5, p0[1] + 0.5, p0[2], 0.0, 0.0, 0.0);
-    HelixMission::new(
-        if with_current {
-            "helix_current"
-        } else {
-            "helix"
-        },
-        vehicle.clone(),
-        h,
-        start,
-        if with_current {
-            current()
-        } else {
-            OceanCurrent::None
-        },
-        0.5,
-        samples,
-    )
+    let name = if with_current {
+        "helix_current"
+    } else {
+        "helix"
+    };
+    let current = if with_current {
+        current()
+    } else {
+        OceanCurrent::None
+    };
+    Ok(HelixMission::builder(name, vehicle.clone(), h)
+        .start(start)
+        .current(current)
+        .sample_time(0.5)
+        .samples(samples)
+        .build()?)
 }
 
 /// The DNN's training missions: the evaluation helix (still water and current) and
 /// `count` random helices of the vehicle's scale with random start offsets, attitudes and
 /// currents, seeded.
-pub fn training_missions(vehicle: &Rov6Dof, count: usize, seed: u64) -> Vec<HeavyMission> {
-    let mut out = vec![mission(vehicle, false, 600), mission(vehicle, true, 600)];
+pub fn training_missions(
+    vehicle: &Rov6Dof,
+    count: usize,
+    seed: u64,
+) -> Result<Vec<HeavyMission>, PaperError> {
+    let mut out = vec![mission(vehicle, false, 600)?, mission(vehicle, true, 600)?];
     let mut rng = SplitMix64::new(seed);
     for i in 0..count {
         let helix = Helix {
@@ -139,17 +146,16 @@ pub fn training_missions(vehicle: &Rov6Dof, count: usize, seed: u64) -> Vec<Heav
                 0.0,
             ),
         };
-        out.push(HelixMission::new(
-            &format!("random{i}"),
-            vehicle.clone(),
-            helix,
-            start,
-            current,
-            0.5,
-            400,
-        ));
+        out.push(
+            HelixMission::builder(&format!("random{i}"), vehicle.clone(), helix)
+                .start(start)
+                .current(current)
+                .sample_time(0.5)
+                .samples(400)
+                .build()?,
+        );
     }
-    out
+    Ok(out)
 }
 
 /// The training settings (the paper's: Adam, lr 1e-3, MSE, batch 64, 20 % validation).

@@ -712,15 +712,16 @@ fn fly(
     } else {
         OceanCurrent::None
     };
-    let mission = PathMission::new(
-        &format!("campaign{}", d.index),
-        plant,
-        helix,
-        start,
-        current,
-        design.settings().sample_time,
-        settings.samples,
-    );
+    let mission = match PathMission::builder(&format!("campaign{}", d.index), plant, helix)
+        .start(start)
+        .current(current)
+        .sample_time(design.settings().sample_time)
+        .samples(settings.samples)
+        .build()
+    {
+        Ok(m) => m,
+        Err(e) => return rejected("design", &e),
+    };
     let outer = if d.outer == "DNN" {
         Outer::dnn(dnn.clone())
     } else {

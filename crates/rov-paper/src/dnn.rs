@@ -52,14 +52,17 @@ pub fn training_scenarios(count_random: usize, seed: u64) -> Vec<Scenario> {
             rng.uniform_in(-0.3, 0.3),
             rng.uniform_in(-0.8, 0.8),
         );
-        out.push(Scenario::new(
-            &format!("random{i}"),
-            helix,
-            start,
-            DisturbanceKind::None,
-            false,
-            400,
-        ));
+        out.push(
+            Scenario::new(
+                &format!("random{i}"),
+                helix,
+                start,
+                DisturbanceKind::None,
+                false,
+                400,
+            )
+            .expect("400 samples of 0.5 s from a finite start"),
+        );
     }
     out
 }

@@ -17,7 +17,7 @@ use control_core::rng::SplitMix64;
 use dual_loop::config::{ConfigError, VehicleFile};
 use dual_loop::{DualLoopDesign, Helix, Outer, PathMission};
 use nalgebra::SVector;
-use rov_model::{FossenModel, OceanCurrent};
+use rov_model::FossenModel;
 use toml::Value;
 
 /// The paper's 5-DOF ROV file as shipped.
@@ -222,15 +222,15 @@ where
     let dofs = design.vehicle().dofs();
     let mut start = SVector::<f64, N>::zeros();
     dofs.set_position(start.as_mut_slice(), [0.5, 0.5, 0.0]);
-    let mission = PathMission::new(
-        "hostile",
-        design.vehicle().clone(),
-        helix,
-        start,
-        OceanCurrent::None,
-        design.settings().sample_time,
-        RUN_SAMPLES,
-    );
+    let mission = match PathMission::builder("hostile", design.vehicle().clone(), helix)
+        .start(start)
+        .sample_time(design.settings().sample_time)
+        .samples(RUN_SAMPLES)
+        .build()
+    {
+        Ok(m) => m,
+        Err(e) => return design_refusal(e),
+    };
     let mut policy = match design.enmpc_loop(Outer::Lmpc) {
         Ok(p) => p,
         Err(e) => {

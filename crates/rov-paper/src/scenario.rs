@@ -1,5 +1,6 @@
 //! The paper's reference trajectories and scenarios (Sec. 4, eq. 39-42).
 
+use crate::PaperError;
 use dual_loop::{Heading, Helix, HelixMission, Mission};
 use nalgebra::Vector5;
 use rov_model::{OceanCurrent, Rov5Dof};
@@ -48,6 +49,10 @@ pub struct Scenario {
 
 impl Scenario {
     /// A scenario; `extra` samples of reference are prepared beyond the run for horizons.
+    ///
+    /// # Errors
+    /// [`PaperError::Dual`] when the reference mission cannot be built (no samples, a
+    /// start that is not finite).
     pub fn new(
         name: &str,
         helix: Helix,
@@ -55,7 +60,7 @@ impl Scenario {
         disturbance: DisturbanceKind,
         com_shift: bool,
         samples: usize,
-    ) -> Self {
+    ) -> Result<Self, PaperError> {
         let ts = 0.5;
         let mut s = Self {
             name: name.to_string(),
@@ -66,18 +71,14 @@ impl Scenario {
             com_shift,
             ts,
             samples,
-            reference: HelixMission::new(
-                name,
-                Rov5Dof::paper(),
-                helix,
-                start,
-                OceanCurrent::None,
-                ts,
-                samples,
-            ),
+            reference: HelixMission::builder(name, Rov5Dof::paper(), helix)
+                .start(start)
+                .sample_time(ts)
+                .samples(samples)
+                .build()?,
         };
         s.reference.vehicle = s.vehicle();
-        s
+        Ok(s)
     }
 
     /// Sec. 4.2 (eq. 40 from [-1, 7, 0, 0, 0], 400 s) with the given disturbance.
@@ -96,6 +97,7 @@ impl Scenario {
             false,
             800,
         )
+        .expect("the paper's scenario: 800 samples of 0.5 s from a finite start")
     }
 
     /// Sec. 4.1: eq. 39 from start x1..x4 (index 0..3).
@@ -107,14 +109,17 @@ impl Scenario {
             [0.0, 4.0, 2.0],
         ];
         let p = starts.get(start)?;
-        Some(Self::new(
-            &format!("x{}", start + 1),
-            Helix::eq39(),
-            Vector5::new(p[0], p[1], p[2], 0.0, 0.0),
-            DisturbanceKind::None,
-            false,
-            800,
-        ))
+        Some(
+            Self::new(
+                &format!("x{}", start + 1),
+                Helix::eq39(),
+                Vector5::new(p[0], p[1], p[2], 0.0, 0.0),
+                DisturbanceKind::None,
+                false,
+                800,
+            )
+            .expect("the paper's scenario: 800 samples of 0.5 s from a finite start"),
+        )
     }
 
     /// Sec. 4.2.4: eq. 40, no disturbance, with or without the centre-of-mass shift.
@@ -127,6 +132,7 @@ impl Scenario {
             shift,
             800,
         )
+        .expect("the paper's scenario: 800 samples of 0.5 s from a finite start")
     }
 
     /// A scenario by name: `no_disturbance`, `gaussian_noise`, `ocean_current` (Sec. 4.2),

@@ -101,7 +101,7 @@ fn bluerov2_heavy_dnn_enmpc_step_does_not_allocate() {
     let design = base
         .with_settings(onboard(base.settings().clone()))
         .unwrap();
-    let mission = bluerov2::mission(design.vehicle(), true, 300);
+    let mission = bluerov2::mission(design.vehicle(), true, 300).unwrap();
     let mut policy = design
         .enmpc_loop(Outer::dnn(bluerov2::committed_network().unwrap()))
         .unwrap();

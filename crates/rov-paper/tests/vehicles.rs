@@ -286,7 +286,7 @@ fn sizes_that_do_not_fit_the_vehicle_are_errors() {
 #[test]
 fn the_helix_mission_references_follow_the_path() {
     let design = bluerov2::design().unwrap();
-    let m = bluerov2::mission(design.vehicle(), false, 100);
+    let m = bluerov2::mission(design.vehicle(), false, 100).unwrap();
     // Desired pose: helix position, level, yaw along the tangent (last component).
     let k = 40;
     let eta = m.desired_pose(k);
@@ -307,7 +307,7 @@ fn the_helix_mission_references_follow_the_path() {
 #[test]
 fn the_training_pipeline_serves_the_six_dof_vehicle() {
     let design = bluerov2::design().unwrap();
-    let mut m = bluerov2::mission(design.vehicle(), true, 30);
+    let mut m = bluerov2::mission(design.vehicle(), true, 30).unwrap();
     m.samples = 30;
     let data = generate_dataset(&design, std::slice::from_ref(&m), 1, None).unwrap();
     assert_eq!((data.input_dim, data.target_dim), (24, 6));
@@ -334,7 +334,7 @@ fn the_training_pipeline_serves_the_six_dof_vehicle() {
 #[test]
 fn the_bluerov2_heavy_tracks_the_helix_in_a_current_with_both_outer_loops() {
     let design = bluerov2::design().unwrap();
-    let m: HelixMission<Rov6Dof, 6> = bluerov2::mission(design.vehicle(), true, 600);
+    let m: HelixMission<Rov6Dof, 6> = bluerov2::mission(design.vehicle(), true, 600).unwrap();
     let dnn = bluerov2::committed_network().unwrap();
     for method in [HeavyMethod::LmpcEnmpc, HeavyMethod::DnnEnmpc] {
         let r = bluerov2::run(&design, method, &m, Some(&dnn)).unwrap();

@@ -60,9 +60,15 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let boxes = [dp("box", &still)?, dp("box-current", &current)?];
     // A circle of 3 m radius at 0.09 m/s, heading along the tangent; steady after 100 s.
     let circle = Helix { ax: 3.0, wx: 0.03, ay: 3.0, wy: 0.03, vz: 0.0 };
-    let ring =
-        |name: &str, c: &OceanCurrent<3>| PathMission::new(name, ship.clone(), circle, Vector3::new(0.0, 2.5, 0.0), c.clone(), 0.5, 800);
-    let circles = [ring("circle", &still), ring("circle-current", &current)];
+    let ring = |name: &str, c: &OceanCurrent<3>| {
+        PathMission::builder(name, ship.clone(), circle)
+            .start(Vector3::new(0.0, 2.5, 0.0))
+            .current(c.clone())
+            .sample_time(0.5)
+            .samples(800)
+            .build()
+    };
+    let circles = [ring("circle", &still)?, ring("circle-current", &current)?];
 
     // The DNN, taught by the LMPC on random circles and ellipses (imitation, then DAgger).
     let sampler = HelixSampler { climb_rate: (0.0, 0.0), current_speed: 0.03, ..Default::default() };

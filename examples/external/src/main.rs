@@ -49,11 +49,13 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     });
     let helix = Helix { ax: 3.0, wx: 0.04, ay: 3.0, wy: 0.04, vz: -0.01 };
     let start = Vector4::new(-0.5, 3.5, 0.0, 0.0);
-    let on_helix = PathMission::new("helix", rov.clone(), helix, start, current.clone(), 0.5, 600);
+    let on_helix =
+        PathMission::builder("helix", rov.clone(), helix).start(start).current(current.clone()).sample_time(0.5).samples(600).build()?;
     let corners = vec![[0.0, 0.0, 1.0], [8.0, 0.0, 1.0], [8.0, 6.0, 2.0], [0.0, 6.0, 2.0], [0.0, 0.0, 1.0]];
     let path = Waypoints::new(corners, 0.12, 8.0)?;
     let start = Vector4::new(0.4, -0.4, 1.2, 0.0);
-    let on_path = PathMission::new("waypoints", rov.clone(), path, start, current, 0.5, 600);
+    let on_path =
+        PathMission::builder("waypoints", rov.clone(), path).start(start).current(current).sample_time(0.5).samples(600).build()?;
 
     // The DNN, taught by the LMPC on random helices (imitation, then DAgger rounds).
     let training = HelixSampler::default().missions(&rov, 10, 7);

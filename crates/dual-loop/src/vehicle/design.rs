@@ -125,8 +125,11 @@ where
 /// use nalgebra::Vector5;
 ///
 /// let design = DualLoopDesign::new(Rov5Dof::paper(), ThrusterLayout::paper(), DualLoopSettings::paper())?;
-/// let mission = PathMission::new("eq40", Rov5Dof::paper(), Helix::eq40(),
-///     Vector5::new(-1.0, 7.0, 0.0, 0.0, 0.0), OceanCurrent::None, 0.5, 40);
+/// let mission = PathMission::builder("eq40", Rov5Dof::paper(), Helix::eq40())
+///     .start(Vector5::new(-1.0, 7.0, 0.0, 0.0, 0.0))
+///     .sample_time(0.5)
+///     .samples(40)
+///     .build()?;
 /// let mut lmpc_enmpc = design.enmpc_loop(Outer::Lmpc)?;
 /// let result = design.run(&mission, &mut lmpc_enmpc)?;
 /// assert!(result.trace.failures.is_empty());
@@ -600,8 +603,11 @@ where
 /// use rov_model::{OceanCurrent, Rov5Dof};
 /// use nalgebra::Vector5;
 /// let design = DualLoopDesign::new(Rov5Dof::paper(), ThrusterLayout::paper(), DualLoopSettings::paper())?;
-/// let mission = PathMission::new("eq40", Rov5Dof::paper(), Helix::eq40(),
-///     Vector5::new(0.0, 6.0, 0.0, 0.0, 0.0), OceanCurrent::None, 0.5, 20);
+/// let mission = PathMission::builder("eq40", Rov5Dof::paper(), Helix::eq40())
+///     .start(Vector5::new(0.0, 6.0, 0.0, 0.0, 0.0))
+///     .sample_time(0.5)
+///     .samples(20)
+///     .build()?;
 /// let mut rng = control_core::rng::SplitMix64::new(3);
 /// let trace = simulate_mission(
 ///     &mission,
@@ -893,8 +899,11 @@ impl<const NX: usize, const N: usize> MissionResult<NX, N> {
     /// use rov_model::{OceanCurrent, Rov5Dof};
     /// use nalgebra::Vector5;
     /// let design = DualLoopDesign::new(Rov5Dof::paper(), ThrusterLayout::paper(), DualLoopSettings::paper())?;
-    /// let mission = PathMission::new("eq40", Rov5Dof::paper(), Helix::eq40(),
-    ///     Vector5::new(-1.0, 7.0, 0.0, 0.0, 0.0), OceanCurrent::None, 0.5, 10);
+    /// let mission = PathMission::builder("eq40", Rov5Dof::paper(), Helix::eq40())
+    ///     .start(Vector5::new(-1.0, 7.0, 0.0, 0.0, 0.0))
+    ///     .sample_time(0.5)
+    ///     .samples(10)
+    ///     .build()?;
     /// let run = design.run(&mission, &mut design.enmpc_loop(Outer::Lmpc)?)?;
     /// let csv = run.to_csv();
     /// let mut lines = csv.lines();

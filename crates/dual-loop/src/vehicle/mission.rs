@@ -384,9 +384,111 @@ pub struct PathMission<V, P, const N: usize> {
 /// A helix-tracking mission.
 pub type HelixMission<V, const N: usize> = PathMission<V, Helix, N>;
 
+/// The settings of a [`PathMission`] by name ([`PathMission::builder`]).
+#[derive(Debug, Clone, PartialEq)]
+#[must_use = "a builder does nothing until `build`"]
+pub struct PathMissionBuilder<V, P, const N: usize> {
+    name: String,
+    vehicle: V,
+    path: P,
+    start: Option<SVector<f64, N>>,
+    current: OceanCurrent<N>,
+    ts: Option<f64>,
+    samples: Option<usize>,
+    heading: Heading,
+}
+
+impl<V: FossenModel<N> + Clone, P: Path, const N: usize> PathMissionBuilder<V, P, N> {
+    /// The initial pose eta_0 (the vehicle starts at rest there). Default: the path's
+    /// pose at t = 0.
+    pub fn start(mut self, eta0: SVector<f64, N>) -> Self {
+        self.start = Some(eta0);
+        self
+    }
+
+    /// The current the plant feels. Default [`OceanCurrent::None`].
+    pub fn current(mut self, current: OceanCurrent<N>) -> Self {
+        self.current = current;
+        self
+    }
+
+    /// The sample time in s (required; it must be the design's to run the mission).
+    pub fn sample_time(mut self, ts: f64) -> Self {
+        self.ts = Some(ts);
+        self
+    }
+
+    /// The number of samples (required, at least 1).
+    pub fn samples(mut self, samples: usize) -> Self {
+        self.samples = Some(samples);
+        self
+    }
+
+    /// How psi_d is chosen. Default [`Heading::Tangent`].
+    pub fn heading(mut self, heading: Heading) -> Self {
+        self.heading = heading;
+        self
+    }
+
+    /// The mission.
+    ///
+    /// # Errors
+    /// [`crate::Error::InvalidSetting`] naming `sample_time` (missing, not finite or not
+    /// positive), `samples` (missing or 0, or beyond [`crate::MAX_SAMPLES`]) or
+    /// `start` (not finite).
+    pub fn build(self) -> Result<PathMission<V, P, N>, crate::Error> {
+        let invalid = |field, value, reason| crate::Error::InvalidSetting {
+            field,
+            value,
+            reason,
+        };
+        let ts = self
+            .ts
+            .ok_or(invalid("sample_time", f64::NAN, "is required"))?;
+        if !(ts.is_finite() && ts > 0.0) {
+            return Err(invalid("sample_time", ts, "must be finite and positive"));
+        }
+        let samples = self
+            .samples
+            .ok_or(invalid("samples", f64::NAN, "is required"))?;
+        if samples == 0 || samples > crate::MAX_SAMPLES {
+            return Err(invalid(
+                "samples",
+                samples as f64,
+                "must be at least 1 and at most the simulator's MAX_SAMPLES",
+            ));
+        }
+        if let Some(eta0) = &self.start
+            && let Some(v) = eta0.iter().find(|v| !v.is_finite())
+        {
+            return Err(invalid("start", *v, "every component must be finite"));
+        }
+        let mut m = PathMission::from_parts(
+            &self.name,
+            self.vehicle,
+            self.path,
+            self.start.unwrap_or_else(SVector::zeros),
+            self.current,
+            ts,
+            samples,
+        );
+        if self.heading != Heading::Tangent {
+            m = m.with_heading(self.heading);
+        }
+        if self.start.is_none() {
+            m.start = m.desired_pose(0);
+        }
+        Ok(m)
+    }
+}
+
 impl<V: FossenModel<N> + Clone, P: Path, const N: usize> PathMission<V, P, N> {
-    /// A mission with the path-tangent heading; the reference is prepared for `samples`
-    /// plus [`PREVIEW_SAMPLES`] samples of preview.
+    /// A mission on `path` for `vehicle` (the plant's vehicle, whose kinematics also turn
+    /// the path into body velocities), named `name` in results and files; the rest by name
+    /// on the builder: [`PathMissionBuilder::sample_time`] and
+    /// [`PathMissionBuilder::samples`] (required), [`PathMissionBuilder::start`] (default:
+    /// at rest on the path's first pose), [`PathMissionBuilder::current`] (default none),
+    /// [`PathMissionBuilder::heading`] (default the path tangent).
     ///
     /// ```
     /// use dual_loop::{Mission, PathMission, Waypoints};
@@ -394,14 +496,58 @@ impl<V: FossenModel<N> + Clone, P: Path, const N: usize> PathMission<V, P, N> {
     /// use nalgebra::{Vector3, Vector5};
     /// let survey = Waypoints::new(vec![[0.0, 0.0, 2.0], [10.0, 0.0, 2.0], [10.0, 10.0, 2.0]], 0.2, 5.0)?;
     /// let current = OceanCurrent::EarthFixed(EarthCurrent::uniform(Vector3::new(0.05, 0.0, 0.0)));
-    /// let m = PathMission::new("survey", Rov5Dof::paper(), survey, Vector5::new(0.0, 0.0, 2.0, 0.0, 0.0),
-    ///     current, 0.5, 200);
+    /// let m = PathMission::builder("survey", Rov5Dof::paper(), survey)
+    ///     .start(Vector5::new(0.0, 0.0, 2.0, 0.0, 0.0))  // eta_0; the vehicle at rest
+    ///     .current(current)                             // the plant's current
+    ///     .sample_time(0.5)                             // s, the design's
+    ///     .samples(200)                                 // 100 s
+    ///     .build()?;
     /// // Along the first leg: heading north (psi = 0), pure surge at the path speed.
     /// assert_eq!(m.desired_pose(10)[4], 0.0);
     /// assert!((m.desired_body_velocity(10)[0] - 0.2).abs() < 1e-9);
+    /// // Without a start: at rest on the path's first pose.
+    /// let line = Waypoints::new(vec![[0.0, 0.0, 2.0], [10.0, 0.0, 2.0]], 0.2, 0.0)?;
+    /// let m = PathMission::builder("line", Rov5Dof::paper(), line).sample_time(0.5).samples(50).build()?;
+    /// assert_eq!(m.start_pose(), m.desired_pose(0));
+    /// // A missing or invalid setting is an error naming it.
+    /// let line = Waypoints::new(vec![[0.0, 0.0, 2.0], [10.0, 0.0, 2.0]], 0.2, 0.0)?;
+    /// assert!(PathMission::builder("line", Rov5Dof::paper(), line).samples(50).build().is_err());
     /// # Ok::<(), dual_loop::Error>(())
     /// ```
+    pub fn builder(name: &str, vehicle: V, path: P) -> PathMissionBuilder<V, P, N> {
+        PathMissionBuilder {
+            name: name.to_string(),
+            vehicle,
+            path,
+            start: None,
+            current: OceanCurrent::None,
+            ts: None,
+            samples: None,
+            heading: Heading::Tangent,
+        }
+    }
+
+    /// A mission with the path-tangent heading from seven positional arguments.
+    #[deprecated(
+        since = "0.1.0",
+        note = "name the settings: PathMission::builder(name, vehicle, path).start(eta0)\
+                .current(current).sample_time(ts).samples(n).build()"
+    )]
     pub fn new(
+        name: &str,
+        vehicle: V,
+        path: P,
+        start: SVector<f64, N>,
+        current: OceanCurrent<N>,
+        ts: f64,
+        samples: usize,
+    ) -> Self {
+        Self::from_parts(name, vehicle, path, start, current, ts, samples)
+    }
+
+    /// The mission with the path-tangent heading; the reference is prepared for `samples`
+    /// plus [`PREVIEW_SAMPLES`] samples of preview.
+    fn from_parts(
         name: &str,
         vehicle: V,
         path: P,
@@ -444,8 +590,11 @@ impl<V: FossenModel<N> + Clone, P: Path, const N: usize> PathMission<V, P, N> {
     /// use rov_model::{OceanCurrent, Rov5Dof};
     /// use nalgebra::Vector5;
     /// let line = Waypoints::new(vec![[0.0, 0.0, 2.0], [10.0, 0.0, 2.0]], 0.1, 0.0)?;
-    /// let m = PathMission::new("line", Rov5Dof::paper(), line, Vector5::new(0.0, 0.0, 2.0, 0.0, 0.0),
-    ///     OceanCurrent::None, 0.5, 200)
+    /// let m = PathMission::builder("line", Rov5Dof::paper(), line)
+    ///     .start(Vector5::new(0.0, 0.0, 2.0, 0.0, 0.0))
+    ///     .sample_time(0.5)
+    ///     .samples(200)
+    ///     .build()?
     ///     .with_heading_schedule(vec![(0.0, 0.0), (20.0, 0.0), (40.0, 1.0)])?;
     /// assert_eq!(m.desired_pose(60)[4], 0.5);   // t = 30 s: half-way through the turn
     /// assert!((m.desired_body_velocity(60)[4] - 0.05).abs() < 1e-12); // 1 rad over 20 s
@@ -717,7 +866,7 @@ impl HelixSampler {
                 } else {
                     OceanCurrent::None
                 };
-                PathMission::new(
+                PathMission::from_parts(
                     &format!("random{i}"),
                     vehicle.clone(),
                     helix,
