@@ -125,6 +125,16 @@ pub struct VelocityDeviation {
 impl VelocityDeviation {
     /// The rule with threshold `sigma` on components 0, 1, 2.
     ///
+    /// ```
+    /// use event_trigger::{Error, VelocityDeviation};
+    /// assert_eq!(VelocityDeviation::new(0.02)?.sigma(), 0.02);
+    /// assert!(VelocityDeviation::new(0.0).is_ok()); // solves every sample (eq. 36's >=)
+    /// for bad in [-0.01, f64::NAN, f64::INFINITY] {
+    ///     assert!(matches!(VelocityDeviation::new(bad), Err(Error::InvalidThreshold { .. })));
+    /// }
+    /// # Ok::<(), Error>(())
+    /// ```
+    ///
     /// # Errors
     /// [`Error::InvalidThreshold`] for a negative or non-finite sigma.
     pub fn new(sigma: f64) -> Result<Self, Error> {
@@ -146,12 +156,41 @@ impl VelocityDeviation {
 
     /// Reads measured component `offset + i` against desired component `i` (e.g. offset 5
     /// when the measurement is the full state [eta; nu] and the reference is nu_d).
+    ///
+    /// ```
+    /// use event_trigger::{Trigger, TriggerInput, VelocityDeviation};
+    /// // x = [eta (5); nu (5)] of the paper's ROV against nu_d: u sits at index 5.
+    /// let mut t = VelocityDeviation::paper().with_measured_offset(5);
+    /// let mut x = [0.0; 10];
+    /// x[0] = 100.0; // a position: not read
+    /// let nu_d = [0.0; 5];
+    /// let input = |x: &'static [f64]| TriggerInput {
+    ///     measured: x, desired: &[0.0; 5], predicted: None, samples_since_solve: 1,
+    /// };
+    /// assert!(!t.fire(&input(&[100.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]))?);
+    /// x[5] = 0.02; // 2 cm/s of surge error
+    /// let held = TriggerInput { measured: &x, desired: &nu_d, predicted: None, samples_since_solve: 1 };
+    /// assert!(t.fire(&held)?);
+    /// # Ok::<(), event_trigger::Error>(())
+    /// ```
     pub fn with_measured_offset(mut self, offset: usize) -> Self {
         self.measured_offset = offset;
         self
     }
 
     /// Selects other components.
+    ///
+    /// ```
+    /// use event_trigger::{Trigger, TriggerInput, VelocityDeviation};
+    /// // A surface vessel's nu = [u, v, r]: only surge and sway count.
+    /// let mut t = VelocityDeviation::new(0.01)?.with_components(&[0, 1]);
+    /// let input = |m: &'static [f64]| TriggerInput {
+    ///     measured: m, desired: &[0.0; 3], predicted: None, samples_since_solve: 1,
+    /// };
+    /// assert!(!t.fire(&input(&[0.0, 0.0, 0.5]))?); // a yaw-rate error alone: held
+    /// assert!(t.fire(&input(&[0.006, 0.008, 0.0]))?); // norm 0.01
+    /// # Ok::<(), event_trigger::Error>(())
+    /// ```
     pub fn with_components(mut self, components: &[usize]) -> Self {
         self.components = components.to_vec();
         self
@@ -190,6 +229,19 @@ pub struct PredictionDeviation {
 
 impl PredictionDeviation {
     /// The rule with threshold `sigma` on components 0, 1, 2.
+    ///
+    /// ```
+    /// use event_trigger::{PredictionDeviation, Trigger, TriggerInput};
+    /// let mut t = PredictionDeviation::new(0.012)?;
+    /// let input = |m: &'static [f64], p: Option<&'static [f64]>| TriggerInput {
+    ///     measured: m, desired: &[], predicted: p, samples_since_solve: 3,
+    /// };
+    /// let planned: &[f64] = &[1.0, 2.0, 3.0];
+    /// assert!(!t.fire(&input(&[1.005, 2.0, 3.0], Some(planned)))?); // 5 mm off the plan
+    /// assert!(t.fire(&input(&[1.0, 2.0, 3.02], Some(planned)))?);   // 2 cm off
+    /// assert!(t.fire(&input(&[1.0, 2.0, 3.0], None))?);             // beyond the horizon
+    /// # Ok::<(), event_trigger::Error>(())
+    /// ```
     ///
     /// # Errors
     /// [`Error::InvalidThreshold`] for a negative or non-finite sigma.
@@ -240,6 +292,16 @@ pub struct Periodic {
 
 impl Periodic {
     /// Every `period` samples.
+    ///
+    /// ```
+    /// use event_trigger::{Periodic, Trigger, TriggerInput};
+    /// let mut every_third = Periodic::new(3)?;
+    /// let at = |s| TriggerInput { measured: &[], desired: &[], predicted: None, samples_since_solve: s };
+    /// let fired: Vec<bool> = (1..=4).map(|s| every_third.fire(&at(s)).unwrap()).collect();
+    /// assert_eq!(fired, [false, false, true, true]);
+    /// assert!(Periodic::new(0).is_err());
+    /// # Ok::<(), event_trigger::Error>(())
+    /// ```
     ///
     /// # Errors
     /// [`Error::InvalidSetting`] for period 0.

@@ -181,6 +181,31 @@ impl TriggerStats {
 
     /// The paper's inter-event plot series: per sample, the samples since the previous
     /// solve if it solved (0 for the first solve), else 0.
+    ///
+    /// ```
+    /// use control_core::{Policy, Predictive};
+    /// use event_trigger::{EventSettings, EventTriggered, Periodic};
+    /// # struct Zero(Vec<f64>);
+    /// # impl Policy for Zero {
+    /// #     type Obs = [f64; 1]; type Ref = [f64; 1]; type Out = f64; type Error = String;
+    /// #     fn act(&mut self, _y: &[f64; 1], _r: &[f64; 1]) -> Result<f64, String> { self.0 = vec![0.0; 4]; Ok(0.0) }
+    /// # }
+    /// # impl Predictive for Zero {
+    /// #     fn planned_outputs(&self) -> &[f64] { &self.0 }
+    /// #     fn planned_state(&self, _i: usize) -> Option<&[f64]> { None }
+    /// # }
+    /// // A policy solved every third sample over seven samples (solves at 0, 3, 6).
+    /// let mut etc = EventTriggered::new(Zero(vec![]), Periodic::new(3)?, EventSettings::default())?;
+    /// for _ in 0..7 {
+    ///     etc.act(&[0.0], &[0.0]).unwrap();
+    /// }
+    /// let stats = etc.stats();
+    /// assert_eq!(stats.interval_series(), [0, 0, 0, 3, 0, 0, 3]);
+    /// assert_eq!((stats.solves, stats.holds()), (3, 4));
+    /// assert_eq!(stats.mean_inter_event(), 3.0);
+    /// assert!((stats.solve_ratio() - 3.0 / 7.0).abs() < 1e-15);
+    /// # Ok::<(), event_trigger::Error>(())
+    /// ```
     pub fn interval_series(&self) -> Vec<usize> {
         let mut out = Vec::with_capacity(self.events.len());
         let mut last: Option<usize> = None;
