@@ -183,6 +183,18 @@ impl Mlp {
     }
 
     /// Writes the JSON weight format (floats round-trip exactly).
+    ///
+    /// ```
+    /// use nn_infer::{Activation, Mlp};
+    /// let mut mlp = Mlp::random(&[3, 5, 2], Activation::Tanh, Activation::Identity, 11)?;
+    /// let mut back = Mlp::from_json(&mlp.to_json())?;
+    /// let (mut a, mut b) = ([0.0; 2], [0.0; 2]);
+    /// mlp.forward(&[0.3, -1.2, 2.5], &mut a)?;
+    /// back.forward(&[0.3, -1.2, 2.5], &mut b)?;
+    /// assert_eq!(a, b); // to the bit
+    /// assert!(matches!(Mlp::from_json("{\"layers\": 3}"), Err(nn_infer::Error::Format(_))));
+    /// # Ok::<(), nn_infer::Error>(())
+    /// ```
     pub fn to_json(&self) -> String {
         serde_json::to_string_pretty(&MlpFile::from_mlp(self))
             .unwrap_or_else(|e| unreachable!("serialising plain numbers cannot fail: {e}"))

@@ -527,6 +527,23 @@ impl Mlp {
 
     /// Clips every output to [lower, upper] after the output map.
     ///
+    /// ```
+    /// use nn_infer::{Activation, Affine, Bounds, Mlp};
+    /// // One identity layer y = x, then y = 2 z + 1, clipped to [-1, 2].
+    /// let mlp = Mlp::random(&[1, 1], Activation::Identity, Activation::Identity, 3)?;
+    /// let (w, b) = (mlp.layers()[0].weights()[0], mlp.layers()[0].bias()[0]);
+    /// let mut mlp = mlp
+    ///     .with_output_normalization(Affine { offset: vec![1.0], scale: vec![2.0] })?
+    ///     .with_output_clip(Bounds { lower: vec![-1.0], upper: vec![2.0] })?;
+    /// let mut y = [0.0];
+    /// mlp.forward(&[0.1], &mut y)?;
+    /// let z = w * 0.1 + b;
+    /// assert!((y[0] - (2.0 * z + 1.0).clamp(-1.0, 2.0)).abs() < 1e-15);
+    /// mlp.forward(&[1e6 * w.signum()], &mut y)?; // far out: on the upper bound
+    /// assert_eq!(y[0], 2.0);
+    /// # Ok::<(), nn_infer::Error>(())
+    /// ```
+    ///
     /// # Errors
     /// Wrong length, NaN, or lower > upper.
     pub fn with_output_clip(mut self, bounds: Bounds) -> Result<Self, Error> {

@@ -43,6 +43,23 @@ impl EarthCurrent {
     }
 
     /// The current over the ground at time t and depth z, m/s (NED).
+    ///
+    /// ```
+    /// use rov_model::EarthCurrent;
+    /// use nalgebra::Vector3;
+    /// // 0.1 m/s north at the surface, 1 cm/s less per metre of depth, plus a 2 cm/s
+    /// // east oscillation of period 2 pi / 0.1 s.
+    /// let c = EarthCurrent {
+    ///     velocity: Vector3::new(0.1, 0.0, 0.0),
+    ///     shear: Vector3::new(-0.01, 0.0, 0.0),
+    ///     amplitude: Vector3::new(0.0, 0.02, 0.0),
+    ///     omega: Vector3::new(0.0, 0.1, 0.0),
+    ///     ..Default::default()
+    /// };
+    /// let v = c.at(5.0 * std::f64::consts::PI, 4.0); // a quarter period, 4 m deep
+    /// assert!((v - Vector3::new(0.06, 0.02, 0.0)).amax() < 1e-15);
+    /// assert_eq!(EarthCurrent::uniform(Vector3::new(0.1, 0.2, 0.0)).at(123.0, 50.0)[1], 0.2);
+    /// ```
     pub fn at(&self, t: f64, z: f64) -> Vector3<f64> {
         self.velocity
             + self.shear * z
@@ -189,6 +206,17 @@ impl<const N: usize> OceanCurrent<N> {
 impl OceanCurrent<5> {
     /// Eq. 42: nu_c = [0.1 sin 0.03t, 0.1 sin 0.04t, 0.05 sin 0.02t, 0, 0] (body frame, as
     /// docs/reproduction.md reads it).
+    ///
+    /// ```
+    /// use rov_model::OceanCurrent;
+    /// let c = OceanCurrent::paper_eq42();
+    /// let t = 25.0;
+    /// let v = c.velocity(t);
+    /// assert!((v[0] - 0.1 * (0.03f64 * t).sin()).abs() < 1e-15);
+    /// assert!((v[2] - 0.05 * (0.02f64 * t).sin()).abs() < 1e-15);
+    /// assert_eq!((v[3], v[4]), (0.0, 0.0));
+    /// assert!(!c.depends_on_pose()); // body-fixed: no pose enters
+    /// ```
     pub fn paper_eq42() -> Self {
         Self::Sinusoidal {
             amplitude: SVector::<f64, 5>::new(0.1, 0.1, 0.05, 0.0, 0.0),

@@ -62,6 +62,25 @@ impl<V: FossenModel<N>, const N: usize> VelocityErrorDynamics<V, N> {
     /// Error dynamics about the desired velocity `nu_d` at pose `eta`, still water,
     /// input = deviation from the feed-forward force.
     ///
+    /// ```
+    /// use control_core::ContinuousDynamics;
+    /// use rov_model::{FossenModel, Rov5Dof, VelocityErrorDynamics};
+    /// use nalgebra::Vector5;
+    /// let rov = Rov5Dof::paper();
+    /// let nu_d = Vector5::new(0.2, 0.0, 0.05, 0.0, 0.01);
+    /// let eta = Vector5::new(0.0, 0.0, 3.0, 0.1, 0.5);
+    /// let err = VelocityErrorDynamics::new(rov.clone(), nu_d, eta)?;
+    /// // The feed-forward holds nu_d: zero error and zero deviation stay at rest.
+    /// assert_eq!(err.feed_forward(), &rov.feed_forward(&eta, &nu_d, &Vector5::zeros()));
+    /// let rate = err.derivative(&Vector5::zeros(), &Vector5::zeros(), 0.0)?;
+    /// assert!(rate.amax() < 1e-12);
+    /// // A deviation dtau accelerates the error by M^-1 dtau at e = 0.
+    /// let dtau = Vector5::new(100.0, 0.0, 0.0, 0.0, 0.0);
+    /// let rate = err.derivative(&Vector5::zeros(), &dtau, 0.0)?;
+    /// assert!((rate - rov.mass_inverse() * dtau).amax() < 1e-12);
+    /// # Ok::<(), control_core::Error>(())
+    /// ```
+    ///
     /// # Errors
     /// [`CoreError::NonFinite`] for non-finite `nu_d` or `eta`.
     pub fn new(vehicle: V, nu_d: SVector<f64, N>, eta: SVector<f64, N>) -> Result<Self, CoreError> {

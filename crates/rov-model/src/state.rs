@@ -60,6 +60,17 @@ impl<const N: usize> VehicleState<N> {
     }
 
     /// Splits x = [eta; nu] (NX = 2N, enforced by the bound).
+    ///
+    /// ```
+    /// use rov_model::VehicleState;
+    /// use nalgebra::{Vector3, Vector6};
+    /// // A surface vessel: eta = [x, y, psi], nu = [u, v, r], x = [eta; nu] (N = 3 fixes NX = 6).
+    /// let x = Vector6::new(1.0, 2.0, 0.3, 0.5, 0.0, 0.01);
+    /// let s = VehicleState::<3>::from_vector(&x);
+    /// assert_eq!((s.eta, s.nu), (Vector3::new(1.0, 2.0, 0.3), Vector3::new(0.5, 0.0, 0.01)));
+    /// assert_eq!(s.to_vector(), x);
+    /// assert_eq!(VehicleState::at_rest(s.eta).nu, Vector3::zeros());
+    /// ```
     pub fn from_vector<const NX: usize>(x: &SVector<f64, NX>) -> Self
     where
         Const<N>: StateSize<NX>,
