@@ -134,8 +134,8 @@ pub use vehicle::{
     DualLoopSettings, EnmpcDualLoop, FallbackCounts, FeatureMap, Heading, Helix, HelixMission,
     HelixSampler, InnerFallback, InnerNmpc, InnerOutcome, Mission, MissionResult, NmpcDualLoop,
     Outer, OuterDnn, OuterLmpc, OuterLoop, OuterPolicy, Path, PathMission, PathMissionBuilder,
-    Setpoint, SolvedLast, StationKeeping, StoppedMission, ThrusterActuator, TrackingReference,
-    Waypoints,
+    Setpoint, SolvedLast, StationKeeping, StationKeepingBuilder, StoppedMission, ThrusterActuator,
+    TrackingReference, Waypoints,
 };
 
 /// The model-evaluation error a [`FossenModel`] returns (control-core's).

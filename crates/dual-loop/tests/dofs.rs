@@ -36,19 +36,19 @@ fn dp_box<V: FossenModel<N> + Clone, const N: usize>(
     vehicle
         .dofs()
         .set_position(start.as_mut_slice(), [0.0, 0.0, depth]);
-    StationKeeping::new(
+    StationKeeping::builder(
         "dp-box",
         vehicle,
-        start,
         vec![
             corner(side, 0.0, 0.0),
             corner(side, side, FRAC_PI_2),
             corner(0.0, side, PI),
             corner(0.0, 0.0, -FRAC_PI_2),
         ],
-        OceanCurrent::None,
-        0.5,
     )
+    .start(start)
+    .sample_time(0.5)
+    .build()
     .unwrap()
 }
 
@@ -390,15 +390,11 @@ fn station_keeping_moves_smoothly_turns_the_short_way_and_refuses_bad_set_points
     };
     // From psi = 3.0 to -3.0 rad: the short way is +0.28 rad through pi, not -6 rad.
     let start = SVector::<f64, 3>::new(0.0, 0.0, 3.0);
-    let m = StationKeeping::new(
-        "turn",
-        ship.clone(),
-        start,
-        vec![sp(2.0, -3.0)],
-        OceanCurrent::None,
-        0.5,
-    )
-    .unwrap();
+    let m = StationKeeping::builder("turn", ship.clone(), vec![sp(2.0, -3.0)])
+        .start(start)
+        .sample_time(0.5)
+        .build()
+        .unwrap();
     assert_eq!(m.sample_count(), 30);
     let end = m.desired_pose(29);
     assert!((end[2] - (2.0 * PI - 3.0)).abs() < 1e-12, "{end}");
@@ -431,21 +427,53 @@ fn station_keeping_moves_smoothly_turns_the_short_way_and_refuses_bad_set_points
             ..sp(1.0, 0.0)
         },
     ] {
-        let err = StationKeeping::new(
-            "bad",
-            ship.clone(),
-            start,
-            vec![bad],
-            OceanCurrent::None,
-            0.5,
-        )
-        .unwrap_err();
+        let err = StationKeeping::builder("bad", ship.clone(), vec![bad])
+            .start(start)
+            .sample_time(0.5)
+            .build()
+            .unwrap_err();
         assert!(matches!(err, Error::InvalidSetting { .. }), "{err}");
     }
     assert!(matches!(
-        StationKeeping::new("none", ship, start, vec![], OceanCurrent::None, 0.5),
+        StationKeeping::builder("none", ship.clone(), vec![])
+            .start(start)
+            .sample_time(0.5)
+            .build(),
         Err(Error::Size { .. })
     ));
+    // The sample time is required and checked; the start defaults to the first set point.
+    let field = |r: Result<StationKeeping<Vessel, 3>, Error>| match r {
+        Err(Error::InvalidSetting { field, .. }) => field,
+        other => panic!("expected InvalidSetting, got {:?}", other.map(|m| m.name)),
+    };
+    let b = || StationKeeping::builder("turn", ship.clone(), vec![sp(2.0, -3.0)]);
+    assert_eq!(field(b().build()), "sample_time");
+    assert_eq!(field(b().sample_time(-1.0).build()), "sample_time");
+    let on_first = b().sample_time(0.5).build().unwrap();
+    assert_eq!(
+        on_first.start_pose(),
+        SVector::<f64, 3>::new(2.0, 0.0, -3.0)
+    );
+    #[allow(deprecated)] // the old signature, kept for a release: the same mission
+    let positional = StationKeeping::new(
+        "turn",
+        ship.clone(),
+        start,
+        vec![sp(2.0, -3.0)],
+        OceanCurrent::None,
+        0.5,
+    )
+    .unwrap();
+    let built = b().start(start).sample_time(0.5).build().unwrap();
+    assert_eq!(positional.sample_count(), built.sample_count());
+    assert_eq!(positional.hold_windows(), built.hold_windows());
+    for k in 0..positional.sample_count() {
+        assert_eq!(positional.desired_pose(k), built.desired_pose(k));
+        assert_eq!(
+            positional.desired_body_velocity(k),
+            built.desired_body_velocity(k)
+        );
+    }
 }
 
 #[test]

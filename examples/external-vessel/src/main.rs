@@ -56,7 +56,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let corner = |x: f64, y: f64, psi: f64| Setpoint { position: [x, y, 0.0], heading: psi, move_time: 40.0, hold_time: 60.0 };
     let corners =
         vec![corner(3.0, 0.0, 0.0), corner(3.0, 3.0, FRAC_PI_2), corner(0.0, 3.0, 2.0 * FRAC_PI_2), corner(0.0, 0.0, 3.0 * FRAC_PI_2)];
-    let dp = |name: &str, c: &OceanCurrent<3>| StationKeeping::new(name, ship.clone(), Vector3::zeros(), corners.clone(), c.clone(), 0.5);
+    let dp = |name: &str, c: &OceanCurrent<3>| {
+        StationKeeping::builder(name, ship.clone(), corners.clone()).start(Vector3::zeros()).current(c.clone()).sample_time(0.5).build()
+    };
     let boxes = [dp("box", &still)?, dp("box-current", &current)?];
     // A circle of 3 m radius at 0.09 m/s, heading along the tangent; steady after 100 s.
     let circle = Helix { ax: 3.0, wx: 0.03, ay: 3.0, wy: 0.03, vz: 0.0 };

@@ -908,8 +908,10 @@ pub struct Setpoint {
 /// use nalgebra::Vector5;
 /// use std::f64::consts::FRAC_PI_2;
 /// let corner = |x: f64, y: f64, psi: f64| Setpoint { position: [x, y, 2.0], heading: psi, move_time: 20.0, hold_time: 30.0 };
-/// let dp = StationKeeping::new("box", Rov5Dof::paper(), Vector5::new(0.0, 0.0, 2.0, 0.0, 0.0),
-///     vec![corner(4.0, 0.0, 0.0), corner(4.0, 4.0, FRAC_PI_2)], OceanCurrent::None, 0.5)?;
+/// let dp = StationKeeping::builder("box", Rov5Dof::paper(), vec![corner(4.0, 0.0, 0.0), corner(4.0, 4.0, FRAC_PI_2)])
+///     .start(Vector5::new(0.0, 0.0, 2.0, 0.0, 0.0))
+///     .sample_time(0.5)
+///     .build()?;
 /// assert_eq!(dp.sample_count(), 200);                 // 2 x (20 + 30) s at 0.5 s
 /// assert_eq!(dp.desired_pose(60)[0], 4.0);            // t = 30 s: holding the first corner
 /// assert_eq!(dp.hold_windows()[1], (70.0, 100.0));    // the second hold, s
@@ -942,14 +944,124 @@ struct Leg {
     t_end: f64,
 }
 
-impl<V: FossenModel<N> + Clone, const N: usize> StationKeeping<V, N> {
-    /// The mission through `setpoints` from `start`, sampled every `ts` seconds.
+/// The settings of a [`StationKeeping`] mission by name ([`StationKeeping::builder`]).
+#[derive(Debug, Clone, PartialEq)]
+#[must_use = "a builder does nothing until `build`"]
+pub struct StationKeepingBuilder<V, const N: usize> {
+    name: String,
+    vehicle: V,
+    setpoints: Vec<Setpoint>,
+    start: Option<SVector<f64, N>>,
+    current: OceanCurrent<N>,
+    ts: Option<f64>,
+}
+
+impl<V: FossenModel<N> + Clone, const N: usize> StationKeepingBuilder<V, N> {
+    /// The initial pose eta_0 (the vehicle at rest there). Default: the first set point's
+    /// position and heading.
+    pub fn start(mut self, eta0: SVector<f64, N>) -> Self {
+        self.start = Some(eta0);
+        self
+    }
+
+    /// The current the plant feels. Default [`OceanCurrent::None`].
+    pub fn current(mut self, current: OceanCurrent<N>) -> Self {
+        self.current = current;
+        self
+    }
+
+    /// The sample time in s (required; it must be the design's to run the mission).
+    pub fn sample_time(mut self, ts: f64) -> Self {
+        self.ts = Some(ts);
+        self
+    }
+
+    /// The mission.
     ///
     /// # Errors
     /// [`crate::Error::Size`] for no set points; [`crate::Error::InvalidSetting`] for a
-    /// non-finite position, heading or start, a move time that is not finite and > 0, a
-    /// negative or non-finite hold time, or a sample time that is not finite and > 0.
+    /// missing sample time, a non-finite position, heading or start, a move time that is
+    /// not finite and > 0, a negative or non-finite hold time, or a sample time that is not
+    /// finite and > 0 (each naming its field).
+    pub fn build(self) -> Result<StationKeeping<V, N>, crate::Error> {
+        let ts = self.ts.ok_or(crate::Error::InvalidSetting {
+            field: "sample_time",
+            value: f64::NAN,
+            reason: "is required",
+        })?;
+        let start = match (self.start, self.setpoints.first()) {
+            (Some(eta0), _) => eta0,
+            (None, Some(sp)) => pose_of(&self.vehicle.dofs(), sp.position, sp.heading),
+            (None, None) => SVector::zeros(), // refused below: no set point
+        };
+        StationKeeping::from_parts(
+            &self.name,
+            self.vehicle,
+            start,
+            self.setpoints,
+            self.current,
+            ts,
+        )
+    }
+}
+
+impl<V: FossenModel<N> + Clone, const N: usize> StationKeeping<V, N> {
+    /// A station-keeping mission through `setpoints` for `vehicle` (the plant's), named
+    /// `name`; the rest by name on the builder: [`StationKeepingBuilder::sample_time`]
+    /// (required), [`StationKeepingBuilder::start`] (default: at rest on the first set
+    /// point), [`StationKeepingBuilder::current`] (default none).
+    ///
+    /// ```
+    /// use dual_loop::{Mission, Setpoint, StationKeeping};
+    /// use rov_model::{EarthCurrent, OceanCurrent, Rov5Dof};
+    /// use nalgebra::{Vector3, Vector5};
+    /// let hold = |x: f64| Setpoint { position: [x, 0.0, 2.0], heading: 0.0, move_time: 20.0, hold_time: 30.0 };
+    /// let dp = StationKeeping::builder("hold", Rov5Dof::paper(), vec![hold(0.0), hold(3.0)])
+    ///     .current(OceanCurrent::EarthFixed(EarthCurrent::uniform(Vector3::new(0.05, 0.0, 0.0))))
+    ///     .sample_time(0.5)
+    ///     .build()?;
+    /// // Starting at rest on the first set point (the default start).
+    /// assert_eq!(dp.start_pose(), Vector5::new(0.0, 0.0, 2.0, 0.0, 0.0));
+    /// assert_eq!(dp.sample_count(), 200);
+    /// # Ok::<(), dual_loop::Error>(())
+    /// ```
+    pub fn builder(
+        name: &str,
+        vehicle: V,
+        setpoints: Vec<Setpoint>,
+    ) -> StationKeepingBuilder<V, N> {
+        StationKeepingBuilder {
+            name: name.to_string(),
+            vehicle,
+            setpoints,
+            start: None,
+            current: OceanCurrent::None,
+            ts: None,
+        }
+    }
+
+    /// The mission through `setpoints` from `start`, sampled every `ts` seconds.
+    ///
+    /// # Errors
+    /// As [`StationKeepingBuilder::build`].
+    #[deprecated(
+        since = "0.1.0",
+        note = "name the settings: StationKeeping::builder(name, vehicle, setpoints)\
+                .start(eta0).current(current).sample_time(ts).build()"
+    )]
     pub fn new(
+        name: &str,
+        vehicle: V,
+        start: SVector<f64, N>,
+        setpoints: Vec<Setpoint>,
+        current: OceanCurrent<N>,
+        ts: f64,
+    ) -> Result<Self, crate::Error> {
+        Self::from_parts(name, vehicle, start, setpoints, current, ts)
+    }
+
+    /// The mission, checked (see [`StationKeepingBuilder::build`]).
+    fn from_parts(
         name: &str,
         vehicle: V,
         start: SVector<f64, N>,
@@ -970,7 +1082,7 @@ impl<V: FossenModel<N> + Clone, const N: usize> StationKeeping<V, N> {
             });
         }
         if !(ts.is_finite() && ts > 0.0) {
-            return Err(bad("ts", ts, "sample time must be finite and > 0"));
+            return Err(bad("sample_time", ts, "must be finite and > 0"));
         }
         if let Some(v) = start.iter().find(|v| !v.is_finite()) {
             return Err(bad("start", *v, "must be finite"));

@@ -33,7 +33,7 @@ pub use layers::{
 };
 pub use mission::{
     Heading, Helix, HelixMission, HelixSampler, Mission, PREVIEW_SAMPLES, Path, PathMission,
-    PathMissionBuilder, Setpoint, StationKeeping, Waypoints,
+    PathMissionBuilder, Setpoint, StationKeeping, StationKeepingBuilder, Waypoints,
 };
 pub use settings::{
     DERIVED_DRAG_SHARE, DERIVED_INCREMENT_SHARE, DualLoopSettings, InnerFallback, MAX_HORIZON,
