@@ -17,7 +17,7 @@
 //! // The BlueROV2 Heavy from examples/vehicles/bluerov2_heavy.toml, 20 s of its helix in
 //! // the current with the outer LMPC and the velocity-triggered inner NMPC.
 //! let design = design().unwrap();
-//! let m = mission(design.vehicle(), true, 40);
+//! let m = mission(design.vehicle(), true, 40).unwrap();
 //! let r = run(&design, HeavyMethod::LmpcEnmpc, &m, None).unwrap();
 //! assert!(r.trace.failures.is_empty());
 //! // It closes in on the path from 0.7 m off.
