@@ -312,15 +312,9 @@ impl<M> Rk4<M> {
                 xs = rk4_step(&self.model, &xs, u, t + r as f64 * h, h)?;
             }
             let ts = t + s as f64 * h;
-            let k1 = self.model.derivative(&xs, u, ts)?;
-            let k2 = self
-                .model
-                .derivative(&(xs + k1 * (h / 2.0)), u, ts + h / 2.0)?;
-            let k3 = self
-                .model
-                .derivative(&(xs + k2 * (h / 2.0)), u, ts + h / 2.0)?;
+            let stages = first_stages(&self.model, &xs, u, ts, h)?;
             let last = s + 1 == self.substeps;
-            let end = self.sweep_substep(&xs, [k1, k2, k3], u, ts, h, last, &mut gx, &mut gu)?;
+            let end = self.sweep_substep(&xs, stages, u, ts, h, last, &mut gx, &mut gu)?;
             if last {
                 value = end;
             }
@@ -409,19 +403,12 @@ impl<M> Rk4<M> {
         if self.substeps != 1 {
             return self.integrate_portable(x, u, t);
         }
-        // rk4_step's operations in its order, keeping the stages.
+        // rk4_step's operations, keeping the stages.
         let h = self.dt / self.substeps as f64;
-        let k1 = self.model.derivative(x, u, t)?;
-        let k2 = self
-            .model
-            .derivative(&(x + k1 * (h / 2.0)), u, t + h / 2.0)?;
-        let k3 = self
-            .model
-            .derivative(&(x + k2 * (h / 2.0)), u, t + h / 2.0)?;
-        let k4 = self.model.derivative(&(x + k3 * h), u, t + h)?;
-        let value = x + (k1 + k2 * 2.0 + k3 * 2.0 + k4) * (h / 6.0);
+        let stages = first_stages(&self.model, x, u, t, h)?;
+        let value = last_stage(&self.model, x, &stages, u, t, h)?;
         crate::check_finite("RK4 result", value.as_slice())?;
-        tape.stages = [k1, k2, k3];
+        tape.stages = stages;
         tape.recorded = true;
         Ok(value)
     }
@@ -517,9 +504,42 @@ pub fn rk4_step<M, const NX: usize, const NU: usize>(
 where
     M: ContinuousDynamics<NX, NU> + ?Sized,
 {
+    let stages = first_stages(model, x, u, t, h)?;
+    last_stage(model, x, &stages, u, t, h)
+}
+
+/// RK4's first three stage derivatives k1, k2, k3 (what a taped step keeps and a
+/// recomputing adjoint sweep needs).
+#[inline(always)]
+fn first_stages<M, const NX: usize, const NU: usize>(
+    model: &M,
+    x: &SVector<f64, NX>,
+    u: &SVector<f64, NU>,
+    t: f64,
+    h: f64,
+) -> Result<[SVector<f64, NX>; 3], Error>
+where
+    M: ContinuousDynamics<NX, NU> + ?Sized,
+{
     let k1 = model.derivative(x, u, t)?;
     let k2 = model.derivative(&(x + k1 * (h / 2.0)), u, t + h / 2.0)?;
     let k3 = model.derivative(&(x + k2 * (h / 2.0)), u, t + h / 2.0)?;
+    Ok([k1, k2, k3])
+}
+
+/// The step's end x + h/6 (k1 + 2 k2 + 2 k3 + k4) from its first three stages.
+#[inline(always)]
+fn last_stage<M, const NX: usize, const NU: usize>(
+    model: &M,
+    x: &SVector<f64, NX>,
+    [k1, k2, k3]: &[SVector<f64, NX>; 3],
+    u: &SVector<f64, NU>,
+    t: f64,
+    h: f64,
+) -> Result<SVector<f64, NX>, Error>
+where
+    M: ContinuousDynamics<NX, NU> + ?Sized,
+{
     let k4 = model.derivative(&(x + k3 * h), u, t + h)?;
     Ok(x + (k1 + k2 * 2.0 + k3 * 2.0 + k4) * (h / 6.0))
 }

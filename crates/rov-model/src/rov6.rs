@@ -343,17 +343,7 @@ impl Rov6Dof {
     /// J(eta) from sin and cos of roll, pitch and yaw.
     #[inline(always)]
     fn kinematics_at(sphi: f64, cphi: f64, sth: f64, cth: f64, spsi: f64, cpsi: f64) -> M6 {
-        let r = Matrix3::new(
-            cpsi * cth,
-            -spsi * cphi + cpsi * sth * sphi,
-            spsi * sphi + cpsi * cphi * sth,
-            spsi * cth,
-            cpsi * cphi + sphi * sth * spsi,
-            -cpsi * sphi + sth * spsi * cphi,
-            -sth,
-            cth * sphi,
-            cth * cphi,
-        );
+        let r = Self::rotation_at(sphi, cphi, sth, cth, spsi, cpsi);
         let tth = sth / cth;
         let t = Matrix3::new(
             1.0,
@@ -370,6 +360,23 @@ impl Rov6Dof {
         j.fixed_view_mut::<3, 3>(0, 0).copy_from(&r);
         j.fixed_view_mut::<3, 3>(3, 3).copy_from(&t);
         j
+    }
+
+    /// The body-to-NED rotation R (J's translation block) from sin and cos of roll, pitch
+    /// and yaw.
+    #[inline(always)]
+    fn rotation_at(sphi: f64, cphi: f64, sth: f64, cth: f64, spsi: f64, cpsi: f64) -> Matrix3<f64> {
+        Matrix3::new(
+            cpsi * cth,
+            -spsi * cphi + cpsi * sth * sphi,
+            spsi * sphi + cpsi * cphi * sth,
+            spsi * cth,
+            cpsi * cphi + sphi * sth * spsi,
+            -cpsi * sphi + sth * spsi * cphi,
+            -sth,
+            cth * sphi,
+            cth * cphi,
+        )
     }
     /// Pitch inside (-pi/2, pi/2).
     fn check_pitch(theta: f64) -> Result<(), CoreError> {
@@ -472,9 +479,7 @@ impl FossenModel<6> for Rov6Dof {
         let (sphi, cphi) = eta[3].sin_cos();
         let (sth, cth) = eta[4].sin_cos();
         let (spsi, cpsi) = eta[5].sin_cos();
-        let r = Self::kinematics_at(sphi, cphi, sth, cth, spsi, cpsi)
-            .fixed_view::<3, 3>(0, 0)
-            .into_owned();
+        let r = Self::rotation_at(sphi, cphi, sth, cth, spsi, cpsi);
         let v = r.transpose() * eta_dot.fixed_rows::<3>(0);
         let (dphi, dth, dpsi) = (eta_dot[3], eta_dot[4], eta_dot[5]);
         Ok(V6::new(
