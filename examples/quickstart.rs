@@ -41,30 +41,27 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut x = SVector::<f64, 10>::zeros();
     let steps_per_row = 200; // 10 s
     let mut out = std::io::stdout().lock();
-    // A reader that closes the pipe early (`| head`) ends the run quietly.
-    let quiet = |e: std::io::Error| -> Result<(), Box<dyn std::error::Error>> {
-        if e.kind() == std::io::ErrorKind::BrokenPipe {
-            Ok(())
-        } else {
-            Err(e.into())
-        }
-    };
-    if let Err(e) = writeln!(out, "t,xi,eta,zeta,theta,psi,u,v,w,q,r") {
-        return quiet(e);
-    }
     let steps = (cli.duration / dt).round() as usize;
-    for k in 0..=steps {
-        if k % steps_per_row == 0 {
-            let t = k as f64 * dt;
-            let row: Vec<String> = x.iter().map(|v| format!("{v:.6}")).collect();
-            if let Err(e) = writeln!(out, "{t:.1},{}", row.join(",")) {
-                return quiet(e);
+    let mut rows = || -> Result<(), Box<dyn std::error::Error>> {
+        writeln!(out, "t,xi,eta,zeta,theta,psi,u,v,w,q,r")?;
+        for k in 0..=steps {
+            if k % steps_per_row == 0 {
+                let t = k as f64 * dt;
+                let row: Vec<String> = x.iter().map(|v| format!("{v:.6}")).collect();
+                writeln!(out, "{t:.1},{}", row.join(","))?;
             }
+            x = sim.step(&x, &tau, k)?;
         }
-        x = sim.step(&x, &tau, k)?;
+        Ok(out.flush()?)
+    };
+    // A reader that closes the pipe early (`| head`) ends the run quietly.
+    match rows() {
+        Err(e)
+            if e.downcast_ref::<std::io::Error>()
+                .is_some_and(|e| e.kind() == std::io::ErrorKind::BrokenPipe) =>
+        {
+            Ok(())
+        }
+        other => other,
     }
-    if let Err(e) = out.flush() {
-        return quiet(e);
-    }
-    Ok(())
 }
