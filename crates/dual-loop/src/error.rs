@@ -25,6 +25,9 @@ pub enum Error {
     /// A simulation error (the plant left its domain, an actuator failed).
     #[error(transparent)]
     Sim(#[from] crate::SimError),
+    /// Splitting, writing or merging shards of a job ([`crate::shard`]).
+    #[error(transparent)]
+    Shard(#[from] crate::shard::ShardError),
     /// A vehicle or settings file that cannot be used (names the field).
     #[cfg(feature = "files")]
     #[error(transparent)]

@@ -60,6 +60,8 @@
 //! - [`faults`]: a fallback chain around any predictive controller (previous plan, then a
 //!   safe input), seeded solver-failure and measurement-dropout injection, a hold-last-valid
 //!   measurement guard and a burst disturbance.
+//! - [`shard`]: one shard of a job per process (Slurm job arrays, Kubernetes Indexed
+//!   Jobs, `--shard K/N`), atomic shard files and a checked merge.
 //! - [`metrics`]: windowed Avg / Max / Min / RMSE (Tables 2-4), total variation, effort,
 //!   inter-event times.
 //!
@@ -114,6 +116,7 @@ pub mod config;
 mod error;
 pub mod faults;
 pub mod metrics;
+pub mod shard;
 mod sim;
 #[cfg(feature = "train")]
 #[cfg_attr(docsrs, doc(cfg(feature = "train")))]

@@ -9,6 +9,7 @@
 //! Missions run on up to `threads` threads; each mission's samples are kept in mission
 //! order, so the data set (and the trained network) does not depend on the thread count.
 
+use crate::shard::{AtomicFile, Fingerprint, Shard, ShardError, check_complete_in};
 use crate::vehicle::{
     DualLoopDesign, FeatureMap, Mission, OuterLmpc, TrackingReference, measured_velocity,
 };
@@ -611,4 +612,380 @@ where
         }
     }
     Ok(out)
+}
+
+/// [`generate_dataset_counted`] on one shard of `missions` (the block
+/// [`Shard::range`] gives): the data a Slurm array task or a Kubernetes pod makes of its
+/// part of a data round. Concatenated in shard order (what [`merge_dataset_shards`]
+/// does), the shards' data sets and counts are exactly those of one process on all the
+/// missions: each mission's samples depend on that mission alone.
+///
+/// # Errors
+/// As [`generate_dataset`].
+///
+/// # Example
+/// Three shards of four short missions, merged, against one process:
+/// ```
+/// use dual_loop::shard::Shard;
+/// use dual_loop::training::{generate_dataset_counted, generate_dataset_shard};
+/// use dual_loop::{DualLoopDesign, DualLoopSettings, HelixSampler};
+/// use rov_alloc::ThrusterLayout;
+/// use rov_model::Rov5Dof;
+/// let design = DualLoopDesign::new(Rov5Dof::paper(), ThrusterLayout::paper(), DualLoopSettings::paper())?;
+/// let missions = HelixSampler { samples: 6, ..Default::default() }.missions(design.vehicle(), 4, 1);
+/// let (whole, counts) = generate_dataset_counted(&design, &missions, 1, None)?;
+/// let mut inputs = Vec::new();
+/// let mut samples = 0;
+/// for k in 1..=3 {
+///     let (part, c) = generate_dataset_shard(&design, &missions, Shard::new(k, 3)?, 1, None)?;
+///     inputs.extend(part.inputs);
+///     samples += c.samples;
+/// }
+/// assert_eq!(inputs, whole.inputs);
+/// assert_eq!(samples, counts.samples);
+/// # Ok::<(), dual_loop::Error>(())
+/// ```
+pub fn generate_dataset_shard<Mi, V, const N: usize, const NX: usize, const M: usize>(
+    design: &DualLoopDesign<V, N, NX, M>,
+    missions: &[Mi],
+    shard: Shard,
+    threads: usize,
+    student: Option<&Mlp>,
+) -> Result<(Dataset, DataRound), Error>
+where
+    Mi: Mission<N> + Sync,
+    V: FossenModel<N> + Clone + Send + Sync,
+    Const<N>: StateSize<NX>,
+{
+    let range = shard.range(missions.len());
+    if range.is_empty() {
+        // More shards than missions: an empty, valid shard.
+        return Ok((
+            Dataset {
+                inputs: Vec::new(),
+                targets: Vec::new(),
+                input_dim: 4 * N,
+                target_dim: N,
+            },
+            DataRound::default(),
+        ));
+    }
+    generate_dataset_counted(design, &missions[range], threads, student)
+}
+
+/// One shard's data as read from its file ([`read_dataset_shard`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct DatasetShard {
+    /// Which shard of the job.
+    pub shard: Shard,
+    /// The job's settings fingerprint (the caller's, see [`write_dataset_shard`]).
+    pub fingerprint: u64,
+    /// The missions this shard ran (indices into the job's missions).
+    pub missions: std::ops::Range<usize>,
+    /// The job's missions in all.
+    pub total_missions: usize,
+    /// The samples.
+    pub data: Dataset,
+    /// The shard's counts.
+    pub counts: DataRound,
+}
+
+const DATASET_MAGIC: &str = "rov-control dataset shard 1";
+/// A shard file's header is a few hundred bytes; 64 KiB leaves room for a long message.
+const DATASET_HEADER_LIMIT: usize = 64 * 1024;
+
+/// Escapes a message onto one header line (`\` and line breaks).
+fn escape_line(s: &str) -> String {
+    s.replace('\\', "\\\\")
+        .replace('\n', "\\n")
+        .replace('\r', "\\r")
+}
+
+fn unescape_line(s: &str) -> String {
+    let mut out = String::with_capacity(s.len());
+    let mut it = s.chars();
+    while let Some(c) = it.next() {
+        if c == '\\' {
+            match it.next() {
+                Some('n') => out.push('\n'),
+                Some('r') => out.push('\r'),
+                Some(o) => out.push(o),
+                None => out.push('\\'),
+            }
+        } else {
+            out.push(c);
+        }
+    }
+    out
+}
+
+/// Writes one shard's data set and counts to `path`, atomically ([`AtomicFile`]): a text
+/// header (shard, `fingerprint`, missions, widths, counts, a checksum of the data) and
+/// the values as little-endian f64, exact. `fingerprint` identifies the job: build it
+/// with [`Fingerprint`] from whatever makes two jobs differ (the design's settings, the
+/// missions, the student's weights, the round); a merge refuses shards whose fingerprints
+/// differ. The file name is the caller's; [`merge_dataset_shards`] takes every file of a
+/// folder that starts with a prefix and ends in `.bin`, e.g. `round0-shard-0003-of-0008.bin`
+/// from `format!("round0-{}.bin", shard.file_stem())`.
+///
+/// # Errors
+/// [`Error::Size`] if the data's widths disagree with its buffers; [`Error::Shard`] for
+/// a file that cannot be written.
+pub fn write_dataset_shard(
+    path: &std::path::Path,
+    shard: Shard,
+    fingerprint: u64,
+    total_missions: usize,
+    data: &Dataset,
+    counts: &DataRound,
+) -> Result<(), Error> {
+    let rows = data.len();
+    if data.inputs.len() != rows * data.input_dim || data.targets.len() != rows * data.target_dim {
+        return Err(Error::Size {
+            what: "data set targets (rows x target width)",
+            expected: rows * data.target_dim,
+            got: data.targets.len(),
+        });
+    }
+    let range = shard.range(total_missions);
+    let body = Fingerprint::new()
+        .f64s(&data.inputs)
+        .f64s(&data.targets)
+        .finish();
+    let header = format!(
+        "{DATASET_MAGIC}\nshard {shard}\nfingerprint {fingerprint:016x}\nmissions {}..{} of {total_missions}\n\
+         input_dim {}\ntarget_dim {}\nrows {rows}\nsamples {}\nlabelled {}\nteacher_failures {}\n\
+         loop_failures {}\nfirst_failure {}\ndata_checksum {body:016x}\nend\n",
+        range.start,
+        range.end,
+        data.input_dim,
+        data.target_dim,
+        counts.samples,
+        counts.labelled,
+        counts.teacher_failures,
+        counts.loop_failures,
+        counts
+            .first_failure
+            .as_deref()
+            .map_or_else(|| "-".to_string(), |m| format!("+{}", escape_line(m))),
+    );
+    let mut f = AtomicFile::create(path)?;
+    f.write(header.as_bytes())?;
+    let mut buf = Vec::with_capacity(8 * 1024);
+    for v in data.inputs.iter().chain(&data.targets) {
+        buf.extend_from_slice(&v.to_le_bytes());
+        if buf.len() >= 8 * 1024 {
+            f.write(&buf)?;
+            buf.clear();
+        }
+    }
+    f.write(&buf)?;
+    f.commit()?;
+    Ok(())
+}
+
+/// Reads a file written by [`write_dataset_shard`], checking its header, its length and
+/// its data checksum.
+///
+/// # Errors
+/// [`Error::Shard`] ([`ShardError::Corrupt`]) for a file that is not a complete shard file
+/// (another format, truncated, edited), [`ShardError::Io`] if it cannot be read;
+/// [`Error::Network`] for non-finite values.
+pub fn read_dataset_shard(path: &std::path::Path) -> Result<DatasetShard, Error> {
+    let file = path.display().to_string();
+    let corrupt = |reason: String| {
+        Error::Shard(ShardError::Corrupt {
+            file: file.clone(),
+            reason,
+        })
+    };
+    let bytes = std::fs::read(path).map_err(|e| {
+        Error::Shard(ShardError::Io {
+            path: file.clone(),
+            message: e.to_string(),
+        })
+    })?;
+    let head_end = bytes
+        .windows(5)
+        .take(DATASET_HEADER_LIMIT)
+        .position(|w| w == b"\nend\n")
+        .ok_or_else(|| corrupt("no header (not a dataset shard file, or truncated)".into()))?
+        + 5;
+    let header = std::str::from_utf8(&bytes[..head_end])
+        .map_err(|_| corrupt("header is not UTF-8".into()))?;
+    let mut lines = header.lines();
+    if lines.next() != Some(DATASET_MAGIC) {
+        return Err(corrupt(format!("first line is not `{DATASET_MAGIC}`")));
+    }
+    let mut field = |name: &str| -> Result<String, Error> {
+        let line = lines
+            .next()
+            .ok_or_else(|| corrupt(format!("header ends before `{name}`")))?;
+        line.strip_prefix(name)
+            .and_then(|r| r.strip_prefix(' '))
+            .map(str::to_string)
+            .ok_or_else(|| corrupt(format!("expected `{name} ...`, found `{line}`")))
+    };
+    let int = |name: &str, v: &str| -> Result<usize, Error> {
+        v.parse()
+            .map_err(|_| corrupt(format!("`{name}` is not an integer: `{v}`")))
+    };
+    let shard = Shard::parse(&field("shard")?).map_err(|e| corrupt(e.to_string()))?;
+    let fp = field("fingerprint")?;
+    let fingerprint =
+        u64::from_str_radix(&fp, 16).map_err(|_| corrupt(format!("fingerprint `{fp}`")))?;
+    let m = field("missions")?;
+    let (range, total) = m
+        .split_once(" of ")
+        .and_then(|(r, t)| {
+            let (a, b) = r.split_once("..")?;
+            Some((
+                a.parse::<usize>().ok()?..b.parse::<usize>().ok()?,
+                t.parse::<usize>().ok()?,
+            ))
+        })
+        .ok_or_else(|| corrupt(format!("missions `{m}`")))?;
+    if shard.range(total) != range {
+        return Err(corrupt(format!(
+            "missions {range:?} are not shard {shard}'s block of {total}"
+        )));
+    }
+    let v = field("input_dim")?;
+    let input_dim = int("input_dim", &v)?;
+    let v = field("target_dim")?;
+    let target_dim = int("target_dim", &v)?;
+    let v = field("rows")?;
+    let rows = int("rows", &v)?;
+    let mut counts = DataRound::default();
+    for (name, slot) in [
+        ("samples", &mut counts.samples),
+        ("labelled", &mut counts.labelled),
+        ("teacher_failures", &mut counts.teacher_failures),
+        ("loop_failures", &mut counts.loop_failures),
+    ] {
+        let v = field(name)?;
+        *slot = int(name, &v)?;
+    }
+    let ff = field("first_failure")?;
+    counts.first_failure = match ff.as_str() {
+        "-" => None,
+        s => Some(unescape_line(
+            s.strip_prefix('+')
+                .ok_or_else(|| corrupt(format!("first_failure `{s}`")))?,
+        )),
+    };
+    let cs = field("data_checksum")?;
+    let checksum =
+        u64::from_str_radix(&cs, 16).map_err(|_| corrupt(format!("data_checksum `{cs}`")))?;
+    let width = input_dim
+        .checked_add(target_dim)
+        .and_then(|w| w.checked_mul(rows))
+        .and_then(|v| v.checked_mul(8))
+        .ok_or_else(|| corrupt("rows x widths overflow".into()))?;
+    let body = &bytes[head_end..];
+    if body.len() != width {
+        return Err(corrupt(format!(
+            "{} data bytes, the header says {rows} rows of {} values ({width} bytes): truncated or edited",
+            body.len(),
+            input_dim + target_dim
+        )));
+    }
+    let values: Vec<f64> = body
+        .chunks_exact(8)
+        .map(|c| f64::from_le_bytes(c.try_into().unwrap_or([0; 8])))
+        .collect();
+    let (inputs, targets) = values.split_at(rows * input_dim);
+    if Fingerprint::new().f64s(inputs).f64s(targets).finish() != checksum {
+        return Err(corrupt(
+            "data checksum does not match: edited or damaged".into(),
+        ));
+    }
+    let data = Dataset::new(inputs.to_vec(), targets.to_vec(), input_dim, target_dim)?;
+    Ok(DatasetShard {
+        shard,
+        fingerprint,
+        missions: range,
+        total_missions: total,
+        data,
+        counts,
+    })
+}
+
+/// Reads every complete shard file in `dir` whose name starts with `prefix` and ends in
+/// `.bin` (temporaries of killed shards are ignored), checks that they are the shards 1..N
+/// of one job (one fingerprint, one count, each index once: [`check_complete_in`]) and
+/// concatenates them in shard order: the data set and counts one process makes of all the
+/// missions. Returns them with the shard count.
+///
+/// # Errors
+/// [`Error::Shard`] for missing, duplicate or mismatched shards (named by index), corrupt
+/// files, or a folder that cannot be read; [`Error::Size`] for shards of different widths.
+pub fn merge_dataset_shards(
+    dir: &std::path::Path,
+    prefix: &str,
+) -> Result<(Dataset, DataRound, usize), Error> {
+    let entries = std::fs::read_dir(dir).map_err(|e| {
+        Error::Shard(ShardError::Io {
+            path: dir.display().to_string(),
+            message: e.to_string(),
+        })
+    })?;
+    let mut paths: Vec<std::path::PathBuf> = entries
+        .flatten()
+        .map(|e| e.path())
+        .filter(|p| {
+            p.file_name()
+                .map(|n| n.to_string_lossy())
+                .is_some_and(|n| n.starts_with(prefix) && n.ends_with(".bin"))
+        })
+        .collect();
+    paths.sort();
+    let mut shards = Vec::with_capacity(paths.len());
+    for p in &paths {
+        shards.push(read_dataset_shard(p)?);
+    }
+    let found: Vec<(Shard, u64)> = shards.iter().map(|s| (s.shard, s.fingerprint)).collect();
+    let names: Vec<String> = paths.iter().map(|p| p.display().to_string()).collect();
+    let n = check_complete_in(
+        &found,
+        &names,
+        &format!("{} (files {prefix}*.bin)", dir.display()),
+    )?;
+    shards.sort_by_key(|s| s.shard);
+    let (input_dim, target_dim) = (shards[0].data.input_dim, shards[0].data.target_dim);
+    let total = shards[0].total_missions;
+    let mut counts = DataRound::default();
+    let mut inputs = Vec::new();
+    let mut targets = Vec::new();
+    for s in shards {
+        if s.data.input_dim != input_dim || s.data.target_dim != target_dim {
+            return Err(Error::Size {
+                what: "shard data widths (inputs + targets)",
+                expected: input_dim + target_dim,
+                got: s.data.input_dim + s.data.target_dim,
+            });
+        }
+        if s.total_missions != total {
+            return Err(Error::Shard(ShardError::Mismatch {
+                index: s.shard.index(),
+                count: s.shard.count(),
+                what: "mission count",
+                expected: total.to_string(),
+                found: s.total_missions.to_string(),
+            }));
+        }
+        inputs.extend(s.data.inputs);
+        targets.extend(s.data.targets);
+        counts.add(s.counts);
+    }
+    Ok((
+        Dataset {
+            inputs,
+            targets,
+            input_dim,
+            target_dim,
+        },
+        counts,
+        n,
+    ))
 }
