@@ -12,6 +12,7 @@ use crate::PaperError;
 use control_core::rng::SplitMix64;
 use dual_loop::ThrusterActuator;
 use dual_loop::faults::InjectFailures;
+use dual_loop::shard::{AtomicFile, Fingerprint, Shard, check_complete_in};
 use dual_loop::vehicle::{SolvedLast, simulate_mission_keeping_trace};
 use dual_loop::{
     DualLoopDesign, DualLoopSettings, GaussianDisturbance, Helix, MissionResult, Outer, PathMission,
@@ -23,6 +24,7 @@ use rov_alloc::{PseudoInverse, Saturation, ThrusterLayout};
 use rov_model::{EarthCurrent, OceanCurrent, Rov5Dof, Rov5DofParams};
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
 
 /// How many missions, how long, from which seed, on how many threads.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -155,93 +157,27 @@ impl CampaignReport {
     /// # Errors
     /// [`PaperError::Io`] if the writer fails (it writes to memory).
     pub fn csv(&self) -> Result<String, PaperError> {
-        let mut w = csv::WriterBuilder::new()
-            .quote_style(csv::QuoteStyle::Necessary)
-            .from_writer(Vec::new());
+        let mut w = csv_writer(Vec::new());
         let io = |e: csv::Error| PaperError::Io(format!("campaign.csv: {e}"));
-        w.write_record([
-            "index",
-            "implausible",
-            "outer",
-            "disabled_thruster",
-            "model_mismatch",
-            "current_speed",
-            "noise_sigma",
-            "failure_rate",
-            "start_offset",
-            "outcome",
-            "detail",
-            "avg_error",
-            "max_error",
-            "final_error",
-            "samples_kept",
-        ])
-        .map_err(io)?;
+        w.write_record(CSV_HEADER).map_err(io)?;
         for (d, o) in &self.missions {
-            let (outcome, detail, avg, max, fin, kept) = match o {
-                MissionOutcome::Rejected { stage, reason, .. } => (
-                    "rejected",
-                    format!("{stage}: {reason}"),
-                    f64::NAN,
-                    f64::NAN,
-                    f64::NAN,
-                    0,
-                ),
-                MissionOutcome::Completed {
-                    avg_error,
-                    max_error,
-                    final_error,
-                    samples_kept,
-                    failures,
-                    ..
-                } => (
-                    "completed",
-                    format!("{} controller failures", failures.values().sum::<usize>()),
-                    *avg_error,
-                    *max_error,
-                    *final_error,
-                    *samples_kept,
-                ),
-                MissionOutcome::Stopped {
-                    kind, samples_kept, ..
-                } => (
-                    "stopped",
-                    kind.clone(),
-                    f64::NAN,
-                    f64::NAN,
-                    f64::NAN,
-                    *samples_kept,
-                ),
-                MissionOutcome::Panicked { message } => {
-                    ("panicked", message.clone(), f64::NAN, f64::NAN, f64::NAN, 0)
-                }
-            };
-            w.write_record([
-                d.index.to_string(),
-                d.implausible.unwrap_or("").to_string(),
-                d.outer.to_string(),
-                d.disabled_thruster
-                    .map(|i| i.to_string())
-                    .unwrap_or_default(),
-                d.model_mismatch.to_string(),
-                format!("{:.4}", d.current_speed),
-                format!("{:.2}", d.noise_sigma),
-                format!("{:.4}", d.failure_rate),
-                format!("{:.4}", d.start_offset),
-                outcome.to_string(),
-                detail,
-                format!("{avg:.6}"),
-                format!("{max:.6}"),
-                format!("{fin:.6}"),
-                kept.to_string(),
-            ])
-            .map_err(io)?;
+            w.write_record(csv_record(d, o)).map_err(io)?;
         }
         let bytes = w
             .into_inner()
             .map_err(|e| PaperError::Io(format!("campaign.csv: {e}")))?;
         String::from_utf8(bytes).map_err(|e| PaperError::Io(format!("campaign.csv: {e}")))
     }
+
+    /// The figures of [`CampaignReport::markdown`] as a mergeable summary.
+    pub fn summary(&self) -> CampaignSummary {
+        let mut s = CampaignSummary::new(self.settings);
+        for (d, o) in &self.missions {
+            s.add(d, o);
+        }
+        s
+    }
+
     /// Missions rejected, by stage and reason.
     pub fn rejected_by_reason(&self) -> BTreeMap<String, usize> {
         let mut m = BTreeMap::new();
@@ -346,27 +282,297 @@ impl CampaignReport {
             .max_by(|a, b| a.1.total_cmp(&b.1))
     }
 
-    /// The figures as a markdown section.
+    /// The figures as a markdown section ([`CampaignSummary::markdown`]).
+    pub fn markdown(&self) -> String {
+        self.summary().markdown()
+    }
+}
+
+/// `campaign.csv`'s header (15 fields).
+const CSV_HEADER: [&str; 15] = [
+    "index",
+    "implausible",
+    "outer",
+    "disabled_thruster",
+    "model_mismatch",
+    "current_speed",
+    "noise_sigma",
+    "failure_rate",
+    "start_offset",
+    "outcome",
+    "detail",
+    "avg_error",
+    "max_error",
+    "final_error",
+    "samples_kept",
+];
+
+/// A CSV writer that quotes a field only where it must (a comma, a quote, a line break).
+fn csv_writer<W: std::io::Write>(w: W) -> csv::Writer<W> {
+    csv::WriterBuilder::new()
+        .quote_style(csv::QuoteStyle::Necessary)
+        .from_writer(w)
+}
+
+/// One mission's row of `campaign.csv`.
+fn csv_record(d: &MissionDraw, o: &MissionOutcome) -> [String; 15] {
+    let (outcome, detail, avg, max, fin, kept) = match o {
+        MissionOutcome::Rejected { stage, reason, .. } => (
+            "rejected",
+            format!("{stage}: {reason}"),
+            f64::NAN,
+            f64::NAN,
+            f64::NAN,
+            0,
+        ),
+        MissionOutcome::Completed {
+            avg_error,
+            max_error,
+            final_error,
+            samples_kept,
+            failures,
+            ..
+        } => (
+            "completed",
+            format!("{} controller failures", failures.values().sum::<usize>()),
+            *avg_error,
+            *max_error,
+            *final_error,
+            *samples_kept,
+        ),
+        MissionOutcome::Stopped {
+            kind, samples_kept, ..
+        } => (
+            "stopped",
+            kind.clone(),
+            f64::NAN,
+            f64::NAN,
+            f64::NAN,
+            *samples_kept,
+        ),
+        MissionOutcome::Panicked { message } => {
+            ("panicked", message.clone(), f64::NAN, f64::NAN, f64::NAN, 0)
+        }
+    };
+    [
+        d.index.to_string(),
+        d.implausible.unwrap_or("").to_string(),
+        d.outer.to_string(),
+        d.disabled_thruster
+            .map(|i| i.to_string())
+            .unwrap_or_default(),
+        d.model_mismatch.to_string(),
+        format!("{:.4}", d.current_speed),
+        format!("{:.2}", d.noise_sigma),
+        format!("{:.4}", d.failure_rate),
+        format!("{:.4}", d.start_offset),
+        outcome.to_string(),
+        detail,
+        format!("{avg:.6}"),
+        format!("{max:.6}"),
+        format!("{fin:.6}"),
+        kept.to_string(),
+    ]
+}
+
+/// The completed mission with the largest final error (the last of equal ones in index
+/// order, as `Iterator::max_by` picks).
+#[derive(Debug, Clone, PartialEq)]
+pub struct WorstMission {
+    /// Its draw.
+    pub draw: MissionDraw,
+    /// Its final position error, m.
+    pub final_error: f64,
+    /// Its largest position error, m.
+    pub max_error: f64,
+}
+
+/// Everything the campaign's markdown report needs, accumulated mission by mission and
+/// mergeable: the summary of shards 1..N merged in order is the summary of the whole
+/// campaign, exactly (counts add, the final errors behind the percentiles are kept at full
+/// precision, the worst mission is the last maximum in index order).
+#[derive(Debug, Clone, PartialEq)]
+pub struct CampaignSummary {
+    /// The campaign's settings (`threads` is not part of the figures).
+    pub settings: CampaignSettings,
+    /// Missions summarised.
+    pub missions: usize,
+    /// Missions that completed.
+    pub completed: usize,
+    /// Missions rejected with a typed error.
+    pub rejected: usize,
+    /// Missions stopped (partial trace kept).
+    pub stopped: usize,
+    /// Missions that panicked (a defect).
+    pub panics: usize,
+    /// Indices of the implausible draws that were not rejected (must be empty).
+    pub implausible_accepted: Vec<usize>,
+    /// Rejections by stage and reason.
+    pub rejected_by_reason: BTreeMap<String, usize>,
+    /// Stops by kind.
+    pub stopped_by_kind: BTreeMap<String, usize>,
+    /// Controller failures inside accepted runs, by kind.
+    pub failures_by_kind: BTreeMap<String, usize>,
+    /// Samples recorded in the kept traces (completed and stopped runs).
+    pub samples_kept: usize,
+    /// Final errors of the completed missions, LMPC outer loop then DNN, in index order.
+    pub final_errors: [Vec<f64>; 2],
+    /// (lost, completed) for plant = model in still water, plant = model in a current,
+    /// plant differing from the model.
+    pub lost: [(usize, usize); 3],
+    /// The completed mission with the largest final error.
+    pub worst: Option<WorstMission>,
+}
+
+const OUTERS: [&str; 2] = ["LMPC", "DNN"];
+
+impl CampaignSummary {
+    /// An empty summary.
+    pub fn new(settings: CampaignSettings) -> Self {
+        Self {
+            settings,
+            missions: 0,
+            completed: 0,
+            rejected: 0,
+            stopped: 0,
+            panics: 0,
+            implausible_accepted: Vec::new(),
+            rejected_by_reason: BTreeMap::new(),
+            stopped_by_kind: BTreeMap::new(),
+            failures_by_kind: BTreeMap::new(),
+            samples_kept: 0,
+            final_errors: [Vec::new(), Vec::new()],
+            lost: [(0, 0); 3],
+            worst: None,
+        }
+    }
+
+    /// Adds one mission (in index order).
+    pub fn add(&mut self, d: &MissionDraw, o: &MissionOutcome) {
+        self.missions += 1;
+        if d.implausible.is_some() && !matches!(o, MissionOutcome::Rejected { .. }) {
+            self.implausible_accepted.push(d.index);
+        }
+        let mut failures = |f: &BTreeMap<String, usize>| {
+            for (k, n) in f {
+                *self.failures_by_kind.entry(k.clone()).or_insert(0) += n;
+            }
+        };
+        match o {
+            MissionOutcome::Rejected { stage, reason, .. } => {
+                self.rejected += 1;
+                *self
+                    .rejected_by_reason
+                    .entry(format!("{stage}: {reason}"))
+                    .or_insert(0) += 1;
+            }
+            MissionOutcome::Stopped {
+                kind,
+                samples_kept,
+                failures: f,
+                ..
+            } => {
+                failures(f);
+                self.stopped += 1;
+                self.samples_kept += samples_kept;
+                *self.stopped_by_kind.entry(kind.clone()).or_insert(0) += 1;
+            }
+            MissionOutcome::Completed {
+                final_error,
+                max_error,
+                samples_kept,
+                failures: f,
+                ..
+            } => {
+                failures(f);
+                self.completed += 1;
+                self.samples_kept += samples_kept;
+                if let Some(i) = OUTERS.iter().position(|o| *o == d.outer) {
+                    self.final_errors[i].push(*final_error);
+                }
+                let class = if d.model_mismatch {
+                    2
+                } else if d.current_speed > 0.0 {
+                    1
+                } else {
+                    0
+                };
+                self.lost[class].1 += 1;
+                if *final_error > LOST {
+                    self.lost[class].0 += 1;
+                }
+                if self
+                    .worst
+                    .as_ref()
+                    .is_none_or(|w| final_error.total_cmp(&w.final_error).is_ge())
+                {
+                    self.worst = Some(WorstMission {
+                        draw: d.clone(),
+                        final_error: *final_error,
+                        max_error: *max_error,
+                    });
+                }
+            }
+            MissionOutcome::Panicked { .. } => self.panics += 1,
+        }
+    }
+
+    /// Appends the summary of the missions that follow this one's (the next shard).
+    pub fn merge(&mut self, other: CampaignSummary) {
+        self.missions += other.missions;
+        self.completed += other.completed;
+        self.rejected += other.rejected;
+        self.stopped += other.stopped;
+        self.panics += other.panics;
+        self.implausible_accepted.extend(other.implausible_accepted);
+        for (mine, theirs) in [
+            (&mut self.rejected_by_reason, other.rejected_by_reason),
+            (&mut self.stopped_by_kind, other.stopped_by_kind),
+            (&mut self.failures_by_kind, other.failures_by_kind),
+        ] {
+            for (k, n) in theirs {
+                *mine.entry(k).or_insert(0) += n;
+            }
+        }
+        self.samples_kept += other.samples_kept;
+        for (mine, theirs) in self.final_errors.iter_mut().zip(other.final_errors) {
+            mine.extend(theirs);
+        }
+        for (mine, theirs) in self.lost.iter_mut().zip(other.lost) {
+            mine.0 += theirs.0;
+            mine.1 += theirs.1;
+        }
+        if let Some(w) = other.worst
+            && self
+                .worst
+                .as_ref()
+                .is_none_or(|m| w.final_error.total_cmp(&m.final_error).is_ge())
+        {
+            self.worst = Some(w);
+        }
+    }
+
+    /// The figures as a markdown section (docs/robustness.md).
     pub fn markdown(&self) -> String {
         let s = &self.settings;
         let mut md = String::new();
         let _ = writeln!(
             md,
             "Campaign: {} missions of {} samples (seed {}), {:.0} % drawn with one implausible input.\n",
-            self.missions.len(),
+            self.missions,
             s.samples,
             s.seed,
             100.0 * s.implausible_fraction
         );
         let _ = writeln!(md, "| outcome | missions |\n|---|---|");
-        let _ = writeln!(md, "| completed | {} |", self.completed());
-        let _ = writeln!(md, "| rejected with a typed error | {} |", self.rejected());
-        let _ = writeln!(md, "| stopped (partial trace kept) | {} |", self.stopped());
-        let _ = writeln!(md, "| panicked | {} |", self.panics());
+        let _ = writeln!(md, "| completed | {} |", self.completed);
+        let _ = writeln!(md, "| rejected with a typed error | {} |", self.rejected);
+        let _ = writeln!(md, "| stopped (partial trace kept) | {} |", self.stopped);
+        let _ = writeln!(md, "| panicked | {} |", self.panics);
         let _ = writeln!(
             md,
             "| implausible input accepted | {} |\n",
-            self.implausible_accepted().len()
+            self.implausible_accepted.len()
         );
         let table = |md: &mut String, title: &str, m: &BTreeMap<String, usize>| {
             let _ = writeln!(md, "| {title} | count |\n|---|---|");
@@ -378,30 +584,26 @@ impl CampaignReport {
             }
             md.push('\n');
         };
-        table(&mut md, "rejected: reason", &self.rejected_by_reason());
-        table(&mut md, "stopped: kind", &self.stopped_by_kind());
+        table(&mut md, "rejected: reason", &self.rejected_by_reason);
+        table(&mut md, "stopped: kind", &self.stopped_by_kind);
         table(
             &mut md,
             "controller failures inside runs (command held)",
-            &self.failures_by_kind(),
+            &self.failures_by_kind,
         );
-        let kept: usize = self
-            .missions
-            .iter()
-            .map(|(_, o)| match o {
-                MissionOutcome::Stopped { samples_kept, .. }
-                | MissionOutcome::Completed { samples_kept, .. } => *samples_kept,
-                _ => 0,
-            })
-            .sum();
-        let _ = writeln!(md, "Samples recorded in the kept traces: {kept}.\n");
+        let _ = writeln!(
+            md,
+            "Samples recorded in the kept traces: {}.\n",
+            self.samples_kept
+        );
         let _ = writeln!(
             md,
             "| outer loop | completed | median final error (m) | 95th percentile (m) | worst (m) | lost (final error > {LOST} m) |\n|---|---|---|---|---|---|"
         );
-        for outer in ["LMPC", "DNN"] {
-            let v = self.final_errors(outer);
-            if let (Some(w), false) = (v.last(), v.is_empty()) {
+        for (outer, errors) in OUTERS.iter().zip(&self.final_errors) {
+            let mut v = errors.clone();
+            v.sort_by(f64::total_cmp);
+            if let Some(w) = v.last() {
                 let q = |p: f64| v[((p * (v.len() - 1) as f64).round() as usize).min(v.len() - 1)];
                 let _ = writeln!(
                     md,
@@ -414,27 +616,20 @@ impl CampaignReport {
             }
         }
         md.push('\n');
-        let lost = |f: &dyn Fn(&MissionDraw) -> bool| {
-            let all: Vec<f64> = self
-                .missions
-                .iter()
-                .filter(|(d, _)| f(d))
-                .filter_map(|(_, o)| match o {
-                    MissionOutcome::Completed { final_error, .. } => Some(*final_error),
-                    _ => None,
-                })
-                .collect();
-            let n = all.iter().filter(|e| **e > LOST).count();
-            format!("{n} of {}", all.len())
-        };
+        let lost = |(n, of): (usize, usize)| format!("{n} of {of}");
         let _ = writeln!(
             md,
             "Lost (final error > {LOST} m) among completed missions: plant = model, still water {}; plant = model, current {}; plant differs from the model {}.\n",
-            lost(&|d| !d.model_mismatch && d.current_speed == 0.0),
-            lost(&|d| !d.model_mismatch && d.current_speed > 0.0),
-            lost(&|d| d.model_mismatch),
+            lost(self.lost[0]),
+            lost(self.lost[1]),
+            lost(self.lost[2]),
         );
-        if let Some((d, fin, max)) = self.worst_completed() {
+        if let Some(WorstMission {
+            draw: d,
+            final_error: fin,
+            max_error: max,
+        }) = &self.worst
+        {
             let _ = writeln!(
                 md,
                 "Worst completed mission (largest final error): #{} ({} outer loop, start {:.2} m off, current {:.2} m/s, noise {:.0} N, {:.0} % failed solves, disabled thruster {:?}, model mismatch {}): final error {fin:.3} m, maximum {max:.3} m.",
@@ -478,6 +673,454 @@ pub fn run_campaign(
             .collect()
     });
     Ok(CampaignReport { settings, missions })
+}
+
+/// The settings that make two campaigns differ, hashed: missions, samples, seed, the
+/// implausible fraction, the committed network and the crate version (not the thread
+/// count, which does not change a figure). Written in every shard file; a merge refuses
+/// shards whose fingerprints differ.
+pub fn campaign_fingerprint(settings: &CampaignSettings) -> u64 {
+    Fingerprint::new()
+        .str("rov-paper campaign")
+        .str(env!("CARGO_PKG_VERSION"))
+        .u64(settings.missions as u64)
+        .u64(settings.samples as u64)
+        .u64(settings.seed)
+        .f64s(&[settings.implausible_fraction])
+        .str(crate::dnn::COMMITTED_WEIGHTS)
+        .finish()
+}
+
+const SHARD_FORMAT: &str = "rov-paper campaign shard 1";
+
+/// A float written exactly (its bits in hex): the percentiles of a merge are those of one
+/// process only if the shards' final errors are.
+fn hex(v: f64) -> String {
+    format!("{:016x}", v.to_bits())
+}
+
+fn unhex(s: &str) -> Option<f64> {
+    u64::from_str_radix(s, 16).ok().map(f64::from_bits)
+}
+
+#[derive(serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+struct WorstFile {
+    index: usize,
+    implausible: Option<String>,
+    outer: String,
+    disabled_thruster: Option<usize>,
+    model_mismatch: bool,
+    current_speed: String,
+    noise_sigma: String,
+    failure_rate: String,
+    start_offset: String,
+    final_error: String,
+    max_error: String,
+}
+
+/// A shard's summary file (TOML): which shard of which campaign, its rows file's checksum,
+/// and its [`CampaignSummary`] with every float exact.
+#[derive(serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+struct SummaryFile {
+    format: String,
+    shard: String,
+    fingerprint: String,
+    missions_total: usize,
+    samples: usize,
+    seed: String,
+    implausible_fraction: String,
+    first_mission: usize,
+    end_mission: usize,
+    rows_file: String,
+    rows_checksum: String,
+    rows_bytes: u64,
+    missions: usize,
+    completed: usize,
+    rejected: usize,
+    stopped: usize,
+    panics: usize,
+    samples_kept: usize,
+    implausible_accepted: Vec<usize>,
+    lost: Vec<[usize; 2]>,
+    final_errors_lmpc: Vec<String>,
+    final_errors_dnn: Vec<String>,
+    rejected_by_reason: BTreeMap<String, usize>,
+    stopped_by_kind: BTreeMap<String, usize>,
+    failures_by_kind: BTreeMap<String, usize>,
+    worst: Option<WorstFile>,
+}
+
+/// A shard file read back: the shard, its fingerprint, its rows file (name, checksum,
+/// bytes) and its summary.
+struct ShardSummary {
+    shard: Shard,
+    fingerprint: u64,
+    rows_file: String,
+    rows_checksum: u64,
+    rows_bytes: u64,
+    summary: CampaignSummary,
+}
+
+impl SummaryFile {
+    fn new(shard: Shard, rows_file: String, rows: (u64, u64), s: &CampaignSummary) -> Self {
+        let range = shard.range(s.settings.missions);
+        Self {
+            format: SHARD_FORMAT.into(),
+            shard: shard.to_string(),
+            fingerprint: format!("{:016x}", campaign_fingerprint(&s.settings)),
+            missions_total: s.settings.missions,
+            samples: s.settings.samples,
+            seed: s.settings.seed.to_string(),
+            implausible_fraction: hex(s.settings.implausible_fraction),
+            first_mission: range.start,
+            end_mission: range.end,
+            rows_file,
+            rows_checksum: format!("{:016x}", rows.0),
+            rows_bytes: rows.1,
+            missions: s.missions,
+            completed: s.completed,
+            rejected: s.rejected,
+            stopped: s.stopped,
+            panics: s.panics,
+            samples_kept: s.samples_kept,
+            implausible_accepted: s.implausible_accepted.clone(),
+            lost: s.lost.iter().map(|&(a, b)| [a, b]).collect(),
+            final_errors_lmpc: s.final_errors[0].iter().map(|v| hex(*v)).collect(),
+            final_errors_dnn: s.final_errors[1].iter().map(|v| hex(*v)).collect(),
+            rejected_by_reason: s.rejected_by_reason.clone(),
+            stopped_by_kind: s.stopped_by_kind.clone(),
+            failures_by_kind: s.failures_by_kind.clone(),
+            worst: s.worst.as_ref().map(|w| WorstFile {
+                index: w.draw.index,
+                implausible: w.draw.implausible.map(str::to_string),
+                outer: w.draw.outer.to_string(),
+                disabled_thruster: w.draw.disabled_thruster,
+                model_mismatch: w.draw.model_mismatch,
+                current_speed: hex(w.draw.current_speed),
+                noise_sigma: hex(w.draw.noise_sigma),
+                failure_rate: hex(w.draw.failure_rate),
+                start_offset: hex(w.draw.start_offset),
+                final_error: hex(w.final_error),
+                max_error: hex(w.max_error),
+            }),
+        }
+    }
+
+    fn into_summary(self, file: &str) -> Result<ShardSummary, PaperError> {
+        let bad = |what: &str| {
+            PaperError::Io(format!(
+                "{file}: {what} (a damaged or edited shard file; remove it and run the shard again)"
+            ))
+        };
+        if self.format != SHARD_FORMAT {
+            return Err(bad(&format!(
+                "format `{}`, expected `{SHARD_FORMAT}`",
+                self.format
+            )));
+        }
+        let shard = Shard::parse(&self.shard).map_err(|e| bad(&e.to_string()))?;
+        let fingerprint =
+            u64::from_str_radix(&self.fingerprint, 16).map_err(|_| bad("fingerprint"))?;
+        let settings = CampaignSettings {
+            missions: self.missions_total,
+            samples: self.samples,
+            seed: self.seed.parse().map_err(|_| bad("seed"))?,
+            threads: CampaignSettings::default().threads,
+            implausible_fraction: unhex(&self.implausible_fraction)
+                .ok_or_else(|| bad("implausible_fraction"))?,
+        };
+        if campaign_fingerprint(&settings) != fingerprint {
+            return Err(bad("its settings do not hash to its fingerprint"));
+        }
+        let range = shard.range(settings.missions);
+        if (self.first_mission, self.end_mission) != (range.start, range.end)
+            || self.missions != range.len()
+        {
+            return Err(bad("its missions are not its shard's block"));
+        }
+        let floats = |v: &[String], what: &str| -> Result<Vec<f64>, PaperError> {
+            v.iter()
+                .map(|s| unhex(s).ok_or_else(|| bad(what)))
+                .collect()
+        };
+        let lost: [(usize, usize); 3] = match self.lost.as_slice() {
+            [a, b, c] => [(a[0], a[1]), (b[0], b[1]), (c[0], c[1])],
+            _ => return Err(bad("lost must have 3 entries")),
+        };
+        let worst = match self.worst {
+            None => None,
+            Some(w) => Some(WorstMission {
+                draw: MissionDraw {
+                    index: w.index,
+                    implausible: match w.implausible {
+                        None => None,
+                        Some(l) => Some(
+                            *IMPLAUSIBLE
+                                .iter()
+                                .find(|k| **k == l)
+                                .ok_or_else(|| bad("worst.implausible"))?,
+                        ),
+                    },
+                    outer: OUTERS
+                        .iter()
+                        .find(|o| **o == w.outer)
+                        .ok_or_else(|| bad("worst.outer"))?,
+                    disabled_thruster: w.disabled_thruster,
+                    model_mismatch: w.model_mismatch,
+                    current_speed: unhex(&w.current_speed).ok_or_else(|| bad("worst"))?,
+                    noise_sigma: unhex(&w.noise_sigma).ok_or_else(|| bad("worst"))?,
+                    failure_rate: unhex(&w.failure_rate).ok_or_else(|| bad("worst"))?,
+                    start_offset: unhex(&w.start_offset).ok_or_else(|| bad("worst"))?,
+                },
+                final_error: unhex(&w.final_error).ok_or_else(|| bad("worst"))?,
+                max_error: unhex(&w.max_error).ok_or_else(|| bad("worst"))?,
+            }),
+        };
+        Ok(ShardSummary {
+            shard,
+            fingerprint,
+            rows_checksum: u64::from_str_radix(&self.rows_checksum, 16)
+                .map_err(|_| bad("rows_checksum"))?,
+            rows_bytes: self.rows_bytes,
+            rows_file: self.rows_file,
+            summary: CampaignSummary {
+                settings,
+                missions: self.missions,
+                completed: self.completed,
+                rejected: self.rejected,
+                stopped: self.stopped,
+                panics: self.panics,
+                implausible_accepted: self.implausible_accepted,
+                rejected_by_reason: self.rejected_by_reason,
+                stopped_by_kind: self.stopped_by_kind,
+                failures_by_kind: self.failures_by_kind,
+                samples_kept: self.samples_kept,
+                final_errors: [
+                    floats(&self.final_errors_lmpc, "final_errors_lmpc")?,
+                    floats(&self.final_errors_dnn, "final_errors_dnn")?,
+                ],
+                lost,
+                worst,
+            },
+        })
+    }
+}
+
+fn read_shard_summary(path: &Path) -> Result<ShardSummary, PaperError> {
+    let file = path.display().to_string();
+    // A summary holds ~20 bytes per completed mission; 1 GiB is far above any shard.
+    let text = control_core::files::read_text_bounded(path, 1 << 30)
+        .map_err(|e| PaperError::Io(format!("{file}: {e}")))?;
+    let raw: SummaryFile = toml::from_str(&text)
+        .map_err(|e| PaperError::Io(format!("{file}: not a campaign shard summary: {e}")))?;
+    raw.into_summary(&file)
+}
+
+/// Checks a shard's rows file against the checksum and length its summary recorded, and
+/// returns its bytes.
+fn read_rows(dir: &Path, s: &ShardSummary) -> Result<Vec<u8>, PaperError> {
+    let path = dir.join(&s.rows_file);
+    let bytes =
+        std::fs::read(&path).map_err(|e| PaperError::Io(format!("{}: {e}", path.display())))?;
+    let sum = Fingerprint::new().bytes(&bytes).finish();
+    if bytes.len() as u64 != s.rows_bytes || sum != s.rows_checksum {
+        return Err(PaperError::Io(format!(
+            "{}: {} bytes with checksum {sum:016x}, its summary recorded {} bytes with {:016x} (damaged, or from another run of shard {}); remove both files and run the shard again",
+            path.display(),
+            bytes.len(),
+            s.rows_bytes,
+            s.rows_checksum,
+            s.shard
+        )));
+    }
+    Ok(bytes)
+}
+
+/// What [`run_campaign_shard`] did.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CampaignShard {
+    /// The shard.
+    pub shard: Shard,
+    /// Its missions' summary.
+    pub summary: CampaignSummary,
+    /// Whether a complete output of this shard was found and kept (nothing was run).
+    pub skipped: bool,
+    /// Its rows file (campaign.csv's header and the shard's rows).
+    pub rows: PathBuf,
+    /// Its summary file (written last: the shard's completion mark).
+    pub summary_file: PathBuf,
+}
+
+/// Missions run in parallel per block: a block's rows are written before the next starts,
+/// so a shard holds one block of outcomes, never its whole share.
+const BLOCK: usize = 128;
+
+/// Runs one shard of a campaign (missions [`Shard::range`] of `settings.missions`) and
+/// writes into `dir` its rows, `shard-K-of-N.csv` (`campaign.csv`'s header and rows,
+/// streamed block by block), then its summary `shard-K-of-N.summary.toml`, each atomically
+/// and the summary last: a shard killed half-way leaves no summary, so no merge takes it
+/// (its temporaries are removed by the next run). A shard whose complete output (summary
+/// and checksummed rows of the same campaign) is already in `dir` is not run again
+/// (`skipped`). `progress(done)` is called after each mission.
+///
+/// # Errors
+/// `dir` holds this shard of another campaign (its fingerprint differs); a file cannot be
+/// written; the network cannot be loaded or the thread pool built.
+pub fn run_campaign_shard(
+    settings: CampaignSettings,
+    shard: Shard,
+    dir: &Path,
+    progress: &(dyn Fn(usize) + Sync),
+) -> Result<CampaignShard, PaperError> {
+    let stem = shard.file_stem();
+    let rows = dir.join(format!("{stem}.csv"));
+    let summary_file = dir.join(format!("{stem}.summary.toml"));
+    let fingerprint = campaign_fingerprint(&settings);
+    if summary_file.exists() {
+        match read_shard_summary(&summary_file) {
+            Ok(s) if s.fingerprint != fingerprint => {
+                return Err(PaperError::Setup(format!(
+                    "{} is shard {} of another campaign (fingerprint {:016x}, this one {fingerprint:016x}): use another --out, or remove the folder's shards",
+                    summary_file.display(),
+                    s.shard,
+                    s.fingerprint
+                )));
+            }
+            // Complete and intact: kept.
+            Ok(s) if read_rows(dir, &s).is_ok() && s.shard == shard => {
+                return Ok(CampaignShard {
+                    shard,
+                    summary: s.summary,
+                    skipped: true,
+                    rows,
+                    summary_file,
+                });
+            }
+            // Damaged or incomplete: run again (the files are replaced atomically).
+            _ => {}
+        }
+    }
+    dual_loop::shard::remove_stale_temporaries(dir, &stem)?;
+    let dnn = crate::dnn::committed_network()?;
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(settings.threads.max(1))
+        .build()
+        .map_err(|e| PaperError::Setup(format!("thread pool: {e}")))?;
+    let io = |e: csv::Error| PaperError::Io(format!("{}: {e}", rows.display()));
+    let mut out = AtomicFile::create(&rows)?;
+    let mut w = csv_writer(Vec::new());
+    w.write_record(CSV_HEADER).map_err(io)?;
+    let mut summary = CampaignSummary::new(settings);
+    let done = std::sync::atomic::AtomicUsize::new(0);
+    let range = shard.range(settings.missions);
+    let mut start = range.start;
+    while start < range.end {
+        let end = (start + BLOCK * settings.threads.max(1)).min(range.end);
+        let block: Vec<(MissionDraw, MissionOutcome)> = pool.install(|| {
+            (start..end)
+                .into_par_iter()
+                .map(|i| {
+                    let r = run_mission(&settings, i, &dnn);
+                    progress(done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1);
+                    r
+                })
+                .collect()
+        });
+        for (d, o) in &block {
+            summary.add(d, o);
+            w.write_record(csv_record(d, o)).map_err(io)?;
+        }
+        w.flush()
+            .map_err(|e| PaperError::Io(format!("{}: {e}", rows.display())))?;
+        out.write(w.get_ref())?;
+        w = csv_writer(Vec::new());
+        start = end;
+    }
+    // A shard with no mission (more shards than missions) still writes its header.
+    w.flush()
+        .map_err(|e| PaperError::Io(format!("{}: {e}", rows.display())))?;
+    out.write(w.get_ref())?;
+    let checksum = out.commit()?;
+    let file = SummaryFile::new(shard, format!("{stem}.csv"), checksum, &summary);
+    let text = toml::to_string(&file)
+        .map_err(|e| PaperError::Io(format!("{}: {e}", summary_file.display())))?;
+    let mut f = AtomicFile::create(&summary_file)?;
+    f.write(text.as_bytes())?;
+    f.commit()?;
+    Ok(CampaignShard {
+        shard,
+        summary,
+        skipped: false,
+        rows,
+        summary_file,
+    })
+}
+
+/// Merges the shards in `dir` (every `shard-*.summary.toml` there; temporaries of killed
+/// shards are not looked at): checks that they are shards 1..N of one campaign, each once
+/// (missing and duplicate shards are named by index), and each rows file against its
+/// checksum; writes `csv_out` (atomically) and returns the merged summary with N. The
+/// file and the summary's markdown are byte for byte those of the campaign run in one
+/// process.
+///
+/// # Errors
+/// Missing, duplicate or foreign shards ([`PaperError::Dual`] with a shard error),
+/// damaged files, files that cannot be read or written.
+pub fn merge_campaign(dir: &Path, csv_out: &Path) -> Result<(CampaignSummary, usize), PaperError> {
+    let entries =
+        std::fs::read_dir(dir).map_err(|e| PaperError::Io(format!("{}: {e}", dir.display())))?;
+    let mut paths: Vec<PathBuf> = entries
+        .flatten()
+        .map(|e| e.path())
+        .filter(|p| {
+            p.file_name()
+                .map(|n| n.to_string_lossy())
+                .is_some_and(|n| n.starts_with("shard-") && n.ends_with(".summary.toml"))
+        })
+        .collect();
+    paths.sort();
+    let mut shards = Vec::with_capacity(paths.len());
+    for p in &paths {
+        shards.push(read_shard_summary(p)?);
+    }
+    let found: Vec<(Shard, u64)> = shards.iter().map(|s| (s.shard, s.fingerprint)).collect();
+    let names: Vec<String> = paths.iter().map(|p| p.display().to_string()).collect();
+    let n = check_complete_in(
+        &found,
+        &names,
+        &format!("{} (files shard-*.summary.toml)", dir.display()),
+    )
+    .map_err(dual_loop::Error::from)?;
+    shards.sort_by_key(|s| s.shard);
+    let header = {
+        let mut w = csv_writer(Vec::new());
+        w.write_record(CSV_HEADER)
+            .map_err(|e| PaperError::Io(format!("campaign.csv: {e}")))?;
+        w.into_inner()
+            .map_err(|e| PaperError::Io(format!("campaign.csv: {e}")))?
+    };
+    let mut out = AtomicFile::create(csv_out)?;
+    out.write(&header)?;
+    let mut merged: Option<CampaignSummary> = None;
+    for s in shards {
+        let bytes = read_rows(dir, &s)?;
+        let body = bytes.strip_prefix(header.as_slice()).ok_or_else(|| {
+            PaperError::Io(format!(
+                "{}: does not start with campaign.csv's header",
+                dir.join(&s.rows_file).display()
+            ))
+        })?;
+        out.write(body)?;
+        match &mut merged {
+            None => merged = Some(s.summary),
+            Some(m) => m.merge(s.summary),
+        }
+    }
+    out.commit()?;
+    let summary = merged.ok_or_else(|| PaperError::Io(format!("{}: no shard", dir.display())))?;
+    Ok((summary, n))
 }
 
 /// Draws and runs mission `index` of a campaign (replayable alone). A panic inside is

@@ -86,3 +86,9 @@ pub enum PaperError {
     #[error("output: {0}")]
     Io(String),
 }
+
+impl From<dual_loop::shard::ShardError> for PaperError {
+    fn from(e: dual_loop::shard::ShardError) -> Self {
+        PaperError::Dual(e.into())
+    }
+}

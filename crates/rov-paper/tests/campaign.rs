@@ -74,3 +74,97 @@ fn a_bounded_campaign_finds_no_panic_and_rejects_every_implausible_input() {
         assert_eq!(run_mission(&settings, i, &dnn), report.missions[i]);
     }
 }
+
+/// Issue #27: the shards of a campaign, written to files and merged, are the one-process
+/// campaign byte for byte (campaign.csv and the report), for 1, 3 and 8 shards; a shard
+/// whose output is complete is skipped on a re-run; a missing, damaged or foreign shard is
+/// refused by name. (The same with separate processes and a killed shard: .ci/shards.sh.)
+#[test]
+fn merged_shards_are_the_one_process_campaign() {
+    use dual_loop::shard::Shard;
+    use rov_paper::campaign::{merge_campaign, run_campaign_shard};
+    let settings = CampaignSettings {
+        missions: 30,
+        samples: 10,
+        seed: 11,
+        threads: 2,
+        implausible_fraction: 0.3,
+    };
+    let one = run_campaign(settings, &|_| {}).unwrap();
+    let (csv, md) = (one.csv().unwrap(), one.markdown());
+    let root = std::env::temp_dir().join(format!("rp-campaign-shards-{}", std::process::id()));
+    for n in [1usize, 3, 8] {
+        let dir = root.join(format!("n{n}"));
+        let _ = std::fs::remove_dir_all(&dir);
+        for k in (1..=n).rev() {
+            let s = run_campaign_shard(settings, Shard::new(k, n).unwrap(), &dir, &|_| {}).unwrap();
+            assert!(!s.skipped);
+            assert_eq!(
+                s.summary.missions,
+                Shard::new(k, n).unwrap().range(30).len()
+            );
+        }
+        let out = dir.join("campaign.csv");
+        let (summary, shards) = merge_campaign(&dir, &out).unwrap();
+        assert_eq!(shards, n);
+        assert_eq!(std::fs::read_to_string(&out).unwrap(), csv, "{n} shards");
+        assert_eq!(summary.markdown(), md, "{n} shards");
+        assert_eq!(summary, one.summary(), "{n} shards");
+    }
+    // Re-run of a complete shard: skipped, same summary.
+    let dir = root.join("n3");
+    let again = run_campaign_shard(settings, Shard::new(2, 3).unwrap(), &dir, &|_| {}).unwrap();
+    assert!(again.skipped);
+    // A shard killed half-way leaves a temporary and no summary: the merge names it.
+    let summary2 = dir.join("shard-0002-of-0003.summary.toml");
+    let kept = std::fs::read(&summary2).unwrap();
+    std::fs::remove_file(&summary2).unwrap();
+    std::fs::write(dir.join("shard-0002-of-0003.csv.tmp-4194304999"), b"index,").unwrap();
+    let e = merge_campaign(&dir, &dir.join("x.csv")).unwrap_err();
+    assert!(e.to_string().contains("missing shard 2 of 3"), "{e}");
+    // Its re-run completes it and clears the temporary.
+    let s = run_campaign_shard(settings, Shard::new(2, 3).unwrap(), &dir, &|_| {}).unwrap();
+    assert!(!s.skipped);
+    assert_eq!(std::fs::read(&summary2).unwrap(), kept);
+    assert!(!dir.join("shard-0002-of-0003.csv.tmp-4194304999").exists());
+    // A damaged rows file is refused by the merge (and re-run by the shard).
+    let rows = dir.join("shard-0003-of-0003.csv");
+    let good = std::fs::read(&rows).unwrap();
+    let mut bad = good.clone();
+    bad.truncate(good.len() - 10);
+    std::fs::write(&rows, &bad).unwrap();
+    let e = merge_campaign(&dir, &dir.join("x.csv")).unwrap_err();
+    assert!(e.to_string().contains("damaged"), "{e}");
+    let s = run_campaign_shard(settings, Shard::new(3, 3).unwrap(), &dir, &|_| {}).unwrap();
+    assert!(!s.skipped);
+    assert_eq!(std::fs::read(&rows).unwrap(), good);
+    // A shard of another campaign in the folder: the merge and the shard refuse it.
+    let other = CampaignSettings {
+        seed: 12,
+        ..settings
+    };
+    let odir = root.join("other");
+    run_campaign_shard(other, Shard::new(1, 3).unwrap(), &odir, &|_| {}).unwrap();
+    std::fs::copy(
+        odir.join("shard-0001-of-0003.summary.toml"),
+        dir.join("shard-0001-of-0003.summary.toml"),
+    )
+    .unwrap();
+    let e = merge_campaign(&dir, &dir.join("x.csv")).unwrap_err();
+    assert!(e.to_string().contains("not from one job"), "{e}");
+    let e = run_campaign_shard(settings, Shard::new(1, 3).unwrap(), &dir, &|_| {}).unwrap_err();
+    assert!(e.to_string().contains("another campaign"), "{e}");
+    // A copy of a shard's summary under another name: a duplicate, named.
+    let dir8 = root.join("n8");
+    std::fs::copy(
+        dir8.join("shard-0005-of-0008.summary.toml"),
+        dir8.join("shard-0005-of-0008 (copy).summary.toml"),
+    )
+    .unwrap();
+    let e = merge_campaign(&dir8, &dir8.join("x.csv")).unwrap_err();
+    assert!(
+        e.to_string().contains("shard 5 of 8 is present 2 times"),
+        "{e}"
+    );
+    std::fs::remove_dir_all(&root).unwrap();
+}
