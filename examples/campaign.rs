@@ -69,10 +69,30 @@ fn parse_shard(s: &str) -> Result<Shard, String> {
     Shard::parse(s).map_err(|e| e.to_string())
 }
 
-fn main() -> Result<(), Box<dyn std::error::Error>> {
-    let cli = Cli::parse();
+fn main() -> std::process::ExitCode {
+    // The error's message, not its Debug form (a merge's "missing shard 2 of 4" is read by
+    // people and by scripts).
+    match run(Cli::parse()) {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("Error: {e}");
+            std::process::ExitCode::FAILURE
+        }
+    }
+}
+
+fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
     if let Some(Command::Merge { dir }) = &cli.command {
         let dir = dir.join("campaign");
+        // Nothing is written (no STATUS, no lock) where there is no shard folder to merge.
+        if !dir.join("shards").is_dir() {
+            return Err(format!(
+                "{}: no shard folder (run the shards with --shard K/N --out {} first)",
+                dir.join("shards").display(),
+                dir.parent().unwrap_or(&dir).display()
+            )
+            .into());
+        }
         return cli::run_marked(&dir.clone(), "campaign", || merge(&dir));
     }
     let shard = match cli.shard {
