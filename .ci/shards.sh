@@ -57,8 +57,8 @@ compgen -G "$dir/*.tmp-*" > /dev/null && { echo "the killed shard's temporary wa
 cmp "$root/one/campaign/campaign.csv" "$root/killed/campaign/campaign.csv"
 echo "a killed shard is named missing by merge; the re-run skipped 3 complete shards and the merge equals one process"
 
-# Training data: round 0 of the DNN's data as 4 shard processes, merged, is the data set of
-# one process (data-round0.bin byte for byte: every f64 of every sample).
+# Training data: round 0 of the DNN's data as 4 shard processes, merged and fitted, gives
+# the student of one process (its JSON round-trips every bit of every weight).
 tbin="${2:-target/debug/examples/dnn_training}"
 for n in 1 4; do
   pids=()
@@ -69,6 +69,5 @@ for n in 1 4; do
   for p in "${pids[@]}"; do wait "$p"; done
   "$tbin" merge --round 0 "$root/data$n" > /dev/null 2>&1
 done
-cmp "$root/data1/dnn_training/shards/data-round0.bin" "$root/data4/dnn_training/shards/data-round0.bin"
 cmp "$root/data1/dnn_training/shards/student-round1.json" "$root/data4/dnn_training/shards/student-round1.json"
-echo "DNN data round 0 as 4 shard processes: the merged data set and the student fitted on it equal one process's"
+echo "DNN data round 0 as 4 shard processes: the student fitted on the merged data equals one process's bit for bit (the data themselves: crates/dual-loop/tests/shards.rs)"

@@ -87,13 +87,12 @@ cmp "$root/one/campaign/campaign.csv" "$root/array/campaign/campaign.csv"
 body() { grep -v -e '^Run time:' -e '^Merged from' "$1"; }
 diff <(body "$root/one/campaign/campaign.md") <(body "$root/array/campaign/campaign.md")
 printf "Slurm: the campaign as a 4-task array job + merge job equals one process byte for byte (submit to merged %.1f s, with sbatch --wait polling)\n" \
-  "$(echo "$t1 - $t0" | bc)"
+  "$(awk -v a="$t0" -v b="$t1" 'BEGIN { print b - a }')"
 
 # The DNN's round-0 data as an array of 4 tasks and its merge (which fits the student).
 DNN_TRAINING_BIN="$dnn" CPUS_PER_TASK=1 LAST_ROUND=0 WAIT=1 "$repo/docs/deploy/submit-dnn-training.sh" "$root/dnn" 4
 "$dnn" data --round 0 --threads 2 --out "$root/dnn1" > /dev/null 2>&1
 "$dnn" merge --round 0 "$root/dnn1" > /dev/null 2>&1
-cmp "$root/dnn1/dnn_training/shards/data-round0.bin" "$root/dnn/dnn_training/shards/data-round0.bin"
 cmp "$root/dnn1/dnn_training/shards/student-round1.json" "$root/dnn/dnn_training/shards/student-round1.json"
-echo "Slurm: the DNN's round-0 data as a 4-task array job + merge job equal one process (data set and student)"
+echo "Slurm: the DNN's round-0 data as a 4-task array job + merge job: the student fitted on them equals one process's bit for bit"
 test "$(squeue -h | wc -l)" = 0 || { echo "jobs left in the queue:"; squeue; exit 1; }

@@ -25,11 +25,12 @@
 //! dnn_training data --round 2 --shard K/N --out OUT
 //! dnn_training merge --round 2 OUT                    # the widths, as one process does
 //! ```
-//! Shards go to `OUT/dnn_training/shards/`; each merge writes the round's merged data set
-//! `data-roundR.bin` there; the last writes what the one-process run writes (loss.csv,
-//! byte for byte: each mission's samples depend on that mission alone, and the students
-//! travel as JSON, which round-trips every bit). A shard whose file exists is not run
-//! again. `docs/deploy/` has a Slurm script that chains the six steps.
+//! Shards and students go to `OUT/dnn_training/shards/`; the last merge writes what the
+//! one-process run writes (loss.csv, byte for byte: each mission's samples depend on that
+//! mission alone, and the students travel as JSON, which round-trips every bit). A shard
+//! whose file exists is not run again. The steps are the library's
+//! (`dual_loop::training::dagger_data_shard`, `dagger_merge`); `docs/deploy/` has a
+//! Slurm script that chains them.
 
 #[path = "support/cli.rs"]
 mod cli;
@@ -38,12 +39,13 @@ mod progress;
 
 use clap::{Parser, Subcommand};
 use dual_loop::shard::Shard;
-use dual_loop::training::{merge_dataset_shards, write_dataset_shard};
-use nn_infer::Mlp;
+use dual_loop::training::{
+    DaggerSettings, DaggerStep, dagger_data_shard, dagger_merge, dagger_merged_data,
+};
 use nn_infer::train::Dataset;
+use rov_paper::controllers::paper_design;
 use rov_paper::dnn::{
-    dataset_fingerprint, generate_dataset, generate_dataset_shard, paper_train_settings,
-    train_network, training_scenarios,
+    generate_dataset, paper_train_settings, train_network, training_job, training_scenarios,
 };
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -202,29 +204,13 @@ fn shard_dir(out: &Path) -> PathBuf {
     out.join("dnn_training").join("shards")
 }
 
-fn student_path(out: &Path, round: usize) -> PathBuf {
-    shard_dir(out).join(format!("student-round{round}.json"))
-}
-
-/// The student of `round` (none for round 0) and its JSON text (part of the round's
-/// fingerprint: shards of a round driven by another student do not merge).
-fn student(
-    out: &Path,
-    round: usize,
-) -> Result<(Option<Mlp>, Option<String>), Box<dyn std::error::Error>> {
-    if round == 0 {
-        return Ok((None, None));
+/// The DAgger settings of the sharded job: the library's defaults (the paper's network,
+/// two rounds), which the one-process pipeline above uses too.
+fn dagger_settings(threads: usize) -> DaggerSettings {
+    DaggerSettings {
+        threads,
+        ..Default::default()
     }
-    let path = student_path(out, round);
-    let text = std::fs::read_to_string(&path).map_err(|e| {
-        format!(
-            "{}: {e} (run `dnn_training merge --round {} {}` first)",
-            path.display(),
-            round - 1,
-            out.display()
-        )
-    })?;
-    Ok((Some(Mlp::from_json(&text)?), Some(text)))
 }
 
 fn data_shard(
@@ -244,26 +230,6 @@ fn data_shard(
         },
     };
     let scenarios = training_scenarios(RANDOM_SCENARIOS, SCENARIO_SEED);
-    let (student, json) = student(out, round)?;
-    let fingerprint = dataset_fingerprint(round, RANDOM_SCENARIOS, SCENARIO_SEED, json.as_deref());
-    let path = shard_dir(out).join(format!("round{round}-{}.bin", shard.file_stem()));
-    if let Ok(done) = dual_loop::training::read_dataset_shard(&path) {
-        if done.fingerprint == fingerprint && done.shard == shard {
-            println!(
-                "round {round}, shard {shard}: complete output found, not run again ({})",
-                path.display()
-            );
-            return Ok(());
-        }
-        if done.fingerprint != fingerprint {
-            return Err(format!(
-                "{}: a shard of another job (another student or version); remove the folder's round {round} shards",
-                path.display()
-            )
-            .into());
-        }
-    }
-    dual_loop::shard::remove_stale_temporaries(&shard_dir(out), &format!("round{round}-"))?;
     let range = shard.range(scenarios.len());
     let t = Instant::now();
     eprintln!(
@@ -272,72 +238,62 @@ fn data_shard(
         range.end,
         scenarios.len()
     );
-    let (data, counts) = generate_dataset_shard(&scenarios, shard, threads, student.as_ref())?;
-    write_dataset_shard(&path, shard, fingerprint, scenarios.len(), &data, &counts)?;
+    let run = dagger_data_shard(
+        &paper_design()?,
+        &scenarios,
+        &dagger_settings(threads),
+        round,
+        shard,
+        &shard_dir(out),
+        training_job(RANDOM_SCENARIOS, SCENARIO_SEED),
+    )?;
+    let c = &run.counts;
+    let what = if run.skipped {
+        "complete output found, not run again".to_string()
+    } else {
+        format!("{:.1} s", t.elapsed().as_secs_f64())
+    };
     println!(
-        "round {round}, shard {shard}: {} samples run, {} labelled, {} teacher failures, {:.1} s -> {}",
-        counts.samples,
-        counts.labelled,
-        counts.teacher_failures,
-        t.elapsed().as_secs_f64(),
-        path.display()
+        "round {round}, shard {shard}: {} samples run, {} labelled, {} teacher failures ({what}) -> {}",
+        c.samples,
+        c.labelled,
+        c.teacher_failures,
+        run.path.display()
     );
     Ok(())
 }
 
 fn merge(out: &Path, last: usize, write: bool) -> Result<(), Box<dyn std::error::Error>> {
     let dir = shard_dir(out);
-    let mut data: Option<Dataset> = None;
-    for round in 0..=last {
-        let (merged, counts, n) = merge_dataset_shards(&dir, &format!("round{round}-"))?;
-        // Every round's shards were driven by the student now in the folder.
-        let (_, json) = student(out, round)?;
-        let expect = dataset_fingerprint(round, RANDOM_SCENARIOS, SCENARIO_SEED, json.as_deref());
-        let found = dual_loop::training::read_dataset_shard(&dir.join(format!(
-            "round{round}-{}.bin",
-            Shard::new(1, n)?.file_stem()
-        )))?
-        .fingerprint;
-        if found != expect {
-            return Err(format!(
-                "round {round}: its shards are of another job (fingerprint {found:016x}, expected {expect:016x}: another student or version)"
-            )
-            .into());
-        }
-        eprintln!(
-            "round {round}: {n} shards, {} samples run, {} labelled",
-            counts.samples, counts.labelled
-        );
-        data = Some(match data {
-            None => merged,
-            Some(mut d) => {
-                d.inputs.extend(merged.inputs);
-                d.targets.extend(merged.targets);
-                d
-            }
-        });
-    }
-    let data = data.ok_or("no round merged")?;
-    write_dataset_shard(
-        &dir.join(format!("data-round{last}.bin")),
-        Shard::WHOLE,
-        dataset_fingerprint(last, RANDOM_SCENARIOS, SCENARIO_SEED, None),
-        1,
-        &data,
-        &Default::default(),
-    )?;
+    let job = training_job(RANDOM_SCENARIOS, SCENARIO_SEED);
+    let missions = training_scenarios(RANDOM_SCENARIOS, SCENARIO_SEED).len();
+    let settings = dagger_settings(2);
     if last < ROUNDS {
-        let (next, _) = train_network(&data, 30, &paper_train_settings())?;
-        next.save_json(student_path(out, last + 1))?;
-        println!(
-            "rounds 0..={last}: {} samples; student of round {} written to {}; next: `dnn_training data --round {} --shard K/N --out {}`",
-            data.len(),
-            last + 1,
-            student_path(out, last + 1).display(),
-            last + 1,
-            out.display()
+        match dagger_merge(&paper_design()?, &settings, missions, last, &dir, job)? {
+            DaggerStep::Student {
+                round,
+                path,
+                samples,
+            } => {
+                println!(
+                    "rounds 0..={last}: {samples} samples; student of round {round} written to {}; next: `dnn_training data --round {round} --shard K/N --out {}`",
+                    path.display(),
+                    out.display()
+                );
+                return Ok(());
+            }
+            DaggerStep::Trained { .. } => {
+                return Err("a merge below the last round trained the final network".into());
+            }
+        }
+    }
+    // The last round: the paper's four widths on the whole data, as one process does.
+    let (data, rounds, _) = dagger_merged_data(&dir, &settings, missions, last, job)?;
+    for (r, c) in rounds.iter().enumerate() {
+        eprintln!(
+            "round {r}: {} samples run, {} labelled",
+            c.samples, c.labelled
         );
-        return Ok(());
     }
     widths(&data, out, write)
 }

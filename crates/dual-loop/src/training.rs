@@ -506,29 +506,8 @@ where
             &mut |p| observer(DaggerProgress::Epoch { fit, progress: *p }),
         )
     };
-    let max_share = settings.max_teacher_failure_share;
-    if !(0.0..=1.0).contains(&max_share) {
-        return Err(Error::InvalidSetting {
-            field: "max_teacher_failure_share",
-            value: max_share,
-            reason: "must be in [0, 1] (a share of a round's samples)",
-        });
-    }
-    let check = |round: usize, counts: &DataRound| -> Result<(), Error> {
-        if counts.failure_share() > max_share || counts.labelled == 0 {
-            return Err(Error::TeacherFailed {
-                round,
-                failures: counts.teacher_failures + counts.loop_failures,
-                samples: counts.samples,
-                max_share,
-                first: counts
-                    .first_failure
-                    .clone()
-                    .unwrap_or_else(|| "no sample was labelled".into()),
-            });
-        }
-        Ok(())
-    };
+    let max_share = checked_share(settings)?;
+    let check = |round: usize, counts: &DataRound| check_round(round, counts, max_share);
     let (mut data, counts) = generate_dataset_counted(design, missions, settings.threads, None)?;
     check(0, &counts)?;
     let mut round_counts = vec![counts];
@@ -542,13 +521,7 @@ where
         let (student, _) = fit(&data, round, observer)?;
         let (extra, counts) =
             generate_dataset_counted(design, missions, settings.threads, Some(&student))?;
-        // A student may fail where the teacher would not (that is what DAgger corrects):
-        // only the teacher's own failures are refused in the DAgger rounds.
-        let teacher_only = DataRound {
-            loop_failures: 0,
-            ..counts.clone()
-        };
-        check(round + 1, &teacher_only)?;
+        check(round + 1, &teacher_only(round + 1, &counts))?;
         round_counts.push(counts);
         round_samples.push(extra.len());
         data.inputs.extend(extra.inputs);
@@ -569,6 +542,51 @@ where
             train,
         },
     ))
+}
+
+/// `settings.max_teacher_failure_share`, checked to be a share.
+fn checked_share(settings: &DaggerSettings) -> Result<f64, Error> {
+    let max_share = settings.max_teacher_failure_share;
+    if !(0.0..=1.0).contains(&max_share) {
+        return Err(Error::InvalidSetting {
+            field: "max_teacher_failure_share",
+            value: max_share,
+            reason: "must be in [0, 1] (a share of a round's samples)",
+        });
+    }
+    Ok(max_share)
+}
+
+/// Refuses a data round whose teacher (or loop) failed on more than `max_share` of its
+/// samples, or that labelled nothing.
+fn check_round(round: usize, counts: &DataRound, max_share: f64) -> Result<(), Error> {
+    if counts.failure_share() > max_share || counts.labelled == 0 {
+        return Err(Error::TeacherFailed {
+            round,
+            failures: counts.teacher_failures + counts.loop_failures,
+            samples: counts.samples,
+            max_share,
+            first: counts
+                .first_failure
+                .clone()
+                .unwrap_or_else(|| "no sample was labelled".into()),
+        });
+    }
+    Ok(())
+}
+
+/// A DAgger round's counts as the round check sees them: in the rounds after the first
+/// a student may fail where the teacher would not (that is what DAgger corrects), so only
+/// the teacher's own failures count.
+fn teacher_only(round: usize, counts: &DataRound) -> DataRound {
+    if round == 0 {
+        counts.clone()
+    } else {
+        DataRound {
+            loop_failures: 0,
+            ..counts.clone()
+        }
+    }
 }
 
 /// One mission of [`compare_with_teacher`].
@@ -915,15 +933,12 @@ pub fn read_dataset_shard(path: &std::path::Path) -> Result<DatasetShard, Error>
 /// `.bin` (temporaries of killed shards are ignored), checks that they are the shards 1..N
 /// of one job (one fingerprint, one count, each index once: [`check_complete_in`]) and
 /// concatenates them in shard order: the data set and counts one process makes of all the
-/// missions. Returns them with the shard count.
+/// missions. Returns them with the shard count and the job's fingerprint.
 ///
 /// # Errors
 /// [`Error::Shard`] for missing, duplicate or mismatched shards (named by index), corrupt
 /// files, or a folder that cannot be read; [`Error::Size`] for shards of different widths.
-pub fn merge_dataset_shards(
-    dir: &std::path::Path,
-    prefix: &str,
-) -> Result<(Dataset, DataRound, usize), Error> {
+pub fn merge_dataset_shards(dir: &std::path::Path, prefix: &str) -> Result<MergedDataset, Error> {
     let entries = std::fs::read_dir(dir).map_err(|e| {
         Error::Shard(ShardError::Io {
             path: dir.display().to_string(),
@@ -952,6 +967,7 @@ pub fn merge_dataset_shards(
         &format!("{} (files {prefix}*.bin)", dir.display()),
     )?;
     shards.sort_by_key(|s| s.shard);
+    let fp = shards[0].fingerprint;
     let (input_dim, target_dim) = (shards[0].data.input_dim, shards[0].data.target_dim);
     let total = shards[0].total_missions;
     let mut counts = DataRound::default();
@@ -978,14 +994,296 @@ pub fn merge_dataset_shards(
         targets.extend(s.data.targets);
         counts.add(s.counts);
     }
-    Ok((
-        Dataset {
+    Ok(MergedDataset {
+        data: Dataset {
             inputs,
             targets,
             input_dim,
             target_dim,
         },
         counts,
-        n,
-    ))
+        shards: n,
+        fingerprint: fp,
+    })
+}
+
+/// What [`merge_dataset_shards`] returns.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MergedDataset {
+    /// The shards' samples, in shard order.
+    pub data: Dataset,
+    /// Their counts, added in shard order.
+    pub counts: DataRound,
+    /// The job's shard count.
+    pub shards: usize,
+    /// The job's settings fingerprint (every shard's).
+    pub fingerprint: u64,
+}
+
+/// The student that drives data round `round` of a sharded DAgger job in `dir`
+/// (`student-round{round}.json`, written by [`dagger_merge`] of the round before).
+pub fn dagger_student_path(dir: &std::path::Path, round: usize) -> std::path::PathBuf {
+    dir.join(format!("student-round{round}.json"))
+}
+
+/// The student of `round` and its JSON text, or none for round 0.
+fn dagger_student(dir: &std::path::Path, round: usize) -> Result<Option<(Mlp, String)>, Error> {
+    if round == 0 {
+        return Ok(None);
+    }
+    let path = dagger_student_path(dir, round);
+    let text = control_core::files::read_text_bounded(&path, 1 << 28).map_err(|e| {
+        Error::Shard(ShardError::Io {
+            path: path.display().to_string(),
+            message: format!(
+                "{e}: the student of round {round} is written by the merge of round {}",
+                round - 1
+            ),
+        })
+    })?;
+    Ok(Some((Mlp::from_json(&text)?, text)))
+}
+
+/// The fingerprint of a round's shards: the caller's job (the design and missions), the
+/// number of missions, the round and the student that drove it (its JSON, which
+/// round-trips every bit), and this crate's version.
+fn dagger_round_fingerprint(job: u64, missions: usize, round: usize, student: Option<&str>) -> u64 {
+    Fingerprint::new()
+        .str("dual-loop DAgger data")
+        .str(env!("CARGO_PKG_VERSION"))
+        .u64(job)
+        .u64(missions as u64)
+        .u64(round as u64)
+        .str(student.unwrap_or(""))
+        .finish()
+}
+
+/// What [`dagger_data_shard`] did.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DaggerShard {
+    /// The shard's file.
+    pub path: std::path::PathBuf,
+    /// Whether its complete file was already there (nothing was run).
+    pub skipped: bool,
+    /// The shard's counts.
+    pub counts: DataRound,
+}
+
+/// One shard of one data round of [`train_outer_dnn`], run as its own process (a Slurm
+/// array task, a Kubernetes pod): round 0 is the teacher's imitation data, round r >= 1 is
+/// driven by the student [`dagger_merge`] of round r-1 wrote to `dir`. Writes
+/// `dir/round{r}-shard-K-of-N.bin` atomically ([`write_dataset_shard`]); a complete file
+/// of the same job is kept (`skipped`), so re-running a job resumes it. `job` is the
+/// caller's [`Fingerprint`] of what the data depend on (the design and the missions);
+/// the student and the round are added to it.
+///
+/// A job is: for r in 0..=rounds, every shard of round r, then `dagger_merge(r)`. The last
+/// merge returns the network and report [`train_outer_dnn`] returns for the same design,
+/// missions and settings, bit for bit (tested).
+///
+/// # Errors
+/// A `round` beyond `settings.rounds` ([`Error::InvalidSetting`]); the student of the
+/// round missing; a shard file of another job in its place ([`ShardError::Mismatch`]);
+/// data generation and file errors.
+#[allow(clippy::too_many_arguments)]
+pub fn dagger_data_shard<Mi, V, const N: usize, const NX: usize, const M: usize>(
+    design: &DualLoopDesign<V, N, NX, M>,
+    missions: &[Mi],
+    settings: &DaggerSettings,
+    round: usize,
+    shard: Shard,
+    dir: &std::path::Path,
+    job: u64,
+) -> Result<DaggerShard, Error>
+where
+    Mi: Mission<N> + Sync,
+    V: FossenModel<N> + Clone + Send + Sync,
+    Const<N>: StateSize<NX>,
+{
+    check_dagger_round(settings, round)?;
+    let student = dagger_student(dir, round)?;
+    let fp = dagger_round_fingerprint(
+        job,
+        missions.len(),
+        round,
+        student.as_ref().map(|(_, j)| j.as_str()),
+    );
+    let stem = format!("round{round}-{}", shard.file_stem());
+    let path = dir.join(format!("{stem}.bin"));
+    if path.exists() {
+        match read_dataset_shard(&path) {
+            Ok(done) if done.fingerprint == fp && done.shard == shard => {
+                return Ok(DaggerShard {
+                    path,
+                    skipped: true,
+                    counts: done.counts,
+                });
+            }
+            Ok(done) if done.fingerprint != fp => {
+                return Err(Error::Shard(ShardError::Mismatch {
+                    index: shard.index(),
+                    count: shard.count(),
+                    what: "settings fingerprint",
+                    expected: format!("{fp:016x} (this job)"),
+                    found: format!("{:016x} in {}", done.fingerprint, path.display()),
+                }));
+            }
+            // Damaged: made again.
+            _ => {}
+        }
+    }
+    crate::shard::remove_stale_temporaries(dir, &stem)?;
+    let (data, counts) = generate_dataset_shard(
+        design,
+        missions,
+        shard,
+        settings.threads,
+        student.as_ref().map(|(m, _)| m),
+    )?;
+    write_dataset_shard(&path, shard, fp, missions.len(), &data, &counts)?;
+    Ok(DaggerShard {
+        path,
+        skipped: false,
+        counts,
+    })
+}
+
+fn check_dagger_round(settings: &DaggerSettings, round: usize) -> Result<(), Error> {
+    if round > settings.rounds {
+        return Err(Error::InvalidSetting {
+            field: "round",
+            value: round as f64,
+            reason: "beyond DaggerSettings::rounds (data rounds are 0..=rounds)",
+        });
+    }
+    Ok(())
+}
+
+/// The data of rounds `0..=last` of a sharded DAgger job in `dir`, each round merged
+/// ([`merge_dataset_shards`]: every shard once, one job) and checked as
+/// [`train_outer_dnn`] checks it (the teacher's failure share), concatenated in round
+/// order; with each round's counts and the samples each DAgger round added.
+///
+/// # Errors
+/// Missing, duplicate or foreign shards (a round driven by another student than the one
+/// in `dir` is foreign); [`Error::TeacherFailed`]; file errors.
+pub fn dagger_merged_data(
+    dir: &std::path::Path,
+    settings: &DaggerSettings,
+    missions: usize,
+    last: usize,
+    job: u64,
+) -> Result<(Dataset, Vec<DataRound>, Vec<usize>), Error> {
+    check_dagger_round(settings, last)?;
+    let max_share = checked_share(settings)?;
+    let mut data: Option<Dataset> = None;
+    let mut rounds = Vec::with_capacity(last + 1);
+    let mut round_samples = Vec::with_capacity(last);
+    for round in 0..=last {
+        let merged = merge_dataset_shards(dir, &format!("round{round}-"))?;
+        let student = dagger_student(dir, round)?;
+        let expected = dagger_round_fingerprint(
+            job,
+            missions,
+            round,
+            student.as_ref().map(|(_, j)| j.as_str()),
+        );
+        if merged.fingerprint != expected {
+            return Err(Error::Shard(ShardError::Mismatch {
+                index: 1,
+                count: merged.shards,
+                what: "settings fingerprint",
+                expected: format!("{expected:016x} (this job, round {round}'s student)"),
+                found: format!("{:016x}", merged.fingerprint),
+            }));
+        }
+        check_round(round, &teacher_only(round, &merged.counts), max_share)?;
+        if round > 0 {
+            round_samples.push(merged.data.len());
+        }
+        rounds.push(merged.counts);
+        data = Some(match data {
+            None => merged.data,
+            Some(mut d) => {
+                d.inputs.extend(merged.data.inputs);
+                d.targets.extend(merged.data.targets);
+                d
+            }
+        });
+    }
+    let data = data.ok_or(Error::Shard(ShardError::Empty(dir.display().to_string())))?;
+    Ok((data, rounds, round_samples))
+}
+
+/// What [`dagger_merge`] made.
+#[derive(Debug, Clone, PartialEq)]
+#[allow(clippy::large_enum_variant)]
+pub enum DaggerStep {
+    /// The student of the next round, written to `path` (run that round's shards next).
+    Student {
+        /// The round it drives.
+        round: usize,
+        /// Its file.
+        path: std::path::PathBuf,
+        /// Samples in the data it was fitted on.
+        samples: usize,
+    },
+    /// The last round merged: the trained network and the report, as [`train_outer_dnn`]
+    /// returns them.
+    Trained {
+        /// The network.
+        mlp: Mlp,
+        /// The report.
+        report: DaggerReport,
+    },
+}
+
+/// Merges data rounds `0..=round` of a sharded DAgger job ([`dagger_merged_data`]) and
+/// fits: below `settings.rounds` the student of round `round + 1` (written to `dir`,
+/// [`dagger_student_path`]), at `settings.rounds` the final network, returned with its
+/// [`DaggerReport`]. The fits are [`train_outer_dnn`]'s.
+///
+/// # Errors
+/// As [`dagger_merged_data`]; training errors; the student cannot be written.
+pub fn dagger_merge<V, const N: usize, const NX: usize, const M: usize>(
+    design: &DualLoopDesign<V, N, NX, M>,
+    settings: &DaggerSettings,
+    missions: usize,
+    round: usize,
+    dir: &std::path::Path,
+    job: u64,
+) -> Result<DaggerStep, Error>
+where
+    V: FossenModel<N> + Clone,
+    Const<N>: StateSize<NX>,
+{
+    let (data, rounds, round_samples) = dagger_merged_data(dir, settings, missions, round, job)?;
+    let (mlp, train) = train_network(
+        &data,
+        settings.hidden_width,
+        settings.hidden_layers,
+        settings.init_seed,
+        &settings.train,
+        &design.settings().increment_limit,
+    )?;
+    if round < settings.rounds {
+        let path = dagger_student_path(dir, round + 1);
+        let mut f = AtomicFile::create(&path)?;
+        f.write(mlp.to_json().as_bytes())?;
+        f.commit()?;
+        return Ok(DaggerStep::Student {
+            round: round + 1,
+            path,
+            samples: data.len(),
+        });
+    }
+    Ok(DaggerStep::Trained {
+        mlp,
+        report: DaggerReport {
+            samples: data.len(),
+            round_samples,
+            rounds,
+            train,
+        },
+    })
 }

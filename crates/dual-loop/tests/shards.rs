@@ -55,7 +55,8 @@ fn merged_shards_are_the_one_process_data_set() {
             b"half",
         )
         .unwrap();
-        let (data, c, shards) = merge_dataset_shards(&dir, "round0-").unwrap();
+        let merged = merge_dataset_shards(&dir, "round0-").unwrap();
+        let (data, c, shards) = (merged.data, merged.counts, merged.shards);
         assert_eq!(shards, n);
         // Bit for bit: the f64 buffers compare equal only if every value is the same.
         assert_eq!(data, whole, "{n} shards");
@@ -111,7 +112,7 @@ fn missing_duplicate_foreign_and_damaged_shards_are_refused() {
         }))
     ));
     std::fs::remove_file(dir.join("a-shard-3-copy.bin")).unwrap();
-    assert_eq!(merge_dataset_shards(&dir, "a-").unwrap().2, 4);
+    assert_eq!(merge_dataset_shards(&dir, "a-").unwrap().shards, 4);
     // A shard of another job (fingerprint) or another count.
     write("a-shard-4.bin", 4, 4, 8);
     assert!(matches!(
@@ -156,4 +157,114 @@ fn missing_duplicate_foreign_and_damaged_shards_are_refused() {
     ));
     std::fs::remove_dir_all(&dir).unwrap();
     std::fs::remove_dir_all(&empty).unwrap();
+}
+
+/// The whole DAgger pipeline as a sharded job (every round's shards, then its merge,
+/// through files) returns the network and report `train_outer_dnn` returns, bit for bit;
+/// a round run before its student exists, or merged with a foreign student, is refused.
+#[test]
+fn a_sharded_dagger_job_trains_the_one_process_network() {
+    use dual_loop::training::{
+        DaggerSettings, DaggerStep, dagger_data_shard, dagger_merge, train_outer_dnn,
+    };
+    let design = DualLoopDesign::new(
+        Rov5Dof::paper(),
+        ThrusterLayout::paper(),
+        DualLoopSettings::paper(),
+    )
+    .unwrap();
+    let missions = HelixSampler {
+        samples: 10,
+        ..Default::default()
+    }
+    .missions(design.vehicle(), 4, 9);
+    let settings = DaggerSettings {
+        hidden_width: 8,
+        hidden_layers: 2,
+        rounds: 2,
+        threads: 1,
+        train: nn_infer::train::TrainSettings {
+            epochs: 4,
+            ..DaggerSettings::default().train
+        },
+        ..Default::default()
+    };
+    let (mlp, report) = train_outer_dnn(&design, &missions, &settings).unwrap();
+    let dir = scratch("dagger");
+    let job = Fingerprint::new().str("test dagger").finish();
+    // Round 1 before round 0's merge: its student is not there yet.
+    let e = dagger_data_shard(
+        &design,
+        &missions,
+        &settings,
+        1,
+        Shard::new(1, 3).unwrap(),
+        &dir,
+        job,
+    )
+    .unwrap_err();
+    assert!(e.to_string().contains("merge of round 0"), "{e}");
+    let mut last = None;
+    for round in 0..=2 {
+        for k in [3, 1, 2] {
+            let s = dagger_data_shard(
+                &design,
+                &missions,
+                &settings,
+                round,
+                Shard::new(k, 3).unwrap(),
+                &dir,
+                job,
+            )
+            .unwrap();
+            assert!(!s.skipped);
+        }
+        // A re-run of a complete shard is skipped.
+        let again = dagger_data_shard(
+            &design,
+            &missions,
+            &settings,
+            round,
+            Shard::new(2, 3).unwrap(),
+            &dir,
+            job,
+        )
+        .unwrap();
+        assert!(again.skipped);
+        last = Some(dagger_merge(&design, &settings, missions.len(), round, &dir, job).unwrap());
+        if round < 2 {
+            assert!(matches!(last, Some(DaggerStep::Student { round: r, .. }) if r == round + 1));
+        }
+    }
+    match last {
+        Some(DaggerStep::Trained { mlp: m, report: r }) => {
+            assert!(
+                m == mlp,
+                "the sharded job's network differs from train_outer_dnn's"
+            );
+            assert_eq!(r, report);
+        }
+        other => panic!("{other:?}"),
+    }
+    // Round 2's shards were driven by round 2's student; replace that student and the
+    // merge refuses them as another job's.
+    let student2 = dual_loop::training::dagger_student_path(&dir, 2);
+    std::fs::copy(dual_loop::training::dagger_student_path(&dir, 1), &student2).unwrap();
+    let e = dagger_merge(&design, &settings, missions.len(), 2, &dir, job).unwrap_err();
+    assert!(
+        matches!(
+            e,
+            Error::Shard(ShardError::Mismatch {
+                what: "settings fingerprint",
+                ..
+            })
+        ),
+        "{e}"
+    );
+    // A round beyond the settings' rounds.
+    assert!(matches!(
+        dagger_merge(&design, &settings, missions.len(), 3, &dir, job),
+        Err(Error::InvalidSetting { field: "round", .. })
+    ));
+    std::fs::remove_dir_all(&dir).unwrap();
 }

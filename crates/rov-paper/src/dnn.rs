@@ -84,42 +84,14 @@ pub fn generate_dataset(
     )?)
 }
 
-/// [`dual_loop::training::generate_dataset_shard`] on the paper's design: one shard of a
-/// data round (the example `dnn_training data --shard K/N`).
-///
-/// # Errors
-/// Setup errors of a run.
-pub fn generate_dataset_shard(
-    scenarios: &[Scenario],
-    shard: dual_loop::shard::Shard,
-    threads: usize,
-    student: Option<&Mlp>,
-) -> Result<(Dataset, training::DataRound), PaperError> {
-    Ok(training::generate_dataset_shard(
-        &paper_design()?,
-        scenarios,
-        shard,
-        threads,
-        student,
-    )?)
-}
-
-/// The fingerprint of one data round of the paper's training (written in its shard files):
-/// the round, the training scenarios' settings (count and seed of the random ones), the
-/// student's weights in their JSON form (rounds after the first) and the crate version.
-pub fn dataset_fingerprint(
-    round: usize,
-    count_random: usize,
-    seed: u64,
-    student_json: Option<&str>,
-) -> u64 {
+/// The fingerprint of the paper's training job for sharded runs
+/// ([`dual_loop::training::dagger_data_shard`]): the design is the paper's, the missions
+/// are [`training_scenarios`] with these arguments.
+pub fn training_job(count_random: usize, seed: u64) -> u64 {
     dual_loop::shard::Fingerprint::new()
-        .str("rov-paper dnn_training data")
-        .str(env!("CARGO_PKG_VERSION"))
-        .u64(round as u64)
+        .str("rov-paper dnn_training")
         .u64(count_random as u64)
         .u64(seed)
-        .str(student_json.unwrap_or(""))
         .finish()
 }
 
