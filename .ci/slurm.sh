@@ -75,12 +75,23 @@ done
   || skip "the local cluster did not come up: $(tail -3 "$state/slurmctld.log" "$state/slurmd.log" 2> /dev/null | tr '\n' ' ')"
 echo "local Slurm cluster up: $(sinfo -h -o '%P %D %T %c CPUs' | tr '\n' ' ')"
 
-# The campaign as an array of 4 tasks and its merge, as a user submits them.
-args=(--missions 1000 --samples 20 --seed 77)
+# The campaign as an array of 4 tasks and its merge, as a user submits them. MISSIONS and
+# SAMPLES (default 1000 and 20) make it a scale measurement (docs/performance.md).
+args=(--missions "${MISSIONS:-1000}" --samples "${SAMPLES:-20}" --seed 77)
 cd "$root"
 t0=$(date +%s.%N)
-CAMPAIGN_BIN="$campaign" CPUS_PER_TASK=1 WAIT=1 "$repo/docs/deploy/submit-campaign.sh" "$root/array" 4 "${args[@]}"
+CAMPAIGN_BIN="$campaign" CPUS_PER_TASK=1 WAIT=1 "$repo/docs/deploy/submit-campaign.sh" "$root/array" 4 "${args[@]}" \
+  | tee "$root/submit.txt"
 t1=$(date +%s.%N)
+# The cluster's own times: the array's first task started to the merge job's end.
+array_id=$(awk '/^array job/ { sub(":", "", $3); print $3 }' "$root/submit.txt")
+merge_id=$(awk '/^merge job/ { print $3 }' "$root/submit.txt")
+stamp() { sed -n "s/^\[\([^]]*\)\] $1.*/\1/p" "$state/slurmctld.log" | head -1; }
+started=$(stamp "sched: Allocate JobId=${array_id}_")
+ended=$(stamp "_job_complete: JobId=${merge_id} done")
+if [ -n "$started" ] && [ -n "$ended" ]; then
+  echo "cluster time, first task started to merge done: $(( $(date -d "$ended" +%s%N) / 1000000 - $(date -d "$started" +%s%N) / 1000000 )) ms (${args[*]}, 4 tasks of 1 CPU)"
+fi
 test -s "$root/array/campaign/campaign.csv" || { echo "the merge job wrote no campaign.csv"; cat "$root"/rov-campaign-merge-*.out; exit 1; }
 "$campaign" "${args[@]}" --out "$root/one" > /dev/null 2>&1
 cmp "$root/one/campaign/campaign.csv" "$root/array/campaign/campaign.csv"
