@@ -36,6 +36,7 @@ cleanup() {
   for p in "${pids[@]}"; do kill "$p" 2> /dev/null || true; done
   pkill -f "slurmctld -D -f $state/slurm.conf" 2> /dev/null || true
   pkill -f "slurmd -D -f $state/slurm.conf" 2> /dev/null || true
+  [ -s "$state/munge/munged.pid" ] && kill "$(cat "$state/munge/munged.pid")" 2> /dev/null || true
 }
 trap cleanup EXIT
 
