@@ -744,27 +744,39 @@ struct SummaryFile {
     samples_kept: usize,
     implausible_accepted: Vec<usize>,
     lost: Vec<[usize; 2]>,
-    final_errors_lmpc: Vec<String>,
-    final_errors_dnn: Vec<String>,
+    errors_file: String,
+    errors_checksum: String,
+    errors_bytes: u64,
     rejected_by_reason: BTreeMap<String, usize>,
     stopped_by_kind: BTreeMap<String, usize>,
     failures_by_kind: BTreeMap<String, usize>,
     worst: Option<WorstFile>,
 }
 
-/// A shard file read back: the shard, its fingerprint, its rows file (name, checksum,
-/// bytes) and its summary.
+/// A shard file read back: the shard, its fingerprint, its rows and final-errors files
+/// (name, checksum, bytes) and its summary (the final errors loaded by [`load_errors`]).
 struct ShardSummary {
     shard: Shard,
     fingerprint: u64,
-    rows_file: String,
-    rows_checksum: u64,
-    rows_bytes: u64,
+    rows: CheckedFile,
+    errors: CheckedFile,
     summary: CampaignSummary,
 }
 
+/// A file of a shard with the checksum and length its summary recorded.
+struct CheckedFile {
+    name: String,
+    checksum: u64,
+    bytes: u64,
+}
+
 impl SummaryFile {
-    fn new(shard: Shard, rows_file: String, rows: (u64, u64), s: &CampaignSummary) -> Self {
+    fn new(
+        shard: Shard,
+        (rows_file, rows): (String, (u64, u64)),
+        (errors_file, errors): (String, (u64, u64)),
+        s: &CampaignSummary,
+    ) -> Self {
         let range = shard.range(s.settings.missions);
         Self {
             format: SHARD_FORMAT.into(),
@@ -787,8 +799,9 @@ impl SummaryFile {
             samples_kept: s.samples_kept,
             implausible_accepted: s.implausible_accepted.clone(),
             lost: s.lost.iter().map(|&(a, b)| [a, b]).collect(),
-            final_errors_lmpc: s.final_errors[0].iter().map(|v| hex(*v)).collect(),
-            final_errors_dnn: s.final_errors[1].iter().map(|v| hex(*v)).collect(),
+            errors_file,
+            errors_checksum: format!("{:016x}", errors.0),
+            errors_bytes: errors.1,
             rejected_by_reason: s.rejected_by_reason.clone(),
             stopped_by_kind: s.stopped_by_kind.clone(),
             failures_by_kind: s.failures_by_kind.clone(),
@@ -840,11 +853,6 @@ impl SummaryFile {
         {
             return Err(bad("its missions are not its shard's block"));
         }
-        let floats = |v: &[String], what: &str| -> Result<Vec<f64>, PaperError> {
-            v.iter()
-                .map(|s| unhex(s).ok_or_else(|| bad(what)))
-                .collect()
-        };
         let lost: [(usize, usize); 3] = match self.lost.as_slice() {
             [a, b, c] => [(a[0], a[1]), (b[0], b[1]), (c[0], c[1])],
             _ => return Err(bad("lost must have 3 entries")),
@@ -881,10 +889,18 @@ impl SummaryFile {
         Ok(ShardSummary {
             shard,
             fingerprint,
-            rows_checksum: u64::from_str_radix(&self.rows_checksum, 16)
-                .map_err(|_| bad("rows_checksum"))?,
-            rows_bytes: self.rows_bytes,
-            rows_file: self.rows_file,
+            rows: CheckedFile {
+                checksum: u64::from_str_radix(&self.rows_checksum, 16)
+                    .map_err(|_| bad("rows_checksum"))?,
+                bytes: self.rows_bytes,
+                name: self.rows_file,
+            },
+            errors: CheckedFile {
+                checksum: u64::from_str_radix(&self.errors_checksum, 16)
+                    .map_err(|_| bad("errors_checksum"))?,
+                bytes: self.errors_bytes,
+                name: self.errors_file,
+            },
             summary: CampaignSummary {
                 settings,
                 missions: self.missions,
@@ -897,10 +913,7 @@ impl SummaryFile {
                 stopped_by_kind: self.stopped_by_kind,
                 failures_by_kind: self.failures_by_kind,
                 samples_kept: self.samples_kept,
-                final_errors: [
-                    floats(&self.final_errors_lmpc, "final_errors_lmpc")?,
-                    floats(&self.final_errors_dnn, "final_errors_dnn")?,
-                ],
+                final_errors: [Vec::new(), Vec::new()],
                 lost,
                 worst,
             },
@@ -918,24 +931,65 @@ fn read_shard_summary(path: &Path) -> Result<ShardSummary, PaperError> {
     raw.into_summary(&file)
 }
 
-/// Checks a shard's rows file against the checksum and length its summary recorded, and
+/// Checks a file of a shard against the checksum and length its summary recorded, and
 /// returns its bytes.
-fn read_rows(dir: &Path, s: &ShardSummary) -> Result<Vec<u8>, PaperError> {
-    let path = dir.join(&s.rows_file);
+fn read_checked(dir: &Path, shard: Shard, f: &CheckedFile) -> Result<Vec<u8>, PaperError> {
+    let path = dir.join(&f.name);
     let bytes =
         std::fs::read(&path).map_err(|e| PaperError::Io(format!("{}: {e}", path.display())))?;
     let sum = Fingerprint::new().bytes(&bytes).finish();
-    if bytes.len() as u64 != s.rows_bytes || sum != s.rows_checksum {
+    if bytes.len() as u64 != f.bytes || sum != f.checksum {
         return Err(PaperError::Io(format!(
-            "{}: {} bytes with checksum {sum:016x}, its summary recorded {} bytes with {:016x} (damaged, or from another run of shard {}); remove both files and run the shard again",
+            "{}: {} bytes with checksum {sum:016x}, its summary recorded {} bytes with {:016x} (damaged, or from another run of shard {shard}); remove the shard's files and run it again",
             path.display(),
             bytes.len(),
-            s.rows_bytes,
-            s.rows_checksum,
-            s.shard
+            f.bytes,
+            f.checksum,
         )));
     }
     Ok(bytes)
+}
+
+/// One record of a final-errors file: the outer loop (0 LMPC, 1 DNN) and the completed
+/// mission's final error, exact (little-endian f64), in mission order. The shard streams
+/// them to disk with its rows, so that it holds no per-mission data; the merge needs them
+/// for the exact percentiles.
+const ERROR_RECORD: usize = 9;
+
+/// Reads a shard's final-errors file (checked) into its summary.
+fn load_errors(dir: &Path, s: &mut ShardSummary) -> Result<(), PaperError> {
+    let bytes = read_checked(dir, s.shard, &s.errors)?;
+    let file = || dir.join(&s.errors.name).display().to_string();
+    if bytes.len() % ERROR_RECORD != 0 {
+        return Err(PaperError::Io(format!(
+            "{}: not whole records of {ERROR_RECORD} bytes",
+            file()
+        )));
+    }
+    let mut errors: [Vec<f64>; 2] = [Vec::new(), Vec::new()];
+    for r in bytes.chunks_exact(ERROR_RECORD) {
+        let mut v = [0u8; 8];
+        v.copy_from_slice(&r[1..]);
+        match r[0] {
+            t @ (0 | 1) => errors[t as usize].push(f64::from_le_bytes(v)),
+            t => {
+                return Err(PaperError::Io(format!(
+                    "{}: outer-loop tag {t} (0 or 1 expected)",
+                    file()
+                )));
+            }
+        }
+    }
+    let n: usize = errors.iter().map(Vec::len).sum();
+    if n != s.summary.completed {
+        return Err(PaperError::Io(format!(
+            "{}: {n} final errors for {} completed missions",
+            file(),
+            s.summary.completed
+        )));
+    }
+    s.summary.final_errors = errors;
+    Ok(())
 }
 
 /// What [`run_campaign_shard`] did.
@@ -958,9 +1012,11 @@ pub struct CampaignShard {
 const BLOCK: usize = 128;
 
 /// Runs one shard of a campaign (missions [`Shard::range`] of `settings.missions`) and
-/// writes into `dir` its rows, `shard-K-of-N.csv` (`campaign.csv`'s header and rows,
-/// streamed block by block), then its summary `shard-K-of-N.summary.toml`, each atomically
-/// and the summary last: a shard killed half-way leaves no summary, so no merge takes it
+/// writes into `dir` its rows, `shard-K-of-N.csv` (`campaign.csv`'s header and rows) and
+/// its completed missions' exact final errors, `shard-K-of-N.errors`, both streamed block
+/// by block (the shard holds no per-mission data), then its summary
+/// `shard-K-of-N.summary.toml` with both files' checksums, each atomically and the summary
+/// last: a shard killed half-way leaves no summary, so no merge takes it
 /// (its temporaries are removed by the next run). A shard whose complete output (summary
 /// and checksummed rows of the same campaign) is already in `dir` is not run again
 /// (`skipped`). `progress(done)` is called after each mission.
@@ -989,14 +1045,16 @@ pub fn run_campaign_shard(
                 )));
             }
             // Complete and intact: kept.
-            Ok(s) if read_rows(dir, &s).is_ok() && s.shard == shard => {
-                return Ok(CampaignShard {
-                    shard,
-                    summary: s.summary,
-                    skipped: true,
-                    rows,
-                    summary_file,
-                });
+            Ok(mut s) if s.shard == shard && read_checked(dir, shard, &s.rows).is_ok() => {
+                if load_errors(dir, &mut s).is_ok() {
+                    return Ok(CampaignShard {
+                        shard,
+                        summary: s.summary,
+                        skipped: true,
+                        rows,
+                        summary_file,
+                    });
+                }
             }
             // Damaged or incomplete: run again (the files are replaced atomically).
             _ => {}
@@ -1009,7 +1067,9 @@ pub fn run_campaign_shard(
         .build()
         .map_err(|e| PaperError::Setup(format!("thread pool: {e}")))?;
     let io = |e: csv::Error| PaperError::Io(format!("{}: {e}", rows.display()));
+    let errors_name = format!("{stem}.errors");
     let mut out = AtomicFile::create(&rows)?;
+    let mut errors = AtomicFile::create(dir.join(&errors_name))?;
     let mut w = csv_writer(Vec::new());
     w.write_record(CSV_HEADER).map_err(io)?;
     let mut summary = CampaignSummary::new(settings);
@@ -1028,10 +1088,20 @@ pub fn run_campaign_shard(
                 })
                 .collect()
         });
+        let mut records = Vec::with_capacity(ERROR_RECORD * block.len());
         for (d, o) in &block {
             summary.add(d, o);
             w.write_record(csv_record(d, o)).map_err(io)?;
+            if let (MissionOutcome::Completed { final_error, .. }, Some(t)) =
+                (o, OUTERS.iter().position(|x| *x == d.outer))
+            {
+                records.push(t as u8);
+                records.extend_from_slice(&final_error.to_le_bytes());
+            }
         }
+        errors.write(&records)?;
+        // Written: the shard keeps no per-mission data (the merge reads them back).
+        summary.final_errors.iter_mut().for_each(Vec::clear);
         w.flush()
             .map_err(|e| PaperError::Io(format!("{}: {e}", rows.display())))?;
         out.write(w.get_ref())?;
@@ -1043,7 +1113,13 @@ pub fn run_campaign_shard(
         .map_err(|e| PaperError::Io(format!("{}: {e}", rows.display())))?;
     out.write(w.get_ref())?;
     let checksum = out.commit()?;
-    let file = SummaryFile::new(shard, format!("{stem}.csv"), checksum, &summary);
+    let errors_sum = errors.commit()?;
+    let file = SummaryFile::new(
+        shard,
+        (format!("{stem}.csv"), checksum),
+        (errors_name, errors_sum),
+        &summary,
+    );
     let text = toml::to_string(&file)
         .map_err(|e| PaperError::Io(format!("{}: {e}", summary_file.display())))?;
     let mut f = AtomicFile::create(&summary_file)?;
@@ -1104,12 +1180,13 @@ pub fn merge_campaign(dir: &Path, csv_out: &Path) -> Result<(CampaignSummary, us
     let mut out = AtomicFile::create(csv_out)?;
     out.write(&header)?;
     let mut merged: Option<CampaignSummary> = None;
-    for s in shards {
-        let bytes = read_rows(dir, &s)?;
+    for mut s in shards {
+        let bytes = read_checked(dir, s.shard, &s.rows)?;
+        load_errors(dir, &mut s)?;
         let body = bytes.strip_prefix(header.as_slice()).ok_or_else(|| {
             PaperError::Io(format!(
                 "{}: does not start with campaign.csv's header",
-                dir.join(&s.rows_file).display()
+                dir.join(&s.rows.name).display()
             ))
         })?;
         out.write(body)?;

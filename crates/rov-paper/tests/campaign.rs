@@ -138,6 +138,19 @@ fn merged_shards_are_the_one_process_campaign() {
     let s = run_campaign_shard(settings, Shard::new(3, 3).unwrap(), &dir, &|_| {}).unwrap();
     assert!(!s.skipped);
     assert_eq!(std::fs::read(&rows).unwrap(), good);
+    // So is a damaged final-errors file (the percentiles come from it).
+    let errors = dir.join("shard-0001-of-0003.errors");
+    let good = std::fs::read(&errors).unwrap();
+    let mut bad = good.clone();
+    bad[3] ^= 0x40;
+    std::fs::write(&errors, &bad).unwrap();
+    let e = merge_campaign(&dir, &dir.join("x.csv")).unwrap_err();
+    assert!(e.to_string().contains("damaged"), "{e}");
+    std::fs::write(&errors, &good).unwrap();
+    assert_eq!(
+        merge_campaign(&dir, &dir.join("x.csv")).unwrap().0,
+        one.summary()
+    );
     // A shard of another campaign in the folder: the merge and the shard refuse it.
     let other = CampaignSettings {
         seed: 12,
