@@ -754,7 +754,7 @@ struct SummaryFile {
 }
 
 /// A shard file read back: the shard, its fingerprint, its rows and final-errors files
-/// (name, checksum, bytes) and its summary (the final errors loaded by [`load_errors`]).
+/// (name, checksum, bytes) and its summary (the final errors read by [`read_errors`]).
 struct ShardSummary {
     shard: Shard,
     fingerprint: u64,
@@ -956,8 +956,8 @@ fn read_checked(dir: &Path, shard: Shard, f: &CheckedFile) -> Result<Vec<u8>, Pa
 /// for the exact percentiles.
 const ERROR_RECORD: usize = 9;
 
-/// Reads a shard's final-errors file (checked) into its summary.
-fn load_errors(dir: &Path, s: &mut ShardSummary) -> Result<(), PaperError> {
+/// Reads a shard's final-errors file (checked): LMPC's then DNN's, in mission order.
+fn read_errors(dir: &Path, s: &ShardSummary) -> Result<[Vec<f64>; 2], PaperError> {
     let bytes = read_checked(dir, s.shard, &s.errors)?;
     let file = || dir.join(&s.errors.name).display().to_string();
     if bytes.len() % ERROR_RECORD != 0 {
@@ -988,8 +988,7 @@ fn load_errors(dir: &Path, s: &mut ShardSummary) -> Result<(), PaperError> {
             s.summary.completed
         )));
     }
-    s.summary.final_errors = errors;
-    Ok(())
+    Ok(errors)
 }
 
 /// What [`run_campaign_shard`] did.
@@ -1045,11 +1044,14 @@ pub fn run_campaign_shard(
                 )));
             }
             // Complete and intact: kept.
-            Ok(mut s) if s.shard == shard && read_checked(dir, shard, &s.rows).is_ok() => {
-                if load_errors(dir, &mut s).is_ok() {
+            Ok(s) if s.shard == shard && read_checked(dir, shard, &s.rows).is_ok() => {
+                if let Ok(final_errors) = read_errors(dir, &s) {
                     return Ok(CampaignShard {
                         shard,
-                        summary: s.summary,
+                        summary: CampaignSummary {
+                            final_errors,
+                            ..s.summary
+                        },
                         skipped: true,
                         rows,
                         summary_file,
@@ -1182,7 +1184,7 @@ pub fn merge_campaign(dir: &Path, csv_out: &Path) -> Result<(CampaignSummary, us
     let mut merged: Option<CampaignSummary> = None;
     for mut s in shards {
         let bytes = read_checked(dir, s.shard, &s.rows)?;
-        load_errors(dir, &mut s)?;
+        s.summary.final_errors = read_errors(dir, &s)?;
         let body = bytes.strip_prefix(header.as_slice()).ok_or_else(|| {
             PaperError::Io(format!(
                 "{}: does not start with campaign.csv's header",
