@@ -6,12 +6,13 @@
 //!
 //! | module | crate | what |
 //! |---|---|---|
-//! | [`core`] | `control-core` | dynamics / linearisation / policy traits, RK4, polytopes |
+//! | [`core`] | `control-core` | dynamics / linearisation / policy / measurement-model traits, RK4, polytopes |
 //! | [`model`] | `rov-model` | Fossen-form vehicles, the paper's 5-DOF ROV, currents, error dynamics |
 //! | [`alloc`] | `rov-alloc` | thruster layouts, pseudo-inverse and QP allocation, feasible-wrench polytope |
 //! | [`mpc`] | `rov-mpc` (library `mpc_core`) | generic LMPC / NMPC and terminal-set synthesis |
 //! | [`trigger`] | `event-trigger` | event-triggering policies around any controller |
 //! | [`nn`] | `nn-infer` | MLP inference, weight import, training |
+//! | [`estimation`] | `state-estimation` | extended and unscented Kalman filters over the dynamics and measurement-model traits, gated readings |
 //! | [`dual`] | `dual-loop` | the dual loop for any Fossen vehicle (design object, layers, missions, DAgger training, files), composition, simulator, metrics |
 //!
 //! Start with the [`guide`]: from the vehicle in open loop to a closed dual loop, every
@@ -62,6 +63,7 @@ pub use mpc_core as mpc;
 pub use nn_infer as nn;
 pub use rov_alloc as alloc;
 pub use rov_model as model;
+pub use state_estimation as estimation;
 
 /// The most used items of every crate, for `use rov_control::prelude::*`: the traits, the
 /// vehicles, the allocators, the controllers, the triggers, the network, and the design

@@ -24,6 +24,8 @@
 //! - [`Dof`] and [`DofSet`]: what each component of a vehicle's pose and velocity is
 //!   (surge ... yaw), so that code over any vehicle asks instead of assuming an ordering.
 //! - [`Policy`]: observation + reference -> output, the controller boundary.
+//! - [`MeasurementModel`]: y = h(x) + v with its noise, Jacobian, rate and latency, the
+//!   boundary between a vehicle's sensors and an estimator.
 //! - [`Polytope`]: { z : H z <= h } with containment, margin and radial scaling.
 //! - [`rng::SplitMix64`]: a tiny seeded generator for reproducible sampling and noise.
 //! - [`files`] (with `std`): input files read with a size limit, regular files only (no
@@ -73,6 +75,7 @@ mod error;
 #[cfg_attr(docsrs, doc(cfg(feature = "std")))]
 pub mod files;
 pub mod kernels;
+mod measurement;
 mod policy;
 mod polytope;
 mod rk4;
@@ -89,6 +92,7 @@ pub use dynamics::{
     finite_difference_discrete,
 };
 pub use error::{Error, all_finite, check_finite, check_positive};
+pub use measurement::{MeasurementModel, wrap_angle};
 pub use policy::{Policy, Predictive, Signal};
 pub use polytope::Polytope;
 pub use rk4::{Rk4, rk4_step};

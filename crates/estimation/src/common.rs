@@ -1,0 +1,206 @@
+//! What both filters share: settings, statistics, the gate, and the covariance checks.
+
+use crate::Error;
+use nalgebra::{SMatrix, SVector};
+
+/// Settings shared by [`crate::Ekf`] and [`crate::Ukf`]. `Default` gates at 99.99 %.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FilterSettings {
+    /// Innovation gate: a reading whose normalised innovation squared (NIS) exceeds the
+    /// chi-square quantile of this probability (degrees of freedom: the reading's size) is
+    /// rejected and counted, not fused. `None` fuses every finite reading. Default
+    /// `Some(0.9999)`: one consistent reading in 10,000 is lost, an acoustic outlier of
+    /// metres is not fused.
+    pub gate_probability: Option<f64>,
+}
+
+impl Default for FilterSettings {
+    fn default() -> Self {
+        Self {
+            gate_probability: Some(0.9999),
+        }
+    }
+}
+
+impl FilterSettings {
+    /// Checks the settings.
+    ///
+    /// # Errors
+    /// [`Error::InvalidSetting`] for a gate probability outside (0, 1).
+    pub fn validate(&self) -> Result<(), Error> {
+        if let Some(p) = self.gate_probability
+            && !(p > 0.0 && p < 1.0)
+        {
+            return Err(Error::InvalidSetting {
+                field: "gate_probability",
+                value: p,
+                reason: "must be in (0, 1)",
+            });
+        }
+        Ok(())
+    }
+}
+
+/// What a filter has done since construction.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct FilterStats {
+    /// Predictions (time updates).
+    pub predictions: usize,
+    /// Readings fused.
+    pub accepted: usize,
+    /// Readings rejected by the innovation gate.
+    pub rejected: usize,
+    /// The last reading's normalised innovation squared, r^T S^-1 r.
+    pub last_nis: f64,
+}
+
+/// What became of one reading.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum UpdateOutcome {
+    /// Fused.
+    Accepted {
+        /// Its normalised innovation squared.
+        nis: f64,
+    },
+    /// Rejected by the gate: the state and covariance are unchanged.
+    Rejected {
+        /// Its normalised innovation squared.
+        nis: f64,
+        /// The gate it exceeded.
+        threshold: f64,
+    },
+}
+
+impl UpdateOutcome {
+    /// Whether the reading was fused.
+    pub fn accepted(&self) -> bool {
+        matches!(self, UpdateOutcome::Accepted { .. })
+    }
+}
+
+/// Gates cached for readings of 1..=`CACHED` components (a quantile costs a bisection).
+const CACHED: usize = 12;
+
+/// The chi-square gates of one probability, by degrees of freedom.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct Gates {
+    probability: Option<f64>,
+    table: [f64; CACHED],
+}
+
+impl Gates {
+    pub(crate) fn new(settings: &FilterSettings) -> Result<Self, Error> {
+        settings.validate()?;
+        let mut table = [f64::INFINITY; CACHED];
+        if let Some(p) = settings.gate_probability {
+            for (i, t) in table.iter_mut().enumerate() {
+                *t = crate::chi2_quantile(i + 1, p);
+            }
+        }
+        Ok(Self {
+            probability: settings.gate_probability,
+            table,
+        })
+    }
+
+    /// The gate of a reading with `dof` components (infinite without a gate).
+    pub(crate) fn threshold(&self, dof: usize) -> f64 {
+        match self.probability {
+            None => f64::INFINITY,
+            Some(p) => self
+                .table
+                .get(dof.wrapping_sub(1))
+                .copied()
+                .unwrap_or_else(|| crate::chi2_quantile(dof, p)),
+        }
+    }
+}
+
+/// Refuses a reading with a NaN or an infinity.
+pub(crate) fn check_reading<const NY: usize>(y: &SVector<f64, NY>) -> Result<(), Error> {
+    match y.iter().position(|v| !v.is_finite()) {
+        Some(index) => Err(Error::NonFiniteMeasurement {
+            index,
+            value: y[index],
+        }),
+        None => Ok(()),
+    }
+}
+
+/// (M + M^T) / 2: rounding makes products like A P A^T drift from symmetry.
+pub(crate) fn symmetrize<const N: usize>(m: &mut SMatrix<f64, N, N>) {
+    for i in 0..N {
+        for j in 0..i {
+            let v = 0.5 * (m[(i, j)] + m[(j, i)]);
+            m[(i, j)] = v;
+            m[(j, i)] = v;
+        }
+    }
+}
+
+fn asymmetry<const N: usize>(m: &SMatrix<f64, N, N>) -> Option<(usize, usize)> {
+    let scale = m
+        .iter()
+        .fold(0.0f64, |a, v| a.max(v.abs()))
+        .max(f64::MIN_POSITIVE);
+    for i in 0..N {
+        for j in 0..i {
+            if (m[(i, j)] - m[(j, i)]).abs() > 1e-9 * scale {
+                return Some((i, j));
+            }
+        }
+    }
+    None
+}
+
+/// Checks that `m` is finite, symmetric and positive definite (a Cholesky factor exists).
+pub(crate) fn check_spd<const N: usize>(
+    what: &'static str,
+    m: &SMatrix<f64, N, N>,
+) -> Result<nalgebra::Cholesky<f64, nalgebra::Const<N>>, Error> {
+    let fail = |detail: String| Error::NotPositiveDefinite { what, detail };
+    if let Some(i) = m.iter().position(|v| !v.is_finite()) {
+        return Err(fail(format!(": entry {i} is {}", m.as_slice()[i])));
+    }
+    if let Some((i, j)) = asymmetry(m) {
+        return Err(fail(format!(
+            ": entries ({i}, {j}) = {} and ({j}, {i}) = {} differ",
+            m[(i, j)],
+            m[(j, i)]
+        )));
+    }
+    if let Some(i) = (0..N).find(|&i| m[(i, i)] <= 0.0) {
+        return Err(fail(format!(": diagonal entry {i} is {}", m[(i, i)])));
+    }
+    m.cholesky()
+        .ok_or_else(|| fail(": no Cholesky factor (an eigenvalue is zero or negative)".into()))
+}
+
+/// Checks that `m` is finite, symmetric and positive semidefinite (a process noise may be
+/// zero in some directions): m + 1e-10 max|m| I has a Cholesky factor.
+pub(crate) fn check_psd<const N: usize>(
+    what: &'static str,
+    m: &SMatrix<f64, N, N>,
+) -> Result<(), Error> {
+    let fail = |detail: String| Error::NotPositiveDefinite { what, detail };
+    if let Some(i) = m.iter().position(|v| !v.is_finite()) {
+        return Err(fail(format!(": entry {i} is {}", m.as_slice()[i])));
+    }
+    if let Some((i, j)) = asymmetry(m) {
+        return Err(fail(format!(": entries ({i}, {j}) and ({j}, {i}) differ")));
+    }
+    if let Some(i) = (0..N).find(|&i| m[(i, i)] < 0.0) {
+        return Err(fail(format!(
+            " (positive semidefinite required): diagonal entry {i} is {}",
+            m[(i, i)]
+        )));
+    }
+    let scale = m.iter().fold(0.0f64, |a, v| a.max(v.abs())).max(1e-300);
+    let shifted = m + SMatrix::<f64, N, N>::identity() * (1e-10 * scale);
+    if shifted.cholesky().is_none() {
+        return Err(fail(
+            " (positive semidefinite required): it has a negative eigenvalue".into(),
+        ));
+    }
+    Ok(())
+}

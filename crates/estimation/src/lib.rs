@@ -1,0 +1,69 @@
+//! # state-estimation
+//!
+//! Kalman filters for control: an extended ([`Ekf`]) and an unscented ([`Ukf`]) Kalman
+//! filter over any model that implements control-core's dynamics traits, with readings
+//! through control-core's [`MeasurementModel`] (each sensor its own noise, residual,
+//! rate and latency). For a continuous model discretised by [`control_core::Rk4`] the
+//! EKF's transition Jacobian is the exact derivative of the RK4 map.
+//!
+//! - Covariance kept symmetric positive definite: the Joseph-form update, symmetrised
+//!   products, and a Cholesky check after every update; a matrix that is not positive
+//!   definite is a typed error ([`Error::NotPositiveDefinite`]) naming it, never a NaN in
+//!   the estimate. A failed call leaves the estimate as it was.
+//! - Innovation gating: a reading whose normalised innovation squared exceeds the
+//!   chi-square quantile of [`FilterSettings::gate_probability`] is rejected and counted
+//!   ([`FilterStats::rejected`]); a NaN or infinite reading is an error.
+//! - Fixed-size matrices throughout (the UKF's sigma points in a buffer sized at
+//!   construction): nothing is allocated after construction.
+//!
+//! Part of rov-control, built around the paper "Optimized Trajectory Tracking for ROVs
+//! Using DNN + ENMPC Strategy", which measures the state exactly; this crate is the step
+//! towards real sensors (issue #25 of the project: delayed fixes, disturbance states and
+//! the offset-free dual loop build on it). The project's reading of the paper is
+//! `docs/reproduction.md` in the repository.
+//!
+//! ## Example: a scalar random walk, against the closed form
+//! ```
+//! use control_core::{DiscreteDynamics, Error, Linearize, MeasurementModel};
+//! use nalgebra::{Matrix1, Vector1};
+//! use state_estimation::{Ekf, FilterSettings};
+//! /// x(k+1) = x(k).
+//! struct Constant;
+//! impl DiscreteDynamics<1, 1> for Constant {
+//!     fn sample_time(&self) -> f64 { 1.0 }
+//!     fn step(&self, x: &Vector1<f64>, _u: &Vector1<f64>, _k: usize) -> Result<Vector1<f64>, Error> { Ok(*x) }
+//! }
+//! impl Linearize<1, 1> for Constant {}
+//! struct Direct;
+//! impl MeasurementModel<1, 1> for Direct {
+//!     fn measure(&self, x: &Vector1<f64>) -> Result<Vector1<f64>, Error> { Ok(*x) }
+//!     fn noise(&self) -> Matrix1<f64> { Matrix1::new(4.0) }
+//! }
+//! let mut ekf = Ekf::new(Constant, Vector1::new(0.0), Matrix1::new(1.0), Matrix1::new(0.0),
+//!     FilterSettings::default())?;
+//! ekf.update(&Direct, &Vector1::new(1.0))?;
+//! // Prior variance 1, noise 4: gain 1/5, posterior variance 4/5.
+//! assert!((ekf.state()[0] - 0.2).abs() < 1e-12);
+//! assert!((ekf.covariance()[(0, 0)] - 0.8).abs() < 1e-12);
+//! # Ok::<(), state_estimation::Error>(())
+//! ```
+#![forbid(unsafe_code)]
+#![cfg_attr(docsrs, feature(doc_cfg))]
+
+mod chi2;
+mod common;
+mod ekf;
+mod error;
+mod ukf;
+
+pub use chi2::{chi2_cdf, chi2_quantile};
+pub use common::{FilterSettings, FilterStats, UpdateOutcome};
+pub use control_core::MeasurementModel;
+pub use ekf::Ekf;
+pub use error::Error;
+pub use ukf::{Ukf, UnscentedSettings};
+
+/// The README's examples, compiled and run as doctests.
+#[cfg(doctest)]
+#[doc = include_str!("../README.md")]
+struct ReadmeDoctests;

@@ -1,0 +1,291 @@
+//! The unscented Kalman filter.
+
+use crate::common::{Gates, check_psd, check_reading, check_spd, symmetrize};
+use crate::{Error, FilterSettings, FilterStats, UpdateOutcome};
+use control_core::{DiscreteDynamics, MeasurementModel};
+use nalgebra::{SMatrix, SVector};
+
+/// The unscented transform's spread (Wan and van der Merwe's scaled sigma points):
+/// $`\lambda = \alpha^2 (n + \kappa) - n`$, points $`x \pm \sqrt{n + \lambda}\, L_i`$ with
+/// $`L L^\top = P`$. `Default`: alpha 0.5, beta 2 (Gaussian prior), kappa 0.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct UnscentedSettings {
+    /// Spread of the points around the mean, in (0, 1]. Default 0.5 (our choice: 1e-3, the
+    /// often-quoted value, gives weights of about 1e6 of both signs for a 13-state model
+    /// and a covariance that loses its definiteness to rounding).
+    pub alpha: f64,
+    /// Prior knowledge of the distribution; 2 is optimal for a Gaussian. Default 2.
+    pub beta: f64,
+    /// Secondary scaling, >= 0 here (a negative kappa can make the covariance
+    /// indefinite). Default 0.
+    pub kappa: f64,
+}
+
+impl Default for UnscentedSettings {
+    fn default() -> Self {
+        Self {
+            alpha: 0.5,
+            beta: 2.0,
+            kappa: 0.0,
+        }
+    }
+}
+
+impl UnscentedSettings {
+    /// Checks the settings.
+    ///
+    /// # Errors
+    /// [`Error::InvalidSetting`] for alpha outside (0, 1], a non-finite beta, or a kappa
+    /// below zero.
+    pub fn validate(&self) -> Result<(), Error> {
+        if !(self.alpha > 0.0 && self.alpha <= 1.0) {
+            return Err(Error::InvalidSetting {
+                field: "alpha",
+                value: self.alpha,
+                reason: "must be in (0, 1]",
+            });
+        }
+        if !self.beta.is_finite() {
+            return Err(Error::InvalidSetting {
+                field: "beta",
+                value: self.beta,
+                reason: "must be finite",
+            });
+        }
+        if !(self.kappa >= 0.0 && self.kappa.is_finite()) {
+            return Err(Error::InvalidSetting {
+                field: "kappa",
+                value: self.kappa,
+                reason: "must be finite and >= 0",
+            });
+        }
+        Ok(())
+    }
+}
+
+/// An unscented Kalman filter over a discrete model x(k+1) = F(x(k), u(k), k) + w: no
+/// Jacobians, the model evaluated at 2n + 1 sigma points per prediction, the measurement
+/// model at the same number per update (twice: once for the mean, once for the
+/// covariances, so that nothing of the reading's size is stored). The sigma points are
+/// stored in a buffer sized at construction: nothing is allocated afterwards. Gating,
+/// statistics and errors as [`crate::Ekf`].
+///
+/// # Example
+/// Range to a beacon at the origin, a nonlinear reading, on a cart moving along x:
+/// ```
+/// use control_core::{ContinuousDynamics, Error, MeasurementModel, Rk4};
+/// use nalgebra::{Matrix1, Matrix4, Vector1, Vector2, Vector4};
+/// use state_estimation::{FilterSettings, Ukf, UnscentedSettings};
+/// struct Cart;
+/// impl ContinuousDynamics<4, 2> for Cart {
+///     fn derivative(&self, x: &Vector4<f64>, u: &Vector2<f64>, _t: f64) -> Result<Vector4<f64>, Error> {
+///         Ok(Vector4::new(x[2], x[3], u[0], u[1]))
+///     }
+/// }
+/// struct Range;
+/// impl MeasurementModel<4, 1> for Range {
+///     fn measure(&self, x: &Vector4<f64>) -> Result<Vector1<f64>, Error> {
+///         Ok(Vector1::new((x[0] * x[0] + x[1] * x[1]).sqrt()))
+///     }
+///     fn noise(&self) -> Matrix1<f64> { Matrix1::new(0.05 * 0.05) }
+/// }
+/// struct Y;
+/// impl MeasurementModel<4, 1> for Y {
+///     fn measure(&self, x: &Vector4<f64>) -> Result<Vector1<f64>, Error> { Ok(Vector1::new(x[1])) }
+///     fn noise(&self) -> Matrix1<f64> { Matrix1::new(0.05 * 0.05) }
+/// }
+/// let model = Rk4::new(Cart, 0.5, 1).unwrap();
+/// let mut ukf = Ukf::new(model, Vector4::new(10.0, 5.0, 0.0, 0.0), Matrix4::identity(),
+///     Matrix4::identity() * 1e-5, FilterSettings::default(), UnscentedSettings::default()).unwrap();
+/// for k in 1..=60 {
+///     ukf.predict(&Vector2::zeros()).unwrap();
+///     let (x, y): (f64, f64) = (10.0 + 0.5 * 0.5 * k as f64, 5.0);
+///     ukf.update(&Range, &Vector1::new((x * x + y * y).sqrt())).unwrap();
+///     ukf.update(&Y, &Vector1::new(y)).unwrap();
+/// }
+/// assert!((ukf.state()[2] - 0.5).abs() < 0.05, "{}", ukf.state());
+/// ```
+#[derive(Debug, Clone)]
+pub struct Ukf<M, const NX: usize, const NU: usize> {
+    model: M,
+    x: SVector<f64, NX>,
+    p: SMatrix<f64, NX, NX>,
+    q: SMatrix<f64, NX, NX>,
+    k: usize,
+    gates: Gates,
+    stats: FilterStats,
+    /// sqrt(n + lambda).
+    spread: f64,
+    /// Mean weights: the centre's, then every other point's.
+    wm: (f64, f64),
+    /// Covariance weights: the centre's, then every other point's.
+    wc: (f64, f64),
+    /// The 2n + 1 sigma points (after a prediction: propagated).
+    points: Vec<SVector<f64, NX>>,
+}
+
+impl<M: DiscreteDynamics<NX, NU>, const NX: usize, const NU: usize> Ukf<M, NX, NU> {
+    /// A filter at `x0` with covariance `p0` and process noise `q` (per sample).
+    ///
+    /// # Errors
+    /// As [`crate::Ekf::new`]; invalid unscented settings.
+    pub fn new(
+        model: M,
+        x0: SVector<f64, NX>,
+        p0: SMatrix<f64, NX, NX>,
+        q: SMatrix<f64, NX, NX>,
+        settings: FilterSettings,
+        unscented: UnscentedSettings,
+    ) -> Result<Self, Error> {
+        control_core::check_finite("initial state", x0.as_slice())?;
+        check_spd("initial covariance P0", &p0)?;
+        check_psd("process noise Q", &q)?;
+        unscented.validate()?;
+        let n = NX as f64;
+        let lambda = unscented.alpha * unscented.alpha * (n + unscented.kappa) - n;
+        let wi = 0.5 / (n + lambda);
+        let wm0 = lambda / (n + lambda);
+        let wc0 = wm0 + (1.0 - unscented.alpha * unscented.alpha + unscented.beta);
+        Ok(Self {
+            model,
+            x: x0,
+            p: p0,
+            q,
+            k: 0,
+            gates: Gates::new(&settings)?,
+            stats: FilterStats::default(),
+            spread: (n + lambda).sqrt(),
+            wm: (wm0, wi),
+            wc: (wc0, wi),
+            points: vec![SVector::zeros(); 2 * NX + 1],
+        })
+    }
+
+    fn weight(w: (f64, f64), i: usize) -> f64 {
+        if i == 0 { w.0 } else { w.1 }
+    }
+
+    /// Fills `points` with the sigma points of (x, P).
+    fn draw(&mut self, what: &'static str) -> Result<(), Error> {
+        let l = check_spd(what, &self.p)?.l();
+        self.points[0] = self.x;
+        for j in 0..NX {
+            let d = l.column(j) * self.spread;
+            self.points[1 + j] = self.x + d;
+            self.points[1 + NX + j] = self.x - d;
+        }
+        Ok(())
+    }
+
+    /// The time update over one sample with input `u`.
+    ///
+    /// # Errors
+    /// The model's at any sigma point; a non-finite input; a covariance that is not
+    /// positive definite.
+    pub fn predict(&mut self, u: &SVector<f64, NU>) -> Result<(), Error> {
+        control_core::check_finite("filter input", u.as_slice())?;
+        // x and P change only at the end: a failure leaves them as they were.
+        self.draw("covariance before prediction")?;
+        let mut mean = SVector::<f64, NX>::zeros();
+        for i in 0..self.points.len() {
+            let next = self.model.step(&self.points[i], u, self.k)?;
+            self.points[i] = next;
+            mean += next * Self::weight(self.wm, i);
+        }
+        let mut p = self.q;
+        for (i, pt) in self.points.iter().enumerate() {
+            let d = pt - mean;
+            p += d * d.transpose() * Self::weight(self.wc, i);
+        }
+        symmetrize(&mut p);
+        check_spd("predicted covariance", &p)?;
+        control_core::check_finite("predicted state", mean.as_slice())?;
+        self.x = mean;
+        self.p = p;
+        self.k += 1;
+        self.stats.predictions += 1;
+        Ok(())
+    }
+
+    /// The measurement update with reading `y` of `sensor`.
+    ///
+    /// # Errors
+    /// As [`crate::Ekf::update`].
+    pub fn update<H, const NY: usize>(
+        &mut self,
+        sensor: &H,
+        y: &SVector<f64, NY>,
+    ) -> Result<UpdateOutcome, Error>
+    where
+        H: MeasurementModel<NX, NY> + ?Sized,
+    {
+        check_reading(y)?;
+        let r_noise = sensor.noise();
+        check_spd("measurement noise R", &r_noise)?;
+        self.draw("covariance before update")?;
+        // The predicted reading's mean, through residuals against the centre's reading (an
+        // angle's mean is not the mean of its wrapped values).
+        let y0 = sensor.measure(&self.points[0])?;
+        let mut offset = SVector::<f64, NY>::zeros();
+        for i in 1..self.points.len() {
+            let yi = sensor.measure(&self.points[i])?;
+            offset += sensor.residual(&yi, &y0) * Self::weight(self.wm, i);
+        }
+        let y_mean = y0 + offset;
+        let mut s = r_noise;
+        let mut c = SMatrix::<f64, NX, NY>::zeros();
+        for i in 0..self.points.len() {
+            let yi = sensor.measure(&self.points[i])?;
+            let dy = sensor.residual(&yi, &y_mean);
+            let dx = self.points[i] - self.x;
+            let w = Self::weight(self.wc, i);
+            s += dy * dy.transpose() * w;
+            c += dx * dy.transpose() * w;
+        }
+        symmetrize(&mut s);
+        let chol = check_spd("innovation covariance S", &s)?;
+        let r = sensor.residual(y, &y_mean);
+        let nis = r.dot(&chol.solve(&r));
+        self.stats.last_nis = nis;
+        let threshold = self.gates.threshold(NY);
+        if nis.is_nan() || nis > threshold {
+            self.stats.rejected += 1;
+            return Ok(UpdateOutcome::Rejected { nis, threshold });
+        }
+        let k = chol.solve(&c.transpose()).transpose();
+        let mut p = self.p - k * s * k.transpose();
+        symmetrize(&mut p);
+        check_spd("updated covariance", &p)?;
+        let x = self.x + k * r;
+        control_core::check_finite("updated state", x.as_slice())?;
+        self.x = x;
+        self.p = p;
+        self.stats.accepted += 1;
+        Ok(UpdateOutcome::Accepted { nis })
+    }
+
+    /// The state estimate.
+    pub fn state(&self) -> &SVector<f64, NX> {
+        &self.x
+    }
+
+    /// Its covariance.
+    pub fn covariance(&self) -> &SMatrix<f64, NX, NX> {
+        &self.p
+    }
+
+    /// Predictions, fused and rejected readings, the last NIS.
+    pub fn stats(&self) -> &FilterStats {
+        &self.stats
+    }
+
+    /// Samples predicted so far.
+    pub fn sample(&self) -> usize {
+        self.k
+    }
+
+    /// The model.
+    pub fn model(&self) -> &M {
+        &self.model
+    }
+}

@@ -1,0 +1,558 @@
+//! The filters against independent truth: the linear Kalman filter's closed forms (the
+//! EKF and the UKF are exact on linear models), the Riccati recursion's fixed point,
+//! consistency (NEES inside its chi-square band over Monte Carlo runs) on a nonlinear
+//! model, and every bad input a typed error or a gated, counted reading.
+
+use approx::assert_relative_eq;
+use control_core::rng::SplitMix64;
+use control_core::{ContinuousDynamics, ContinuousJacobian, DiscreteDynamics, Error as CoreError};
+use control_core::{Linearize, MeasurementModel, Rk4, wrap_angle};
+use nalgebra::{Matrix1, Matrix2, Matrix2x1, SMatrix, Vector1, Vector2};
+use proptest::prelude::*;
+use state_estimation::{
+    Ekf, Error, FilterSettings, Ukf, UnscentedSettings, UpdateOutcome, chi2_quantile,
+};
+
+/// x(k+1) = A x(k) + B u(k): a damped oscillator sampled at 0.1 s (exact matrices).
+#[derive(Clone)]
+struct Linear {
+    a: Matrix2<f64>,
+    b: Matrix2x1<f64>,
+}
+impl DiscreteDynamics<2, 1> for Linear {
+    fn sample_time(&self) -> f64 {
+        0.1
+    }
+    fn step(
+        &self,
+        x: &Vector2<f64>,
+        u: &Vector1<f64>,
+        _k: usize,
+    ) -> Result<Vector2<f64>, CoreError> {
+        Ok(self.a * x + self.b * u)
+    }
+}
+impl Linearize<2, 1> for Linear {
+    fn linearize(
+        &self,
+        x: &Vector2<f64>,
+        u: &Vector1<f64>,
+        k: usize,
+    ) -> Result<control_core::Linearization<2, 1>, CoreError> {
+        Ok(control_core::Linearization {
+            value: self.step(x, u, k)?,
+            a: self.a,
+            b: self.b,
+        })
+    }
+}
+
+fn linear() -> Linear {
+    Linear {
+        a: Matrix2::new(1.0, 0.1, -0.05, 0.97),
+        b: Matrix2x1::new(0.005, 0.1),
+    }
+}
+
+/// y = x[0] (+ noise of variance r).
+struct FirstState(f64);
+impl MeasurementModel<2, 1> for FirstState {
+    fn measure(&self, x: &Vector2<f64>) -> Result<Vector1<f64>, CoreError> {
+        Ok(Vector1::new(x[0]))
+    }
+    fn noise(&self) -> Matrix1<f64> {
+        Matrix1::new(self.0)
+    }
+    // Analytic (the default is finite differences; both are exact here).
+    fn jacobian(&self, x: &Vector2<f64>) -> Result<(Vector1<f64>, SMatrix<f64, 1, 2>), CoreError> {
+        Ok((self.measure(x)?, SMatrix::<f64, 1, 2>::new(1.0, 0.0)))
+    }
+}
+
+/// The textbook Kalman filter, written independently (short-form covariance update).
+fn kalman_step(
+    x: &mut Vector2<f64>,
+    p: &mut Matrix2<f64>,
+    m: &Linear,
+    q: &Matrix2<f64>,
+    u: f64,
+    y: f64,
+    r: f64,
+) {
+    *x = m.a * *x + m.b * u;
+    *p = m.a * *p * m.a.transpose() + q;
+    let h = SMatrix::<f64, 1, 2>::new(1.0, 0.0);
+    let s = (h * *p * h.transpose())[(0, 0)] + r;
+    let k = *p * h.transpose() / s;
+    *x += k * (y - x[0]);
+    *p = (Matrix2::identity() - k * h) * *p;
+}
+
+#[test]
+fn ekf_and_ukf_are_the_kalman_filter_on_a_linear_model() {
+    let m = linear();
+    let q = Matrix2::new(1e-4, 0.0, 0.0, 4e-4);
+    let r = 0.04;
+    let x0 = Vector2::new(1.0, -0.5);
+    let p0 = Matrix2::new(0.5, 0.1, 0.1, 0.3);
+    let mut ekf = Ekf::new(
+        m.clone(),
+        x0,
+        p0,
+        q,
+        FilterSettings {
+            gate_probability: None,
+        },
+    )
+    .unwrap();
+    let mut ukf = Ukf::new(
+        m.clone(),
+        x0,
+        p0,
+        q,
+        FilterSettings {
+            gate_probability: None,
+        },
+        UnscentedSettings::default(),
+    )
+    .unwrap();
+    let (mut x, mut p) = (x0, p0);
+    let mut rng = SplitMix64::new(3);
+    for k in 0..300 {
+        let u = (0.05 * k as f64).sin();
+        let y = 0.3 * rng.normal();
+        kalman_step(&mut x, &mut p, &m, &q, u, y, r);
+        for f in [0, 1] {
+            let (xs, ps) = if f == 0 {
+                ekf.predict(&Vector1::new(u)).unwrap();
+                ekf.update(&FirstState(r), &Vector1::new(y)).unwrap();
+                (*ekf.state(), *ekf.covariance())
+            } else {
+                ukf.predict(&Vector1::new(u)).unwrap();
+                ukf.update(&FirstState(r), &Vector1::new(y)).unwrap();
+                (*ukf.state(), *ukf.covariance())
+            };
+            assert_relative_eq!(xs, x, epsilon = 1e-9, max_relative = 1e-9);
+            assert_relative_eq!(ps, p, epsilon = 1e-11, max_relative = 1e-8);
+        }
+    }
+    // After 300 samples the covariance is the Riccati recursion's fixed point: one more
+    // prediction and update give it back (the residual of the DARE in filter form).
+    let pp = m.a * p * m.a.transpose() + q;
+    let h = SMatrix::<f64, 1, 2>::new(1.0, 0.0);
+    let s = (h * pp * h.transpose())[(0, 0)] + r;
+    let fixed = pp - pp * h.transpose() * h * pp / s;
+    assert_relative_eq!(
+        fixed,
+        *ekf.covariance(),
+        epsilon = 1e-12,
+        max_relative = 1e-9
+    );
+    assert_eq!(ekf.stats().accepted, 300);
+    assert_eq!(ekf.stats().predictions, 300);
+}
+
+/// theta_ddot = -sin(theta) - 0.1 theta_dot + u: a pendulum.
+struct Pendulum;
+impl ContinuousDynamics<2, 1> for Pendulum {
+    fn derivative(
+        &self,
+        x: &Vector2<f64>,
+        u: &Vector1<f64>,
+        _t: f64,
+    ) -> Result<Vector2<f64>, CoreError> {
+        Ok(Vector2::new(x[1], -x[0].sin() - 0.1 * x[1] + u[0]))
+    }
+}
+impl ContinuousJacobian<2, 1> for Pendulum {
+    fn jacobian(
+        &self,
+        x: &Vector2<f64>,
+        u: &Vector1<f64>,
+        t: f64,
+    ) -> Result<control_core::Linearization<2, 1>, CoreError> {
+        Ok(control_core::Linearization {
+            value: self.derivative(x, u, t)?,
+            a: Matrix2::new(0.0, 1.0, -x[0].cos(), -0.1),
+            b: Matrix2x1::new(0.0, 1.0),
+        })
+    }
+}
+
+/// The bob's horizontal position sin(theta): a nonlinear reading, 5 cm.
+struct BobX;
+impl MeasurementModel<2, 1> for BobX {
+    fn measure(&self, x: &Vector2<f64>) -> Result<Vector1<f64>, CoreError> {
+        Ok(Vector1::new(x[0].sin()))
+    }
+    fn noise(&self) -> Matrix1<f64> {
+        Matrix1::new(0.05 * 0.05)
+    }
+}
+
+/// The angle itself, wrapped: a heading-like reading.
+struct Angle;
+impl MeasurementModel<2, 1> for Angle {
+    fn measure(&self, x: &Vector2<f64>) -> Result<Vector1<f64>, CoreError> {
+        Ok(Vector1::new(wrap_angle(x[0])))
+    }
+    fn noise(&self) -> Matrix1<f64> {
+        Matrix1::new(0.02 * 0.02)
+    }
+    fn residual(&self, y: &Vector1<f64>, p: &Vector1<f64>) -> Vector1<f64> {
+        Vector1::new(wrap_angle(y[0] - p[0]))
+    }
+}
+
+/// Monte Carlo NEES: `runs` runs of `steps` samples from x0 ~ N(x_hat0, P0), process noise
+/// N(0, Q), the bob's position every sample; returns the share of samples whose average
+/// NEES over the runs lies in its 95 % band, and the grand mean NEES.
+fn nees(ukf: bool, runs: usize, steps: usize) -> (f64, f64) {
+    let dt = 0.05;
+    let q = Matrix2::new(1e-6, 0.0, 0.0, 1e-4);
+    let p0 = Matrix2::new(0.01, 0.0, 0.0, 0.01);
+    let xhat0 = Vector2::new(0.8, 0.0);
+    let plant = Rk4::new(Pendulum, dt, 4).unwrap();
+    let mut sums = vec![0.0; steps];
+    let mut rng = SplitMix64::new(2026);
+    let lq = q.cholesky().unwrap().l();
+    let lp = p0.cholesky().unwrap().l();
+    for _ in 0..runs {
+        let mut x = xhat0 + lp * Vector2::new(rng.normal(), rng.normal());
+        let model = Rk4::new(Pendulum, dt, 4).unwrap();
+        let settings = FilterSettings::default();
+        let mut ekf = Ekf::new(model, xhat0, p0, q, settings).unwrap();
+        let mut ukff = Ukf::new(
+            Rk4::new(Pendulum, dt, 4).unwrap(),
+            xhat0,
+            p0,
+            q,
+            settings,
+            UnscentedSettings::default(),
+        )
+        .unwrap();
+        for s in sums.iter_mut() {
+            let u = Vector1::zeros();
+            x = plant.step(&x, &u, 0).unwrap() + lq * Vector2::new(rng.normal(), rng.normal());
+            let y = Vector1::new(x[0].sin() + 0.05 * rng.normal());
+            let (xh, p) = if ukf {
+                ukff.predict(&u).unwrap();
+                ukff.update(&BobX, &y).unwrap();
+                (*ukff.state(), *ukff.covariance())
+            } else {
+                ekf.predict(&u).unwrap();
+                ekf.update(&BobX, &y).unwrap();
+                (*ekf.state(), *ekf.covariance())
+            };
+            let e = x - xh;
+            *s += e.dot(&(p.try_inverse().unwrap() * e));
+        }
+    }
+    let n = runs as f64;
+    let lo = chi2_quantile(2 * runs, 0.025) / n;
+    let hi = chi2_quantile(2 * runs, 0.975) / n;
+    let inside = sums
+        .iter()
+        .filter(|s| (lo..=hi).contains(&(*s / n)))
+        .count();
+    let mean = sums.iter().sum::<f64>() / (n * steps as f64);
+    (inside as f64 / steps as f64, mean)
+}
+
+#[test]
+fn both_filters_are_consistent_on_a_nonlinear_pendulum() {
+    for ukf in [false, true] {
+        let (inside, mean) = nees(ukf, 60, 200);
+        // 95 % of consistent samples fall in the band; a few points of nonlinearity bias.
+        assert!(
+            inside >= 0.85,
+            "ukf {ukf}: {:.1} % of samples in the band",
+            100.0 * inside
+        );
+        assert!(
+            (mean - 2.0).abs() < 0.3,
+            "ukf {ukf}: mean NEES {mean} (2 expected)"
+        );
+    }
+}
+
+#[test]
+fn angle_residuals_wrap_across_pi() {
+    // The estimate sits just below pi, the reading just above -pi: a 0.02 rad innovation,
+    // not 2 pi - 0.02.
+    let m = linear();
+    for f in [0, 1] {
+        let x0 = Vector2::new(3.13, 0.0);
+        let p0 = Matrix2::identity() * 0.01;
+        let y = Vector1::new(-3.13);
+        let (out, x) = if f == 0 {
+            let mut e = Ekf::new(
+                m.clone(),
+                x0,
+                p0,
+                Matrix2::zeros(),
+                FilterSettings::default(),
+            )
+            .unwrap();
+            (e.update(&Angle, &y).unwrap(), *e.state())
+        } else {
+            let mut e = Ukf::new(
+                m.clone(),
+                x0,
+                p0,
+                Matrix2::zeros(),
+                FilterSettings::default(),
+                UnscentedSettings::default(),
+            )
+            .unwrap();
+            (e.update(&Angle, &y).unwrap(), *e.state())
+        };
+        assert!(out.accepted(), "filter {f}: {out:?}");
+        // Moved up towards pi (and beyond), not down by 2 pi.
+        assert!(x[0] > 3.13 && x[0] < 3.16, "filter {f}: {}", x[0]);
+    }
+}
+
+#[test]
+fn bad_inputs_are_typed_errors_or_gated_readings() {
+    let m = linear();
+    let q = Matrix2::identity() * 1e-4;
+    let p0 = Matrix2::identity();
+    let mut ekf = Ekf::new(
+        m.clone(),
+        Vector2::zeros(),
+        p0,
+        q,
+        FilterSettings::default(),
+    )
+    .unwrap();
+    let mut ukf = Ukf::new(
+        m.clone(),
+        Vector2::zeros(),
+        p0,
+        q,
+        FilterSettings::default(),
+        UnscentedSettings::default(),
+    )
+    .unwrap();
+    // A 100 m outlier: gated, counted, the estimate unchanged.
+    let (xe, pe) = (*ekf.state(), *ekf.covariance());
+    let out = ekf.update(&FirstState(0.01), &Vector1::new(100.0)).unwrap();
+    assert!(matches!(out, UpdateOutcome::Rejected { nis, threshold } if nis > threshold));
+    assert_eq!(
+        (*ekf.state(), *ekf.covariance(), ekf.stats().rejected),
+        (xe, pe, 1)
+    );
+    assert!(
+        !ukf.update(&FirstState(0.01), &Vector1::new(100.0))
+            .unwrap()
+            .accepted()
+    );
+    assert_eq!(ukf.stats().rejected, 1);
+    // NaN and infinite readings: errors, the estimate unchanged.
+    for bad in [f64::NAN, f64::INFINITY] {
+        assert!(matches!(
+            ekf.update(&FirstState(0.01), &Vector1::new(bad)),
+            Err(Error::NonFiniteMeasurement { index: 0, .. })
+        ));
+        assert!(matches!(
+            ukf.update(&FirstState(0.01), &Vector1::new(bad)),
+            Err(Error::NonFiniteMeasurement { .. })
+        ));
+    }
+    assert_eq!(*ekf.state(), xe);
+    // Zero and negative noise levels.
+    for r in [0.0, -0.01, f64::NAN] {
+        assert!(matches!(
+            ekf.update(&FirstState(r), &Vector1::new(0.0)),
+            Err(Error::NotPositiveDefinite {
+                what: "measurement noise R",
+                ..
+            })
+        ));
+        assert!(matches!(
+            ukf.update(&FirstState(r), &Vector1::new(0.0)),
+            Err(Error::NotPositiveDefinite { .. })
+        ));
+    }
+    // Hostile construction: an indefinite or asymmetric P0, a negative Q, a NaN state,
+    // gate and unscented settings out of range.
+    let s = FilterSettings::default();
+    let indefinite = Matrix2::new(1.0, 2.0, 2.0, 1.0);
+    assert!(matches!(
+        Ekf::new(m.clone(), Vector2::zeros(), indefinite, q, s),
+        Err(Error::NotPositiveDefinite {
+            what: "initial covariance P0",
+            ..
+        })
+    ));
+    assert!(matches!(
+        Ekf::new(
+            m.clone(),
+            Vector2::zeros(),
+            Matrix2::new(1.0, 0.5, 0.0, 1.0),
+            q,
+            s
+        ),
+        Err(Error::NotPositiveDefinite { .. })
+    ));
+    assert!(matches!(
+        Ekf::new(
+            m.clone(),
+            Vector2::zeros(),
+            p0,
+            Matrix2::new(1e-4, 0.0, 0.0, -1e-4),
+            s
+        ),
+        Err(Error::NotPositiveDefinite {
+            what: "process noise Q",
+            ..
+        })
+    ));
+    assert!(matches!(
+        Ekf::new(m.clone(), Vector2::zeros(), p0, indefinite * 1e-3, s),
+        Err(Error::NotPositiveDefinite {
+            what: "process noise Q",
+            ..
+        })
+    ));
+    assert!(matches!(
+        Ekf::new(m.clone(), Vector2::new(f64::NAN, 0.0), p0, q, s),
+        Err(Error::Model(_))
+    ));
+    for p in [0.0, 1.0, -0.5, f64::NAN] {
+        assert!(matches!(
+            Ekf::new(
+                m.clone(),
+                Vector2::zeros(),
+                p0,
+                q,
+                FilterSettings {
+                    gate_probability: Some(p)
+                }
+            ),
+            Err(Error::InvalidSetting {
+                field: "gate_probability",
+                ..
+            })
+        ));
+    }
+    for (alpha, beta, kappa, field) in [
+        (0.0, 2.0, 0.0, "alpha"),
+        (1.5, 2.0, 0.0, "alpha"),
+        (0.5, f64::NAN, 0.0, "beta"),
+        (0.5, 2.0, -1.0, "kappa"),
+    ] {
+        let r = Ukf::new(
+            m.clone(),
+            Vector2::zeros(),
+            p0,
+            q,
+            s,
+            UnscentedSettings { alpha, beta, kappa },
+        );
+        assert!(matches!(r, Err(Error::InvalidSetting { field: f, .. }) if f == field));
+    }
+    // A non-finite input is refused before the model runs.
+    assert!(ekf.predict(&Vector1::new(f64::NAN)).is_err());
+    assert_eq!(ekf.stats().predictions, 0);
+    // A reset to an indefinite covariance is refused.
+    assert!(ekf.reset(Vector2::zeros(), indefinite).is_err());
+}
+
+/// A model that leaves its domain beyond |x| = 10: a prediction there is an error and
+/// the estimate is kept.
+struct Bounded;
+impl DiscreteDynamics<1, 1> for Bounded {
+    fn sample_time(&self) -> f64 {
+        1.0
+    }
+    fn step(
+        &self,
+        x: &Vector1<f64>,
+        u: &Vector1<f64>,
+        _k: usize,
+    ) -> Result<Vector1<f64>, CoreError> {
+        if x[0].abs() > 10.0 {
+            return Err(CoreError::OutOfDomain {
+                what: "x",
+                value: x[0],
+                reason: "|x| <= 10",
+            });
+        }
+        Ok(x + u)
+    }
+}
+impl Linearize<1, 1> for Bounded {}
+
+#[test]
+fn a_model_error_leaves_the_estimate() {
+    let mut ekf = Ekf::new(
+        Bounded,
+        Vector1::new(11.0),
+        Matrix1::new(1.0),
+        Matrix1::new(0.0),
+        FilterSettings::default(),
+    )
+    .unwrap();
+    assert!(matches!(
+        ekf.predict(&Vector1::zeros()),
+        Err(Error::Model(_))
+    ));
+    assert_eq!(
+        (ekf.state()[0], ekf.covariance()[(0, 0)], ekf.sample()),
+        (11.0, 1.0, 0)
+    );
+    let mut ukf = Ukf::new(
+        Bounded,
+        Vector1::new(9.8),
+        Matrix1::new(1.0),
+        Matrix1::new(0.0),
+        FilterSettings::default(),
+        UnscentedSettings::default(),
+    )
+    .unwrap();
+    // The centre is inside, a sigma point (9.8 + 0.5) outside: refused as a whole.
+    assert!(matches!(
+        ukf.predict(&Vector1::zeros()),
+        Err(Error::Model(_))
+    ));
+    assert_eq!(
+        (ukf.state()[0], ukf.covariance()[(0, 0)], ukf.sample()),
+        (9.8, 1.0, 0)
+    );
+}
+
+proptest! {
+    /// One update of a random SPD prior with a random linear reading: the Joseph form is
+    /// the short form's covariance, symmetric and positive definite, and the UKF agrees.
+    #[test]
+    fn one_update_matches_the_closed_form(
+        a in 0.1f64..4.0, b in 0.1f64..4.0, c in -0.9f64..0.9,
+        h0 in -2.0f64..2.0, h1 in -2.0f64..2.0, r in 1e-3f64..10.0, y in -5.0f64..5.0,
+    ) {
+        let p = Matrix2::new(a, c * (a * b).sqrt(), c * (a * b).sqrt(), b);
+        struct Lin(SMatrix<f64, 1, 2>, f64);
+        impl MeasurementModel<2, 1> for Lin {
+            fn measure(&self, x: &Vector2<f64>) -> Result<Vector1<f64>, CoreError> { Ok(self.0 * x) }
+            fn noise(&self) -> Matrix1<f64> { Matrix1::new(self.1) }
+        }
+        let h = SMatrix::<f64, 1, 2>::new(h0, h1);
+        prop_assume!(h.norm() > 0.05);
+        let sensor = Lin(h, r);
+        let s = (h * p * h.transpose())[(0, 0)] + r;
+        let k = p * h.transpose() / s;
+        let p_short = (Matrix2::identity() - k * h) * p;
+        let x_exact = k * y;
+        let mut ekf = Ekf::new(linear(), Vector2::zeros(), p, Matrix2::zeros(), FilterSettings { gate_probability: None }).unwrap();
+        ekf.update(&sensor, &Vector1::new(y)).unwrap();
+        let mut ukf = Ukf::new(linear(), Vector2::zeros(), p, Matrix2::zeros(), FilterSettings { gate_probability: None }, UnscentedSettings::default()).unwrap();
+        ukf.update(&sensor, &Vector1::new(y)).unwrap();
+        for (x, pp) in [(*ekf.state(), *ekf.covariance()), (*ukf.state(), *ukf.covariance())] {
+            prop_assert!((x - x_exact).norm() <= 1e-6 * (1.0 + x_exact.norm()));
+            prop_assert!((pp - p_short).norm() <= 1e-6 * p.norm());
+            prop_assert_eq!(pp[(0, 1)], pp[(1, 0)]);
+            prop_assert!(pp.cholesky().is_some());
+        }
+    }
+}
