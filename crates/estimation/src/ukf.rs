@@ -288,4 +288,16 @@ impl<M: DiscreteDynamics<NX, NU>, const NX: usize, const NU: usize> Ukf<M, NX, N
     pub fn model(&self) -> &M {
         &self.model
     }
+
+    /// Replaces the estimate (a reset from an external fix).
+    ///
+    /// # Errors
+    /// A non-finite state; a covariance that is not symmetric positive definite.
+    pub fn reset(&mut self, x: SVector<f64, NX>, p: SMatrix<f64, NX, NX>) -> Result<(), Error> {
+        control_core::check_finite("reset state", x.as_slice())?;
+        check_spd("reset covariance", &p)?;
+        self.x = x;
+        self.p = p;
+        Ok(())
+    }
 }

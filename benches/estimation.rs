@@ -1,0 +1,85 @@
+//! One filter cycle (predict + update) on the paper's 5-DOF ROV: the plant x = [eta; nu]
+//! (10 states) discretised by RK4 at 10 Hz (one sub-step; the EKF's transition Jacobian is
+//! the exact RK4 derivative through the plant's analytic Jacobian), a 6-component reading
+//! (a DVL's body velocity u, v, w and a position fix x, y, z). Issue #25's target is an
+//! EKF cycle at most 3 us with a 3-component current in the state (13 states), which the
+//! crate does not have yet: these rows are the 10-state filter. Allocations: 0 after
+//! construction (`crates/estimation/tests/alloc_count.rs`).
+//!
+//! Run: `cargo bench --bench estimation`
+
+use control_core::{Error, MeasurementModel, Rk4};
+use criterion::{Criterion, criterion_group, criterion_main};
+use nalgebra::{SMatrix, SVector, Vector5};
+use rov_model::{OceanCurrent, Rov5Dof, VehiclePlant};
+use state_estimation::{Ekf, FilterSettings, Ukf, UnscentedSettings};
+use std::hint::black_box;
+
+/// DVL velocity (u, v, w: 1 cm/s) and position (x, y, z: 0.5 m), stacked.
+struct DvlAndFix;
+impl MeasurementModel<10, 6> for DvlAndFix {
+    fn measure(&self, x: &SVector<f64, 10>) -> Result<SVector<f64, 6>, Error> {
+        Ok(SVector::<f64, 6>::from([
+            x[5], x[6], x[7], x[0], x[1], x[2],
+        ]))
+    }
+    fn noise(&self) -> SMatrix<f64, 6, 6> {
+        SMatrix::from_diagonal(&SVector::<f64, 6>::from([
+            1e-4, 1e-4, 1e-4, 0.25, 0.25, 0.25,
+        ]))
+    }
+    fn jacobian(
+        &self,
+        x: &SVector<f64, 10>,
+    ) -> Result<(SVector<f64, 6>, SMatrix<f64, 6, 10>), Error> {
+        let mut h = SMatrix::<f64, 6, 10>::zeros();
+        for (row, col) in [(0, 5), (1, 6), (2, 7), (3, 0), (4, 1), (5, 2)] {
+            h[(row, col)] = 1.0;
+        }
+        Ok((self.measure(x)?, h))
+    }
+}
+
+fn bench_filters(c: &mut Criterion) {
+    let plant = VehiclePlant::<_, 5, 10>::new(Rov5Dof::paper(), OceanCurrent::None).unwrap();
+    let model = Rk4::new(plant, 0.1, 1).unwrap();
+    let x0 = SVector::<f64, 10>::from([-1.0, 7.0, 0.0, 0.0, 0.1, 0.3, 0.05, 0.02, 0.0, 0.01]);
+    let p0 = SMatrix::<f64, 10, 10>::identity() * 0.01;
+    let q = SMatrix::<f64, 10, 10>::identity() * 1e-6;
+    let tau = Vector5::new(200.0, 50.0, -30.0, 0.0, 10.0);
+    let reading = SVector::<f64, 6>::from([0.3, 0.05, 0.02, -1.0, 7.0, 0.0]);
+    let settings = FilterSettings {
+        gate_probability: None,
+    };
+    let mut ekf = Ekf::new(model.clone(), x0, p0, q, settings).unwrap();
+    c.bench_function(
+        "EKF predict + update, 5-DOF ROV (10 states), 6-component reading",
+        |b| {
+            b.iter(|| {
+                // Reset so that every iteration starts from the same estimate.
+                ekf.reset(x0, p0).unwrap();
+                ekf.predict(black_box(&tau)).unwrap();
+                ekf.update(&DvlAndFix, black_box(&reading)).unwrap()
+            })
+        },
+    );
+    let mut ukf = Ukf::new(model, x0, p0, q, settings, UnscentedSettings::default()).unwrap();
+    c.bench_function(
+        "UKF predict + update, 5-DOF ROV (10 states), 6-component reading",
+        |b| {
+            b.iter(|| {
+                ukf.reset(x0, p0).unwrap();
+                ukf.predict(black_box(&tau)).unwrap();
+                ukf.update(&DvlAndFix, black_box(&reading)).unwrap()
+            })
+        },
+    );
+}
+
+// Statistics only (criterion's HTML plots need a system font; see benches/nn.rs).
+criterion_group! {
+    name = benches;
+    config = Criterion::default().without_plots();
+    targets = bench_filters
+}
+criterion_main!(benches);
