@@ -62,6 +62,58 @@ pub struct Ekf<M, const NX: usize, const NU: usize> {
     k: usize,
     gates: Gates,
     stats: FilterStats,
+    clones: Clones<NX>,
+}
+
+/// A snapshot of the estimate taken at the instant a delayed reading will describe (an
+/// acoustic ping), returned by [`Ekf::snapshot`] and consumed by [`Ekf::update_delayed`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Snapshot {
+    slot: usize,
+    sample: usize,
+}
+
+impl Snapshot {
+    /// The filter sample at which it was taken.
+    pub fn sample(&self) -> usize {
+        self.sample
+    }
+}
+
+/// Stochastic clones (Roumeliotis and Burdick, 2002): for each pending delayed reading,
+/// the state at its instant kept in the filter as an augmented block, with its covariance
+/// and its cross-covariances with the current state and with the other clones. Exact for
+/// linear models (the same estimate as fusing the reading at its own time and
+/// re-propagating); fixed-size blocks in buffers sized at construction.
+#[derive(Debug, Clone)]
+struct Clones<const NX: usize> {
+    /// The clones' states (updated by every later reading, as augmented states are).
+    x: Vec<SVector<f64, NX>>,
+    /// cov(x_now, x_clone i).
+    c: Vec<SMatrix<f64, NX, NX>>,
+    /// cov(x_clone i, x_clone j), row-major over slots.
+    d: Vec<SMatrix<f64, NX, NX>>,
+    /// The sample each active clone was taken at.
+    taken: Vec<Option<usize>>,
+}
+
+impl<const NX: usize> Clones<NX> {
+    fn new(slots: usize) -> Self {
+        Self {
+            x: vec![SVector::zeros(); slots],
+            c: vec![SMatrix::zeros(); slots],
+            d: vec![SMatrix::zeros(); slots * slots],
+            taken: vec![None; slots],
+        }
+    }
+
+    fn slots(&self) -> usize {
+        self.taken.len()
+    }
+
+    fn active(&self, i: usize) -> bool {
+        self.taken[i].is_some()
+    }
 }
 
 impl<M: Linearize<NX, NU>, const NX: usize, const NU: usize> Ekf<M, NX, NU> {
@@ -88,7 +140,130 @@ impl<M: Linearize<NX, NU>, const NX: usize, const NU: usize> Ekf<M, NX, NU> {
             k: 0,
             gates: Gates::new(&settings)?,
             stats: FilterStats::default(),
+            clones: Clones::new(0),
         })
+    }
+
+    /// Room for `slots` delayed readings pending at once ([`Ekf::snapshot`]); allocated
+    /// here, once. An acoustic fix at 1 Hz with 1 s latency needs 1 or 2.
+    #[must_use]
+    pub fn with_delayed_slots(mut self, slots: usize) -> Self {
+        self.clones = Clones::new(slots);
+        self
+    }
+
+    /// Marks now as the instant a delayed reading will describe: the estimate is cloned
+    /// into a free slot and tracked (with its correlations) until the reading arrives.
+    ///
+    /// # Errors
+    /// [`Error::NoFreeSlot`] when every slot holds a pending reading (drop one, or build
+    /// the filter with more slots).
+    pub fn snapshot(&mut self) -> Result<Snapshot, Error> {
+        let n = self.clones.slots();
+        let j = (0..n)
+            .find(|&i| !self.clones.active(i))
+            .ok_or(Error::NoFreeSlot { slots: n })?;
+        self.clones.x[j] = self.x;
+        self.clones.c[j] = self.p;
+        self.clones.d[j * n + j] = self.p;
+        for i in 0..n {
+            if i == j || !self.clones.active(i) {
+                continue;
+            }
+            // cov(x_i, x_j) = cov(x_i, x_now).
+            self.clones.d[i * n + j] = self.clones.c[i].transpose();
+            self.clones.d[j * n + i] = self.clones.c[i];
+        }
+        self.clones.taken[j] = Some(self.k);
+        Ok(Snapshot {
+            slot: j,
+            sample: self.k,
+        })
+    }
+
+    /// Forgets a snapshot whose reading will not come (a lost ping).
+    ///
+    /// # Errors
+    /// [`Error::UnknownSnapshot`] for a snapshot already used or dropped.
+    pub fn drop_snapshot(&mut self, snapshot: Snapshot) -> Result<(), Error> {
+        self.check_snapshot(snapshot)?;
+        self.clones.taken[snapshot.slot] = None;
+        Ok(())
+    }
+
+    fn check_snapshot(&self, s: Snapshot) -> Result<(), Error> {
+        match self.clones.taken.get(s.slot) {
+            Some(Some(k)) if *k == s.sample => Ok(()),
+            _ => Err(Error::UnknownSnapshot { sample: s.sample }),
+        }
+    }
+
+    /// Fuses a reading `y` of `sensor` that describes the instant of `snapshot` (taken
+    /// samples ago) into the current estimate, at its own time: the innovation is formed
+    /// against the snapshot's state (itself corrected by every reading since), and the
+    /// correction reaches the current state through their cross-covariance. Gated like
+    /// [`Ekf::update`]; the snapshot is consumed either way.
+    ///
+    /// # Errors
+    /// [`Error::UnknownSnapshot`]; as [`Ekf::update`].
+    pub fn update_delayed<H, const NY: usize>(
+        &mut self,
+        snapshot: Snapshot,
+        sensor: &H,
+        y: &SVector<f64, NY>,
+    ) -> Result<UpdateOutcome, Error>
+    where
+        H: MeasurementModel<NX, NY> + ?Sized,
+    {
+        self.check_snapshot(snapshot)?;
+        check_reading(y)?;
+        let r_noise = sensor.noise();
+        check_spd("measurement noise R", &r_noise)?;
+        let m = snapshot.slot;
+        let n = self.clones.slots();
+        let (predicted, h) = sensor.jacobian(&self.clones.x[m])?;
+        let r = sensor.residual(y, &predicted);
+        let mut s = h * self.clones.d[m * n + m] * h.transpose() + r_noise;
+        symmetrize(&mut s);
+        let chol = check_spd("innovation covariance S", &s)?;
+        let nis = r.dot(&chol.solve(&r));
+        self.stats.last_nis = nis;
+        let threshold = self.gates.threshold(NY);
+        self.clones.taken[m] = None;
+        if nis.is_nan() || nis > threshold {
+            self.stats.rejected += 1;
+            return Ok(UpdateOutcome::Rejected { nis, threshold });
+        }
+        // Gains of the current state and of every other clone: cov(., x_m) H^T S^-1.
+        let k = chol.solve(&(h * self.clones.c[m].transpose())).transpose();
+        let mut p = self.p - k * s * k.transpose();
+        symmetrize(&mut p);
+        check_spd("updated covariance", &p)?;
+        let x = self.x + k * r;
+        control_core::check_finite("updated state", x.as_slice())?;
+        let gain = |c: &Clones<NX>, i: usize| {
+            chol.solve(&(h * c.d[m * n + i])).transpose() // cov(x_i, x_m) = D[i][m] = D[m][i]^T
+        };
+        // Cross terms first, from the gains before any block changes.
+        for i in 0..n {
+            if !self.clones.active(i) {
+                continue;
+            }
+            let ki = gain(&self.clones, i);
+            for j in 0..n {
+                if !self.clones.active(j) {
+                    continue;
+                }
+                let kj = gain(&self.clones, j);
+                self.clones.d[i * n + j] -= ki * s * kj.transpose();
+            }
+            self.clones.c[i] -= k * s * ki.transpose();
+            self.clones.x[i] += ki * r;
+        }
+        self.x = x;
+        self.p = p;
+        self.stats.accepted += 1;
+        Ok(UpdateOutcome::Accepted { nis })
     }
 
     /// The time update over one sample with input `u`.
@@ -110,6 +285,11 @@ impl<M: Linearize<NX, NU>, const NX: usize, const NU: usize> Ekf<M, NX, NU> {
         }
         self.x = lin.value;
         self.p = p;
+        for i in 0..self.clones.slots() {
+            if self.clones.active(i) {
+                self.clones.c[i] = lin.a * self.clones.c[i];
+            }
+        }
         self.k += 1;
         self.stats.predictions += 1;
         Ok(())
@@ -153,6 +333,29 @@ impl<M: Linearize<NX, NU>, const NX: usize, const NU: usize> Ekf<M, NX, NU> {
         check_spd("updated covariance", &p)?;
         let x = self.x + k * r;
         control_core::check_finite("updated state", x.as_slice())?;
+        // The clones are augmented states: this reading corrects them too, through their
+        // cross-covariance with the current state (gain cov(x_i, x) H^T S^-1).
+        let n = self.clones.slots();
+        let gain = |c: &Clones<NX>, i: usize| chol.solve(&(h * c.c[i])).transpose();
+        for i in 0..n {
+            if !self.clones.active(i) {
+                continue;
+            }
+            let ki = gain(&self.clones, i);
+            for j in 0..n {
+                if !self.clones.active(j) {
+                    continue;
+                }
+                let kj = gain(&self.clones, j);
+                self.clones.d[i * n + j] -= ki * s * kj.transpose();
+            }
+            self.clones.x[i] += ki * r;
+        }
+        for i in 0..n {
+            if self.clones.active(i) {
+                self.clones.c[i] = i_kh * self.clones.c[i];
+            }
+        }
         self.x = x;
         self.p = p;
         self.stats.accepted += 1;

@@ -25,6 +25,20 @@ pub enum Error {
         /// Where it fails, if known (e.g. ": diagonal entry 2 is -1e-3").
         detail: String,
     },
+    /// Every delayed-reading slot holds a pending reading.
+    #[error(
+        "no free slot for a delayed reading ({slots} slots, all pending): drop a snapshot or build the filter with more (Ekf::with_delayed_slots)"
+    )]
+    NoFreeSlot {
+        /// The filter's slots.
+        slots: usize,
+    },
+    /// A snapshot that was already used or dropped (or is of another filter).
+    #[error("snapshot of sample {sample} is not pending (already fused or dropped)")]
+    UnknownSnapshot {
+        /// The sample it was taken at.
+        sample: usize,
+    },
     /// A setting outside its admissible range.
     #[error("estimator setting `{field}` = {value}: {reason}")]
     InvalidSetting {

@@ -13,13 +13,17 @@
 //! - Innovation gating: a reading whose normalised innovation squared exceeds the
 //!   chi-square quantile of [`FilterSettings::gate_probability`] is rejected and counted
 //!   ([`FilterStats::rejected`]); a NaN or infinite reading is an error.
+//! - Delayed readings fused at their own time ([`Ekf::snapshot`] when the reading's
+//!   instant passes, [`Ekf::update_delayed`] when it arrives): stochastic cloning, exact on
+//!   linear models (tested against fusing in time order), several pending at once, out of
+//!   order. (EKF only so far.)
 //! - Fixed-size matrices throughout (the UKF's sigma points in a buffer sized at
 //!   construction): nothing is allocated after construction.
 //!
 //! Part of rov-control, built around the paper "Optimized Trajectory Tracking for ROVs
 //! Using DNN + ENMPC Strategy", which measures the state exactly; this crate is the step
-//! towards real sensors (issue #25 of the project: delayed fixes, disturbance states and
-//! the offset-free dual loop build on it). The project's reading of the paper is
+//! towards real sensors (issue #25 of the project: disturbance states, the vehicle's sensors
+//! and the offset-free dual loop build on it). The project's reading of the paper is
 //! `docs/reproduction.md` in the repository.
 //!
 //! ## Example: a scalar random walk, against the closed form
@@ -59,7 +63,7 @@ mod ukf;
 pub use chi2::{chi2_cdf, chi2_quantile};
 pub use common::{FilterSettings, FilterStats, UpdateOutcome};
 pub use control_core::MeasurementModel;
-pub use ekf::Ekf;
+pub use ekf::{Ekf, Snapshot};
 pub use error::Error;
 pub use ukf::{Ukf, UnscentedSettings};
 

@@ -1,4 +1,4 @@
-//! After construction, the filters' predict and update (fused or gated) perform zero heap
+//! After construction, the filters' predict and update (fused, gated or delayed) perform zero heap
 //! allocations (counting global allocator, this thread's allocations only), on the
 //! paper's 5-DOF ROV plant.
 #![allow(unsafe_code)] // a global allocator must implement an unsafe trait
@@ -62,7 +62,9 @@ fn predict_and_update_do_not_allocate() {
     // Readings near the prediction (fused) and with depth 100 m off (gated).
     let near = SVector::<f64, 4>::new(0.002, -0.001, 0.001, 0.01);
     let off = SVector::<f64, 4>::new(0.0, 0.0, 0.0, 100.0);
-    let mut ekf = Ekf::new(model.clone(), x0, p0, q, FilterSettings::default()).unwrap();
+    let mut ekf = Ekf::new(model.clone(), x0, p0, q, FilterSettings::default())
+        .unwrap()
+        .with_delayed_slots(2);
     let mut ukf = Ukf::new(
         model,
         x0,
@@ -78,6 +80,15 @@ fn predict_and_update_do_not_allocate() {
         let y = DvlDepth.measure(ekf.state()).unwrap() + near;
         assert!(ekf.update(&DvlDepth, &y).unwrap().accepted());
         assert!(!ekf.update(&DvlDepth, &(y + off)).unwrap().accepted());
+        // A delayed reading: snapshot now, fused after the next prediction.
+        let snap = ekf.snapshot().unwrap();
+        let at_snapshot = DvlDepth.measure(ekf.state()).unwrap() + near;
+        ekf.predict(&tau).unwrap();
+        assert!(
+            ekf.update_delayed(snap, &DvlDepth, &at_snapshot)
+                .unwrap()
+                .accepted()
+        );
         ukf.predict(&tau).unwrap();
         let y = DvlDepth.measure(ukf.state()).unwrap() + near;
         assert!(ukf.update(&DvlDepth, &y).unwrap().accepted());
@@ -90,6 +101,6 @@ fn predict_and_update_do_not_allocate() {
         "{} allocations in 50 cycles",
         after - before
     );
-    assert_eq!((ekf.stats().accepted, ekf.stats().rejected), (50, 50));
+    assert_eq!((ekf.stats().accepted, ekf.stats().rejected), (100, 50));
     assert_eq!((ukf.stats().accepted, ukf.stats().rejected), (50, 50));
 }

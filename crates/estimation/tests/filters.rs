@@ -556,3 +556,144 @@ proptest! {
         }
     }
 }
+
+/// y = x[1] (+ noise of variance r).
+struct SecondState(f64);
+impl MeasurementModel<2, 1> for SecondState {
+    fn measure(&self, x: &Vector2<f64>) -> Result<Vector1<f64>, CoreError> {
+        Ok(Vector1::new(x[1]))
+    }
+    fn noise(&self) -> Matrix1<f64> {
+        Matrix1::new(self.0)
+    }
+}
+
+/// Two delayed position fixes (describing samples 5 and 7, arriving at 9 and 8: out of
+/// order and overlapping) fused through snapshots give, on a linear model, exactly the
+/// estimate of a filter that had them at their own time.
+#[test]
+fn delayed_fixes_are_fused_at_their_own_time() {
+    let m = linear();
+    let q = Matrix2::new(1e-4, 0.0, 0.0, 4e-4);
+    let (x0, p0) = (Vector2::new(0.5, 0.0), Matrix2::identity() * 0.5);
+    let s = FilterSettings {
+        gate_probability: None,
+    };
+    let mut in_order = Ekf::new(m.clone(), x0, p0, q, s).unwrap();
+    let mut delayed = Ekf::new(m.clone(), x0, p0, q, s)
+        .unwrap()
+        .with_delayed_slots(2);
+    let mut rng = SplitMix64::new(9);
+    let fix = |k: usize| Vector1::new(0.1 * k as f64);
+    let (mut snap5, mut snap7) = (None, None);
+    for k in 1..=14 {
+        let u = Vector1::new((0.3 * k as f64).cos());
+        let v = Vector1::new(0.2 + 0.05 * rng.normal());
+        for f in [&mut in_order, &mut delayed] {
+            f.predict(&u).unwrap();
+            f.update(&SecondState(0.01), &v).unwrap();
+        }
+        if k == 5 || k == 7 {
+            in_order.update(&FirstState(0.04), &fix(k)).unwrap();
+            let snap = delayed.snapshot().unwrap();
+            assert_eq!(snap.sample(), k);
+            if k == 5 {
+                snap5 = Some(snap)
+            } else {
+                snap7 = Some(snap)
+            }
+        }
+        if k == 8 {
+            assert!(
+                delayed
+                    .update_delayed(snap7.unwrap(), &FirstState(0.04), &fix(7))
+                    .unwrap()
+                    .accepted()
+            );
+        }
+        if k == 9 {
+            assert!(
+                delayed
+                    .update_delayed(snap5.unwrap(), &FirstState(0.04), &fix(5))
+                    .unwrap()
+                    .accepted()
+            );
+        }
+        if k >= 9 {
+            assert_relative_eq!(
+                *delayed.state(),
+                *in_order.state(),
+                epsilon = 1e-12,
+                max_relative = 1e-10
+            );
+            assert_relative_eq!(
+                *delayed.covariance(),
+                *in_order.covariance(),
+                epsilon = 1e-12,
+                max_relative = 1e-10
+            );
+        }
+    }
+    // The same fix fused as if current (the mistake it replaces) gives another estimate.
+    let mut naive = Ekf::new(m.clone(), x0, p0, q, s).unwrap();
+    let mut rng = SplitMix64::new(9);
+    for k in 1..=9 {
+        let u = Vector1::new((0.3 * k as f64).cos());
+        naive.predict(&u).unwrap();
+        naive
+            .update(&SecondState(0.01), &Vector1::new(0.2 + 0.05 * rng.normal()))
+            .unwrap();
+        if k == 8 || k == 9 {
+            naive
+                .update(&FirstState(0.04), &fix(if k == 8 { 7 } else { 5 }))
+                .unwrap();
+        }
+    }
+    let mut again = Ekf::new(m.clone(), x0, p0, q, s).unwrap();
+    let mut rng = SplitMix64::new(9);
+    for k in 1..=9 {
+        let u = Vector1::new((0.3 * k as f64).cos());
+        again.predict(&u).unwrap();
+        again
+            .update(&SecondState(0.01), &Vector1::new(0.2 + 0.05 * rng.normal()))
+            .unwrap();
+        if k == 5 || k == 7 {
+            again.update(&FirstState(0.04), &fix(k)).unwrap();
+        }
+    }
+    assert!((naive.state() - again.state()).norm() > 1e-3);
+    // Slots: all taken is an error; a used or dropped snapshot is unknown.
+    let mut f = Ekf::new(m, x0, p0, q, s).unwrap().with_delayed_slots(1);
+    let a = f.snapshot().unwrap();
+    assert!(matches!(f.snapshot(), Err(Error::NoFreeSlot { slots: 1 })));
+    f.drop_snapshot(a).unwrap();
+    assert!(matches!(
+        f.drop_snapshot(a),
+        Err(Error::UnknownSnapshot { .. })
+    ));
+    assert!(matches!(
+        f.update_delayed(a, &FirstState(0.04), &fix(0)),
+        Err(Error::UnknownSnapshot { .. })
+    ));
+    let b = f.snapshot().unwrap();
+    f.predict(&Vector1::zeros()).unwrap();
+    // A 100 m delayed outlier is gated and counted; the slot is freed.
+    let gated = Ekf::new(linear(), x0, p0, q, FilterSettings::default())
+        .unwrap()
+        .with_delayed_slots(1);
+    let mut gated = gated;
+    let g = gated.snapshot().unwrap();
+    assert!(
+        !gated
+            .update_delayed(g, &FirstState(0.04), &Vector1::new(100.0))
+            .unwrap()
+            .accepted()
+    );
+    assert_eq!(gated.stats().rejected, 1);
+    assert!(gated.snapshot().is_ok());
+    assert!(
+        f.update_delayed(b, &FirstState(0.04), &fix(0))
+            .unwrap()
+            .accepted()
+    );
+}
