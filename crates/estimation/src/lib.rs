@@ -17,6 +17,9 @@
 //!   instant passes, [`Ekf::update_delayed`] when it arrives): stochastic cloning, exact on
 //!   linear models (tested against fusing in time order), several pending at once, out of
 //!   order. (EKF only so far.)
+//! - Disturbance states: [`InputDisturbance`] augments any model with an input bias (a
+//!   random walk added to its input; for a vehicle, the generalised force its model does
+//!   not have), the input-disturbance model of offset-free MPC.
 //! - Fixed-size matrices throughout (the UKF's sigma points in a buffer sized at
 //!   construction): nothing is allocated after construction.
 //!
@@ -56,6 +59,7 @@
 
 mod chi2;
 mod common;
+mod disturbance;
 mod ekf;
 mod error;
 mod ukf;
@@ -63,6 +67,7 @@ mod ukf;
 pub use chi2::{chi2_cdf, chi2_quantile};
 pub use common::{FilterSettings, FilterStats, UpdateOutcome};
 pub use control_core::MeasurementModel;
+pub use disturbance::InputDisturbance;
 pub use ekf::{Ekf, Snapshot};
 pub use error::Error;
 pub use ukf::{Ukf, UnscentedSettings};

@@ -697,3 +697,86 @@ fn delayed_fixes_are_fused_at_their_own_time() {
             .accepted()
     );
 }
+
+/// The paper's ROV plant with a body-force bias in the state (10 + 5 = 15 states): the
+/// augmented Jacobians equal central differences of the augmented step, and a filter over
+/// it finds a constant force the model does not have from pose and velocity readings.
+#[test]
+fn an_input_disturbance_is_estimated_on_the_rov() {
+    use nalgebra::{SVector, Vector5};
+    use rov_model::{OceanCurrent, Rov5Dof, VehiclePlant};
+    use state_estimation::InputDisturbance;
+    let plant = || {
+        Rk4::new(
+            VehiclePlant::<_, 5, 10>::new(Rov5Dof::paper(), OceanCurrent::None).unwrap(),
+            0.25,
+            2,
+        )
+        .unwrap()
+    };
+    type Aug = InputDisturbance<Rk4<VehiclePlant<Rov5Dof, 5, 10>>, 10, 5, 15>;
+    assert!(matches!(
+        InputDisturbance::<_, 10, 5, 14>::new(plant()),
+        Err(Error::InvalidSetting { .. })
+    ));
+    let model = Aug::new(plant()).unwrap();
+    let z = Aug::join(
+        &SVector::<f64, 10>::from([1.0, 2.0, 3.0, 0.05, 0.4, 0.5, 0.1, -0.05, 0.02, 0.03]),
+        &Vector5::new(80.0, -40.0, 20.0, 5.0, -10.0),
+    );
+    let u = Vector5::new(300.0, 100.0, -50.0, 10.0, 20.0);
+    let lin = model.linearize(&z, &u, 0).unwrap();
+    let fd = control_core::finite_difference_discrete(&model, &z, &u, 0).unwrap();
+    assert_relative_eq!(lin.value, fd.value, max_relative = 1e-14);
+    assert_relative_eq!(lin.a, fd.a, epsilon = 1e-6, max_relative = 1e-5);
+    assert_relative_eq!(lin.b, fd.b, epsilon = 1e-9, max_relative = 1e-5);
+
+    /// Pose and velocity, all 10 (an idealised navigation suite: 5 cm, 0.5 deg, 1 cm/s).
+    struct Full;
+    impl MeasurementModel<15, 10> for Full {
+        fn measure(&self, z: &SVector<f64, 15>) -> Result<SVector<f64, 10>, CoreError> {
+            Ok(SVector::from_fn(|i, _| z[i]))
+        }
+        fn noise(&self) -> SMatrix<f64, 10, 10> {
+            let a = (0.5f64).to_radians().powi(2);
+            SMatrix::from_diagonal(&SVector::<f64, 10>::from([
+                0.0025, 0.0025, 0.0025, a, a, 1e-4, 1e-4, 1e-4, 1e-4, 1e-4,
+            ]))
+        }
+    }
+    let truth = plant();
+    let bias = Vector5::new(120.0, -60.0, 40.0, 0.0, 15.0);
+    let q = Aug::process_noise(
+        &(SMatrix::<f64, 10, 10>::identity() * 1e-8),
+        &(SMatrix::<f64, 5, 5>::identity() * 0.04),
+    );
+    let p0 = Aug::process_noise(
+        &(SMatrix::<f64, 10, 10>::identity() * 1e-2),
+        &(SMatrix::<f64, 5, 5>::identity() * 1e4),
+    );
+    let mut ekf = Ekf::new(model, SVector::zeros(), p0, q, FilterSettings::default()).unwrap();
+    let mut x = SVector::<f64, 10>::zeros();
+    let mut rng = SplitMix64::new(5);
+    let sd = Full.noise().map_diagonal(f64::sqrt);
+    let u = Vector5::new(200.0, 0.0, 0.0, 0.0, 0.0);
+    for _ in 0..400 {
+        x = truth.step(&x, &(u + bias), 0).unwrap();
+        ekf.predict(&u).unwrap();
+        let y = x + SVector::<f64, 10>::from_fn(|i, _| sd[i] * rng.normal());
+        ekf.update(&Full, &y).unwrap();
+    }
+    let (_, d) = Aug::split(ekf.state());
+    // Every component within 3 of the filter's own standard deviations, which are a few
+    // newtons (100 s of readings; the bias may drift by 0.2 N per sample).
+    for i in 0..5 {
+        let sd = ekf.covariance()[(10 + i, 10 + i)].sqrt();
+        assert!(sd < 3.0, "bias {i}: sd {sd} N");
+        assert!(
+            (d[i] - bias[i]).abs() < 3.0 * sd,
+            "bias {i}: {} vs {} (sd {sd})",
+            d[i],
+            bias[i]
+        );
+    }
+    assert_eq!(ekf.stats().rejected, 0);
+}
