@@ -51,6 +51,14 @@ fn bench_filters(c: &mut Criterion) {
     let settings = FilterSettings {
         gate_probability: None,
     };
+    // The share of the model: one RK4 step of the plant with its exact Jacobian.
+    {
+        use control_core::Linearize;
+        c.bench_function(
+            "the EKF's model alone: plant RK4 (0.1 s, 1 sub-step) + exact Jacobian",
+            |b| b.iter(|| model.linearize(black_box(&x0), black_box(&tau), 0).unwrap()),
+        );
+    }
     let mut ekf = Ekf::new(model.clone(), x0, p0, q, settings).unwrap();
     c.bench_function(
         "EKF predict + update, 5-DOF ROV (10 states), 6-component reading",
