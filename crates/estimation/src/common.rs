@@ -204,3 +204,86 @@ pub(crate) fn check_psd<const N: usize>(
     }
     Ok(())
 }
+
+/// What every filter carries: the estimate, its covariance, the process noise, the sample
+/// index, the gates and the statistics, with the checks and the steps they share.
+#[derive(Debug, Clone)]
+pub(crate) struct Estimate<const NX: usize> {
+    pub(crate) x: SVector<f64, NX>,
+    pub(crate) p: SMatrix<f64, NX, NX>,
+    pub(crate) q: SMatrix<f64, NX, NX>,
+    pub(crate) k: usize,
+    pub(crate) gates: Gates,
+    pub(crate) stats: FilterStats,
+}
+
+impl<const NX: usize> Estimate<NX> {
+    /// Checks and stores the initial estimate: finite x0, SPD P0, PSD Q, valid settings.
+    pub(crate) fn new(
+        x0: SVector<f64, NX>,
+        p0: SMatrix<f64, NX, NX>,
+        q: SMatrix<f64, NX, NX>,
+        settings: &FilterSettings,
+    ) -> Result<Self, Error> {
+        control_core::check_finite("initial state", x0.as_slice())?;
+        check_spd("initial covariance P0", &p0)?;
+        check_psd("process noise Q", &q)?;
+        Ok(Self {
+            x: x0,
+            p: p0,
+            q,
+            k: 0,
+            gates: Gates::new(settings)?,
+            stats: FilterStats::default(),
+        })
+    }
+
+    /// Replaces the estimate after the same checks.
+    pub(crate) fn reset(
+        &mut self,
+        x: SVector<f64, NX>,
+        p: SMatrix<f64, NX, NX>,
+    ) -> Result<(), Error> {
+        control_core::check_finite("reset state", x.as_slice())?;
+        check_spd("reset covariance", &p)?;
+        self.x = x;
+        self.p = p;
+        Ok(())
+    }
+
+    /// Records a reading's NIS and, if it fails the gate of an `ny`-component reading,
+    /// counts it and returns the rejection.
+    pub(crate) fn gate(&mut self, nis: f64, ny: usize) -> Option<UpdateOutcome> {
+        self.stats.last_nis = nis;
+        let threshold = self.gates.threshold(ny);
+        if nis.is_nan() || nis > threshold {
+            self.stats.rejected += 1;
+            return Some(UpdateOutcome::Rejected { nis, threshold });
+        }
+        None
+    }
+
+    /// Checks and stores a fused reading's result.
+    pub(crate) fn accept(
+        &mut self,
+        x: SVector<f64, NX>,
+        mut p: SMatrix<f64, NX, NX>,
+        nis: f64,
+    ) -> Result<UpdateOutcome, Error> {
+        symmetrize(&mut p);
+        check_spd("updated covariance", &p)?;
+        control_core::check_finite("updated state", x.as_slice())?;
+        self.x = x;
+        self.p = p;
+        self.stats.accepted += 1;
+        Ok(UpdateOutcome::Accepted { nis })
+    }
+
+    /// Stores a prediction.
+    pub(crate) fn advance(&mut self, x: SVector<f64, NX>, p: SMatrix<f64, NX, NX>) {
+        self.x = x;
+        self.p = p;
+        self.k += 1;
+        self.stats.predictions += 1;
+    }
+}

@@ -1,6 +1,6 @@
 //! The extended Kalman filter.
 
-use crate::common::{Gates, check_psd, check_reading, check_spd, symmetrize};
+use crate::common::{Estimate, check_reading, check_spd, symmetrize};
 use crate::{Error, FilterSettings, FilterStats, UpdateOutcome};
 use control_core::{Linearize, MeasurementModel};
 use nalgebra::{SMatrix, SVector};
@@ -56,12 +56,7 @@ use nalgebra::{SMatrix, SVector};
 #[derive(Debug, Clone)]
 pub struct Ekf<M, const NX: usize, const NU: usize> {
     model: M,
-    x: SVector<f64, NX>,
-    p: SMatrix<f64, NX, NX>,
-    q: SMatrix<f64, NX, NX>,
-    k: usize,
-    gates: Gates,
-    stats: FilterStats,
+    e: Estimate<NX>,
     clones: Clones<NX>,
 }
 
@@ -114,6 +109,33 @@ impl<const NX: usize> Clones<NX> {
     fn active(&self, i: usize) -> bool {
         self.taken[i].is_some()
     }
+
+    /// Corrects every active clone for a fused reading, as the augmented filter does:
+    /// x_i += K_i r and cov(x_i, x_j) -= K_i S K_j^T, with K_i = `gain(self, i)` (which must
+    /// not read the blocks changed here: the caller's gains read the cross-covariances
+    /// with the current state, or a consumed clone's row). The caller updates those
+    /// cross-covariances itself.
+    fn correct<const NY: usize>(
+        &mut self,
+        gain: impl Fn(&Self, usize) -> SMatrix<f64, NX, NY>,
+        s: &SMatrix<f64, NY, NY>,
+        r: &SVector<f64, NY>,
+    ) {
+        let n = self.slots();
+        for i in 0..n {
+            if !self.active(i) {
+                continue;
+            }
+            let ki = gain(self, i);
+            for j in 0..n {
+                if self.active(j) {
+                    let kj = gain(self, j);
+                    self.d[i * n + j] -= ki * s * kj.transpose();
+                }
+            }
+            self.x[i] += ki * r;
+        }
+    }
 }
 
 impl<M: Linearize<NX, NU>, const NX: usize, const NU: usize> Ekf<M, NX, NU> {
@@ -129,17 +151,9 @@ impl<M: Linearize<NX, NU>, const NX: usize, const NU: usize> Ekf<M, NX, NU> {
         q: SMatrix<f64, NX, NX>,
         settings: FilterSettings,
     ) -> Result<Self, Error> {
-        control_core::check_finite("initial state", x0.as_slice())?;
-        check_spd("initial covariance P0", &p0)?;
-        check_psd("process noise Q", &q)?;
         Ok(Self {
             model,
-            x: x0,
-            p: p0,
-            q,
-            k: 0,
-            gates: Gates::new(&settings)?,
-            stats: FilterStats::default(),
+            e: Estimate::new(x0, p0, q, &settings)?,
             clones: Clones::new(0),
         })
     }
@@ -163,9 +177,9 @@ impl<M: Linearize<NX, NU>, const NX: usize, const NU: usize> Ekf<M, NX, NU> {
         let j = (0..n)
             .find(|&i| !self.clones.active(i))
             .ok_or(Error::NoFreeSlot { slots: n })?;
-        self.clones.x[j] = self.x;
-        self.clones.c[j] = self.p;
-        self.clones.d[j * n + j] = self.p;
+        self.clones.x[j] = self.e.x;
+        self.clones.c[j] = self.e.p;
+        self.clones.d[j * n + j] = self.e.p;
         for i in 0..n {
             if i == j || !self.clones.active(i) {
                 continue;
@@ -174,10 +188,10 @@ impl<M: Linearize<NX, NU>, const NX: usize, const NU: usize> Ekf<M, NX, NU> {
             self.clones.d[i * n + j] = self.clones.c[i].transpose();
             self.clones.d[j * n + i] = self.clones.c[i];
         }
-        self.clones.taken[j] = Some(self.k);
+        self.clones.taken[j] = Some(self.e.k);
         Ok(Snapshot {
             slot: j,
-            sample: self.k,
+            sample: self.e.k,
         })
     }
 
@@ -202,7 +216,8 @@ impl<M: Linearize<NX, NU>, const NX: usize, const NU: usize> Ekf<M, NX, NU> {
     /// samples ago) into the current estimate, at its own time: the innovation is formed
     /// against the snapshot's state (itself corrected by every reading since), and the
     /// correction reaches the current state through their cross-covariance. Gated like
-    /// [`Ekf::update`]; the snapshot is consumed either way.
+    /// [`Ekf::update`]; the snapshot is consumed either way (fused, gated, or an error past
+    /// its checks of the reading).
     ///
     /// # Errors
     /// [`Error::UnknownSnapshot`]; as [`Ekf::update`].
@@ -227,43 +242,25 @@ impl<M: Linearize<NX, NU>, const NX: usize, const NU: usize> Ekf<M, NX, NU> {
         symmetrize(&mut s);
         let chol = check_spd("innovation covariance S", &s)?;
         let nis = r.dot(&chol.solve(&r));
-        self.stats.last_nis = nis;
-        let threshold = self.gates.threshold(NY);
         self.clones.taken[m] = None;
-        if nis.is_nan() || nis > threshold {
-            self.stats.rejected += 1;
-            return Ok(UpdateOutcome::Rejected { nis, threshold });
+        if let Some(rejected) = self.e.gate(nis, NY) {
+            return Ok(rejected);
         }
         // Gains of the current state and of every other clone: cov(., x_m) H^T S^-1.
         let k = chol.solve(&(h * self.clones.c[m].transpose())).transpose();
-        let mut p = self.p - k * s * k.transpose();
-        symmetrize(&mut p);
-        check_spd("updated covariance", &p)?;
-        let x = self.x + k * r;
-        control_core::check_finite("updated state", x.as_slice())?;
-        let gain = |c: &Clones<NX>, i: usize| {
-            chol.solve(&(h * c.d[m * n + i])).transpose() // cov(x_i, x_m) = D[i][m] = D[m][i]^T
-        };
-        // Cross terms first, from the gains before any block changes.
+        let outcome = self
+            .e
+            .accept(self.e.x + k * r, self.e.p - k * s * k.transpose(), nis)?;
+        // cov(x_i, x_m) = D[i][m] = D[m][i]^T; row m (consumed) is not changed below.
+        let gain = |c: &Clones<NX>, i: usize| chol.solve(&(h * c.d[m * n + i])).transpose();
         for i in 0..n {
-            if !self.clones.active(i) {
-                continue;
+            if self.clones.active(i) {
+                let ki = gain(&self.clones, i);
+                self.clones.c[i] -= k * s * ki.transpose();
             }
-            let ki = gain(&self.clones, i);
-            for j in 0..n {
-                if !self.clones.active(j) {
-                    continue;
-                }
-                let kj = gain(&self.clones, j);
-                self.clones.d[i * n + j] -= ki * s * kj.transpose();
-            }
-            self.clones.c[i] -= k * s * ki.transpose();
-            self.clones.x[i] += ki * r;
         }
-        self.x = x;
-        self.p = p;
-        self.stats.accepted += 1;
-        Ok(UpdateOutcome::Accepted { nis })
+        self.clones.correct(gain, &s, &r);
+        Ok(outcome)
     }
 
     /// The time update over one sample with input `u`.
@@ -273,8 +270,8 @@ impl<M: Linearize<NX, NU>, const NX: usize, const NU: usize> Ekf<M, NX, NU> {
     /// finite.
     pub fn predict(&mut self, u: &SVector<f64, NU>) -> Result<(), Error> {
         control_core::check_finite("filter input", u.as_slice())?;
-        let lin = self.model.linearize(&self.x, u, self.k)?;
-        let mut p = lin.a * self.p * lin.a.transpose() + self.q;
+        let lin = self.model.linearize(&self.e.x, u, self.e.k)?;
+        let mut p = lin.a * self.e.p * lin.a.transpose() + self.e.q;
         symmetrize(&mut p);
         control_core::check_finite("predicted state", lin.value.as_slice())?;
         if let Some(i) = p.iter().position(|v| !v.is_finite()) {
@@ -283,15 +280,12 @@ impl<M: Linearize<NX, NU>, const NX: usize, const NU: usize> Ekf<M, NX, NU> {
                 detail: format!(": entry {i} is {}", p.as_slice()[i]),
             });
         }
-        self.x = lin.value;
-        self.p = p;
+        self.e.advance(lin.value, p);
         for i in 0..self.clones.slots() {
             if self.clones.active(i) {
                 self.clones.c[i] = lin.a * self.clones.c[i];
             }
         }
-        self.k += 1;
-        self.stats.predictions += 1;
         Ok(())
     }
 
@@ -312,74 +306,55 @@ impl<M: Linearize<NX, NU>, const NX: usize, const NU: usize> Ekf<M, NX, NU> {
         check_reading(y)?;
         let r_noise = sensor.noise();
         check_spd("measurement noise R", &r_noise)?;
-        let (predicted, h) = sensor.jacobian(&self.x)?;
+        let (predicted, h) = sensor.jacobian(&self.e.x)?;
         let r = sensor.residual(y, &predicted);
-        let ph = self.p * h.transpose();
+        let ph = self.e.p * h.transpose();
         let mut s = h * ph + r_noise;
         symmetrize(&mut s);
         let chol = check_spd("innovation covariance S", &s)?;
         let nis = r.dot(&chol.solve(&r));
-        self.stats.last_nis = nis;
-        let threshold = self.gates.threshold(NY);
-        if nis.is_nan() || nis > threshold {
-            self.stats.rejected += 1;
-            return Ok(UpdateOutcome::Rejected { nis, threshold });
+        if let Some(rejected) = self.e.gate(nis, NY) {
+            return Ok(rejected);
         }
         // K = P H^T S^-1, i.e. K^T = S^-1 H P (S and P symmetric).
         let k = chol.solve(&ph.transpose()).transpose();
         let i_kh = SMatrix::<f64, NX, NX>::identity() - k * h;
-        let mut p = i_kh * self.p * i_kh.transpose() + k * r_noise * k.transpose();
-        symmetrize(&mut p);
-        check_spd("updated covariance", &p)?;
-        let x = self.x + k * r;
-        control_core::check_finite("updated state", x.as_slice())?;
+        let outcome = self.e.accept(
+            self.e.x + k * r,
+            i_kh * self.e.p * i_kh.transpose() + k * r_noise * k.transpose(),
+            nis,
+        )?;
         // The clones are augmented states: this reading corrects them too, through their
         // cross-covariance with the current state (gain cov(x_i, x) H^T S^-1).
+        self.clones
+            .correct(|c, i| chol.solve(&(h * c.c[i])).transpose(), &s, &r);
         let n = self.clones.slots();
-        let gain = |c: &Clones<NX>, i: usize| chol.solve(&(h * c.c[i])).transpose();
-        for i in 0..n {
-            if !self.clones.active(i) {
-                continue;
-            }
-            let ki = gain(&self.clones, i);
-            for j in 0..n {
-                if !self.clones.active(j) {
-                    continue;
-                }
-                let kj = gain(&self.clones, j);
-                self.clones.d[i * n + j] -= ki * s * kj.transpose();
-            }
-            self.clones.x[i] += ki * r;
-        }
         for i in 0..n {
             if self.clones.active(i) {
                 self.clones.c[i] = i_kh * self.clones.c[i];
             }
         }
-        self.x = x;
-        self.p = p;
-        self.stats.accepted += 1;
-        Ok(UpdateOutcome::Accepted { nis })
+        Ok(outcome)
     }
 
     /// The state estimate.
     pub fn state(&self) -> &SVector<f64, NX> {
-        &self.x
+        &self.e.x
     }
 
     /// Its covariance.
     pub fn covariance(&self) -> &SMatrix<f64, NX, NX> {
-        &self.p
+        &self.e.p
     }
 
     /// Predictions, fused and rejected readings, the last NIS.
     pub fn stats(&self) -> &FilterStats {
-        &self.stats
+        &self.e.stats
     }
 
     /// Samples predicted so far (the model's time index).
     pub fn sample(&self) -> usize {
-        self.k
+        self.e.k
     }
 
     /// The model.
@@ -392,10 +367,6 @@ impl<M: Linearize<NX, NU>, const NX: usize, const NU: usize> Ekf<M, NX, NU> {
     /// # Errors
     /// A non-finite state; a covariance that is not symmetric positive definite.
     pub fn reset(&mut self, x: SVector<f64, NX>, p: SMatrix<f64, NX, NX>) -> Result<(), Error> {
-        control_core::check_finite("reset state", x.as_slice())?;
-        check_spd("reset covariance", &p)?;
-        self.x = x;
-        self.p = p;
-        Ok(())
+        self.e.reset(x, p)
     }
 }

@@ -1,6 +1,6 @@
 //! The unscented Kalman filter.
 
-use crate::common::{Gates, check_psd, check_reading, check_spd, symmetrize};
+use crate::common::{Estimate, check_reading, check_spd, symmetrize};
 use crate::{Error, FilterSettings, FilterStats, UpdateOutcome};
 use control_core::{DiscreteDynamics, MeasurementModel};
 use nalgebra::{SMatrix, SVector};
@@ -108,12 +108,7 @@ impl UnscentedSettings {
 #[derive(Debug, Clone)]
 pub struct Ukf<M, const NX: usize, const NU: usize> {
     model: M,
-    x: SVector<f64, NX>,
-    p: SMatrix<f64, NX, NX>,
-    q: SMatrix<f64, NX, NX>,
-    k: usize,
-    gates: Gates,
-    stats: FilterStats,
+    e: Estimate<NX>,
     /// sqrt(n + lambda).
     spread: f64,
     /// Mean weights: the centre's, then every other point's.
@@ -137,9 +132,7 @@ impl<M: DiscreteDynamics<NX, NU>, const NX: usize, const NU: usize> Ukf<M, NX, N
         settings: FilterSettings,
         unscented: UnscentedSettings,
     ) -> Result<Self, Error> {
-        control_core::check_finite("initial state", x0.as_slice())?;
-        check_spd("initial covariance P0", &p0)?;
-        check_psd("process noise Q", &q)?;
+        let e = Estimate::new(x0, p0, q, &settings)?;
         unscented.validate()?;
         let n = NX as f64;
         let lambda = unscented.alpha * unscented.alpha * (n + unscented.kappa) - n;
@@ -148,12 +141,7 @@ impl<M: DiscreteDynamics<NX, NU>, const NX: usize, const NU: usize> Ukf<M, NX, N
         let wc0 = wm0 + (1.0 - unscented.alpha * unscented.alpha + unscented.beta);
         Ok(Self {
             model,
-            x: x0,
-            p: p0,
-            q,
-            k: 0,
-            gates: Gates::new(&settings)?,
-            stats: FilterStats::default(),
+            e,
             spread: (n + lambda).sqrt(),
             wm: (wm0, wi),
             wc: (wc0, wi),
@@ -167,12 +155,12 @@ impl<M: DiscreteDynamics<NX, NU>, const NX: usize, const NU: usize> Ukf<M, NX, N
 
     /// Fills `points` with the sigma points of (x, P).
     fn draw(&mut self, what: &'static str) -> Result<(), Error> {
-        let l = check_spd(what, &self.p)?.l();
-        self.points[0] = self.x;
+        let l = check_spd(what, &self.e.p)?.l();
+        self.points[0] = self.e.x;
         for j in 0..NX {
             let d = l.column(j) * self.spread;
-            self.points[1 + j] = self.x + d;
-            self.points[1 + NX + j] = self.x - d;
+            self.points[1 + j] = self.e.x + d;
+            self.points[1 + NX + j] = self.e.x - d;
         }
         Ok(())
     }
@@ -188,11 +176,11 @@ impl<M: DiscreteDynamics<NX, NU>, const NX: usize, const NU: usize> Ukf<M, NX, N
         self.draw("covariance before prediction")?;
         let mut mean = SVector::<f64, NX>::zeros();
         for i in 0..self.points.len() {
-            let next = self.model.step(&self.points[i], u, self.k)?;
+            let next = self.model.step(&self.points[i], u, self.e.k)?;
             self.points[i] = next;
             mean += next * Self::weight(self.wm, i);
         }
-        let mut p = self.q;
+        let mut p = self.e.q;
         for (i, pt) in self.points.iter().enumerate() {
             let d = pt - mean;
             p += d * d.transpose() * Self::weight(self.wc, i);
@@ -200,10 +188,7 @@ impl<M: DiscreteDynamics<NX, NU>, const NX: usize, const NU: usize> Ukf<M, NX, N
         symmetrize(&mut p);
         check_spd("predicted covariance", &p)?;
         control_core::check_finite("predicted state", mean.as_slice())?;
-        self.x = mean;
-        self.p = p;
-        self.k += 1;
-        self.stats.predictions += 1;
+        self.e.advance(mean, p);
         Ok(())
     }
 
@@ -237,7 +222,7 @@ impl<M: DiscreteDynamics<NX, NU>, const NX: usize, const NU: usize> Ukf<M, NX, N
         for i in 0..self.points.len() {
             let yi = sensor.measure(&self.points[i])?;
             let dy = sensor.residual(&yi, &y_mean);
-            let dx = self.points[i] - self.x;
+            let dx = self.points[i] - self.e.x;
             let w = Self::weight(self.wc, i);
             s += dy * dy.transpose() * w;
             c += dx * dy.transpose() * w;
@@ -246,42 +231,32 @@ impl<M: DiscreteDynamics<NX, NU>, const NX: usize, const NU: usize> Ukf<M, NX, N
         let chol = check_spd("innovation covariance S", &s)?;
         let r = sensor.residual(y, &y_mean);
         let nis = r.dot(&chol.solve(&r));
-        self.stats.last_nis = nis;
-        let threshold = self.gates.threshold(NY);
-        if nis.is_nan() || nis > threshold {
-            self.stats.rejected += 1;
-            return Ok(UpdateOutcome::Rejected { nis, threshold });
+        if let Some(rejected) = self.e.gate(nis, NY) {
+            return Ok(rejected);
         }
         let k = chol.solve(&c.transpose()).transpose();
-        let mut p = self.p - k * s * k.transpose();
-        symmetrize(&mut p);
-        check_spd("updated covariance", &p)?;
-        let x = self.x + k * r;
-        control_core::check_finite("updated state", x.as_slice())?;
-        self.x = x;
-        self.p = p;
-        self.stats.accepted += 1;
-        Ok(UpdateOutcome::Accepted { nis })
+        self.e
+            .accept(self.e.x + k * r, self.e.p - k * s * k.transpose(), nis)
     }
 
     /// The state estimate.
     pub fn state(&self) -> &SVector<f64, NX> {
-        &self.x
+        &self.e.x
     }
 
     /// Its covariance.
     pub fn covariance(&self) -> &SMatrix<f64, NX, NX> {
-        &self.p
+        &self.e.p
     }
 
     /// Predictions, fused and rejected readings, the last NIS.
     pub fn stats(&self) -> &FilterStats {
-        &self.stats
+        &self.e.stats
     }
 
     /// Samples predicted so far.
     pub fn sample(&self) -> usize {
-        self.k
+        self.e.k
     }
 
     /// The model.
@@ -294,10 +269,6 @@ impl<M: DiscreteDynamics<NX, NU>, const NX: usize, const NU: usize> Ukf<M, NX, N
     /// # Errors
     /// A non-finite state; a covariance that is not symmetric positive definite.
     pub fn reset(&mut self, x: SVector<f64, NX>, p: SMatrix<f64, NX, NX>) -> Result<(), Error> {
-        control_core::check_finite("reset state", x.as_slice())?;
-        check_spd("reset covariance", &p)?;
-        self.x = x;
-        self.p = p;
-        Ok(())
+        self.e.reset(x, p)
     }
 }
