@@ -11,8 +11,9 @@ use nalgebra::{SMatrix, SVector};
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct UnscentedSettings {
     /// Spread of the points around the mean, in (0, 1]. Default 0.5 (our choice: 1e-3, the
-    /// often-quoted value, gives weights of about 1e6 of both signs for a 13-state model
-    /// and a covariance that loses its definiteness to rounding).
+    /// often-quoted value, gives a 13-state model a centre weight of about -1e6 against
+    /// +4e4 for the other points, and a covariance that loses its definiteness to
+    /// rounding).
     pub alpha: f64,
     /// Prior knowledge of the distribution; 2 is optimal for a Gaussian. Default 2.
     pub beta: f64,
