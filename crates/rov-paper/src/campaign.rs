@@ -169,50 +169,14 @@ impl CampaignReport {
         String::from_utf8(bytes).map_err(|e| PaperError::Io(format!("campaign.csv: {e}")))
     }
 
-    /// The figures of [`CampaignReport::markdown`] as a mergeable summary.
+    /// The figures of [`CampaignReport::markdown`] as a mergeable summary (the counts by
+    /// reason, kind and outer loop, the worst mission: [`CampaignSummary`]'s fields).
     pub fn summary(&self) -> CampaignSummary {
         let mut s = CampaignSummary::new(self.settings);
         for (d, o) in &self.missions {
             s.add(d, o);
         }
         s
-    }
-
-    /// Missions rejected, by stage and reason.
-    pub fn rejected_by_reason(&self) -> BTreeMap<String, usize> {
-        let mut m = BTreeMap::new();
-        for (_, o) in &self.missions {
-            if let MissionOutcome::Rejected { stage, reason, .. } = o {
-                *m.entry(format!("{stage}: {reason}")).or_insert(0) += 1;
-            }
-        }
-        m
-    }
-
-    /// Missions stopped, by kind.
-    pub fn stopped_by_kind(&self) -> BTreeMap<String, usize> {
-        let mut m = BTreeMap::new();
-        for (_, o) in &self.missions {
-            if let MissionOutcome::Stopped { kind, .. } = o {
-                *m.entry(kind.clone()).or_insert(0) += 1;
-            }
-        }
-        m
-    }
-
-    /// Controller failures inside accepted runs (completed or stopped), by kind.
-    pub fn failures_by_kind(&self) -> BTreeMap<String, usize> {
-        let mut m = BTreeMap::new();
-        for (_, o) in &self.missions {
-            if let MissionOutcome::Completed { failures, .. }
-            | MissionOutcome::Stopped { failures, .. } = o
-            {
-                for (k, n) in failures {
-                    *m.entry(k.clone()).or_insert(0) += n;
-                }
-            }
-        }
-        m
     }
 
     /// Missions that panicked.
@@ -248,38 +212,6 @@ impl CampaignReport {
             })
             .map(|(d, _)| d)
             .collect()
-    }
-
-    /// Final position errors of the completed missions with the given outer loop
-    /// (`"LMPC"` or `"DNN"`), sorted ascending.
-    pub fn final_errors(&self, outer: &str) -> Vec<f64> {
-        let mut v: Vec<f64> = self
-            .missions
-            .iter()
-            .filter(|(d, _)| d.outer == outer)
-            .filter_map(|(_, o)| match o {
-                MissionOutcome::Completed { final_error, .. } => Some(*final_error),
-                _ => None,
-            })
-            .collect();
-        v.sort_by(f64::total_cmp);
-        v
-    }
-
-    /// The completed mission with the largest final position error, with that error and
-    /// its maximum over the run.
-    pub fn worst_completed(&self) -> Option<(&MissionDraw, f64, f64)> {
-        self.missions
-            .iter()
-            .filter_map(|(d, o)| match o {
-                MissionOutcome::Completed {
-                    final_error,
-                    max_error,
-                    ..
-                } => Some((d, *final_error, *max_error)),
-                _ => None,
-            })
-            .max_by(|a, b| a.1.total_cmp(&b.1))
     }
 
     /// The figures as a markdown section ([`CampaignSummary::markdown`]).
