@@ -675,20 +675,13 @@ where
     V: FossenModel<N> + Clone + Send + Sync,
     Const<N>: StateSize<NX>,
 {
-    let range = shard.range(missions.len());
-    if range.is_empty() {
-        // More shards than missions: an empty, valid shard.
-        return Ok((
-            Dataset {
-                inputs: Vec::new(),
-                targets: Vec::new(),
-                input_dim: 4 * N,
-                target_dim: N,
-            },
-            DataRound::default(),
-        ));
-    }
-    generate_dataset_counted(design, &missions[range], threads, student)
+    // More shards than missions gives an empty block: an empty, valid data set.
+    generate_dataset_counted(
+        design,
+        &missions[shard.range(missions.len())],
+        threads,
+        student,
+    )
 }
 
 /// One shard's data as read from its file ([`read_dataset_shard`]).

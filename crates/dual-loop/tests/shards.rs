@@ -20,14 +20,18 @@ fn scratch(name: &str) -> PathBuf {
     dir
 }
 
-#[test]
-fn merged_shards_are_the_one_process_data_set() {
-    let design = DualLoopDesign::new(
+fn paper_design() -> dual_loop::DualLoopDesign5<Rov5Dof, 6> {
+    DualLoopDesign::new(
         Rov5Dof::paper(),
         ThrusterLayout::paper(),
         DualLoopSettings::paper(),
     )
-    .unwrap();
+    .unwrap()
+}
+
+#[test]
+fn merged_shards_are_the_one_process_data_set() {
+    let design = paper_design();
     let missions = HelixSampler {
         samples: 8,
         ..Default::default()
@@ -167,12 +171,7 @@ fn a_sharded_dagger_job_trains_the_one_process_network() {
     use dual_loop::training::{
         DaggerSettings, DaggerStep, dagger_data_shard, dagger_merge, train_outer_dnn,
     };
-    let design = DualLoopDesign::new(
-        Rov5Dof::paper(),
-        ThrusterLayout::paper(),
-        DualLoopSettings::paper(),
-    )
-    .unwrap();
+    let design = paper_design();
     let missions = HelixSampler {
         samples: 10,
         ..Default::default()
