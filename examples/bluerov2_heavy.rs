@@ -32,11 +32,11 @@ mod progress;
 
 use clap::{Parser, Subcommand};
 use dual_loop::config::VehicleFile;
-use dual_loop::shard::{Fingerprint, Shard};
-use dual_loop::training::{DaggerSettings, DaggerStep, dagger_data_shard, dagger_merge};
+use dual_loop::shard::Fingerprint;
+use dual_loop::training::{DaggerStep, dagger_data_shard, dagger_merge};
 use rov_paper::bluerov2::{
-    HeavyMethod, committed_network, design_from, mission, run, train, training_missions,
-    write_outputs,
+    HeavyMethod, committed_network, dagger_settings, design_from, mission, run, train,
+    training_missions, write_outputs,
 };
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -80,12 +80,8 @@ enum Command {
         /// Vehicle file.
         #[arg(long, value_name = "FILE", default_value = concat!(env!("CARGO_MANIFEST_DIR"), "/examples/vehicles/bluerov2_heavy.toml"))]
         vehicle: PathBuf,
-        /// The data round: 0 (the teacher drives), 1 or 2 (the student drives).
-        #[arg(long, value_name = "R", value_parser = clap::value_parser!(u8).range(0..=2))]
-        round: u8,
-        /// Shard K of N; without it the scheduler's shard, or else all (1/1).
-        #[arg(long, value_name = "K/N", value_parser = parse_shard)]
-        shard: Option<Shard>,
+        #[command(flatten)]
+        data: cli::DataShard,
     },
     /// Merges data rounds 0..=R: fits the next round's student, or after round 2 the
     /// network (OUT/bluerov2_heavy/shards/network.json).
@@ -104,21 +100,11 @@ enum Command {
     },
 }
 
-fn parse_shard(s: &str) -> Result<Shard, String> {
-    Shard::parse(s).map_err(|e| e.to_string())
-}
+/// DAgger rounds of the retraining (one process or sharded).
+const DAGGER_ROUNDS: usize = 2;
 
 /// The training missions' count and seed (with the two typical ones).
 const TRAINING_MISSIONS: (usize, u64) = (30, 17);
-
-/// The retraining's DAgger settings: those of `--retrain` (`rov_paper::bluerov2::train`).
-fn dagger_settings(threads: usize) -> DaggerSettings {
-    DaggerSettings {
-        rounds: 2,
-        threads,
-        ..DaggerSettings::default()
-    }
-}
 
 /// The job: the vehicle file's text and the missions' count and seed.
 fn job(vehicle: &Path) -> Result<u64, Box<dyn std::error::Error>> {
@@ -139,20 +125,17 @@ fn train_data(
     out: &Path,
     threads: usize,
     vehicle: &Path,
-    round: usize,
-    shard: Option<Shard>,
+    data: &cli::DataShard,
 ) -> Result<(), Box<dyn std::error::Error>> {
-    let shard = match shard {
-        Some(s) => s,
-        None => Shard::from_env()?.unwrap_or(Shard::WHOLE),
-    };
+    let shard = data.resolve("bluerov2_heavy")?;
+    let round = data.round as usize;
     let design = design_from(&VehicleFile::load(vehicle)?, Default::default())?;
     let missions = training_missions(design.vehicle(), TRAINING_MISSIONS.0, TRAINING_MISSIONS.1)?;
     let t = Instant::now();
     let run = dagger_data_shard(
         &design,
         &missions,
-        &dagger_settings(threads),
+        &dagger_settings(DAGGER_ROUNDS, threads),
         round,
         shard,
         &shard_dir(out),
@@ -183,7 +166,7 @@ fn train_merge(
         training_missions(design.vehicle(), TRAINING_MISSIONS.0, TRAINING_MISSIONS.1)?.len();
     match dagger_merge(
         &design,
-        &dagger_settings(2),
+        &dagger_settings(DAGGER_ROUNDS, 2),
         missions,
         round,
         &shard_dir(dir),
@@ -224,16 +207,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             output,
             threads,
             vehicle,
-            round,
-            shard,
+            data,
         }) => {
-            return train_data(
-                &output.out,
-                threads.threads as usize,
-                &vehicle,
-                round as usize,
-                shard,
-            );
+            return train_data(&output.out, threads.threads as usize, &vehicle, &data);
         }
         Some(Command::TrainMerge {
             vehicle,
@@ -279,7 +255,7 @@ fn work() -> Result<(), Box<dyn std::error::Error>> {
         let mlp = train(
             &design,
             &missions,
-            2,
+            DAGGER_ROUNDS,
             cli.threads.threads as usize,
             &mut |p| match p {
                 dual_loop::training::DaggerProgress::Data { round, samples, .. } => {

@@ -51,7 +51,7 @@ struct Cli {
     seed: u64,
     /// Run shard K of N only (missions in contiguous blocks), into OUT/campaign/shards/;
     /// without it, a Slurm array task or Kubernetes Indexed Job pod runs its own shard.
-    #[arg(long, value_name = "K/N", value_parser = parse_shard)]
+    #[arg(long, value_name = "K/N", value_parser = cli::parse_shard)]
     shard: Option<Shard>,
 }
 
@@ -63,10 +63,6 @@ enum Command {
         /// The --out folder the shards were run with.
         dir: PathBuf,
     },
-}
-
-fn parse_shard(s: &str) -> Result<Shard, String> {
-    Shard::parse(s).map_err(|e| e.to_string())
 }
 
 fn main() -> std::process::ExitCode {
@@ -95,17 +91,7 @@ fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
         }
         return cli::run_marked(&dir.clone(), "campaign", || merge(&dir));
     }
-    let shard = match cli.shard {
-        Some(s) => Some(s),
-        None => {
-            let s = Shard::from_env()?;
-            if let Some(s) = s {
-                eprintln!("campaign: shard {s} from the scheduler's environment");
-            }
-            s
-        }
-    };
-    match shard {
+    match cli::shard_or_env("campaign", cli.shard)? {
         Some(s) => run_shard(&cli, s),
         // STATUS-campaign.txt says whether the files there are this run's (complete) or stale.
         None => cli::run_marked(&cli.output.out.join("campaign"), "campaign", || work(&cli)),

@@ -38,7 +38,6 @@ mod cli;
 mod progress;
 
 use clap::{Parser, Subcommand};
-use dual_loop::shard::Shard;
 use dual_loop::training::{
     DaggerSettings, DaggerStep, dagger_data_shard, dagger_merge, dagger_merged_data,
 };
@@ -81,13 +80,8 @@ enum Command {
         output: cli::Output,
         #[command(flatten)]
         threads: cli::Threads,
-        /// The data round: 0 (the teacher drives), 1 or 2 (DAgger: the student drives).
-        #[arg(long, value_name = "R", value_parser = clap::value_parser!(u8).range(0..=2))]
-        round: u8,
-        /// Shard K of N of the round's missions; without it, the shard of the Slurm array
-        /// task or Kubernetes Indexed Job pod, or else all of them (1/1).
-        #[arg(long, value_name = "K/N", value_parser = parse_shard)]
-        shard: Option<Shard>,
+        #[command(flatten)]
+        data: cli::DataShard,
     },
     /// Merges rounds 0..=R (each complete, of one job): fits the next round's student, or
     /// after round 2 trains the widths and writes what the one-process run writes.
@@ -103,19 +97,14 @@ enum Command {
     },
 }
 
-fn parse_shard(s: &str) -> Result<Shard, String> {
-    Shard::parse(s).map_err(|e| e.to_string())
-}
-
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     match Cli::parse().command {
         Some(Command::Data {
             output,
             threads,
-            round,
-            shard,
+            data,
         }) => {
-            return data_shard(&output.out, threads.threads as usize, round as usize, shard);
+            return data_shard(&output.out, threads.threads as usize, &data);
         }
         Some(Command::Merge {
             round,
@@ -204,10 +193,11 @@ fn shard_dir(out: &Path) -> PathBuf {
     out.join("dnn_training").join("shards")
 }
 
-/// The DAgger settings of the sharded job: the library's defaults (the paper's network,
-/// two rounds), which the one-process pipeline above uses too.
+/// The DAgger settings of the sharded job: the library's defaults (the paper's network
+/// and optimiser, which the one-process pipeline above uses too) with its `ROUNDS`.
 fn dagger_settings(threads: usize) -> DaggerSettings {
     DaggerSettings {
+        rounds: ROUNDS,
         threads,
         ..Default::default()
     }
@@ -216,19 +206,10 @@ fn dagger_settings(threads: usize) -> DaggerSettings {
 fn data_shard(
     out: &Path,
     threads: usize,
-    round: usize,
-    shard: Option<Shard>,
+    data: &cli::DataShard,
 ) -> Result<(), Box<dyn std::error::Error>> {
-    let shard = match shard {
-        Some(s) => s,
-        None => match Shard::from_env()? {
-            Some(s) => {
-                eprintln!("dnn_training: shard {s} from the scheduler's environment");
-                s
-            }
-            None => Shard::WHOLE,
-        },
-    };
+    let shard = data.resolve("dnn_training")?;
+    let round = data.round as usize;
     let scenarios = training_scenarios(RANDOM_SCENARIOS, SCENARIO_SEED);
     let range = shard.range(scenarios.len());
     let t = Instant::now();

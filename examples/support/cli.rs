@@ -19,6 +19,59 @@ pub struct Threads {
     pub threads: u16,
 }
 
+/// `--shard K/N` for clap: [`dual_loop::shard::Shard::parse`] with its message.
+#[allow(dead_code)] // not every example shards
+pub fn parse_shard(s: &str) -> Result<dual_loop::shard::Shard, String> {
+    dual_loop::shard::Shard::parse(s).map_err(|e| e.to_string())
+}
+
+/// The shard a run is: `--shard` if given, else the one of the Slurm array task or
+/// Kubernetes Indexed Job pod it runs in (said on stderr), else none.
+///
+/// # Errors
+/// Scheduler variables that are set but unusable.
+#[allow(dead_code)]
+pub fn shard_or_env(
+    example: &str,
+    explicit: Option<dual_loop::shard::Shard>,
+) -> Result<Option<dual_loop::shard::Shard>, Box<dyn std::error::Error>> {
+    if explicit.is_some() {
+        return Ok(explicit);
+    }
+    let s = dual_loop::shard::Shard::from_env()?;
+    if let Some(s) = s {
+        eprintln!("{example}: shard {s} from the scheduler's environment");
+    }
+    Ok(s)
+}
+
+/// One shard of one DAgger data round (the examples that train): `--round R --shard K/N`.
+#[derive(clap::Args, Debug, Clone)]
+#[allow(dead_code)]
+pub struct DataShard {
+    /// The data round: 0 (the teacher drives), 1 or 2 (DAgger: the student drives).
+    #[arg(long, value_name = "R", value_parser = clap::value_parser!(u8).range(0..=2))]
+    pub round: u8,
+    /// Shard K of N of the round's missions; without it, the shard of the Slurm array
+    /// task or Kubernetes Indexed Job pod, or else all of them (1/1).
+    #[arg(long, value_name = "K/N", value_parser = parse_shard)]
+    pub shard: Option<dual_loop::shard::Shard>,
+}
+
+#[allow(dead_code)]
+impl DataShard {
+    /// The shard to run ([`shard_or_env`], else the whole round).
+    ///
+    /// # Errors
+    /// As [`shard_or_env`].
+    pub fn resolve(
+        &self,
+        example: &str,
+    ) -> Result<dual_loop::shard::Shard, Box<dyn std::error::Error>> {
+        Ok(shard_or_env(example, self.shard)?.unwrap_or(dual_loop::shard::Shard::WHOLE))
+    }
+}
+
 /// An exclusive claim on an output folder for one run: `DIR/.lock` holds the run's process
 /// id, created with `create_new` (atomic), removed when the run ends (ok or not). A second
 /// run into the same folder is refused while the first is alive; a lock whose process is

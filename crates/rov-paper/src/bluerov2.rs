@@ -163,6 +163,17 @@ pub fn train_settings() -> TrainSettings {
     DaggerSettings::default().train
 }
 
+/// The DAgger settings of [`train`]: the paper's network and optimiser
+/// ([`DaggerSettings::default`]) with `dagger_rounds` rounds on `threads` threads (also
+/// those of the example's sharded retraining).
+pub fn dagger_settings(dagger_rounds: usize, threads: usize) -> DaggerSettings {
+    DaggerSettings {
+        rounds: dagger_rounds,
+        threads,
+        ..DaggerSettings::default()
+    }
+}
+
 /// The same pipeline as the paper's network: imitation of the LMPC teacher on the
 /// training missions, then `dagger_rounds` rounds in which the student drives and the
 /// teacher labels, then the final fit (m = 30 neurons per hidden layer); `observer` sees
@@ -177,11 +188,7 @@ pub fn train(
     threads: usize,
     observer: &mut dyn FnMut(DaggerProgress),
 ) -> Result<Mlp, PaperError> {
-    let settings = DaggerSettings {
-        rounds: dagger_rounds,
-        threads,
-        ..DaggerSettings::default()
-    };
+    let settings = dagger_settings(dagger_rounds, threads);
     Ok(train_outer_dnn_observed(design, missions, &settings, observer)?.0)
 }
 
