@@ -49,4 +49,20 @@ pub enum Error {
         /// State dimension given.
         nx: usize,
     },
+    /// An augmented state's size does not match the vehicle's state and its disturbance
+    /// states ([`crate::DisturbedVehicle`]).
+    #[error(
+        "augmented state dimension {nz} must be {expected}: the vehicle's state, {current} \
+         current component(s) and {force} force component(s)"
+    )]
+    AugmentedDimension {
+        /// NZ given.
+        nz: usize,
+        /// 2N + current + force.
+        expected: usize,
+        /// Current states.
+        current: usize,
+        /// Force states.
+        force: usize,
+    },
 }

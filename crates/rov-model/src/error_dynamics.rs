@@ -18,8 +18,8 @@ pub enum ErrorInput {
 }
 
 /// Eq. 24: with e = nu - nu_d and nu_d held constant,
-/// M e_dot = tau - C_RB(nu) nu - (C_A(nu_r) + D(nu_r)) nu_r - g(eta),  nu = e + nu_d, nu_r = nu - nu_c,
-/// which is the paper's M e_dot + C(nu) e + D(nu) e + g(eta) + (C(nu) + D(nu)) nu_d = tau
+/// M e_dot = tau + tau_d - C_RB(nu) nu - (C_A(nu_r) + D(nu_r)) nu_r - g(eta),  nu = e + nu_d, nu_r = nu - nu_c,
+/// (tau_d: an estimated unmodelled force, zero unless set), which is the paper's M e_dot + C(nu) e + D(nu) e + g(eta) + (C(nu) + D(nu)) nu_d = tau
 /// when nu_c = 0.
 ///
 /// The pose eta (for g) and the current nu_c are frozen at what the controller knows at the
@@ -42,10 +42,13 @@ pub struct VelocityErrorDynamics<V, const N: usize> {
     nu_d: SVector<f64, N>,
     eta: SVector<f64, N>,
     nu_c: SVector<f64, N>,
+    /// An estimated generalised force the model does not have (body frame, added to tau).
+    tau_d: SVector<f64, N>,
     input: ErrorInput,
     tau_ff: SVector<f64, N>,
-    /// g(eta) at the frozen pose: constant over a sample, so it is evaluated once per
-    /// operating point instead of at every stage (it costs a `sin_cos`).
+    /// g(eta) - tau_d at the frozen pose: constant over a sample, so it is evaluated once
+    /// per operating point instead of at every stage (g costs a `sin_cos`). With tau_d = 0
+    /// it is g(eta) exactly.
     g_eta: SVector<f64, N>,
     /// The diagonal of M^-1 when M is diagonal (centre of mass at the body origin, no
     /// off-diagonal added mass): A = -M^-1 dh/dnu is then a row scaling, not a product.
@@ -89,6 +92,7 @@ impl<V: FossenModel<N>, const N: usize> VelocityErrorDynamics<V, N> {
             nu_d: SVector::zeros(),
             eta: SVector::zeros(),
             nu_c: SVector::zeros(),
+            tau_d: SVector::zeros(),
             input: ErrorInput::default(),
             tau_ff: SVector::zeros(),
             g_eta: SVector::zeros(),
@@ -112,8 +116,60 @@ impl<V: FossenModel<N>, const N: usize> VelocityErrorDynamics<V, N> {
     pub fn with_current(mut self, nu_c: SVector<f64, N>) -> Result<Self, CoreError> {
         control_core::check_finite("current nu_c", nu_c.as_slice())?;
         self.nu_c = nu_c;
-        self.tau_ff = self.vehicle.feed_forward(&self.eta, &self.nu_d, &self.nu_c);
+        self.tau_ff = self.vehicle.feed_forward(&self.eta, &self.nu_d, &self.nu_c) - self.tau_d;
         Ok(self)
+    }
+
+    /// Sets what an estimator knows of the water and the model's gaps, for the next
+    /// solves: the body-frame current `nu_c` (the drag acts on nu_r = nu - nu_c) and a
+    /// generalised force `tau_d` the model does not have (body frame, added to tau). The
+    /// feed-forward then holds nu_d against both, tau_ff = C_RB(nu_d) nu_d + (C_A + D)(nu_dr)
+    /// nu_dr + g(eta) - tau_d, and the predictions include them: this is what makes an
+    /// inner loop offset-free (docs/reproduction.md, "Offset-free dual loop").
+    ///
+    /// ```
+    /// use control_core::ContinuousDynamics;
+    /// use rov_model::{FossenModel, Rov5Dof, VelocityErrorDynamics};
+    /// use nalgebra::Vector5;
+    /// let rov = Rov5Dof::paper();
+    /// let nu_d = Vector5::new(0.2, 0.0, 0.0, 0.0, 0.0);
+    /// let mut err = VelocityErrorDynamics::new(rov.clone(), nu_d, Vector5::zeros())?;
+    /// let nu_c = Vector5::new(0.0, 0.1, 0.0, 0.0, 0.0);
+    /// let tau_d = Vector5::new(-30.0, 0.0, 0.0, 0.0, 0.0);
+    /// err.set_disturbance(nu_c, tau_d)?;
+    /// // The plant's acceleration with tau_ff + tau_d applied at nu = nu_d is zero:
+    /// let tau = err.feed_forward() + tau_d;
+    /// let a = rov.acceleration(&Vector5::zeros(), &nu_d, &nu_c, &tau)?;
+    /// assert!(a.amax() < 1e-12);
+    /// // and so is the error dynamics' rate at (e, dtau) = (0, 0).
+    /// assert!(err.derivative(&Vector5::zeros(), &Vector5::zeros(), 0.0)?.amax() < 1e-12);
+    /// # Ok::<(), control_core::Error>(())
+    /// ```
+    ///
+    /// # Errors
+    /// [`CoreError::NonFinite`] for a non-finite current or force.
+    pub fn set_disturbance(
+        &mut self,
+        nu_c: SVector<f64, N>,
+        tau_d: SVector<f64, N>,
+    ) -> Result<(), CoreError> {
+        control_core::check_finite("current nu_c", nu_c.as_slice())?;
+        control_core::check_finite("disturbance force tau_d", tau_d.as_slice())?;
+        self.nu_c = nu_c;
+        self.tau_d = tau_d;
+        self.g_eta = self.vehicle.restoring(&self.eta) - tau_d;
+        self.tau_ff = self.vehicle.feed_forward(&self.eta, &self.nu_d, &nu_c) - tau_d;
+        Ok(())
+    }
+
+    /// The current the predictions use (body frame).
+    pub fn current(&self) -> &SVector<f64, N> {
+        &self.nu_c
+    }
+
+    /// The unmodelled force the predictions use (body frame).
+    pub fn disturbance_force(&self) -> &SVector<f64, N> {
+        &self.tau_d
     }
 
     /// Moves the operating point (the per-sample update of an inner-loop controller).
@@ -129,8 +185,8 @@ impl<V: FossenModel<N>, const N: usize> VelocityErrorDynamics<V, N> {
         control_core::check_finite("pose eta", eta.as_slice())?;
         self.nu_d = nu_d;
         self.eta = eta;
-        self.g_eta = self.vehicle.restoring(&eta);
-        self.tau_ff = self.vehicle.feed_forward(&eta, &nu_d, &self.nu_c);
+        self.g_eta = self.vehicle.restoring(&eta) - self.tau_d;
+        self.tau_ff = self.vehicle.feed_forward(&eta, &nu_d, &self.nu_c) - self.tau_d;
         Ok(())
     }
 
@@ -180,7 +236,12 @@ impl<V: FossenModel<N>, const N: usize> VelocityErrorDynamics<V, N> {
             .and_then(|()| control_core::check_finite("input u", u.as_slice()))
             .and_then(|()| {
                 self.vehicle
-                    .acceleration(&self.eta, &(e + self.nu_d), &self.nu_c, &self.force(u))
+                    .acceleration(
+                        &self.eta,
+                        &(e + self.nu_d),
+                        &self.nu_c,
+                        &(self.force(u) + self.tau_d),
+                    )
                     .map(|_| ())
             });
         match named {
@@ -196,7 +257,8 @@ impl<V: FossenModel<N>, const N: usize> VelocityErrorDynamics<V, N> {
         }
     }
 
-    /// The feed-forward force tau_ff = C_RB(nu_d) nu_d + (C_A + D)(nu_d - nu_c) (nu_d - nu_c) + g(eta).
+    /// The feed-forward force tau_ff = C_RB(nu_d) nu_d + (C_A + D)(nu_d - nu_c) (nu_d - nu_c) + g(eta)
+    /// - tau_d (tau_d: [`VelocityErrorDynamics::set_disturbance`], zero by default).
     pub fn feed_forward(&self) -> &SVector<f64, N> {
         &self.tau_ff
     }

@@ -23,6 +23,9 @@
 //!   analytic Jacobians, for simulation and single-loop NMPC.
 //! - [`VelocityErrorDynamics`]: the inner loop's error dynamics (eq. 24) with the
 //!   feed-forward tau_ff(nu_d).
+//! - [`DisturbedVehicle`]: x = [eta; nu] with an earth-fixed current and/or an unmodelled
+//!   body force as states ([`DisturbanceStates`]), the model an estimator runs to make
+//!   the dual loop offset-free.
 //! - [`OuterKinematicModel`] / [`FrozenKinematics`]: the outer loop's eq. 13-20.
 //! - [`wrap_angle`], [`pose_error`], [`yaw_shift`]: yaw errors wrapped to (-pi, pi], and
 //!   the 2 pi shift that brings an unwrapped reference next to the vehicle's yaw.
@@ -56,6 +59,7 @@
 
 mod angles;
 mod current;
+mod disturbed;
 mod error;
 mod error_dynamics;
 mod fossen;
@@ -67,6 +71,7 @@ mod state;
 
 pub use angles::{pose_error, wrap_angle, yaw_shift};
 pub use current::{EarthCurrent, OceanCurrent};
+pub use disturbed::{CurrentStates, DisturbanceStates, DisturbedVehicle};
 pub use error::Error;
 pub use error_dynamics::{ErrorInput, VelocityErrorDynamics};
 pub use fossen::FossenModel;

@@ -274,6 +274,7 @@ impl Rov6Dof {
                 // check_spd reports nothing else; keep its message's value if it ever does.
                 crate::Error::InvalidParameter { value, reason, .. } => (value, reason),
                 crate::Error::StateDimension { nx, .. } => (nx as f64, "state dimension"),
+                crate::Error::AugmentedDimension { nz, .. } => (nz as f64, "state dimension"),
             };
             CoreError::InvalidParameter {
                 what: "mass matrix M = M_RB + M_A",

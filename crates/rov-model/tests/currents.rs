@@ -184,3 +184,63 @@ proptest::proptest! {
         round_trip::<6, 12>(SVector::from_column_slice(&v[..12]));
     }
 }
+
+#[test]
+fn the_disturbed_vehicles_jacobian_equals_finite_differences() {
+    use rov_model::{CurrentStates, DisturbanceStates, DisturbedVehicle, Rov6Dof};
+    let states = DisturbanceStates {
+        current: CurrentStates::Full,
+        force: true,
+    };
+    let model = DisturbedVehicle::<_, 5, 10, 18>::new(Rov5Dof::paper(), states).unwrap();
+    let x = VehicleState::new(
+        Vector5::new(1.0, 2.0, 3.0, 0.1, 0.8),
+        Vector5::new(0.4, -0.1, 0.05, 0.01, 0.02),
+    )
+    .to_vector();
+    let z = model.join(
+        &x,
+        &Vector3::new(0.2, -0.15, 0.03),
+        &Vector5::new(40.0, -30.0, 20.0, 5.0, -3.0),
+    );
+    let tau = Vector5::new(500.0, -200.0, 100.0, 50.0, 30.0);
+    let analytic = model.jacobian(&z, &tau, 3.0).unwrap();
+    let fd = finite_difference_continuous(&model, &z, &tau, 3.0).unwrap();
+    assert_relative_eq!(analytic.a, fd.a, epsilon = 1e-6, max_relative = 1e-5);
+    assert_relative_eq!(analytic.b, fd.b, epsilon = 1e-9);
+    // The current acts on the sway rate, the force on every rate.
+    assert!(analytic.a[(6, 11)].abs() > 1e-3);
+    assert!(analytic.a[(5, 13)] > 0.0);
+    // The 6-DOF vehicle with a horizontal current only.
+    let rov6 = Rov6Dof::bluerov2_heavy();
+    let states = DisturbanceStates {
+        current: CurrentStates::Horizontal,
+        force: false,
+    };
+    let model = DisturbedVehicle::<_, 6, 12, 14>::new(rov6, states).unwrap();
+    let z = SVector::<f64, 14>::from_fn(|i, _| 0.03 * (i as f64 + 1.0));
+    let tau = SVector::<f64, 6>::from_fn(|i, _| 10.0 - i as f64);
+    let analytic = model.jacobian(&z, &tau, 0.0).unwrap();
+    let fd = finite_difference_continuous(&model, &z, &tau, 0.0).unwrap();
+    assert_relative_eq!(analytic.a, fd.a, epsilon = 1e-6, max_relative = 1e-5);
+}
+
+#[test]
+fn a_disturbed_vehicle_of_the_wrong_size_is_refused() {
+    use rov_model::{DisturbanceStates, DisturbedVehicle};
+    let states = DisturbanceStates::current_and_force();
+    let err = DisturbedVehicle::<_, 5, 10, 18>::new(Rov5Dof::paper(), states).unwrap_err();
+    assert!(
+        matches!(
+            err,
+            rov_model::Error::AugmentedDimension {
+                nz: 18,
+                expected: 17,
+                current: 2,
+                force: 5
+            }
+        ),
+        "{err}"
+    );
+    assert!(DisturbedVehicle::<_, 5, 11, 18>::new(Rov5Dof::paper(), states).is_err());
+}

@@ -1,0 +1,303 @@
+//! A vehicle with disturbance states, for estimators: x = [eta; nu] augmented with an
+//! earth-fixed current and/or an unmodelled body-frame force, both constant in the model
+//! (random walks once the estimator adds its process noise).
+
+use crate::{EarthCurrent, Error, FossenModel, OceanCurrent, VehiclePlant};
+use control_core::{ContinuousDynamics, ContinuousJacobian, Error as CoreError, Linearization};
+use nalgebra::{SMatrix, SVector, Vector3};
+
+/// Which components of an earth-fixed current an estimator carries as states.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(rename_all = "snake_case"))]
+pub enum CurrentStates {
+    /// No current state.
+    #[default]
+    None,
+    /// North and east (2 states): a current in the horizontal plane, the usual case.
+    Horizontal,
+    /// North, east and down (3 states).
+    Full,
+}
+
+impl CurrentStates {
+    /// The number of states.
+    pub fn len(self) -> usize {
+        match self {
+            Self::None => 0,
+            Self::Horizontal => 2,
+            Self::Full => 3,
+        }
+    }
+
+    /// Whether there is none.
+    pub fn is_empty(self) -> bool {
+        self.len() == 0
+    }
+}
+
+/// The disturbance states an estimator appends to x = [eta; nu]: z = [eta; nu; c; d] with
+/// c the earth-fixed current ([`CurrentStates`]: 0, 2 or 3 components, m/s NED) and d an
+/// unmodelled generalised force in the body frame (N components when `force`, N and N m).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(deny_unknown_fields))]
+pub struct DisturbanceStates {
+    /// The current's components.
+    pub current: CurrentStates,
+    /// Whether a body-frame force is estimated.
+    pub force: bool,
+}
+
+impl DisturbanceStates {
+    /// An earth-fixed current in the horizontal plane and a body force: what holds a
+    /// vehicle on its path both in a current and with a model that is off.
+    pub fn current_and_force() -> Self {
+        Self {
+            current: CurrentStates::Horizontal,
+            force: true,
+        }
+    }
+
+    /// The number of disturbance states for a vehicle with N degrees of freedom.
+    pub fn len(&self, n: usize) -> usize {
+        self.current.len() + if self.force { n } else { 0 }
+    }
+
+    /// Whether there is none.
+    pub fn is_empty(&self) -> bool {
+        self.current.is_empty() && !self.force
+    }
+}
+
+/// A vehicle with disturbance states z = [eta; nu; c; d] (NZ = 2N + [`DisturbanceStates::len`]):
+/// ```math
+/// \dot\eta = J(\eta)\nu, \quad M\dot\nu = \tau + d - C_{RB}(\nu)\nu - (C_A(\nu_r) + D(\nu_r))\nu_r - g(\eta),
+/// \quad \nu_r = \nu - R(\eta)^\top c, \quad \dot c = 0, \quad \dot d = 0
+/// ```
+/// A Kalman filter over this model ([`control_core::Rk4`] of it) with process noise on c
+/// and d estimates the current and the model's gaps; a controller that predicts with them
+/// holds its path with no steady offset (the offset-free dual loop of `dual-loop`).
+/// The Jacobians are analytic in c and d and the vehicle plant's in (eta, nu).
+///
+/// ```
+/// use control_core::ContinuousDynamics;
+/// use rov_model::{CurrentStates, DisturbanceStates, DisturbedVehicle, EarthCurrent, OceanCurrent, Rov5Dof, VehiclePlant};
+/// use nalgebra::{SVector, Vector3, Vector5};
+/// let states = DisturbanceStates { current: CurrentStates::Horizontal, force: true };
+/// let model = DisturbedVehicle::<_, 5, 10, 17>::new(Rov5Dof::paper(), states)?;
+/// // With c = (0.2, 0.1) and d = 0 it is the plant in that earth-fixed current.
+/// let plant = VehiclePlant::<_, 5, 10>::new(
+///     Rov5Dof::paper(),
+///     OceanCurrent::EarthFixed(EarthCurrent::uniform(Vector3::new(0.2, 0.1, 0.0))),
+/// )?;
+/// let x = SVector::<f64, 10>::from_fn(|i, _| 0.05 * i as f64);
+/// let z = model.join(&x, &Vector3::new(0.2, 0.1, 0.0), &Vector5::zeros());
+/// let tau = Vector5::new(100.0, 0.0, 50.0, 0.0, 0.0);
+/// let dz = model.derivative(&z, &tau, 0.0)?;
+/// let dx = plant.derivative(&x, &tau, 0.0)?;
+/// assert!((dz.fixed_rows::<10>(0) - dx).amax() < 1e-12);
+/// assert_eq!(dz.fixed_rows::<7>(10).amax(), 0.0); // the disturbances are constant
+/// # Ok::<(), rov_model::Error>(())
+/// ```
+#[derive(Debug, Clone, PartialEq)]
+pub struct DisturbedVehicle<V, const N: usize, const NX: usize, const NZ: usize> {
+    vehicle: V,
+    states: DisturbanceStates,
+}
+
+impl<V: FossenModel<N>, const N: usize, const NX: usize, const NZ: usize>
+    DisturbedVehicle<V, N, NX, NZ>
+{
+    /// Wraps a vehicle.
+    ///
+    /// # Errors
+    /// [`Error::StateDimension`] unless NX = 2N; [`Error::AugmentedDimension`] unless
+    /// NZ = NX + the disturbance states' count; [`Error::Core`] (a dimension mismatch) for
+    /// current states on a vehicle without translations.
+    pub fn new(vehicle: V, states: DisturbanceStates) -> Result<Self, Error> {
+        if NX != 2 * N {
+            return Err(Error::StateDimension { ndof: N, nx: NX });
+        }
+        let expected = NX + states.len(N);
+        if NZ != expected {
+            return Err(Error::AugmentedDimension {
+                nz: NZ,
+                expected,
+                current: states.current.len(),
+                force: if states.force { N } else { 0 },
+            });
+        }
+        if !states.current.is_empty() && vehicle.dofs().linear_count() == 0 {
+            return Err(CoreError::DimensionMismatch {
+                what: "current states (need a translation: surge, sway or heave)",
+                expected: 1,
+                got: 0,
+            }
+            .into());
+        }
+        Ok(Self { vehicle, states })
+    }
+
+    /// The vehicle.
+    pub fn vehicle(&self) -> &V {
+        &self.vehicle
+    }
+
+    /// The disturbance states.
+    pub fn states(&self) -> DisturbanceStates {
+        self.states
+    }
+
+    /// The vehicle's state x = [eta; nu] of z.
+    pub fn vehicle_state(&self, z: &SVector<f64, NZ>) -> SVector<f64, NX> {
+        SVector::from_fn(|i, _| z[i])
+    }
+
+    /// The earth-fixed current of z (m/s NED; zero where not estimated).
+    pub fn earth_current(&self, z: &SVector<f64, NZ>) -> Vector3<f64> {
+        Vector3::from_fn(|i, _| {
+            if i < self.states.current.len() {
+                z[NX + i]
+            } else {
+                0.0
+            }
+        })
+    }
+
+    /// The body-frame force of z (zero where not estimated).
+    pub fn force(&self, z: &SVector<f64, NZ>) -> SVector<f64, N> {
+        let at = NX + self.states.current.len();
+        SVector::from_fn(|i, _| if self.states.force { z[at + i] } else { 0.0 })
+    }
+
+    /// The body-frame current nu_c = R(eta)^T c that the vehicle feels at pose eta.
+    ///
+    /// # Errors
+    /// The kinematics' errors (Euler-angle singularity).
+    pub fn body_current(
+        &self,
+        eta: &SVector<f64, N>,
+        c: &Vector3<f64>,
+    ) -> Result<SVector<f64, N>, CoreError> {
+        if self.states.current.is_empty() {
+            return Ok(SVector::zeros());
+        }
+        OceanCurrent::<N>::EarthFixed(EarthCurrent::uniform(*c)).body_velocity(
+            &self.vehicle,
+            eta,
+            0.0,
+        )
+    }
+
+    /// Joins x = [eta; nu], the current c (only its estimated components are used) and
+    /// the force d (used when estimated) into z.
+    pub fn join(
+        &self,
+        x: &SVector<f64, NX>,
+        c: &Vector3<f64>,
+        d: &SVector<f64, N>,
+    ) -> SVector<f64, NZ> {
+        let nc = self.states.current.len();
+        SVector::from_fn(|i, _| {
+            if i < NX {
+                x[i]
+            } else if i < NX + nc {
+                c[i - NX]
+            } else {
+                d[i - NX - nc]
+            }
+        })
+    }
+
+    fn plant(&self, c: &Vector3<f64>) -> Result<VehiclePlant<&V, N, NX>, CoreError> {
+        let current = if self.states.current.is_empty() {
+            OceanCurrent::None
+        } else {
+            OceanCurrent::EarthFixed(EarthCurrent::uniform(*c))
+        };
+        VehiclePlant::new(&self.vehicle, current).map_err(|e| match e {
+            Error::Core(c) => c,
+            // NX = 2N was checked at construction; a current was checked finite by
+            // the caller's state check.
+            _ => CoreError::NonFinite {
+                what: "estimated current",
+                index: 0,
+                value: f64::NAN,
+            },
+        })
+    }
+}
+
+impl<V: FossenModel<N>, const N: usize, const NX: usize, const NZ: usize> ContinuousDynamics<NZ, N>
+    for DisturbedVehicle<V, N, NX, NZ>
+{
+    fn derivative(
+        &self,
+        z: &SVector<f64, NZ>,
+        tau: &SVector<f64, N>,
+        t: f64,
+    ) -> Result<SVector<f64, NZ>, CoreError> {
+        control_core::check_finite("augmented state z", z.as_slice())?;
+        let x = self.vehicle_state(z);
+        let c = self.earth_current(z);
+        let d = self.force(z);
+        let dx = self.plant(&c)?.derivative(&x, &(tau + d), t)?;
+        Ok(SVector::from_fn(|i, _| if i < NX { dx[i] } else { 0.0 }))
+    }
+}
+
+impl<V: FossenModel<N>, const N: usize, const NX: usize, const NZ: usize> ContinuousJacobian<NZ, N>
+    for DisturbedVehicle<V, N, NX, NZ>
+{
+    /// The plant's analytic Jacobian in (eta, nu) at tau + d; d nu_dot / d d = M^-1;
+    /// d nu_dot / d c = M^-1 (dC_A + dD)/dnu_r R(eta)^T (the current is linear in c).
+    fn jacobian(
+        &self,
+        z: &SVector<f64, NZ>,
+        tau: &SVector<f64, N>,
+        t: f64,
+    ) -> Result<Linearization<NZ, N>, CoreError> {
+        control_core::check_finite("augmented state z", z.as_slice())?;
+        let x = self.vehicle_state(z);
+        let c = self.earth_current(z);
+        let d = self.force(z);
+        let lin = self.plant(&c)?.jacobian(&x, &(tau + d), t)?;
+        let minv = self.vehicle.mass_inverse();
+        let mut a = SMatrix::<f64, NZ, NZ>::zeros();
+        let mut b = SMatrix::<f64, NZ, N>::zeros();
+        for r in 0..NX {
+            for col in 0..NX {
+                a[(r, col)] = lin.a[(r, col)];
+            }
+            for col in 0..N {
+                b[(r, col)] = lin.b[(r, col)];
+            }
+        }
+        let nc = self.states.current.len();
+        if nc > 0 {
+            let eta: SVector<f64, N> = SVector::from_fn(|i, _| x[i]);
+            let nu: SVector<f64, N> = SVector::from_fn(|i, _| x[N + i]);
+            let nu_r = nu - self.body_current(&eta, &c)?;
+            let dh_dr =
+                self.vehicle.coriolis_added_jacobian(&nu_r) + self.vehicle.damping_jacobian(&nu_r);
+            for k in 0..nc {
+                let unit = Vector3::from_fn(|i, _| f64::from(u8::from(i == k)));
+                let col = minv * dh_dr * self.body_current(&eta, &unit)?;
+                for r in 0..N {
+                    a[(N + r, NX + k)] = col[r];
+                }
+            }
+        }
+        if self.states.force {
+            for r in 0..N {
+                for col in 0..N {
+                    a[(N + r, NX + nc + col)] = minv[(r, col)];
+                }
+            }
+        }
+        control_core::check_finite("disturbed vehicle linearisation A", a.as_slice())?;
+        let value = SVector::from_fn(|i, _| if i < NX { lin.value[i] } else { 0.0 });
+        Ok(Linearization { value, a, b })
+    }
+}
