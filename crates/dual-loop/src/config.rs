@@ -216,6 +216,9 @@ impl Default for OuterSettings {
 pub struct InnerSettings {
     /// Horizon N_p = N_c (the paper: 5).
     pub horizon: usize,
+    /// RK4 sub-steps per sample of the prediction model (the paper: 1; see
+    /// [`DualLoopSettings::inner_substeps`]).
+    pub substeps: usize,
     /// Diagonal of the velocity-error weight Q (the paper: 300).
     pub velocity_weight: Vec<f64>,
     /// Diagonal of the force weight R (the paper: 0.01).
@@ -291,6 +294,7 @@ impl<const N: usize> From<&DualLoopSettings<N>> for ControllerSettings {
             },
             inner: InnerSettings {
                 horizon: s.inner_horizon,
+                substeps: s.inner_substeps,
                 velocity_weight: list(&s.velocity_weight),
                 force_weight: list(&s.force_weight),
                 terminal_directions: s.terminal_directions,
@@ -358,6 +362,7 @@ impl ControllerSettings {
             )?,
             velocity_limit: positive_vector("controller.outer.velocity_limit", &o.velocity_limit)?,
             inner_horizon: i.horizon,
+            inner_substeps: i.substeps,
             velocity_weight: positive_vector(
                 "controller.inner.velocity_weight",
                 &i.velocity_weight,
@@ -431,6 +436,7 @@ fn settings_field_path(field: &str) -> String {
         "sample_time" => return "controller.sample_time".into(),
         "outer_horizon" => return "controller.outer.horizon".into(),
         "inner_horizon" => return "controller.inner.horizon".into(),
+        "inner_substeps" => return "controller.inner.substeps".into(),
         "sigma" => return "controller.trigger.sigma".into(),
         "pose_weight" | "increment_weight" | "increment_limit" | "velocity_limit" => "outer",
         "velocity_weight" | "force_weight" | "terminal_directions" => "inner",

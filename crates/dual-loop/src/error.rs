@@ -22,6 +22,9 @@ pub enum Error {
     /// A network error (shape, weights, training).
     #[error(transparent)]
     Network(#[from] nn_infer::Error),
+    /// An estimator error (settings, a covariance no longer positive definite).
+    #[error(transparent)]
+    Estimation(#[from] state_estimation::Error),
     /// A simulation error (the plant left its domain, an actuator failed).
     #[error(transparent)]
     Sim(#[from] crate::SimError),

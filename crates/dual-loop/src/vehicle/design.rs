@@ -186,7 +186,11 @@ where
         // "unstabilisable" linearisation, a terminal level of 0): the inner model's RK4
         // step must be stable for the vehicle's fastest velocity mode, and the thrusters
         // must hold the vehicle at rest.
-        let model = inner_model(vehicle.clone(), settings.sample_time)?;
+        let model = inner_model(
+            vehicle.clone(),
+            settings.sample_time,
+            settings.inner_substeps,
+        )?;
         check_inner_step(&vehicle, model.dt(), model.substeps())?;
         let polytope = layout.feasible_tau_polytope()?;
         check_holds_at_rest(&vehicle, &polytope)?;
@@ -803,7 +807,7 @@ fn check_inner_step<V: FossenModel<N>, const N: usize>(
             "the inner NMPC predicts with one RK4 step of sample_time = {ts} s, but the \
              vehicle's fastest velocity mode (mostly {}, rate {fastest:.4e} 1/s from its \
              inertia and damping, M and D) makes that step unstable (gain {:.3e} > 1): use \
-             sample_time <= {lo:.4e} s, or check the vehicle's inertia and added mass on \
+             sample_time <= {lo:.4e} s (or more inner_substeps), or check the vehicle's inertia and added mass on \
              that DOF against its damping",
             dofs.dofs()[i].velocity_name(),
             gain(ts),

@@ -445,9 +445,10 @@ where
 pub(crate) fn inner_model<V: FossenModel<N>, const N: usize>(
     vehicle: V,
     ts: f64,
+    substeps: usize,
 ) -> Result<Rk4<VelocityErrorDynamics<V, N>>, Error> {
     let err = VelocityErrorDynamics::new(vehicle, SVector::zeros(), SVector::zeros())?;
-    Ok(Rk4::new(err, ts, 1)?)
+    Ok(Rk4::new(err, ts, substeps)?)
 }
 
 /// How the inner loop produced its output at a sample (see [`InnerNmpc`]'s fallback
@@ -506,6 +507,10 @@ pub struct InnerNmpc<V, const N: usize, const NX: usize> {
     planned_dtau: Vec<SVector<f64, N>>,
     active: Active,
     last: Option<InnerOutcome>,
+    /// The estimated body-frame current and unmodelled force the predictions use (zero
+    /// unless an estimator sets them: [`InnerNmpc::set_estimated_disturbance`]).
+    nu_c: SVector<f64, N>,
+    tau_d: SVector<f64, N>,
 }
 
 impl<V: FossenModel<N>, const N: usize, const NX: usize> InnerNmpc<V, N, NX>
@@ -546,7 +551,11 @@ where
         };
         let fallback = settings.inner_fallback;
         let relaxed = if fallback.without_terminal_set && settings.terminal_constraint.is_some() {
-            let model = inner_model(vehicle.clone(), settings.sample_time)?;
+            let model = inner_model(
+                vehicle.clone(),
+                settings.sample_time,
+                settings.inner_substeps,
+            )?;
             Some(Box::new(Nmpc::new(
                 model,
                 nmpc_settings,
@@ -555,7 +564,7 @@ where
         } else {
             None
         };
-        let model = inner_model(vehicle, settings.sample_time)?;
+        let model = inner_model(vehicle, settings.sample_time, settings.inner_substeps)?;
         let n = settings.inner_horizon;
         Ok(Self {
             nmpc: Nmpc::new(model, nmpc_settings, constraints(true))?,
@@ -568,7 +577,33 @@ where
             planned_dtau: Vec::with_capacity(n),
             active: Active::Full,
             last: None,
+            nu_c: SVector::zeros(),
+            tau_d: SVector::zeros(),
         })
+    }
+
+    /// Sets the current nu_c (body frame) and the unmodelled force tau_d (body frame) that
+    /// the next solves predict with (both NMPCs' error dynamics, the feed-forward and the
+    /// recomputed feed-forward of held samples): what an estimator knows
+    /// ([`crate::vehicle::OffsetFreeLoop`]). Zero by default, which is the paper's loop.
+    ///
+    /// # Errors
+    /// A non-finite current or force.
+    pub fn set_estimated_disturbance(
+        &mut self,
+        nu_c: &SVector<f64, N>,
+        tau_d: &SVector<f64, N>,
+    ) -> Result<(), Error> {
+        self.nmpc
+            .model_mut()
+            .model_mut()
+            .set_disturbance(*nu_c, *tau_d)?;
+        if let Some(r) = self.relaxed.as_deref_mut() {
+            r.model_mut().model_mut().set_disturbance(*nu_c, *tau_d)?;
+        }
+        self.nu_c = *nu_c;
+        self.tau_d = *tau_d;
+        Ok(())
     }
 
     /// The wrapped NMPC (solve statistics, predictions).
@@ -776,7 +811,7 @@ where
         let dtau = *self.planned_dtau.get(i)?;
         let eta = VehicleState::<N>::from_vector(x).eta;
         let vehicle = self.nmpc.model().model().vehicle();
-        let tau_ff = vehicle.feed_forward(&eta, nu_d, &SVector::zeros());
+        let tau_ff = vehicle.feed_forward(&eta, nu_d, &self.nu_c) - self.tau_d;
         Some(
             control_core::check_finite("recomputed feed-forward tau_ff", tau_ff.as_slice())
                 .map(|()| tau_ff + dtau)

@@ -18,6 +18,7 @@
 //! component is which.
 
 mod design;
+mod estimated;
 mod layers;
 mod mission;
 mod settings;
@@ -26,6 +27,10 @@ pub use design::{
     DualLoopDesign, DualLoopDesign3, DualLoopDesign4, DualLoopDesign5, DualLoopDesign6,
     EnmpcDualLoop, FallbackCounts, MissionResult, NmpcDualLoop, Outer, OuterLoop, SolvedLast,
     StoppedMission, simulate_mission, simulate_mission_keeping_trace,
+};
+pub use estimated::{
+    DisturbanceInput, EstimateRecord, EstimatorSettings, NavigationSolution, OffsetFreeError,
+    OffsetFreeLoop,
 };
 pub use layers::{
     FeatureMap, InnerNmpc, InnerOutcome, OuterDnn, OuterLmpc, OuterPolicy, ThrusterActuator,

@@ -57,6 +57,14 @@ pub struct DualLoopSettings<const N: usize> {
     pub velocity_limit_penalty: Option<f64>,
     /// Inner NMPC horizon N_p = N_c. Default 5 (the paper).
     pub inner_horizon: usize,
+    /// RK4 sub-steps per sample of the inner NMPC's prediction model (and of the terminal
+    /// set's linearisation). Default 1 (the paper's eq. 25: one step over Ts). More are
+    /// needed where the velocity dynamics get faster than one step can follow: drag grows
+    /// with the speed through the water, so a light vehicle in a current (the BlueROV2
+    /// Heavy at 0.4 m/s through the water, rate -M^-1 dD/dnu about 6.4 1/s at Ts = 0.5 s)
+    /// leaves RK4's stability region, and its SQP stops at its iteration limit every
+    /// solve. At most [`crate::MAX_SUBSTEPS`].
+    pub inner_substeps: usize,
     /// How many SQP iterations the inner NMPC runs per solve: to convergence
     /// ([`SqpMode::Full`], the default) or one Gauss-Newton step warm-started from the
     /// shifted previous plan ([`SqpMode::RealTimeIteration`]; docs/performance.md compares
@@ -142,6 +150,7 @@ impl<const N: usize> DualLoopSettings<N> {
             inner_horizon: 5,
             inner_mode: SqpMode::Full,
             inner_step_tolerance: 1e-7,
+            inner_substeps: 1,
             velocity_weight: SVector::repeat(300.0),
             force_weight: SVector::repeat(0.01),
             terminal_directions: 100,
@@ -360,6 +369,13 @@ impl<const N: usize> DualLoopSettings<N> {
                 "sample_time",
                 self.sample_time,
                 "outside the plausible range PLAUSIBLE_SAMPLE_TIME = [1e-4, 1e3] s",
+            );
+        }
+        if self.inner_substeps == 0 || self.inner_substeps > crate::MAX_SUBSTEPS {
+            return bad(
+                "inner_substeps",
+                self.inner_substeps as f64,
+                "must be at least 1 and at most MAX_SUBSTEPS",
             );
         }
         if !(self.inner_step_tolerance > 0.0 && self.inner_step_tolerance < 1.0) {

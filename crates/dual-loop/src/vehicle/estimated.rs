@@ -1,0 +1,578 @@
+//! The offset-free dual loop: a Kalman filter over the vehicle with disturbance states
+//! (an earth-fixed current, an unmodelled body force) in front of any designed loop, whose
+//! inner NMPC predicts with the estimated disturbance.
+
+use super::{DualLoopDesign, InnerNmpc, SolvedLast, TrackingReference};
+use crate::{DualLoop, Error, InnerOutcome};
+use control_core::{DofSet, MeasurementModel, Policy, Rk4};
+use event_trigger::EventTriggered;
+use nalgebra::{Const, SMatrix, SVector, Vector3};
+use rov_model::{DisturbanceStates, DisturbedVehicle, FossenModel, StateSize, VehicleState};
+use state_estimation::{Ekf, FilterSettings, FilterStats, UpdateOutcome};
+
+/// A controller whose predictions take an estimated disturbance: the body-frame current
+/// nu_c the vehicle feels and a body-frame force tau_d its model does not have. The
+/// designed loops implement it (the inner NMPC, its triggered wrapper, the dual loop
+/// around it); [`OffsetFreeLoop`] sets it before every sample.
+pub trait DisturbanceInput<const N: usize> {
+    /// Sets the disturbance for the next call.
+    ///
+    /// # Errors
+    /// A non-finite current or force.
+    fn set_disturbance(
+        &mut self,
+        nu_c: &SVector<f64, N>,
+        tau_d: &SVector<f64, N>,
+    ) -> Result<(), Error>;
+}
+
+impl<V, const N: usize, const NX: usize> DisturbanceInput<N> for InnerNmpc<V, N, NX>
+where
+    V: FossenModel<N>,
+    Const<N>: StateSize<NX>,
+{
+    fn set_disturbance(
+        &mut self,
+        nu_c: &SVector<f64, N>,
+        tau_d: &SVector<f64, N>,
+    ) -> Result<(), Error> {
+        self.set_estimated_disturbance(nu_c, tau_d)
+    }
+}
+
+impl<P, T, const N: usize> DisturbanceInput<N> for EventTriggered<P, T>
+where
+    P: control_core::Predictive + DisturbanceInput<N>,
+    P::Out: Clone,
+    T: event_trigger::Trigger,
+{
+    fn set_disturbance(
+        &mut self,
+        nu_c: &SVector<f64, N>,
+        tau_d: &SVector<f64, N>,
+    ) -> Result<(), Error> {
+        self.inner_mut().set_disturbance(nu_c, tau_d)
+    }
+}
+
+impl<O, I, const N: usize> DisturbanceInput<N> for DualLoop<O, I>
+where
+    O: Policy,
+    O::Out: Clone,
+    I: Policy<Obs = O::Obs, Ref = O::Out> + DisturbanceInput<N>,
+{
+    fn set_disturbance(
+        &mut self,
+        nu_c: &SVector<f64, N>,
+        tau_d: &SVector<f64, N>,
+    ) -> Result<(), Error> {
+        self.inner_mut().set_disturbance(nu_c, tau_d)
+    }
+}
+
+/// Settings of the offset-free loop's estimator. The defaults suit a navigation solution
+/// of survey grade (centimetre positions, millimetre-per-second velocities); set the
+/// measurement standard deviations to what your sensors deliver (docs/own-vehicle.md,
+/// "Estimation").
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "files", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "files", serde(default, deny_unknown_fields))]
+pub struct EstimatorSettings {
+    /// Which disturbances are estimated. Default: a horizontal earth-fixed current and a
+    /// body force ([`DisturbanceStates::current_and_force`]).
+    pub disturbances: DisturbanceStates,
+    /// Standard deviation of a measured position, m. Default 0.02.
+    pub position_std: f64,
+    /// Of a measured Euler angle, rad. Default 0.005 (0.3 deg).
+    pub angle_std: f64,
+    /// Of a measured linear velocity, m/s. Default 0.005.
+    pub velocity_std: f64,
+    /// Of a measured angular rate, rad/s. Default 0.002.
+    pub rate_std: f64,
+    /// The model's uncertainty as an acceleration, m/s^2 (process noise on the linear
+    /// velocities, white over a sample). Default 0.01.
+    pub acceleration_std: f64,
+    /// Likewise on the angular rates, rad/s^2. Default 0.01.
+    pub angular_acceleration_std: f64,
+    /// How fast the current may drift: random-walk intensity, m/s per sqrt(s). Default
+    /// 0.005.
+    pub current_walk: f64,
+    /// How fast the unmodelled force may drift, as a share of each DOF's thrust capacity
+    /// per sqrt(s) (the capacity: the largest force the thrusters give along that DOF).
+    /// Default 0.02 (a body-frame current of eq. 42's form, 0.1 m/s varying over minutes,
+    /// is followed to 2-3 mm; 0.002 leaves 15 mm, docs/robustness.md).
+    pub force_walk: f64,
+    /// The current's standard deviation at the start, m/s. Default 0.3.
+    pub initial_current_std: f64,
+    /// The force's at the start, as a share of each DOF's capacity. Default 0.1.
+    pub initial_force_share: f64,
+    /// RK4 sub-steps of the filter's model per sample. Default 2.
+    pub substeps: usize,
+    /// The innovation gate (see [`FilterSettings`]). Default `Some(0.9999)`.
+    pub gate_probability: Option<f64>,
+}
+
+impl Default for EstimatorSettings {
+    fn default() -> Self {
+        Self {
+            disturbances: DisturbanceStates::current_and_force(),
+            position_std: 0.02,
+            angle_std: 0.005,
+            velocity_std: 0.005,
+            rate_std: 0.002,
+            acceleration_std: 0.01,
+            angular_acceleration_std: 0.01,
+            current_walk: 0.005,
+            force_walk: 0.02,
+            initial_current_std: 0.3,
+            initial_force_share: 0.1,
+            substeps: 2,
+            gate_probability: FilterSettings::default().gate_probability,
+        }
+    }
+}
+
+impl EstimatorSettings {
+    /// Checks every field.
+    ///
+    /// # Errors
+    /// [`Error::InvalidSetting`] naming the field (as `estimator.<field>`) for a standard
+    /// deviation or walk that is not positive and finite, no sub-steps, or a gate outside
+    /// (0, 1).
+    pub fn validate(&self) -> Result<(), Error> {
+        let positive = [
+            ("estimator.position_std", self.position_std),
+            ("estimator.angle_std", self.angle_std),
+            ("estimator.velocity_std", self.velocity_std),
+            ("estimator.rate_std", self.rate_std),
+            ("estimator.acceleration_std", self.acceleration_std),
+            (
+                "estimator.angular_acceleration_std",
+                self.angular_acceleration_std,
+            ),
+            ("estimator.current_walk", self.current_walk),
+            ("estimator.force_walk", self.force_walk),
+            ("estimator.initial_current_std", self.initial_current_std),
+            ("estimator.initial_force_share", self.initial_force_share),
+        ];
+        for (field, value) in positive {
+            if !(value.is_finite() && value > 0.0) {
+                return Err(Error::InvalidSetting {
+                    field,
+                    value,
+                    reason: "must be positive and finite (a standard deviation or drift rate)",
+                });
+            }
+        }
+        if self.substeps == 0 || self.substeps > crate::MAX_SUBSTEPS {
+            return Err(Error::InvalidSetting {
+                field: "estimator.substeps",
+                value: self.substeps as f64,
+                reason: "must be at least 1 and at most MAX_SUBSTEPS",
+            });
+        }
+        FilterSettings {
+            gate_probability: self.gate_probability,
+        }
+        .validate()
+        .map_err(|_| Error::InvalidSetting {
+            field: "estimator.gate_probability",
+            value: self.gate_probability.unwrap_or(f64::NAN),
+            reason: "must be in (0, 1)",
+        })
+    }
+}
+
+/// The full state x = [eta; nu] read from a navigation solution, y = x + v: what the
+/// simulator's measurement hook hands the controller. Angles' residuals are wrapped to
+/// (-pi, pi]. Its noise is diagonal, per DOF kind, from [`EstimatorSettings`].
+#[derive(Debug, Clone)]
+pub struct NavigationSolution<const N: usize, const NX: usize, const NZ: usize> {
+    variance: SVector<f64, NX>,
+    angular: [bool; N],
+}
+
+impl<const N: usize, const NX: usize, const NZ: usize> NavigationSolution<N, NX, NZ> {
+    /// The reading of a vehicle with `dofs` with the settings' standard deviations.
+    pub fn new(dofs: &DofSet<N>, settings: &EstimatorSettings) -> Self {
+        let angular: [bool; N] = core::array::from_fn(|i| dofs.dofs()[i].is_angular());
+        let variance = SVector::from_fn(|i, _| {
+            let std = match (i < N, angular[i % N]) {
+                (true, false) => settings.position_std,
+                (true, true) => settings.angle_std,
+                (false, false) => settings.velocity_std,
+                (false, true) => settings.rate_std,
+            };
+            std * std
+        });
+        Self { variance, angular }
+    }
+}
+
+impl<const N: usize, const NX: usize, const NZ: usize> MeasurementModel<NZ, NX>
+    for NavigationSolution<N, NX, NZ>
+{
+    fn measure(&self, z: &SVector<f64, NZ>) -> Result<SVector<f64, NX>, control_core::Error> {
+        Ok(SVector::from_fn(|i, _| z[i]))
+    }
+    fn noise(&self) -> SMatrix<f64, NX, NX> {
+        SMatrix::from_diagonal(&self.variance)
+    }
+    fn jacobian(
+        &self,
+        z: &SVector<f64, NZ>,
+    ) -> Result<(SVector<f64, NX>, SMatrix<f64, NX, NZ>), control_core::Error> {
+        Ok((
+            self.measure(z)?,
+            SMatrix::from_fn(|i, j| f64::from(u8::from(i == j))),
+        ))
+    }
+    fn residual(&self, y: &SVector<f64, NX>, predicted: &SVector<f64, NX>) -> SVector<f64, NX> {
+        SVector::from_fn(|i, _| {
+            let r = y[i] - predicted[i];
+            if i < N && self.angular[i] {
+                control_core::wrap_angle(r)
+            } else {
+                r
+            }
+        })
+    }
+}
+
+/// The estimate at one sample: the filter's state z = [eta; nu; c; d] after the reading
+/// of that sample was fused, and the diagonal of its covariance.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EstimateRecord<const NZ: usize> {
+    /// The estimate.
+    pub state: SVector<f64, NZ>,
+    /// Its variances.
+    pub variance: SVector<f64, NZ>,
+    /// Whether the sample's reading was fused (false: gated out, or the first sample).
+    pub fused: bool,
+}
+
+/// Why the offset-free loop could not produce a command.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum OffsetFreeError<E> {
+    /// The estimator failed (non-finite reading, covariance no longer positive definite).
+    #[error("estimator: {0}")]
+    Estimator(#[from] state_estimation::Error),
+    /// Setting the estimated disturbance on the loop failed.
+    #[error("offset-free loop: {0}")]
+    Disturbance(Error),
+    /// The wrapped loop failed.
+    #[error("{0}")]
+    Loop(E),
+}
+
+/// The offset-free dual loop: an extended Kalman filter over the vehicle with disturbance
+/// states ([`DisturbedVehicle`]: an earth-fixed current, an unmodelled body force) reads
+/// the measured state, and the wrapped loop runs on the estimate with the estimated
+/// current and force in its inner NMPC's predictions and feed-forward, so that a constant
+/// unmodelled force or current leaves no steady error and the event trigger, comparing
+/// the vehicle against predictions that include the disturbance, does not fire on it.
+///
+/// The filter predicts with the command the loop issued (an actuator that clips it shows
+/// in the force estimate). Built by [`DualLoopDesign::offset_free`]; NZ is the filter's
+/// state size, 2N plus the disturbance states (2N + 2 + N by default).
+///
+/// # Example
+/// The paper's ROV on its helix in an earth-fixed current of 0.15 m/s it does not know:
+/// ```
+/// use dual_loop::vehicle::EstimatorSettings;
+/// use dual_loop::{DualLoopDesign, DualLoopSettings, EarthCurrent, Helix, OceanCurrent, Outer, PathMission};
+/// use rov_alloc::ThrusterLayout;
+/// use rov_model::Rov5Dof;
+/// use nalgebra::{Vector3, Vector5};
+/// let design = DualLoopDesign::new(Rov5Dof::paper(), ThrusterLayout::paper(), DualLoopSettings::paper())?;
+/// let current = OceanCurrent::EarthFixed(EarthCurrent::uniform(Vector3::new(0.0, 0.15, 0.0)));
+/// let mission = PathMission::builder("eq40 in a current", Rov5Dof::paper(), Helix::eq40())
+///     .start(Vector5::new(0.0, 6.0, 0.0, 0.0, 0.0))
+///     .sample_time(0.5)
+///     .samples(200)
+///     .current(current)
+///     .build()?;
+/// let plain = design.run(&mission, &mut design.enmpc_loop(Outer::Lmpc)?)?;
+/// let mut offset_free = design.offset_free::<_, 17>(design.enmpc_loop(Outer::Lmpc)?, &EstimatorSettings::default())?;
+/// let result = design.run(&mission, &mut offset_free)?;
+/// assert!(result.final_error() < 0.5 * plain.final_error());
+/// // The filter found the current (north, east in m/s).
+/// let c = offset_free.earth_current();
+/// assert!((c[1] - 0.15).abs() < 0.02, "{c}");
+/// # Ok::<(), Box<dyn std::error::Error>>(())
+/// ```
+pub struct OffsetFreeLoop<L, V, const N: usize, const NX: usize, const NZ: usize> {
+    inner: L,
+    ekf: Ekf<Rk4<DisturbedVehicle<V, N, NX, NZ>>, NZ, N>,
+    sensor: NavigationSolution<N, NX, NZ>,
+    p0: SMatrix<f64, NZ, NZ>,
+    started: bool,
+    last_command: Option<SVector<f64, N>>,
+    record: Option<Vec<EstimateRecord<NZ>>>,
+}
+
+impl<L, V, const N: usize, const NX: usize, const NZ: usize> OffsetFreeLoop<L, V, N, NX, NZ>
+where
+    V: FossenModel<N>,
+{
+    /// The loop around `inner` for `vehicle` (the controllers' model), with `capacity`
+    /// the thrust capacity of each DOF (scales the force's noise) and the sample time.
+    ///
+    /// # Errors
+    /// Invalid settings; NZ not 2N + the disturbance states; a sample time that is not
+    /// positive.
+    pub fn new(
+        inner: L,
+        vehicle: V,
+        capacity: &SVector<f64, N>,
+        sample_time: f64,
+        settings: &EstimatorSettings,
+    ) -> Result<Self, Error> {
+        settings.validate()?;
+        let states = settings.disturbances;
+        let dofs = vehicle.dofs();
+        let model = DisturbedVehicle::<V, N, NX, NZ>::new(vehicle, states)?;
+        let model = Rk4::new(model, sample_time, settings.substeps)?;
+        let angular: [bool; N] = core::array::from_fn(|i| dofs.dofs()[i].is_angular());
+        let nc = states.current.len();
+        let sensor = NavigationSolution::new(&dofs, settings);
+        let ts = sample_time;
+        // Process noise per sample: the velocities' as white acceleration over a sample
+        // (and its integral on the pose), the disturbances' as random walks.
+        let mut q = SMatrix::<f64, NZ, NZ>::zeros();
+        let mut p0 = SMatrix::<f64, NZ, NZ>::zeros();
+        let r = sensor.noise();
+        for i in 0..N {
+            let acc = if angular[i] {
+                settings.angular_acceleration_std
+            } else {
+                settings.acceleration_std
+            };
+            let s2 = acc * acc;
+            // The discrete white-noise-acceleration model of one DOF (pose, velocity).
+            q[(i, i)] = s2 * ts.powi(4) / 4.0;
+            q[(i, N + i)] = s2 * ts.powi(3) / 2.0;
+            q[(N + i, i)] = q[(i, N + i)];
+            q[(N + i, N + i)] = s2 * ts * ts;
+            p0[(i, i)] = r[(i, i)];
+            p0[(N + i, N + i)] = r[(N + i, N + i)];
+        }
+        for k in 0..nc {
+            q[(NX + k, NX + k)] = settings.current_walk.powi(2) * ts;
+            p0[(NX + k, NX + k)] = settings.initial_current_std.powi(2);
+        }
+        if states.force {
+            for i in 0..N {
+                let j = NX + nc + i;
+                let c = capacity[i];
+                if !(c.is_finite() && c > 0.0) {
+                    return Err(Error::InvalidSetting {
+                        field: "estimator (thrust capacity of a DOF)",
+                        value: c,
+                        reason: "every DOF needs a positive, finite thrust capacity to scale \
+                                 the force estimate's noise",
+                    });
+                }
+                q[(j, j)] = (settings.force_walk * c).powi(2) * ts;
+                p0[(j, j)] = (settings.initial_force_share * c).powi(2);
+            }
+        }
+        let ekf = Ekf::new(
+            model,
+            SVector::zeros(),
+            p0,
+            q,
+            FilterSettings {
+                gate_probability: settings.gate_probability,
+            },
+        )?;
+        Ok(Self {
+            inner,
+            ekf,
+            sensor,
+            p0,
+            started: false,
+            last_command: None,
+            record: None,
+        })
+    }
+
+    /// Keeps an [`EstimateRecord`] per sample (room for `samples` reserved now, so a run
+    /// of that length does not allocate in its loop).
+    #[must_use]
+    pub fn with_record(mut self, samples: usize) -> Self {
+        self.record = Some(Vec::with_capacity(samples));
+        self
+    }
+
+    /// The per-sample estimates (empty without [`OffsetFreeLoop::with_record`]).
+    pub fn record(&self) -> &[EstimateRecord<NZ>] {
+        self.record.as_deref().unwrap_or(&[])
+    }
+
+    /// The wrapped loop.
+    pub fn inner(&self) -> &L {
+        &self.inner
+    }
+
+    /// The wrapped loop, mutable.
+    pub fn inner_mut(&mut self) -> &mut L {
+        &mut self.inner
+    }
+
+    /// The filter's model.
+    pub fn model(&self) -> &DisturbedVehicle<V, N, NX, NZ> {
+        self.ekf.model().model()
+    }
+
+    /// The filter's state z = [eta; nu; c; d].
+    pub fn estimate(&self) -> &SVector<f64, NZ> {
+        self.ekf.state()
+    }
+
+    /// Its covariance.
+    pub fn covariance(&self) -> &SMatrix<f64, NZ, NZ> {
+        self.ekf.covariance()
+    }
+
+    /// The estimated vehicle state x = [eta; nu].
+    pub fn vehicle_state(&self) -> SVector<f64, NX> {
+        self.model().vehicle_state(self.ekf.state())
+    }
+
+    /// The estimated earth-fixed current, m/s NED (zero where not estimated).
+    pub fn earth_current(&self) -> Vector3<f64> {
+        self.model().earth_current(self.ekf.state())
+    }
+
+    /// The estimated unmodelled body force (zero where not estimated).
+    pub fn force(&self) -> SVector<f64, N> {
+        self.model().force(self.ekf.state())
+    }
+
+    /// Counts of fused and gated readings.
+    pub fn filter_stats(&self) -> &FilterStats {
+        self.ekf.stats()
+    }
+}
+
+impl<L, V, const N: usize, const NX: usize, const NZ: usize> Policy
+    for OffsetFreeLoop<L, V, N, NX, NZ>
+where
+    V: FossenModel<N>,
+    L: Policy<Obs = SVector<f64, NX>, Ref = TrackingReference<N, NX>, Out = SVector<f64, N>>
+        + DisturbanceInput<N>,
+    Const<N>: StateSize<NX>,
+{
+    type Obs = SVector<f64, NX>;
+    type Ref = TrackingReference<N, NX>;
+    type Out = SVector<f64, N>;
+    type Error = OffsetFreeError<L::Error>;
+
+    fn act(
+        &mut self,
+        y: &SVector<f64, NX>,
+        reference: &TrackingReference<N, NX>,
+    ) -> Result<SVector<f64, N>, Self::Error> {
+        let fused = if self.started {
+            if let Some(u) = self.last_command {
+                self.ekf.predict(&u)?;
+            }
+            matches!(
+                self.ekf.update(&self.sensor, y)?,
+                UpdateOutcome::Accepted { .. }
+            )
+        } else {
+            control_core::check_finite("first reading", y.as_slice())
+                .map_err(state_estimation::Error::from)?;
+            let z0 = self.model().join(y, &Vector3::zeros(), &SVector::zeros());
+            self.ekf.reset(z0, self.p0)?;
+            self.started = true;
+            false
+        };
+        let z = *self.ekf.state();
+        if let Some(record) = self.record.as_mut() {
+            record.push(EstimateRecord {
+                state: z,
+                variance: self.ekf.covariance().diagonal(),
+                fused,
+            });
+        }
+        let model = self.model();
+        let x = model.vehicle_state(&z);
+        let eta = VehicleState::<N>::from_vector(&x).eta;
+        let nu_c = model
+            .body_current(&eta, &model.earth_current(&z))
+            .map_err(|e| OffsetFreeError::Disturbance(e.into()))?;
+        let tau_d = model.force(&z);
+        self.inner
+            .set_disturbance(&nu_c, &tau_d)
+            .map_err(OffsetFreeError::Disturbance)?;
+        let u = self
+            .inner
+            .act(&x, reference)
+            .map_err(OffsetFreeError::Loop)?;
+        self.last_command = Some(u);
+        Ok(u)
+    }
+
+    fn reset(&mut self) {
+        self.inner.reset();
+        self.started = false;
+        self.last_command = None;
+        if let Some(r) = self.record.as_mut() {
+            r.clear();
+        }
+    }
+}
+
+impl<L: SolvedLast, V, const N: usize, const NX: usize, const NZ: usize> SolvedLast
+    for OffsetFreeLoop<L, V, N, NX, NZ>
+{
+    fn solved_last(&self) -> bool {
+        self.inner.solved_last()
+    }
+    fn inner_outcome(&self) -> Option<InnerOutcome> {
+        self.inner.inner_outcome()
+    }
+}
+
+impl<V, const N: usize, const NX: usize, const M: usize> DualLoopDesign<V, N, NX, M>
+where
+    V: FossenModel<N> + Clone,
+    Const<N>: StateSize<NX>,
+{
+    /// The offset-free version of a designed loop (`design.enmpc_loop(..)`,
+    /// `design.nmpc_loop(..)`, or any loop implementing [`DisturbanceInput`]): an
+    /// estimator with the disturbance states of `settings` in front of it. NZ = 2N + the
+    /// disturbance states (17 for a 5-DOF vehicle with the default horizontal current and
+    /// body force; 20 for a 6-DOF one).
+    ///
+    /// # Errors
+    /// Invalid settings; [`Error::Model`] when NZ does not match the disturbance states.
+    pub fn offset_free<L, const NZ: usize>(
+        &self,
+        inner: L,
+        settings: &EstimatorSettings,
+    ) -> Result<OffsetFreeLoop<L, V, N, NX, NZ>, Error> {
+        OffsetFreeLoop::new(
+            inner,
+            self.vehicle().clone(),
+            &self.thrust_capacity(),
+            self.settings().sample_time,
+            settings,
+        )
+    }
+
+    /// The largest force (moment) the thrusters give along each DOF alone:
+    /// sum over thrusters of |B_ij| max(|f_min,j|, |f_max,j|).
+    pub fn thrust_capacity(&self) -> SVector<f64, N> {
+        let layout = self.layout();
+        let b = layout.matrix();
+        SVector::from_fn(|i, _| {
+            (0..M)
+                .map(|j| b[(i, j)].abs() * layout.lower()[j].abs().max(layout.upper()[j].abs()))
+                .sum()
+        })
+    }
+}
