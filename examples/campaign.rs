@@ -49,6 +49,10 @@ struct Cli {
     /// Base seed (mission i uses seed + i).
     #[arg(long, value_name = "S", default_value_t = 2026)]
     seed: u64,
+    /// Fly the offset-free dual loop (an estimator of the current and of the model's
+    /// gaps in front of the paper's loop) instead of the paper's loop; the same draws.
+    #[arg(long)]
+    offset_free: bool,
     /// Run shard K of N only (missions in contiguous blocks), into OUT/campaign/shards/;
     /// without it, a Slurm array task or Kubernetes Indexed Job pod runs its own shard.
     #[arg(long, value_name = "K/N", value_parser = cli::parse_shard)]
@@ -104,6 +108,7 @@ fn settings(cli: &Cli) -> CampaignSettings {
         samples: cli.samples as usize,
         seed: cli.seed,
         threads: cli.threads.threads as usize,
+        offset_free: cli.offset_free,
         ..Default::default()
     }
 }

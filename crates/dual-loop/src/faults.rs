@@ -191,6 +191,11 @@ impl<P> InjectFailures<P> {
     pub fn inner(&self) -> &P {
         &self.inner
     }
+
+    /// The wrapped controller, mutable.
+    pub fn inner_mut(&mut self) -> &mut P {
+        &mut self.inner
+    }
 }
 
 /// The error of an injected failure (or the wrapped controller's).

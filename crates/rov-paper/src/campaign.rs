@@ -9,11 +9,12 @@
 //! number of threads.
 
 use crate::PaperError;
+use control_core::Policy;
 use control_core::rng::SplitMix64;
 use dual_loop::ThrusterActuator;
 use dual_loop::faults::InjectFailures;
 use dual_loop::shard::{AtomicFile, Fingerprint, Shard, check_complete_in};
-use dual_loop::vehicle::{SolvedLast, simulate_mission_keeping_trace};
+use dual_loop::vehicle::{EstimatorSettings, SolvedLast, simulate_mission_keeping_trace};
 use dual_loop::{
     DualLoopDesign, DualLoopSettings, GaussianDisturbance, Helix, MissionResult, Outer, PathMission,
 };
@@ -41,6 +42,11 @@ pub struct CampaignSettings {
     /// Fraction of missions drawn with one deliberately implausible input (which must be
     /// rejected). Default 0.12.
     pub implausible_fraction: f64,
+    /// Fly every mission with the offset-free dual loop (an extended Kalman filter with a
+    /// horizontal earth-fixed current and a body force as states in front of the same
+    /// loop, `dual_loop::vehicle::OffsetFreeLoop` with `EstimatorSettings::default()`)
+    /// instead of the paper's loop. The draws are the same. Default false.
+    pub offset_free: bool,
 }
 
 impl Default for CampaignSettings {
@@ -51,6 +57,7 @@ impl Default for CampaignSettings {
             seed: 2026,
             threads: 2,
             implausible_fraction: 0.12,
+            offset_free: false,
         }
     }
 }
@@ -352,11 +359,18 @@ pub struct CampaignSummary {
     /// (lost, completed) for plant = model in still water, plant = model in a current,
     /// plant differing from the model.
     pub lost: [(usize, usize); 3],
+    /// (lost, completed) for plant = model in a current, by its mean speed:
+    /// [`CURRENT_BINS`].
+    pub lost_by_current: [(usize, usize); 4],
     /// The completed mission with the largest final error.
     pub worst: Option<WorstMission>,
 }
 
 const OUTERS: [&str; 2] = ["LMPC", "DNN"];
+
+/// The current-speed bins of [`CampaignSummary::lost_by_current`], m/s: [lower, upper).
+pub const CURRENT_BINS: [(f64, f64); 4] =
+    [(0.0, 0.05), (0.05, 0.1), (0.1, 0.15), (0.15, f64::INFINITY)];
 
 impl CampaignSummary {
     /// An empty summary.
@@ -375,6 +389,7 @@ impl CampaignSummary {
             samples_kept: 0,
             final_errors: [Vec::new(), Vec::new()],
             lost: [(0, 0); 3],
+            lost_by_current: [(0, 0); 4],
             worst: None,
         }
     }
@@ -433,6 +448,16 @@ impl CampaignSummary {
                 if *final_error > LOST {
                     self.lost[class].0 += 1;
                 }
+                if class == 1
+                    && let Some(b) = CURRENT_BINS
+                        .iter()
+                        .position(|(lo, hi)| d.current_speed >= *lo && d.current_speed < *hi)
+                {
+                    self.lost_by_current[b].1 += 1;
+                    if *final_error > LOST {
+                        self.lost_by_current[b].0 += 1;
+                    }
+                }
                 if self
                     .worst
                     .as_ref()
@@ -470,6 +495,10 @@ impl CampaignSummary {
         for (mine, theirs) in self.final_errors.iter_mut().zip(other.final_errors) {
             mine.extend(theirs);
         }
+        for (mine, theirs) in self.lost_by_current.iter_mut().zip(other.lost_by_current) {
+            mine.0 += theirs.0;
+            mine.1 += theirs.1;
+        }
         for (mine, theirs) in self.lost.iter_mut().zip(other.lost) {
             mine.0 += theirs.0;
             mine.1 += theirs.1;
@@ -496,6 +525,12 @@ impl CampaignSummary {
             s.seed,
             100.0 * s.implausible_fraction
         );
+        if s.offset_free {
+            let _ = writeln!(
+                md,
+                "Flown with the offset-free dual loop (an extended Kalman filter with a horizontal earth-fixed current and a body force as states in front of the paper's loop).\n"
+            );
+        }
         let _ = writeln!(md, "| outcome | missions |\n|---|---|");
         let _ = writeln!(md, "| completed | {} |", self.completed);
         let _ = writeln!(md, "| rejected with a typed error | {} |", self.rejected);
@@ -556,6 +591,19 @@ impl CampaignSummary {
             lost(self.lost[1]),
             lost(self.lost[2]),
         );
+        let _ = writeln!(
+            md,
+            "| current speed (plant = model) | lost / completed |\n|---|---|"
+        );
+        for ((lo, hi), n) in CURRENT_BINS.iter().zip(self.lost_by_current) {
+            let range = if hi.is_finite() {
+                format!("{lo:.2}-{hi:.2} m/s")
+            } else {
+                format!(">= {lo:.2} m/s")
+            };
+            let _ = writeln!(md, "| {range} | {} |", lost(n));
+        }
+        md.push('\n');
         if let Some(WorstMission {
             draw: d,
             final_error: fin,
@@ -619,6 +667,7 @@ pub fn campaign_fingerprint(settings: &CampaignSettings) -> u64 {
         .u64(settings.samples as u64)
         .u64(settings.seed)
         .f64s(&[settings.implausible_fraction])
+        .u64(u64::from(settings.offset_free))
         .str(crate::dnn::COMMITTED_WEIGHTS)
         .finish()
 }
@@ -663,6 +712,9 @@ struct SummaryFile {
     samples: usize,
     seed: String,
     implausible_fraction: String,
+    /// Absent in the shards of the paper's loop (written before the option existed).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    offset_free: bool,
     first_mission: usize,
     end_mission: usize,
     rows_file: String,
@@ -676,6 +728,7 @@ struct SummaryFile {
     samples_kept: usize,
     implausible_accepted: Vec<usize>,
     lost: Vec<[usize; 2]>,
+    lost_by_current: Vec<[usize; 2]>,
     errors_file: String,
     errors_checksum: String,
     errors_bytes: u64,
@@ -718,6 +771,7 @@ impl SummaryFile {
             samples: s.settings.samples,
             seed: s.settings.seed.to_string(),
             implausible_fraction: hex(s.settings.implausible_fraction),
+            offset_free: s.settings.offset_free,
             first_mission: range.start,
             end_mission: range.end,
             rows_file,
@@ -731,6 +785,7 @@ impl SummaryFile {
             samples_kept: s.samples_kept,
             implausible_accepted: s.implausible_accepted.clone(),
             lost: s.lost.iter().map(|&(a, b)| [a, b]).collect(),
+            lost_by_current: s.lost_by_current.iter().map(|&(a, b)| [a, b]).collect(),
             errors_file,
             errors_checksum: format!("{:016x}", errors.0),
             errors_bytes: errors.1,
@@ -775,6 +830,7 @@ impl SummaryFile {
             threads: CampaignSettings::default().threads,
             implausible_fraction: unhex(&self.implausible_fraction)
                 .ok_or_else(|| bad("implausible_fraction"))?,
+            offset_free: self.offset_free,
         };
         if campaign_fingerprint(&settings) != fingerprint {
             return Err(bad("its settings do not hash to its fingerprint"));
@@ -788,6 +844,10 @@ impl SummaryFile {
         let lost: [(usize, usize); 3] = match self.lost.as_slice() {
             [a, b, c] => [(a[0], a[1]), (b[0], b[1]), (c[0], c[1])],
             _ => return Err(bad("lost must have 3 entries")),
+        };
+        let lost_by_current: [(usize, usize); 4] = match self.lost_by_current.as_slice() {
+            [a, b, c, e] => [(a[0], a[1]), (b[0], b[1]), (c[0], c[1]), (e[0], e[1])],
+            _ => return Err(bad("lost_by_current must have 4 entries")),
         };
         let worst = match self.worst {
             None => None,
@@ -847,6 +907,7 @@ impl SummaryFile {
                 samples_kept: self.samples_kept,
                 final_errors: [Vec::new(), Vec::new()],
                 lost,
+                lost_by_current,
                 worst,
             },
         })
@@ -1385,32 +1446,66 @@ fn fly(
         Ok(c) => c,
         Err(e) => return rejected("design", &e),
     };
-    let mut policy = InjectFailures::new(controller, d.failure_rate, rng.next_u64());
+    // Drawn in this order (failures, then noise) since the campaign's first runs.
+    let failure_seed = rng.next_u64();
     let sigma = d.noise_sigma;
-    let mut noise = match GaussianDisturbance::new(
+    let noise = match GaussianDisturbance::new(
         SVector::from([sigma, sigma, sigma, 0.0, sigma]),
         rng.next_u64(),
     ) {
         Ok(n) => n,
         Err(e) => return rejected("design", &e),
     };
+    let actuator = ThrusterActuator::new(PseudoInverse::new(allocation, Saturation::Clip));
+    let mut policy = InjectFailures::new(controller, d.failure_rate, failure_seed);
+    if settings.offset_free {
+        // The same draws: the estimator takes nothing from the mission's random stream.
+        // It runs every sample; the injected failures fail the solver's call inside it.
+        let mut policy = match design.offset_free::<_, 17>(policy, &EstimatorSettings::default()) {
+            Ok(p) => p,
+            Err(e) => return rejected("design", &e),
+        };
+        fly_policy(settings, &design, &mission, &mut policy, actuator, noise)
+    } else {
+        fly_policy(settings, &design, &mission, &mut policy, actuator, noise)
+    }
+}
+
+/// Runs one drawn mission with `policy` (the paper's loop or its offset-free version,
+/// behind the failure injection) and evaluates it.
+fn fly_policy<P>(
+    settings: &CampaignSettings,
+    design: &DualLoopDesign<Rov5Dof, 5, 10, 6>,
+    mission: &PathMission<Rov5Dof, Helix, 5>,
+    policy: &mut P,
+    mut actuator: ThrusterActuator<PseudoInverse<5, 6>, 5, 6>,
+    mut noise: GaussianDisturbance<5>,
+) -> MissionOutcome
+where
+    P: Policy<
+            Obs = SVector<f64, 10>,
+            Ref = dual_loop::TrackingReference<5, 10>,
+            Out = SVector<f64, 5>,
+        > + SolvedLast,
+    P::Error: std::fmt::Display,
+{
     let result = simulate_mission_keeping_trace(
-        &mission,
+        mission,
         design.vehicle(),
         settings.samples,
-        &mut policy,
-        &mut ThrusterActuator::new(PseudoInverse::new(allocation, Saturation::Clip)),
+        policy,
+        &mut actuator,
         &mut noise,
         design.reference(),
         |x, _k, obs| *obs = *x,
-        |p| p.inner().solved_last(),
+        |p| p.solved_last(),
     );
     match result {
         Ok(trace) => {
             let failures = failure_kinds(&trace.failures);
             let solves = trace.solves();
             let samples_kept = trace.t.len();
-            let r = MissionResult::evaluate(&mission, trace);
+            let r = MissionResult::evaluate(mission, trace);
             let e = &r.position_error;
             MissionOutcome::Completed {
                 avg_error: e.iter().sum::<f64>() / e.len().max(1) as f64,

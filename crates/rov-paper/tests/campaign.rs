@@ -13,6 +13,7 @@ fn a_bounded_campaign_finds_no_panic_and_rejects_every_implausible_input() {
         threads: 2,
         // Half the missions carry an implausible input, so that every kind is drawn.
         implausible_fraction: 0.5,
+        offset_free: false,
     };
     let report = run_campaign(settings, &|_| {}).unwrap();
     assert_eq!(report.missions.len(), 48);
@@ -89,7 +90,30 @@ fn merged_shards_are_the_one_process_campaign() {
         seed: 11,
         threads: 2,
         implausible_fraction: 0.3,
+        offset_free: false,
     };
+    // The offset-free loop's shards merge to its one-process run too, and a shard of it
+    // is not the paper loop's.
+    let of = CampaignSettings {
+        offset_free: true,
+        ..settings
+    };
+    let of_one = run_campaign(of, &|_| {}).unwrap();
+    assert!(of_one.markdown().contains("offset-free"));
+    let of_dir = std::env::temp_dir().join(format!("rp-campaign-of-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&of_dir);
+    for k in 1..=3 {
+        run_campaign_shard(of, Shard::new(k, 3).unwrap(), &of_dir, &|_| {}).unwrap();
+    }
+    let (of_summary, _) = merge_campaign(&of_dir, &of_dir.join("campaign.csv")).unwrap();
+    assert_eq!(of_summary, of_one.summary());
+    assert_eq!(
+        std::fs::read_to_string(of_dir.join("campaign.csv")).unwrap(),
+        of_one.csv().unwrap()
+    );
+    let e = run_campaign_shard(settings, Shard::new(1, 3).unwrap(), &of_dir, &|_| {}).unwrap_err();
+    assert!(e.to_string().contains("another campaign"), "{e}");
+    let _ = std::fs::remove_dir_all(&of_dir);
     let one = run_campaign(settings, &|_| {}).unwrap();
     let (csv, md) = (one.csv().unwrap(), one.markdown());
     let root = std::env::temp_dir().join(format!("rp-campaign-shards-{}", std::process::id()));

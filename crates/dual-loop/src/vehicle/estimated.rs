@@ -70,6 +70,30 @@ where
     }
 }
 
+/// Failure injection around a designed loop passes the disturbance through (the
+/// estimator runs every sample; only the solver's call is failed).
+impl<P: DisturbanceInput<N>, const N: usize> DisturbanceInput<N>
+    for crate::faults::InjectFailures<P>
+{
+    fn set_disturbance(
+        &mut self,
+        nu_c: &SVector<f64, N>,
+        tau_d: &SVector<f64, N>,
+    ) -> Result<(), Error> {
+        self.inner_mut().set_disturbance(nu_c, tau_d)
+    }
+}
+
+impl<P: SolvedLast> SolvedLast for crate::faults::InjectFailures<P> {
+    /// The wrapped controller's (the simulator asks only after calls that did not fail).
+    fn solved_last(&self) -> bool {
+        self.inner().solved_last()
+    }
+    fn inner_outcome(&self) -> Option<InnerOutcome> {
+        self.inner().inner_outcome()
+    }
+}
+
 /// Settings of the offset-free loop's estimator. The defaults suit a navigation solution
 /// of survey grade (centimetre positions, millimetre-per-second velocities); set the
 /// measurement standard deviations to what your sensors deliver (docs/own-vehicle.md,
@@ -110,6 +134,12 @@ pub struct EstimatorSettings {
     pub substeps: usize,
     /// The innovation gate (see [`FilterSettings`]). Default `Some(0.9999)`.
     pub gate_probability: Option<f64>,
+    /// After this many readings in a row rejected by the gate, the filter restarts its
+    /// vehicle state from the reading (keeping the disturbance estimate): a gate that
+    /// rejects everything has lost the vehicle (a jump, a wrong model), and would never
+    /// take it back. Counted in [`OffsetFreeLoop::restarts`]. Default 10 (5 s at the
+    /// paper's 0.5 s samples); must be at least 1.
+    pub restart_after_rejections: usize,
 }
 
 impl Default for EstimatorSettings {
@@ -128,6 +158,7 @@ impl Default for EstimatorSettings {
             initial_force_share: 0.1,
             substeps: 2,
             gate_probability: FilterSettings::default().gate_probability,
+            restart_after_rejections: 10,
         }
     }
 }
@@ -163,6 +194,13 @@ impl EstimatorSettings {
                     reason: "must be positive and finite (a standard deviation or drift rate)",
                 });
             }
+        }
+        if self.restart_after_rejections == 0 {
+            return Err(Error::InvalidSetting {
+                field: "estimator.restart_after_rejections",
+                value: 0.0,
+                reason: "must be at least 1",
+            });
         }
         if self.substeps == 0 || self.substeps > crate::MAX_SUBSTEPS {
             return Err(Error::InvalidSetting {
@@ -309,6 +347,9 @@ pub struct OffsetFreeLoop<L, V, const N: usize, const NX: usize, const NZ: usize
     started: bool,
     last_command: Option<SVector<f64, N>>,
     record: Option<Vec<EstimateRecord<NZ>>>,
+    restart_after: usize,
+    rejected_in_a_row: usize,
+    restarts: usize,
 }
 
 impl<L, V, const N: usize, const NX: usize, const NZ: usize> OffsetFreeLoop<L, V, N, NX, NZ>
@@ -394,6 +435,9 @@ where
             started: false,
             last_command: None,
             record: None,
+            restart_after: settings.restart_after_rejections,
+            rejected_in_a_row: 0,
+            restarts: 0,
         })
     }
 
@@ -454,6 +498,35 @@ where
     pub fn filter_stats(&self) -> &FilterStats {
         self.ekf.stats()
     }
+
+    /// How often the filter restarted from a reading after
+    /// [`EstimatorSettings::restart_after_rejections`] rejections in a row.
+    pub fn restarts(&self) -> usize {
+        self.restarts
+    }
+
+    /// The filter's state from reading `y` with the disturbance estimate `z`'s (zero at
+    /// the start), the vehicle state's covariance that of the reading and the
+    /// disturbance's the start's.
+    fn restart(
+        &mut self,
+        y: &SVector<f64, NX>,
+        z: &SVector<f64, NZ>,
+    ) -> Result<(), state_estimation::Error> {
+        let mut z0 = *z;
+        z0.fixed_rows_mut::<NX>(0).copy_from(y);
+        let mut p = self.p0;
+        // Keep what the filter knew of the disturbances.
+        for i in NX..NZ {
+            for j in NX..NZ {
+                p[(i, j)] = self.ekf.covariance()[(i, j)];
+            }
+        }
+        if !self.started {
+            p = self.p0;
+        }
+        self.ekf.reset(z0, p)
+    }
 }
 
 impl<L, V, const N: usize, const NX: usize, const NZ: usize> Policy
@@ -478,15 +551,26 @@ where
             if let Some(u) = self.last_command {
                 self.ekf.predict(&u)?;
             }
-            matches!(
+            let accepted = matches!(
                 self.ekf.update(&self.sensor, y)?,
                 UpdateOutcome::Accepted { .. }
-            )
+            );
+            self.rejected_in_a_row = if accepted {
+                0
+            } else {
+                self.rejected_in_a_row + 1
+            };
+            if self.rejected_in_a_row >= self.restart_after {
+                let z = *self.ekf.state();
+                self.restart(y, &z)?;
+                self.restarts += 1;
+                self.rejected_in_a_row = 0;
+            }
+            accepted
         } else {
             control_core::check_finite("first reading", y.as_slice())
                 .map_err(state_estimation::Error::from)?;
-            let z0 = self.model().join(y, &Vector3::zeros(), &SVector::zeros());
-            self.ekf.reset(z0, self.p0)?;
+            self.restart(y, &SVector::zeros())?;
             self.started = true;
             false
         };
@@ -520,6 +604,8 @@ where
         self.inner.reset();
         self.started = false;
         self.last_command = None;
+        self.rejected_in_a_row = 0;
+        self.restarts = 0;
         if let Some(r) = self.record.as_mut() {
             r.clear();
         }
