@@ -558,7 +558,7 @@ fn vehicles_the_design_cannot_control_are_refused_naming_the_cause_and_the_field
     // A tiny pitch inertia with no added inertia: M q_dot = -0.8 q / 0.001, a mode at
     // 800 1/s that one RK4 step of 0.5 s amplifies 1e9 times (cond(M) is about 3e4, far
     // inside MAX_MASS_CONDITION). RK4 is stable on the negative real axis up to
-    // h |lambda| = 2.785293563..., so the longest sample time is 2.7853 / 800 s.
+    // h |lambda| = 2.785293563..., so the longest sample time is 2.7853 / 800 s per RK4 step (two per sample in the file).
     let (field, problem) = invalid(heavy_with(&[
         (
             "inertia = [0.26, 0.23, 0.37]",
@@ -572,7 +572,8 @@ fn vehicles_the_design_cannot_control_are_refused_naming_the_cause_and_the_field
     assert_eq!(field, "controller.sample_time");
     assert!(problem.contains("pitch rate q"), "{problem}");
     assert!(problem.contains("rate 8.0000e2 1/s"), "{problem}");
-    let limit = 2.785_293_563_405_282 / 800.0;
+    // The file predicts with 2 RK4 sub-steps per sample: twice the one-step limit.
+    let limit = 2.0 * 2.785_293_563_405_282 / 800.0;
     assert!(
         problem.contains(&format!("sample_time <= {limit:.4e} s")),
         "{problem}"

@@ -804,11 +804,16 @@ fn check_inner_step<V: FossenModel<N>, const N: usize>(
     Err(Error::Design {
         field: "sample_time",
         reason: format!(
-            "the inner NMPC predicts with one RK4 step of sample_time = {ts} s, but the \
+            "the inner NMPC predicts with {} over sample_time = {ts} s, but the \
              vehicle's fastest velocity mode (mostly {}, rate {fastest:.4e} 1/s from its \
              inertia and damping, M and D) makes that step unstable (gain {:.3e} > 1): use \
-             sample_time <= {lo:.4e} s (or more inner_substeps), or check the vehicle's inertia and added mass on \
-             that DOF against its damping",
+             sample_time <= {lo:.4e} s (or more inner_substeps), or check the vehicle's \
+             inertia and added mass on that DOF against its damping",
+            if substeps == 1 {
+                "one RK4 step".to_string()
+            } else {
+                format!("{substeps} RK4 steps (inner_substeps)")
+            },
             dofs.dofs()[i].velocity_name(),
             gain(ts),
         ),
