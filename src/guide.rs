@@ -218,6 +218,51 @@
 //! # Ok::<(), Box<dyn std::error::Error>>(())
 //! ```
 //!
+//! ## 8. A current the model does not have: the offset-free loop
+//! The paper's loop has no integral action: a current or a wrong model leaves a steady
+//! offset (about 12 cm on this helix in 0.15 m/s) and the trigger fires on every sample.
+//! [`dual_loop::vehicle::OffsetFreeLoop`] puts an extended Kalman filter in front of any
+//! designed loop: its state is the vehicle's with disturbance states
+//! ([`rov_model::DisturbanceStates`]: by default a horizontal earth-fixed current and a
+//! body force, so NZ = 2N + 2 + N = 17 here), and the inner NMPC predicts with what it
+//! estimates. The filter's reading is the measured state; its noise and drift rates are
+//! [`EstimatorSettings`](dual_loop::vehicle::EstimatorSettings) (docs/own-vehicle.md,
+//! "Estimation", says how to choose them).
+//! ```
+//! use rov_control::prelude::*;
+//! use rov_control::dual::vehicle::EstimatorSettings;
+//! use rov_control::model::{DisturbanceStates, EarthCurrent, OceanCurrent};
+//! use nalgebra::{Vector3, Vector5};
+//! let mut settings = DualLoopSettings::paper();
+//! settings.events.hold = HoldPolicy::HoldDecision;   // holds dtau*: the trigger can rest
+//! let design = DualLoopDesign::new(Rov5Dof::paper(), ThrusterLayout::paper(), settings)?;
+//! let east = OceanCurrent::EarthFixed(EarthCurrent::uniform(Vector3::new(0.0, 0.15, 0.0)));
+//! let mission = PathMission::builder("eq40 in 0.15 m/s", Rov5Dof::paper(), Helix::eq40())
+//!     .start(Vector5::new(0.0, 6.0, 0.0, 0.0, 0.0))
+//!     .sample_time(0.5)
+//!     .samples(300)
+//!     .current(east)
+//!     .build()?;
+//! let paper = design.run(&mission, &mut design.enmpc_loop(Outer::Lmpc)?)?;
+//! let estimator = EstimatorSettings {
+//!     disturbances: DisturbanceStates::current_and_force(),   // the default
+//!     ..Default::default()
+//! };
+//! let mut offset_free = design.offset_free::<_, 17>(design.enmpc_loop(Outer::Lmpc)?, &estimator)?;
+//! let run = design.run(&mission, &mut offset_free)?;
+//! let (before, after) = (paper.stats_from(100.0).unwrap(), run.stats_from(100.0).unwrap());
+//! assert!(before.avg > 0.08 && after.avg < 0.005);     // no steady offset
+//! assert_eq!(paper.solves, 300);                        // a current fires every sample...
+//! assert!(run.solves < 100);                            // ...unless the model knows it
+//! // What the filter knows: the state, the current (NED, m/s) and the force (N, N m).
+//! let (x, current, force) = (offset_free.vehicle_state(), offset_free.earth_current(), offset_free.force());
+//! let truth = run.trace.x[run.trace.x.len() - 2];          // the last sample it read
+//! assert!((x - truth).amax() < 0.01);
+//! assert!(current.iter().chain(force.iter()).all(|v| v.is_finite()));
+//! assert_eq!(offset_free.filter_stats().rejected, 0);
+//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
+//!
 //! Next: `examples/external` in the repository (a vehicle the workspace does not ship, in a
 //! project of its own), `docs/own-vehicle.md` (tuning), and the `paper` example (the
 //! reproduction of Tables 2-4).
