@@ -76,6 +76,68 @@ fn bench_closed_loop(c: &mut Criterion) {
             )
         });
     }
+    // The offset-free loop (issue #25): the same loop behind the EKF with a horizontal
+    // current and a body force (17 states), still water as above, and in the paper's
+    // current scenario (eq. 42) beside the paper's loop there.
+    let design = rov_paper::controllers::design_for(
+        rov_model::Rov5Dof::paper(),
+        dual_loop::vehicle::DualLoopSettings::paper(),
+    )
+    .unwrap();
+    let current = Scenario::sec42(DisturbanceKind::OceanCurrent);
+    for (name, scenario, offset_free) in [
+        ("DNN+ENMPC, loop only, offset-free", &sc, true),
+        ("DNN+ENMPC, loop only, eq. 42 current", &current, false),
+        (
+            "DNN+ENMPC, loop only, eq. 42 current, offset-free",
+            &current,
+            true,
+        ),
+    ] {
+        let outer = || dual_loop::vehicle::Outer::dnn(dnn.clone());
+        if offset_free {
+            group.bench_function(name, |b| {
+                b.iter_batched(
+                    || {
+                        design
+                            .offset_free::<_, 17>(
+                                design.enmpc_loop(outer()).unwrap(),
+                                &dual_loop::vehicle::EstimatorSettings::default(),
+                            )
+                            .unwrap()
+                    },
+                    |mut policy| {
+                        rov_paper::experiment::simulate(
+                            scenario,
+                            scenario.samples,
+                            &mut policy,
+                            &mut dual_loop::NoDisturbance,
+                            |_| true,
+                        )
+                        .unwrap()
+                    },
+                    criterion::BatchSize::LargeInput,
+                )
+            });
+        } else {
+            group.bench_function(name, |b| {
+                b.iter_batched(
+                    || design.enmpc_loop(outer()).unwrap(),
+                    |mut policy| {
+                        rov_paper::experiment::simulate(
+                            scenario,
+                            scenario.samples,
+                            &mut policy,
+                            &mut dual_loop::NoDisturbance,
+                            |_| true,
+                        )
+                        .unwrap()
+                    },
+                    criterion::BatchSize::LargeInput,
+                )
+            });
+        }
+    }
     group.finish();
 }
 

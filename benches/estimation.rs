@@ -1,10 +1,12 @@
 //! One filter cycle (predict + update) on the paper's 5-DOF ROV: the plant x = [eta; nu]
 //! (10 states) discretised by RK4 at 10 Hz (one sub-step; the EKF's transition Jacobian is
 //! the exact RK4 derivative through the plant's analytic Jacobian), a 6-component reading
-//! (a DVL's body velocity u, v, w and a position fix x, y, z). Issue #25's target is an
-//! EKF cycle at most 3 us with a 3-component current in the state (13 states), which the
-//! crate does not have yet: these rows are the 10-state filter. Allocations: 0 after
-//! construction (`crates/estimation/tests/alloc_count.rs`).
+//! (a DVL's body velocity u, v, w and a position fix x, y, z); and the filter of issue
+//! #25's target (at most 3 us): the same ROV with a 3-component earth-fixed current in the
+//! state (`rov_model::DisturbedVehicle`, 13 states), and the offset-free loop's default
+//! (a horizontal current and a body force: 17 states, the whole state read, at the loop's
+//! 0.5 s with 2 sub-steps). Allocations: 0 after construction
+//! (`crates/estimation/tests/alloc_count.rs`, `crates/rov-paper/tests/alloc_free_step.rs`).
 //!
 //! Run: `cargo bench --bench estimation`
 
@@ -84,10 +86,68 @@ fn bench_filters(c: &mut Criterion) {
     );
 }
 
+/// The 13-state filter's reading: DVL and position fix on the first 10 components.
+struct DvlAndFix13;
+impl MeasurementModel<13, 6> for DvlAndFix13 {
+    fn measure(&self, z: &SVector<f64, 13>) -> Result<SVector<f64, 6>, Error> {
+        Ok(SVector::<f64, 6>::from([
+            z[5], z[6], z[7], z[0], z[1], z[2],
+        ]))
+    }
+    fn noise(&self) -> SMatrix<f64, 6, 6> {
+        DvlAndFix.noise()
+    }
+    fn jacobian(
+        &self,
+        z: &SVector<f64, 13>,
+    ) -> Result<(SVector<f64, 6>, SMatrix<f64, 6, 13>), Error> {
+        let mut h = SMatrix::<f64, 6, 13>::zeros();
+        for (row, col) in [(0, 5), (1, 6), (2, 7), (3, 0), (4, 1), (5, 2)] {
+            h[(row, col)] = 1.0;
+        }
+        Ok((self.measure(z)?, h))
+    }
+}
+
+fn bench_disturbed(c: &mut Criterion) {
+    use rov_model::{CurrentStates, DisturbanceStates, DisturbedVehicle};
+    let states = DisturbanceStates {
+        current: CurrentStates::Full,
+        force: false,
+    };
+    let model = Rk4::new(
+        DisturbedVehicle::<_, 5, 10, 13>::new(Rov5Dof::paper(), states).unwrap(),
+        0.1,
+        1,
+    )
+    .unwrap();
+    let z0 = SVector::<f64, 13>::from([
+        -1.0, 7.0, 0.0, 0.0, 0.1, 0.3, 0.05, 0.02, 0.0, 0.01, 0.1, -0.05, 0.0,
+    ]);
+    let p0 = SMatrix::<f64, 13, 13>::identity() * 0.01;
+    let q = SMatrix::<f64, 13, 13>::identity() * 1e-6;
+    let tau = Vector5::new(200.0, 50.0, -30.0, 0.0, 10.0);
+    let reading = SVector::<f64, 6>::from([0.3, 0.05, 0.02, -1.0, 7.0, 0.0]);
+    let settings = FilterSettings {
+        gate_probability: None,
+    };
+    let mut ekf = Ekf::new(model, z0, p0, q, settings).unwrap();
+    c.bench_function(
+        "EKF predict + update, 5-DOF ROV + 3-component current (13 states), 6-component reading",
+        |b| {
+            b.iter(|| {
+                ekf.reset(z0, p0).unwrap();
+                ekf.predict(black_box(&tau)).unwrap();
+                ekf.update(&DvlAndFix13, black_box(&reading)).unwrap()
+            })
+        },
+    );
+}
+
 // Statistics only (criterion's HTML plots need a system font; see benches/nn.rs).
 criterion_group! {
     name = benches;
     config = Criterion::default().without_plots();
-    targets = bench_filters
+    targets = bench_filters, bench_disturbed
 }
 criterion_main!(benches);

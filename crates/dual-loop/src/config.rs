@@ -520,6 +520,10 @@ pub struct VehicleFile {
     /// Controller settings (missing keys: the paper's values).
     #[serde(default)]
     pub controller: ControllerSettings,
+    /// The offset-free loop's estimator (`[estimator]`, missing keys:
+    /// [`crate::vehicle::EstimatorSettings::default`]); absent: the file names none.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub estimator: Option<crate::vehicle::EstimatorSettings>,
 }
 
 /// `text` safe to print or write into a report: control characters (including NUL) and the
@@ -627,6 +631,42 @@ impl VehicleFile {
             ),
             other => ConfigError::invalid("six_dof", other.to_string()),
         })
+    }
+
+    /// The file's `[estimator]` settings, checked (`None` when the file has no such
+    /// section).
+    ///
+    /// ```
+    /// use dual_loop::config::VehicleFile;
+    /// let text = include_str!("../tests/data/paper_rov.toml");
+    /// let with = format!("{text}\n[estimator]\nposition_std = 0.5\ndisturbances = {{ current = \"full\", force = true }}\n");
+    /// let s = VehicleFile::from_toml(&with)?.estimator_settings()?.unwrap();
+    /// assert_eq!(s.position_std, 0.5);
+    /// assert_eq!(s.disturbances.current, rov_model::CurrentStates::Full);
+    /// let bad = format!("{text}\n[estimator]\nvelocity_std = -1.0\n");
+    /// let err = VehicleFile::from_toml(&bad)?.estimator_settings().unwrap_err();
+    /// assert!(err.to_string().contains("estimator.velocity_std"), "{err}");
+    /// # Ok::<(), dual_loop::config::ConfigError>(())
+    /// ```
+    ///
+    /// # Errors
+    /// [`ConfigError::Invalid`] naming the field (`estimator.<field>`) for a setting that
+    /// [`crate::vehicle::EstimatorSettings::validate`] refuses.
+    pub fn estimator_settings(
+        &self,
+    ) -> Result<Option<crate::vehicle::EstimatorSettings>, ConfigError> {
+        let Some(s) = self.estimator else {
+            return Ok(None);
+        };
+        s.validate().map_err(|e| match e {
+            crate::Error::InvalidSetting {
+                field,
+                value,
+                reason,
+            } => ConfigError::invalid(field, format!("{reason}, found {value}")),
+            other => ConfigError::invalid("estimator", other.to_string()),
+        })?;
+        Ok(Some(s))
     }
 
     /// The dual-loop design of a `[five_dof]` file: its vehicle, its M thrusters and its

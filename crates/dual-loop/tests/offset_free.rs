@@ -300,3 +300,45 @@ fn a_zero_disturbance_leaves_the_inner_nmpc_bit_identical() {
             .is_err()
     );
 }
+
+#[test]
+fn the_vehicle_file_carries_the_estimator_with_field_path_errors() {
+    use dual_loop::config::VehicleFile;
+    let text = include_str!("data/bluerov2_heavy.toml");
+    assert!(
+        VehicleFile::from_toml(text)
+            .unwrap()
+            .estimator_settings()
+            .unwrap()
+            .is_none()
+    );
+    let with = format!(
+        "{text}\n[estimator]\nvelocity_std = 0.01\nforce_walk = 0.05\n\
+         disturbances = {{ current = \"horizontal\", force = true }}\n"
+    );
+    let file = VehicleFile::from_toml(&with).unwrap();
+    let s = file.estimator_settings().unwrap().unwrap();
+    assert_eq!((s.velocity_std, s.force_walk), (0.01, 0.05));
+    assert_eq!(s.position_std, EstimatorSettings::default().position_std);
+    // The settings fly: the BlueROV2's design from the same file, NZ = 12 + 2 + 6.
+    let design = file.six_dof_design::<8>().unwrap();
+    assert!(
+        design
+            .offset_free::<_, 20>(design.enmpc_loop(Outer::Lmpc).unwrap(), &s)
+            .is_ok()
+    );
+    // A misspelt key and a bad value are named by their path.
+    let typo = format!("{text}\n[estimator]\nvelocty_std = 0.01\n");
+    let e = VehicleFile::from_toml(&typo).unwrap_err().to_string();
+    assert!(e.contains("estimator") && e.contains("velocty_std"), "{e}");
+    let bad = format!("{text}\n[estimator]\ncurrent_walk = 0.0\n");
+    let e = VehicleFile::from_toml(&bad)
+        .unwrap()
+        .estimator_settings()
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("estimator.current_walk"), "{e}");
+    let kind = format!("{text}\n[estimator]\ndisturbances = {{ current = \"sideways\" }}\n");
+    let e = VehicleFile::from_toml(&kind).unwrap_err().to_string();
+    assert!(e.contains("estimator.disturbances"), "{e}");
+}

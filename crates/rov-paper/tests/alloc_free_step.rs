@@ -159,3 +159,27 @@ fn the_counter_sees_allocations_on_this_thread() {
     assert_eq!(v.len(), 64);
     assert!(allocations() > before);
 }
+
+#[test]
+fn offset_free_dnn_enmpc_step_does_not_allocate() {
+    use dual_loop::vehicle::EstimatorSettings;
+    let sc = Scenario::sec42(DisturbanceKind::OceanCurrent);
+    let design = design_for(sc.vehicle(), onboard(DualLoopSettings::paper())).unwrap();
+    let inner = design
+        .enmpc_loop(Outer::dnn(dnn::committed_network().unwrap()))
+        .unwrap();
+    // The filter, its model's Jacobians and the disturbance hand-over: no allocation.
+    let mut policy = design
+        .offset_free::<_, 17>(inner, &EstimatorSettings::default())
+        .unwrap();
+    let n = allocations_on_mission(
+        &sc,
+        design.vehicle(),
+        tracking_reference(),
+        &mut policy,
+        20,
+        200,
+    );
+    assert_eq!(n, 0, "{n} allocations in 200 offset-free DNN + ENMPC steps");
+    assert!(policy.filter_stats().accepted >= 200);
+}
