@@ -9,12 +9,17 @@
 //! - the BlueROV2 Heavy from its shipped file, station keeping and its helix for 300 s in
 //!   earth-fixed currents of 0.1, 0.2 and 0.3 m/s and with a plant 10 % off the model.
 //!
+//! Each also on sensors (a DVL, an AHRS, a depth cell and an acoustic fix once a second,
+//! 1 s late, 5 % outliers: `dual_loop::vehicle::Sensed`).
+//!
 //! Writes `target/paper/offset_free/summary.md` and prints it.
 //!
 //! Run: `cargo run --release --example offset_free [-- --out DIR]`
 
 use clap::Parser;
-use dual_loop::vehicle::{EstimatorSettings, Mission};
+use dual_loop::vehicle::{
+    EstimatorSettings, Mission, Sensed, SensorFaults, SensorSimulator, SensorSuite,
+};
 use dual_loop::{
     DualLoopDesign, EarthCurrent, FossenModel, Helix, HoldPolicy, MissionResult, OceanCurrent,
     Outer, PathMission, Setpoint, StationKeeping,
@@ -102,7 +107,17 @@ fn slug(s: &str) -> String {
 /// Runs `mission` with the design's loop (outer `outer`) and its offset-free version;
 /// writes each run's CSV (the trace of a run that failed) into `dir`.
 #[allow(clippy::too_many_arguments)]
-fn both<V, Mi, const N: usize, const NX: usize, const M: usize, const NZ: usize>(
+fn both<
+    V,
+    Mi,
+    const N: usize,
+    const NX: usize,
+    const M: usize,
+    const NZ: usize,
+    const NV: usize,
+    const NA: usize,
+    const NP: usize,
+>(
     design: &DualLoopDesign<V, N, NX, M>,
     mission: &Mi,
     outer: &Outer,
@@ -185,6 +200,21 @@ where
         mission: name.to_string(),
         loop_name: "offset-free",
         outcome: of,
+    });
+    // The same loop on sensors (DVL, AHRS, depth, a 0.3 m fix once a second, 1 s late, 5 %
+    // outliers of 10 m; data-sheet noise, rov_model's sensor docs), seeded.
+    let suite = SensorSuite::<N, NV, NA, NP>::defaults(design.vehicle())?;
+    let latency = suite.fix_latency_samples(mission.sample_time());
+    let sim = SensorSimulator::new(suite, SensorFaults::default(), mission.sample_time(), 7)?;
+    let inner = design
+        .offset_free::<_, NZ>(design.enmpc_loop(outer.clone())?, &ctx.estimator)?
+        .with_sensors(latency);
+    let mut sensed = Sensed::new(inner, sim);
+    let on_sensors = keep("on sensors", design.run_keeping_trace(mission, &mut sensed));
+    rows.push(Row {
+        mission: name.to_string(),
+        loop_name: "offset-free on sensors",
+        outcome: on_sensors,
     });
     Ok(())
 }
@@ -309,7 +339,7 @@ fn run_all(
         (Outer::Lmpc, "LMPC+ENMPC"),
         (Outer::dnn(dnn.clone()), "DNN+ENMPC"),
     ] {
-        both::<_, _, 5, 10, 6, 17>(
+        both::<_, _, 5, 10, 6, 17, 3, 4, 2>(
             &design,
             &scenario,
             &outer,
@@ -330,7 +360,7 @@ fn run_all(
     for speed in [0.1, 0.2] {
         let c = OceanCurrent::EarthFixed(EarthCurrent::uniform(Vector3::new(0.0, speed, 0.0)));
         let m = helix("eq40", Rov5Dof::paper(), c)?;
-        both::<_, _, 5, 10, 6, 17>(
+        both::<_, _, 5, 10, 6, 17, 3, 4, 2>(
             &design,
             &m,
             &Outer::Lmpc,
@@ -343,7 +373,7 @@ fn run_all(
     let off = Rov5Dof::new(scaled5(&Rov5DofParams::paper()))?;
     let c = OceanCurrent::EarthFixed(EarthCurrent::uniform(Vector3::new(0.1, 0.0, 0.0)));
     let m = helix("eq40 mismatch", off, c)?;
-    both::<_, _, 5, 10, 6, 17>(
+    both::<_, _, 5, 10, 6, 17, 3, 4, 2>(
         &design,
         &m,
         &Outer::Lmpc,
@@ -392,7 +422,7 @@ fn run_all(
         .current(c.clone())
         .sample_time(0.5)
         .build()?;
-        both::<_, _, 6, 12, 8, 20>(
+        both::<_, _, 6, 12, 8, 20, 3, 6, 2>(
             &heavy,
             &sk,
             &Outer::Lmpc,
@@ -416,7 +446,7 @@ fn run_all(
             .sample_time(0.5)
             .samples(args.samples)
             .build()?;
-        both::<_, _, 6, 12, 8, 20>(
+        both::<_, _, 6, 12, 8, 20, 3, 6, 2>(
             &heavy,
             &hm,
             &Outer::Lmpc,

@@ -26,6 +26,8 @@
 //! - [`DisturbedVehicle`]: x = [eta; nu] with an earth-fixed current and/or an unmodelled
 //!   body force as states ([`DisturbanceStates`]), the model an estimator runs to make
 //!   the dual loop offset-free.
+//! - Sensors as measurement models over any state starting with [eta; nu]: [`Dvl`],
+//!   [`Ahrs`], [`DepthSensor`], [`AcousticFix`] (USBL/LBL), with data-sheet noise.
 //! - [`OuterKinematicModel`] / [`FrozenKinematics`]: the outer loop's eq. 13-20.
 //! - [`wrap_angle`], [`pose_error`], [`yaw_shift`]: yaw errors wrapped to (-pi, pi], and
 //!   the 2 pi shift that brings an unwrapped reference next to the vehicle's yaw.
@@ -67,6 +69,7 @@ mod kinematic;
 mod plant;
 mod rov5;
 mod rov6;
+mod sensors;
 mod state;
 
 pub use angles::{pose_error, wrap_angle, yaw_shift};
@@ -82,6 +85,7 @@ pub use rov5::{
     Rov5DofParams, check_spd,
 };
 pub use rov6::{Rov6Dof, Rov6DofParams};
+pub use sensors::{AcousticFix, Ahrs, DepthSensor, Dvl};
 pub use state::{StateSize, VehicleState};
 
 /// The README's examples, compiled and run as doctests (so the crate page on crates.io

@@ -247,6 +247,13 @@ impl<const N: usize, const NX: usize, const NZ: usize> NavigationSolution<N, NX,
     }
 }
 
+impl<const N: usize, const NX: usize, const NZ: usize> NavigationSolution<N, NX, NZ> {
+    /// Whether DOF `i` is a rotation.
+    pub(crate) fn is_angular(&self, i: usize) -> bool {
+        self.angular.get(i).copied().unwrap_or(false)
+    }
+}
+
 impl<const N: usize, const NX: usize, const NZ: usize> MeasurementModel<NZ, NX>
     for NavigationSolution<N, NX, NZ>
 {
@@ -350,6 +357,9 @@ pub struct OffsetFreeLoop<L, V, const N: usize, const NX: usize, const NZ: usize
     restart_after: usize,
     rejected_in_a_row: usize,
     restarts: usize,
+    /// Snapshots of the last samples (a ring), for late acoustic fixes.
+    snapshots: Vec<Option<state_estimation::Snapshot>>,
+    snapshot_next: usize,
 }
 
 impl<L, V, const N: usize, const NX: usize, const NZ: usize> OffsetFreeLoop<L, V, N, NX, NZ>
@@ -438,7 +448,20 @@ where
             restart_after: settings.restart_after_rejections,
             rejected_in_a_row: 0,
             restarts: 0,
+            snapshots: Vec::new(),
+            snapshot_next: 0,
         })
+    }
+
+    /// Prepares the loop for [`OffsetFreeLoop::act_on_readings`] with readings up to
+    /// `latency_samples` samples late (an acoustic fix's latency over the sample time,
+    /// rounded up): the filter keeps that many snapshots of its past (stochastic clones).
+    #[must_use]
+    pub fn with_sensors(mut self, latency_samples: usize) -> Self {
+        self.ekf = self.ekf.with_delayed_slots(latency_samples);
+        self.snapshots = vec![None; latency_samples];
+        self.snapshot_next = 0;
+        self
     }
 
     /// Keeps an [`EstimateRecord`] per sample (room for `samples` reserved now, so a run
@@ -574,6 +597,36 @@ where
             self.started = true;
             false
         };
+        self.control(fused, reference)
+    }
+
+    fn reset(&mut self) {
+        self.inner.reset();
+        self.started = false;
+        self.last_command = None;
+        self.rejected_in_a_row = 0;
+        self.restarts = 0;
+        self.clear_snapshots();
+        if let Some(r) = self.record.as_mut() {
+            r.clear();
+        }
+    }
+}
+
+impl<L, V, const N: usize, const NX: usize, const NZ: usize> OffsetFreeLoop<L, V, N, NX, NZ>
+where
+    V: FossenModel<N>,
+    L: Policy<Obs = SVector<f64, NX>, Ref = TrackingReference<N, NX>, Out = SVector<f64, N>>
+        + DisturbanceInput<N>,
+    Const<N>: StateSize<NX>,
+{
+    /// The sample's command from the filter's present estimate: record it, hand the
+    /// disturbance to the loop, run the loop on the estimated state.
+    fn control(
+        &mut self,
+        fused: bool,
+        reference: &TrackingReference<N, NX>,
+    ) -> Result<SVector<f64, N>, OffsetFreeError<L::Error>> {
         let z = *self.ekf.state();
         if let Some(record) = self.record.as_mut() {
             record.push(EstimateRecord {
@@ -600,15 +653,130 @@ where
         Ok(u)
     }
 
-    fn reset(&mut self) {
-        self.inner.reset();
-        self.started = false;
-        self.last_command = None;
-        self.rejected_in_a_row = 0;
-        self.restarts = 0;
-        if let Some(r) = self.record.as_mut() {
-            r.clear();
+    /// One sample on sensor readings instead of the measured state: predict with the last
+    /// command, fuse every reading that arrived (a late acoustic fix at the instant it was
+    /// taken, through the filter's snapshots), then command. The first call starts the
+    /// filter from a wide prior on the vehicle state (100 m, 1 rad, 1 m/s, 1 rad/s), which
+    /// the first readings narrow; a position stays wide until the first fix. Gated
+    /// readings are counted ([`OffsetFreeLoop::filter_stats`]); after
+    /// [`EstimatorSettings::restart_after_rejections`] samples in a row whose every reading
+    /// was gated, the vehicle state's covariance is widened back to the prior, so the next
+    /// readings are taken.
+    ///
+    /// # Errors
+    /// A non-finite reading (the estimator's typed error; the estimate is unchanged by it),
+    /// a fix older than the snapshots kept ([`OffsetFreeLoop::with_sensors`]), the loop's
+    /// errors.
+    pub fn act_on_readings<const NV: usize, const NA: usize, const NP: usize>(
+        &mut self,
+        suite: &super::SensorSuite<N, NV, NA, NP>,
+        readings: &super::SensorReadings<NV, NA, NP>,
+        reference: &TrackingReference<N, NX>,
+    ) -> Result<SVector<f64, N>, OffsetFreeError<L::Error>> {
+        if self.started {
+            if let Some(u) = self.last_command {
+                self.ekf.predict(&u)?;
+            }
+        } else {
+            let z0 = SVector::zeros();
+            let p = self.wide_prior();
+            self.ekf.reset(z0, p)?;
+            self.started = true;
         }
+        let mut offered = 0;
+        let mut accepted = 0;
+        let mut take = |o: UpdateOutcome| {
+            offered += 1;
+            if matches!(o, UpdateOutcome::Accepted { .. }) {
+                accepted += 1;
+            }
+        };
+        if let Some(y) = &readings.ahrs {
+            take(self.ekf.update(&suite.ahrs, y)?);
+        }
+        if let Some(y) = &readings.dvl {
+            take(self.ekf.update(&suite.dvl, y)?);
+        }
+        if let (Some(d), Some(y)) = (&suite.depth, readings.depth) {
+            take(self.ekf.update(d, &nalgebra::Vector1::new(y))?);
+        }
+        if let Some((y, age)) = &readings.fix {
+            if *age == 0 {
+                take(self.ekf.update(&suite.fix, y)?);
+            } else {
+                let n = self.snapshots.len();
+                let snap = (*age <= n)
+                    .then(|| self.snapshots[(self.snapshot_next + n - age) % n].take())
+                    .flatten()
+                    .ok_or_else(|| {
+                        OffsetFreeError::Estimator(state_estimation::Error::InvalidSetting {
+                            field: "acoustic fix age (samples)",
+                            value: *age as f64,
+                            reason: "older than the snapshots kept: build with \
+                                     with_sensors(latency in samples)",
+                        })
+                    })?;
+                take(self.ekf.update_delayed(snap, &suite.fix, y)?);
+            }
+        }
+        // The snapshot of this sample, for a fix taken now and delivered later; the
+        // oldest one is dropped first.
+        let n = self.snapshots.len();
+        if n > 0 {
+            if let Some(old) = self.snapshots[self.snapshot_next].take() {
+                self.ekf.drop_snapshot(old)?;
+            }
+            self.snapshots[self.snapshot_next] = Some(self.ekf.snapshot()?);
+            self.snapshot_next = (self.snapshot_next + 1) % n;
+        }
+        if offered > 0 && accepted == 0 {
+            self.rejected_in_a_row += 1;
+        } else if accepted > 0 {
+            self.rejected_in_a_row = 0;
+        }
+        if self.rejected_in_a_row >= self.restart_after {
+            // Widen the vehicle state's covariance back to the prior; keep the estimate
+            // and what is known of the disturbances.
+            let mut p = *self.ekf.covariance();
+            let wide = self.wide_prior();
+            for i in 0..NZ {
+                for j in 0..NZ {
+                    if i < NX || j < NX {
+                        p[(i, j)] = if i == j { wide[(i, j)] } else { 0.0 };
+                    }
+                }
+            }
+            let z = *self.ekf.state();
+            self.ekf.reset(z, p)?;
+            self.restarts += 1;
+            self.rejected_in_a_row = 0;
+            self.clear_snapshots();
+        }
+        self.control(accepted > 0, reference)
+    }
+
+    /// The prior on the vehicle state before any reading: 100 m, 1 rad, 1 m/s, 1 rad/s
+    /// (standard deviations); the disturbances' from the settings.
+    fn wide_prior(&self) -> SMatrix<f64, NZ, NZ> {
+        let mut p = self.p0;
+        for i in 0..NX {
+            let angular = self.sensor.is_angular(i % N);
+            p[(i, i)] = match (i < N, angular) {
+                (true, false) => 1e4,
+                _ => 1.0,
+            };
+        }
+        p
+    }
+
+    fn clear_snapshots(&mut self) {
+        for s in &mut self.snapshots {
+            if let Some(snap) = s.take() {
+                // A snapshot of the filter is always known to it; dropping cannot fail.
+                let _ = self.ekf.drop_snapshot(snap);
+            }
+        }
+        self.snapshot_next = 0;
     }
 }
 

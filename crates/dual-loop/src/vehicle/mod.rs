@@ -21,6 +21,7 @@ mod design;
 mod estimated;
 mod layers;
 mod mission;
+mod sensors;
 mod settings;
 
 pub use design::{
@@ -39,6 +40,9 @@ pub use layers::{
 pub use mission::{
     Heading, Helix, HelixMission, HelixSampler, Mission, PREVIEW_SAMPLES, Path, PathMission,
     PathMissionBuilder, Setpoint, StationKeeping, StationKeepingBuilder, Waypoints,
+};
+pub use sensors::{
+    Sensed, SensedError, SensorFaults, SensorReadings, SensorSimulator, SensorSuite,
 };
 pub use settings::{
     DERIVED_DRAG_SHARE, DERIVED_INCREMENT_SHARE, DualLoopSettings, InnerFallback, MAX_HORIZON,
