@@ -131,6 +131,20 @@ fn bench_disturbed(c: &mut Criterion) {
     let settings = FilterSettings {
         gate_probability: None,
     };
+    let step = rov_model::DisturbedVehicleStep::new(model.model().clone(), 0.1, 1).unwrap();
+    let mut ekf_blocks = Ekf::new(step, z0, p0, q, settings).unwrap();
+    c.bench_function(
+        "EKF predict + update, 13 states, block linearisation (DisturbedVehicleStep)",
+        |b| {
+            b.iter(|| {
+                ekf_blocks.reset(z0, p0).unwrap();
+                ekf_blocks.predict(black_box(&tau)).unwrap();
+                ekf_blocks
+                    .update(&DvlAndFix13, black_box(&reading))
+                    .unwrap()
+            })
+        },
+    );
     let mut ekf = Ekf::new(model, z0, p0, q, settings).unwrap();
     c.bench_function(
         "EKF predict + update, 5-DOF ROV + 3-component current (13 states), 6-component reading",

@@ -61,9 +61,17 @@ impl EarthCurrent {
     /// assert_eq!(EarthCurrent::uniform(Vector3::new(0.1, 0.2, 0.0)).at(123.0, 50.0)[1], 0.2);
     /// ```
     pub fn at(&self, t: f64, z: f64) -> Vector3<f64> {
+        // A component without a swing costs no sine (a filter evaluates a uniform current
+        // at every RK4 stage and finite-difference step).
         self.velocity
             + self.shear * z
-            + Vector3::from_fn(|i, _| self.amplitude[i] * (self.omega[i] * t + self.phase[i]).sin())
+            + Vector3::from_fn(|i, _| {
+                if self.amplitude[i] == 0.0 {
+                    0.0
+                } else {
+                    self.amplitude[i] * (self.omega[i] * t + self.phase[i]).sin()
+                }
+            })
     }
 }
 

@@ -301,3 +301,143 @@ impl<V: FossenModel<N>, const N: usize, const NX: usize, const NZ: usize> Contin
         Ok(Linearization { value, a, b })
     }
 }
+
+/// One sample of a [`DisturbedVehicle`] for a discrete filter, linearised by blocks: the
+/// vehicle's own RK4 step (exact sensitivities in x and tau, the force d entering as tau
+/// does) with c a parameter of the step, its sensitivity by central differences of that
+/// step, and the identity on the disturbances. The same values as `Rk4` over the whole
+/// augmented model (the disturbances are constant over the step), at a fraction of the
+/// cost: the generic RK4 sensitivity propagates the full NZ x NZ Jacobian through every
+/// stage, this one only the vehicle's 2N x 2N.
+///
+/// ```
+/// use control_core::{DiscreteDynamics, Linearize, Rk4};
+/// use rov_model::{DisturbanceStates, DisturbedVehicle, DisturbedVehicleStep, Rov5Dof};
+/// use nalgebra::{SVector, Vector5};
+/// let model = DisturbedVehicle::<_, 5, 10, 17>::new(Rov5Dof::paper(), DisturbanceStates::current_and_force())?;
+/// let step = DisturbedVehicleStep::new(model.clone(), 0.5, 2)?;
+/// let generic = Rk4::new(model, 0.5, 2)?;
+/// let z = SVector::<f64, 17>::from_fn(|i, _| 0.02 * (i as f64 + 1.0));
+/// let tau = Vector5::new(300.0, -100.0, 50.0, 0.0, 20.0);
+/// let (a, b) = (step.linearize(&z, &tau, 0)?, generic.linearize(&z, &tau, 0)?);
+/// assert!((a.value - b.value).amax() < 1e-12);
+/// assert!((a.a - b.a).amax() < 1e-6 && (a.b - b.b).amax() < 1e-12);
+/// # Ok::<(), Box<dyn std::error::Error>>(())
+/// ```
+#[derive(Debug, Clone, PartialEq)]
+pub struct DisturbedVehicleStep<V, const N: usize, const NX: usize, const NZ: usize> {
+    model: DisturbedVehicle<V, N, NX, NZ>,
+    dt: f64,
+    substeps: usize,
+}
+
+impl<V: FossenModel<N>, const N: usize, const NX: usize, const NZ: usize>
+    DisturbedVehicleStep<V, N, NX, NZ>
+{
+    /// Steps of `dt` seconds, each `substeps` RK4 steps.
+    ///
+    /// # Errors
+    /// A non-positive or non-finite `dt`, no sub-steps.
+    pub fn new(
+        model: DisturbedVehicle<V, N, NX, NZ>,
+        dt: f64,
+        substeps: usize,
+    ) -> Result<Self, Error> {
+        // Rk4::new's checks, once.
+        control_core::Rk4::new((), dt, substeps)?;
+        Ok(Self {
+            model,
+            dt,
+            substeps,
+        })
+    }
+
+    /// The continuous model.
+    pub fn model(&self) -> &DisturbedVehicle<V, N, NX, NZ> {
+        &self.model
+    }
+
+    fn step_in(
+        &self,
+        c: &Vector3<f64>,
+    ) -> Result<control_core::Rk4<VehiclePlant<&V, N, NX>>, CoreError> {
+        control_core::Rk4::new(self.model.plant(c)?, self.dt, self.substeps)
+    }
+}
+
+impl<V: FossenModel<N>, const N: usize, const NX: usize, const NZ: usize>
+    control_core::DiscreteDynamics<NZ, N> for DisturbedVehicleStep<V, N, NX, NZ>
+{
+    fn sample_time(&self) -> f64 {
+        self.dt
+    }
+
+    fn step(
+        &self,
+        z: &SVector<f64, NZ>,
+        tau: &SVector<f64, N>,
+        k: usize,
+    ) -> Result<SVector<f64, NZ>, CoreError> {
+        control_core::check_finite("augmented state z", z.as_slice())?;
+        let m = &self.model;
+        let (x, c, d) = (m.vehicle_state(z), m.earth_current(z), m.force(z));
+        let next = self.step_in(&c)?.step(&x, &(tau + d), k)?;
+        Ok(SVector::from_fn(|i, _| if i < NX { next[i] } else { z[i] }))
+    }
+}
+
+impl<V: FossenModel<N>, const N: usize, const NX: usize, const NZ: usize>
+    control_core::Linearize<NZ, N> for DisturbedVehicleStep<V, N, NX, NZ>
+{
+    fn linearize(
+        &self,
+        z: &SVector<f64, NZ>,
+        tau: &SVector<f64, N>,
+        k: usize,
+    ) -> Result<Linearization<NZ, N>, CoreError> {
+        use control_core::DiscreteDynamics;
+        control_core::check_finite("augmented state z", z.as_slice())?;
+        let m = &self.model;
+        let (x, c, d) = (m.vehicle_state(z), m.earth_current(z), m.force(z));
+        let u = tau + d;
+        let lin = self.step_in(&c)?.linearize(&x, &u, k)?;
+        let mut a = SMatrix::<f64, NZ, NZ>::zeros();
+        let mut b = SMatrix::<f64, NZ, N>::zeros();
+        for r in 0..NX {
+            for col in 0..NX {
+                a[(r, col)] = lin.a[(r, col)];
+            }
+            for col in 0..N {
+                b[(r, col)] = lin.b[(r, col)];
+            }
+        }
+        for i in NX..NZ {
+            a[(i, i)] = 1.0;
+        }
+        let nc = m.states.current.len();
+        for j in 0..nc {
+            // Central differences of the step in c_j (the current enters through the drag,
+            // smoothly): 1e-6 m/s.
+            let h = 1e-6;
+            let mut cp = c;
+            let mut cm = c;
+            cp[j] += h;
+            cm[j] -= h;
+            let fp = self.step_in(&cp)?.step(&x, &u, k)?;
+            let fm = self.step_in(&cm)?.step(&x, &u, k)?;
+            for r in 0..NX {
+                a[(r, NX + j)] = (fp[r] - fm[r]) / (2.0 * h);
+            }
+        }
+        if m.states.force {
+            for r in 0..NX {
+                for col in 0..N {
+                    a[(r, NX + nc + col)] = lin.b[(r, col)];
+                }
+            }
+        }
+        control_core::check_finite("disturbed vehicle step Jacobian A", a.as_slice())?;
+        let value = SVector::from_fn(|i, _| if i < NX { lin.value[i] } else { z[i] });
+        Ok(Linearization { value, a, b })
+    }
+}

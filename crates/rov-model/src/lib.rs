@@ -74,7 +74,7 @@ mod state;
 
 pub use angles::{pose_error, wrap_angle, yaw_shift};
 pub use current::{EarthCurrent, OceanCurrent};
-pub use disturbed::{CurrentStates, DisturbanceStates, DisturbedVehicle};
+pub use disturbed::{CurrentStates, DisturbanceStates, DisturbedVehicle, DisturbedVehicleStep};
 pub use error::Error;
 pub use error_dynamics::{ErrorInput, VelocityErrorDynamics};
 pub use fossen::FossenModel;

@@ -4,10 +4,12 @@
 
 use super::{DualLoopDesign, InnerNmpc, SolvedLast, TrackingReference};
 use crate::{DualLoop, Error, InnerOutcome};
-use control_core::{DofSet, MeasurementModel, Policy, Rk4};
+use control_core::{DofSet, MeasurementModel, Policy};
 use event_trigger::EventTriggered;
 use nalgebra::{Const, SMatrix, SVector, Vector3};
-use rov_model::{DisturbanceStates, DisturbedVehicle, FossenModel, StateSize, VehicleState};
+use rov_model::{
+    DisturbanceStates, DisturbedVehicle, DisturbedVehicleStep, FossenModel, StateSize, VehicleState,
+};
 use state_estimation::{Ekf, FilterSettings, FilterStats, UpdateOutcome};
 
 /// A controller whose predictions take an estimated disturbance: the body-frame current
@@ -348,7 +350,7 @@ pub enum OffsetFreeError<E> {
 /// ```
 pub struct OffsetFreeLoop<L, V, const N: usize, const NX: usize, const NZ: usize> {
     inner: L,
-    ekf: Ekf<Rk4<DisturbedVehicle<V, N, NX, NZ>>, NZ, N>,
+    ekf: Ekf<DisturbedVehicleStep<V, N, NX, NZ>, NZ, N>,
     sensor: NavigationSolution<N, NX, NZ>,
     p0: SMatrix<f64, NZ, NZ>,
     started: bool,
@@ -383,7 +385,7 @@ where
         let states = settings.disturbances;
         let dofs = vehicle.dofs();
         let model = DisturbedVehicle::<V, N, NX, NZ>::new(vehicle, states)?;
-        let model = Rk4::new(model, sample_time, settings.substeps)?;
+        let model = DisturbedVehicleStep::new(model, sample_time, settings.substeps)?;
         let angular: [bool; N] = core::array::from_fn(|i| dofs.dofs()[i].is_angular());
         let nc = states.current.len();
         let sensor = NavigationSolution::new(&dofs, settings);
