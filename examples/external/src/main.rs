@@ -1,11 +1,14 @@
 //! The whole DNN + ENMPC dual loop for a vehicle rov-control does not ship, from the
 //! published crates only: outer LMPC, event-triggered inner NMPC with its synthesised
 //! terminal set, thrust allocation, an earth-fixed current, and a DNN outer policy trained
-//! by DAgger from the LMPC; on a helix and on a waypoint path.
+//! by DAgger from the LMPC; on a helix and on a waypoint path; and the offset-free loop
+//! (an estimator of the current in front of the same loop) beside it.
 
 mod vehicle;
 
+use dual_loop::HoldPolicy;
 use dual_loop::training::{DaggerSettings, train_outer_dnn};
+use dual_loop::vehicle::EstimatorSettings;
 use dual_loop::{Dof, DualLoopDesign, DualLoopDesign4, DualLoopSettings, EarthCurrent, Helix, HelixSampler, Mission, OceanCurrent, Outer};
 use dual_loop::{PathMission, ThrusterLayout, Waypoints};
 use nalgebra::{Vector3, Vector4};
@@ -13,12 +16,23 @@ use vehicle::InspectionRov;
 
 type Design = DualLoopDesign4<InspectionRov, 6>;
 
-/// Closes the loop on `mission` and prints one line.
-fn report<M: Mission<4>>(design: &Design, method: &str, outer: Outer, mission: &M) -> Result<(), dual_loop::Error> {
-    let r = design.run(mission, &mut design.enmpc_loop(outer)?)?;
+/// Closes the loop on `mission` and prints one line; `offset_free`: behind the estimator
+/// of the current and the model's gaps (4 DOFs: 8 + 2 + 4 = 14 filter states).
+fn report<M: Mission<4>>(
+    design: &Design,
+    method: &str,
+    outer: Outer,
+    mission: &M,
+    offset_free: bool,
+) -> Result<(), Box<dyn std::error::Error>> {
+    let r = if offset_free {
+        design.run(mission, &mut design.offset_free::<_, 14>(design.enmpc_loop(outer)?, &EstimatorSettings::default())?)?
+    } else {
+        design.run(mission, &mut design.enmpc_loop(outer)?)?
+    };
     let w = r.stats_from(100.0).expect("the run reaches the steady window");
     println!(
-        "{method:<10} {:<9} avg {:.4} m  max {:.4} m  (t >= 100 s)  {} NMPC solves / {} samples, {} failures, max thrust {:.1} N",
+        "{method:<22} {:<9} avg {:.4} m  max {:.4} m  (t >= 100 s)  {} NMPC solves / {} samples, {} failures, max thrust {:.1} N",
         mission.name(),
         w.avg,
         w.max,
@@ -64,8 +78,16 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     println!("DNN 16 -> 30 x 4 -> 4: {} samples, {} DAgger rounds, validation MSE {mse:.3e}", dagger.samples, dagger.round_samples.len());
 
     for (method, outer) in [("LMPC+ENMPC", Outer::Lmpc), ("DNN+ENMPC", Outer::dnn(mlp))] {
-        report(&design, method, outer.clone(), &on_helix)?;
-        report(&design, method, outer, &on_path)?;
+        report(&design, method, outer.clone(), &on_helix, false)?;
+        report(&design, method, outer.clone(), &on_path, false)?;
+        // Offset-free, holding the NMPC's decision between events (the trigger can rest
+        // once the predictions include the current).
+        let mut s = design.settings().clone();
+        s.events.hold = HoldPolicy::HoldDecision;
+        let of = design.with_settings(s)?;
+        let label = format!("{method} offset-free");
+        report(&of, &label, outer.clone(), &on_helix, true)?;
+        report(&of, &label, outer, &on_path, true)?;
     }
     Ok(())
 }
