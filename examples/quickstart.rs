@@ -1,6 +1,8 @@
 //! Quickstart: the paper's 5-DOF ROV (Sec. 2, Table 1) from rest at the origin under a
 //! constant wrench tau = [1000 N, 500 N, -300 N, 50 N m, 20 N m], integrated with RK4 at
-//! 0.05 s steps for 60 s in still water. Prints CSV, one row every 10 s.
+//! 0.05 s steps for 60 s in still water. Prints CSV, one row every 10 s. (Beyond about
+//! 385 s the constant pitch moment has turned the vehicle over to the Euler-angle
+//! singularity, and the run ends with that typed error.)
 //!
 //! Run: `cargo run --release --example quickstart`
 
