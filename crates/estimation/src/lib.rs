@@ -25,8 +25,10 @@
 //!
 //! Part of rov-control, built around the paper "Optimized Trajectory Tracking for ROVs
 //! Using DNN + ENMPC Strategy", which measures the state exactly; this crate is the step
-//! towards real sensors (issue #25 of the project: disturbance states, the vehicle's sensors
-//! and the offset-free dual loop build on it). The project's reading of the paper is
+//! towards real sensors: rov-model's `DisturbedVehicle` (an earth-fixed current and an
+//! unmodelled force as states) and sensors (DVL, AHRS, depth, acoustic fix), and
+//! dual-loop's offset-free loop (`dual_loop::vehicle::OffsetFreeLoop`), run these filters.
+//! The project's reading of the paper is
 //! `docs/reproduction.md` in the repository.
 //!
 //! ## Example: a scalar random walk, against the closed form
