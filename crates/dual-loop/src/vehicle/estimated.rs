@@ -543,14 +543,13 @@ where
         let mut z0 = *z;
         z0.fixed_rows_mut::<NX>(0).copy_from(y);
         let mut p = self.p0;
-        // Keep what the filter knew of the disturbances.
-        for i in NX..NZ {
-            for j in NX..NZ {
-                p[(i, j)] = self.ekf.covariance()[(i, j)];
+        // Once running, keep what the filter knew of the disturbances.
+        if self.started {
+            for i in NX..NZ {
+                for j in NX..NZ {
+                    p[(i, j)] = self.ekf.covariance()[(i, j)];
+                }
             }
-        }
-        if !self.started {
-            p = self.p0;
         }
         self.ekf.reset(z0, p)
     }

@@ -344,9 +344,9 @@ where
             .read(truth, self.k)
             .map_err(SensedError::Sensors)?;
         self.k += 1;
-        let suite = self.sensors.suite.clone();
+        // Disjoint fields: the loop borrows the simulator's suite, no copy per sample.
         self.inner
-            .act_on_readings(&suite, &readings, reference)
+            .act_on_readings(&self.sensors.suite, &readings, reference)
             .map_err(SensedError::Loop)
     }
 
