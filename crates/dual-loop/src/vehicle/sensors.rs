@@ -178,12 +178,19 @@ impl<const N: usize, const NV: usize, const NA: usize, const NP: usize>
                 reason: "must be finite and > 0",
             });
         }
+        let suite_fix_period = suite.fix.period();
+        let suite_latency = suite.fix_latency_samples(sample_time);
         Ok(Self {
             suite,
             faults,
             rng: SplitMix64::new(seed),
             sample_time,
-            pending: Vec::with_capacity(8),
+            // Fixes in flight at once: one per period over the latency, plus the one taken
+            // now; reserved here, so `read` never drops a fix nor allocates.
+            pending: Vec::with_capacity({
+                let every = (suite_fix_period / sample_time).round().max(1.0) as usize;
+                suite_latency / every + 2
+            }),
             outliers: 0,
         })
     }
@@ -241,9 +248,7 @@ impl<const N: usize, const NV: usize, const NA: usize, const NP: usize>
                     *v += self.faults.fix_outlier_size * if i == 0 { c } else { s };
                 }
             }
-            if self.pending.len() < self.pending.capacity() {
-                self.pending.push((k + latency, k, y));
-            }
+            self.pending.push((k + latency, k, y));
         }
         if let Some(i) = self.pending.iter().position(|(due, _, _)| *due == k) {
             let (_, taken, y) = self.pending.swap_remove(i);
