@@ -64,16 +64,9 @@ fn work() -> Result<(), Box<dyn std::error::Error>> {
     let r = SMatrix::<f64, 5, 5>::identity() * 0.01;
     let polytope = ThrusterLayout::paper().feasible_tau_polytope()?;
     let settings = TerminalSettings::default();
-    let ts = TerminalSet::synthesize(
-        &model,
-        &Vector5::zeros(),
-        &Vector5::zeros(),
-        &q,
-        &r,
-        &polytope,
-        None,
-        &settings,
-    )?;
+    let ts = TerminalSet::builder(&model, &q, &r, &polytope)
+        .settings(&settings)
+        .synthesize()?;
 
     let json = format!(
         "{{\n  \"A\": {},\n  \"B\": {},\n  \"K\": {},\n  \"P\": {},\n  \"alpha_polytope\": {:e},\n  \"alpha_verified\": {:e},\n  \"eps\": {}\n}}\n",

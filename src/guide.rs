@@ -49,7 +49,10 @@
 //! )?;
 //! let q = Matrix5::identity() * 300.0; // the paper's Q
 //! let r = Matrix5::identity() * 0.01;  // the paper's R
-//! let terminal = TerminalSet::at_rest(&error_model, &q, &r, &polytope, &TerminalSettings::default())?;
+//! // The error model, the weights Q and R, the input polytope; named settings after them.
+//! let terminal = TerminalSet::builder(&error_model, &q, &r, &polytope)
+//!     .settings(&TerminalSettings::default())
+//!     .synthesize()?;
 //! assert!(terminal.closed_loop_radius < 1.0);           // A + B K is Schur stable
 //! assert!(terminal.lyapunov_residual < 1e-10);          // eq. 32 solved
 //! assert!(terminal.alpha_verified > 0.0 && terminal.alpha_verified <= terminal.alpha_polytope);
@@ -66,7 +69,7 @@
 //! use nalgebra::{Matrix5, Vector5};
 //! # let polytope = ThrusterLayout::paper().feasible_tau_polytope()?;
 //! # let error_model = Rk4::new(VelocityErrorDynamics::new(Rov5Dof::paper(), Vector5::zeros(), Vector5::zeros())?, 0.5, 1)?;
-//! # let terminal = TerminalSet::at_rest(&error_model, &(Matrix5::identity() * 300.0), &(Matrix5::identity() * 0.01), &polytope, &TerminalSettings::default())?;
+//! # let terminal = TerminalSet::builder(&error_model, &(Matrix5::identity() * 300.0), &(Matrix5::identity() * 0.01), &polytope).synthesize()?;
 //! let mut nmpc = Nmpc::new(
 //!     error_model,
 //!     NmpcSettings { horizon: 5, ..Default::default() }.with_terminal_set(&terminal),

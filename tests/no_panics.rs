@@ -97,7 +97,7 @@ proptest! {
         let model = Rk4::new(err, 0.5, 1).unwrap();
         let polytope = ThrusterLayout::paper().feasible_tau_polytope().unwrap();
         let settings = TerminalSettings { eps, directions: 4, bisection_steps: 4, ..Default::default() };
-        prop_assert!(no_panic(|| TerminalSet::synthesize(&model, &Vector5::zeros(), &Vector5::zeros(), &(SMatrix::identity() * 300.0), &(SMatrix::identity() * 0.01), &polytope, None, &settings)));
+        prop_assert!(no_panic(|| TerminalSet::builder(&model, &(SMatrix::identity() * 300.0), &(SMatrix::identity() * 0.01), &polytope).settings(&settings).synthesize()));
         let mut nmpc = Nmpc::new(model, NmpcSettings { max_sqp_iter: 3, ..Default::default() }, NmpcConstraints { input: Some(polytope), ..Default::default() }).unwrap();
         let moved = catch_unwind(AssertUnwindSafe(|| nmpc.model_mut().model_mut().set_operating_point(nu_d, Vector5::zeros())));
         prop_assert!(moved.is_ok());

@@ -75,7 +75,7 @@
 //! ## Example: a cascade on a double integrator
 //! ```
 //! use control_core::{ContinuousDynamics, Error, Policy};
-//! use dual_loop::{ClosedLoop, DualLoop, IdealActuator, NoDisturbance, SimSettings};
+//! use dual_loop::{ClosedLoop, DualLoop, SimSettings};
 //! use nalgebra::{Vector1, Vector2};
 //!
 //! struct DoubleIntegrator;
@@ -97,13 +97,12 @@
 //! }
 //! let sim = ClosedLoop::new(DoubleIntegrator, SimSettings { dt: 0.1, substeps: 5, samples: 200 }).unwrap();
 //! let mut cascade = DualLoop::new(Outer, Inner);
-//! let trace = sim.run(
-//!     Vector2::zeros(), &mut cascade, &mut IdealActuator, &mut NoDisturbance,
-//!     Vector2::zeros(), 0.0,
-//!     |x, _k, _t, obs| *obs = *x,
-//!     |_k, _t, r| *r = 1.0,
-//!     |_| true,
-//! ).unwrap();
+//! let trace = sim
+//!     .runner(Vector2::zeros(), &mut cascade)            // x0, the controller
+//!     .observe(Vector2::zeros(), |x, _k, _t, obs| *obs = *x) // measured exactly
+//!     .reference(0.0, |_k, _t, r| *r = 1.0)              // a unit position step
+//!     .run()                                             // no actuator model, no disturbance
+//!     .unwrap();
 //! assert!((trace.x.last().unwrap()[0] - 1.0).abs() < 1e-3);
 //! ```
 #![forbid(unsafe_code)]
@@ -126,8 +125,8 @@ pub mod vehicle;
 pub use compose::{DualLoop, DualLoopError, IncrementOnMeasured};
 pub use error::Error;
 pub use sim::{
-    Actuator, ClosedLoop, Disturbance, GaussianDisturbance, IdealActuator, MAX_SAMPLES,
-    MAX_SUBSTEPS, NoDisturbance, SimError, SimSettings, StepRecord, StoppedRun, Trace,
+    Actuator, ClosedLoop, Disturbance, Filled, GaussianDisturbance, IdealActuator, MAX_SAMPLES,
+    MAX_SUBSTEPS, NoDisturbance, Run, SimError, SimSettings, StepRecord, StoppedRun, Trace, Unset,
 };
 // Inlined: the main types are listed under Structs / Traits / Enums of the crate's page,
 // not only as re-exports of `vehicle`.
@@ -135,10 +134,10 @@ pub use sim::{
 pub use vehicle::{
     DualLoopDesign, DualLoopDesign3, DualLoopDesign4, DualLoopDesign5, DualLoopDesign6,
     DualLoopSettings, EnmpcDualLoop, FallbackCounts, FeatureMap, Heading, Helix, HelixMission,
-    HelixSampler, InnerFallback, InnerNmpc, InnerOutcome, Mission, MissionResult, NmpcDualLoop,
-    Outer, OuterDnn, OuterLmpc, OuterLoop, OuterPolicy, Path, PathMission, PathMissionBuilder,
-    Setpoint, SolvedLast, StationKeeping, StationKeepingBuilder, StoppedMission, ThrusterActuator,
-    TrackingReference, Waypoints,
+    HelixSampler, InnerFallback, InnerNmpc, InnerOutcome, Mission, MissionResult,
+    MissionSimulation, NmpcDualLoop, Outer, OuterDnn, OuterLmpc, OuterLoop, OuterPolicy, Path,
+    PathMission, PathMissionBuilder, Setpoint, SolvedLast, StationKeeping, StationKeepingBuilder,
+    StoppedMission, ThrusterActuator, TrackingReference, Waypoints,
 };
 
 /// The model-evaluation error a [`FossenModel`] returns (control-core's).

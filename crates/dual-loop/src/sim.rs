@@ -145,6 +145,28 @@ impl<const NU: usize, A: Actuator<NU> + ?Sized> Actuator<NU> for Box<A> {
     }
 }
 
+// A borrowed actuator or disturbance is one too, so that a run can take either by value
+// (the defaults) or a caller's own by `&mut` (to read its state after the run).
+impl<const NU: usize, D: Disturbance<NU> + ?Sized> Disturbance<NU> for &mut D {
+    fn at(&mut self, k: usize, t: f64) -> SVector<f64, NU> {
+        (**self).at(k, t)
+    }
+}
+
+impl<const NU: usize, A: Actuator<NU> + ?Sized> Actuator<NU> for &mut A {
+    type Error = A::Error;
+    fn channels(&self) -> usize {
+        (**self).channels()
+    }
+    fn actuate(
+        &mut self,
+        command: &SVector<f64, NU>,
+        channels: &mut [f64],
+    ) -> Result<SVector<f64, NU>, A::Error> {
+        (**self).actuate(command, channels)
+    }
+}
+
 /// No disturbance.
 #[derive(Debug, Clone, Copy, Default)]
 pub struct NoDisturbance;
@@ -317,23 +339,17 @@ where
         &self.settings
     }
 
-    /// Runs the loop from `x0`.
-    ///
-    /// - `observe(x, k, t, obs)` writes the controller's observation (add sensor noise or
-    ///   delays here);
-    /// - `reference(k, t, r)` writes its reference (a previewed trajectory, a setpoint);
-    /// - `probe(policy)` says whether the controller solved this sample (e.g. from its
-    ///   trigger statistics); pass `|_| true` for time-triggered controllers.
-    ///
-    /// # Errors
-    /// See the type-level docs.
+    /// Starts describing a run of `policy` from `x0`; [`Run::observe`] and
+    /// [`Run::reference`] say how the controller's observation and reference are filled each
+    /// sample (both required), the rest has defaults: [`IdealActuator`], [`NoDisturbance`],
+    /// and every sample counted as a solve (see [`Run`]). [`Run::run`] then runs it.
     ///
     /// # Example
     /// A first-order plant x' = -x + u under a proportional controller, with noisy
     /// measurements added in `observe` and a step reference from `reference`:
     /// ```
     /// use control_core::{ContinuousDynamics, Error, Policy};
-    /// use dual_loop::{ClosedLoop, IdealActuator, NoDisturbance, SimSettings};
+    /// use dual_loop::{ClosedLoop, SimSettings};
     /// use nalgebra::Vector1;
     /// struct Decay;
     /// impl ContinuousDynamics<1, 1> for Decay {
@@ -347,22 +363,54 @@ where
     ///     fn act(&mut self, y: &f64, r: &f64) -> Result<Vector1<f64>, Self::Error> { Ok(Vector1::new(4.0 * (r - y) + r)) }
     /// }
     /// let sim = ClosedLoop::new(Decay, SimSettings { dt: 0.1, substeps: 4, samples: 100 })?;
-    /// let trace = sim.run(
-    ///     Vector1::zeros(),                             // x0
-    ///     &mut Gain,                                    // the controller
-    ///     &mut IdealActuator,                           // no actuator model
-    ///     &mut NoDisturbance,                           // no input disturbance
-    ///     0.0,                                          // observation buffer
-    ///     0.0,                                          // reference buffer
-    ///     |x, k, _t, y| *y = x[0] + if k % 2 == 0 { 1e-3 } else { -1e-3 }, // sensor
-    ///     |_k, t, r| *r = if t >= 1.0 { 1.0 } else { 0.0 },                // step at 1 s
-    ///     |_| true,                                     // every sample "solves"
-    /// )?;
+    /// let trace = sim
+    ///     .runner(Vector1::zeros(), &mut Gain)
+    ///     // the observation buffer and the sensor writing it (x, sample k, time t, y)
+    ///     .observe(0.0, |x, k, _t, y| *y = x[0] + if k % 2 == 0 { 1e-3 } else { -1e-3 })
+    ///     // the reference buffer and what fills it (sample k, time t, r): a step at 1 s
+    ///     .reference(0.0, |_k, t, r| *r = if t >= 1.0 { 1.0 } else { 0.0 })
+    ///     .run()?;
     /// assert_eq!(trace.t.len(), 100);
     /// assert!((trace.x[100][0] - 1.0).abs() < 0.01);     // settled on the step
-    /// assert_eq!(trace.solves(), 100);
+    /// assert_eq!(trace.solves(), 100);                   // default probe: every sample solves
     /// # Ok::<(), Box<dyn std::error::Error>>(())
     /// ```
+    #[allow(clippy::type_complexity)]
+    pub fn runner<'a, P>(
+        &'a self,
+        x0: SVector<f64, NX>,
+        policy: &'a mut P,
+    ) -> Run<'a, M, P, IdealActuator, NoDisturbance, Unset, Unset, fn(&P) -> bool, NX, NU>
+    where
+        P: Policy<Out = SVector<f64, NU>>,
+    {
+        Run {
+            sim: self,
+            x0,
+            policy,
+            actuator: IdealActuator,
+            disturbance: NoDisturbance,
+            observe: Unset,
+            reference: Unset,
+            probe: always_solved::<P>,
+        }
+    }
+
+    /// Runs the loop from `x0` (nine positional arguments; [`ClosedLoop::runner`] names
+    /// them).
+    ///
+    /// - `observe(x, k, t, obs)` writes the controller's observation (add sensor noise or
+    ///   delays here);
+    /// - `reference(k, t, r)` writes its reference (a previewed trajectory, a setpoint);
+    /// - `probe(policy)` says whether the controller solved this sample (e.g. from its
+    ///   trigger statistics); pass `|_| true` for time-triggered controllers.
+    ///
+    /// # Errors
+    /// See the type-level docs.
+    #[deprecated(
+        since = "0.1.0",
+        note = "use `ClosedLoop::runner(x0, policy)` with its named settings and `.run()`"
+    )]
     #[allow(clippy::too_many_arguments)]
     pub fn run<P, A, D>(
         &self,
@@ -384,7 +432,7 @@ where
         A: Actuator<NU>,
         D: Disturbance<NU>,
     {
-        self.run_keeping_trace(
+        self.run_inner(
             x0,
             policy,
             actuator,
@@ -398,13 +446,15 @@ where
         .map_err(|stopped| stopped.error)
     }
 
-    /// [`ClosedLoop::run`] that keeps the record of a run that had to stop: on a plant,
-    /// actuator or non-finite-signal failure it returns the error together with the trace
-    /// of every sample before it (nothing recorded is lost).
+    /// [`ClosedLoop::run`] that keeps the record of a run that had to stop (nine positional
+    /// arguments; [`ClosedLoop::runner`] and [`Run::run_keeping_trace`] name them).
     ///
     /// # Errors
-    /// A [`StoppedRun`]: the error and the partial trace (states x_0..x_k for a failure at
-    /// sample k).
+    /// A [`StoppedRun`]: the error and the partial trace.
+    #[deprecated(
+        since = "0.1.0",
+        note = "use `ClosedLoop::runner(x0, policy)` with its named settings and `.run_keeping_trace()`"
+    )]
     #[allow(clippy::too_many_arguments)]
     pub fn run_keeping_trace<P, A, D>(
         &self,
@@ -412,6 +462,41 @@ where
         policy: &mut P,
         actuator: &mut A,
         disturbance: &mut D,
+        obs: P::Obs,
+        reference_buf: P::Ref,
+        observe: impl FnMut(&SVector<f64, NX>, usize, f64, &mut P::Obs),
+        reference: impl FnMut(usize, f64, &mut P::Ref),
+        probe: impl FnMut(&P) -> bool,
+    ) -> Result<Trace<NX, NU>, Box<StoppedRun<NX, NU>>>
+    where
+        P: Policy<Out = SVector<f64, NU>>,
+        P::Obs: Sized,
+        P::Ref: Sized,
+        P::Error: core::fmt::Display,
+        A: Actuator<NU>,
+        D: Disturbance<NU>,
+    {
+        self.run_inner(
+            x0,
+            policy,
+            actuator,
+            disturbance,
+            obs,
+            reference_buf,
+            observe,
+            reference,
+            probe,
+        )
+    }
+
+    // The one implementation behind the runner and the deprecated positional forms.
+    #[allow(clippy::too_many_arguments)]
+    fn run_inner<P, A, D>(
+        &self,
+        x0: SVector<f64, NX>,
+        policy: &mut P,
+        mut actuator: A,
+        mut disturbance: D,
         mut obs: P::Obs,
         mut reference_buf: P::Ref,
         mut observe: impl FnMut(&SVector<f64, NX>, usize, f64, &mut P::Obs),
@@ -545,5 +630,187 @@ where
             });
         }
         Ok(trace)
+    }
+}
+
+fn always_solved<P>(_: &P) -> bool {
+    true
+}
+
+/// Marks a part of a [`Run`] not given yet ([`Run::observe`], [`Run::reference`]).
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Unset;
+
+/// A signal buffer of a [`Run`] and the closure that fills it each sample (from
+/// [`Run::observe`] or [`Run::reference`]).
+#[derive(Debug, Clone, Copy)]
+pub struct Filled<T, F> {
+    buffer: T,
+    fill: F,
+}
+
+/// A closed-loop run being described, from [`ClosedLoop::runner`]: each setting named,
+/// the actuator, disturbance and probe with defaults. Ends with [`Run::run`] or
+/// [`Run::run_keeping_trace`], available once the observation and the reference are given.
+#[must_use = "a run does nothing until `.run()`"]
+pub struct Run<'a, M, P, A, D, O, R, Pr, const NX: usize, const NU: usize> {
+    sim: &'a ClosedLoop<M, NX, NU>,
+    x0: SVector<f64, NX>,
+    policy: &'a mut P,
+    actuator: A,
+    disturbance: D,
+    observe: O,
+    reference: R,
+    probe: Pr,
+}
+
+impl<'a, M, P, A, D, O, R, Pr, const NX: usize, const NU: usize>
+    Run<'a, M, P, A, D, O, R, Pr, NX, NU>
+where
+    P: Policy<Out = SVector<f64, NU>>,
+{
+    /// The actuator between the command and the plant (default [`IdealActuator`]); pass
+    /// `&mut a` to read its state after the run.
+    pub fn actuator<A2: Actuator<NU>>(
+        self,
+        actuator: A2,
+    ) -> Run<'a, M, P, A2, D, O, R, Pr, NX, NU> {
+        Run {
+            sim: self.sim,
+            x0: self.x0,
+            policy: self.policy,
+            actuator,
+            disturbance: self.disturbance,
+            observe: self.observe,
+            reference: self.reference,
+            probe: self.probe,
+        }
+    }
+
+    /// The input disturbance added to the realised input (default [`NoDisturbance`]).
+    pub fn disturbance<D2: Disturbance<NU>>(
+        self,
+        disturbance: D2,
+    ) -> Run<'a, M, P, A, D2, O, R, Pr, NX, NU> {
+        Run {
+            sim: self.sim,
+            x0: self.x0,
+            policy: self.policy,
+            actuator: self.actuator,
+            disturbance,
+            observe: self.observe,
+            reference: self.reference,
+            probe: self.probe,
+        }
+    }
+
+    /// The controller's observation: its buffer and `fill(x, k, t, obs)`, which writes it
+    /// from the plant's state `x` at sample `k`, time `t` (add sensor noise or delays here).
+    pub fn observe<F>(
+        self,
+        buffer: P::Obs,
+        fill: F,
+    ) -> Run<'a, M, P, A, D, Filled<P::Obs, F>, R, Pr, NX, NU>
+    where
+        P::Obs: Sized,
+        F: FnMut(&SVector<f64, NX>, usize, f64, &mut P::Obs),
+    {
+        Run {
+            sim: self.sim,
+            x0: self.x0,
+            policy: self.policy,
+            actuator: self.actuator,
+            disturbance: self.disturbance,
+            observe: Filled { buffer, fill },
+            reference: self.reference,
+            probe: self.probe,
+        }
+    }
+
+    /// The controller's reference: its buffer and `fill(k, t, r)`, which writes it at
+    /// sample `k`, time `t` (a previewed trajectory, a set point).
+    pub fn reference<F>(
+        self,
+        buffer: P::Ref,
+        fill: F,
+    ) -> Run<'a, M, P, A, D, O, Filled<P::Ref, F>, Pr, NX, NU>
+    where
+        P::Ref: Sized,
+        F: FnMut(usize, f64, &mut P::Ref),
+    {
+        Run {
+            sim: self.sim,
+            x0: self.x0,
+            policy: self.policy,
+            actuator: self.actuator,
+            disturbance: self.disturbance,
+            observe: self.observe,
+            reference: Filled { buffer, fill },
+            probe: self.probe,
+        }
+    }
+
+    /// `probe(policy)` says whether the controller solved at this sample (e.g. from its
+    /// trigger's statistics), for [`Trace::solves`]; default: every sample that returned a
+    /// command counts as a solve (a time-triggered controller).
+    pub fn probe<Pr2: FnMut(&P) -> bool>(
+        self,
+        probe: Pr2,
+    ) -> Run<'a, M, P, A, D, O, R, Pr2, NX, NU> {
+        Run {
+            sim: self.sim,
+            x0: self.x0,
+            policy: self.policy,
+            actuator: self.actuator,
+            disturbance: self.disturbance,
+            observe: self.observe,
+            reference: self.reference,
+            probe,
+        }
+    }
+}
+
+impl<M, P, A, D, FO, FR, Pr, const NX: usize, const NU: usize>
+    Run<'_, M, P, A, D, Filled<P::Obs, FO>, Filled<P::Ref, FR>, Pr, NX, NU>
+where
+    M: ContinuousDynamics<NX, NU>,
+    P: Policy<Out = SVector<f64, NU>>,
+    P::Obs: Sized,
+    P::Ref: Sized,
+    P::Error: core::fmt::Display,
+    A: Actuator<NU>,
+    D: Disturbance<NU>,
+    FO: FnMut(&SVector<f64, NX>, usize, f64, &mut P::Obs),
+    FR: FnMut(usize, f64, &mut P::Ref),
+    Pr: FnMut(&P) -> bool,
+{
+    /// Runs the loop for the simulator's samples.
+    ///
+    /// # Errors
+    /// A plant, actuator or non-finite-signal failure ([`SimError`]); a controller error at
+    /// a sample is recorded in [`Trace::failures`] and the last command held.
+    pub fn run(self) -> Result<Trace<NX, NU>, SimError> {
+        self.run_keeping_trace().map_err(|stopped| stopped.error)
+    }
+
+    /// [`Run::run`] that keeps the record of a run that had to stop: on a plant, actuator
+    /// or non-finite-signal failure it returns the error together with the trace of every
+    /// sample before it (nothing recorded is lost).
+    ///
+    /// # Errors
+    /// A [`StoppedRun`]: the error and the partial trace (states x_0..x_k for a failure at
+    /// sample k).
+    pub fn run_keeping_trace(self) -> Result<Trace<NX, NU>, Box<StoppedRun<NX, NU>>> {
+        self.sim.run_inner(
+            self.x0,
+            self.policy,
+            self.actuator,
+            self.disturbance,
+            self.observe.buffer,
+            self.reference.buffer,
+            self.observe.fill,
+            self.reference.fill,
+            self.probe,
+        )
     }
 }

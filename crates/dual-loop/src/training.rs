@@ -13,7 +13,7 @@ use crate::shard::{AtomicFile, Fingerprint, Shard, ShardError, check_complete_in
 use crate::vehicle::{
     DualLoopDesign, FeatureMap, Mission, OuterLmpc, TrackingReference, measured_velocity,
 };
-use crate::{DualLoop, Error, IncrementOnMeasured, NoDisturbance};
+use crate::{DualLoop, Error, IncrementOnMeasured};
 use control_core::Policy;
 use nalgebra::{Const, SVector};
 use nn_infer::train::{Dataset, EpochProgress, TrainReport, TrainSettings, train_observed};
@@ -207,18 +207,7 @@ where
         measured_velocity::<N, NX> as fn(&SVector<f64, NX>) -> SVector<f64, N>,
     );
     let mut policy = DualLoop::new(outer, design.inner_nmpc()?);
-    design.check_mission(mission)?;
-    let trace = match crate::vehicle::simulate_mission_keeping_trace(
-        mission,
-        design.vehicle(),
-        mission.sample_count(),
-        &mut policy,
-        &mut design.actuator(),
-        &mut NoDisturbance,
-        design.reference(),
-        |x, _k, obs| *obs = *x,
-        |_| true,
-    ) {
+    let trace = match design.simulation(mission, &mut policy)?.run_keeping_trace() {
         Ok(trace) => trace,
         Err(stopped) => match stopped.error {
             Error::Sim(crate::SimError::Plant { .. }) if has_student => stopped.trace,

@@ -6,8 +6,8 @@ use dual_loop::metrics::{
     distance_series, inter_event_times, mean_abs, total_variation, window_stats,
 };
 use dual_loop::{
-    Actuator, ClosedLoop, Disturbance, DualLoop, GaussianDisturbance, IdealActuator,
-    IncrementOnMeasured, NoDisturbance, SimError, SimSettings,
+    Actuator, ClosedLoop, Disturbance, DualLoop, GaussianDisturbance, IncrementOnMeasured,
+    SimError, SimSettings,
 };
 use nalgebra::{Vector1, Vector2};
 
@@ -69,17 +69,10 @@ fn zero_order_hold_matches_the_exact_solution() {
         }
     }
     let trace = sim(20)
-        .run(
-            Vector1::zeros(),
-            &mut One,
-            &mut IdealActuator,
-            &mut NoDisturbance,
-            Vector1::zeros(),
-            (),
-            |x, _, _, o| *o = *x,
-            |_, _, _| {},
-            |_| true,
-        )
+        .runner(Vector1::zeros(), &mut One)
+        .observe(Vector1::zeros(), |x, _, _, o| *o = *x)
+        .reference((), |_, _, _| {})
+        .run()
         .unwrap();
     assert_eq!(trace.x.len(), 21);
     assert_eq!(trace.t[3], 1.5);
@@ -94,17 +87,10 @@ fn failed_calls_hold_the_previous_command_and_are_counted() {
         fail_on: vec![0, 3, 4],
     };
     let trace = sim(6)
-        .run(
-            Vector1::zeros(),
-            &mut p,
-            &mut IdealActuator,
-            &mut NoDisturbance,
-            Vector1::zeros(),
-            10.0,
-            |x, _, _, o| *o = *x,
-            |_, _, r| *r = 10.0,
-            |_| true,
-        )
+        .runner(Vector1::zeros(), &mut p)
+        .observe(Vector1::zeros(), |x, _, _, o| *o = *x)
+        .reference(10.0, |_, _, r| *r = 10.0)
+        .run()
         .unwrap();
     let cmds: Vec<f64> = trace.commanded.iter().map(|u| u[0]).collect();
     // Call 0 fails -> zero; calls 1, 2 -> 12, 13; calls 3, 4 fail -> hold 13; call 5 -> 16.
@@ -142,17 +128,11 @@ fn actuator_limits_what_reaches_the_plant() {
         fail_on: vec![],
     };
     let trace = sim(3)
-        .run(
-            Vector1::zeros(),
-            &mut p,
-            &mut Saturate,
-            &mut NoDisturbance,
-            Vector1::zeros(),
-            10.0,
-            |x, _, _, o| *o = *x,
-            |_, _, r| *r = 10.0,
-            |_| true,
-        )
+        .runner(Vector1::zeros(), &mut p)
+        .actuator(&mut Saturate)
+        .observe(Vector1::zeros(), |x, _, _, o| *o = *x)
+        .reference(10.0, |_, _, r| *r = 10.0)
+        .run()
         .unwrap();
     assert_eq!(trace.realised[0][0], 1.0);
     assert_eq!(trace.actuators[2], vec![0.5, 0.5]);
@@ -201,17 +181,10 @@ fn a_diverging_plant_stops_the_run_with_the_sample() {
         fail_on: vec![],
     };
     let err = s
-        .run(
-            Vector1::new(1.0),
-            &mut p,
-            &mut IdealActuator,
-            &mut NoDisturbance,
-            Vector1::zeros(),
-            0.0,
-            |x, _, _, o| *o = *x,
-            |_, _, _| {},
-            |_| true,
-        )
+        .runner(Vector1::new(1.0), &mut p)
+        .observe(Vector1::zeros(), |x, _, _, o| *o = *x)
+        .reference(0.0, |_, _, _| {})
+        .run()
         .unwrap_err();
     assert!(matches!(err, SimError::Plant { .. }), "{err}");
     assert!(err.to_string().contains("sample"), "{err}");
@@ -221,17 +194,10 @@ fn a_diverging_plant_stops_the_run_with_the_sample() {
         fail_on: vec![],
     };
     let stopped = s
-        .run_keeping_trace(
-            Vector1::new(1.0),
-            &mut p,
-            &mut IdealActuator,
-            &mut NoDisturbance,
-            Vector1::zeros(),
-            0.0,
-            |x, _, _, o| *o = *x,
-            |_, _, _| {},
-            |_| true,
-        )
+        .runner(Vector1::new(1.0), &mut p)
+        .observe(Vector1::zeros(), |x, _, _, o| *o = *x)
+        .reference(0.0, |_, _, _| {})
+        .run_keeping_trace()
         .unwrap_err();
     let SimError::Plant { sample, .. } = stopped.error else {
         panic!("{}", stopped.error)
@@ -502,20 +468,18 @@ fn a_disturbance_redrawn_every_substep_is_integrated_substep_by_substep() {
         ClosedLoop::new(Integrator, settings)
             .unwrap()
             .with_disturbance_per_substep(per_substep)
-            .run(
+            .runner(
                 Vector1::zeros(),
                 &mut Flaky {
                     calls: 0,
                     fail_on: vec![],
                 },
-                &mut IdealActuator,
-                &mut Clock,
-                Vector1::zeros(),
-                -1.0, // Flaky commands r + calls: 0 on the first sample, 1 on the second
-                |x, _k, _t, o| *o = *x,
-                |_k, _t, _r| {},
-                |_| true,
             )
+            .disturbance(Clock)
+            .observe(Vector1::zeros(), |x, _k, _t, o| *o = *x)
+            // Flaky commands r + calls: 0 on the first sample, 1 on the second
+            .reference(-1.0, |_k, _t, _r| {})
+            .run()
             .unwrap()
     };
     // Held per sample: sample 0 draws d = 0, sample 1 draws d = 0.5.
@@ -566,17 +530,10 @@ fn a_plant_that_turns_non_finite_stops_the_run_in_both_disturbance_modes() {
             fail_on: vec![],
         };
         let stopped = s
-            .run_keeping_trace(
-                Vector1::zeros(),
-                &mut p,
-                &mut IdealActuator,
-                &mut NoDisturbance,
-                Vector1::zeros(),
-                0.0,
-                |x, _, _, o| *o = *x,
-                |_, _, _| {},
-                |_| true,
-            )
+            .runner(Vector1::zeros(), &mut p)
+            .observe(Vector1::zeros(), |x, _, _, o| *o = *x)
+            .reference(0.0, |_, _, _| {})
+            .run_keeping_trace()
             .unwrap_err();
         assert!(
             matches!(stopped.error, SimError::Plant { .. }),

@@ -128,10 +128,15 @@ fn the_estimator_is_consistent_and_finds_the_current_within_a_centimetre_per_sec
         let mut noise = dual_loop::GaussianDisturbance::new(sigma, 900 + seed).unwrap();
         let mut kept = Vec::with_capacity(200);
         let trace = d
-            .simulate(&m, 200, &mut s, &mut noise, |p| {
+            .simulation(&m, &mut s)
+            .unwrap()
+            .samples(200)
+            .disturbance(&mut noise)
+            .probe(|p| {
                 kept.push((*p.inner.estimate(), *p.inner.covariance()));
                 true
             })
+            .run()
             .unwrap();
         assert_eq!(kept.len(), 200);
         for (k, (z, p)) in kept.iter().enumerate() {

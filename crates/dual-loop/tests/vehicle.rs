@@ -602,24 +602,20 @@ fn a_mission_can_ask_for_its_disturbance_per_substep() {
     let d = paper();
     let mut count = Counting(0);
     let m = Fine(eq40(4));
-    d.simulate(
-        &m,
-        4,
-        &mut d.nmpc_loop(Outer::Lmpc).unwrap(),
-        &mut count,
-        |_| true,
-    )
-    .unwrap();
+    d.simulation(&m, &mut d.nmpc_loop(Outer::Lmpc).unwrap())
+        .unwrap()
+        .samples(4)
+        .disturbance(&mut count)
+        .run()
+        .unwrap();
     assert_eq!(count.0, 4 * 10, "ten sub-steps per sample");
     let mut count = Counting(0);
-    d.simulate(
-        &eq40(4),
-        4,
-        &mut d.nmpc_loop(Outer::Lmpc).unwrap(),
-        &mut count,
-        |_| true,
-    )
-    .unwrap();
+    d.simulation(&eq40(4), &mut d.nmpc_loop(Outer::Lmpc).unwrap())
+        .unwrap()
+        .samples(4)
+        .disturbance(&mut count)
+        .run()
+        .unwrap();
     assert_eq!(count.0, 4);
 }
 

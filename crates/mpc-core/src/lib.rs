@@ -83,7 +83,7 @@ pub use nmpc::{Nmpc, NmpcConstraints, NmpcSettings, SqpMode};
 pub use qp::{ClarabelOcpSolver, ClarabelSettings, OcpSolver, QpBackend, QpSettings};
 #[doc(inline)]
 pub use riccati::{RiccatiOcpSolver, RiccatiSettings};
-pub use terminal::{TerminalLevel, TerminalSet, TerminalSettings};
+pub use terminal::{TerminalLevel, TerminalSet, TerminalSettings, TerminalSynthesis};
 
 /// The README's examples, compiled and run as doctests (so the crate page on crates.io
 /// never shows a snippet that does not build).

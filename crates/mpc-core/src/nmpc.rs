@@ -177,7 +177,8 @@ pub struct NmpcConstraints<const NX: usize, const NU: usize> {
 /// impl ContinuousJacobian<2, 1> for DoubleIntegrator {}
 /// let model = Rk4::new(DoubleIntegrator, 0.1, 1)?;
 /// let input = Polytope::symmetric_box(&Vector1::new(2.0))?;
-/// let ts = TerminalSet::at_rest(&model, &Matrix2::identity(), &Matrix1::new(0.1), &input, &TerminalSettings::default())?;
+/// let ts = TerminalSet::builder(&model, &Matrix2::identity(), &Matrix1::new(0.1), &input)
+///     .synthesize()?;
 /// let mut nmpc = Nmpc::new(
 ///     model,
 ///     NmpcSettings { horizon: 20, ..Default::default() }.with_terminal_set(&ts),

@@ -6,7 +6,7 @@ use control_core::rng::SplitMix64;
 use control_core::{Linearize, Polytope};
 use nalgebra::{SMatrix, SVector};
 
-/// Settings of [`TerminalSet::synthesize`].
+/// Settings of a terminal-set synthesis ([`TerminalSynthesis::settings`]).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TerminalSettings {
     /// eps > 1 in A_K^T P A_K - P + eps Q* = 0 (eq. 32). Default 1.1 (the project's reading;
@@ -133,18 +133,15 @@ pub struct TerminalSet<const NX: usize, const NU: usize> {
 }
 
 impl<const NX: usize, const NU: usize> TerminalSet<NX, NU> {
-    /// Builds the terminal ingredients for `model` about the equilibrium (x_eq, u_eq):
-    /// linearise (the model's `linearize`: analytic where it provides it), LQR gain K,
-    /// eq. 32's P, the polytope level alpha (closed form per face), and the level verified
-    /// on the nonlinear model by sampling and bisection.
+    /// Starts the synthesis of the terminal ingredients for `model` with the state and input
+    /// weights `q`, `r` and the input polytope `input` (see [`TerminalSynthesis`]): about
+    /// the origin (x_eq = 0, u_eq = 0), no state box and the default
+    /// [`TerminalSettings`] unless named otherwise; [`TerminalSynthesis::synthesize`]
+    /// builds them.
     ///
-    /// `input` constrains the total input u_eq + K e; `state_box` (optional) constrains
-    /// the deviation e itself (the paper's undefined X).
-    ///
-    /// # Errors
-    /// Weight errors, eps <= 1, [`Error::Unstabilisable`], a non-finite equilibrium, an
-    /// equilibrium that is not one (||F(x_eq, u_eq) - x_eq|| too large), a polytope that
-    /// does not contain u_eq in its interior ([`Error::NoTerminalLevel`]).
+    /// `input` constrains the total input u_eq + K e; a state box
+    /// ([`TerminalSynthesis::state_box`]) constrains the deviation e itself (the paper's
+    /// undefined X).
     ///
     /// # Example
     /// A pendulum-like plant x_dot = [x2, sin(x1) - 0.1 x2 + u] about the upright
@@ -163,11 +160,12 @@ impl<const NX: usize, const NU: usize> TerminalSet<NX, NU> {
     /// let model = Rk4::new(Upright, 0.1, 1)?;
     /// let input = Polytope::symmetric_box(&Vector1::new(3.0))?;
     /// let state_box = StateBox { lower: Vector2::new(-10.0, -1.0), upper: Vector2::new(10.0, 1.0) };
-    /// let ts = TerminalSet::synthesize(
-    ///     &model, &Vector2::zeros(), &Vector1::zeros(),
-    ///     &Matrix2::identity(), &Matrix1::new(0.1),
-    ///     &input, Some(&state_box), &TerminalSettings::default(),
-    /// )?;
+    /// // the model, the weights Q and R, the input polytope; then the named settings
+    /// let ts = TerminalSet::builder(&model, &Matrix2::identity(), &Matrix1::new(0.1), &input)
+    ///     .equilibrium(&Vector2::zeros(), &Vector1::zeros())  // upright, no input (the default)
+    ///     .state_box(&state_box)                              // |x2| <= 1 on the deviation
+    ///     .settings(&TerminalSettings::default())             // eps, sampling, bisection
+    ///     .synthesize()?;
     /// assert!(ts.closed_loop_radius < 1.0);                 // unstable plant, stabilised by K
     /// assert!(ts.alpha_verified > 0.0);                     // nonlinear decrease verified
     /// // Every point of the verified set keeps K e inside |u| <= 3.
@@ -175,8 +173,50 @@ impl<const NX: usize, const NU: usize> TerminalSet<NX, NU> {
     /// assert!((ts.k * e)[0].abs() <= 3.0 + 1e-9);
     /// # Ok::<(), Box<dyn std::error::Error>>(())
     /// ```
+    pub fn builder<'a, M: Linearize<NX, NU>>(
+        model: &'a M,
+        q: &'a SMatrix<f64, NX, NX>,
+        r: &'a SMatrix<f64, NU, NU>,
+        input: &'a Polytope<NU>,
+    ) -> TerminalSynthesis<'a, M, NX, NU> {
+        TerminalSynthesis {
+            model,
+            q,
+            r,
+            input,
+            x_eq: SVector::zeros(),
+            u_eq: SVector::zeros(),
+            state_box: None,
+            settings: TerminalSettings::default(),
+        }
+    }
+
+    /// Builds the terminal ingredients about (x_eq, u_eq) (eight positional arguments;
+    /// [`TerminalSet::builder`] names them).
+    ///
+    /// # Errors
+    /// As [`TerminalSynthesis::synthesize`].
+    #[deprecated(
+        since = "0.1.0",
+        note = "use `TerminalSet::builder(&model, &q, &r, &input)` with `.equilibrium`, `.state_box`, `.settings` and `.synthesize()`"
+    )]
     #[allow(clippy::too_many_arguments)]
     pub fn synthesize<M: Linearize<NX, NU>>(
+        model: &M,
+        x_eq: &SVector<f64, NX>,
+        u_eq: &SVector<f64, NU>,
+        q: &SMatrix<f64, NX, NX>,
+        r: &SMatrix<f64, NU, NU>,
+        input: &Polytope<NU>,
+        state_box: Option<&StateBox<NX>>,
+        settings: &TerminalSettings,
+    ) -> Result<Self, Error> {
+        Self::synthesize_with(model, x_eq, u_eq, q, r, input, state_box, settings)
+    }
+
+    // The one implementation behind the builder and the deprecated positional forms.
+    #[allow(clippy::too_many_arguments)]
+    fn synthesize_with<M: Linearize<NX, NU>>(
         model: &M,
         x_eq: &SVector<f64, NX>,
         u_eq: &SVector<f64, NU>,
@@ -342,34 +382,16 @@ impl<const NX: usize, const NU: usize> TerminalSet<NX, NU> {
         })
     }
 
-    /// [`TerminalSet::synthesize`] about the origin (x_eq = 0, u_eq = 0) with the input
-    /// polytope only: the usual case of an error model (the inner loop's velocity error
-    /// e = nu - nu_d with input dtau = tau - tau_ff is at rest at the origin).
+    /// The terminal ingredients about the origin (x_eq = 0, u_eq = 0) with the input
+    /// polytope only (five positional arguments; `TerminalSet::builder(model, q, r,
+    /// input).settings(settings).synthesize()` is the same).
     ///
     /// # Errors
-    /// As [`TerminalSet::synthesize`].
-    ///
-    /// # Example
-    /// ```
-    /// use control_core::{ContinuousDynamics, ContinuousJacobian, Error, Polytope, Rk4};
-    /// use mpc_core::{TerminalSet, TerminalSettings};
-    /// use nalgebra::{Matrix1, Vector1};
-    /// // A damped velocity error, e_dot = -0.5 e + u, sampled at 0.5 s.
-    /// struct Damped;
-    /// impl ContinuousDynamics<1, 1> for Damped {
-    ///     fn derivative(&self, e: &Vector1<f64>, u: &Vector1<f64>, _t: f64) -> Result<Vector1<f64>, Error> {
-    ///         Ok(Vector1::new(-0.5 * e[0] + u[0]))
-    ///     }
-    /// }
-    /// impl ContinuousJacobian<1, 1> for Damped {} // finite differences (exact here: linear)
-    /// let model = Rk4::new(Damped, 0.5, 1).unwrap();
-    /// let input = Polytope::symmetric_box(&Vector1::new(2.0)).unwrap();
-    /// let ts = TerminalSet::at_rest(&model, &Matrix1::new(10.0), &Matrix1::new(1.0), &input,
-    ///     &TerminalSettings::default()).unwrap();
-    /// assert!(ts.closed_loop_radius < 1.0);          // A + B K is Schur stable
-    /// assert!(ts.alpha_verified > 0.0 && ts.alpha_verified <= ts.alpha_polytope);
-    /// assert_eq!(ts.q, Matrix1::new(10.0));          // the weights travel with P
-    /// ```
+    /// As [`TerminalSynthesis::synthesize`].
+    #[deprecated(
+        since = "0.1.0",
+        note = "use `TerminalSet::builder(&model, &q, &r, &input).settings(&settings).synthesize()`"
+    )]
     pub fn at_rest<M: Linearize<NX, NU>>(
         model: &M,
         q: &SMatrix<f64, NX, NX>,
@@ -377,16 +399,9 @@ impl<const NX: usize, const NU: usize> TerminalSet<NX, NU> {
         input: &Polytope<NU>,
         settings: &TerminalSettings,
     ) -> Result<Self, Error> {
-        Self::synthesize(
-            model,
-            &SVector::zeros(),
-            &SVector::zeros(),
-            q,
-            r,
-            input,
-            None,
-            settings,
-        )
+        Self::builder(model, q, r, input)
+            .settings(settings)
+            .synthesize()
     }
 
     /// The terminal constraint { e^T P e <= alpha } at the chosen level: the
@@ -406,8 +421,9 @@ impl<const NX: usize, const NU: usize> TerminalSet<NX, NU> {
     /// # impl ContinuousJacobian<2, 1> for DoubleIntegrator {}
     /// # let model = Rk4::new(DoubleIntegrator, 0.1, 1)?;
     /// # let input = Polytope::symmetric_box(&Vector1::new(1.0))?;
-    /// let ts = TerminalSet::at_rest(&model, &Matrix2::identity(), &Matrix1::new(0.1), &input,
-    ///     &TerminalSettings::default())?;
+    /// let ts = TerminalSet::builder(&model, &Matrix2::identity(), &Matrix1::new(0.1), &input)
+    ///     .settings(&TerminalSettings::default())
+    ///     .synthesize()?;
     /// let verified = ts.constraint(TerminalLevel::Verified);
     /// let polytope = ts.constraint(TerminalLevel::Polytope);
     /// assert_eq!(verified.p, ts.p);
@@ -441,8 +457,9 @@ impl<const NX: usize, const NU: usize> TerminalSet<NX, NU> {
     /// impl ContinuousJacobian<2, 1> for DoubleIntegrator {}
     /// let model = Rk4::new(DoubleIntegrator, 0.1, 1)?;
     /// let input = Polytope::symmetric_box(&Vector1::new(1.0))?;
-    /// let ts = TerminalSet::at_rest(&model, &Matrix2::identity(), &nalgebra::Matrix1::new(0.1),
-    ///     &input, &TerminalSettings::default())?;
+    /// let ts = TerminalSet::builder(&model, &Matrix2::identity(), &nalgebra::Matrix1::new(0.1), &input)
+    ///     .settings(&TerminalSettings::default())
+    ///     .synthesize()?;
     /// let g = Vector2::new(1.0, 0.0);
     /// let e = ts.extreme_point(&g, ts.alpha_verified).unwrap();
     /// // On the ellipsoid's boundary, and no point of it goes further along g: the
@@ -458,5 +475,90 @@ impl<const NX: usize, const NU: usize> TerminalSet<NX, NU> {
         let pg = p_inv * g;
         let gpg = g.dot(&pg);
         (gpg > 0.0).then(|| pg * (alpha / gpg).sqrt())
+    }
+}
+
+/// A terminal-set synthesis being described, from [`TerminalSet::builder`]: the model,
+/// the weights and the input polytope given, the rest named with defaults.
+///
+/// # Example
+/// A damped velocity error e_dot = -0.5 e + u sampled at 0.5 s, about the origin (the usual
+/// case of an error model: the inner loop's velocity error e = nu - nu_d with input
+/// dtau = tau - tau_ff is at rest there), |u| <= 2:
+/// ```
+/// use control_core::{ContinuousDynamics, ContinuousJacobian, Error, Polytope, Rk4};
+/// use mpc_core::{TerminalSet, TerminalSettings};
+/// use nalgebra::{Matrix1, Vector1};
+/// struct Damped;
+/// impl ContinuousDynamics<1, 1> for Damped {
+///     fn derivative(&self, e: &Vector1<f64>, u: &Vector1<f64>, _t: f64) -> Result<Vector1<f64>, Error> {
+///         Ok(Vector1::new(-0.5 * e[0] + u[0]))
+///     }
+/// }
+/// impl ContinuousJacobian<1, 1> for Damped {} // finite differences (exact here: linear)
+/// let model = Rk4::new(Damped, 0.5, 1)?;
+/// let input = Polytope::symmetric_box(&Vector1::new(2.0))?;
+/// let ts = TerminalSet::builder(&model, &Matrix1::new(10.0), &Matrix1::new(1.0), &input)
+///     .settings(&TerminalSettings { eps: 1.5, ..Default::default() })
+///     .synthesize()?;
+/// assert!(ts.closed_loop_radius < 1.0);          // A + B K is Schur stable
+/// assert!(ts.alpha_verified > 0.0 && ts.alpha_verified <= ts.alpha_polytope);
+/// assert_eq!(ts.q, Matrix1::new(10.0));          // the weights travel with P
+/// assert_eq!(ts.eps, 1.5);                       // the named setting was used
+/// # Ok::<(), Box<dyn std::error::Error>>(())
+/// ```
+#[derive(Debug, Clone)]
+#[must_use = "a synthesis does nothing until `.synthesize()`"]
+pub struct TerminalSynthesis<'a, M, const NX: usize, const NU: usize> {
+    model: &'a M,
+    q: &'a SMatrix<f64, NX, NX>,
+    r: &'a SMatrix<f64, NU, NU>,
+    input: &'a Polytope<NU>,
+    x_eq: SVector<f64, NX>,
+    u_eq: SVector<f64, NU>,
+    state_box: Option<&'a StateBox<NX>>,
+    settings: TerminalSettings,
+}
+
+impl<'a, M: Linearize<NX, NU>, const NX: usize, const NU: usize> TerminalSynthesis<'a, M, NX, NU> {
+    /// The equilibrium (x_eq, u_eq) of the discrete model to synthesise about (default:
+    /// the origin, x_eq = 0, u_eq = 0). `input` constrains the total input u_eq + K e.
+    pub fn equilibrium(mut self, x_eq: &SVector<f64, NX>, u_eq: &SVector<f64, NU>) -> Self {
+        self.x_eq = *x_eq;
+        self.u_eq = *u_eq;
+        self
+    }
+
+    /// A box on the deviation e = x - x_eq (the paper's undefined X; default: none).
+    pub fn state_box(mut self, state_box: &'a StateBox<NX>) -> Self {
+        self.state_box = Some(state_box);
+        self
+    }
+
+    /// The synthesis settings (default [`TerminalSettings::default`]).
+    pub fn settings(mut self, settings: &TerminalSettings) -> Self {
+        self.settings = *settings;
+        self
+    }
+
+    /// Builds the terminal ingredients: linearise (the model's `linearize`: analytic where
+    /// it provides it), LQR gain K, eq. 32's P, the polytope level alpha (closed form per
+    /// face), and the level verified on the nonlinear model by sampling and bisection.
+    ///
+    /// # Errors
+    /// Weight errors, eps <= 1, [`Error::Unstabilisable`], a non-finite equilibrium, an
+    /// equilibrium that is not one (||F(x_eq, u_eq) - x_eq|| too large), a polytope that
+    /// does not contain u_eq in its interior ([`Error::NoTerminalLevel`]).
+    pub fn synthesize(self) -> Result<TerminalSet<NX, NU>, Error> {
+        TerminalSet::synthesize_with(
+            self.model,
+            &self.x_eq,
+            &self.u_eq,
+            self.q,
+            self.r,
+            self.input,
+            self.state_box,
+            &self.settings,
+        )
     }
 }

@@ -39,17 +39,10 @@ fn linear_model_terminal_set_is_exact() {
     let q = SMatrix::<f64, 2, 2>::identity();
     let r = SMatrix::<f64, 1, 1>::new(0.1);
     let input = Polytope::symmetric_box(&Vector1::new(2.0)).unwrap();
-    let ts = TerminalSet::synthesize(
-        &sys,
-        &Vector2::zeros(),
-        &Vector1::zeros(),
-        &q,
-        &r,
-        &input,
-        None,
-        &TerminalSettings::default(),
-    )
-    .unwrap();
+    let ts = TerminalSet::builder(&sys, &q, &r, &input)
+        .equilibrium(&Vector2::zeros(), &Vector1::zeros())
+        .synthesize()
+        .unwrap();
     // K is the LQR gain; P solves eq. 32.
     let lqr = dlqr(&sys.a, &sys.b, &q, &r).unwrap();
     assert!((ts.k - lqr.k).amax() < 1e-9);
@@ -78,17 +71,11 @@ fn boundary_point_touches_exactly_one_face() {
         lower: Vector2::new(-5.0, -0.2),
         upper: Vector2::new(5.0, 0.3),
     };
-    let ts = TerminalSet::synthesize(
-        &sys,
-        &Vector2::zeros(),
-        &Vector1::zeros(),
-        &q,
-        &r,
-        &input,
-        Some(&sbox),
-        &TerminalSettings::default(),
-    )
-    .unwrap();
+    let ts = TerminalSet::builder(&sys, &q, &r, &input)
+        .equilibrium(&Vector2::zeros(), &Vector1::zeros())
+        .state_box(&sbox)
+        .synthesize()
+        .unwrap();
     // Faces in order: input upper, input lower, then (x1 up, x1 low, x2 up, x2 low).
     let mut faces: Vec<(SVector<f64, 2>, f64)> = input
         .faces()
@@ -134,17 +121,10 @@ fn paper_inner_loop_terminal_ingredients() {
         directions: 40,
         ..Default::default()
     };
-    let ts = TerminalSet::synthesize(
-        &model,
-        &Vector5::zeros(),
-        &Vector5::zeros(),
-        &q,
-        &r,
-        &polytope,
-        None,
-        &settings,
-    )
-    .unwrap();
+    let ts = TerminalSet::builder(&model, &q, &r, &polytope)
+        .settings(&settings)
+        .synthesize()
+        .unwrap();
     // Diagonal plant: K is diagonal and weak (R = 0.01 on newtons against Q = 300 on m/s).
     assert!((ts.k - SMatrix::from_diagonal(&ts.k.diagonal())).amax() < 1e-9 * ts.k.amax());
     assert!(ts.k.diagonal().iter().all(|k| *k < 0.0 && *k > -1e4));
@@ -179,17 +159,11 @@ fn bad_synthesis_inputs_are_errors() {
             eps,
             ..Default::default()
         };
-        let e = TerminalSet::synthesize(
-            &sys,
-            &Vector2::zeros(),
-            &Vector1::zeros(),
-            &q,
-            &r,
-            &input,
-            None,
-            &s,
-        )
-        .unwrap_err();
+        let e = TerminalSet::builder(&sys, &q, &r, &input)
+            .equilibrium(&Vector2::zeros(), &Vector1::zeros())
+            .settings(&s)
+            .synthesize()
+            .unwrap_err();
         assert!(
             matches!(
                 e,
@@ -202,60 +176,32 @@ fn bad_synthesis_inputs_are_errors() {
         );
     }
     // Not an equilibrium.
-    let e = TerminalSet::synthesize(
-        &sys,
-        &Vector2::new(0.0, 1.0),
-        &Vector1::zeros(),
-        &q,
-        &r,
-        &input,
-        None,
-        &TerminalSettings::default(),
-    )
-    .unwrap_err();
+    let e = TerminalSet::builder(&sys, &q, &r, &input)
+        .equilibrium(&Vector2::new(0.0, 1.0), &Vector1::zeros())
+        .synthesize()
+        .unwrap_err();
     assert!(matches!(e, Error::InvalidSetting { .. }), "{e}");
     // Equilibrium input outside the polytope.
     let tight = Polytope::from_box(&Vector1::new(1.0), &Vector1::new(2.0)).unwrap();
-    let e = TerminalSet::synthesize(
-        &sys,
-        &Vector2::zeros(),
-        &Vector1::zeros(),
-        &q,
-        &r,
-        &tight,
-        None,
-        &TerminalSettings::default(),
-    )
-    .unwrap_err();
+    let e = TerminalSet::builder(&sys, &q, &r, &tight)
+        .equilibrium(&Vector2::zeros(), &Vector1::zeros())
+        .synthesize()
+        .unwrap_err();
     assert!(matches!(e, Error::NoTerminalLevel { .. }), "{e}");
     // Unstabilisable.
     let bad = Lti {
         a: SMatrix::<f64, 2, 2>::new(1.1, 0.0, 0.0, 0.5),
         b: SMatrix::<f64, 2, 1>::new(0.0, 1.0),
     };
-    let e = TerminalSet::synthesize(
-        &bad,
-        &Vector2::zeros(),
-        &Vector1::zeros(),
-        &q,
-        &r,
-        &input,
-        None,
-        &TerminalSettings::default(),
-    )
-    .unwrap_err();
+    let e = TerminalSet::builder(&bad, &q, &r, &input)
+        .equilibrium(&Vector2::zeros(), &Vector1::zeros())
+        .synthesize()
+        .unwrap_err();
     assert!(matches!(e, Error::Unstabilisable { .. }), "{e}");
     // Indefinite Q.
-    let e = TerminalSet::synthesize(
-        &sys,
-        &Vector2::zeros(),
-        &Vector1::zeros(),
-        &(-q),
-        &r,
-        &input,
-        None,
-        &TerminalSettings::default(),
-    )
-    .unwrap_err();
+    let e = TerminalSet::builder(&sys, &(-q), &r, &input)
+        .equilibrium(&Vector2::zeros(), &Vector1::zeros())
+        .synthesize()
+        .unwrap_err();
     assert!(matches!(e, Error::NotPositiveDefinite { .. }), "{e}");
 }

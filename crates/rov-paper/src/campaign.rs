@@ -14,7 +14,7 @@ use control_core::rng::SplitMix64;
 use dual_loop::ThrusterActuator;
 use dual_loop::faults::InjectFailures;
 use dual_loop::shard::{AtomicFile, Fingerprint, Shard, check_complete_in};
-use dual_loop::vehicle::{EstimatorSettings, SolvedLast, simulate_mission_keeping_trace};
+use dual_loop::vehicle::{EstimatorSettings, MissionSimulation, SolvedLast};
 use dual_loop::{
     DualLoopDesign, DualLoopSettings, GaussianDisturbance, Helix, MissionResult, Outer, PathMission,
 };
@@ -1489,17 +1489,12 @@ where
         > + SolvedLast,
     P::Error: std::fmt::Display,
 {
-    let result = simulate_mission_keeping_trace(
-        mission,
-        design.vehicle(),
-        settings.samples,
-        policy,
-        &mut actuator,
-        &mut noise,
-        design.reference(),
-        |x, _k, obs| *obs = *x,
-        |p| p.solved_last(),
-    );
+    let result = MissionSimulation::new(mission, design.vehicle(), policy, design.reference())
+        .samples(settings.samples)
+        .actuator(&mut actuator)
+        .disturbance(&mut noise)
+        .probe(|p| p.solved_last())
+        .run_keeping_trace();
     match result {
         Ok(trace) => {
             let failures = failure_kinds(&trace.failures);

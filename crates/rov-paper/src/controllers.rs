@@ -127,16 +127,17 @@ fn pose_weight() -> SMatrix<f64, 10, 10> {
 /// Synthesis errors.
 pub fn single_loop_terminal_set(vehicle: &Rov5Dof) -> Result<TerminalSet<10, 5>, PaperError> {
     let model = Rk4::new(Plant::new(vehicle.clone(), OceanCurrent::None)?, 0.5, 1)?;
-    Ok(TerminalSet::at_rest(
+    Ok(TerminalSet::builder(
         &model,
         &pose_weight(),
         &(SMatrix::<f64, 5, 5>::identity() * 0.01),
         &thruster_polytope(),
-        &TerminalSettings {
-            directions: 100,
-            ..Default::default()
-        },
-    )?)
+    )
+    .settings(&TerminalSettings {
+        directions: 100,
+        ..Default::default()
+    })
+    .synthesize()?)
 }
 
 impl SingleLoopNmpc {

@@ -7,7 +7,7 @@ use crate::controllers::{
 use crate::{DisturbanceKind, PaperError, Scenario};
 use control_core::Policy;
 use dual_loop::metrics::{ErrorStats, total_variation, window_stats};
-use dual_loop::vehicle::simulate_mission;
+use dual_loop::vehicle::MissionSimulation;
 use dual_loop::{
     Actuator, Disturbance, DualLoopSettings, EnmpcDualLoop, GaussianDisturbance, NmpcDualLoop,
     NoDisturbance, Outer, SolvedLast, ThrusterActuator, Trace,
@@ -375,17 +375,15 @@ where
     A: Actuator<5>,
     D: Disturbance<5>,
 {
-    Ok(simulate_mission(
-        scenario,
-        &scenario.vehicle(),
-        samples,
-        policy,
-        actuator,
-        disturbance,
-        tracking_reference(),
-        measure,
-        probe,
-    )?)
+    Ok(
+        MissionSimulation::new(scenario, &scenario.vehicle(), policy, tracking_reference())
+            .samples(samples)
+            .actuator(actuator)
+            .disturbance(disturbance)
+            .measure(measure)
+            .probe(probe)
+            .run()?,
+    )
 }
 
 /// The position-error statistics of a trace against `scenario`.

@@ -8,8 +8,8 @@ use crate::vehicle::layers::{
 use crate::vehicle::mission::Mission;
 use crate::vehicle::settings::DualLoopSettings;
 use crate::{
-    Actuator, ClosedLoop, Disturbance, DualLoop, Error, IncrementOnMeasured, NoDisturbance,
-    SimSettings, StoppedRun, Trace,
+    Actuator, ClosedLoop, Disturbance, DualLoop, Error, IdealActuator, IncrementOnMeasured,
+    NoDisturbance, SimSettings, StoppedRun, Trace,
 };
 use control_core::{Policy, Polytope};
 use event_trigger::{EventTriggered, VelocityDeviation};
@@ -194,16 +194,17 @@ where
         check_inner_step(&vehicle, model.dt(), model.substeps())?;
         let polytope = layout.feasible_tau_polytope()?;
         check_holds_at_rest(&vehicle, &polytope)?;
-        let terminal = TerminalSet::at_rest(
+        let terminal = TerminalSet::builder(
             &model,
             &SMatrix::from_diagonal(&settings.velocity_weight),
             &SMatrix::from_diagonal(&settings.force_weight),
             &polytope,
-            &TerminalSettings {
-                directions: settings.terminal_directions,
-                ..Default::default()
-            },
-        )?;
+        )
+        .settings(&TerminalSettings {
+            directions: settings.terminal_directions,
+            ..Default::default()
+        })
+        .synthesize()?;
         let design = Self {
             vehicle,
             layout,
@@ -508,20 +509,13 @@ where
         })?;
         // The probe runs on every sample that did not fail, in order.
         let mut outcomes = Vec::with_capacity(mission.sample_count());
-        let trace = simulate_mission_keeping_trace(
-            mission,
-            &self.vehicle,
-            mission.sample_count(),
-            policy,
-            &mut self.actuator(),
-            &mut NoDisturbance,
-            self.reference(),
-            |x, _k, obs| *obs = *x,
-            |p| {
+        let trace = MissionSimulation::new(mission, &self.vehicle, policy, self.reference())
+            .actuator(self.actuator())
+            .probe(|p: &P| {
                 outcomes.push(p.inner_outcome());
                 p.solved_last()
-            },
-        )?;
+            })
+            .run_keeping_trace()?;
         let mut result = MissionResult::evaluate(mission, trace);
         let mut reported = outcomes.into_iter();
         result.inner_outcomes = result
@@ -553,13 +547,83 @@ where
         Ok(result)
     }
 
+    /// Starts describing a run of `policy` on `mission` with this design's model (for the
+    /// feed-forward), actuator and reference: for the mission's samples, no input
+    /// disturbance, the state measured exactly and the probe "every sample solves", each
+    /// replaceable by name on the returned [`MissionSimulation`] before its `run()`.
+    ///
+    /// # Errors
+    /// [`Error::SampleTimeMismatch`] for a mission at another sample time.
+    ///
+    /// # Example
+    /// The design's loop for 10 samples in the paper's Gaussian force noise, counting the
+    /// samples on which the event-triggered inner loop solved:
+    /// ```
+    /// use dual_loop::{DualLoopDesign, DualLoopSettings, GaussianDisturbance, Helix, Outer, PathMission};
+    /// use dual_loop::vehicle::SolvedLast;
+    /// use rov_alloc::ThrusterLayout;
+    /// use rov_model::Rov5Dof;
+    /// use nalgebra::Vector5;
+    /// let design = DualLoopDesign::new(Rov5Dof::paper(), ThrusterLayout::paper(), DualLoopSettings::paper())?;
+    /// let mission = PathMission::builder("eq40", Rov5Dof::paper(), Helix::eq40())
+    ///     .start(Vector5::new(0.0, 6.0, 0.0, 0.0, 0.0))
+    ///     .sample_time(0.5)
+    ///     .samples(40)
+    ///     .build()?;
+    /// let mut policy = design.enmpc_loop(Outer::Lmpc)?;
+    /// let trace = design
+    ///     .simulation(&mission, &mut policy)?
+    ///     .samples(10)
+    ///     .disturbance(GaussianDisturbance::new(Vector5::new(40.0, 40.0, 40.0, 0.0, 0.0), 41)?)
+    ///     .probe(|p| p.solved_last())
+    ///     .run()?;
+    /// assert_eq!(trace.t.len(), 10);
+    /// assert!(trace.solves() >= 1 && trace.solves() <= 10);
+    /// # Ok::<(), Box<dyn std::error::Error>>(())
+    /// ```
+    #[allow(clippy::type_complexity)]
+    pub fn simulation<'a, Mi, P>(
+        &'a self,
+        mission: &'a Mi,
+        policy: &'a mut P,
+    ) -> Result<
+        MissionSimulation<
+            'a,
+            Mi,
+            V,
+            P,
+            ThrusterActuator<PseudoInverse<N, M>, N, M>,
+            NoDisturbance,
+            MeasureFn<NX>,
+            fn(&P) -> bool,
+            N,
+            NX,
+        >,
+        Error,
+    >
+    where
+        Mi: Mission<N>,
+        P: Policy<Obs = SVector<f64, NX>, Ref = TrackingReference<N, NX>, Out = SVector<f64, N>>,
+    {
+        self.check_mission(mission)?;
+        Ok(
+            MissionSimulation::new(mission, &self.vehicle, policy, self.reference())
+                .actuator(self.actuator()),
+        )
+    }
+
     /// Runs `policy` on `mission` for `samples` samples with this design's actuator and
     /// reference, the given input disturbance and the state measured exactly; `probe`
-    /// says whether the policy solved at a sample. See [`simulate_mission`].
+    /// says whether the policy solved at a sample (five positional arguments;
+    /// [`DualLoopDesign::simulation`] names them).
     ///
     /// # Errors
     /// [`Error::SampleTimeMismatch`] for a mission at another sample time; a run that had
     /// to stop.
+    #[deprecated(
+        since = "0.1.0",
+        note = "use `design.simulation(&mission, &mut policy)?` with its named settings and `.run()`"
+    )]
     pub fn simulate<Mi, P, D>(
         &self,
         mission: &Mi,
@@ -574,63 +638,26 @@ where
         P::Error: core::fmt::Display,
         D: Disturbance<N>,
     {
-        self.check_mission(mission)?;
-        simulate_mission(
-            mission,
-            &self.vehicle,
-            samples,
-            policy,
-            &mut self.actuator(),
-            disturbance,
-            self.reference(),
-            |x, _k, obs| *obs = *x,
-            probe,
-        )
+        self.simulation(mission, policy)?
+            .samples(samples)
+            .disturbance(disturbance)
+            .probe(probe)
+            .run()
     }
 }
 
 /// Runs `policy` on `mission` for `samples` samples: the plant with the mission's vehicle
 /// and current, RK4 with 10 sub-steps per sample, `actuator` in front of it, the given
 /// input disturbance, the state measured through `measure(x, k, obs)` and `reference`
-/// filled each sample from the mission with `model`'s feed-forward.
+/// filled each sample from the mission with `model`'s feed-forward (nine positional
+/// arguments; [`MissionSimulation`] names them).
 ///
 /// # Errors
 /// A run that had to stop (the plant left its domain, an actuator failed).
-///
-/// # Example
-/// The design's loop with the QP allocator in front of the plant, the paper's Gaussian
-/// noise on the forces and 1 cm/s of velocity noise on the measurement:
-/// ```
-/// use dual_loop::vehicle::simulate_mission;
-/// use dual_loop::{DualLoopDesign, DualLoopSettings, GaussianDisturbance, Helix, Outer, PathMission, ThrusterActuator};
-/// use rov_alloc::{QpAllocator, ThrusterLayout};
-/// use rov_model::{OceanCurrent, Rov5Dof};
-/// use nalgebra::Vector5;
-/// let design = DualLoopDesign::new(Rov5Dof::paper(), ThrusterLayout::paper(), DualLoopSettings::paper())?;
-/// let mission = PathMission::builder("eq40", Rov5Dof::paper(), Helix::eq40())
-///     .start(Vector5::new(0.0, 6.0, 0.0, 0.0, 0.0))
-///     .sample_time(0.5)
-///     .samples(20)
-///     .build()?;
-/// let mut rng = control_core::rng::SplitMix64::new(3);
-/// let trace = simulate_mission(
-///     &mission,
-///     design.vehicle(),                               // the controllers' model (feed-forward)
-///     20,
-///     &mut design.enmpc_loop(Outer::Lmpc)?,
-///     &mut ThrusterActuator::new(QpAllocator::new(ThrusterLayout::paper(), Default::default())?),
-///     &mut GaussianDisturbance::new(Vector5::new(40.0, 40.0, 40.0, 0.0, 0.0), 41)?,
-///     design.reference(),
-///     |x, _k, obs| {
-///         *obs = *x;
-///         for i in 5..8 { obs[i] += 0.01 * rng.normal(); }  // noisy u, v, w
-///     },
-///     |_| true,
-/// )?;
-/// assert_eq!(trace.t.len(), 20);
-/// assert!(trace.failures.is_empty());
-/// # Ok::<(), Box<dyn std::error::Error>>(())
-/// ```
+#[deprecated(
+    since = "0.1.0",
+    note = "use `MissionSimulation::new(&mission, &model, &mut policy, reference)` (or `design.simulation`) with its named settings and `.run()`"
+)]
 #[allow(clippy::too_many_arguments)]
 pub fn simulate_mission<Mi, V, P, A, D, const N: usize, const NX: usize>(
     mission: &Mi,
@@ -652,18 +679,13 @@ where
     D: Disturbance<N>,
     Const<N>: StateSize<NX>,
 {
-    simulate_mission_keeping_trace(
-        mission,
-        model,
-        samples,
-        policy,
-        actuator,
-        disturbance,
-        reference,
-        measure,
-        probe,
-    )
-    .map_err(|stopped| stopped.error)
+    MissionSimulation::new(mission, model, policy, reference)
+        .samples(samples)
+        .actuator(actuator)
+        .disturbance(disturbance)
+        .measure(measure)
+        .probe(probe)
+        .run()
 }
 
 /// A mission run that could not finish: why, and every sample recorded before it (empty
@@ -676,12 +698,15 @@ pub struct StoppedMission<const NX: usize, const N: usize> {
     pub error: Error,
 }
 
-/// [`simulate_mission`], keeping the samples recorded before a failure: a run that stops
-/// (the plant left its domain, an actuator failed) returns them with the error, so that
-/// the lead-up to the failure can be inspected and counted.
+/// [`simulate_mission`], keeping the samples recorded before a failure (nine positional
+/// arguments; [`MissionSimulation::run_keeping_trace`] names them).
 ///
 /// # Errors
 /// [`StoppedMission`] with the partial trace.
+#[deprecated(
+    since = "0.1.0",
+    note = "use `MissionSimulation::new(&mission, &model, &mut policy, reference)` with its named settings and `.run_keeping_trace()`"
+)]
 #[allow(clippy::too_many_arguments)]
 pub fn simulate_mission_keeping_trace<Mi, V, P, A, D, const N: usize, const NX: usize>(
     mission: &Mi,
@@ -691,7 +716,7 @@ pub fn simulate_mission_keeping_trace<Mi, V, P, A, D, const N: usize, const NX: 
     actuator: &mut A,
     disturbance: &mut D,
     reference: TrackingReference<N, NX>,
-    mut measure: impl FnMut(&SVector<f64, NX>, usize, &mut SVector<f64, NX>),
+    measure: impl FnMut(&SVector<f64, NX>, usize, &mut SVector<f64, NX>),
     probe: impl FnMut(&P) -> bool,
 ) -> Result<Trace<NX, N>, Box<StoppedMission<NX, N>>>
 where
@@ -703,43 +728,280 @@ where
     D: Disturbance<N>,
     Const<N>: StateSize<NX>,
 {
-    let not_started = |error: Error| {
-        Box::new(StoppedMission {
-            trace: Trace::default(),
-            error,
-        })
-    };
-    let plant = VehiclePlant::<_, N, NX>::new(mission.plant_vehicle(), mission.plant_current())
-        .map_err(|e| not_started(e.into()))?;
-    let sim = ClosedLoop::new(
-        plant,
-        SimSettings {
-            dt: mission.sample_time(),
-            substeps: 10,
+    MissionSimulation::new(mission, model, policy, reference)
+        .samples(samples)
+        .actuator(actuator)
+        .disturbance(disturbance)
+        .measure(measure)
+        .probe(probe)
+        .run_keeping_trace()
+}
+
+/// How a [`MissionSimulation`] measures the state by default: exactly.
+pub type MeasureFn<const NX: usize> = fn(&SVector<f64, NX>, usize, &mut SVector<f64, NX>);
+
+fn measure_exactly<const NX: usize>(x: &SVector<f64, NX>, _k: usize, obs: &mut SVector<f64, NX>) {
+    *obs = *x;
+}
+
+fn always_solved<P>(_: &P) -> bool {
+    true
+}
+
+/// A run of a policy on a mission being described: the plant with the mission's vehicle
+/// and current (RK4, 10 sub-steps per sample, the disturbance held per sample or per
+/// sub-step as the mission says), the reference filled each sample from the mission with
+/// `model`'s feed-forward. Every other setting is named, with a default: the mission's
+/// sample count ([`MissionSimulation::samples`]), no actuator model
+/// ([`MissionSimulation::actuator`]), no input disturbance
+/// ([`MissionSimulation::disturbance`]), the state measured exactly
+/// ([`MissionSimulation::measure`]), every sample counted as a solve
+/// ([`MissionSimulation::probe`]). [`DualLoopDesign::simulation`] starts one with the
+/// design's model, actuator and reference.
+///
+/// # Example
+/// The design's loop with the QP allocator in front of the plant, the paper's Gaussian
+/// noise on the forces and 1 cm/s of velocity noise on the measurement:
+/// ```
+/// use dual_loop::vehicle::MissionSimulation;
+/// use dual_loop::{DualLoopDesign, DualLoopSettings, GaussianDisturbance, Helix, Outer, PathMission, ThrusterActuator};
+/// use rov_alloc::{QpAllocator, ThrusterLayout};
+/// use rov_model::Rov5Dof;
+/// use nalgebra::Vector5;
+/// let design = DualLoopDesign::new(Rov5Dof::paper(), ThrusterLayout::paper(), DualLoopSettings::paper())?;
+/// let mission = PathMission::builder("eq40", Rov5Dof::paper(), Helix::eq40())
+///     .start(Vector5::new(0.0, 6.0, 0.0, 0.0, 0.0))
+///     .sample_time(0.5)
+///     .samples(20)
+///     .build()?;
+/// let mut policy = design.enmpc_loop(Outer::Lmpc)?;
+/// let mut rng = control_core::rng::SplitMix64::new(3);
+/// // mission, the controllers' model (its feed-forward), the policy, the reference buffer
+/// let trace = MissionSimulation::new(&mission, design.vehicle(), &mut policy, design.reference())
+///     .actuator(ThrusterActuator::new(QpAllocator::new(ThrusterLayout::paper(), Default::default())?))
+///     .disturbance(GaussianDisturbance::new(Vector5::new(40.0, 40.0, 40.0, 0.0, 0.0), 41)?)
+///     .measure(|x, _k, obs| {
+///         *obs = *x;
+///         for i in 5..8 { obs[i] += 0.01 * rng.normal(); }  // noisy u, v, w
+///     })
+///     .run()?;
+/// assert_eq!(trace.t.len(), 20);
+/// assert!(trace.failures.is_empty());
+/// # Ok::<(), Box<dyn std::error::Error>>(())
+/// ```
+#[must_use = "a simulation does nothing until `.run()`"]
+pub struct MissionSimulation<'a, Mi, V, P, A, D, Fm, Pr, const N: usize, const NX: usize> {
+    mission: &'a Mi,
+    model: &'a V,
+    policy: &'a mut P,
+    reference: TrackingReference<N, NX>,
+    samples: usize,
+    actuator: A,
+    disturbance: D,
+    measure: Fm,
+    probe: Pr,
+}
+
+impl<'a, Mi, V, P, const N: usize, const NX: usize>
+    MissionSimulation<
+        'a,
+        Mi,
+        V,
+        P,
+        IdealActuator,
+        NoDisturbance,
+        MeasureFn<NX>,
+        fn(&P) -> bool,
+        N,
+        NX,
+    >
+where
+    Mi: Mission<N>,
+{
+    /// A run of `policy` on `mission`, the reference (`reference`, a buffer sized for the
+    /// policy's horizons, e.g. [`DualLoopDesign::reference`]) filled from the mission with
+    /// `model`'s feed-forward; the other settings at their defaults (see the type).
+    pub fn new(
+        mission: &'a Mi,
+        model: &'a V,
+        policy: &'a mut P,
+        reference: TrackingReference<N, NX>,
+    ) -> Self {
+        Self {
+            mission,
+            model,
+            policy,
+            reference,
+            samples: mission.sample_count(),
+            actuator: IdealActuator,
+            disturbance: NoDisturbance,
+            measure: measure_exactly::<NX>,
+            probe: always_solved::<P>,
+        }
+    }
+}
+
+impl<'a, Mi, V, P, A, D, Fm, Pr, const N: usize, const NX: usize>
+    MissionSimulation<'a, Mi, V, P, A, D, Fm, Pr, N, NX>
+{
+    /// Number of samples to run (default: the mission's [`Mission::sample_count`]).
+    pub fn samples(mut self, samples: usize) -> Self {
+        self.samples = samples;
+        self
+    }
+
+    /// The actuator between the command and the plant (default [`IdealActuator`]); pass
+    /// `&mut a` to read its state after the run.
+    pub fn actuator<A2: Actuator<N>>(
+        self,
+        actuator: A2,
+    ) -> MissionSimulation<'a, Mi, V, P, A2, D, Fm, Pr, N, NX> {
+        MissionSimulation {
+            mission: self.mission,
+            model: self.model,
+            policy: self.policy,
+            reference: self.reference,
+            samples: self.samples,
+            actuator,
+            disturbance: self.disturbance,
+            measure: self.measure,
+            probe: self.probe,
+        }
+    }
+
+    /// The input disturbance added to the realised input (default [`NoDisturbance`]).
+    pub fn disturbance<D2: Disturbance<N>>(
+        self,
+        disturbance: D2,
+    ) -> MissionSimulation<'a, Mi, V, P, A, D2, Fm, Pr, N, NX> {
+        MissionSimulation {
+            mission: self.mission,
+            model: self.model,
+            policy: self.policy,
+            reference: self.reference,
+            samples: self.samples,
+            actuator: self.actuator,
+            disturbance,
+            measure: self.measure,
+            probe: self.probe,
+        }
+    }
+
+    /// `measure(x, k, obs)` writes the policy's observation from the plant's state `x` at
+    /// sample `k` (sensor noise, delays, a navigation filter's estimate); default: exactly.
+    pub fn measure<Fm2>(self, measure: Fm2) -> MissionSimulation<'a, Mi, V, P, A, D, Fm2, Pr, N, NX>
+    where
+        Fm2: FnMut(&SVector<f64, NX>, usize, &mut SVector<f64, NX>),
+    {
+        MissionSimulation {
+            mission: self.mission,
+            model: self.model,
+            policy: self.policy,
+            reference: self.reference,
+            samples: self.samples,
+            actuator: self.actuator,
+            disturbance: self.disturbance,
+            measure,
+            probe: self.probe,
+        }
+    }
+
+    /// `probe(policy)` says whether the policy solved at a sample (e.g.
+    /// [`SolvedLast::solved_last`]), for [`Trace::solves`]; default: every sample that
+    /// returned a command counts as a solve.
+    pub fn probe<Pr2: FnMut(&P) -> bool>(
+        self,
+        probe: Pr2,
+    ) -> MissionSimulation<'a, Mi, V, P, A, D, Fm, Pr2, N, NX> {
+        MissionSimulation {
+            mission: self.mission,
+            model: self.model,
+            policy: self.policy,
+            reference: self.reference,
+            samples: self.samples,
+            actuator: self.actuator,
+            disturbance: self.disturbance,
+            measure: self.measure,
+            probe,
+        }
+    }
+}
+
+impl<Mi, V, P, A, D, Fm, Pr, const N: usize, const NX: usize>
+    MissionSimulation<'_, Mi, V, P, A, D, Fm, Pr, N, NX>
+where
+    Mi: Mission<N>,
+    V: FossenModel<N>,
+    P: Policy<Obs = SVector<f64, NX>, Ref = TrackingReference<N, NX>, Out = SVector<f64, N>>,
+    P::Error: core::fmt::Display,
+    A: Actuator<N>,
+    D: Disturbance<N>,
+    Fm: FnMut(&SVector<f64, NX>, usize, &mut SVector<f64, NX>),
+    Pr: FnMut(&P) -> bool,
+    Const<N>: StateSize<NX>,
+{
+    /// Runs the mission.
+    ///
+    /// # Errors
+    /// A run that had to stop (the mission's plant vehicle rejected, the plant left its
+    /// domain, an actuator failed); a controller error at a sample is recorded in the
+    /// trace's failures and the last command held.
+    pub fn run(self) -> Result<Trace<NX, N>, Error> {
+        self.run_keeping_trace().map_err(|stopped| stopped.error)
+    }
+
+    /// [`MissionSimulation::run`], keeping the samples recorded before a failure: a run
+    /// that stops returns them with the error, so that the lead-up to the failure can be
+    /// inspected and counted.
+    ///
+    /// # Errors
+    /// [`StoppedMission`] with the partial trace (empty when the run could not start).
+    pub fn run_keeping_trace(self) -> Result<Trace<NX, N>, Box<StoppedMission<NX, N>>> {
+        let Self {
+            mission,
+            model,
+            policy,
+            reference,
             samples,
-        },
-    )
-    .map_err(|e| not_started(e.into()))?
-    .with_disturbance_per_substep(mission.disturbance_per_substep());
-    let x0 = VehicleState::at_rest(mission.start_pose()).to_vector();
-    sim.run_keeping_trace(
-        x0,
-        policy,
-        actuator,
-        disturbance,
-        SVector::zeros(),
-        reference,
-        |x, k, _t, obs| measure(x, k, obs),
-        |k, _t, r| r.fill(mission, model, k),
-        probe,
-    )
-    .map_err(|stopped| {
-        let StoppedRun { trace, error } = *stopped;
-        Box::new(StoppedMission {
-            trace,
-            error: error.into(),
-        })
-    })
+            actuator,
+            disturbance,
+            mut measure,
+            probe,
+        } = self;
+        let not_started = |error: Error| {
+            Box::new(StoppedMission {
+                trace: Trace::default(),
+                error,
+            })
+        };
+        let plant = VehiclePlant::<_, N, NX>::new(mission.plant_vehicle(), mission.plant_current())
+            .map_err(|e| not_started(e.into()))?;
+        let sim = ClosedLoop::new(
+            plant,
+            SimSettings {
+                dt: mission.sample_time(),
+                substeps: 10,
+                samples,
+            },
+        )
+        .map_err(|e| not_started(e.into()))?
+        .with_disturbance_per_substep(mission.disturbance_per_substep());
+        let x0 = VehicleState::at_rest(mission.start_pose()).to_vector();
+        sim.runner(x0, policy)
+            .actuator(actuator)
+            .disturbance(disturbance)
+            .observe(SVector::zeros(), |x, k, _t, obs| measure(x, k, obs))
+            .reference(reference, |k, _t, r| r.fill(mission, model, k))
+            .probe(probe)
+            .run_keeping_trace()
+            .map_err(|stopped| {
+                let StoppedRun { trace, error } = *stopped;
+                Box::new(StoppedMission {
+                    trace,
+                    error: error.into(),
+                })
+            })
+    }
 }
 
 /// The gain of one classical RK4 step on y' = lambda y: R(z) = 1 + z + z^2/2 + z^3/6 +

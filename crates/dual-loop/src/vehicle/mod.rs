@@ -24,10 +24,11 @@ mod mission;
 mod sensors;
 mod settings;
 
+#[allow(deprecated)]
 pub use design::{
     DualLoopDesign, DualLoopDesign3, DualLoopDesign4, DualLoopDesign5, DualLoopDesign6,
-    EnmpcDualLoop, FallbackCounts, MissionResult, NmpcDualLoop, Outer, OuterLoop, SolvedLast,
-    StoppedMission, simulate_mission, simulate_mission_keeping_trace,
+    EnmpcDualLoop, FallbackCounts, MeasureFn, MissionResult, MissionSimulation, NmpcDualLoop,
+    Outer, OuterLoop, SolvedLast, StoppedMission, simulate_mission, simulate_mission_keeping_trace,
 };
 pub use estimated::{
     DisturbanceInput, EstimateRecord, EstimatorSettings, NavigationSolution, OffsetFreeError,
