@@ -337,13 +337,84 @@ where
     Ok((Dataset::new(xs, ys, 4 * N, N)?, counts))
 }
 
-/// Trains a 4N -> `width` x `layers` (ReLU) -> N network on `data` and clips its output to
-/// the teacher's increment box |dnu| <= `increment_limit` (the teacher never leaves it;
-/// neither may the student).
+/// Fits the outer DNN to `data`: a 4N -> `settings.hidden_width` x `settings.hidden_layers`
+/// (ReLU) -> N network, initialised from `settings.init_seed` and trained with
+/// `settings.train`, its output clipped to the teacher's increment box |dnu| <=
+/// `increment_limit` (the teacher never leaves it; neither may the student). The fit
+/// [`train_outer_dnn`] makes after its data rounds, for a data set of your own.
 ///
 /// # Errors
 /// [`Error::Size`] for a data set whose widths are not 4N and N; network and training
 /// errors.
+///
+/// # Example
+/// Fitting a small network to 200 labelled samples of a 3-DOF vehicle (features
+/// [nu(k-1), e(k-1), e(k), nu(k)], 12 numbers; here a proportional teacher dnu = 0.1 e(k)):
+/// ```
+/// use dual_loop::training::{DaggerSettings, fit_outer_dnn};
+/// use nalgebra::Vector3;
+/// use nn_infer::train::{Dataset, TrainSettings};
+/// let (mut xs, mut ys) = (Vec::new(), Vec::new());
+/// let mut rng = control_core::rng::SplitMix64::new(5);
+/// for _ in 0..200 {
+///     let f: Vec<f64> = (0..12).map(|_| rng.normal()).collect();
+///     ys.extend(f[6..9].iter().map(|e| 0.1 * e));   // the label: 0.1 e(k)
+///     xs.extend(f);
+/// }
+/// let data = Dataset::new(xs, ys, 12, 3)?;
+/// let settings = DaggerSettings {
+///     hidden_width: 16,
+///     hidden_layers: 2,
+///     train: TrainSettings { epochs: 40, ..DaggerSettings::default().train },
+///     ..Default::default()
+/// };
+/// let limit = Vector3::new(0.05, 0.05, 0.02);          // |dnu| <= limit, per DOF
+/// let (mut mlp, report) = fit_outer_dnn(&data, &settings, &limit)?;
+/// assert!(report.train_loss.last() < report.train_loss.first()); // it learned
+/// let mut out = [0.0; 3];
+/// mlp.forward(&[3.0; 12], &mut out)?;               // a large error: the clip holds
+/// assert!(out.iter().zip(limit.iter()).all(|(o, l)| o.abs() <= *l + 1e-12));
+/// # Ok::<(), Box<dyn std::error::Error>>(())
+/// ```
+pub fn fit_outer_dnn<const N: usize>(
+    data: &Dataset,
+    settings: &DaggerSettings,
+    increment_limit: &SVector<f64, N>,
+) -> Result<(Mlp, TrainReport), Error> {
+    fit_outer_dnn_observed(data, settings, increment_limit, &mut |_| {})
+}
+
+/// [`fit_outer_dnn`] with a per-epoch observer (`on_epoch` sees every epoch's losses).
+///
+/// # Errors
+/// As [`fit_outer_dnn`].
+pub fn fit_outer_dnn_observed<const N: usize>(
+    data: &Dataset,
+    settings: &DaggerSettings,
+    increment_limit: &SVector<f64, N>,
+    on_epoch: &mut dyn FnMut(&EpochProgress),
+) -> Result<(Mlp, TrainReport), Error> {
+    fit_network(
+        data,
+        settings.hidden_width,
+        settings.hidden_layers,
+        settings.init_seed,
+        &settings.train,
+        increment_limit,
+        on_epoch,
+    )
+}
+
+/// Trains a 4N -> `width` x `layers` (ReLU) -> N network on `data` and clips its output to
+/// the teacher's increment box (six positional arguments; [`fit_outer_dnn`] takes them
+/// from [`DaggerSettings`]).
+///
+/// # Errors
+/// As [`fit_outer_dnn`].
+#[deprecated(
+    since = "0.1.0",
+    note = "use `fit_outer_dnn(data, &DaggerSettings { hidden_width, hidden_layers, init_seed, train, .. }, increment_limit)`"
+)]
 pub fn train_network<const N: usize>(
     data: &Dataset,
     width: usize,
@@ -352,7 +423,7 @@ pub fn train_network<const N: usize>(
     settings: &TrainSettings,
     increment_limit: &SVector<f64, N>,
 ) -> Result<(Mlp, TrainReport), Error> {
-    train_network_observed(
+    fit_network(
         data,
         width,
         layers,
@@ -363,12 +434,39 @@ pub fn train_network<const N: usize>(
     )
 }
 
-/// [`train_network`] with a per-epoch observer.
+/// [`train_network`] with a per-epoch observer (seven positional arguments;
+/// [`fit_outer_dnn_observed`] takes them from [`DaggerSettings`]).
 ///
 /// # Errors
-/// As [`train_network`].
+/// As [`fit_outer_dnn`].
+#[deprecated(
+    since = "0.1.0",
+    note = "use `fit_outer_dnn_observed(data, &DaggerSettings { .. }, increment_limit, on_epoch)`"
+)]
 #[allow(clippy::too_many_arguments)]
 pub fn train_network_observed<const N: usize>(
+    data: &Dataset,
+    width: usize,
+    layers: usize,
+    init_seed: u64,
+    settings: &TrainSettings,
+    increment_limit: &SVector<f64, N>,
+    on_epoch: &mut dyn FnMut(&EpochProgress),
+) -> Result<(Mlp, TrainReport), Error> {
+    fit_network(
+        data,
+        width,
+        layers,
+        init_seed,
+        settings,
+        increment_limit,
+        on_epoch,
+    )
+}
+
+// The one fit behind the public forms.
+#[allow(clippy::too_many_arguments)]
+fn fit_network<const N: usize>(
     data: &Dataset,
     width: usize,
     layers: usize,
@@ -485,15 +583,9 @@ where
     let limit = design.settings().increment_limit;
     let rounds = settings.rounds;
     let fit = |data: &Dataset, fit: usize, observer: &mut dyn FnMut(DaggerProgress)| {
-        train_network_observed(
-            data,
-            settings.hidden_width,
-            settings.hidden_layers,
-            settings.init_seed,
-            &settings.train,
-            &limit,
-            &mut |p| observer(DaggerProgress::Epoch { fit, progress: *p }),
-        )
+        fit_outer_dnn_observed(data, settings, &limit, &mut |p| {
+            observer(DaggerProgress::Epoch { fit, progress: *p })
+        })
     };
     let max_share = checked_share(settings)?;
     let check = |round: usize, counts: &DataRound| check_round(round, counts, max_share);
@@ -1240,14 +1332,7 @@ where
     Const<N>: StateSize<NX>,
 {
     let (data, rounds, round_samples) = dagger_merged_data(dir, settings, missions, round, job)?;
-    let (mlp, train) = train_network(
-        &data,
-        settings.hidden_width,
-        settings.hidden_layers,
-        settings.init_seed,
-        &settings.train,
-        &design.settings().increment_limit,
-    )?;
+    let (mlp, train) = fit_outer_dnn(&data, settings, &design.settings().increment_limit)?;
     if round < settings.rounds {
         let path = dagger_student_path(dir, round + 1);
         let mut f = AtomicFile::create(&path)?;

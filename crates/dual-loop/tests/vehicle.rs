@@ -3,7 +3,7 @@
 
 use approx::assert_relative_eq;
 use control_core::Error as CoreError;
-use dual_loop::training::{generate_dataset, train_network};
+use dual_loop::training::{DaggerSettings, fit_outer_dnn, generate_dataset};
 use dual_loop::{
     DualLoopDesign, DualLoopSettings, Error, Helix, HelixSampler, Mission, Outer, Path,
     PathMission, ThrusterActuator, Waypoints,
@@ -400,7 +400,14 @@ fn the_teacher_data_does_not_depend_on_the_thread_count() {
         }
     }
     // The student's output is clipped to the teacher's box.
-    let (mut mlp, _) = train_network(&one, 8, 2, 1, &Default::default(), &lim).unwrap();
+    let fit = DaggerSettings {
+        hidden_width: 8,
+        hidden_layers: 2,
+        init_seed: 1,
+        train: Default::default(),
+        ..Default::default()
+    };
+    let (mut mlp, _) = fit_outer_dnn(&one, &fit, &lim).unwrap();
     let mut out = [0.0; 5];
     mlp.forward(&[1e3; 20], &mut out).unwrap();
     for (v, l) in out.iter().zip(lim.iter()) {

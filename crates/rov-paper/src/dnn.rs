@@ -112,14 +112,22 @@ pub fn train_network(
     settings: &TrainSettings,
 ) -> Result<(Mlp, TrainReport), PaperError> {
     let limit = dual_loop::DualLoopSettings::<5>::paper().increment_limit;
-    Ok(training::train_network(
+    Ok(training::fit_outer_dnn(
         data,
-        m,
-        4,
-        7 + m as u64,
-        settings,
+        &paper_fit(m, settings),
         &limit,
     )?)
+}
+
+/// The reproduction's fit of width m: four hidden layers, initial weights seeded by 7 + m.
+fn paper_fit(m: usize, train: &TrainSettings) -> training::DaggerSettings {
+    training::DaggerSettings {
+        hidden_width: m,
+        hidden_layers: 4,
+        init_seed: 7 + m as u64,
+        train: *train,
+        ..Default::default()
+    }
 }
 
 /// Sec. 3.1.2's comparison on the paper's design (see
@@ -182,7 +190,7 @@ pub fn loss_curves_observed(
                 let d = done.fetch_add(m * m, std::sync::atomic::Ordering::Relaxed) + m * m;
                 on_epoch(d, total);
             };
-            training::train_network_observed(data, m, 4, 7 + m as u64, &settings, &limit, &mut tick)
+            training::fit_outer_dnn_observed(data, &paper_fit(m, &settings), &limit, &mut tick)
                 .map(|(mlp, r)| (m, mlp, r))
                 .map_err(PaperError::from)
         })

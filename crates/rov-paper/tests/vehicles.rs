@@ -2,7 +2,7 @@
 
 use approx::assert_relative_eq;
 use dual_loop::config::{ConfigError, ControllerSettings, VehicleFile};
-use dual_loop::training::{generate_dataset, train_network};
+use dual_loop::training::{DaggerSettings, fit_outer_dnn, generate_dataset};
 use dual_loop::{FeatureMap, Mission, OuterDnn};
 use nalgebra::{Rotation3, SVector, Vector3};
 use rov_alloc::ThrusterLayout;
@@ -322,7 +322,17 @@ fn the_training_pipeline_serves_the_six_dof_vehicle() {
     // A 5-DOF box on 6-DOF data is refused.
     let five = SVector::<f64, 5>::repeat(0.1);
     assert!(matches!(
-        train_network(&data, 4, 4, 1, &Default::default(), &five),
+        fit_outer_dnn(
+            &data,
+            &DaggerSettings {
+                hidden_width: 4,
+                hidden_layers: 4,
+                init_seed: 1,
+                train: Default::default(),
+                ..Default::default()
+            },
+            &five
+        ),
         Err(dual_loop::Error::Size { .. })
     ));
     let committed = bluerov2::committed_network().unwrap();
