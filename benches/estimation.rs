@@ -14,7 +14,7 @@ use control_core::{Error, MeasurementModel, Rk4};
 use criterion::{Criterion, criterion_group, criterion_main};
 use nalgebra::{SMatrix, SVector, Vector5};
 use rov_model::{OceanCurrent, Rov5Dof, VehiclePlant};
-use state_estimation::{Ekf, FilterSettings, Ukf, UnscentedSettings};
+use state_estimation::{Ekf, FilterSettings, Prior, Ukf};
 use std::hint::black_box;
 
 /// DVL velocity (u, v, w: 1 cm/s) and position (x, y, z: 0.5 m), stacked.
@@ -61,7 +61,7 @@ fn bench_filters(c: &mut Criterion) {
             |b| b.iter(|| model.linearize(black_box(&x0), black_box(&tau), 0).unwrap()),
         );
     }
-    let mut ekf = Ekf::new(model.clone(), x0, p0, q, settings).unwrap();
+    let mut ekf = Ekf::from_prior(model.clone(), Prior::new(x0, p0), q, settings).unwrap();
     c.bench_function(
         "EKF predict + update, 5-DOF ROV (10 states), 6-component reading",
         |b| {
@@ -73,7 +73,7 @@ fn bench_filters(c: &mut Criterion) {
             })
         },
     );
-    let mut ukf = Ukf::new(model, x0, p0, q, settings, UnscentedSettings::default()).unwrap();
+    let mut ukf = Ukf::from_prior(model, Prior::new(x0, p0), q, settings).unwrap();
     c.bench_function(
         "UKF predict + update, 5-DOF ROV (10 states), 6-component reading",
         |b| {
@@ -132,7 +132,7 @@ fn bench_disturbed(c: &mut Criterion) {
         gate_probability: None,
     };
     let step = rov_model::DisturbedVehicleStep::new(model.model().clone(), 0.1, 1).unwrap();
-    let mut ekf_blocks = Ekf::new(step, z0, p0, q, settings).unwrap();
+    let mut ekf_blocks = Ekf::from_prior(step, Prior::new(z0, p0), q, settings).unwrap();
     c.bench_function(
         "EKF predict + update, 13 states, block linearisation (DisturbedVehicleStep)",
         |b| {
@@ -145,7 +145,7 @@ fn bench_disturbed(c: &mut Criterion) {
             })
         },
     );
-    let mut ekf = Ekf::new(model, z0, p0, q, settings).unwrap();
+    let mut ekf = Ekf::from_prior(model, Prior::new(z0, p0), q, settings).unwrap();
     c.bench_function(
         "EKF predict + update, 5-DOF ROV + 3-component current (13 states), 6-component reading",
         |b| {

@@ -3,6 +3,30 @@
 use crate::Error;
 use nalgebra::{SMatrix, SVector};
 
+/// The estimate a filter starts from: the state's mean and covariance (a Gaussian prior).
+///
+/// ```
+/// use state_estimation::Prior;
+/// use nalgebra::{Matrix2, Vector2};
+/// // Position known to 1 m, velocity to 0.1 m/s (standard deviations), uncorrelated.
+/// let prior = Prior::new(Vector2::new(10.0, 0.0), Matrix2::new(1.0, 0.0, 0.0, 0.01));
+/// assert_eq!(prior.covariance[(1, 1)], 0.01);
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Prior<const NX: usize> {
+    /// The initial state estimate x0.
+    pub state: SVector<f64, NX>,
+    /// Its covariance P0 (symmetric positive definite).
+    pub covariance: SMatrix<f64, NX, NX>,
+}
+
+impl<const NX: usize> Prior<NX> {
+    /// The prior with mean `state` and covariance `covariance`.
+    pub fn new(state: SVector<f64, NX>, covariance: SMatrix<f64, NX, NX>) -> Self {
+        Self { state, covariance }
+    }
+}
+
 /// Settings shared by [`crate::Ekf`] and [`crate::Ukf`]. `Default` gates at 99.99 %.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct FilterSettings {

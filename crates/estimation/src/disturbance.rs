@@ -25,7 +25,7 @@ use nalgebra::{SMatrix, SVector};
 /// ```
 /// use control_core::{ContinuousDynamics, ContinuousJacobian, Error, MeasurementModel, Rk4};
 /// use nalgebra::{Matrix1, Matrix3, SVector, Vector1, Vector2, Vector3};
-/// use state_estimation::{Ekf, FilterSettings, InputDisturbance};
+/// use state_estimation::{Ekf, FilterSettings, InputDisturbance, Prior};
 /// struct Cart;
 /// impl ContinuousDynamics<2, 1> for Cart {
 ///     fn derivative(&self, x: &Vector2<f64>, u: &Vector1<f64>, _t: f64) -> Result<Vector2<f64>, Error> {
@@ -41,7 +41,7 @@ use nalgebra::{SMatrix, SVector};
 /// let plant = Rk4::new(Cart, 0.1, 1).unwrap();
 /// let model = InputDisturbance::<_, 2, 1, 3>::new(Rk4::new(Cart, 0.1, 1).unwrap())?;
 /// let q = Matrix3::from_diagonal(&Vector3::new(1e-8, 1e-8, 1e-5));
-/// let mut ekf = Ekf::new(model, Vector3::zeros(), Matrix3::identity(), q, FilterSettings::default())?;
+/// let mut ekf = Ekf::from_prior(model, Prior::new(Vector3::zeros(), Matrix3::identity()), q, FilterSettings::default())?;
 /// let mut x = Vector2::zeros();
 /// for _ in 0..400 {
 ///     use control_core::DiscreteDynamics;

@@ -1,7 +1,7 @@
 //! The extended Kalman filter.
 
 use crate::common::{Estimate, check_reading, check_spd, symmetrize};
-use crate::{Error, FilterSettings, FilterStats, UpdateOutcome};
+use crate::{Error, FilterSettings, FilterStats, Prior, UpdateOutcome};
 use control_core::{Linearize, MeasurementModel};
 use nalgebra::{SMatrix, SVector};
 
@@ -29,7 +29,7 @@ use nalgebra::{SMatrix, SVector};
 /// ```
 /// use control_core::{ContinuousDynamics, ContinuousJacobian, Error, MeasurementModel, Rk4};
 /// use nalgebra::{Matrix1, Matrix2, SMatrix, SVector, Vector1, Vector2};
-/// use state_estimation::{Ekf, FilterSettings};
+/// use state_estimation::{Ekf, FilterSettings, Prior};
 /// struct Cart;
 /// impl ContinuousDynamics<2, 1> for Cart {
 ///     fn derivative(&self, x: &Vector2<f64>, u: &Vector1<f64>, _t: f64) -> Result<Vector2<f64>, Error> {
@@ -43,7 +43,7 @@ use nalgebra::{SMatrix, SVector};
 ///     fn noise(&self) -> Matrix1<f64> { Matrix1::new(0.01) }
 /// }
 /// let model = Rk4::new(Cart, 0.1, 1).unwrap();
-/// let mut ekf = Ekf::new(model, Vector2::zeros(), Matrix2::identity(), Matrix2::identity() * 1e-4,
+/// let mut ekf = Ekf::from_prior(model, Prior::new(Vector2::zeros(), Matrix2::identity()), Matrix2::identity() * 1e-4,
 ///     FilterSettings::default()).unwrap();
 /// // The cart moves at 1 m/s; the filter sees its position only.
 /// for k in 1..=100 {
@@ -139,11 +139,34 @@ impl<const NX: usize> Clones<NX> {
 }
 
 impl<M: Linearize<NX, NU>, const NX: usize, const NU: usize> Ekf<M, NX, NU> {
-    /// A filter at `x0` with covariance `p0` and process noise `q` (per sample).
+    /// A filter starting from `prior` (x0 and its covariance P0), with process noise `q`
+    /// (per sample) and `settings`.
     ///
     /// # Errors
-    /// A non-finite `x0`; `p0` not symmetric positive definite; `q` not symmetric positive
+    /// A non-finite x0; P0 not symmetric positive definite; `q` not symmetric positive
     /// semidefinite; invalid settings.
+    pub fn from_prior(
+        model: M,
+        prior: Prior<NX>,
+        q: SMatrix<f64, NX, NX>,
+        settings: FilterSettings,
+    ) -> Result<Self, Error> {
+        Ok(Self {
+            model,
+            e: Estimate::new(prior.state, prior.covariance, q, &settings)?,
+            clones: Clones::new(0),
+        })
+    }
+
+    /// A filter at `x0` with covariance `p0` and process noise `q` (five positional
+    /// arguments; [`Ekf::from_prior`] names the initial estimate).
+    ///
+    /// # Errors
+    /// As [`Ekf::from_prior`].
+    #[deprecated(
+        since = "0.1.0",
+        note = "use `Ekf::from_prior(model, Prior::new(x0, p0), q, settings)`"
+    )]
     pub fn new(
         model: M,
         x0: SVector<f64, NX>,
@@ -151,11 +174,7 @@ impl<M: Linearize<NX, NU>, const NX: usize, const NU: usize> Ekf<M, NX, NU> {
         q: SMatrix<f64, NX, NX>,
         settings: FilterSettings,
     ) -> Result<Self, Error> {
-        Ok(Self {
-            model,
-            e: Estimate::new(x0, p0, q, &settings)?,
-            clones: Clones::new(0),
-        })
+        Self::from_prior(model, Prior::new(x0, p0), q, settings)
     }
 
     /// Room for `slots` delayed readings pending at once ([`Ekf::snapshot`]); allocated

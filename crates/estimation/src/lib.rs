@@ -35,7 +35,7 @@
 //! ```
 //! use control_core::{DiscreteDynamics, Error, Linearize, MeasurementModel};
 //! use nalgebra::{Matrix1, Vector1};
-//! use state_estimation::{Ekf, FilterSettings};
+//! use state_estimation::{Ekf, FilterSettings, Prior};
 //! /// x(k+1) = x(k).
 //! struct Constant;
 //! impl DiscreteDynamics<1, 1> for Constant {
@@ -48,7 +48,7 @@
 //!     fn measure(&self, x: &Vector1<f64>) -> Result<Vector1<f64>, Error> { Ok(*x) }
 //!     fn noise(&self) -> Matrix1<f64> { Matrix1::new(4.0) }
 //! }
-//! let mut ekf = Ekf::new(Constant, Vector1::new(0.0), Matrix1::new(1.0), Matrix1::new(0.0),
+//! let mut ekf = Ekf::from_prior(Constant, Prior::new(Vector1::new(0.0), Matrix1::new(1.0)), Matrix1::new(0.0),
 //!     FilterSettings::default())?;
 //! ekf.update(&Direct, &Vector1::new(1.0))?;
 //! // Prior variance 1, noise 4: gain 1/5, posterior variance 4/5.
@@ -67,7 +67,7 @@ mod error;
 mod ukf;
 
 pub use chi2::{chi2_cdf, chi2_quantile};
-pub use common::{FilterSettings, FilterStats, UpdateOutcome};
+pub use common::{FilterSettings, FilterStats, Prior, UpdateOutcome};
 pub use control_core::MeasurementModel;
 pub use disturbance::InputDisturbance;
 pub use ekf::{Ekf, Snapshot};

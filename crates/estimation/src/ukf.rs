@@ -1,7 +1,7 @@
 //! The unscented Kalman filter.
 
 use crate::common::{Estimate, check_reading, check_spd, symmetrize};
-use crate::{Error, FilterSettings, FilterStats, UpdateOutcome};
+use crate::{Error, FilterSettings, FilterStats, Prior, UpdateOutcome};
 use control_core::{DiscreteDynamics, MeasurementModel};
 use nalgebra::{SMatrix, SVector};
 
@@ -76,7 +76,7 @@ impl UnscentedSettings {
 /// ```
 /// use control_core::{ContinuousDynamics, Error, MeasurementModel, Rk4};
 /// use nalgebra::{Matrix1, Matrix4, Vector1, Vector2, Vector4};
-/// use state_estimation::{FilterSettings, Ukf, UnscentedSettings};
+/// use state_estimation::{FilterSettings, Prior, Ukf};
 /// struct Cart;
 /// impl ContinuousDynamics<4, 2> for Cart {
 ///     fn derivative(&self, x: &Vector4<f64>, u: &Vector2<f64>, _t: f64) -> Result<Vector4<f64>, Error> {
@@ -96,8 +96,8 @@ impl UnscentedSettings {
 ///     fn noise(&self) -> Matrix1<f64> { Matrix1::new(0.05 * 0.05) }
 /// }
 /// let model = Rk4::new(Cart, 0.5, 1).unwrap();
-/// let mut ukf = Ukf::new(model, Vector4::new(10.0, 5.0, 0.0, 0.0), Matrix4::identity(),
-///     Matrix4::identity() * 1e-5, FilterSettings::default(), UnscentedSettings::default()).unwrap();
+/// let mut ukf = Ukf::from_prior(model, Prior::new(Vector4::new(10.0, 5.0, 0.0, 0.0), Matrix4::identity()),
+///     Matrix4::identity() * 1e-5, FilterSettings::default()).unwrap();
 /// for k in 1..=60 {
 ///     ukf.predict(&Vector2::zeros()).unwrap();
 ///     let (x, y): (f64, f64) = (10.0 + 0.5 * 0.5 * k as f64, 5.0);
@@ -121,10 +121,62 @@ pub struct Ukf<M, const NX: usize, const NU: usize> {
 }
 
 impl<M: DiscreteDynamics<NX, NU>, const NX: usize, const NU: usize> Ukf<M, NX, NU> {
-    /// A filter at `x0` with covariance `p0` and process noise `q` (per sample).
+    /// A filter starting from `prior` (x0 and its covariance P0), with process noise `q`
+    /// (per sample), `settings` and the default sigma-point spread
+    /// ([`UnscentedSettings::default`]; [`Ukf::with_unscented`] sets another).
     ///
     /// # Errors
-    /// As [`crate::Ekf::new`]; invalid unscented settings.
+    /// As [`crate::Ekf::from_prior`].
+    pub fn from_prior(
+        model: M,
+        prior: Prior<NX>,
+        q: SMatrix<f64, NX, NX>,
+        settings: FilterSettings,
+    ) -> Result<Self, Error> {
+        let e = Estimate::new(prior.state, prior.covariance, q, &settings)?;
+        let mut ukf = Self {
+            model,
+            e,
+            spread: 0.0,
+            wm: (0.0, 0.0),
+            wc: (0.0, 0.0),
+            points: vec![SVector::zeros(); 2 * NX + 1],
+        };
+        ukf.set_unscented(&UnscentedSettings::default())?;
+        Ok(ukf)
+    }
+
+    /// The same filter with the sigma points spread by `unscented` (alpha, beta, kappa).
+    ///
+    /// # Errors
+    /// Invalid unscented settings.
+    pub fn with_unscented(mut self, unscented: UnscentedSettings) -> Result<Self, Error> {
+        self.set_unscented(&unscented)?;
+        Ok(self)
+    }
+
+    fn set_unscented(&mut self, unscented: &UnscentedSettings) -> Result<(), Error> {
+        unscented.validate()?;
+        let n = NX as f64;
+        let lambda = unscented.alpha * unscented.alpha * (n + unscented.kappa) - n;
+        let wi = 0.5 / (n + lambda);
+        let wm0 = lambda / (n + lambda);
+        let wc0 = wm0 + (1.0 - unscented.alpha * unscented.alpha + unscented.beta);
+        self.spread = (n + lambda).sqrt();
+        self.wm = (wm0, wi);
+        self.wc = (wc0, wi);
+        Ok(())
+    }
+
+    /// A filter at `x0` with covariance `p0` and process noise `q` (six positional
+    /// arguments; [`Ukf::from_prior`] and [`Ukf::with_unscented`] name them).
+    ///
+    /// # Errors
+    /// As [`crate::Ekf::from_prior`]; invalid unscented settings.
+    #[deprecated(
+        since = "0.1.0",
+        note = "use `Ukf::from_prior(model, Prior::new(x0, p0), q, settings)?.with_unscented(unscented)`"
+    )]
     pub fn new(
         model: M,
         x0: SVector<f64, NX>,
@@ -133,21 +185,7 @@ impl<M: DiscreteDynamics<NX, NU>, const NX: usize, const NU: usize> Ukf<M, NX, N
         settings: FilterSettings,
         unscented: UnscentedSettings,
     ) -> Result<Self, Error> {
-        let e = Estimate::new(x0, p0, q, &settings)?;
-        unscented.validate()?;
-        let n = NX as f64;
-        let lambda = unscented.alpha * unscented.alpha * (n + unscented.kappa) - n;
-        let wi = 0.5 / (n + lambda);
-        let wm0 = lambda / (n + lambda);
-        let wc0 = wm0 + (1.0 - unscented.alpha * unscented.alpha + unscented.beta);
-        Ok(Self {
-            model,
-            e,
-            spread: (n + lambda).sqrt(),
-            wm: (wm0, wi),
-            wc: (wc0, wi),
-            points: vec![SVector::zeros(); 2 * NX + 1],
-        })
+        Self::from_prior(model, Prior::new(x0, p0), q, settings)?.with_unscented(unscented)
     }
 
     fn weight(w: (f64, f64), i: usize) -> f64 {

@@ -6,7 +6,7 @@
 use control_core::{Error as CoreError, MeasurementModel, Rk4};
 use nalgebra::{SMatrix, SVector, Vector5};
 use rov_model::{OceanCurrent, Rov5Dof, VehiclePlant};
-use state_estimation::{Ekf, FilterSettings, Ukf, UnscentedSettings};
+use state_estimation::{Ekf, FilterSettings, Prior, Ukf};
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
 
@@ -62,18 +62,15 @@ fn predict_and_update_do_not_allocate() {
     // Readings near the prediction (fused) and with depth 100 m off (gated).
     let near = SVector::<f64, 4>::new(0.002, -0.001, 0.001, 0.01);
     let off = SVector::<f64, 4>::new(0.0, 0.0, 0.0, 100.0);
-    let mut ekf = Ekf::new(model.clone(), x0, p0, q, FilterSettings::default())
-        .unwrap()
-        .with_delayed_slots(2);
-    let mut ukf = Ukf::new(
-        model,
-        x0,
-        p0,
+    let mut ekf = Ekf::from_prior(
+        model.clone(),
+        Prior::new(x0, p0),
         q,
         FilterSettings::default(),
-        UnscentedSettings::default(),
     )
-    .unwrap();
+    .unwrap()
+    .with_delayed_slots(2);
+    let mut ukf = Ukf::from_prior(model, Prior::new(x0, p0), q, FilterSettings::default()).unwrap();
     let before = allocations();
     for _ in 0..50 {
         ekf.predict(&tau).unwrap();

@@ -10,7 +10,7 @@ use control_core::{Linearize, MeasurementModel, Rk4, wrap_angle};
 use nalgebra::{Matrix1, Matrix2, Matrix2x1, SMatrix, Vector1, Vector2};
 use proptest::prelude::*;
 use state_estimation::{
-    Ekf, Error, FilterSettings, Ukf, UnscentedSettings, UpdateOutcome, chi2_quantile,
+    Ekf, Error, FilterSettings, Prior, Ukf, UnscentedSettings, UpdateOutcome, chi2_quantile,
 };
 
 /// x(k+1) = A x(k) + B u(k): a damped oscillator sampled at 0.1 s (exact matrices).
@@ -95,25 +95,22 @@ fn ekf_and_ukf_are_the_kalman_filter_on_a_linear_model() {
     let r = 0.04;
     let x0 = Vector2::new(1.0, -0.5);
     let p0 = Matrix2::new(0.5, 0.1, 0.1, 0.3);
-    let mut ekf = Ekf::new(
+    let mut ekf = Ekf::from_prior(
         m.clone(),
-        x0,
-        p0,
+        Prior::new(x0, p0),
         q,
         FilterSettings {
             gate_probability: None,
         },
     )
     .unwrap();
-    let mut ukf = Ukf::new(
+    let mut ukf = Ukf::from_prior(
         m.clone(),
-        x0,
-        p0,
+        Prior::new(x0, p0),
         q,
         FilterSettings {
             gate_probability: None,
         },
-        UnscentedSettings::default(),
     )
     .unwrap();
     let (mut x, mut p) = (x0, p0);
@@ -221,14 +218,12 @@ fn nees(ukf: bool, runs: usize, steps: usize) -> (f64, f64) {
         let mut x = xhat0 + lp * Vector2::new(rng.normal(), rng.normal());
         let model = Rk4::new(Pendulum, dt, 4).unwrap();
         let settings = FilterSettings::default();
-        let mut ekf = Ekf::new(model, xhat0, p0, q, settings).unwrap();
-        let mut ukff = Ukf::new(
+        let mut ekf = Ekf::from_prior(model, Prior::new(xhat0, p0), q, settings).unwrap();
+        let mut ukff = Ukf::from_prior(
             Rk4::new(Pendulum, dt, 4).unwrap(),
-            xhat0,
-            p0,
+            Prior::new(xhat0, p0),
             q,
             settings,
-            UnscentedSettings::default(),
         )
         .unwrap();
         for s in sums.iter_mut() {
@@ -286,23 +281,20 @@ fn angle_residuals_wrap_across_pi() {
         let p0 = Matrix2::identity() * 0.01;
         let y = Vector1::new(-3.13);
         let (out, x) = if f == 0 {
-            let mut e = Ekf::new(
+            let mut e = Ekf::from_prior(
                 m.clone(),
-                x0,
-                p0,
+                Prior::new(x0, p0),
                 Matrix2::zeros(),
                 FilterSettings::default(),
             )
             .unwrap();
             (e.update(&Angle, &y).unwrap(), *e.state())
         } else {
-            let mut e = Ukf::new(
+            let mut e = Ukf::from_prior(
                 m.clone(),
-                x0,
-                p0,
+                Prior::new(x0, p0),
                 Matrix2::zeros(),
                 FilterSettings::default(),
-                UnscentedSettings::default(),
             )
             .unwrap();
             (e.update(&Angle, &y).unwrap(), *e.state())
@@ -318,21 +310,18 @@ fn bad_inputs_are_typed_errors_or_gated_readings() {
     let m = linear();
     let q = Matrix2::identity() * 1e-4;
     let p0 = Matrix2::identity();
-    let mut ekf = Ekf::new(
+    let mut ekf = Ekf::from_prior(
         m.clone(),
-        Vector2::zeros(),
-        p0,
+        Prior::new(Vector2::zeros(), p0),
         q,
         FilterSettings::default(),
     )
     .unwrap();
-    let mut ukf = Ukf::new(
+    let mut ukf = Ukf::from_prior(
         m.clone(),
-        Vector2::zeros(),
-        p0,
+        Prior::new(Vector2::zeros(), p0),
         q,
         FilterSettings::default(),
-        UnscentedSettings::default(),
     )
     .unwrap();
     // A 100 m outlier: gated, counted, the estimate unchanged.
@@ -380,27 +369,25 @@ fn bad_inputs_are_typed_errors_or_gated_readings() {
     let s = FilterSettings::default();
     let indefinite = Matrix2::new(1.0, 2.0, 2.0, 1.0);
     assert!(matches!(
-        Ekf::new(m.clone(), Vector2::zeros(), indefinite, q, s),
+        Ekf::from_prior(m.clone(), Prior::new(Vector2::zeros(), indefinite), q, s),
         Err(Error::NotPositiveDefinite {
             what: "initial covariance P0",
             ..
         })
     ));
     assert!(matches!(
-        Ekf::new(
+        Ekf::from_prior(
             m.clone(),
-            Vector2::zeros(),
-            Matrix2::new(1.0, 0.5, 0.0, 1.0),
+            Prior::new(Vector2::zeros(), Matrix2::new(1.0, 0.5, 0.0, 1.0)),
             q,
             s
         ),
         Err(Error::NotPositiveDefinite { .. })
     ));
     assert!(matches!(
-        Ekf::new(
+        Ekf::from_prior(
             m.clone(),
-            Vector2::zeros(),
-            p0,
+            Prior::new(Vector2::zeros(), p0),
             Matrix2::new(1e-4, 0.0, 0.0, -1e-4),
             s
         ),
@@ -410,22 +397,26 @@ fn bad_inputs_are_typed_errors_or_gated_readings() {
         })
     ));
     assert!(matches!(
-        Ekf::new(m.clone(), Vector2::zeros(), p0, indefinite * 1e-3, s),
+        Ekf::from_prior(
+            m.clone(),
+            Prior::new(Vector2::zeros(), p0),
+            indefinite * 1e-3,
+            s
+        ),
         Err(Error::NotPositiveDefinite {
             what: "process noise Q",
             ..
         })
     ));
     assert!(matches!(
-        Ekf::new(m.clone(), Vector2::new(f64::NAN, 0.0), p0, q, s),
+        Ekf::from_prior(m.clone(), Prior::new(Vector2::new(f64::NAN, 0.0), p0), q, s),
         Err(Error::Model(_))
     ));
     for p in [0.0, 1.0, -0.5, f64::NAN] {
         assert!(matches!(
-            Ekf::new(
+            Ekf::from_prior(
                 m.clone(),
-                Vector2::zeros(),
-                p0,
+                Prior::new(Vector2::zeros(), p0),
                 q,
                 FilterSettings {
                     gate_probability: Some(p)
@@ -443,14 +434,8 @@ fn bad_inputs_are_typed_errors_or_gated_readings() {
         (0.5, f64::NAN, 0.0, "beta"),
         (0.5, 2.0, -1.0, "kappa"),
     ] {
-        let r = Ukf::new(
-            m.clone(),
-            Vector2::zeros(),
-            p0,
-            q,
-            s,
-            UnscentedSettings { alpha, beta, kappa },
-        );
+        let r = Ukf::from_prior(m.clone(), Prior::new(Vector2::zeros(), p0), q, s)
+            .and_then(|f| f.with_unscented(UnscentedSettings { alpha, beta, kappa }));
         assert!(matches!(r, Err(Error::InvalidSetting { field: f, .. }) if f == field));
     }
     // A non-finite input is refused before the model runs.
@@ -487,10 +472,9 @@ impl Linearize<1, 1> for Bounded {}
 
 #[test]
 fn a_model_error_leaves_the_estimate() {
-    let mut ekf = Ekf::new(
+    let mut ekf = Ekf::from_prior(
         Bounded,
-        Vector1::new(11.0),
-        Matrix1::new(1.0),
+        Prior::new(Vector1::new(11.0), Matrix1::new(1.0)),
         Matrix1::new(0.0),
         FilterSettings::default(),
     )
@@ -503,13 +487,11 @@ fn a_model_error_leaves_the_estimate() {
         (ekf.state()[0], ekf.covariance()[(0, 0)], ekf.sample()),
         (11.0, 1.0, 0)
     );
-    let mut ukf = Ukf::new(
+    let mut ukf = Ukf::from_prior(
         Bounded,
-        Vector1::new(9.8),
-        Matrix1::new(1.0),
+        Prior::new(Vector1::new(9.8), Matrix1::new(1.0)),
         Matrix1::new(0.0),
         FilterSettings::default(),
-        UnscentedSettings::default(),
     )
     .unwrap();
     // The centre is inside, a sigma point (9.8 + 0.5) outside: refused as a whole.
@@ -544,9 +526,9 @@ proptest! {
         let k = p * h.transpose() / s;
         let p_short = (Matrix2::identity() - k * h) * p;
         let x_exact = k * y;
-        let mut ekf = Ekf::new(linear(), Vector2::zeros(), p, Matrix2::zeros(), FilterSettings { gate_probability: None }).unwrap();
+        let mut ekf = Ekf::from_prior(linear(), Prior::new(Vector2::zeros(), p), Matrix2::zeros(), FilterSettings { gate_probability: None }).unwrap();
         ekf.update(&sensor, &Vector1::new(y)).unwrap();
-        let mut ukf = Ukf::new(linear(), Vector2::zeros(), p, Matrix2::zeros(), FilterSettings { gate_probability: None }, UnscentedSettings::default()).unwrap();
+        let mut ukf = Ukf::from_prior(linear(), Prior::new(Vector2::zeros(), p), Matrix2::zeros(), FilterSettings { gate_probability: None }).unwrap();
         ukf.update(&sensor, &Vector1::new(y)).unwrap();
         for (x, pp) in [(*ekf.state(), *ekf.covariance()), (*ukf.state(), *ukf.covariance())] {
             prop_assert!((x - x_exact).norm() <= 1e-6 * (1.0 + x_exact.norm()));
@@ -579,8 +561,8 @@ fn delayed_fixes_are_fused_at_their_own_time() {
     let s = FilterSettings {
         gate_probability: None,
     };
-    let mut in_order = Ekf::new(m.clone(), x0, p0, q, s).unwrap();
-    let mut delayed = Ekf::new(m.clone(), x0, p0, q, s)
+    let mut in_order = Ekf::from_prior(m.clone(), Prior::new(x0, p0), q, s).unwrap();
+    let mut delayed = Ekf::from_prior(m.clone(), Prior::new(x0, p0), q, s)
         .unwrap()
         .with_delayed_slots(2);
     let mut rng = SplitMix64::new(9);
@@ -635,7 +617,7 @@ fn delayed_fixes_are_fused_at_their_own_time() {
         }
     }
     // The same fix fused as if current (the mistake it replaces) gives another estimate.
-    let mut naive = Ekf::new(m.clone(), x0, p0, q, s).unwrap();
+    let mut naive = Ekf::from_prior(m.clone(), Prior::new(x0, p0), q, s).unwrap();
     let mut rng = SplitMix64::new(9);
     for k in 1..=9 {
         let u = Vector1::new((0.3 * k as f64).cos());
@@ -649,7 +631,7 @@ fn delayed_fixes_are_fused_at_their_own_time() {
                 .unwrap();
         }
     }
-    let mut again = Ekf::new(m.clone(), x0, p0, q, s).unwrap();
+    let mut again = Ekf::from_prior(m.clone(), Prior::new(x0, p0), q, s).unwrap();
     let mut rng = SplitMix64::new(9);
     for k in 1..=9 {
         let u = Vector1::new((0.3 * k as f64).cos());
@@ -663,7 +645,9 @@ fn delayed_fixes_are_fused_at_their_own_time() {
     }
     assert!((naive.state() - again.state()).norm() > 1e-3);
     // Slots: all taken is an error; a used or dropped snapshot is unknown.
-    let mut f = Ekf::new(m, x0, p0, q, s).unwrap().with_delayed_slots(1);
+    let mut f = Ekf::from_prior(m, Prior::new(x0, p0), q, s)
+        .unwrap()
+        .with_delayed_slots(1);
     let a = f.snapshot().unwrap();
     assert!(matches!(f.snapshot(), Err(Error::NoFreeSlot { slots: 1 })));
     f.drop_snapshot(a).unwrap();
@@ -678,7 +662,7 @@ fn delayed_fixes_are_fused_at_their_own_time() {
     let b = f.snapshot().unwrap();
     f.predict(&Vector1::zeros()).unwrap();
     // A 100 m delayed outlier is gated and counted; the slot is freed.
-    let gated = Ekf::new(linear(), x0, p0, q, FilterSettings::default())
+    let gated = Ekf::from_prior(linear(), Prior::new(x0, p0), q, FilterSettings::default())
         .unwrap()
         .with_delayed_slots(1);
     let mut gated = gated;
@@ -754,7 +738,13 @@ fn an_input_disturbance_is_estimated_on_the_rov() {
         &(SMatrix::<f64, 10, 10>::identity() * 1e-2),
         &(SMatrix::<f64, 5, 5>::identity() * 1e4),
     );
-    let mut ekf = Ekf::new(model, SVector::zeros(), p0, q, FilterSettings::default()).unwrap();
+    let mut ekf = Ekf::from_prior(
+        model,
+        Prior::new(SVector::zeros(), p0),
+        q,
+        FilterSettings::default(),
+    )
+    .unwrap();
     let mut x = SVector::<f64, 10>::zeros();
     let mut rng = SplitMix64::new(5);
     let sd = Full.noise().map_diagonal(f64::sqrt);

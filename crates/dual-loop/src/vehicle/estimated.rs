@@ -10,7 +10,7 @@ use nalgebra::{Const, SMatrix, SVector, Vector3};
 use rov_model::{
     DisturbanceStates, DisturbedVehicle, DisturbedVehicleStep, FossenModel, StateSize, VehicleState,
 };
-use state_estimation::{Ekf, FilterSettings, FilterStats, UpdateOutcome};
+use state_estimation::{Ekf, FilterSettings, FilterStats, Prior, UpdateOutcome};
 
 /// A controller whose predictions take an estimated disturbance: the body-frame current
 /// nu_c the vehicle feels and a body-frame force tau_d its model does not have. The
@@ -432,10 +432,9 @@ where
                 p0[(j, j)] = (settings.initial_force_share * c).powi(2);
             }
         }
-        let ekf = Ekf::new(
+        let ekf = Ekf::from_prior(
             model,
-            SVector::zeros(),
-            p0,
+            Prior::new(SVector::zeros(), p0),
             q,
             FilterSettings {
                 gate_probability: settings.gate_probability,
