@@ -167,7 +167,7 @@ where
         constraints: LmpcConstraints<NX, NU>,
     ) -> Result<Self, Error> {
         let solver = OcpSolver::new(settings.qp)?;
-        Self::with_solver(model, c, settings, constraints, solver)
+        Self::build(model, c, settings, constraints, solver)
     }
 }
 
@@ -176,11 +176,77 @@ where
     M: Linearize<NX, NU>,
     S: OcpQpSolver<NX, NU>,
 {
-    /// An LMPC with a given QP backend.
+    /// The same LMPC solving its QPs with `solver` instead (any [`OcpQpSolver`]: the
+    /// project's Riccati backend with other settings, or your own). Its warm start is
+    /// dropped: the next solve starts cold.
+    ///
+    /// ```
+    /// # use control_core::{DiscreteDynamics, Error as CoreError, Linearization, Linearize, Polytope};
+    /// # use mpc_core::{Lmpc, LmpcConstraints, LmpcSettings};
+    /// # use nalgebra::{Matrix1x2, Matrix2, Matrix2x1, Vector1, Vector2};
+    /// # #[derive(Clone)]
+    /// # struct Cart; // x = [position, velocity], u = acceleration, Ts = 0.1 s
+    /// # impl DiscreteDynamics<2, 1> for Cart {
+    /// #     fn sample_time(&self) -> f64 { 0.1 }
+    /// #     fn step(&self, x: &Vector2<f64>, u: &Vector1<f64>, _k: usize) -> Result<Vector2<f64>, CoreError> {
+    /// #         Ok(Vector2::new(x[0] + 0.1 * x[1], x[1] + 0.1 * u[0]))
+    /// #     }
+    /// # }
+    /// # impl Linearize<2, 1> for Cart {
+    /// #     fn linearize(&self, x: &Vector2<f64>, u: &Vector1<f64>, k: usize) -> Result<Linearization<2, 1>, CoreError> {
+    /// #         Ok(Linearization { value: self.step(x, u, k)?, a: Matrix2::new(1.0, 0.1, 0.0, 1.0), b: Matrix2x1::new(0.0, 0.1) })
+    /// #     }
+    /// # }
+    /// # let input = Polytope::symmetric_box(&Vector1::new(0.5))?;
+    /// # let constraints = LmpcConstraints { input: Some(input), ..Default::default() };
+    /// # let settings = LmpcSettings { horizon: 15, qo: nalgebra::Matrix1::new(10.0), ..Default::default() };
+    /// # let mut lmpc = Lmpc::new(Cart, Matrix1x2::new(1.0, 0.0), settings, constraints)?;
+    /// // The same problem through Clarabel (an interior-point solver) instead of the
+    /// // Riccati backend: the same optimum.
+    /// use mpc_core::qp::{ClarabelOcpSolver, ClarabelSettings};
+    /// let mut interior = Lmpc::new(Cart, Matrix1x2::new(1.0, 0.0), settings, lmpc.constraints().clone())?
+    ///     .with_qp_solver(ClarabelOcpSolver::new(ClarabelSettings::default())?);
+    /// let goal = [Vector1::new(1.0); 15];
+    /// lmpc.solve(&Vector2::zeros(), 0, &goal)?;
+    /// interior.solve(&Vector2::zeros(), 0, &goal)?;
+    /// assert!((lmpc.predicted_inputs()[3][0] - interior.predicted_inputs()[3][0]).abs() < 1e-5);
+    /// # Ok::<(), Box<dyn std::error::Error>>(())
+    /// ```
+    pub fn with_qp_solver<S2: OcpQpSolver<NX, NU>>(self, solver: S2) -> Lmpc<M, NX, NU, NY, S2> {
+        Lmpc {
+            model: self.model,
+            c: self.c,
+            settings: self.settings,
+            constraints: self.constraints,
+            u_ref: self.u_ref,
+            u_prev: self.u_prev,
+            solver,
+            qp: self.qp,
+            sol: self.sol,
+            has_solution: false,
+            k: self.k,
+            last: self.last,
+        }
+    }
+
+    /// An LMPC with a given QP backend (five positional arguments;
+    /// `Lmpc::new(model, c, settings, constraints)?.with_qp_solver(solver)` is the same).
     ///
     /// # Errors
     /// As [`Lmpc::new`].
+    #[deprecated(since = "0.1.0", note = "use `Lmpc::new(model, c, settings, constraints)?.with_qp_solver(solver)`")]
     pub fn with_solver(
+        model: M,
+        c: SMatrix<f64, NY, NX>,
+        settings: LmpcSettings<NU, NY>,
+        constraints: LmpcConstraints<NX, NU>,
+        solver: S,
+    ) -> Result<Self, Error> {
+        Self::build(model, c, settings, constraints, solver)
+    }
+
+    // The constructor behind `new` and the deprecated `with_solver`.
+    fn build(
         model: M,
         c: SMatrix<f64, NY, NX>,
         settings: LmpcSettings<NU, NY>,
@@ -295,6 +361,34 @@ where
     ///
     /// # Errors
     /// Non-finite values.
+    ///
+    /// ```
+    /// # use control_core::{DiscreteDynamics, Error as CoreError, Linearization, Linearize, Polytope};
+    /// # use mpc_core::{Lmpc, LmpcConstraints, LmpcSettings};
+    /// # use nalgebra::{Matrix1x2, Matrix2, Matrix2x1, Vector1, Vector2};
+    /// # #[derive(Clone)]
+    /// # struct Cart; // x = [position, velocity], u = acceleration, Ts = 0.1 s
+    /// # impl DiscreteDynamics<2, 1> for Cart {
+    /// #     fn sample_time(&self) -> f64 { 0.1 }
+    /// #     fn step(&self, x: &Vector2<f64>, u: &Vector1<f64>, _k: usize) -> Result<Vector2<f64>, CoreError> {
+    /// #         Ok(Vector2::new(x[0] + 0.1 * x[1], x[1] + 0.1 * u[0]))
+    /// #     }
+    /// # }
+    /// # impl Linearize<2, 1> for Cart {
+    /// #     fn linearize(&self, x: &Vector2<f64>, u: &Vector1<f64>, k: usize) -> Result<Linearization<2, 1>, CoreError> {
+    /// #         Ok(Linearization { value: self.step(x, u, k)?, a: Matrix2::new(1.0, 0.1, 0.0, 1.0), b: Matrix2x1::new(0.0, 0.1) })
+    /// #     }
+    /// # }
+    /// # let input = Polytope::symmetric_box(&Vector1::new(0.5))?;
+    /// # let constraints = LmpcConstraints { input: Some(input), ..Default::default() };
+    /// # let settings = LmpcSettings { horizon: 15, qo: nalgebra::Matrix1::new(10.0), ..Default::default() };
+    /// # let mut lmpc = Lmpc::new(Cart, Matrix1x2::new(1.0, 0.0), settings, constraints)?;
+    /// // Hold position 0 against a constant push: the input reference is the force that
+    /// // balances it, so the input cost does not fight the hold.
+    /// lmpc.set_input_reference(Vector1::new(0.2))?;
+    /// assert!(lmpc.set_input_reference(Vector1::new(f64::NAN)).is_err());
+    /// # Ok::<(), Box<dyn std::error::Error>>(())
+    /// ```
     pub fn set_input_reference(&mut self, u_ref: SVector<f64, NU>) -> Result<(), Error> {
         control_core::check_finite("LMPC input reference", u_ref.as_slice())?;
         self.u_ref = u_ref;
@@ -305,6 +399,36 @@ where
     ///
     /// # Errors
     /// Non-finite values.
+    ///
+    /// ```
+    /// # use control_core::{DiscreteDynamics, Error as CoreError, Linearization, Linearize, Polytope};
+    /// # use mpc_core::{Lmpc, LmpcConstraints, LmpcSettings};
+    /// # use nalgebra::{Matrix1x2, Matrix2, Matrix2x1, Vector1, Vector2};
+    /// # #[derive(Clone)]
+    /// # struct Cart; // x = [position, velocity], u = acceleration, Ts = 0.1 s
+    /// # impl DiscreteDynamics<2, 1> for Cart {
+    /// #     fn sample_time(&self) -> f64 { 0.1 }
+    /// #     fn step(&self, x: &Vector2<f64>, u: &Vector1<f64>, _k: usize) -> Result<Vector2<f64>, CoreError> {
+    /// #         Ok(Vector2::new(x[0] + 0.1 * x[1], x[1] + 0.1 * u[0]))
+    /// #     }
+    /// # }
+    /// # impl Linearize<2, 1> for Cart {
+    /// #     fn linearize(&self, x: &Vector2<f64>, u: &Vector1<f64>, k: usize) -> Result<Linearization<2, 1>, CoreError> {
+    /// #         Ok(Linearization { value: self.step(x, u, k)?, a: Matrix2::new(1.0, 0.1, 0.0, 1.0), b: Matrix2x1::new(0.0, 0.1) })
+    /// #     }
+    /// # }
+    /// # let input = Polytope::symmetric_box(&Vector1::new(0.5))?;
+    /// # let constraints = LmpcConstraints { input: Some(input), ..Default::default() };
+    /// # let settings = LmpcSettings { horizon: 15, qo: nalgebra::Matrix1::new(10.0), ..Default::default() };
+    /// # let mut lmpc = Lmpc::new(Cart, Matrix1x2::new(1.0, 0.0), settings, constraints)?;
+    /// // With a rate limit of 0.1 per sample, the first input is within 0.1 of u_{-1}.
+    /// let rate = LmpcConstraints { rate: Some(Vector1::new(0.1)), ..lmpc.constraints().clone() };
+    /// let mut limited = Lmpc::new(Cart, Matrix1x2::new(1.0, 0.0), settings, rate)?;
+    /// limited.set_previous_input(Vector1::new(-0.3))?;
+    /// limited.solve(&Vector2::zeros(), 0, &[Vector1::new(1.0); 15])?;
+    /// assert!((limited.predicted_inputs()[0][0] - (-0.2)).abs() < 1e-6);
+    /// # Ok::<(), Box<dyn std::error::Error>>(())
+    /// ```
     pub fn set_previous_input(&mut self, u_prev: SVector<f64, NU>) -> Result<(), Error> {
         control_core::check_finite("LMPC previous input", u_prev.as_slice())?;
         self.u_prev = u_prev;
@@ -312,21 +436,134 @@ where
     }
 
     /// Predicted states x_0..x_N of the last solve.
+    ///
+    /// ```
+    /// # use control_core::{DiscreteDynamics, Error as CoreError, Linearization, Linearize, Polytope};
+    /// # use mpc_core::{Lmpc, LmpcConstraints, LmpcSettings};
+    /// # use nalgebra::{Matrix1x2, Matrix2, Matrix2x1, Vector1, Vector2};
+    /// # #[derive(Clone)]
+    /// # struct Cart; // x = [position, velocity], u = acceleration, Ts = 0.1 s
+    /// # impl DiscreteDynamics<2, 1> for Cart {
+    /// #     fn sample_time(&self) -> f64 { 0.1 }
+    /// #     fn step(&self, x: &Vector2<f64>, u: &Vector1<f64>, _k: usize) -> Result<Vector2<f64>, CoreError> {
+    /// #         Ok(Vector2::new(x[0] + 0.1 * x[1], x[1] + 0.1 * u[0]))
+    /// #     }
+    /// # }
+    /// # impl Linearize<2, 1> for Cart {
+    /// #     fn linearize(&self, x: &Vector2<f64>, u: &Vector1<f64>, k: usize) -> Result<Linearization<2, 1>, CoreError> {
+    /// #         Ok(Linearization { value: self.step(x, u, k)?, a: Matrix2::new(1.0, 0.1, 0.0, 1.0), b: Matrix2x1::new(0.0, 0.1) })
+    /// #     }
+    /// # }
+    /// # let input = Polytope::symmetric_box(&Vector1::new(0.5))?;
+    /// # let constraints = LmpcConstraints { input: Some(input), ..Default::default() };
+    /// # let settings = LmpcSettings { horizon: 15, qo: nalgebra::Matrix1::new(10.0), ..Default::default() };
+    /// # let mut lmpc = Lmpc::new(Cart, Matrix1x2::new(1.0, 0.0), settings, constraints)?;
+    /// lmpc.solve(&Vector2::new(0.2, 0.0), 0, &[Vector1::new(1.0); 15])?;
+    /// let xs = lmpc.predicted_states();
+    /// assert_eq!(xs.len(), 16);                      // x_0..x_N
+    /// assert_eq!(xs[0], Vector2::new(0.2, 0.0));     // starts at the measured state
+    /// assert!(xs[15][0] > 0.2);                      // and moves towards the goal
+    /// # Ok::<(), Box<dyn std::error::Error>>(())
+    /// ```
     pub fn predicted_states(&self) -> &[SVector<f64, NX>] {
         &self.sol.x
     }
 
     /// Predicted inputs u_0..u_{N-1} of the last solve.
+    ///
+    /// ```
+    /// # use control_core::{DiscreteDynamics, Error as CoreError, Linearization, Linearize, Polytope};
+    /// # use mpc_core::{Lmpc, LmpcConstraints, LmpcSettings};
+    /// # use nalgebra::{Matrix1x2, Matrix2, Matrix2x1, Vector1, Vector2};
+    /// # #[derive(Clone)]
+    /// # struct Cart; // x = [position, velocity], u = acceleration, Ts = 0.1 s
+    /// # impl DiscreteDynamics<2, 1> for Cart {
+    /// #     fn sample_time(&self) -> f64 { 0.1 }
+    /// #     fn step(&self, x: &Vector2<f64>, u: &Vector1<f64>, _k: usize) -> Result<Vector2<f64>, CoreError> {
+    /// #         Ok(Vector2::new(x[0] + 0.1 * x[1], x[1] + 0.1 * u[0]))
+    /// #     }
+    /// # }
+    /// # impl Linearize<2, 1> for Cart {
+    /// #     fn linearize(&self, x: &Vector2<f64>, u: &Vector1<f64>, k: usize) -> Result<Linearization<2, 1>, CoreError> {
+    /// #         Ok(Linearization { value: self.step(x, u, k)?, a: Matrix2::new(1.0, 0.1, 0.0, 1.0), b: Matrix2x1::new(0.0, 0.1) })
+    /// #     }
+    /// # }
+    /// # let input = Polytope::symmetric_box(&Vector1::new(0.5))?;
+    /// # let constraints = LmpcConstraints { input: Some(input), ..Default::default() };
+    /// # let settings = LmpcSettings { horizon: 15, qo: nalgebra::Matrix1::new(10.0), ..Default::default() };
+    /// # let mut lmpc = Lmpc::new(Cart, Matrix1x2::new(1.0, 0.0), settings, constraints)?;
+    /// lmpc.solve(&Vector2::zeros(), 0, &[Vector1::new(1.0); 15])?;
+    /// let us = lmpc.predicted_inputs();
+    /// assert_eq!(us.len(), 15);                      // u_0..u_{N-1}
+    /// assert!(us.iter().all(|u| u[0].abs() <= 0.5 + 1e-6)); // inside the input polytope
+    /// # Ok::<(), Box<dyn std::error::Error>>(())
+    /// ```
     pub fn predicted_inputs(&self) -> &[SVector<f64, NU>] {
         &self.sol.u
     }
 
     /// Statistics of the last solve.
+    ///
+    /// ```
+    /// # use control_core::{DiscreteDynamics, Error as CoreError, Linearization, Linearize, Polytope};
+    /// # use mpc_core::{Lmpc, LmpcConstraints, LmpcSettings};
+    /// # use nalgebra::{Matrix1x2, Matrix2, Matrix2x1, Vector1, Vector2};
+    /// # #[derive(Clone)]
+    /// # struct Cart; // x = [position, velocity], u = acceleration, Ts = 0.1 s
+    /// # impl DiscreteDynamics<2, 1> for Cart {
+    /// #     fn sample_time(&self) -> f64 { 0.1 }
+    /// #     fn step(&self, x: &Vector2<f64>, u: &Vector1<f64>, _k: usize) -> Result<Vector2<f64>, CoreError> {
+    /// #         Ok(Vector2::new(x[0] + 0.1 * x[1], x[1] + 0.1 * u[0]))
+    /// #     }
+    /// # }
+    /// # impl Linearize<2, 1> for Cart {
+    /// #     fn linearize(&self, x: &Vector2<f64>, u: &Vector1<f64>, k: usize) -> Result<Linearization<2, 1>, CoreError> {
+    /// #         Ok(Linearization { value: self.step(x, u, k)?, a: Matrix2::new(1.0, 0.1, 0.0, 1.0), b: Matrix2x1::new(0.0, 0.1) })
+    /// #     }
+    /// # }
+    /// # let input = Polytope::symmetric_box(&Vector1::new(0.5))?;
+    /// # let constraints = LmpcConstraints { input: Some(input), ..Default::default() };
+    /// # let settings = LmpcSettings { horizon: 15, qo: nalgebra::Matrix1::new(10.0), ..Default::default() };
+    /// # let mut lmpc = Lmpc::new(Cart, Matrix1x2::new(1.0, 0.0), settings, constraints)?;
+    /// assert!(lmpc.last_info().is_none());            // nothing solved yet
+    /// lmpc.solve(&Vector2::zeros(), 0, &[Vector1::new(1.0); 15])?;
+    /// let info = lmpc.last_info().unwrap();
+    /// assert_eq!(info.status, mpc_core::SolveStatus::Converged);
+    /// assert!(info.qp_iterations >= 1);
+    /// # Ok::<(), Box<dyn std::error::Error>>(())
+    /// ```
     pub fn last_info(&self) -> Option<&SolveInfo> {
         self.last.as_ref()
     }
 
     /// Forgets the previous solution, the previous input and the sample counter.
+    ///
+    /// ```
+    /// # use control_core::{DiscreteDynamics, Error as CoreError, Linearization, Linearize, Polytope};
+    /// # use mpc_core::{Lmpc, LmpcConstraints, LmpcSettings};
+    /// # use nalgebra::{Matrix1x2, Matrix2, Matrix2x1, Vector1, Vector2};
+    /// # #[derive(Clone)]
+    /// # struct Cart; // x = [position, velocity], u = acceleration, Ts = 0.1 s
+    /// # impl DiscreteDynamics<2, 1> for Cart {
+    /// #     fn sample_time(&self) -> f64 { 0.1 }
+    /// #     fn step(&self, x: &Vector2<f64>, u: &Vector1<f64>, _k: usize) -> Result<Vector2<f64>, CoreError> {
+    /// #         Ok(Vector2::new(x[0] + 0.1 * x[1], x[1] + 0.1 * u[0]))
+    /// #     }
+    /// # }
+    /// # impl Linearize<2, 1> for Cart {
+    /// #     fn linearize(&self, x: &Vector2<f64>, u: &Vector1<f64>, k: usize) -> Result<Linearization<2, 1>, CoreError> {
+    /// #         Ok(Linearization { value: self.step(x, u, k)?, a: Matrix2::new(1.0, 0.1, 0.0, 1.0), b: Matrix2x1::new(0.0, 0.1) })
+    /// #     }
+    /// # }
+    /// # let input = Polytope::symmetric_box(&Vector1::new(0.5))?;
+    /// # let constraints = LmpcConstraints { input: Some(input), ..Default::default() };
+    /// # let settings = LmpcSettings { horizon: 15, qo: nalgebra::Matrix1::new(10.0), ..Default::default() };
+    /// # let mut lmpc = Lmpc::new(Cart, Matrix1x2::new(1.0, 0.0), settings, constraints)?;
+    /// lmpc.solve(&Vector2::zeros(), 0, &[Vector1::new(1.0); 15])?;
+    /// lmpc.reset();                                   // e.g. after the vehicle was moved
+    /// assert!(lmpc.last_info().is_none());
+    /// # Ok::<(), Box<dyn std::error::Error>>(())
+    /// ```
     pub fn reset(&mut self) {
         self.has_solution = false;
         self.u_prev = SVector::zeros();
