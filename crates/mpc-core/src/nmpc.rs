@@ -91,6 +91,36 @@ impl<const NX: usize, const NU: usize> Default for NmpcSettings<NX, NU> {
 impl<const NX: usize, const NU: usize> NmpcSettings<NX, NU> {
     /// Takes Q, R and P from a terminal set, so that the stage weights are the ones that
     /// produced P (Theorem 1 needs it: P bounds the infinite-horizon cost of *these* Q, R).
+    ///
+    /// ```
+    /// # use control_core::{ContinuousDynamics, ContinuousJacobian, Error as CoreError, Polytope, Rk4};
+    /// # use mpc_core::{Nmpc, NmpcConstraints, NmpcSettings, Reference};
+    /// # use nalgebra::{Vector1, Vector2};
+    /// # struct DoubleIntegrator; // x = [position, velocity], u = acceleration
+    /// # impl ContinuousDynamics<2, 1> for DoubleIntegrator {
+    /// #     fn derivative(&self, x: &Vector2<f64>, u: &Vector1<f64>, _t: f64) -> Result<Vector2<f64>, CoreError> {
+    /// #         Ok(Vector2::new(x[1], u[0]))
+    /// #     }
+    /// # }
+    /// # impl ContinuousJacobian<2, 1> for DoubleIntegrator {}
+    /// # let input = Polytope::symmetric_box(&Vector1::new(2.0))?;
+    /// # let mut nmpc = Nmpc::new(
+    /// #     Rk4::new(DoubleIntegrator, 0.1, 1)?,
+    /// #     NmpcSettings { horizon: 20, ..Default::default() },
+    /// #     NmpcConstraints { input: Some(input.clone()), ..Default::default() },
+    /// # )?;
+    /// # let goal = Reference::constant(Vector2::new(1.0, 0.0), Vector1::zeros(), 20);
+    /// use mpc_core::TerminalSet;
+    /// use nalgebra::{Matrix1, Matrix2};
+    /// let model = Rk4::new(DoubleIntegrator, 0.1, 1)?;
+    /// let ts = TerminalSet::builder(&model, &(Matrix2::identity() * 5.0), &Matrix1::new(0.1), &input)
+    ///     .synthesize()?;
+    /// let settings = NmpcSettings { horizon: 20, ..Default::default() }.with_terminal_set(&ts);
+    /// assert_eq!(settings.q, ts.q);                  // Q, R and P travel together
+    /// assert_eq!(settings.p, ts.p);
+    /// assert_eq!(settings.horizon, 20);              // the rest untouched
+    /// # Ok::<(), Box<dyn std::error::Error>>(())
+    /// ```
     pub fn with_terminal_set(mut self, terminal: &crate::TerminalSet<NX, NU>) -> Self {
         self.q = terminal.q;
         self.r = terminal.r;
@@ -103,6 +133,15 @@ impl<const NX: usize, const NU: usize> NmpcSettings<NX, NU> {
     /// # Errors
     /// A zero horizon or iteration limit, a non-positive tolerance, weights that are not
     /// symmetric positive (semi)definite, invalid QP settings.
+    ///
+    /// ```
+    /// use mpc_core::NmpcSettings;
+    /// let mut settings = NmpcSettings::<2, 1>::default();
+    /// assert!(settings.validate().is_ok());
+    /// settings.horizon = 0;
+    /// assert!(settings.validate().is_err());          // refused with the setting's name
+    /// # Ok::<(), Box<dyn std::error::Error>>(())
+    /// ```
     pub fn validate(&self) -> Result<(), Error> {
         check_horizon(self.horizon)?;
         check_weight("NMPC state weight Q", &self.q, false)?;
@@ -403,6 +442,32 @@ where
     ///
     /// # Errors
     /// Non-finite shift.
+    ///
+    /// ```
+    /// # use control_core::{ContinuousDynamics, ContinuousJacobian, Error as CoreError, Polytope, Rk4};
+    /// # use mpc_core::{Nmpc, NmpcConstraints, NmpcSettings, Reference};
+    /// # use nalgebra::{Vector1, Vector2};
+    /// # struct DoubleIntegrator; // x = [position, velocity], u = acceleration
+    /// # impl ContinuousDynamics<2, 1> for DoubleIntegrator {
+    /// #     fn derivative(&self, x: &Vector2<f64>, u: &Vector1<f64>, _t: f64) -> Result<Vector2<f64>, CoreError> {
+    /// #         Ok(Vector2::new(x[1], u[0]))
+    /// #     }
+    /// # }
+    /// # impl ContinuousJacobian<2, 1> for DoubleIntegrator {}
+    /// # let input = Polytope::symmetric_box(&Vector1::new(2.0))?;
+    /// # let mut nmpc = Nmpc::new(
+    /// #     Rk4::new(DoubleIntegrator, 0.1, 1)?,
+    /// #     NmpcSettings { horizon: 20, ..Default::default() },
+    /// #     NmpcConstraints { input: Some(input.clone()), ..Default::default() },
+    /// # )?;
+    /// # let goal = Reference::constant(Vector2::new(1.0, 0.0), Vector1::zeros(), 20);
+    /// // The model's input is a deviation from a feed-forward of 1.5: with the shift, the
+    /// // box |u_ff + du| <= 2 leaves du in [-3.5, 0.5].
+    /// nmpc.set_input_shift(Vector1::new(1.5))?;
+    /// nmpc.solve(&Vector2::zeros(), 0, &goal)?;
+    /// assert!(nmpc.predicted_inputs().iter().all(|du| du[0] <= 0.5 + 1e-6));
+    /// # Ok::<(), Box<dyn std::error::Error>>(())
+    /// ```
     pub fn set_input_shift(&mut self, shift: SVector<f64, NU>) -> Result<(), Error> {
         control_core::check_finite("input shift", shift.as_slice())?;
         self.input_shift = shift;
@@ -410,27 +475,156 @@ where
     }
 
     /// Predicted states x_0..x_N of the last solve.
+    ///
+    /// ```
+    /// # use control_core::{ContinuousDynamics, ContinuousJacobian, Error as CoreError, Polytope, Rk4};
+    /// # use mpc_core::{Nmpc, NmpcConstraints, NmpcSettings, Reference};
+    /// # use nalgebra::{Vector1, Vector2};
+    /// # struct DoubleIntegrator; // x = [position, velocity], u = acceleration
+    /// # impl ContinuousDynamics<2, 1> for DoubleIntegrator {
+    /// #     fn derivative(&self, x: &Vector2<f64>, u: &Vector1<f64>, _t: f64) -> Result<Vector2<f64>, CoreError> {
+    /// #         Ok(Vector2::new(x[1], u[0]))
+    /// #     }
+    /// # }
+    /// # impl ContinuousJacobian<2, 1> for DoubleIntegrator {}
+    /// # let input = Polytope::symmetric_box(&Vector1::new(2.0))?;
+    /// # let mut nmpc = Nmpc::new(
+    /// #     Rk4::new(DoubleIntegrator, 0.1, 1)?,
+    /// #     NmpcSettings { horizon: 20, ..Default::default() },
+    /// #     NmpcConstraints { input: Some(input.clone()), ..Default::default() },
+    /// # )?;
+    /// # let goal = Reference::constant(Vector2::new(1.0, 0.0), Vector1::zeros(), 20);
+    /// nmpc.solve(&Vector2::zeros(), 0, &goal)?;
+    /// let xs = nmpc.predicted_states();
+    /// assert_eq!(xs.len(), 21);                      // x_0..x_N
+    /// assert!(xs[20][0] > 0.5);                       // most of the way to position 1
+    /// # Ok::<(), Box<dyn std::error::Error>>(())
+    /// ```
     pub fn predicted_states(&self) -> &[SVector<f64, NX>] {
         &self.xbar
     }
 
     /// Predicted inputs u_0..u_{N-1} of the last solve.
+    ///
+    /// ```
+    /// # use control_core::{ContinuousDynamics, ContinuousJacobian, Error as CoreError, Polytope, Rk4};
+    /// # use mpc_core::{Nmpc, NmpcConstraints, NmpcSettings, Reference};
+    /// # use nalgebra::{Vector1, Vector2};
+    /// # struct DoubleIntegrator; // x = [position, velocity], u = acceleration
+    /// # impl ContinuousDynamics<2, 1> for DoubleIntegrator {
+    /// #     fn derivative(&self, x: &Vector2<f64>, u: &Vector1<f64>, _t: f64) -> Result<Vector2<f64>, CoreError> {
+    /// #         Ok(Vector2::new(x[1], u[0]))
+    /// #     }
+    /// # }
+    /// # impl ContinuousJacobian<2, 1> for DoubleIntegrator {}
+    /// # let input = Polytope::symmetric_box(&Vector1::new(2.0))?;
+    /// # let mut nmpc = Nmpc::new(
+    /// #     Rk4::new(DoubleIntegrator, 0.1, 1)?,
+    /// #     NmpcSettings { horizon: 20, ..Default::default() },
+    /// #     NmpcConstraints { input: Some(input.clone()), ..Default::default() },
+    /// # )?;
+    /// # let goal = Reference::constant(Vector2::new(1.0, 0.0), Vector1::zeros(), 20);
+    /// nmpc.solve(&Vector2::zeros(), 0, &goal)?;
+    /// let u0 = nmpc.predicted_inputs()[0];            // the input to apply now
+    /// assert!(u0[0] > 0.0 && u0[0] <= 2.0 + 1e-9);
+    /// # Ok::<(), Box<dyn std::error::Error>>(())
+    /// ```
     pub fn predicted_inputs(&self) -> &[SVector<f64, NU>] {
         &self.ubar
     }
 
     /// Whether the converged-warm-start exit can fire: [`NmpcSettings::early_exit`] is set
     /// and Q, P are positive definite (see the type-level section *Converged warm start*).
+    ///
+    /// ```
+    /// # use control_core::{ContinuousDynamics, ContinuousJacobian, Error as CoreError, Polytope, Rk4};
+    /// # use mpc_core::{Nmpc, NmpcConstraints, NmpcSettings, Reference};
+    /// # use nalgebra::{Vector1, Vector2};
+    /// # struct DoubleIntegrator; // x = [position, velocity], u = acceleration
+    /// # impl ContinuousDynamics<2, 1> for DoubleIntegrator {
+    /// #     fn derivative(&self, x: &Vector2<f64>, u: &Vector1<f64>, _t: f64) -> Result<Vector2<f64>, CoreError> {
+    /// #         Ok(Vector2::new(x[1], u[0]))
+    /// #     }
+    /// # }
+    /// # impl ContinuousJacobian<2, 1> for DoubleIntegrator {}
+    /// # let input = Polytope::symmetric_box(&Vector1::new(2.0))?;
+    /// # let mut nmpc = Nmpc::new(
+    /// #     Rk4::new(DoubleIntegrator, 0.1, 1)?,
+    /// #     NmpcSettings { horizon: 20, ..Default::default() },
+    /// #     NmpcConstraints { input: Some(input.clone()), ..Default::default() },
+    /// # )?;
+    /// # let goal = Reference::constant(Vector2::new(1.0, 0.0), Vector1::zeros(), 20);
+    /// assert!(nmpc.early_exit_active());              // default: on, Q and P definite
+    /// let mut off = Nmpc::new(
+    ///     Rk4::new(DoubleIntegrator, 0.1, 1)?,
+    ///     NmpcSettings { horizon: 20, early_exit: false, ..Default::default() },
+    ///     NmpcConstraints::default(),
+    /// )?;
+    /// assert!(!off.early_exit_active());
+    /// # let _ = off.solve(&Vector2::zeros(), 0, &goal)?;
+    /// # Ok::<(), Box<dyn std::error::Error>>(())
+    /// ```
     pub fn early_exit_active(&self) -> bool {
         self.exit_gains.is_some()
     }
 
     /// Statistics of the last solve.
+    ///
+    /// ```
+    /// # use control_core::{ContinuousDynamics, ContinuousJacobian, Error as CoreError, Polytope, Rk4};
+    /// # use mpc_core::{Nmpc, NmpcConstraints, NmpcSettings, Reference};
+    /// # use nalgebra::{Vector1, Vector2};
+    /// # struct DoubleIntegrator; // x = [position, velocity], u = acceleration
+    /// # impl ContinuousDynamics<2, 1> for DoubleIntegrator {
+    /// #     fn derivative(&self, x: &Vector2<f64>, u: &Vector1<f64>, _t: f64) -> Result<Vector2<f64>, CoreError> {
+    /// #         Ok(Vector2::new(x[1], u[0]))
+    /// #     }
+    /// # }
+    /// # impl ContinuousJacobian<2, 1> for DoubleIntegrator {}
+    /// # let input = Polytope::symmetric_box(&Vector1::new(2.0))?;
+    /// # let mut nmpc = Nmpc::new(
+    /// #     Rk4::new(DoubleIntegrator, 0.1, 1)?,
+    /// #     NmpcSettings { horizon: 20, ..Default::default() },
+    /// #     NmpcConstraints { input: Some(input.clone()), ..Default::default() },
+    /// # )?;
+    /// # let goal = Reference::constant(Vector2::new(1.0, 0.0), Vector1::zeros(), 20);
+    /// let info = nmpc.solve(&Vector2::zeros(), 0, &goal)?;
+    /// assert_eq!(nmpc.last_info(), Some(&info));
+    /// // Solving again from the plan's next state starts warm: few SQP iterations.
+    /// let next = nmpc.predicted_states()[1];
+    /// let warm = nmpc.solve(&next, 1, &goal)?;
+    /// assert!(warm.sqp_iterations <= info.sqp_iterations);
+    /// # Ok::<(), Box<dyn std::error::Error>>(())
+    /// ```
     pub fn last_info(&self) -> Option<&SolveInfo> {
         self.last.as_ref()
     }
 
     /// Forgets the warm start and resets the sample counter.
+    ///
+    /// ```
+    /// # use control_core::{ContinuousDynamics, ContinuousJacobian, Error as CoreError, Polytope, Rk4};
+    /// # use mpc_core::{Nmpc, NmpcConstraints, NmpcSettings, Reference};
+    /// # use nalgebra::{Vector1, Vector2};
+    /// # struct DoubleIntegrator; // x = [position, velocity], u = acceleration
+    /// # impl ContinuousDynamics<2, 1> for DoubleIntegrator {
+    /// #     fn derivative(&self, x: &Vector2<f64>, u: &Vector1<f64>, _t: f64) -> Result<Vector2<f64>, CoreError> {
+    /// #         Ok(Vector2::new(x[1], u[0]))
+    /// #     }
+    /// # }
+    /// # impl ContinuousJacobian<2, 1> for DoubleIntegrator {}
+    /// # let input = Polytope::symmetric_box(&Vector1::new(2.0))?;
+    /// # let mut nmpc = Nmpc::new(
+    /// #     Rk4::new(DoubleIntegrator, 0.1, 1)?,
+    /// #     NmpcSettings { horizon: 20, ..Default::default() },
+    /// #     NmpcConstraints { input: Some(input.clone()), ..Default::default() },
+    /// # )?;
+    /// # let goal = Reference::constant(Vector2::new(1.0, 0.0), Vector1::zeros(), 20);
+    /// nmpc.solve(&Vector2::zeros(), 0, &goal)?;
+    /// nmpc.reset();                                   // the next solve starts cold
+    /// assert!(nmpc.last_info().is_none());
+    /// # Ok::<(), Box<dyn std::error::Error>>(())
+    /// ```
     pub fn reset(&mut self) {
         self.has_solution = false;
         self.warm_shift = 1;
