@@ -53,6 +53,15 @@ pub struct Reference<const NX: usize, const NU: usize> {
 
 impl<const NX: usize, const NU: usize> Reference<NX, NU> {
     /// A constant reference over horizon `n`.
+    ///
+    /// ```
+    /// use mpc_core::Reference;
+    /// use nalgebra::{Vector1, Vector2};
+    /// // Hold position 1 at rest with no input, over a horizon of 10.
+    /// let r = Reference::constant(Vector2::new(1.0, 0.0), Vector1::zeros(), 10);
+    /// assert_eq!((r.x.len(), r.u.len()), (11, 10)); // x_0..x_N, u_0..u_{N-1}
+    /// assert!(r.validate(10).is_ok());
+    /// ```
     pub fn constant(x: SVector<f64, NX>, u: SVector<f64, NU>, n: usize) -> Self {
         Self {
             x: vec![x; n + 1],
@@ -64,6 +73,15 @@ impl<const NX: usize, const NU: usize> Reference<NX, NU> {
     ///
     /// # Errors
     /// [`Error::DimensionMismatch`] or [`Error::Core`] (non-finite).
+    ///
+    /// ```
+    /// use mpc_core::Reference;
+    /// use nalgebra::{Vector1, Vector2};
+    /// let mut r = Reference::constant(Vector2::new(1.0, 0.0), Vector1::zeros(), 10);
+    /// assert!(r.validate(12).is_err());              // built for another horizon
+    /// r.x[3][0] = f64::NAN;
+    /// assert!(r.validate(10).is_err());              // a NaN is refused, not solved on
+    /// ```
     pub fn validate(&self, n: usize) -> Result<(), Error> {
         if self.x.len() != n + 1 {
             return Err(Error::DimensionMismatch {

@@ -31,6 +31,14 @@ pub const MAX_ENTRY: f64 = 1e100;
 ///
 /// # Errors
 /// [`Error::Core`] for NaN or infinity, [`Error::InvalidSetting`] for an entry too large.
+///
+/// ```
+/// use mpc_core::linalg::check_matrix;
+/// use nalgebra::Matrix2;
+/// assert!(check_matrix("A", &Matrix2::new(1.0, 2.0, 3.0, 4.0)).is_ok());
+/// assert!(check_matrix("A", &Matrix2::new(1.0, f64::NAN, 3.0, 4.0)).is_err());
+/// assert!(check_matrix("A", &Matrix2::new(1e200, 0.0, 0.0, 1.0)).is_err()); // products would overflow
+/// ```
 pub fn check_matrix<const R: usize, const C: usize>(
     what: &'static str,
     m: &SMatrix<f64, R, C>,
@@ -101,6 +109,16 @@ pub fn check_weight<const N: usize>(
 }
 
 /// The eigenvalues of a square matrix (complex in general).
+///
+/// ```
+/// use mpc_core::linalg::eigenvalues;
+/// use nalgebra::Matrix2;
+/// // A rotation by 90 degrees: eigenvalues +i and -i.
+/// let mut ev = eigenvalues(&Matrix2::new(0.0, -1.0, 1.0, 0.0));
+/// ev.sort_by(|a, b| a.im.total_cmp(&b.im));
+/// assert!((ev[0].im + 1.0).abs() < 1e-12 && (ev[1].im - 1.0).abs() < 1e-12);
+/// assert!(ev.iter().all(|l| l.re.abs() < 1e-12));
+/// ```
 pub fn eigenvalues<const N: usize>(a: &SMatrix<f64, N, N>) -> Vec<Complex<f64>> {
     to_dyn(a).complex_eigenvalues().iter().copied().collect()
 }
@@ -183,6 +201,17 @@ pub fn dlyap<const N: usize>(
 /// [`Error::Core`] for non-finite input; [`Error::NotSchurStable`] when A has spectral
 /// radius >= 1 (the solution is then not unique or not positive); [`Error::EquationFailed`]
 /// when the relative residual exceeds 1e-10.
+///
+/// ```
+/// use mpc_core::linalg::dlyap_kronecker;
+/// use nalgebra::Matrix2;
+/// let a = Matrix2::new(0.5, 0.1, 0.0, 0.8);
+/// let q = Matrix2::identity();
+/// let p = dlyap_kronecker(&a, &q)?;
+/// // The residual of A^T P A - P + Q = 0 is at rounding level.
+/// assert!((a.transpose() * p * a - p + q).amax() < 1e-12);
+/// # Ok::<(), mpc_core::Error>(())
+/// ```
 #[doc(alias = "Lyapunov")]
 pub fn dlyap_kronecker<const N: usize>(
     a: &SMatrix<f64, N, N>,
@@ -227,6 +256,17 @@ pub fn dlyap_kronecker<const N: usize>(
 ///
 /// # Errors
 /// As [`dlyap`]; [`Error::EquationFailed`] if 64 doublings do not converge.
+///
+/// ```
+/// use mpc_core::linalg::{dlyap_doubling, dlyap_kronecker};
+/// use nalgebra::Matrix3;
+/// let a = Matrix3::new(0.9, 0.2, 0.0, 0.0, 0.7, 0.1, 0.0, 0.0, -0.5);
+/// let q = Matrix3::identity();
+/// let p = dlyap_doubling(&a, &q)?;
+/// assert!((a.transpose() * p * a - p + q).amax() < 1e-10);
+/// assert!((p - dlyap_kronecker(&a, &q)?).amax() < 1e-10); // the two methods agree
+/// # Ok::<(), mpc_core::Error>(())
+/// ```
 #[doc(alias = "Lyapunov")]
 pub fn dlyap_doubling<const N: usize>(
     a: &SMatrix<f64, N, N>,
@@ -469,6 +509,16 @@ pub fn dlqr<const NX: usize, const NU: usize>(
 ///
 /// # Errors
 /// [`Error::NotPositiveDefinite`] when P is not.
+///
+/// ```
+/// use mpc_core::linalg::cholesky_factor;
+/// use nalgebra::Matrix2;
+/// let p = Matrix2::new(4.0, 2.0, 2.0, 3.0);
+/// let l = cholesky_factor("P", &p)?;
+/// assert!((l * l.transpose() - p).amax() < 1e-12);
+/// assert!(cholesky_factor("P", &Matrix2::new(1.0, 2.0, 2.0, 1.0)).is_err()); // indefinite
+/// # Ok::<(), mpc_core::Error>(())
+/// ```
 pub fn cholesky_factor<const N: usize>(
     what: &'static str,
     p: &SMatrix<f64, N, N>,

@@ -58,6 +58,15 @@ impl<const NU: usize, const NY: usize> LmpcSettings<NU, NY> {
     ///
     /// # Errors
     /// A zero horizon, weights that are not symmetric positive (semi)definite, bad QP settings.
+    ///
+    /// ```
+    /// use mpc_core::LmpcSettings;
+    /// use nalgebra::Matrix2;
+    /// let mut s = LmpcSettings::<2, 2>::default();
+    /// assert!(s.validate().is_ok());
+    /// s.ro = Matrix2::new(1.0, 0.0, 0.0, -1.0);      // an indefinite input weight
+    /// assert!(s.validate().is_err());
+    /// ```
     pub fn validate(&self) -> Result<(), Error> {
         check_horizon(self.horizon)?;
         check_weight("LMPC output weight Qo", &self.qo, false)?;

@@ -64,6 +64,12 @@ impl RiccatiSettings {
     ///
     /// # Errors
     /// [`Error::InvalidSetting`] for a zero iteration limit or a tolerance outside (0, 1).
+    ///
+    /// ```
+    /// use mpc_core::RiccatiSettings;
+    /// assert!(RiccatiSettings::default().validate().is_ok());
+    /// assert!(RiccatiSettings { tolerance: 2.0, ..Default::default() }.validate().is_err());
+    /// ```
     pub fn validate(&self) -> Result<(), Error> {
         if self.max_iter == 0 {
             return Err(Error::InvalidSetting {
@@ -85,6 +91,14 @@ impl RiccatiSettings {
 
 /// Whether [`RiccatiOcpSolver`] can solve QPs of this structure (everything except rate
 /// limits and soft state boxes, which couple stages or add variables).
+///
+/// ```
+/// use mpc_core::qp::OcpStructure;
+/// use mpc_core::riccati::riccati_supports;
+/// let plain = OcpStructure::<2> { horizon: 10, input_faces: 2, state_box: [false; 2], rate_limits: false, terminal_ellipsoid: true, soft_state_box: false };
+/// assert!(riccati_supports(&plain));             // boxes, polytopes, a terminal ellipsoid
+/// assert!(!riccati_supports(&OcpStructure { rate_limits: true, ..plain })); // Clarabel's job
+/// ```
 pub fn riccati_supports<const NX: usize>(structure: &OcpStructure<NX>) -> bool {
     !structure.rate_limits && !structure.soft_state_box
 }

@@ -42,6 +42,14 @@ impl TerminalSettings {
     /// # Errors
     /// [`Error::InvalidSetting`] for eps <= 1 (eq. 32 requires eps > 1), no directions, or
     /// radii outside (0, 1].
+    ///
+    /// ```
+    /// use mpc_core::TerminalSettings;
+    /// assert!(TerminalSettings::default().validate().is_ok());
+    /// // eq. 32's scaling must exceed 1: 1.0 is refused with the setting's name.
+    /// let err = TerminalSettings { eps: 1.0, ..Default::default() }.validate().unwrap_err();
+    /// assert!(err.to_string().contains("eps"));
+    /// ```
     pub fn validate(&self) -> Result<(), Error> {
         if !self.eps.is_finite() || self.eps <= 1.0 {
             return Err(Error::InvalidSetting {

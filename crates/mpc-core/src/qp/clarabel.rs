@@ -39,6 +39,12 @@ impl ClarabelSettings {
     /// # Errors
     /// [`Error::InvalidSetting`] for a zero iteration limit, a non-positive time limit, or a
     /// tolerance outside (0, 1).
+    ///
+    /// ```
+    /// use mpc_core::ClarabelSettings;
+    /// assert!(ClarabelSettings::default().validate().is_ok());
+    /// assert!(ClarabelSettings { max_iter: 0, ..Default::default() }.validate().is_err());
+    /// ```
     pub fn validate(&self) -> Result<(), Error> {
         if self.max_iter == 0 {
             return Err(Error::InvalidSetting {

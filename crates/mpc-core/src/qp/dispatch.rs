@@ -36,6 +36,14 @@ impl QpSettings {
     ///
     /// # Errors
     /// [`Error::InvalidSetting`].
+    ///
+    /// ```
+    /// use mpc_core::QpSettings;
+    /// let mut s = QpSettings::default();
+    /// assert!(s.validate().is_ok());
+    /// s.clarabel.tolerance = 0.0;                    // a tolerance outside (0, 1)
+    /// assert!(s.validate().is_err());
+    /// ```
     pub fn validate(&self) -> Result<(), Error> {
         self.riccati.validate()?;
         self.clarabel.validate()
