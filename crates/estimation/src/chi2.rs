@@ -77,6 +77,14 @@ fn gamma_p(a: f64, x: f64) -> f64 {
 }
 
 /// The chi-square CDF with `dof` degrees of freedom at `x`.
+///
+/// ```
+/// use state_estimation::{chi2_cdf, chi2_quantile};
+/// // Two degrees of freedom: F(x) = 1 - exp(-x / 2) in closed form.
+/// assert!((chi2_cdf(2, 3.0) - (1.0 - (-1.5f64).exp())).abs() < 1e-12);
+/// // The inverse of the quantile the innovation gate uses.
+/// assert!((chi2_cdf(3, chi2_quantile(3, 0.9999)) - 0.9999).abs() < 1e-9);
+/// ```
 pub fn chi2_cdf(dof: usize, x: f64) -> f64 {
     gamma_p(dof as f64 / 2.0, x / 2.0)
 }

@@ -22,6 +22,13 @@ pub struct Prior<const NX: usize> {
 
 impl<const NX: usize> Prior<NX> {
     /// The prior with mean `state` and covariance `covariance`.
+    ///
+    /// ```
+    /// use state_estimation::Prior;
+    /// use nalgebra::{Matrix3, Vector3};
+    /// let prior = Prior::new(Vector3::new(0.0, 0.0, 5.0), Matrix3::identity() * 0.25); // 0.5 m each
+    /// assert_eq!(prior.state[2], 5.0);
+    /// ```
     pub fn new(state: SVector<f64, NX>, covariance: SMatrix<f64, NX, NX>) -> Self {
         Self { state, covariance }
     }
@@ -51,6 +58,13 @@ impl FilterSettings {
     ///
     /// # Errors
     /// [`Error::InvalidSetting`] for a gate probability outside (0, 1).
+    ///
+    /// ```
+    /// use state_estimation::FilterSettings;
+    /// assert!(FilterSettings::default().validate().is_ok());
+    /// assert!(FilterSettings { gate_probability: None }.validate().is_ok()); // no gate
+    /// assert!(FilterSettings { gate_probability: Some(1.0) }.validate().is_err());
+    /// ```
     pub fn validate(&self) -> Result<(), Error> {
         if let Some(p) = self.gate_probability
             && !(p > 0.0 && p < 1.0)
@@ -97,6 +111,12 @@ pub enum UpdateOutcome {
 
 impl UpdateOutcome {
     /// Whether the reading was fused.
+    ///
+    /// ```
+    /// use state_estimation::UpdateOutcome;
+    /// assert!(UpdateOutcome::Accepted { nis: 0.4 }.accepted());
+    /// assert!(!UpdateOutcome::Rejected { nis: 40.0, threshold: 15.1 }.accepted());
+    /// ```
     pub fn accepted(&self) -> bool {
         matches!(self, UpdateOutcome::Accepted { .. })
     }

@@ -70,6 +70,26 @@ pub struct Snapshot {
 
 impl Snapshot {
     /// The filter sample at which it was taken.
+    ///
+    /// ```
+    /// # use control_core::{ContinuousDynamics, ContinuousJacobian, Error, Rk4};
+    /// # use nalgebra::{Matrix2, Vector1, Vector2};
+    /// # use state_estimation::{Ekf, FilterSettings, Prior};
+    /// # struct Cart;
+    /// # impl ContinuousDynamics<2, 1> for Cart {
+    /// #     fn derivative(&self, x: &Vector2<f64>, u: &Vector1<f64>, _t: f64) -> Result<Vector2<f64>, Error> {
+    /// #         Ok(Vector2::new(x[1], u[0]))
+    /// #     }
+    /// # }
+    /// # impl ContinuousJacobian<2, 1> for Cart {}
+    /// # let prior = Prior::new(Vector2::zeros(), Matrix2::identity());
+    /// # let mut ekf = Ekf::from_prior(Rk4::new(Cart, 0.1, 1)?, prior, Matrix2::identity() * 1e-4, FilterSettings::default())?
+    /// #     .with_delayed_slots(1);
+    /// ekf.predict(&Vector1::zeros())?;
+    /// let ping = ekf.snapshot()?;
+    /// assert_eq!(ping.sample(), 1);                   // taken after one prediction
+    /// # Ok::<(), Box<dyn std::error::Error>>(())
+    /// ```
     pub fn sample(&self) -> usize {
         self.sample
     }
@@ -179,6 +199,33 @@ impl<M: Linearize<NX, NU>, const NX: usize, const NU: usize> Ekf<M, NX, NU> {
 
     /// Room for `slots` delayed readings pending at once ([`Ekf::snapshot`]); allocated
     /// here, once. An acoustic fix at 1 Hz with 1 s latency needs 1 or 2.
+    ///
+    /// ```
+    /// # use control_core::{ContinuousDynamics, ContinuousJacobian, Error, MeasurementModel, Rk4};
+    /// # use nalgebra::{Matrix1, Matrix2, Vector1, Vector2};
+    /// # use state_estimation::{Ekf, FilterSettings, Prior};
+    /// # struct Cart; // x = [position, velocity], u = acceleration
+    /// # impl ContinuousDynamics<2, 1> for Cart {
+    /// #     fn derivative(&self, x: &Vector2<f64>, u: &Vector1<f64>, _t: f64) -> Result<Vector2<f64>, Error> {
+    /// #         Ok(Vector2::new(x[1], u[0]))
+    /// #     }
+    /// # }
+    /// # impl ContinuousJacobian<2, 1> for Cart {}
+    /// # struct Position; // a position fix with 0.1 m standard deviation
+    /// # impl MeasurementModel<2, 1> for Position {
+    /// #     fn measure(&self, x: &Vector2<f64>) -> Result<Vector1<f64>, Error> { Ok(Vector1::new(x[0])) }
+    /// #     fn noise(&self) -> Matrix1<f64> { Matrix1::new(0.01) }
+    /// # }
+    /// # let prior = Prior::new(Vector2::zeros(), Matrix2::identity());
+    /// # let mut ekf = Ekf::from_prior(Rk4::new(Cart, 0.1, 1)?, prior, Matrix2::identity() * 1e-4, FilterSettings::default())?;
+    /// let mut ekf = ekf.with_delayed_slots(2);
+    /// let a = ekf.snapshot()?;                        // two pings in flight
+    /// let _b = ekf.snapshot()?;
+    /// assert!(ekf.snapshot().is_err());               // no third slot: a typed error
+    /// ekf.drop_snapshot(a)?;                          // a lost ping frees its slot
+    /// assert!(ekf.snapshot().is_ok());
+    /// # Ok::<(), Box<dyn std::error::Error>>(())
+    /// ```
     #[must_use]
     pub fn with_delayed_slots(mut self, slots: usize) -> Self {
         self.clones = Clones::new(slots);
@@ -191,6 +238,30 @@ impl<M: Linearize<NX, NU>, const NX: usize, const NU: usize> Ekf<M, NX, NU> {
     /// # Errors
     /// [`Error::NoFreeSlot`] when every slot holds a pending reading (drop one, or build
     /// the filter with more slots).
+    ///
+    /// ```
+    /// # use control_core::{ContinuousDynamics, ContinuousJacobian, Error, MeasurementModel, Rk4};
+    /// # use nalgebra::{Matrix1, Matrix2, Vector1, Vector2};
+    /// # use state_estimation::{Ekf, FilterSettings, Prior};
+    /// # struct Cart; // x = [position, velocity], u = acceleration
+    /// # impl ContinuousDynamics<2, 1> for Cart {
+    /// #     fn derivative(&self, x: &Vector2<f64>, u: &Vector1<f64>, _t: f64) -> Result<Vector2<f64>, Error> {
+    /// #         Ok(Vector2::new(x[1], u[0]))
+    /// #     }
+    /// # }
+    /// # impl ContinuousJacobian<2, 1> for Cart {}
+    /// # struct Position; // a position fix with 0.1 m standard deviation
+    /// # impl MeasurementModel<2, 1> for Position {
+    /// #     fn measure(&self, x: &Vector2<f64>) -> Result<Vector1<f64>, Error> { Ok(Vector1::new(x[0])) }
+    /// #     fn noise(&self) -> Matrix1<f64> { Matrix1::new(0.01) }
+    /// # }
+    /// # let prior = Prior::new(Vector2::zeros(), Matrix2::identity());
+    /// # let mut ekf = Ekf::from_prior(Rk4::new(Cart, 0.1, 1)?, prior, Matrix2::identity() * 1e-4, FilterSettings::default())?;
+    /// let mut ekf = ekf.with_delayed_slots(1);
+    /// let ping = ekf.snapshot()?;                     // the instant the fix describes
+    /// assert_eq!(ping.sample(), 0);
+    /// # Ok::<(), Box<dyn std::error::Error>>(())
+    /// ```
     pub fn snapshot(&mut self) -> Result<Snapshot, Error> {
         let n = self.clones.slots();
         let j = (0..n)
@@ -218,6 +289,31 @@ impl<M: Linearize<NX, NU>, const NX: usize, const NU: usize> Ekf<M, NX, NU> {
     ///
     /// # Errors
     /// [`Error::UnknownSnapshot`] for a snapshot already used or dropped.
+    ///
+    /// ```
+    /// # use control_core::{ContinuousDynamics, ContinuousJacobian, Error, MeasurementModel, Rk4};
+    /// # use nalgebra::{Matrix1, Matrix2, Vector1, Vector2};
+    /// # use state_estimation::{Ekf, FilterSettings, Prior};
+    /// # struct Cart; // x = [position, velocity], u = acceleration
+    /// # impl ContinuousDynamics<2, 1> for Cart {
+    /// #     fn derivative(&self, x: &Vector2<f64>, u: &Vector1<f64>, _t: f64) -> Result<Vector2<f64>, Error> {
+    /// #         Ok(Vector2::new(x[1], u[0]))
+    /// #     }
+    /// # }
+    /// # impl ContinuousJacobian<2, 1> for Cart {}
+    /// # struct Position; // a position fix with 0.1 m standard deviation
+    /// # impl MeasurementModel<2, 1> for Position {
+    /// #     fn measure(&self, x: &Vector2<f64>) -> Result<Vector1<f64>, Error> { Ok(Vector1::new(x[0])) }
+    /// #     fn noise(&self) -> Matrix1<f64> { Matrix1::new(0.01) }
+    /// # }
+    /// # let prior = Prior::new(Vector2::zeros(), Matrix2::identity());
+    /// # let mut ekf = Ekf::from_prior(Rk4::new(Cart, 0.1, 1)?, prior, Matrix2::identity() * 1e-4, FilterSettings::default())?;
+    /// let mut ekf = ekf.with_delayed_slots(1);
+    /// let ping = ekf.snapshot()?;
+    /// ekf.drop_snapshot(ping)?;                       // its reply never came
+    /// assert!(ekf.drop_snapshot(ping).is_err());      // and cannot be fused or dropped again
+    /// # Ok::<(), Box<dyn std::error::Error>>(())
+    /// ```
     pub fn drop_snapshot(&mut self, snapshot: Snapshot) -> Result<(), Error> {
         self.check_snapshot(snapshot)?;
         self.clones.taken[snapshot.slot] = None;
@@ -240,6 +336,37 @@ impl<M: Linearize<NX, NU>, const NX: usize, const NU: usize> Ekf<M, NX, NU> {
     ///
     /// # Errors
     /// [`Error::UnknownSnapshot`]; as [`Ekf::update`].
+    ///
+    /// ```
+    /// # use control_core::{ContinuousDynamics, ContinuousJacobian, Error, MeasurementModel, Rk4};
+    /// # use nalgebra::{Matrix1, Matrix2, Vector1, Vector2};
+    /// # use state_estimation::{Ekf, FilterSettings, Prior};
+    /// # struct Cart; // x = [position, velocity], u = acceleration
+    /// # impl ContinuousDynamics<2, 1> for Cart {
+    /// #     fn derivative(&self, x: &Vector2<f64>, u: &Vector1<f64>, _t: f64) -> Result<Vector2<f64>, Error> {
+    /// #         Ok(Vector2::new(x[1], u[0]))
+    /// #     }
+    /// # }
+    /// # impl ContinuousJacobian<2, 1> for Cart {}
+    /// # struct Position; // a position fix with 0.1 m standard deviation
+    /// # impl MeasurementModel<2, 1> for Position {
+    /// #     fn measure(&self, x: &Vector2<f64>) -> Result<Vector1<f64>, Error> { Ok(Vector1::new(x[0])) }
+    /// #     fn noise(&self) -> Matrix1<f64> { Matrix1::new(0.01) }
+    /// # }
+    /// # let prior = Prior::new(Vector2::zeros(), Matrix2::identity());
+    /// # let mut ekf = Ekf::from_prior(Rk4::new(Cart, 0.1, 1)?, prior, Matrix2::identity() * 1e-4, FilterSettings::default())?;
+    /// // The cart at rest; a fix of position 0 taken now arrives three samples later.
+    /// let mut ekf = ekf.with_delayed_slots(1);
+    /// let ping = ekf.snapshot()?;
+    /// for _ in 0..3 {
+    ///     ekf.predict(&Vector1::zeros())?;
+    /// }
+    /// let before = ekf.covariance()[(0, 0)];
+    /// ekf.update_delayed(ping, &Position, &Vector1::new(0.0))?; // fused at its own time
+    /// assert!(ekf.covariance()[(0, 0)] < before);     // and it still informs the present
+    /// assert_eq!(ekf.stats().accepted, 1);
+    /// # Ok::<(), Box<dyn std::error::Error>>(())
+    /// ```
     pub fn update_delayed<H, const NY: usize>(
         &mut self,
         snapshot: Snapshot,
@@ -287,6 +414,32 @@ impl<M: Linearize<NX, NU>, const NX: usize, const NU: usize> Ekf<M, NX, NU> {
     /// # Errors
     /// The model's (outside its domain); a non-finite input; a covariance that is no longer
     /// finite.
+    ///
+    /// ```
+    /// # use control_core::{ContinuousDynamics, ContinuousJacobian, Error, MeasurementModel, Rk4};
+    /// # use nalgebra::{Matrix1, Matrix2, Vector1, Vector2};
+    /// # use state_estimation::{Ekf, FilterSettings, Prior};
+    /// # struct Cart; // x = [position, velocity], u = acceleration
+    /// # impl ContinuousDynamics<2, 1> for Cart {
+    /// #     fn derivative(&self, x: &Vector2<f64>, u: &Vector1<f64>, _t: f64) -> Result<Vector2<f64>, Error> {
+    /// #         Ok(Vector2::new(x[1], u[0]))
+    /// #     }
+    /// # }
+    /// # impl ContinuousJacobian<2, 1> for Cart {}
+    /// # struct Position; // a position fix with 0.1 m standard deviation
+    /// # impl MeasurementModel<2, 1> for Position {
+    /// #     fn measure(&self, x: &Vector2<f64>) -> Result<Vector1<f64>, Error> { Ok(Vector1::new(x[0])) }
+    /// #     fn noise(&self) -> Matrix1<f64> { Matrix1::new(0.01) }
+    /// # }
+    /// # let prior = Prior::new(Vector2::zeros(), Matrix2::identity());
+    /// # let mut ekf = Ekf::from_prior(Rk4::new(Cart, 0.1, 1)?, prior, Matrix2::identity() * 1e-4, FilterSettings::default())?;
+    /// // One sample of 1 m/s^2 from rest: x = [0.005, 0.1], and the uncertainty grows.
+    /// ekf.predict(&Vector1::new(1.0))?;
+    /// assert!((ekf.state() - Vector2::new(0.005, 0.1)).amax() < 1e-12);
+    /// assert!(ekf.covariance()[(0, 0)] > 1.0);
+    /// assert!(ekf.predict(&Vector1::new(f64::NAN)).is_err()); // refused, estimate kept
+    /// # Ok::<(), Box<dyn std::error::Error>>(())
+    /// ```
     pub fn predict(&mut self, u: &SVector<f64, NU>) -> Result<(), Error> {
         control_core::check_finite("filter input", u.as_slice())?;
         let lin = self.model.linearize(&self.e.x, u, self.e.k)?;
@@ -314,6 +467,35 @@ impl<M: Linearize<NX, NU>, const NX: usize, const NU: usize> Ekf<M, NX, NU> {
     /// [`Error::NonFiniteMeasurement`]; the sensor's noise or the innovation covariance
     /// not positive definite; the updated covariance not positive definite; the sensor
     /// model's errors.
+    ///
+    /// ```
+    /// # use control_core::{ContinuousDynamics, ContinuousJacobian, Error, MeasurementModel, Rk4};
+    /// # use nalgebra::{Matrix1, Matrix2, Vector1, Vector2};
+    /// # use state_estimation::{Ekf, FilterSettings, Prior};
+    /// # struct Cart; // x = [position, velocity], u = acceleration
+    /// # impl ContinuousDynamics<2, 1> for Cart {
+    /// #     fn derivative(&self, x: &Vector2<f64>, u: &Vector1<f64>, _t: f64) -> Result<Vector2<f64>, Error> {
+    /// #         Ok(Vector2::new(x[1], u[0]))
+    /// #     }
+    /// # }
+    /// # impl ContinuousJacobian<2, 1> for Cart {}
+    /// # struct Position; // a position fix with 0.1 m standard deviation
+    /// # impl MeasurementModel<2, 1> for Position {
+    /// #     fn measure(&self, x: &Vector2<f64>) -> Result<Vector1<f64>, Error> { Ok(Vector1::new(x[0])) }
+    /// #     fn noise(&self) -> Matrix1<f64> { Matrix1::new(0.01) }
+    /// # }
+    /// # let prior = Prior::new(Vector2::zeros(), Matrix2::identity());
+    /// # let mut ekf = Ekf::from_prior(Rk4::new(Cart, 0.1, 1)?, prior, Matrix2::identity() * 1e-4, FilterSettings::default())?;
+    /// let fused = ekf.update(&Position, &Vector1::new(0.3))?;
+    /// assert!(fused.accepted());
+    /// assert!((ekf.state()[0] - 0.3 / 1.01).abs() < 1e-12); // the Kalman gain P / (P + R)
+    /// // A reading 100 m off is gated (chi-square at 99.99 %), counted, and changes nothing.
+    /// let x = *ekf.state();
+    /// assert!(!ekf.update(&Position, &Vector1::new(100.0))?.accepted());
+    /// assert_eq!(*ekf.state(), x);
+    /// assert_eq!((ekf.stats().accepted, ekf.stats().rejected), (1, 1));
+    /// # Ok::<(), Box<dyn std::error::Error>>(())
+    /// ```
     pub fn update<H, const NY: usize>(
         &mut self,
         sensor: &H,
@@ -357,21 +539,119 @@ impl<M: Linearize<NX, NU>, const NX: usize, const NU: usize> Ekf<M, NX, NU> {
     }
 
     /// The state estimate.
+    ///
+    /// ```
+    /// # use control_core::{ContinuousDynamics, ContinuousJacobian, Error, MeasurementModel, Rk4};
+    /// # use nalgebra::{Matrix1, Matrix2, Vector1, Vector2};
+    /// # use state_estimation::{Ekf, FilterSettings, Prior};
+    /// # struct Cart; // x = [position, velocity], u = acceleration
+    /// # impl ContinuousDynamics<2, 1> for Cart {
+    /// #     fn derivative(&self, x: &Vector2<f64>, u: &Vector1<f64>, _t: f64) -> Result<Vector2<f64>, Error> {
+    /// #         Ok(Vector2::new(x[1], u[0]))
+    /// #     }
+    /// # }
+    /// # impl ContinuousJacobian<2, 1> for Cart {}
+    /// # struct Position; // a position fix with 0.1 m standard deviation
+    /// # impl MeasurementModel<2, 1> for Position {
+    /// #     fn measure(&self, x: &Vector2<f64>) -> Result<Vector1<f64>, Error> { Ok(Vector1::new(x[0])) }
+    /// #     fn noise(&self) -> Matrix1<f64> { Matrix1::new(0.01) }
+    /// # }
+    /// # let prior = Prior::new(Vector2::zeros(), Matrix2::identity());
+    /// # let mut ekf = Ekf::from_prior(Rk4::new(Cart, 0.1, 1)?, prior, Matrix2::identity() * 1e-4, FilterSettings::default())?;
+    /// assert_eq!(ekf.state(), &Vector2::zeros());     // the prior's mean before any reading
+    /// # Ok::<(), Box<dyn std::error::Error>>(())
+    /// ```
     pub fn state(&self) -> &SVector<f64, NX> {
         &self.e.x
     }
 
     /// Its covariance.
+    ///
+    /// ```
+    /// # use control_core::{ContinuousDynamics, ContinuousJacobian, Error, MeasurementModel, Rk4};
+    /// # use nalgebra::{Matrix1, Matrix2, Vector1, Vector2};
+    /// # use state_estimation::{Ekf, FilterSettings, Prior};
+    /// # struct Cart; // x = [position, velocity], u = acceleration
+    /// # impl ContinuousDynamics<2, 1> for Cart {
+    /// #     fn derivative(&self, x: &Vector2<f64>, u: &Vector1<f64>, _t: f64) -> Result<Vector2<f64>, Error> {
+    /// #         Ok(Vector2::new(x[1], u[0]))
+    /// #     }
+    /// # }
+    /// # impl ContinuousJacobian<2, 1> for Cart {}
+    /// # struct Position; // a position fix with 0.1 m standard deviation
+    /// # impl MeasurementModel<2, 1> for Position {
+    /// #     fn measure(&self, x: &Vector2<f64>) -> Result<Vector1<f64>, Error> { Ok(Vector1::new(x[0])) }
+    /// #     fn noise(&self) -> Matrix1<f64> { Matrix1::new(0.01) }
+    /// # }
+    /// # let prior = Prior::new(Vector2::zeros(), Matrix2::identity());
+    /// # let mut ekf = Ekf::from_prior(Rk4::new(Cart, 0.1, 1)?, prior, Matrix2::identity() * 1e-4, FilterSettings::default())?;
+    /// ekf.update(&Position, &Vector1::new(0.0))?;
+    /// let p = ekf.covariance();
+    /// assert!(p[(0, 0)] < 0.01);                      // below the fix's own variance
+    /// assert_eq!(p[(0, 1)], p[(1, 0)]);                // kept symmetric
+    /// # Ok::<(), Box<dyn std::error::Error>>(())
+    /// ```
     pub fn covariance(&self) -> &SMatrix<f64, NX, NX> {
         &self.e.p
     }
 
     /// Predictions, fused and rejected readings, the last NIS.
+    ///
+    /// ```
+    /// # use control_core::{ContinuousDynamics, ContinuousJacobian, Error, MeasurementModel, Rk4};
+    /// # use nalgebra::{Matrix1, Matrix2, Vector1, Vector2};
+    /// # use state_estimation::{Ekf, FilterSettings, Prior};
+    /// # struct Cart; // x = [position, velocity], u = acceleration
+    /// # impl ContinuousDynamics<2, 1> for Cart {
+    /// #     fn derivative(&self, x: &Vector2<f64>, u: &Vector1<f64>, _t: f64) -> Result<Vector2<f64>, Error> {
+    /// #         Ok(Vector2::new(x[1], u[0]))
+    /// #     }
+    /// # }
+    /// # impl ContinuousJacobian<2, 1> for Cart {}
+    /// # struct Position; // a position fix with 0.1 m standard deviation
+    /// # impl MeasurementModel<2, 1> for Position {
+    /// #     fn measure(&self, x: &Vector2<f64>) -> Result<Vector1<f64>, Error> { Ok(Vector1::new(x[0])) }
+    /// #     fn noise(&self) -> Matrix1<f64> { Matrix1::new(0.01) }
+    /// # }
+    /// # let prior = Prior::new(Vector2::zeros(), Matrix2::identity());
+    /// # let mut ekf = Ekf::from_prior(Rk4::new(Cart, 0.1, 1)?, prior, Matrix2::identity() * 1e-4, FilterSettings::default())?;
+    /// ekf.predict(&Vector1::zeros())?;
+    /// ekf.update(&Position, &Vector1::new(0.05))?;
+    /// let stats = ekf.stats();
+    /// assert_eq!((stats.predictions, stats.accepted, stats.rejected), (1, 1, 0));
+    /// assert!(stats.last_nis >= 0.0);
+    /// # Ok::<(), Box<dyn std::error::Error>>(())
+    /// ```
     pub fn stats(&self) -> &FilterStats {
         &self.e.stats
     }
 
     /// Samples predicted so far (the model's time index).
+    ///
+    /// ```
+    /// # use control_core::{ContinuousDynamics, ContinuousJacobian, Error, MeasurementModel, Rk4};
+    /// # use nalgebra::{Matrix1, Matrix2, Vector1, Vector2};
+    /// # use state_estimation::{Ekf, FilterSettings, Prior};
+    /// # struct Cart; // x = [position, velocity], u = acceleration
+    /// # impl ContinuousDynamics<2, 1> for Cart {
+    /// #     fn derivative(&self, x: &Vector2<f64>, u: &Vector1<f64>, _t: f64) -> Result<Vector2<f64>, Error> {
+    /// #         Ok(Vector2::new(x[1], u[0]))
+    /// #     }
+    /// # }
+    /// # impl ContinuousJacobian<2, 1> for Cart {}
+    /// # struct Position; // a position fix with 0.1 m standard deviation
+    /// # impl MeasurementModel<2, 1> for Position {
+    /// #     fn measure(&self, x: &Vector2<f64>) -> Result<Vector1<f64>, Error> { Ok(Vector1::new(x[0])) }
+    /// #     fn noise(&self) -> Matrix1<f64> { Matrix1::new(0.01) }
+    /// # }
+    /// # let prior = Prior::new(Vector2::zeros(), Matrix2::identity());
+    /// # let mut ekf = Ekf::from_prior(Rk4::new(Cart, 0.1, 1)?, prior, Matrix2::identity() * 1e-4, FilterSettings::default())?;
+    /// for _ in 0..3 {
+    ///     ekf.predict(&Vector1::zeros())?;
+    /// }
+    /// assert_eq!(ekf.sample(), 3);
+    /// # Ok::<(), Box<dyn std::error::Error>>(())
+    /// ```
     pub fn sample(&self) -> usize {
         self.e.k
     }
@@ -385,6 +665,30 @@ impl<M: Linearize<NX, NU>, const NX: usize, const NU: usize> Ekf<M, NX, NU> {
     ///
     /// # Errors
     /// A non-finite state; a covariance that is not symmetric positive definite.
+    ///
+    /// ```
+    /// # use control_core::{ContinuousDynamics, ContinuousJacobian, Error, MeasurementModel, Rk4};
+    /// # use nalgebra::{Matrix1, Matrix2, Vector1, Vector2};
+    /// # use state_estimation::{Ekf, FilterSettings, Prior};
+    /// # struct Cart; // x = [position, velocity], u = acceleration
+    /// # impl ContinuousDynamics<2, 1> for Cart {
+    /// #     fn derivative(&self, x: &Vector2<f64>, u: &Vector1<f64>, _t: f64) -> Result<Vector2<f64>, Error> {
+    /// #         Ok(Vector2::new(x[1], u[0]))
+    /// #     }
+    /// # }
+    /// # impl ContinuousJacobian<2, 1> for Cart {}
+    /// # struct Position; // a position fix with 0.1 m standard deviation
+    /// # impl MeasurementModel<2, 1> for Position {
+    /// #     fn measure(&self, x: &Vector2<f64>) -> Result<Vector1<f64>, Error> { Ok(Vector1::new(x[0])) }
+    /// #     fn noise(&self) -> Matrix1<f64> { Matrix1::new(0.01) }
+    /// # }
+    /// # let prior = Prior::new(Vector2::zeros(), Matrix2::identity());
+    /// # let mut ekf = Ekf::from_prior(Rk4::new(Cart, 0.1, 1)?, prior, Matrix2::identity() * 1e-4, FilterSettings::default())?;
+    /// ekf.reset(Vector2::new(12.0, 0.0), Matrix2::identity() * 0.04)?;
+    /// assert_eq!(ekf.state()[0], 12.0);
+    /// assert!(ekf.reset(Vector2::zeros(), -Matrix2::identity()).is_err()); // not a covariance
+    /// # Ok::<(), Box<dyn std::error::Error>>(())
+    /// ```
     pub fn reset(&mut self, x: SVector<f64, NX>, p: SMatrix<f64, NX, NX>) -> Result<(), Error> {
         self.e.reset(x, p)
     }

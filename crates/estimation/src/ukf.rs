@@ -38,6 +38,12 @@ impl UnscentedSettings {
     /// # Errors
     /// [`Error::InvalidSetting`] for alpha outside (0, 1], a non-finite beta, or a kappa
     /// below zero.
+    ///
+    /// ```
+    /// use state_estimation::UnscentedSettings;
+    /// assert!(UnscentedSettings::default().validate().is_ok());
+    /// assert!(UnscentedSettings { alpha: 0.0, ..Default::default() }.validate().is_err());
+    /// ```
     pub fn validate(&self) -> Result<(), Error> {
         if !(self.alpha > 0.0 && self.alpha <= 1.0) {
             return Err(Error::InvalidSetting {
@@ -127,6 +133,32 @@ impl<M: DiscreteDynamics<NX, NU>, const NX: usize, const NU: usize> Ukf<M, NX, N
     ///
     /// # Errors
     /// As [`crate::Ekf::from_prior`].
+    ///
+    /// ```
+    /// # use control_core::{ContinuousDynamics, Error, MeasurementModel, Rk4};
+    /// # use nalgebra::{Matrix1, Matrix2, Vector1, Vector2};
+    /// # use state_estimation::{FilterSettings, Prior, Ukf, UnscentedSettings};
+    /// # struct Cart; // x = [position, velocity], u = acceleration
+    /// # impl ContinuousDynamics<2, 1> for Cart {
+    /// #     fn derivative(&self, x: &Vector2<f64>, u: &Vector1<f64>, _t: f64) -> Result<Vector2<f64>, Error> {
+    /// #         Ok(Vector2::new(x[1], u[0]))
+    /// #     }
+    /// # }
+    /// # struct Range; // distance to a beacon 10 m above the track, 0.1 m standard deviation
+    /// # impl MeasurementModel<2, 1> for Range {
+    /// #     fn measure(&self, x: &Vector2<f64>) -> Result<Vector1<f64>, Error> {
+    /// #         Ok(Vector1::new((x[0] * x[0] + 100.0).sqrt()))
+    /// #     }
+    /// #     fn noise(&self) -> Matrix1<f64> { Matrix1::new(0.01) }
+    /// # }
+    /// // Position 5 m +- 1 m, at rest +- 1 m/s; process noise 1e-4 per sample.
+    /// let prior = Prior::new(Vector2::new(5.0, 0.0), Matrix2::identity());
+    /// let ukf = Ukf::from_prior(Rk4::new(Cart, 0.1, 1)?, prior, Matrix2::identity() * 1e-4, FilterSettings::default())?;
+    /// assert_eq!(ukf.state()[0], 5.0);
+    /// let bad = Prior::new(Vector2::zeros(), Matrix2::new(1.0, 2.0, 2.0, 1.0)); // indefinite P0
+    /// assert!(Ukf::from_prior(Rk4::new(Cart, 0.1, 1)?, bad, Matrix2::zeros(), FilterSettings::default()).is_err());
+    /// # Ok::<(), Box<dyn std::error::Error>>(())
+    /// ```
     pub fn from_prior(
         model: M,
         prior: Prior<NX>,
@@ -150,6 +182,31 @@ impl<M: DiscreteDynamics<NX, NU>, const NX: usize, const NU: usize> Ukf<M, NX, N
     ///
     /// # Errors
     /// Invalid unscented settings.
+    ///
+    /// ```
+    /// # use control_core::{ContinuousDynamics, Error, MeasurementModel, Rk4};
+    /// # use nalgebra::{Matrix1, Matrix2, Vector1, Vector2};
+    /// # use state_estimation::{FilterSettings, Prior, Ukf, UnscentedSettings};
+    /// # struct Cart; // x = [position, velocity], u = acceleration
+    /// # impl ContinuousDynamics<2, 1> for Cart {
+    /// #     fn derivative(&self, x: &Vector2<f64>, u: &Vector1<f64>, _t: f64) -> Result<Vector2<f64>, Error> {
+    /// #         Ok(Vector2::new(x[1], u[0]))
+    /// #     }
+    /// # }
+    /// # struct Range; // distance to a beacon 10 m above the track, 0.1 m standard deviation
+    /// # impl MeasurementModel<2, 1> for Range {
+    /// #     fn measure(&self, x: &Vector2<f64>) -> Result<Vector1<f64>, Error> {
+    /// #         Ok(Vector1::new((x[0] * x[0] + 100.0).sqrt()))
+    /// #     }
+    /// #     fn noise(&self) -> Matrix1<f64> { Matrix1::new(0.01) }
+    /// # }
+    /// # let prior = Prior::new(Vector2::new(5.0, 0.0), Matrix2::identity());
+    /// # let mut ukf = Ukf::from_prior(Rk4::new(Cart, 0.1, 1)?, prior, Matrix2::identity() * 1e-4, FilterSettings::default())?;
+    /// let mut wide = ukf.with_unscented(UnscentedSettings { alpha: 1.0, kappa: 1.0, ..Default::default() })?;
+    /// wide.predict(&Vector1::zeros())?;
+    /// assert!((wide.state()[0] - 5.0).abs() < 1e-12); // a linear step: the spread does not matter
+    /// # Ok::<(), Box<dyn std::error::Error>>(())
+    /// ```
     pub fn with_unscented(mut self, unscented: UnscentedSettings) -> Result<Self, Error> {
         self.set_unscented(&unscented)?;
         Ok(self)
@@ -209,6 +266,31 @@ impl<M: DiscreteDynamics<NX, NU>, const NX: usize, const NU: usize> Ukf<M, NX, N
     /// # Errors
     /// The model's at any sigma point; a non-finite input; a covariance that is not
     /// positive definite.
+    ///
+    /// ```
+    /// # use control_core::{ContinuousDynamics, Error, MeasurementModel, Rk4};
+    /// # use nalgebra::{Matrix1, Matrix2, Vector1, Vector2};
+    /// # use state_estimation::{FilterSettings, Prior, Ukf, UnscentedSettings};
+    /// # struct Cart; // x = [position, velocity], u = acceleration
+    /// # impl ContinuousDynamics<2, 1> for Cart {
+    /// #     fn derivative(&self, x: &Vector2<f64>, u: &Vector1<f64>, _t: f64) -> Result<Vector2<f64>, Error> {
+    /// #         Ok(Vector2::new(x[1], u[0]))
+    /// #     }
+    /// # }
+    /// # struct Range; // distance to a beacon 10 m above the track, 0.1 m standard deviation
+    /// # impl MeasurementModel<2, 1> for Range {
+    /// #     fn measure(&self, x: &Vector2<f64>) -> Result<Vector1<f64>, Error> {
+    /// #         Ok(Vector1::new((x[0] * x[0] + 100.0).sqrt()))
+    /// #     }
+    /// #     fn noise(&self) -> Matrix1<f64> { Matrix1::new(0.01) }
+    /// # }
+    /// # let prior = Prior::new(Vector2::new(5.0, 0.0), Matrix2::identity());
+    /// # let mut ukf = Ukf::from_prior(Rk4::new(Cart, 0.1, 1)?, prior, Matrix2::identity() * 1e-4, FilterSettings::default())?;
+    /// ukf.predict(&Vector1::new(2.0))?;              // 2 m/s^2 for 0.1 s
+    /// assert!((ukf.state() - Vector2::new(5.01, 0.2)).amax() < 1e-12);
+    /// assert_eq!(ukf.sample(), 1);
+    /// # Ok::<(), Box<dyn std::error::Error>>(())
+    /// ```
     pub fn predict(&mut self, u: &SVector<f64, NU>) -> Result<(), Error> {
         control_core::check_finite("filter input", u.as_slice())?;
         // x and P change only at the end: a failure leaves them as they were.
@@ -235,6 +317,34 @@ impl<M: DiscreteDynamics<NX, NU>, const NX: usize, const NU: usize> Ukf<M, NX, N
     ///
     /// # Errors
     /// As [`crate::Ekf::update`].
+    ///
+    /// ```
+    /// # use control_core::{ContinuousDynamics, Error, MeasurementModel, Rk4};
+    /// # use nalgebra::{Matrix1, Matrix2, Vector1, Vector2};
+    /// # use state_estimation::{FilterSettings, Prior, Ukf, UnscentedSettings};
+    /// # struct Cart; // x = [position, velocity], u = acceleration
+    /// # impl ContinuousDynamics<2, 1> for Cart {
+    /// #     fn derivative(&self, x: &Vector2<f64>, u: &Vector1<f64>, _t: f64) -> Result<Vector2<f64>, Error> {
+    /// #         Ok(Vector2::new(x[1], u[0]))
+    /// #     }
+    /// # }
+    /// # struct Range; // distance to a beacon 10 m above the track, 0.1 m standard deviation
+    /// # impl MeasurementModel<2, 1> for Range {
+    /// #     fn measure(&self, x: &Vector2<f64>) -> Result<Vector1<f64>, Error> {
+    /// #         Ok(Vector1::new((x[0] * x[0] + 100.0).sqrt()))
+    /// #     }
+    /// #     fn noise(&self) -> Matrix1<f64> { Matrix1::new(0.01) }
+    /// # }
+    /// # let prior = Prior::new(Vector2::new(5.0, 0.0), Matrix2::identity());
+    /// # let mut ukf = Ukf::from_prior(Rk4::new(Cart, 0.1, 1)?, prior, Matrix2::identity() * 1e-4, FilterSettings::default())?;
+    /// // The true position is 6 m: the range to the beacon is sqrt(136).
+    /// for _ in 0..20 {
+    ///     ukf.update(&Range, &Vector1::new(136f64.sqrt()))?;
+    /// }
+    /// assert!((ukf.state()[0] - 6.0).abs() < 0.05);
+    /// assert_eq!(ukf.stats().accepted, 20);
+    /// # Ok::<(), Box<dyn std::error::Error>>(())
+    /// ```
     pub fn update<H, const NY: usize>(
         &mut self,
         sensor: &H,
@@ -279,21 +389,118 @@ impl<M: DiscreteDynamics<NX, NU>, const NX: usize, const NU: usize> Ukf<M, NX, N
     }
 
     /// The state estimate.
+    ///
+    /// ```
+    /// # use control_core::{ContinuousDynamics, Error, MeasurementModel, Rk4};
+    /// # use nalgebra::{Matrix1, Matrix2, Vector1, Vector2};
+    /// # use state_estimation::{FilterSettings, Prior, Ukf, UnscentedSettings};
+    /// # struct Cart; // x = [position, velocity], u = acceleration
+    /// # impl ContinuousDynamics<2, 1> for Cart {
+    /// #     fn derivative(&self, x: &Vector2<f64>, u: &Vector1<f64>, _t: f64) -> Result<Vector2<f64>, Error> {
+    /// #         Ok(Vector2::new(x[1], u[0]))
+    /// #     }
+    /// # }
+    /// # struct Range; // distance to a beacon 10 m above the track, 0.1 m standard deviation
+    /// # impl MeasurementModel<2, 1> for Range {
+    /// #     fn measure(&self, x: &Vector2<f64>) -> Result<Vector1<f64>, Error> {
+    /// #         Ok(Vector1::new((x[0] * x[0] + 100.0).sqrt()))
+    /// #     }
+    /// #     fn noise(&self) -> Matrix1<f64> { Matrix1::new(0.01) }
+    /// # }
+    /// # let prior = Prior::new(Vector2::new(5.0, 0.0), Matrix2::identity());
+    /// # let mut ukf = Ukf::from_prior(Rk4::new(Cart, 0.1, 1)?, prior, Matrix2::identity() * 1e-4, FilterSettings::default())?;
+    /// assert_eq!(ukf.state(), &Vector2::new(5.0, 0.0)); // the prior's mean
+    /// # Ok::<(), Box<dyn std::error::Error>>(())
+    /// ```
     pub fn state(&self) -> &SVector<f64, NX> {
         &self.e.x
     }
 
     /// Its covariance.
+    ///
+    /// ```
+    /// # use control_core::{ContinuousDynamics, Error, MeasurementModel, Rk4};
+    /// # use nalgebra::{Matrix1, Matrix2, Vector1, Vector2};
+    /// # use state_estimation::{FilterSettings, Prior, Ukf, UnscentedSettings};
+    /// # struct Cart; // x = [position, velocity], u = acceleration
+    /// # impl ContinuousDynamics<2, 1> for Cart {
+    /// #     fn derivative(&self, x: &Vector2<f64>, u: &Vector1<f64>, _t: f64) -> Result<Vector2<f64>, Error> {
+    /// #         Ok(Vector2::new(x[1], u[0]))
+    /// #     }
+    /// # }
+    /// # struct Range; // distance to a beacon 10 m above the track, 0.1 m standard deviation
+    /// # impl MeasurementModel<2, 1> for Range {
+    /// #     fn measure(&self, x: &Vector2<f64>) -> Result<Vector1<f64>, Error> {
+    /// #         Ok(Vector1::new((x[0] * x[0] + 100.0).sqrt()))
+    /// #     }
+    /// #     fn noise(&self) -> Matrix1<f64> { Matrix1::new(0.01) }
+    /// # }
+    /// # let prior = Prior::new(Vector2::new(5.0, 0.0), Matrix2::identity());
+    /// # let mut ukf = Ukf::from_prior(Rk4::new(Cart, 0.1, 1)?, prior, Matrix2::identity() * 1e-4, FilterSettings::default())?;
+    /// ukf.update(&Range, &Vector1::new(125f64.sqrt()))?;
+    /// assert!(ukf.covariance()[(0, 0)] < 1.0);           // the range informs the position
+    /// # Ok::<(), Box<dyn std::error::Error>>(())
+    /// ```
     pub fn covariance(&self) -> &SMatrix<f64, NX, NX> {
         &self.e.p
     }
 
     /// Predictions, fused and rejected readings, the last NIS.
+    ///
+    /// ```
+    /// # use control_core::{ContinuousDynamics, Error, MeasurementModel, Rk4};
+    /// # use nalgebra::{Matrix1, Matrix2, Vector1, Vector2};
+    /// # use state_estimation::{FilterSettings, Prior, Ukf, UnscentedSettings};
+    /// # struct Cart; // x = [position, velocity], u = acceleration
+    /// # impl ContinuousDynamics<2, 1> for Cart {
+    /// #     fn derivative(&self, x: &Vector2<f64>, u: &Vector1<f64>, _t: f64) -> Result<Vector2<f64>, Error> {
+    /// #         Ok(Vector2::new(x[1], u[0]))
+    /// #     }
+    /// # }
+    /// # struct Range; // distance to a beacon 10 m above the track, 0.1 m standard deviation
+    /// # impl MeasurementModel<2, 1> for Range {
+    /// #     fn measure(&self, x: &Vector2<f64>) -> Result<Vector1<f64>, Error> {
+    /// #         Ok(Vector1::new((x[0] * x[0] + 100.0).sqrt()))
+    /// #     }
+    /// #     fn noise(&self) -> Matrix1<f64> { Matrix1::new(0.01) }
+    /// # }
+    /// # let prior = Prior::new(Vector2::new(5.0, 0.0), Matrix2::identity());
+    /// # let mut ukf = Ukf::from_prior(Rk4::new(Cart, 0.1, 1)?, prior, Matrix2::identity() * 1e-4, FilterSettings::default())?;
+    /// ukf.predict(&Vector1::zeros())?;
+    /// assert!(!ukf.update(&Range, &Vector1::new(1000.0))?.accepted()); // gated
+    /// assert_eq!((ukf.stats().predictions, ukf.stats().rejected), (1, 1));
+    /// # Ok::<(), Box<dyn std::error::Error>>(())
+    /// ```
     pub fn stats(&self) -> &FilterStats {
         &self.e.stats
     }
 
     /// Samples predicted so far.
+    ///
+    /// ```
+    /// # use control_core::{ContinuousDynamics, Error, MeasurementModel, Rk4};
+    /// # use nalgebra::{Matrix1, Matrix2, Vector1, Vector2};
+    /// # use state_estimation::{FilterSettings, Prior, Ukf, UnscentedSettings};
+    /// # struct Cart; // x = [position, velocity], u = acceleration
+    /// # impl ContinuousDynamics<2, 1> for Cart {
+    /// #     fn derivative(&self, x: &Vector2<f64>, u: &Vector1<f64>, _t: f64) -> Result<Vector2<f64>, Error> {
+    /// #         Ok(Vector2::new(x[1], u[0]))
+    /// #     }
+    /// # }
+    /// # struct Range; // distance to a beacon 10 m above the track, 0.1 m standard deviation
+    /// # impl MeasurementModel<2, 1> for Range {
+    /// #     fn measure(&self, x: &Vector2<f64>) -> Result<Vector1<f64>, Error> {
+    /// #         Ok(Vector1::new((x[0] * x[0] + 100.0).sqrt()))
+    /// #     }
+    /// #     fn noise(&self) -> Matrix1<f64> { Matrix1::new(0.01) }
+    /// # }
+    /// # let prior = Prior::new(Vector2::new(5.0, 0.0), Matrix2::identity());
+    /// # let mut ukf = Ukf::from_prior(Rk4::new(Cart, 0.1, 1)?, prior, Matrix2::identity() * 1e-4, FilterSettings::default())?;
+    /// ukf.predict(&Vector1::zeros())?;
+    /// ukf.predict(&Vector1::zeros())?;
+    /// assert_eq!(ukf.sample(), 2);
+    /// # Ok::<(), Box<dyn std::error::Error>>(())
+    /// ```
     pub fn sample(&self) -> usize {
         self.e.k
     }
@@ -307,6 +514,30 @@ impl<M: DiscreteDynamics<NX, NU>, const NX: usize, const NU: usize> Ukf<M, NX, N
     ///
     /// # Errors
     /// A non-finite state; a covariance that is not symmetric positive definite.
+    ///
+    /// ```
+    /// # use control_core::{ContinuousDynamics, Error, MeasurementModel, Rk4};
+    /// # use nalgebra::{Matrix1, Matrix2, Vector1, Vector2};
+    /// # use state_estimation::{FilterSettings, Prior, Ukf, UnscentedSettings};
+    /// # struct Cart; // x = [position, velocity], u = acceleration
+    /// # impl ContinuousDynamics<2, 1> for Cart {
+    /// #     fn derivative(&self, x: &Vector2<f64>, u: &Vector1<f64>, _t: f64) -> Result<Vector2<f64>, Error> {
+    /// #         Ok(Vector2::new(x[1], u[0]))
+    /// #     }
+    /// # }
+    /// # struct Range; // distance to a beacon 10 m above the track, 0.1 m standard deviation
+    /// # impl MeasurementModel<2, 1> for Range {
+    /// #     fn measure(&self, x: &Vector2<f64>) -> Result<Vector1<f64>, Error> {
+    /// #         Ok(Vector1::new((x[0] * x[0] + 100.0).sqrt()))
+    /// #     }
+    /// #     fn noise(&self) -> Matrix1<f64> { Matrix1::new(0.01) }
+    /// # }
+    /// # let prior = Prior::new(Vector2::new(5.0, 0.0), Matrix2::identity());
+    /// # let mut ukf = Ukf::from_prior(Rk4::new(Cart, 0.1, 1)?, prior, Matrix2::identity() * 1e-4, FilterSettings::default())?;
+    /// ukf.reset(Vector2::new(-3.0, 0.5), Matrix2::identity() * 0.01)?;
+    /// assert_eq!(*ukf.state(), Vector2::new(-3.0, 0.5));
+    /// # Ok::<(), Box<dyn std::error::Error>>(())
+    /// ```
     pub fn reset(&mut self, x: SVector<f64, NX>, p: SMatrix<f64, NX, NX>) -> Result<(), Error> {
         self.e.reset(x, p)
     }
