@@ -18,11 +18,31 @@ pub struct SaturationReport<const M: usize> {
 
 impl<const M: usize> SaturationReport<M> {
     /// Whether any thruster saturates.
+    ///
+    /// ```
+    /// use rov_alloc::{PseudoInverse, Saturation, ThrustAllocator, ThrusterLayout};
+    /// use nalgebra::Vector5;
+    /// let mut alloc = PseudoInverse::new(ThrusterLayout::paper(), Saturation::Clip);
+    /// assert!(!alloc.allocate(&Vector5::new(1000.0, 0.0, 0.0, 0.0, 0.0))?.saturation.any());
+    /// assert!(alloc.allocate(&Vector5::new(20_000.0, 0.0, 0.0, 0.0, 0.0))?.saturation.any());
+    /// # Ok::<(), rov_alloc::Error>(())
+    /// ```
     pub fn any(&self) -> bool {
         self.saturated.iter().any(|s| *s)
     }
 
     /// Number of saturated thrusters.
+    ///
+    /// ```
+    /// use rov_alloc::{PseudoInverse, Saturation, ThrustAllocator, ThrusterLayout};
+    /// use nalgebra::Vector5;
+    /// let mut alloc = PseudoInverse::new(ThrusterLayout::paper(), Saturation::Clip);
+    /// // 20 kN of surge is beyond the four horizontal thrusters (3.6 kN each): all four clip,
+    /// // the two vertical ones are idle.
+    /// let a = alloc.allocate(&Vector5::new(20_000.0, 0.0, 0.0, 0.0, 0.0))?;
+    /// assert_eq!(a.saturation.count(), 4);
+    /// # Ok::<(), rov_alloc::Error>(())
+    /// ```
     pub fn count(&self) -> usize {
         self.saturated.iter().filter(|s| **s).count()
     }
@@ -130,11 +150,29 @@ pub struct PseudoInverse<const N: usize, const M: usize> {
 
 impl<const N: usize, const M: usize> PseudoInverse<N, M> {
     /// An allocator on `layout` with the given saturation handling.
+    ///
+    /// ```
+    /// use rov_alloc::{PseudoInverse, Saturation, ThrustAllocator, ThrusterLayout};
+    /// use nalgebra::Vector5;
+    /// let mut alloc = PseudoInverse::new(ThrusterLayout::paper(), Saturation::ScaleDirection);
+    /// let tau = Vector5::new(20_000.0, 5_000.0, 0.0, 0.0, 0.0);
+    /// let a = alloc.allocate(&tau)?;
+    /// assert!(a.scale < 1.0);                         // scaled down as a whole ...
+    /// assert!((a.realised - tau * a.scale).amax() < 1e-6); // ... so the direction is kept
+    /// assert!(alloc.layout().within_limits(&a.forces, 1e-9));
+    /// # Ok::<(), rov_alloc::Error>(())
+    /// ```
     pub fn new(layout: ThrusterLayout<N, M>, mode: Saturation) -> Self {
         Self { layout, mode }
     }
 
     /// The saturation handling.
+    ///
+    /// ```
+    /// use rov_alloc::{PseudoInverse, Saturation, ThrusterLayout};
+    /// let alloc = PseudoInverse::new(ThrusterLayout::paper(), Saturation::default());
+    /// assert_eq!(alloc.mode(), Saturation::Clip);     // the default
+    /// ```
     pub fn mode(&self) -> Saturation {
         self.mode
     }
@@ -225,6 +263,14 @@ impl<const N: usize> QpAllocatorSettings<N> {
     /// # Errors
     /// [`Error::InvalidSetting`] for non-positive weights, a negative regularisation, or a
     /// zero iteration limit.
+    ///
+    /// ```
+    /// use rov_alloc::QpAllocatorSettings;
+    /// use nalgebra::Vector5;
+    /// assert!(QpAllocatorSettings::<5>::default().validate().is_ok());
+    /// let bad = QpAllocatorSettings { wrench_weights: Vector5::new(1.0, 1.0, 0.0, 1.0, 1.0), ..Default::default() };
+    /// assert!(bad.validate().is_err());              // a zero weight would drop heave
+    /// ```
     pub fn validate(&self) -> Result<(), Error> {
         for w in self.wrench_weights.iter() {
             if !w.is_finite() || *w <= 0.0 {
@@ -387,6 +433,13 @@ impl<const N: usize, const M: usize> QpAllocator<N, M> {
     }
 
     /// The settings.
+    ///
+    /// ```
+    /// use rov_alloc::{QpAllocator, ThrusterLayout};
+    /// let alloc = QpAllocator::new(ThrusterLayout::paper(), Default::default())?;
+    /// assert!(alloc.settings().regularization >= 0.0);
+    /// # Ok::<(), rov_alloc::Error>(())
+    /// ```
     pub fn settings(&self) -> &QpAllocatorSettings<N> {
         &self.settings
     }

@@ -23,6 +23,14 @@ pub struct Thruster {
 
 impl Thruster {
     /// A thruster with symmetric limits |f| <= `max_thrust`.
+    ///
+    /// ```
+    /// use rov_alloc::Thruster;
+    /// use nalgebra::Vector3;
+    /// // 40 N either way, 0.2 m aft and 0.1 m to starboard, pushing forwards.
+    /// let t = Thruster::symmetric(Vector3::new(-0.2, 0.1, 0.0), Vector3::x(), 40.0);
+    /// assert_eq!((t.min_thrust, t.max_thrust), (-40.0, 40.0));
+    /// ```
     pub fn symmetric(position: Vector3<f64>, direction: Vector3<f64>, max_thrust: f64) -> Self {
         Self {
             position,
@@ -36,6 +44,18 @@ impl Thruster {
     ///
     /// # Errors
     /// [`Error::ZeroDirection`] (with `index`) for a zero or non-finite direction.
+    ///
+    /// ```
+    /// use rov_alloc::Thruster;
+    /// use nalgebra::Vector3;
+    /// // Forward thrust 0.1 m to starboard of the centre also yaws the vehicle to port.
+    /// let t = Thruster::symmetric(Vector3::new(0.0, 0.1, 0.0), Vector3::x(), 40.0);
+    /// let w = t.unit_wrench(0)?;
+    /// assert_eq!(w[0], 1.0);                          // surge
+    /// assert!((w[5] + 0.1).abs() < 1e-12);             // yaw moment r x d = -0.1
+    /// assert!(Thruster::symmetric(Vector3::zeros(), Vector3::zeros(), 40.0).unit_wrench(3).is_err());
+    /// # Ok::<(), rov_alloc::Error>(())
+    /// ```
     pub fn unit_wrench(&self, index: usize) -> Result<[f64; 6], Error> {
         control_core::check_finite("thruster position", self.position.as_slice())?;
         control_core::check_finite("thruster direction", self.direction.as_slice())?;
@@ -225,36 +245,85 @@ impl<const N: usize, const M: usize> ThrusterLayout<N, M> {
     }
 
     /// The configuration matrix B (tau = B f).
+    ///
+    /// ```
+    /// use rov_alloc::ThrusterLayout;
+    /// let b = ThrusterLayout::paper().matrix().clone();
+    /// assert_eq!((b.nrows(), b.ncols()), (5, 6));      // 5 controlled DOFs, 6 thrusters
+    /// ```
     pub fn matrix(&self) -> &SMatrix<f64, N, M> {
         &self.matrix
     }
 
     /// The pseudo-inverse B+ (f = B+ tau is the least-norm force vector realising tau).
+    ///
+    /// ```
+    /// use rov_alloc::ThrusterLayout;
+    /// use nalgebra::Matrix5;
+    /// let layout = ThrusterLayout::paper();
+    /// // B B+ = I: every wrench is realisable (the layout is fully actuated).
+    /// assert!((layout.matrix() * layout.pseudo_inverse() - Matrix5::identity()).amax() < 1e-12);
+    /// ```
     pub fn pseudo_inverse(&self) -> &SMatrix<f64, M, N> {
         &self.pinv
     }
 
     /// Lower (reverse) thrust limits, N.
+    ///
+    /// ```
+    /// use rov_alloc::ThrusterLayout;
+    /// let layout = ThrusterLayout::paper();
+    /// assert_eq!(layout.lower()[0], -3600.0);          // horizontal thrusters
+    /// assert_eq!(layout.lower()[5], -2600.0);          // vertical thrusters
+    /// ```
     pub fn lower(&self) -> &SVector<f64, M> {
         &self.lower
     }
 
     /// Upper (forward) thrust limits, N.
+    ///
+    /// ```
+    /// use rov_alloc::ThrusterLayout;
+    /// assert_eq!(ThrusterLayout::paper().upper()[4], 2600.0);
+    /// ```
     pub fn upper(&self) -> &SVector<f64, M> {
         &self.upper
     }
 
     /// The controlled DOFs, in the order of tau.
+    ///
+    /// ```
+    /// use rov_alloc::{Dof, ThrusterLayout};
+    /// assert_eq!(ThrusterLayout::paper().dofs(), &[Dof::Surge, Dof::Sway, Dof::Heave, Dof::Pitch, Dof::Yaw]);
+    /// ```
     pub fn dofs(&self) -> &[Dof; N] {
         &self.dofs
     }
 
     /// The wrench B f produced by thruster forces f.
+    ///
+    /// ```
+    /// use rov_alloc::ThrusterLayout;
+    /// use nalgebra::{Vector5, Vector6};
+    /// let layout = ThrusterLayout::paper();
+    /// let tau = Vector5::new(500.0, -200.0, 100.0, 0.0, 50.0);
+    /// let f = layout.pseudo_inverse() * tau;
+    /// assert!((layout.wrench(&f) - tau).amax() < 1e-9); // B B+ tau = tau
+    /// assert_eq!(layout.wrench(&Vector6::zeros()), Vector5::zeros());
+    /// ```
     pub fn wrench(&self, f: &SVector<f64, M>) -> SVector<f64, N> {
         self.matrix * f
     }
 
     /// Whether every force lies within its limits (with tolerance `tol`, N).
+    ///
+    /// ```
+    /// use rov_alloc::ThrusterLayout;
+    /// use nalgebra::Vector6;
+    /// let layout = ThrusterLayout::paper();
+    /// assert!(layout.within_limits(&Vector6::repeat(2600.0), 0.0));
+    /// assert!(!layout.within_limits(&Vector6::repeat(2600.5), 0.1)); // the verticals' 2600 N
+    /// ```
     pub fn within_limits(&self, f: &SVector<f64, M>, tol: f64) -> bool {
         (0..M).all(|i| f[i] >= self.lower[i] - tol && f[i] <= self.upper[i] + tol)
     }
@@ -289,6 +358,12 @@ impl ThrusterLayout<5, 6> {
     /// [X, Y, Z, M, N] these two rows are swapped (docs/reproduction.md), so this preset puts
     /// pitch fourth and yaw fifth. The heave row's 1/2 entries are kept as printed.
     /// Limits: |f_1..4| <= 3600 N (horizontal), |f_5,6| <= 2600 N (vertical).
+    ///
+    /// ```
+    /// use rov_alloc::ThrusterLayout;
+    /// let layout = ThrusterLayout::paper();
+    /// assert_eq!(layout.upper().as_slice(), &[3600.0, 3600.0, 3600.0, 3600.0, 2600.0, 2600.0]);
+    /// ```
     pub fn paper() -> Self {
         let s45 = core::f64::consts::FRAC_1_SQRT_2;
         let arm = 1.79 * 75.14f64.to_radians().sin();
@@ -321,6 +396,16 @@ impl ThrusterLayout<6, 8> {
     ///
     /// Limits: Blue Robotics T200 at 16 V, 5.25 kgf forward and 4.1 kgf reverse
     /// (Blue Robotics T200 technical details): f in [-40.2, 51.5] N.
+    ///
+    /// ```
+    /// use rov_alloc::ThrusterLayout;
+    /// let heavy = ThrusterLayout::bluerov2_heavy();
+    /// assert_eq!(heavy.matrix().ncols(), 8);           // eight T200s
+    /// // 5.25 kgf forward, 4.1 kgf reverse on every thruster (g = 9.80665 m/s^2).
+/// for i in 0..8 {
+///     assert!((heavy.upper()[i] - 51.5).abs() < 0.05 && (heavy.lower()[i] + 40.2).abs() < 0.05);
+/// }
+    /// ```
     pub fn bluerov2_heavy() -> Self {
         let (fmin, fmax) = (-4.1 * 9.80665, 5.25 * 9.80665);
         let horizontal = |x: f64, y: f64, angle_deg: f64| {
