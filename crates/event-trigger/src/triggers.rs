@@ -146,6 +146,11 @@ impl VelocityDeviation {
     }
 
     /// The paper's DNN + ENMPC threshold, sigma = 0.01.
+    ///
+    /// ```
+    /// use event_trigger::VelocityDeviation;
+    /// assert_eq!(VelocityDeviation::paper().sigma(), 0.01);
+    /// ```
     pub fn paper() -> Self {
         Self {
             sigma: 0.01,
@@ -253,6 +258,11 @@ impl PredictionDeviation {
     }
 
     /// The single-loop ENMPC threshold of Sec. 4.2, sigma = 0.012.
+    ///
+    /// ```
+    /// use event_trigger::PredictionDeviation;
+    /// assert_eq!(PredictionDeviation::paper().sigma(), 0.012);
+    /// ```
     pub fn paper() -> Self {
         Self {
             sigma: 0.012,
@@ -314,6 +324,17 @@ impl Periodic {
             });
         }
         Ok(Self { period })
+    }
+
+    /// The period in samples.
+    ///
+    /// ```
+    /// use event_trigger::Periodic;
+    /// assert_eq!(Periodic::new(4)?.period(), 4);
+    /// # Ok::<(), event_trigger::Error>(())
+    /// ```
+    pub fn period(&self) -> usize {
+        self.period
     }
 }
 

@@ -44,6 +44,13 @@ pub enum HoldPolicy {
 
 impl HoldPolicy {
     /// Whether the policy holds decisions in shifted coordinates.
+    ///
+    /// ```
+    /// use event_trigger::{HoldPolicy, ReplayFallback};
+    /// assert!(HoldPolicy::HoldDecision.holds_decision());
+    /// assert!(!HoldPolicy::HoldLast.holds_decision());
+    /// assert!(HoldPolicy::ReplayDecision { fallback: ReplayFallback::ForceSolve }.holds_decision());
+    /// ```
     pub fn holds_decision(self) -> bool {
         matches!(self, Self::HoldDecision | Self::ReplayDecision { .. })
     }
@@ -90,6 +97,12 @@ impl EventSettings {
     ///
     /// # Errors
     /// [`Error::InvalidSetting`] for a zero maximum inter-event time.
+    ///
+    /// ```
+    /// use event_trigger::EventSettings;
+    /// assert!(EventSettings::default().validate().is_ok());
+    /// assert!(EventSettings { max_inter_event: Some(0), ..Default::default() }.validate().is_err());
+    /// ```
     pub fn validate(&self) -> Result<(), Error> {
         if self.max_inter_event == Some(0) {
             return Err(Error::InvalidSetting {
@@ -156,11 +169,57 @@ impl TriggerStats {
     }
 
     /// Samples that held instead of solving.
+    ///
+    /// ```
+    /// # use control_core::{Policy, Predictive};
+    /// # use event_trigger::{EventSettings, EventTriggered, Periodic};
+    /// # struct Planner(Vec<f64>); // plans [10, 11, 12] whenever asked
+    /// # impl Policy for Planner {
+    /// #     type Obs = [f64; 1]; type Ref = [f64; 1]; type Out = f64; type Error = std::convert::Infallible;
+    /// #     fn act(&mut self, _y: &[f64; 1], _r: &[f64; 1]) -> Result<f64, Self::Error> {
+    /// #         self.0 = vec![10.0, 11.0, 12.0];
+    /// #         Ok(10.0)
+    /// #     }
+    /// # }
+    /// # impl Predictive for Planner {
+    /// #     fn planned_outputs(&self) -> &[f64] { &self.0 }
+    /// #     fn planned_state(&self, _i: usize) -> Option<&[f64]> { None }
+    /// # }
+    /// # let mut etc = EventTriggered::new(Planner(vec![]), Periodic::new(3)?, EventSettings::default())?;
+    /// for _ in 0..6 {
+    ///     etc.act(&[0.0], &[0.0])?;                   // solves at samples 0 and 3
+    /// }
+    /// assert_eq!((etc.stats().solves, etc.stats().holds()), (2, 4));
+    /// # Ok::<(), Box<dyn std::error::Error>>(())
+    /// ```
     pub fn holds(&self) -> usize {
         self.samples - self.solves
     }
 
     /// Fraction of samples that solved.
+    ///
+    /// ```
+    /// # use control_core::{Policy, Predictive};
+    /// # use event_trigger::{EventSettings, EventTriggered, Periodic};
+    /// # struct Planner(Vec<f64>); // plans [10, 11, 12] whenever asked
+    /// # impl Policy for Planner {
+    /// #     type Obs = [f64; 1]; type Ref = [f64; 1]; type Out = f64; type Error = std::convert::Infallible;
+    /// #     fn act(&mut self, _y: &[f64; 1], _r: &[f64; 1]) -> Result<f64, Self::Error> {
+    /// #         self.0 = vec![10.0, 11.0, 12.0];
+    /// #         Ok(10.0)
+    /// #     }
+    /// # }
+    /// # impl Predictive for Planner {
+    /// #     fn planned_outputs(&self) -> &[f64] { &self.0 }
+    /// #     fn planned_state(&self, _i: usize) -> Option<&[f64]> { None }
+    /// # }
+    /// # let mut etc = EventTriggered::new(Planner(vec![]), Periodic::new(3)?, EventSettings::default())?;
+    /// for _ in 0..9 {
+    ///     etc.act(&[0.0], &[0.0])?;
+    /// }
+    /// assert!((etc.stats().solve_ratio() - 1.0 / 3.0).abs() < 1e-12); // one in three
+    /// # Ok::<(), Box<dyn std::error::Error>>(())
+    /// ```
     pub fn solve_ratio(&self) -> f64 {
         if self.samples == 0 {
             0.0
@@ -170,6 +229,30 @@ impl TriggerStats {
     }
 
     /// Mean inter-event time in samples (0 with fewer than two solves).
+    ///
+    /// ```
+    /// # use control_core::{Policy, Predictive};
+    /// # use event_trigger::{EventSettings, EventTriggered, Periodic};
+    /// # struct Planner(Vec<f64>); // plans [10, 11, 12] whenever asked
+    /// # impl Policy for Planner {
+    /// #     type Obs = [f64; 1]; type Ref = [f64; 1]; type Out = f64; type Error = std::convert::Infallible;
+    /// #     fn act(&mut self, _y: &[f64; 1], _r: &[f64; 1]) -> Result<f64, Self::Error> {
+    /// #         self.0 = vec![10.0, 11.0, 12.0];
+    /// #         Ok(10.0)
+    /// #     }
+    /// # }
+    /// # impl Predictive for Planner {
+    /// #     fn planned_outputs(&self) -> &[f64] { &self.0 }
+    /// #     fn planned_state(&self, _i: usize) -> Option<&[f64]> { None }
+    /// # }
+    /// # let mut etc = EventTriggered::new(Planner(vec![]), Periodic::new(3)?, EventSettings::default())?;
+    /// assert_eq!(etc.stats().mean_inter_event(), 0.0);
+    /// for _ in 0..9 {
+    ///     etc.act(&[0.0], &[0.0])?;
+    /// }
+    /// assert_eq!(etc.stats().mean_inter_event(), 3.0);  // a solve every third sample
+    /// # Ok::<(), Box<dyn std::error::Error>>(())
+    /// ```
     pub fn mean_inter_event(&self) -> f64 {
         if self.inter_event_times.is_empty() {
             0.0
@@ -275,6 +358,29 @@ where
     ///
     /// # Errors
     /// Invalid settings.
+    ///
+    /// ```
+    /// # use control_core::{Policy, Predictive};
+    /// # use event_trigger::{EventSettings, EventTriggered, Periodic};
+    /// # struct Planner(Vec<f64>); // plans [10, 11, 12] whenever asked
+    /// # impl Policy for Planner {
+    /// #     type Obs = [f64; 1]; type Ref = [f64; 1]; type Out = f64; type Error = std::convert::Infallible;
+    /// #     fn act(&mut self, _y: &[f64; 1], _r: &[f64; 1]) -> Result<f64, Self::Error> {
+    /// #         self.0 = vec![10.0, 11.0, 12.0];
+    /// #         Ok(10.0)
+    /// #     }
+    /// # }
+    /// # impl Predictive for Planner {
+    /// #     fn planned_outputs(&self) -> &[f64] { &self.0 }
+    /// #     fn planned_state(&self, _i: usize) -> Option<&[f64]> { None }
+    /// # }
+    /// let mut etc = EventTriggered::new(Planner(vec![]), Periodic::new(3)?, EventSettings::default())?;
+    /// // Solve every third sample, hold the last output in between (the default hold).
+    /// let outs: Vec<f64> = (0..4).map(|_| etc.act(&[0.0], &[0.0])).collect::<Result<_, _>>()?;
+    /// assert_eq!(outs, vec![10.0; 4]);
+    /// assert_eq!(etc.stats().solves, 2);                 // samples 0 and 3
+    /// # Ok::<(), Box<dyn std::error::Error>>(())
+    /// ```
     pub fn new(inner: P, trigger: T, settings: EventSettings) -> Result<Self, Error> {
         settings.validate()?;
         if settings.hold.holds_decision() && !inner.separates_decision() {
@@ -297,31 +403,163 @@ where
     }
 
     /// The wrapped policy.
+    ///
+    /// ```
+    /// # use control_core::{Policy, Predictive};
+    /// # use event_trigger::{EventSettings, EventTriggered, Periodic};
+    /// # struct Planner(Vec<f64>); // plans [10, 11, 12] whenever asked
+    /// # impl Policy for Planner {
+    /// #     type Obs = [f64; 1]; type Ref = [f64; 1]; type Out = f64; type Error = std::convert::Infallible;
+    /// #     fn act(&mut self, _y: &[f64; 1], _r: &[f64; 1]) -> Result<f64, Self::Error> {
+    /// #         self.0 = vec![10.0, 11.0, 12.0];
+    /// #         Ok(10.0)
+    /// #     }
+    /// # }
+    /// # impl Predictive for Planner {
+    /// #     fn planned_outputs(&self) -> &[f64] { &self.0 }
+    /// #     fn planned_state(&self, _i: usize) -> Option<&[f64]> { None }
+    /// # }
+    /// # let mut etc = EventTriggered::new(Planner(vec![]), Periodic::new(3)?, EventSettings::default())?;
+    /// assert!(etc.inner().0.is_empty());               // nothing planned before the first act
+    /// # Ok::<(), Box<dyn std::error::Error>>(())
+    /// ```
     pub fn inner(&self) -> &P {
         &self.inner
     }
 
     /// The wrapped policy, mutably (e.g. to move a model's operating point).
+    ///
+    /// ```
+    /// # use control_core::{Policy, Predictive};
+    /// # use event_trigger::{EventSettings, EventTriggered, Periodic};
+    /// # struct Planner(Vec<f64>); // plans [10, 11, 12] whenever asked
+    /// # impl Policy for Planner {
+    /// #     type Obs = [f64; 1]; type Ref = [f64; 1]; type Out = f64; type Error = std::convert::Infallible;
+    /// #     fn act(&mut self, _y: &[f64; 1], _r: &[f64; 1]) -> Result<f64, Self::Error> {
+    /// #         self.0 = vec![10.0, 11.0, 12.0];
+    /// #         Ok(10.0)
+    /// #     }
+    /// # }
+    /// # impl Predictive for Planner {
+    /// #     fn planned_outputs(&self) -> &[f64] { &self.0 }
+    /// #     fn planned_state(&self, _i: usize) -> Option<&[f64]> { None }
+    /// # }
+    /// # let mut etc = EventTriggered::new(Planner(vec![]), Periodic::new(3)?, EventSettings::default())?;
+    /// etc.inner_mut().0 = vec![5.0];                  // reach into the wrapped controller
+    /// assert_eq!(etc.inner().0, vec![5.0]);
+    /// # Ok::<(), Box<dyn std::error::Error>>(())
+    /// ```
     pub fn inner_mut(&mut self) -> &mut P {
         &mut self.inner
     }
 
     /// The trigger.
+    ///
+    /// ```
+    /// # use control_core::{Policy, Predictive};
+    /// # use event_trigger::{EventSettings, EventTriggered, Periodic};
+    /// # struct Planner(Vec<f64>); // plans [10, 11, 12] whenever asked
+    /// # impl Policy for Planner {
+    /// #     type Obs = [f64; 1]; type Ref = [f64; 1]; type Out = f64; type Error = std::convert::Infallible;
+    /// #     fn act(&mut self, _y: &[f64; 1], _r: &[f64; 1]) -> Result<f64, Self::Error> {
+    /// #         self.0 = vec![10.0, 11.0, 12.0];
+    /// #         Ok(10.0)
+    /// #     }
+    /// # }
+    /// # impl Predictive for Planner {
+    /// #     fn planned_outputs(&self) -> &[f64] { &self.0 }
+    /// #     fn planned_state(&self, _i: usize) -> Option<&[f64]> { None }
+    /// # }
+    /// # let mut etc = EventTriggered::new(Planner(vec![]), Periodic::new(3)?, EventSettings::default())?;
+    /// assert_eq!(etc.trigger().period(), 3);
+    /// # Ok::<(), Box<dyn std::error::Error>>(())
+    /// ```
     pub fn trigger(&self) -> &T {
         &self.trigger
     }
 
     /// Statistics so far.
+    ///
+    /// ```
+    /// # use control_core::{Policy, Predictive};
+    /// # use event_trigger::{EventSettings, EventTriggered, Periodic};
+    /// # struct Planner(Vec<f64>); // plans [10, 11, 12] whenever asked
+    /// # impl Policy for Planner {
+    /// #     type Obs = [f64; 1]; type Ref = [f64; 1]; type Out = f64; type Error = std::convert::Infallible;
+    /// #     fn act(&mut self, _y: &[f64; 1], _r: &[f64; 1]) -> Result<f64, Self::Error> {
+    /// #         self.0 = vec![10.0, 11.0, 12.0];
+    /// #         Ok(10.0)
+    /// #     }
+    /// # }
+    /// # impl Predictive for Planner {
+    /// #     fn planned_outputs(&self) -> &[f64] { &self.0 }
+    /// #     fn planned_state(&self, _i: usize) -> Option<&[f64]> { None }
+    /// # }
+    /// # let mut etc = EventTriggered::new(Planner(vec![]), Periodic::new(3)?, EventSettings::default())?;
+    /// etc.act(&[0.0], &[0.0])?;
+    /// etc.act(&[0.0], &[0.0])?;
+    /// let s = etc.stats();
+    /// assert_eq!((s.samples, s.solves, s.forced), (2, 1, 0));
+    /// # Ok::<(), Box<dyn std::error::Error>>(())
+    /// ```
     pub fn stats(&self) -> &TriggerStats {
         &self.stats
     }
 
     /// Why the last sample solved (None if it held).
+    ///
+    /// ```
+    /// # use control_core::{Policy, Predictive};
+    /// # use event_trigger::{EventSettings, EventTriggered, Periodic};
+    /// # struct Planner(Vec<f64>); // plans [10, 11, 12] whenever asked
+    /// # impl Policy for Planner {
+    /// #     type Obs = [f64; 1]; type Ref = [f64; 1]; type Out = f64; type Error = std::convert::Infallible;
+    /// #     fn act(&mut self, _y: &[f64; 1], _r: &[f64; 1]) -> Result<f64, Self::Error> {
+    /// #         self.0 = vec![10.0, 11.0, 12.0];
+    /// #         Ok(10.0)
+    /// #     }
+    /// # }
+    /// # impl Predictive for Planner {
+    /// #     fn planned_outputs(&self) -> &[f64] { &self.0 }
+    /// #     fn planned_state(&self, _i: usize) -> Option<&[f64]> { None }
+    /// # }
+    /// # let mut etc = EventTriggered::new(Planner(vec![]), Periodic::new(3)?, EventSettings::default())?;
+    /// use event_trigger::SolveReason;
+    /// etc.act(&[0.0], &[0.0])?;
+    /// assert_eq!(etc.last_reason(), Some(SolveReason::First)); // the first sample always solves
+    /// etc.act(&[0.0], &[0.0])?;
+    /// assert_eq!(etc.last_reason(), None);                     // held
+    /// # Ok::<(), Box<dyn std::error::Error>>(())
+    /// ```
     pub fn last_reason(&self) -> Option<SolveReason> {
         self.last_reason
     }
 
     /// Samples since the last solve (0 on a solving sample).
+    ///
+    /// ```
+    /// # use control_core::{Policy, Predictive};
+    /// # use event_trigger::{EventSettings, EventTriggered, Periodic};
+    /// # struct Planner(Vec<f64>); // plans [10, 11, 12] whenever asked
+    /// # impl Policy for Planner {
+    /// #     type Obs = [f64; 1]; type Ref = [f64; 1]; type Out = f64; type Error = std::convert::Infallible;
+    /// #     fn act(&mut self, _y: &[f64; 1], _r: &[f64; 1]) -> Result<f64, Self::Error> {
+    /// #         self.0 = vec![10.0, 11.0, 12.0];
+    /// #         Ok(10.0)
+    /// #     }
+    /// # }
+    /// # impl Predictive for Planner {
+    /// #     fn planned_outputs(&self) -> &[f64] { &self.0 }
+    /// #     fn planned_state(&self, _i: usize) -> Option<&[f64]> { None }
+    /// # }
+    /// # let mut etc = EventTriggered::new(Planner(vec![]), Periodic::new(3)?, EventSettings::default())?;
+    /// etc.act(&[0.0], &[0.0])?;
+    /// assert_eq!(etc.samples_since_solve(), 0);
+    /// etc.act(&[0.0], &[0.0])?;
+    /// etc.act(&[0.0], &[0.0])?;
+    /// assert_eq!(etc.samples_since_solve(), 2);
+    /// # Ok::<(), Box<dyn std::error::Error>>(())
+    /// ```
     pub fn samples_since_solve(&self) -> usize {
         self.since
     }

@@ -243,7 +243,10 @@ where
     ///
     /// # Errors
     /// As [`Lmpc::new`].
-    #[deprecated(since = "0.1.0", note = "use `Lmpc::new(model, c, settings, constraints)?.with_qp_solver(solver)`")]
+    #[deprecated(
+        since = "0.1.0",
+        note = "use `Lmpc::new(model, c, settings, constraints)?.with_qp_solver(solver)`"
+    )]
     pub fn with_solver(
         model: M,
         c: SMatrix<f64, NY, NX>,

@@ -402,9 +402,9 @@ impl ThrusterLayout<6, 8> {
     /// let heavy = ThrusterLayout::bluerov2_heavy();
     /// assert_eq!(heavy.matrix().ncols(), 8);           // eight T200s
     /// // 5.25 kgf forward, 4.1 kgf reverse on every thruster (g = 9.80665 m/s^2).
-/// for i in 0..8 {
-///     assert!((heavy.upper()[i] - 51.5).abs() < 0.05 && (heavy.lower()[i] + 40.2).abs() < 0.05);
-/// }
+    /// for i in 0..8 {
+    ///     assert!((heavy.upper()[i] - 51.5).abs() < 0.05 && (heavy.lower()[i] + 40.2).abs() < 0.05);
+    /// }
     /// ```
     pub fn bluerov2_heavy() -> Self {
         let (fmin, fmax) = (-4.1 * 9.80665, 5.25 * 9.80665);
