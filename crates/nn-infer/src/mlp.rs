@@ -24,6 +24,13 @@ pub enum Activation {
 
 impl Activation {
     /// Applies the activation to one value.
+    ///
+    /// ```
+    /// use nn_infer::Activation;
+    /// assert_eq!(Activation::Relu.apply(-2.0), 0.0);
+    /// assert_eq!(Activation::Identity.apply(-2.0), -2.0);
+    /// assert!((Activation::Sigmoid.apply(0.0) - 0.5).abs() < 1e-15);
+    /// ```
     #[inline]
     pub fn apply(self, x: f64) -> f64 {
         match self {
@@ -41,6 +48,15 @@ impl Activation {
     }
 
     /// Derivative dy/dx expressed through the output y = apply(x) (all four allow it).
+    ///
+    /// ```
+    /// use nn_infer::Activation;
+    /// // tanh' = 1 - tanh^2, checked against a central difference.
+    /// let (x, h) = (0.3, 1e-6);
+    /// let fd = (Activation::Tanh.apply(x + h) - Activation::Tanh.apply(x - h)) / (2.0 * h);
+    /// let y = Activation::Tanh.apply(x);
+    /// assert!((Activation::Tanh.derivative_from_output(y) - fd).abs() < 1e-9);
+    /// ```
     #[inline]
     pub fn derivative_from_output(self, y: f64) -> f64 {
         match self {
@@ -159,26 +175,66 @@ impl Dense {
     }
 
     /// Number of inputs.
+    ///
+    /// ```
+    /// # use nn_infer::{Activation, Dense};
+    /// # // 2 inputs -> 3 outputs, row-major weights [outputs][inputs]
+    /// # let layer = Dense::new(2, 3, vec![1.0, 2.0, 3.0, 4.0, 5.0, 6.0], vec![0.1, 0.2, 0.3], Activation::Relu)?;
+    /// assert_eq!(layer.inputs(), 2);
+    /// # Ok::<(), nn_infer::Error>(())
+    /// ```
     pub fn inputs(&self) -> usize {
         self.inputs
     }
 
     /// Number of outputs.
+    ///
+    /// ```
+    /// # use nn_infer::{Activation, Dense};
+    /// # // 2 inputs -> 3 outputs, row-major weights [outputs][inputs]
+    /// # let layer = Dense::new(2, 3, vec![1.0, 2.0, 3.0, 4.0, 5.0, 6.0], vec![0.1, 0.2, 0.3], Activation::Relu)?;
+    /// assert_eq!(layer.outputs(), 3);
+    /// # Ok::<(), nn_infer::Error>(())
+    /// ```
     pub fn outputs(&self) -> usize {
         self.outputs
     }
 
     /// Row-major weights `[outputs][inputs]`.
+    ///
+    /// ```
+    /// # use nn_infer::{Activation, Dense};
+    /// # // 2 inputs -> 3 outputs, row-major weights [outputs][inputs]
+    /// # let layer = Dense::new(2, 3, vec![1.0, 2.0, 3.0, 4.0, 5.0, 6.0], vec![0.1, 0.2, 0.3], Activation::Relu)?;
+    /// assert_eq!(layer.weights()[1 * 2 + 0], 3.0);        // row 1 (output 1), column 0
+    /// # Ok::<(), nn_infer::Error>(())
+    /// ```
     pub fn weights(&self) -> &[f64] {
         &self.weights
     }
 
     /// Bias.
+    ///
+    /// ```
+    /// # use nn_infer::{Activation, Dense};
+    /// # // 2 inputs -> 3 outputs, row-major weights [outputs][inputs]
+    /// # let layer = Dense::new(2, 3, vec![1.0, 2.0, 3.0, 4.0, 5.0, 6.0], vec![0.1, 0.2, 0.3], Activation::Relu)?;
+    /// assert_eq!(layer.bias(), &[0.1, 0.2, 0.3]);
+    /// # Ok::<(), nn_infer::Error>(())
+    /// ```
     pub fn bias(&self) -> &[f64] {
         &self.bias
     }
 
     /// Activation.
+    ///
+    /// ```
+    /// # use nn_infer::{Activation, Dense};
+    /// # // 2 inputs -> 3 outputs, row-major weights [outputs][inputs]
+    /// # let layer = Dense::new(2, 3, vec![1.0, 2.0, 3.0, 4.0, 5.0, 6.0], vec![0.1, 0.2, 0.3], Activation::Relu)?;
+    /// assert_eq!(layer.activation(), Activation::Relu);
+    /// # Ok::<(), nn_infer::Error>(())
+    /// ```
     pub fn activation(&self) -> Activation {
         self.activation
     }
@@ -336,6 +392,12 @@ pub struct Affine {
 
 impl Affine {
     /// Identity map of dimension n.
+    ///
+    /// ```
+    /// use nn_infer::Affine;
+    /// let id = Affine::identity(3);
+    /// assert_eq!((id.offset, id.scale), (vec![0.0; 3], vec![1.0; 3]));
+    /// ```
     pub fn identity(n: usize) -> Self {
         Self {
             offset: vec![0.0; n],
@@ -509,6 +571,21 @@ impl Mlp {
     ///
     /// # Errors
     /// Wrong length, non-finite values or a scale outside [[`MIN_SCALE`], [`MAX_SCALE`]].
+    ///
+    /// ```
+    /// # use nn_infer::{Activation, Mlp};
+    /// # let mut mlp = Mlp::random(&[3, 8, 2], Activation::Relu, Activation::Identity, 7)?; // 3 -> 8 -> 2
+    /// use nn_infer::Affine;
+    /// // Features in metres and m/s with very different spreads: normalise inside the network.
+    /// let norm = Affine { offset: vec![10.0, 0.0, 0.0], scale: vec![5.0, 0.1, 0.1] };
+    /// let mut normalised = mlp.clone().with_input_normalization(norm)?;
+    /// let (mut a, mut b) = ([0.0; 2], [0.0; 2]);
+    /// normalised.forward(&[15.0, 0.1, -0.1], &mut a)?;
+    /// mlp.forward(&[1.0, 1.0, -1.0], &mut b)?;               // the same point, normalised by hand
+    /// assert!((a[0] - b[0]).abs() < 1e-12 && (a[1] - b[1]).abs() < 1e-12);
+    /// assert!(mlp.with_input_normalization(Affine::identity(2)).is_err()); // wrong length
+    /// # Ok::<(), nn_infer::Error>(())
+    /// ```
     pub fn with_input_normalization(mut self, norm: Affine) -> Result<Self, Error> {
         norm.validate("input normalisation", self.inputs())?;
         self.input_norm = Some(norm);
@@ -519,6 +596,19 @@ impl Mlp {
     ///
     /// # Errors
     /// Wrong length, non-finite values or a scale outside [[`MIN_SCALE`], [`MAX_SCALE`]].
+    ///
+    /// ```
+    /// # use nn_infer::{Activation, Mlp};
+    /// # let mut mlp = Mlp::random(&[3, 8, 2], Activation::Relu, Activation::Identity, 7)?; // 3 -> 8 -> 2
+    /// use nn_infer::Affine;
+    /// let mut raw = mlp.clone();
+    /// let mut scaled = mlp.with_output_normalization(Affine { offset: vec![1.0, 0.0], scale: vec![10.0, 10.0] })?;
+    /// let (mut z, mut y) = ([0.0; 2], [0.0; 2]);
+    /// raw.forward(&[0.3, -0.2, 0.1], &mut z)?;
+    /// scaled.forward(&[0.3, -0.2, 0.1], &mut y)?;
+    /// assert!((y[0] - (10.0 * z[0] + 1.0)).abs() < 1e-12);
+    /// # Ok::<(), nn_infer::Error>(())
+    /// ```
     pub fn with_output_normalization(mut self, norm: Affine) -> Result<Self, Error> {
         norm.validate("output normalisation", self.outputs())?;
         self.output_norm = Some(norm);
@@ -569,16 +659,38 @@ impl Mlp {
     }
 
     /// Number of inputs.
+    ///
+    /// ```
+    /// # use nn_infer::{Activation, Mlp};
+    /// # let mut mlp = Mlp::random(&[3, 8, 2], Activation::Relu, Activation::Identity, 7)?; // 3 -> 8 -> 2
+    /// assert_eq!(mlp.inputs(), 3);
+    /// # Ok::<(), nn_infer::Error>(())
+    /// ```
     pub fn inputs(&self) -> usize {
         self.layers[0].inputs
     }
 
     /// Number of outputs.
+    ///
+    /// ```
+    /// # use nn_infer::{Activation, Mlp};
+    /// # let mut mlp = Mlp::random(&[3, 8, 2], Activation::Relu, Activation::Identity, 7)?; // 3 -> 8 -> 2
+    /// assert_eq!(mlp.outputs(), 2);
+    /// # Ok::<(), nn_infer::Error>(())
+    /// ```
     pub fn outputs(&self) -> usize {
         self.layers[self.layers.len() - 1].outputs
     }
 
     /// The layers.
+    ///
+    /// ```
+    /// # use nn_infer::{Activation, Mlp};
+    /// # let mut mlp = Mlp::random(&[3, 8, 2], Activation::Relu, Activation::Identity, 7)?; // 3 -> 8 -> 2
+    /// assert_eq!(mlp.layers().len(), 2);                 // hidden, output
+    /// assert_eq!(mlp.layers()[0].outputs(), 8);
+    /// # Ok::<(), nn_infer::Error>(())
+    /// ```
     pub fn layers(&self) -> &[Dense] {
         &self.layers
     }
@@ -589,21 +701,54 @@ impl Mlp {
     }
 
     /// The input normalisation, if any.
+    ///
+    /// ```
+    /// # use nn_infer::{Activation, Mlp};
+    /// # let mut mlp = Mlp::random(&[3, 8, 2], Activation::Relu, Activation::Identity, 7)?; // 3 -> 8 -> 2
+    /// use nn_infer::Affine;
+    /// assert!(mlp.input_normalization().is_none());
+    /// let mlp = mlp.with_input_normalization(Affine { offset: vec![0.0; 3], scale: vec![2.0; 3] })?;
+    /// assert_eq!(mlp.input_normalization().unwrap().scale[0], 2.0);
+    /// # Ok::<(), nn_infer::Error>(())
+    /// ```
     pub fn input_normalization(&self) -> Option<&Affine> {
         self.input_norm.as_ref()
     }
 
     /// The output map, if any.
+    ///
+    /// ```
+    /// # use nn_infer::{Activation, Mlp};
+    /// # let mut mlp = Mlp::random(&[3, 8, 2], Activation::Relu, Activation::Identity, 7)?; // 3 -> 8 -> 2
+    /// assert!(mlp.output_normalization().is_none());      // a raw network
+    /// # Ok::<(), nn_infer::Error>(())
+    /// ```
     pub fn output_normalization(&self) -> Option<&Affine> {
         self.output_norm.as_ref()
     }
 
     /// The output clip, if any.
+    ///
+    /// ```
+    /// # use nn_infer::{Activation, Mlp};
+    /// # let mut mlp = Mlp::random(&[3, 8, 2], Activation::Relu, Activation::Identity, 7)?; // 3 -> 8 -> 2
+    /// use nn_infer::Bounds;
+    /// let mlp = mlp.with_output_clip(Bounds { lower: vec![-1.0; 2], upper: vec![1.0; 2] })?;
+    /// assert_eq!(mlp.output_clip().unwrap().upper, vec![1.0, 1.0]);
+    /// # Ok::<(), nn_infer::Error>(())
+    /// ```
     pub fn output_clip(&self) -> Option<&Bounds> {
         self.clip.as_ref()
     }
 
     /// Number of trainable parameters.
+    ///
+    /// ```
+    /// # use nn_infer::{Activation, Mlp};
+    /// # let mut mlp = Mlp::random(&[3, 8, 2], Activation::Relu, Activation::Identity, 7)?; // 3 -> 8 -> 2
+    /// assert_eq!(mlp.num_parameters(), (3 * 8 + 8) + (8 * 2 + 2)); // weights and biases
+    /// # Ok::<(), nn_infer::Error>(())
+    /// ```
     pub fn num_parameters(&self) -> usize {
         self.layers
             .iter()
@@ -616,6 +761,17 @@ impl Mlp {
     /// # Errors
     /// [`Error::Shape`] when `x` or `y` has the wrong length, [`Error::NonFinite`] for a
     /// non-finite input.
+    ///
+    /// ```
+    /// # use nn_infer::{Activation, Mlp};
+    /// # let mut mlp = Mlp::random(&[3, 8, 2], Activation::Relu, Activation::Identity, 7)?; // 3 -> 8 -> 2
+    /// let mut y = [0.0; 2];
+    /// mlp.forward(&[0.1, 0.2, 0.3], &mut y)?;            // no allocation: y is the caller's
+    /// assert!(y.iter().all(|v| v.is_finite()));
+    /// assert!(mlp.forward(&[0.1, 0.2], &mut y).is_err()); // 2 inputs for a 3-input network
+    /// assert!(mlp.forward(&[f64::NAN, 0.0, 0.0], &mut y).is_err());
+    /// # Ok::<(), nn_infer::Error>(())
+    /// ```
     pub fn forward(&mut self, x: &[f64], y: &mut [f64]) -> Result<(), Error> {
         if x.len() != self.inputs() {
             return Err(Error::Shape {
