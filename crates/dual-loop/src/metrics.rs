@@ -57,6 +57,12 @@ pub fn window_stats(t: &[f64], values: &[f64], t0: f64, t1: f64) -> Option<Error
 }
 
 /// Euclidean distance per sample between two sequences of 3D points.
+///
+/// ```
+/// use dual_loop::metrics::distance_series;
+/// let d = distance_series(&[[0.0, 0.0, 0.0], [1.0, 1.0, 1.0]], &[[3.0, 4.0, 0.0], [1.0, 1.0, 1.0]]);
+/// assert_eq!(d, vec![5.0, 0.0]);
+/// ```
 pub fn distance_series(a: &[[f64; 3]], b: &[[f64; 3]]) -> Vec<f64> {
     a.iter()
         .zip(b)
@@ -97,6 +103,15 @@ fn check_rows(rows: &[Vec<f64>]) -> Result<usize, MetricsError> {
 ///
 /// # Errors
 /// [`MetricsError::Ragged`] when the rows differ in width.
+///
+/// ```
+/// use dual_loop::metrics::total_variation;
+/// // Channel 0 oscillates (+1, -1, +1), channel 1 ramps.
+/// let tv = total_variation(&[vec![1.0, 0.0], vec![-1.0, 1.0], vec![1.0, 2.0]])?;
+/// assert_eq!(tv, vec![4.0, 2.0]);
+/// assert!(total_variation(&[vec![1.0], vec![1.0, 2.0]]).is_err()); // ragged rows
+/// # Ok::<(), dual_loop::metrics::MetricsError>(())
+/// ```
 pub fn total_variation(rows: &[Vec<f64>]) -> Result<Vec<f64>, MetricsError> {
     let width = check_rows(rows)?;
     let mut tv = vec![0.0; width];
@@ -112,6 +127,12 @@ pub fn total_variation(rows: &[Vec<f64>]) -> Result<Vec<f64>, MetricsError> {
 ///
 /// # Errors
 /// [`MetricsError::Ragged`] when the rows differ in width.
+///
+/// ```
+/// use dual_loop::metrics::mean_abs;
+/// assert_eq!(mean_abs(&[vec![1.0, -4.0], vec![-3.0, 0.0]])?, vec![2.0, 2.0]);
+/// # Ok::<(), dual_loop::metrics::MetricsError>(())
+/// ```
 pub fn mean_abs(rows: &[Vec<f64>]) -> Result<Vec<f64>, MetricsError> {
     let width = check_rows(rows)?;
     let n = rows.len().max(1) as f64;
@@ -125,6 +146,11 @@ pub fn mean_abs(rows: &[Vec<f64>]) -> Result<Vec<f64>, MetricsError> {
 }
 
 /// Samples between consecutive `true` flags.
+///
+/// ```
+/// use dual_loop::metrics::inter_event_times;
+/// assert_eq!(inter_event_times(&[true, false, false, true, true, false, true]), vec![3, 1, 2]);
+/// ```
 pub fn inter_event_times(events: &[bool]) -> Vec<usize> {
     let mut out = Vec::new();
     let mut last = None;

@@ -1239,6 +1239,27 @@ impl<const NX: usize, const N: usize> MissionResult<NX, N> {
     }
 
     /// How often each fallback level acted.
+    ///
+    /// ```
+    /// # use dual_loop::{DualLoopDesign, DualLoopSettings, Helix, Outer, PathMission};
+    /// # use rov_alloc::ThrusterLayout;
+    /// # use rov_model::Rov5Dof;
+    /// # use nalgebra::Vector5;
+    /// # let design = DualLoopDesign::new(Rov5Dof::paper(), ThrusterLayout::paper(), DualLoopSettings::paper())?;
+    /// # // The eq. 40 helix from 6 m off its start, 20 samples (10 s) of LMPC + ENMPC.
+    /// # let mission = PathMission::builder("eq40", Rov5Dof::paper(), Helix::eq40())
+    /// #     .start(Vector5::new(0.0, 6.0, 0.0, 0.0, 0.0))
+    /// #     .sample_time(0.5)
+    /// #     .samples(20)
+    /// #     .build()?;
+    /// # let result = design.run(&mission, &mut design.enmpc_loop(Outer::Lmpc)?)?;
+    /// let f = result.fallbacks();
+    /// // Each fallback level is counted in the samples that used it (none needed its last
+    /// // resort, the terminal gain, in this still-water run).
+    /// assert!(f.not_converged + f.without_terminal_set + f.terminal_gain <= result.samples());
+    /// assert_eq!(f.terminal_gain, 0);
+    /// # Ok::<(), Box<dyn std::error::Error>>(())
+    /// ```
     pub fn fallbacks(&self) -> FallbackCounts {
         let mut c = FallbackCounts::default();
         for o in self.inner_outcomes.iter().flatten() {
@@ -1285,42 +1306,185 @@ impl<const NX: usize, const N: usize> MissionResult<NX, N> {
     }
 
     /// Avg / Max / Min / RMSE of the position error over the samples with t in [t0, t1).
+    ///
+    /// ```
+    /// # use dual_loop::{DualLoopDesign, DualLoopSettings, Helix, Outer, PathMission};
+    /// # use rov_alloc::ThrusterLayout;
+    /// # use rov_model::Rov5Dof;
+    /// # use nalgebra::Vector5;
+    /// # let design = DualLoopDesign::new(Rov5Dof::paper(), ThrusterLayout::paper(), DualLoopSettings::paper())?;
+    /// # // The eq. 40 helix from 6 m off its start, 20 samples (10 s) of LMPC + ENMPC.
+    /// # let mission = PathMission::builder("eq40", Rov5Dof::paper(), Helix::eq40())
+    /// #     .start(Vector5::new(0.0, 6.0, 0.0, 0.0, 0.0))
+    /// #     .sample_time(0.5)
+    /// #     .samples(20)
+    /// #     .build()?;
+    /// # let result = design.run(&mission, &mut design.enmpc_loop(Outer::Lmpc)?)?;
+    /// let first = result.stats(0.0, 5.0).unwrap();       // the first 5 s
+    /// let last = result.stats(5.0, 10.0).unwrap();
+    /// assert!(last.avg < first.avg);                        // converging onto the helix
+    /// assert!(first.min <= first.avg && first.avg <= first.max);
+    /// assert!(result.stats(50.0, 60.0).is_none());          // an empty window
+    /// # Ok::<(), Box<dyn std::error::Error>>(())
+    /// ```
     pub fn stats(&self, t0: f64, t1: f64) -> Option<ErrorStats> {
         window_stats(&self.trace.t, &self.position_error, t0, t1)
     }
 
     /// The same from t0 to the end of the run (the steady-state window).
+    ///
+    /// ```
+    /// # use dual_loop::{DualLoopDesign, DualLoopSettings, Helix, Outer, PathMission};
+    /// # use rov_alloc::ThrusterLayout;
+    /// # use rov_model::Rov5Dof;
+    /// # use nalgebra::Vector5;
+    /// # let design = DualLoopDesign::new(Rov5Dof::paper(), ThrusterLayout::paper(), DualLoopSettings::paper())?;
+    /// # // The eq. 40 helix from 6 m off its start, 20 samples (10 s) of LMPC + ENMPC.
+    /// # let mission = PathMission::builder("eq40", Rov5Dof::paper(), Helix::eq40())
+    /// #     .start(Vector5::new(0.0, 6.0, 0.0, 0.0, 0.0))
+    /// #     .sample_time(0.5)
+    /// #     .samples(20)
+    /// #     .build()?;
+    /// # let result = design.run(&mission, &mut design.enmpc_loop(Outer::Lmpc)?)?;
+    /// let tail = result.stats_from(7.5).unwrap();
+    /// assert_eq!(tail.count, 5);                            // samples at 7.5, 8, ..., 9.5 s
+    /// # Ok::<(), Box<dyn std::error::Error>>(())
+    /// ```
     pub fn stats_from(&self, t0: f64) -> Option<ErrorStats> {
         self.stats(t0, f64::INFINITY)
     }
 
     /// Avg / Max / Min / RMSE of the heading error (rad) over t in [t0, t1); `None` for a
     /// vehicle without yaw or an empty window.
+    ///
+    /// ```
+    /// # use dual_loop::{DualLoopDesign, DualLoopSettings, Helix, Outer, PathMission};
+    /// # use rov_alloc::ThrusterLayout;
+    /// # use rov_model::Rov5Dof;
+    /// # use nalgebra::Vector5;
+    /// # let design = DualLoopDesign::new(Rov5Dof::paper(), ThrusterLayout::paper(), DualLoopSettings::paper())?;
+    /// # // The eq. 40 helix from 6 m off its start, 20 samples (10 s) of LMPC + ENMPC.
+    /// # let mission = PathMission::builder("eq40", Rov5Dof::paper(), Helix::eq40())
+    /// #     .start(Vector5::new(0.0, 6.0, 0.0, 0.0, 0.0))
+    /// #     .sample_time(0.5)
+    /// #     .samples(20)
+    /// #     .build()?;
+    /// # let result = design.run(&mission, &mut design.enmpc_loop(Outer::Lmpc)?)?;
+    /// let h = result.heading_stats(0.0, 10.0).unwrap();    // the paper ROV has yaw
+    /// assert!(h.max >= 0.0 && h.max < std::f64::consts::PI);
+    /// # Ok::<(), Box<dyn std::error::Error>>(())
+    /// ```
     pub fn heading_stats(&self, t0: f64, t1: f64) -> Option<ErrorStats> {
         window_stats(&self.trace.t, &self.heading_error, t0, t1)
     }
 
     /// The position error after the last sample, m.
+    ///
+    /// ```
+    /// # use dual_loop::{DualLoopDesign, DualLoopSettings, Helix, Outer, PathMission};
+    /// # use rov_alloc::ThrusterLayout;
+    /// # use rov_model::Rov5Dof;
+    /// # use nalgebra::Vector5;
+    /// # let design = DualLoopDesign::new(Rov5Dof::paper(), ThrusterLayout::paper(), DualLoopSettings::paper())?;
+    /// # // The eq. 40 helix from 6 m off its start, 20 samples (10 s) of LMPC + ENMPC.
+    /// # let mission = PathMission::builder("eq40", Rov5Dof::paper(), Helix::eq40())
+    /// #     .start(Vector5::new(0.0, 6.0, 0.0, 0.0, 0.0))
+    /// #     .sample_time(0.5)
+    /// #     .samples(20)
+    /// #     .build()?;
+    /// # let result = design.run(&mission, &mut design.enmpc_loop(Outer::Lmpc)?)?;
+    /// assert!(result.final_error() < 6.0);                 // started 6 m off the path
+    /// # Ok::<(), Box<dyn std::error::Error>>(())
+    /// ```
     pub fn final_error(&self) -> f64 {
         self.position_error.last().copied().unwrap_or(f64::NAN)
     }
 
     /// Samples run.
+    ///
+    /// ```
+    /// # use dual_loop::{DualLoopDesign, DualLoopSettings, Helix, Outer, PathMission};
+    /// # use rov_alloc::ThrusterLayout;
+    /// # use rov_model::Rov5Dof;
+    /// # use nalgebra::Vector5;
+    /// # let design = DualLoopDesign::new(Rov5Dof::paper(), ThrusterLayout::paper(), DualLoopSettings::paper())?;
+    /// # // The eq. 40 helix from 6 m off its start, 20 samples (10 s) of LMPC + ENMPC.
+    /// # let mission = PathMission::builder("eq40", Rov5Dof::paper(), Helix::eq40())
+    /// #     .start(Vector5::new(0.0, 6.0, 0.0, 0.0, 0.0))
+    /// #     .sample_time(0.5)
+    /// #     .samples(20)
+    /// #     .build()?;
+    /// # let result = design.run(&mission, &mut design.enmpc_loop(Outer::Lmpc)?)?;
+    /// assert_eq!(result.samples(), 20);
+    /// # Ok::<(), Box<dyn std::error::Error>>(())
+    /// ```
     pub fn samples(&self) -> usize {
         self.trace.t.len()
     }
 
     /// Samples on which the controller failed (the previous command was held).
+    ///
+    /// ```
+    /// # use dual_loop::{DualLoopDesign, DualLoopSettings, Helix, Outer, PathMission};
+    /// # use rov_alloc::ThrusterLayout;
+    /// # use rov_model::Rov5Dof;
+    /// # use nalgebra::Vector5;
+    /// # let design = DualLoopDesign::new(Rov5Dof::paper(), ThrusterLayout::paper(), DualLoopSettings::paper())?;
+    /// # // The eq. 40 helix from 6 m off its start, 20 samples (10 s) of LMPC + ENMPC.
+    /// # let mission = PathMission::builder("eq40", Rov5Dof::paper(), Helix::eq40())
+    /// #     .start(Vector5::new(0.0, 6.0, 0.0, 0.0, 0.0))
+    /// #     .sample_time(0.5)
+    /// #     .samples(20)
+    /// #     .build()?;
+    /// # let result = design.run(&mission, &mut design.enmpc_loop(Outer::Lmpc)?)?;
+    /// assert_eq!(result.failure_count(), 0);
+    /// # Ok::<(), Box<dyn std::error::Error>>(())
+    /// ```
     pub fn failure_count(&self) -> usize {
         self.trace.failures.len()
     }
 
     /// Failed samples over samples run (0 for an empty run).
+    ///
+    /// ```
+    /// # use dual_loop::{DualLoopDesign, DualLoopSettings, Helix, Outer, PathMission};
+    /// # use rov_alloc::ThrusterLayout;
+    /// # use rov_model::Rov5Dof;
+    /// # use nalgebra::Vector5;
+    /// # let design = DualLoopDesign::new(Rov5Dof::paper(), ThrusterLayout::paper(), DualLoopSettings::paper())?;
+    /// # // The eq. 40 helix from 6 m off its start, 20 samples (10 s) of LMPC + ENMPC.
+    /// # let mission = PathMission::builder("eq40", Rov5Dof::paper(), Helix::eq40())
+    /// #     .start(Vector5::new(0.0, 6.0, 0.0, 0.0, 0.0))
+    /// #     .sample_time(0.5)
+    /// #     .samples(20)
+    /// #     .build()?;
+    /// # let result = design.run(&mission, &mut design.enmpc_loop(Outer::Lmpc)?)?;
+    /// assert_eq!(result.failure_rate(), 0.0);
+    /// # Ok::<(), Box<dyn std::error::Error>>(())
+    /// ```
     pub fn failure_rate(&self) -> f64 {
         self.failure_count() as f64 / self.samples().max(1) as f64
     }
 
     /// Largest magnitude of any actuator channel (thruster force) over the run.
+    ///
+    /// ```
+    /// # use dual_loop::{DualLoopDesign, DualLoopSettings, Helix, Outer, PathMission};
+    /// # use rov_alloc::ThrusterLayout;
+    /// # use rov_model::Rov5Dof;
+    /// # use nalgebra::Vector5;
+    /// # let design = DualLoopDesign::new(Rov5Dof::paper(), ThrusterLayout::paper(), DualLoopSettings::paper())?;
+    /// # // The eq. 40 helix from 6 m off its start, 20 samples (10 s) of LMPC + ENMPC.
+    /// # let mission = PathMission::builder("eq40", Rov5Dof::paper(), Helix::eq40())
+    /// #     .start(Vector5::new(0.0, 6.0, 0.0, 0.0, 0.0))
+    /// #     .sample_time(0.5)
+    /// #     .samples(20)
+    /// #     .build()?;
+    /// # let result = design.run(&mission, &mut design.enmpc_loop(Outer::Lmpc)?)?;
+    /// // The design's thrusters: never beyond the paper's 3600 N limit.
+    /// assert!(result.max_actuator() <= 3600.0 + 1e-6);
+    /// # Ok::<(), Box<dyn std::error::Error>>(())
+    /// ```
     pub fn max_actuator(&self) -> f64 {
         self.trace
             .actuators
