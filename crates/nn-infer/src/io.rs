@@ -133,7 +133,7 @@ impl MlpFile {
                 w.extend_from_slice(row);
             }
             layers.push(
-                Dense::new(l.inputs, l.outputs, w, l.bias, l.activation)
+                Dense::checked(l.inputs, l.outputs, w, l.bias, l.activation)
                     .map_err(|e| in_layer(i, e))?,
             );
         }
@@ -338,7 +338,7 @@ impl Mlp {
             } else {
                 hidden
             };
-            let layer = Dense::new(inp, out, wv, bv, act).map_err(|e| match e {
+            let layer = Dense::checked(inp, out, wv, bv, act).map_err(|e| match e {
                 Error::NonFinite { index, value, .. } => Error::NonFinite {
                     what: format!("tensor {wname} or {bname}"),
                     index,

@@ -128,11 +128,50 @@ fn transpose(w: &[f64], rows: usize, cols: usize) -> Vec<f64> {
 }
 
 impl Dense {
-    /// A layer from row-major weights (`outputs * inputs` values) and a bias.
+    /// A layer of `inputs` inputs and `bias.len()` outputs from row-major weights
+    /// (`outputs * inputs` values, row o holding output o's weights) and a bias.
     ///
     /// # Errors
     /// [`Error::Shape`] for mismatched sizes or a zero dimension, [`Error::NonFinite`].
+    ///
+    /// ```
+    /// use nn_infer::{Activation, Dense};
+    /// // 2 inputs -> 3 outputs: y = relu(W x + b), W = [[1, 2], [3, 4], [5, 6]].
+    /// let layer = Dense::from_rows(2, vec![1.0, 2.0, 3.0, 4.0, 5.0, 6.0], vec![0.0, 0.0, -20.0], Activation::Relu)?;
+    /// assert_eq!((layer.inputs(), layer.outputs()), (2, 3));
+    /// assert!(Dense::from_rows(2, vec![1.0; 5], vec![0.0; 3], Activation::Relu).is_err()); // 5 != 3 x 2
+    /// # Ok::<(), nn_infer::Error>(())
+    /// ```
+    pub fn from_rows(
+        inputs: usize,
+        weights: Vec<f64>,
+        bias: Vec<f64>,
+        activation: Activation,
+    ) -> Result<Self, Error> {
+        let outputs = bias.len();
+        Self::checked(inputs, outputs, weights, bias, activation)
+    }
+
+    /// A layer from row-major weights (`outputs * inputs` values) and a bias (five
+    /// positional arguments; [`Dense::from_rows`] takes the output count from the bias).
+    ///
+    /// # Errors
+    /// As [`Dense::from_rows`], and a bias whose length is not `outputs`.
+    #[deprecated(
+        since = "0.1.0",
+        note = "use `Dense::from_rows(inputs, weights, bias, activation)`"
+    )]
     pub fn new(
+        inputs: usize,
+        outputs: usize,
+        weights: Vec<f64>,
+        bias: Vec<f64>,
+        activation: Activation,
+    ) -> Result<Self, Error> {
+        Self::checked(inputs, outputs, weights, bias, activation)
+    }
+
+    pub(crate) fn checked(
         inputs: usize,
         outputs: usize,
         weights: Vec<f64>,
@@ -179,7 +218,7 @@ impl Dense {
     /// ```
     /// # use nn_infer::{Activation, Dense};
     /// # // 2 inputs -> 3 outputs, row-major weights [outputs][inputs]
-    /// # let layer = Dense::new(2, 3, vec![1.0, 2.0, 3.0, 4.0, 5.0, 6.0], vec![0.1, 0.2, 0.3], Activation::Relu)?;
+    /// # let layer = Dense::from_rows(2, vec![1.0, 2.0, 3.0, 4.0, 5.0, 6.0], vec![0.1, 0.2, 0.3], Activation::Relu)?;
     /// assert_eq!(layer.inputs(), 2);
     /// # Ok::<(), nn_infer::Error>(())
     /// ```
@@ -192,7 +231,7 @@ impl Dense {
     /// ```
     /// # use nn_infer::{Activation, Dense};
     /// # // 2 inputs -> 3 outputs, row-major weights [outputs][inputs]
-    /// # let layer = Dense::new(2, 3, vec![1.0, 2.0, 3.0, 4.0, 5.0, 6.0], vec![0.1, 0.2, 0.3], Activation::Relu)?;
+    /// # let layer = Dense::from_rows(2, vec![1.0, 2.0, 3.0, 4.0, 5.0, 6.0], vec![0.1, 0.2, 0.3], Activation::Relu)?;
     /// assert_eq!(layer.outputs(), 3);
     /// # Ok::<(), nn_infer::Error>(())
     /// ```
@@ -205,7 +244,7 @@ impl Dense {
     /// ```
     /// # use nn_infer::{Activation, Dense};
     /// # // 2 inputs -> 3 outputs, row-major weights [outputs][inputs]
-    /// # let layer = Dense::new(2, 3, vec![1.0, 2.0, 3.0, 4.0, 5.0, 6.0], vec![0.1, 0.2, 0.3], Activation::Relu)?;
+    /// # let layer = Dense::from_rows(2, vec![1.0, 2.0, 3.0, 4.0, 5.0, 6.0], vec![0.1, 0.2, 0.3], Activation::Relu)?;
     /// assert_eq!(layer.weights()[1 * 2 + 0], 3.0);        // row 1 (output 1), column 0
     /// # Ok::<(), nn_infer::Error>(())
     /// ```
@@ -218,7 +257,7 @@ impl Dense {
     /// ```
     /// # use nn_infer::{Activation, Dense};
     /// # // 2 inputs -> 3 outputs, row-major weights [outputs][inputs]
-    /// # let layer = Dense::new(2, 3, vec![1.0, 2.0, 3.0, 4.0, 5.0, 6.0], vec![0.1, 0.2, 0.3], Activation::Relu)?;
+    /// # let layer = Dense::from_rows(2, vec![1.0, 2.0, 3.0, 4.0, 5.0, 6.0], vec![0.1, 0.2, 0.3], Activation::Relu)?;
     /// assert_eq!(layer.bias(), &[0.1, 0.2, 0.3]);
     /// # Ok::<(), nn_infer::Error>(())
     /// ```
@@ -231,7 +270,7 @@ impl Dense {
     /// ```
     /// # use nn_infer::{Activation, Dense};
     /// # // 2 inputs -> 3 outputs, row-major weights [outputs][inputs]
-    /// # let layer = Dense::new(2, 3, vec![1.0, 2.0, 3.0, 4.0, 5.0, 6.0], vec![0.1, 0.2, 0.3], Activation::Relu)?;
+    /// # let layer = Dense::from_rows(2, vec![1.0, 2.0, 3.0, 4.0, 5.0, 6.0], vec![0.1, 0.2, 0.3], Activation::Relu)?;
     /// assert_eq!(layer.activation(), Activation::Relu);
     /// # Ok::<(), nn_infer::Error>(())
     /// ```
@@ -459,8 +498,8 @@ pub struct Bounds {
 /// ```
 /// use nn_infer::{Activation, Dense, Mlp};
 /// // y = relu(2 x - 1) + 0.5
-/// let hidden = Dense::new(1, 1, vec![2.0], vec![-1.0], Activation::Relu).unwrap();
-/// let out = Dense::new(1, 1, vec![1.0], vec![0.5], Activation::Identity).unwrap();
+/// let hidden = Dense::from_rows(1, vec![2.0], vec![-1.0], Activation::Relu).unwrap();
+/// let out = Dense::from_rows(1, vec![1.0], vec![0.5], Activation::Identity).unwrap();
 /// let mut mlp = Mlp::new(vec![hidden, out]).unwrap();
 /// let mut y = [0.0];
 /// mlp.forward(&[2.0], &mut y).unwrap();
@@ -562,7 +601,7 @@ impl Mlp {
                 .map(|_| rng.uniform_in(-bound, bound))
                 .collect();
             let act = if i + 2 == sizes.len() { output } else { hidden };
-            layers.push(Dense::new(fan_in, fan_out, w, b, act)?);
+            layers.push(Dense::checked(fan_in, fan_out, w, b, act)?);
         }
         Self::new(layers)
     }

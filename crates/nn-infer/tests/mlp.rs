@@ -6,17 +6,15 @@ use std::collections::HashMap;
 
 fn hand_net() -> Mlp {
     // 2 -> 3 (relu) -> 2 (identity)
-    let l1 = Dense::new(
+    let l1 = Dense::from_rows(
         2,
-        3,
         vec![1.0, -1.0, 0.5, 2.0, -3.0, 0.25],
         vec![0.1, -0.2, 0.3],
         Activation::Relu,
     )
     .unwrap();
-    let l2 = Dense::new(
+    let l2 = Dense::from_rows(
         3,
-        2,
         vec![1.0, 2.0, 3.0, -1.0, 0.0, 0.5],
         vec![0.0, 1.0],
         Activation::Identity,
@@ -75,16 +73,15 @@ fn activations() {
 #[test]
 fn construction_and_call_errors() {
     assert!(matches!(
-        Dense::new(2, 2, vec![1.0; 3], vec![0.0; 2], Activation::Relu),
+        Dense::from_rows(2, vec![1.0; 3], vec![0.0; 2], Activation::Relu),
         Err(Error::Shape { .. })
     ));
     assert!(matches!(
-        Dense::new(2, 2, vec![1.0; 4], vec![0.0; 1], Activation::Relu),
+        Dense::from_rows(2, vec![1.0; 4], vec![0.0; 1], Activation::Relu),
         Err(Error::Shape { .. })
     ));
     assert!(matches!(
-        Dense::new(
-            2,
+        Dense::from_rows(
             2,
             vec![1.0, f64::NAN, 0.0, 0.0],
             vec![0.0; 2],
@@ -92,8 +89,8 @@ fn construction_and_call_errors() {
         ),
         Err(Error::NonFinite { index: 1, .. })
     ));
-    let a = Dense::new(2, 3, vec![0.0; 6], vec![0.0; 3], Activation::Relu).unwrap();
-    let b = Dense::new(4, 1, vec![0.0; 4], vec![0.0; 1], Activation::Identity).unwrap();
+    let a = Dense::from_rows(2, vec![0.0; 6], vec![0.0; 3], Activation::Relu).unwrap();
+    let b = Dense::from_rows(4, vec![0.0; 4], vec![0.0; 1], Activation::Identity).unwrap();
     let e = Mlp::new(vec![a, b]).unwrap_err();
     assert!(
         matches!(
@@ -363,7 +360,7 @@ fn malformed_safetensors_are_typed_errors() {
 fn an_overflowing_network_is_an_error_not_an_output() {
     // Finite but huge weights: the output overflows to infinity.
     let layer =
-        nn_infer::Dense::new(2, 1, vec![1e300, 1e300], vec![0.0], Activation::Identity).unwrap();
+        nn_infer::Dense::from_rows(2, vec![1e300, 1e300], vec![0.0], Activation::Identity).unwrap();
     let mut mlp = Mlp::new(vec![layer]).unwrap();
     let mut y = [0.0];
     assert!(matches!(

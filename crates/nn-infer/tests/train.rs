@@ -23,7 +23,7 @@ fn set_param(mlp: &Mlp, k: usize, value: f64) -> Mlp {
                 k -= b.len();
             }
         }
-        layers.push(Dense::new(l.inputs(), l.outputs(), w, b, l.activation()).unwrap());
+        layers.push(Dense::from_rows(l.inputs(), w, b, l.activation()).unwrap());
     }
     Mlp::new(layers).unwrap()
 }
