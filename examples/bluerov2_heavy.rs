@@ -33,7 +33,7 @@ mod progress;
 use clap::{Parser, Subcommand};
 use dual_loop::config::VehicleFile;
 use dual_loop::shard::Fingerprint;
-use dual_loop::training::{DaggerStep, dagger_data_shard, dagger_merge};
+use dual_loop::training::{DaggerJob, DaggerStep};
 use rov_paper::bluerov2::{
     HeavyMethod, committed_network, dagger_settings, design_from, mission, run, train,
     training_missions, write_outputs,
@@ -132,15 +132,12 @@ fn train_data(
     let design = design_from(&VehicleFile::load(vehicle)?, Default::default())?;
     let missions = training_missions(design.vehicle(), TRAINING_MISSIONS.0, TRAINING_MISSIONS.1)?;
     let t = Instant::now();
-    let run = dagger_data_shard(
-        &design,
-        &missions,
-        &dagger_settings(DAGGER_ROUNDS, threads),
-        round,
-        shard,
-        &shard_dir(out),
-        job(vehicle)?,
-    )?;
+    let run = DaggerJob {
+        settings: &dagger_settings(DAGGER_ROUNDS, threads),
+        dir: &shard_dir(out),
+        fingerprint: job(vehicle)?,
+    }
+    .data_shard(&design, &missions, round, shard)?;
     println!(
         "round {round}, shard {shard}: {} samples run, {} labelled ({}) -> {}",
         run.counts.samples,
@@ -164,14 +161,13 @@ fn train_merge(
     let design = design_from(&VehicleFile::load(vehicle)?, Default::default())?;
     let missions =
         training_missions(design.vehicle(), TRAINING_MISSIONS.0, TRAINING_MISSIONS.1)?.len();
-    match dagger_merge(
-        &design,
-        &dagger_settings(DAGGER_ROUNDS, 2),
-        missions,
-        round,
-        &shard_dir(dir),
-        job(vehicle)?,
-    )? {
+    match (DaggerJob {
+        settings: &dagger_settings(DAGGER_ROUNDS, 2),
+        dir: &shard_dir(dir),
+        fingerprint: job(vehicle)?,
+    })
+    .merge(&design, missions, round)?
+    {
         DaggerStep::Student {
             round,
             path,

@@ -38,9 +38,7 @@ mod cli;
 mod progress;
 
 use clap::{Parser, Subcommand};
-use dual_loop::training::{
-    DaggerSettings, DaggerStep, dagger_data_shard, dagger_merge, dagger_merged_data,
-};
+use dual_loop::training::{DaggerJob, DaggerSettings, DaggerStep};
 use nn_infer::train::Dataset;
 use rov_paper::controllers::paper_design;
 use rov_paper::dnn::{
@@ -219,15 +217,12 @@ fn data_shard(
         range.end,
         scenarios.len()
     );
-    let run = dagger_data_shard(
-        &paper_design()?,
-        &scenarios,
-        &dagger_settings(threads),
-        round,
-        shard,
-        &shard_dir(out),
-        training_job(RANDOM_SCENARIOS, SCENARIO_SEED),
-    )?;
+    let run = DaggerJob {
+        settings: &dagger_settings(threads),
+        dir: &shard_dir(out),
+        fingerprint: training_job(RANDOM_SCENARIOS, SCENARIO_SEED),
+    }
+    .data_shard(&paper_design()?, &scenarios, round, shard)?;
     let c = &run.counts;
     let what = if run.skipped {
         "complete output found, not run again".to_string()
@@ -250,7 +245,13 @@ fn merge(out: &Path, last: usize, write: bool) -> Result<(), Box<dyn std::error:
     let missions = training_scenarios(RANDOM_SCENARIOS, SCENARIO_SEED).len();
     let settings = dagger_settings(2);
     if last < ROUNDS {
-        match dagger_merge(&paper_design()?, &settings, missions, last, &dir, job)? {
+        match (DaggerJob {
+            settings: &settings,
+            dir: &dir,
+            fingerprint: job,
+        })
+        .merge(&paper_design()?, missions, last)?
+        {
             DaggerStep::Student {
                 round,
                 path,
@@ -269,7 +270,12 @@ fn merge(out: &Path, last: usize, write: bool) -> Result<(), Box<dyn std::error:
         }
     }
     // The last round: the paper's four widths on the whole data, as one process does.
-    let (data, rounds, _) = dagger_merged_data(&dir, &settings, missions, last, job)?;
+    let (data, rounds, _) = DaggerJob {
+        settings: &settings,
+        dir: &dir,
+        fingerprint: job,
+    }
+    .merged_data(missions, last)?;
     for (r, c) in rounds.iter().enumerate() {
         eprintln!(
             "round {r}: {} samples run, {} labelled",

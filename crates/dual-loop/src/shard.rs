@@ -15,7 +15,7 @@
 //!   and mismatched ones named by index).
 //!
 //! The training data of [`crate::training`] use them
-//! ([`crate::training::write_dataset_shard`], [`crate::training::merge_dataset_shards`]);
+//! ([`crate::training::write_shard_file`], [`crate::training::merge_dataset_shards`]);
 //! the project's robustness campaign (`examples/campaign.rs`) too.
 //!
 //! # Example
@@ -367,6 +367,19 @@ impl Shard {
         // u128: K * M overflows usize only beyond 2^64 / N items, but cost nothing.
         let at = |k: usize| ((k as u128 * total as u128) / self.count as u128) as usize;
         at(self.index - 1)..at(self.index)
+    }
+
+    /// This shard's block of `items` ([`Shard::range`] of their count).
+    ///
+    /// ```
+    /// use dual_loop::shard::Shard;
+    /// let missions = ["a", "b", "c", "d", "e"];
+    /// assert_eq!(Shard::new(1, 2)?.of(&missions), &["a", "b"]);
+    /// assert_eq!(Shard::new(2, 2)?.of(&missions), &["c", "d", "e"]);
+    /// # Ok::<(), dual_loop::shard::ShardError>(())
+    /// ```
+    pub fn of<'a, T>(&self, items: &'a [T]) -> &'a [T] {
+        &items[self.range(items.len())]
     }
 
     /// A file-name stem that sorts by index: `shard-0003-of-0008`.

@@ -714,7 +714,8 @@ where
 }
 
 /// [`generate_dataset_counted`] on one shard of `missions` (the block
-/// [`Shard::range`] gives): the data a Slurm array task or a Kubernetes pod makes of its
+/// [`Shard::range`] gives; five positional arguments, `generate_dataset_counted(design,
+/// shard.of(missions), threads, student)` is the same): the data a Slurm array task or a Kubernetes pod makes of its
 /// part of a data round. Concatenated in shard order (what [`merge_dataset_shards`]
 /// does), the shards' data sets and counts are exactly those of one process on all the
 /// missions: each mission's samples depend on that mission alone.
@@ -726,7 +727,7 @@ where
 /// Three shards of four short missions, merged, against one process:
 /// ```
 /// use dual_loop::shard::Shard;
-/// use dual_loop::training::{generate_dataset_counted, generate_dataset_shard};
+/// use dual_loop::training::generate_dataset_counted;
 /// use dual_loop::{DualLoopDesign, DualLoopSettings, HelixSampler};
 /// use rov_alloc::ThrusterLayout;
 /// use rov_model::Rov5Dof;
@@ -736,7 +737,7 @@ where
 /// let mut inputs = Vec::new();
 /// let mut samples = 0;
 /// for k in 1..=3 {
-///     let (part, c) = generate_dataset_shard(&design, &missions, Shard::new(k, 3)?, 1, None)?;
+///     let (part, c) = generate_dataset_counted(&design, Shard::new(k, 3)?.of(&missions), 1, None)?;
 ///     inputs.extend(part.inputs);
 ///     samples += c.samples;
 /// }
@@ -744,6 +745,10 @@ where
 /// assert_eq!(samples, counts.samples);
 /// # Ok::<(), dual_loop::Error>(())
 /// ```
+#[deprecated(
+    since = "0.1.0",
+    note = "use `generate_dataset_counted(&design, shard.of(&missions), threads, student)`"
+)]
 pub fn generate_dataset_shard<Mi, V, const N: usize, const NX: usize, const M: usize>(
     design: &DualLoopDesign<V, N, NX, M>,
     missions: &[Mi],
@@ -765,12 +770,52 @@ where
     )
 }
 
+/// What a shard file says about its place in a job ([`write_shard_file`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ShardHeader {
+    /// Which shard of the job.
+    pub shard: Shard,
+    /// The job's settings fingerprint ([`Fingerprint`] of what makes two jobs differ).
+    pub fingerprint: u64,
+    /// The job's missions in all (the shard ran its [`Shard::range`] of them).
+    pub total_missions: usize,
+}
+
+/// Writes one shard's data set and counts (six positional arguments; [`write_shard_file`]
+/// names the shard, fingerprint and mission count in a [`ShardHeader`]).
+///
+/// # Errors
+/// As [`write_shard_file`].
+#[deprecated(
+    since = "0.1.0",
+    note = "use `write_shard_file(path, &ShardHeader { shard, fingerprint, total_missions }, data, counts)`"
+)]
+pub fn write_dataset_shard(
+    path: &std::path::Path,
+    shard: Shard,
+    fingerprint: u64,
+    total_missions: usize,
+    data: &Dataset,
+    counts: &DataRound,
+) -> Result<(), Error> {
+    write_shard_file(
+        path,
+        &ShardHeader {
+            shard,
+            fingerprint,
+            total_missions,
+        },
+        data,
+        counts,
+    )
+}
+
 /// One shard's data as read from its file ([`read_dataset_shard`]).
 #[derive(Debug, Clone, PartialEq)]
 pub struct DatasetShard {
     /// Which shard of the job.
     pub shard: Shard,
-    /// The job's settings fingerprint (the caller's, see [`write_dataset_shard`]).
+    /// The job's settings fingerprint (the caller's, see [`write_shard_file`]).
     pub fingerprint: u64,
     /// The missions this shard ran (indices into the job's missions).
     pub missions: std::ops::Range<usize>,
@@ -811,9 +856,10 @@ fn unescape_line(s: &str) -> String {
     out
 }
 
-/// Writes one shard's data set and counts to `path`, atomically ([`AtomicFile`]): a text
+/// Writes one shard's data set and counts to `path` under `header` (which shard, the
+/// job's fingerprint, its missions in all), atomically ([`AtomicFile`]): a text
 /// header (shard, `fingerprint`, missions, widths, counts, a checksum of the data) and
-/// the values as little-endian f64, exact. `fingerprint` identifies the job: build it
+/// the values as little-endian f64, exact. The fingerprint identifies the job: build it
 /// with [`Fingerprint`] from whatever makes two jobs differ (the design's settings, the
 /// missions, the student's weights, the round); a merge refuses shards whose fingerprints
 /// differ. The file name is the caller's; [`merge_dataset_shards`] takes every file of a
@@ -823,14 +869,17 @@ fn unescape_line(s: &str) -> String {
 /// # Errors
 /// [`Error::Size`] if the data's widths disagree with its buffers; [`Error::Shard`] for
 /// a file that cannot be written.
-pub fn write_dataset_shard(
+pub fn write_shard_file(
     path: &std::path::Path,
-    shard: Shard,
-    fingerprint: u64,
-    total_missions: usize,
+    header: &ShardHeader,
     data: &Dataset,
     counts: &DataRound,
 ) -> Result<(), Error> {
+    let ShardHeader {
+        shard,
+        fingerprint,
+        total_missions,
+    } = *header;
     let rows = data.len();
     if data.inputs.len() != rows * data.input_dim || data.targets.len() != rows * data.target_dim {
         return Err(Error::Size {
@@ -876,7 +925,7 @@ pub fn write_dataset_shard(
     Ok(())
 }
 
-/// Reads a file written by [`write_dataset_shard`], checking its header, its length and
+/// Reads a file written by [`write_shard_file`], checking its header, its length and
 /// its data checksum.
 ///
 /// # Errors
@@ -1146,7 +1195,7 @@ pub struct DaggerShard {
 /// One shard of one data round of [`train_outer_dnn`], run as its own process (a Slurm
 /// array task, a Kubernetes pod): round 0 is the teacher's imitation data, round r >= 1 is
 /// driven by the student [`dagger_merge`] of round r-1 wrote to `dir`. Writes
-/// `dir/round{r}-shard-K-of-N.bin` atomically ([`write_dataset_shard`]); a complete file
+/// `dir/round{r}-shard-K-of-N.bin` atomically ([`write_shard_file`]); a complete file
 /// of the same job is kept (`skipped`), so re-running a job resumes it. `job` is the
 /// caller's [`Fingerprint`] of what the data depend on (the design and the missions);
 /// the student and the round are added to it.
@@ -1160,6 +1209,10 @@ pub struct DaggerShard {
 /// round missing; a shard file of another job in its place ([`ShardError::Mismatch`]);
 /// data generation and file errors.
 #[allow(clippy::too_many_arguments)]
+#[deprecated(
+    since = "0.1.0",
+    note = "use `DaggerJob { settings, dir, fingerprint: job }.data_shard(design, missions, round, shard)`"
+)]
 pub fn dagger_data_shard<Mi, V, const N: usize, const NX: usize, const M: usize>(
     design: &DualLoopDesign<V, N, NX, M>,
     missions: &[Mi],
@@ -1174,52 +1227,12 @@ where
     V: FossenModel<N> + Clone + Send + Sync,
     Const<N>: StateSize<NX>,
 {
-    check_dagger_round(settings, round)?;
-    let student = dagger_student(dir, round)?;
-    let fp = dagger_round_fingerprint(
-        job,
-        missions.len(),
-        round,
-        student.as_ref().map(|(_, j)| j.as_str()),
-    );
-    let stem = format!("round{round}-{}", shard.file_stem());
-    let path = dir.join(format!("{stem}.bin"));
-    if path.exists() {
-        match read_dataset_shard(&path) {
-            Ok(done) if done.fingerprint == fp && done.shard == shard => {
-                return Ok(DaggerShard {
-                    path,
-                    skipped: true,
-                    counts: done.counts,
-                });
-            }
-            Ok(done) if done.fingerprint != fp => {
-                return Err(Error::Shard(ShardError::Mismatch {
-                    index: shard.index(),
-                    count: shard.count(),
-                    what: "settings fingerprint",
-                    expected: format!("{fp:016x} (this job)"),
-                    found: format!("{:016x} in {}", done.fingerprint, path.display()),
-                }));
-            }
-            // Damaged: made again.
-            _ => {}
-        }
+    DaggerJob {
+        settings,
+        dir,
+        fingerprint: job,
     }
-    crate::shard::remove_stale_temporaries(dir, &stem)?;
-    let (data, counts) = generate_dataset_shard(
-        design,
-        missions,
-        shard,
-        settings.threads,
-        student.as_ref().map(|(m, _)| m),
-    )?;
-    write_dataset_shard(&path, shard, fp, missions.len(), &data, &counts)?;
-    Ok(DaggerShard {
-        path,
-        skipped: false,
-        counts,
-    })
+    .data_shard(design, missions, round, shard)
 }
 
 fn check_dagger_round(settings: &DaggerSettings, round: usize) -> Result<(), Error> {
@@ -1241,6 +1254,10 @@ fn check_dagger_round(settings: &DaggerSettings, round: usize) -> Result<(), Err
 /// # Errors
 /// Missing, duplicate or foreign shards (a round driven by another student than the one
 /// in `dir` is foreign); [`Error::TeacherFailed`]; file errors.
+#[deprecated(
+    since = "0.1.0",
+    note = "use `DaggerJob { settings, dir, fingerprint: job }.merged_data(missions, last)`"
+)]
 pub fn dagger_merged_data(
     dir: &std::path::Path,
     settings: &DaggerSettings,
@@ -1248,45 +1265,12 @@ pub fn dagger_merged_data(
     last: usize,
     job: u64,
 ) -> Result<(Dataset, Vec<DataRound>, Vec<usize>), Error> {
-    check_dagger_round(settings, last)?;
-    let max_share = checked_share(settings)?;
-    let mut data: Option<Dataset> = None;
-    let mut rounds = Vec::with_capacity(last + 1);
-    let mut round_samples = Vec::with_capacity(last);
-    for round in 0..=last {
-        let merged = merge_dataset_shards(dir, &format!("round{round}-"))?;
-        let student = dagger_student(dir, round)?;
-        let expected = dagger_round_fingerprint(
-            job,
-            missions,
-            round,
-            student.as_ref().map(|(_, j)| j.as_str()),
-        );
-        if merged.fingerprint != expected {
-            return Err(Error::Shard(ShardError::Mismatch {
-                index: 1,
-                count: merged.shards,
-                what: "settings fingerprint",
-                expected: format!("{expected:016x} (this job, round {round}'s student)"),
-                found: format!("{:016x}", merged.fingerprint),
-            }));
-        }
-        check_round(round, &teacher_only(round, &merged.counts), max_share)?;
-        if round > 0 {
-            round_samples.push(merged.data.len());
-        }
-        rounds.push(merged.counts);
-        data = Some(match data {
-            None => merged.data,
-            Some(mut d) => {
-                d.inputs.extend(merged.data.inputs);
-                d.targets.extend(merged.data.targets);
-                d
-            }
-        });
+    DaggerJob {
+        settings,
+        dir,
+        fingerprint: job,
     }
-    let data = data.ok_or(Error::Shard(ShardError::Empty(dir.display().to_string())))?;
-    Ok((data, rounds, round_samples))
+    .merged_data(missions, last)
 }
 
 /// What [`dagger_merge`] made.
@@ -1319,6 +1303,10 @@ pub enum DaggerStep {
 ///
 /// # Errors
 /// As [`dagger_merged_data`]; training errors; the student cannot be written.
+#[deprecated(
+    since = "0.1.0",
+    note = "use `DaggerJob { settings, dir, fingerprint: job }.merge(design, missions, round)`"
+)]
 pub fn dagger_merge<V, const N: usize, const NX: usize, const M: usize>(
     design: &DualLoopDesign<V, N, NX, M>,
     settings: &DaggerSettings,
@@ -1331,26 +1319,236 @@ where
     V: FossenModel<N> + Clone,
     Const<N>: StateSize<NX>,
 {
-    let (data, rounds, round_samples) = dagger_merged_data(dir, settings, missions, round, job)?;
-    let (mlp, train) = fit_outer_dnn(&data, settings, &design.settings().increment_limit)?;
-    if round < settings.rounds {
-        let path = dagger_student_path(dir, round + 1);
-        let mut f = AtomicFile::create(&path)?;
-        f.write(mlp.to_json().as_bytes())?;
-        f.commit()?;
-        return Ok(DaggerStep::Student {
-            round: round + 1,
-            path,
-            samples: data.len(),
-        });
+    DaggerJob {
+        settings,
+        dir,
+        fingerprint: job,
     }
-    Ok(DaggerStep::Trained {
-        mlp,
-        report: DaggerReport {
-            samples: data.len(),
-            round_samples,
-            rounds,
-            train,
-        },
-    })
+    .merge(design, missions, round)
+}
+
+/// A sharded DAgger job of [`train_outer_dnn`]: its settings, the folder its shard files
+/// and students live in, and `fingerprint`, the caller's [`Fingerprint`] of what the data
+/// depend on (the design and the missions; the student and the round are added to it).
+///
+/// A job is: for r in 0..=rounds, every shard of round r ([`DaggerJob::data_shard`], one
+/// process each), then [`DaggerJob::merge`] of round r. The last merge returns the network
+/// and report [`train_outer_dnn`] returns for the same design, missions and settings, bit
+/// for bit (tested).
+///
+/// # Example
+/// Two shards per round, one DAgger round, a small network, in a temporary folder:
+/// ```
+/// use dual_loop::shard::{Fingerprint, Shard};
+/// use dual_loop::training::{DaggerJob, DaggerSettings, DaggerStep};
+/// use dual_loop::{DualLoopDesign, DualLoopSettings, HelixSampler};
+/// use nn_infer::train::TrainSettings;
+/// use rov_alloc::ThrusterLayout;
+/// use rov_model::Rov5Dof;
+/// let design = DualLoopDesign::new(Rov5Dof::paper(), ThrusterLayout::paper(), DualLoopSettings::paper())?;
+/// let missions = HelixSampler { samples: 6, ..Default::default() }.missions(design.vehicle(), 2, 1);
+/// let settings = DaggerSettings {
+///     hidden_width: 8,
+///     hidden_layers: 2,
+///     rounds: 1,
+///     train: TrainSettings { epochs: 3, ..DaggerSettings::default().train },
+///     ..Default::default()
+/// };
+/// let dir = std::env::temp_dir().join(format!("dagger-job-doc-{}", std::process::id()));
+/// std::fs::create_dir_all(&dir)?;
+/// let job = DaggerJob { settings: &settings, dir: &dir, fingerprint: Fingerprint::new().u64(7).finish() };
+/// let mut last = None;
+/// for round in 0..=settings.rounds {
+///     for k in 1..=2 {
+///         job.data_shard(&design, &missions, round, Shard::new(k, 2)?)?; // one process each
+///     }
+///     last = Some(job.merge(&design, missions.len(), round)?);
+/// }
+/// assert!(matches!(last, Some(DaggerStep::Trained { .. })));
+/// std::fs::remove_dir_all(&dir)?;
+/// # Ok::<(), Box<dyn std::error::Error>>(())
+/// ```
+#[derive(Debug, Clone, Copy)]
+pub struct DaggerJob<'a> {
+    /// The pipeline's settings (rounds, network, optimiser, failure share, threads).
+    pub settings: &'a DaggerSettings,
+    /// The folder of the job's shard files and students.
+    pub dir: &'a std::path::Path,
+    /// The caller's fingerprint of what the data depend on.
+    pub fingerprint: u64,
+}
+
+impl DaggerJob<'_> {
+    /// One shard of one data round, run as its own process (a Slurm array task, a
+    /// Kubernetes pod): round 0 is the teacher's imitation data, round r >= 1 is driven by
+    /// the student [`DaggerJob::merge`] of round r-1 wrote to the job's folder. Writes
+    /// `dir/round{r}-shard-K-of-N.bin` atomically ([`write_shard_file`]); a complete file
+    /// of the same job is kept (`skipped`), so re-running a job resumes it.
+    ///
+    /// # Errors
+    /// A `round` beyond `settings.rounds` ([`Error::InvalidSetting`]); the student of the
+    /// round missing; a shard file of another job in its place ([`ShardError::Mismatch`]);
+    /// data generation and file errors.
+    pub fn data_shard<Mi, V, const N: usize, const NX: usize, const M: usize>(
+        &self,
+        design: &DualLoopDesign<V, N, NX, M>,
+        missions: &[Mi],
+        round: usize,
+        shard: Shard,
+    ) -> Result<DaggerShard, Error>
+    where
+        Mi: Mission<N> + Sync,
+        V: FossenModel<N> + Clone + Send + Sync,
+        Const<N>: StateSize<NX>,
+    {
+        let (settings, dir, job) = (self.settings, self.dir, self.fingerprint);
+        check_dagger_round(settings, round)?;
+        let student = dagger_student(dir, round)?;
+        let fp = dagger_round_fingerprint(
+            job,
+            missions.len(),
+            round,
+            student.as_ref().map(|(_, j)| j.as_str()),
+        );
+        let stem = format!("round{round}-{}", shard.file_stem());
+        let path = dir.join(format!("{stem}.bin"));
+        if path.exists() {
+            match read_dataset_shard(&path) {
+                Ok(done) if done.fingerprint == fp && done.shard == shard => {
+                    return Ok(DaggerShard {
+                        path,
+                        skipped: true,
+                        counts: done.counts,
+                    });
+                }
+                Ok(done) if done.fingerprint != fp => {
+                    return Err(Error::Shard(ShardError::Mismatch {
+                        index: shard.index(),
+                        count: shard.count(),
+                        what: "settings fingerprint",
+                        expected: format!("{fp:016x} (this job)"),
+                        found: format!("{:016x} in {}", done.fingerprint, path.display()),
+                    }));
+                }
+                // Damaged: made again.
+                _ => {}
+            }
+        }
+        crate::shard::remove_stale_temporaries(dir, &stem)?;
+        let (data, counts) = generate_dataset_counted(
+            design,
+            shard.of(missions),
+            settings.threads,
+            student.as_ref().map(|(m, _)| m),
+        )?;
+        let header = ShardHeader {
+            shard,
+            fingerprint: fp,
+            total_missions: missions.len(),
+        };
+        write_shard_file(&path, &header, &data, &counts)?;
+        Ok(DaggerShard {
+            path,
+            skipped: false,
+            counts,
+        })
+    }
+
+    /// The data of rounds `0..=last` of the job, each round merged
+    /// ([`merge_dataset_shards`]: every shard once, one job) and checked as
+    /// [`train_outer_dnn`] checks it (the teacher's failure share), concatenated in round
+    /// order; with each round's counts and the samples each DAgger round added. `missions`
+    /// is the job's mission count.
+    ///
+    /// # Errors
+    /// Missing, duplicate or foreign shards (a round driven by another student than the
+    /// one in the folder is foreign); [`Error::TeacherFailed`]; file errors.
+    pub fn merged_data(
+        &self,
+        missions: usize,
+        last: usize,
+    ) -> Result<(Dataset, Vec<DataRound>, Vec<usize>), Error> {
+        let (settings, dir, job) = (self.settings, self.dir, self.fingerprint);
+        check_dagger_round(settings, last)?;
+        let max_share = checked_share(settings)?;
+        let mut data: Option<Dataset> = None;
+        let mut rounds = Vec::with_capacity(last + 1);
+        let mut round_samples = Vec::with_capacity(last);
+        for round in 0..=last {
+            let merged = merge_dataset_shards(dir, &format!("round{round}-"))?;
+            let student = dagger_student(dir, round)?;
+            let expected = dagger_round_fingerprint(
+                job,
+                missions,
+                round,
+                student.as_ref().map(|(_, j)| j.as_str()),
+            );
+            if merged.fingerprint != expected {
+                return Err(Error::Shard(ShardError::Mismatch {
+                    index: 1,
+                    count: merged.shards,
+                    what: "settings fingerprint",
+                    expected: format!("{expected:016x} (this job, round {round}'s student)"),
+                    found: format!("{:016x}", merged.fingerprint),
+                }));
+            }
+            check_round(round, &teacher_only(round, &merged.counts), max_share)?;
+            if round > 0 {
+                round_samples.push(merged.data.len());
+            }
+            rounds.push(merged.counts);
+            data = Some(match data {
+                None => merged.data,
+                Some(mut d) => {
+                    d.inputs.extend(merged.data.inputs);
+                    d.targets.extend(merged.data.targets);
+                    d
+                }
+            });
+        }
+        let data = data.ok_or(Error::Shard(ShardError::Empty(dir.display().to_string())))?;
+        Ok((data, rounds, round_samples))
+    }
+
+    /// Merges data rounds `0..=round` of the job ([`DaggerJob::merged_data`]) and fits:
+    /// below `settings.rounds` the student of round `round + 1` (written to the folder,
+    /// [`dagger_student_path`]), at `settings.rounds` the final network, returned with its
+    /// [`DaggerReport`]. The fits are [`train_outer_dnn`]'s.
+    ///
+    /// # Errors
+    /// As [`DaggerJob::merged_data`]; training errors; the student cannot be written.
+    pub fn merge<V, const N: usize, const NX: usize, const M: usize>(
+        &self,
+        design: &DualLoopDesign<V, N, NX, M>,
+        missions: usize,
+        round: usize,
+    ) -> Result<DaggerStep, Error>
+    where
+        V: FossenModel<N> + Clone,
+        Const<N>: StateSize<NX>,
+    {
+        let (settings, dir) = (self.settings, self.dir);
+        let (data, rounds, round_samples) = self.merged_data(missions, round)?;
+        let (mlp, train) = fit_outer_dnn(&data, settings, &design.settings().increment_limit)?;
+        if round < settings.rounds {
+            let path = dagger_student_path(dir, round + 1);
+            let mut f = AtomicFile::create(&path)?;
+            f.write(mlp.to_json().as_bytes())?;
+            f.commit()?;
+            return Ok(DaggerStep::Student {
+                round: round + 1,
+                path,
+                samples: data.len(),
+            });
+        }
+        Ok(DaggerStep::Trained {
+            mlp,
+            report: DaggerReport {
+                samples: data.len(),
+                round_samples,
+                rounds,
+                train,
+            },
+        })
+    }
 }

@@ -5,8 +5,8 @@
 
 use dual_loop::shard::{Fingerprint, Shard, ShardError};
 use dual_loop::training::{
-    generate_dataset_counted, generate_dataset_shard, merge_dataset_shards, read_dataset_shard,
-    write_dataset_shard,
+    DaggerJob, ShardHeader, generate_dataset_counted, merge_dataset_shards, read_dataset_shard,
+    write_shard_file,
 };
 use dual_loop::{DualLoopDesign, DualLoopSettings, Error, HelixSampler};
 use rov_alloc::ThrusterLayout;
@@ -45,9 +45,20 @@ fn merged_shards_are_the_one_process_data_set() {
         let dir = scratch(&format!("n{n}"));
         for k in 1..=n {
             let shard = Shard::new(k, n).unwrap();
-            let (data, c) = generate_dataset_shard(&design, &missions, shard, 1, None).unwrap();
+            let (data, c) =
+                generate_dataset_counted(&design, shard.of(&missions), 1, None).unwrap();
             let path = dir.join(format!("round0-{}.bin", shard.file_stem()));
-            write_dataset_shard(&path, shard, fp, missions.len(), &data, &c).unwrap();
+            write_shard_file(
+                &path,
+                &ShardHeader {
+                    shard,
+                    fingerprint: fp,
+                    total_missions: missions.len(),
+                },
+                &data,
+                &c,
+            )
+            .unwrap();
             let back = read_dataset_shard(&path).unwrap();
             assert_eq!(back.data, data, "round trip of shard {shard}");
             assert_eq!(back.counts, c);
@@ -82,11 +93,13 @@ fn missing_duplicate_foreign_and_damaged_shards_are_refused() {
         first_failure: Some("teacher: line one\nline \\two".into()),
     };
     let write = |name: &str, k: usize, n: usize, fp: u64| {
-        write_dataset_shard(
+        write_shard_file(
             &dir.join(name),
-            Shard::new(k, n).unwrap(),
-            fp,
-            n,
+            &ShardHeader {
+                shard: Shard::new(k, n).unwrap(),
+                fingerprint: fp,
+                total_missions: n,
+            },
             &data,
             &counts,
         )
@@ -168,9 +181,7 @@ fn missing_duplicate_foreign_and_damaged_shards_are_refused() {
 /// a round run before its student exists, or merged with a foreign student, is refused.
 #[test]
 fn a_sharded_dagger_job_trains_the_one_process_network() {
-    use dual_loop::training::{
-        DaggerSettings, DaggerStep, dagger_data_shard, dagger_merge, train_outer_dnn,
-    };
+    use dual_loop::training::{DaggerSettings, DaggerStep, train_outer_dnn};
     let design = paper_design();
     let missions = HelixSampler {
         samples: 10,
@@ -192,45 +203,44 @@ fn a_sharded_dagger_job_trains_the_one_process_network() {
     let dir = scratch("dagger");
     let job = Fingerprint::new().str("test dagger").finish();
     // Round 1 before round 0's merge: its student is not there yet.
-    let e = dagger_data_shard(
-        &design,
-        &missions,
-        &settings,
-        1,
-        Shard::new(1, 3).unwrap(),
-        &dir,
-        job,
-    )
+    let e = DaggerJob {
+        settings: &settings,
+        dir: &dir,
+        fingerprint: job,
+    }
+    .data_shard(&design, &missions, 1, Shard::new(1, 3).unwrap())
     .unwrap_err();
     assert!(e.to_string().contains("merge of round 0"), "{e}");
     let mut last = None;
     for round in 0..=2 {
         for k in [3, 1, 2] {
-            let s = dagger_data_shard(
-                &design,
-                &missions,
-                &settings,
-                round,
-                Shard::new(k, 3).unwrap(),
-                &dir,
-                job,
-            )
+            let s = DaggerJob {
+                settings: &settings,
+                dir: &dir,
+                fingerprint: job,
+            }
+            .data_shard(&design, &missions, round, Shard::new(k, 3).unwrap())
             .unwrap();
             assert!(!s.skipped);
         }
         // A re-run of a complete shard is skipped.
-        let again = dagger_data_shard(
-            &design,
-            &missions,
-            &settings,
-            round,
-            Shard::new(2, 3).unwrap(),
-            &dir,
-            job,
-        )
+        let again = DaggerJob {
+            settings: &settings,
+            dir: &dir,
+            fingerprint: job,
+        }
+        .data_shard(&design, &missions, round, Shard::new(2, 3).unwrap())
         .unwrap();
         assert!(again.skipped);
-        last = Some(dagger_merge(&design, &settings, missions.len(), round, &dir, job).unwrap());
+        last = Some(
+            DaggerJob {
+                settings: &settings,
+                dir: &dir,
+                fingerprint: job,
+            }
+            .merge(&design, missions.len(), round)
+            .unwrap(),
+        );
         if round < 2 {
             assert!(matches!(last, Some(DaggerStep::Student { round: r, .. }) if r == round + 1));
         }
@@ -249,7 +259,13 @@ fn a_sharded_dagger_job_trains_the_one_process_network() {
     // merge refuses them as another job's.
     let student2 = dual_loop::training::dagger_student_path(&dir, 2);
     std::fs::copy(dual_loop::training::dagger_student_path(&dir, 1), &student2).unwrap();
-    let e = dagger_merge(&design, &settings, missions.len(), 2, &dir, job).unwrap_err();
+    let e = DaggerJob {
+        settings: &settings,
+        dir: &dir,
+        fingerprint: job,
+    }
+    .merge(&design, missions.len(), 2)
+    .unwrap_err();
     assert!(
         matches!(
             e,
@@ -262,7 +278,12 @@ fn a_sharded_dagger_job_trains_the_one_process_network() {
     );
     // A round beyond the settings' rounds.
     assert!(matches!(
-        dagger_merge(&design, &settings, missions.len(), 3, &dir, job),
+        DaggerJob {
+            settings: &settings,
+            dir: &dir,
+            fingerprint: job
+        }
+        .merge(&design, missions.len(), 3),
         Err(Error::InvalidSetting { field: "round", .. })
     ));
     std::fs::remove_dir_all(&dir).unwrap();
