@@ -366,17 +366,79 @@ pub struct OffsetFreeLoop<L, V, const N: usize, const NX: usize, const NZ: usize
     snapshot_next: usize,
 }
 
+/// What the offset-free loop's filter needs of the vehicle
+/// ([`OffsetFreeLoop::with_model`]): the controllers' model, the thrust capacity along each
+/// DOF (it scales the random walk of the estimated force) and the sample time.
+///
+/// ```
+/// use dual_loop::vehicle::NavigationModel;
+/// use dual_loop::{DualLoopDesign, DualLoopSettings};
+/// use rov_alloc::ThrusterLayout;
+/// use rov_model::Rov5Dof;
+/// let design = DualLoopDesign::new(Rov5Dof::paper(), ThrusterLayout::paper(), DualLoopSettings::paper())?;
+/// let model = NavigationModel {
+///     vehicle: design.vehicle().clone(),
+///     thrust_capacity: design.thrust_capacity(),
+///     sample_time: design.settings().sample_time,
+/// };
+/// assert!(model.thrust_capacity.iter().all(|c| *c > 0.0));
+/// # Ok::<(), Box<dyn std::error::Error>>(())
+/// ```
+#[derive(Debug, Clone)]
+pub struct NavigationModel<V, const N: usize> {
+    /// The controllers' vehicle model.
+    pub vehicle: V,
+    /// The largest force (moment) the thrusters give along each DOF, N (N m).
+    pub thrust_capacity: SVector<f64, N>,
+    /// The sample time, s.
+    pub sample_time: f64,
+}
+
 impl<L, V, const N: usize, const NX: usize, const NZ: usize> OffsetFreeLoop<L, V, N, NX, NZ>
 where
     V: FossenModel<N>,
 {
-    /// The loop around `inner` for `vehicle` (the controllers' model), with `capacity`
-    /// the thrust capacity of each DOF (scales the force's noise) and the sample time.
+    /// The loop around `inner` for `model` (the controllers' vehicle, its thrust capacity
+    /// per DOF and the sample time), with the estimator's `settings`.
+    /// [`DualLoopDesign::offset_free`](crate::DualLoopDesign::offset_free) builds it from
+    /// a design.
     ///
     /// # Errors
     /// Invalid settings; NZ not 2N + the disturbance states; a sample time that is not
     /// positive.
+    pub fn with_model(
+        inner: L,
+        model: NavigationModel<V, N>,
+        settings: &EstimatorSettings,
+    ) -> Result<Self, Error> {
+        let NavigationModel {
+            vehicle,
+            thrust_capacity,
+            sample_time,
+        } = model;
+        Self::build(inner, vehicle, &thrust_capacity, sample_time, settings)
+    }
+
+    /// The loop around `inner` for `vehicle` (five positional arguments;
+    /// [`OffsetFreeLoop::with_model`] names them in a [`NavigationModel`]).
+    ///
+    /// # Errors
+    /// As [`OffsetFreeLoop::with_model`].
+    #[deprecated(
+        since = "0.1.0",
+        note = "use `OffsetFreeLoop::with_model(inner, NavigationModel { vehicle, thrust_capacity, sample_time }, &settings)`"
+    )]
     pub fn new(
+        inner: L,
+        vehicle: V,
+        capacity: &SVector<f64, N>,
+        sample_time: f64,
+        settings: &EstimatorSettings,
+    ) -> Result<Self, Error> {
+        Self::build(inner, vehicle, capacity, sample_time, settings)
+    }
+
+    fn build(
         inner: L,
         vehicle: V,
         capacity: &SVector<f64, N>,
@@ -811,11 +873,13 @@ where
         inner: L,
         settings: &EstimatorSettings,
     ) -> Result<OffsetFreeLoop<L, V, N, NX, NZ>, Error> {
-        OffsetFreeLoop::new(
+        OffsetFreeLoop::with_model(
             inner,
-            self.vehicle().clone(),
-            &self.thrust_capacity(),
-            self.settings().sample_time,
+            NavigationModel {
+                vehicle: self.vehicle().clone(),
+                thrust_capacity: self.thrust_capacity(),
+                sample_time: self.settings().sample_time,
+            },
             settings,
         )
     }

@@ -31,8 +31,8 @@ pub use design::{
     Outer, OuterLoop, SolvedLast, StoppedMission, simulate_mission, simulate_mission_keeping_trace,
 };
 pub use estimated::{
-    DisturbanceInput, EstimateRecord, EstimatorSettings, NavigationSolution, OffsetFreeError,
-    OffsetFreeLoop,
+    DisturbanceInput, EstimateRecord, EstimatorSettings, NavigationModel, NavigationSolution,
+    OffsetFreeError, OffsetFreeLoop,
 };
 pub use layers::{
     FeatureMap, InnerNmpc, InnerOutcome, OuterDnn, OuterLmpc, OuterPolicy, ThrusterActuator,
