@@ -194,7 +194,7 @@ fn rk4_step_length<C>(model: &Rk4<C>) -> f64 {
 }
 
 /// The rollout from x0 with the tape and the cost, unless the tape is already at `f`.
-/// The RK4 arithmetic is `control_core::rk4_step`'s, operation for operation (the same
+/// The RK4 arithmetic is `control_core::rk4`'s, operation for operation (the same
 /// discrete model as the project's).
 #[inline(always)]
 fn open_rollout<C: ContinuousJacobian<NX, 5>, const NX: usize>(

@@ -95,7 +95,8 @@ pub use error::{Error, all_finite, check_finite, check_positive};
 pub use measurement::{MeasurementModel, wrap_angle};
 pub use policy::{Policy, Predictive, Signal};
 pub use polytope::Polytope;
-pub use rk4::{Rk4, rk4_step};
+#[allow(deprecated)]
+pub use rk4::{Rk4, TimeStep, rk4, rk4_step};
 pub use simd::avx2_fma;
 
 /// Re-export of nalgebra so that users name the same version of its types.

@@ -161,7 +161,7 @@ impl<M> Rk4<M> {
         let mut x = *x;
         for s in 0..self.substeps {
             let ts = t + s as f64 * h;
-            x = rk4_step(&self.model, &x, u, ts, h)?;
+            x = rk4(&self.model, &x, u, TimeStep { t: ts, h })?;
         }
         crate::check_finite("RK4 result", x.as_slice())?;
         Ok(x)
@@ -309,7 +309,15 @@ impl<M> Rk4<M> {
             // The start of sub-step s (recomputed: no tape).
             let mut xs = *x;
             for r in 0..s {
-                xs = rk4_step(&self.model, &xs, u, t + r as f64 * h, h)?;
+                xs = rk4(
+                    &self.model,
+                    &xs,
+                    u,
+                    TimeStep {
+                        t: t + r as f64 * h,
+                        h,
+                    },
+                )?;
             }
             let ts = t + s as f64 * h;
             let stages = first_stages(&self.model, &xs, u, ts, h)?;
@@ -469,13 +477,23 @@ fn weighted_stage_sum(out: &mut [f64], k: [&[f64]; 4], w: f64) {
     }
 }
 
-/// One classical RK4 step of length `h` from time `t` with the input held at `u`.
+/// The time interval of one integration step: from `t`, of length `h` (s).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TimeStep {
+    /// The step's start time, s.
+    pub t: f64,
+    /// Its length, s.
+    pub h: f64,
+}
+
+/// One classical RK4 step over `step` (from `step.t`, length `step.h`) with the input held
+/// at `u`.
 ///
 /// # Example
 /// x_dot = -x from 1 over h = 0.1: RK4 is the degree-4 Taylor polynomial of e^-h, so it
 /// misses e^-0.1 by about h^5 / 120.
 /// ```
-/// use control_core::{ContinuousDynamics, Error, rk4_step};
+/// use control_core::{ContinuousDynamics, Error, TimeStep, rk4};
 /// use nalgebra::Vector1;
 /// struct Decay;
 /// impl ContinuousDynamics<1, 1> for Decay {
@@ -484,7 +502,7 @@ fn weighted_stage_sum(out: &mut [f64], k: [&[f64]; 4], w: f64) {
 ///     }
 /// }
 /// let h = 0.1;
-/// let x1 = rk4_step(&Decay, &Vector1::new(1.0), &Vector1::zeros(), 0.0, h)?;
+/// let x1 = rk4(&Decay, &Vector1::new(1.0), &Vector1::zeros(), TimeStep { t: 0.0, h })?;
 /// let taylor = 1.0 - h + h * h / 2.0 - h.powi(3) / 6.0 + h.powi(4) / 24.0;
 /// assert!((x1[0] - taylor).abs() < 1e-15);
 /// assert!((x1[0] - (-h).exp()).abs() < h.powi(5) / 120.0 * 1.01);
@@ -493,6 +511,26 @@ fn weighted_stage_sum(out: &mut [f64], k: [&[f64]; 4], w: f64) {
 ///
 /// # Errors
 /// Whatever the model reports at one of the four stages.
+#[inline(always)]
+pub fn rk4<M, const NX: usize, const NU: usize>(
+    model: &M,
+    x: &SVector<f64, NX>,
+    u: &SVector<f64, NU>,
+    step: TimeStep,
+) -> Result<SVector<f64, NX>, Error>
+where
+    M: ContinuousDynamics<NX, NU> + ?Sized,
+{
+    let stages = first_stages(model, x, u, step.t, step.h)?;
+    last_stage(model, x, &stages, u, step.t, step.h)
+}
+
+/// One classical RK4 step of length `h` from time `t` (five positional arguments; [`rk4`]
+/// takes the interval as a [`TimeStep`]).
+///
+/// # Errors
+/// Whatever the model reports at one of the four stages.
+#[deprecated(since = "0.1.0", note = "use `rk4(model, x, u, TimeStep { t, h })`")]
 #[inline(always)]
 pub fn rk4_step<M, const NX: usize, const NU: usize>(
     model: &M,
@@ -504,8 +542,7 @@ pub fn rk4_step<M, const NX: usize, const NU: usize>(
 where
     M: ContinuousDynamics<NX, NU> + ?Sized,
 {
-    let stages = first_stages(model, x, u, t, h)?;
-    last_stage(model, x, &stages, u, t, h)
+    rk4(model, x, u, TimeStep { t, h })
 }
 
 /// RK4's first three stage derivatives k1, k2, k3 (what a taped step keeps and a

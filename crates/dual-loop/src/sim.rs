@@ -586,12 +586,11 @@ where
                         if !dj.iter().all(|v| v.is_finite()) {
                             return Err(non_finite());
                         }
-                        xn = control_core::rk4_step(
+                        xn = control_core::rk4(
                             self.plant.model(),
                             &xn,
                             &(realised + dj),
-                            tj,
-                            h,
+                            control_core::TimeStep { t: tj, h },
                         )
                         .map_err(plant_error)?;
                         mean += dj / m as f64;
