@@ -313,6 +313,22 @@ where
 ///
 /// # Errors
 /// Non-finite (x, u), or whatever the model reports.
+///
+/// ```
+/// use control_core::{DiscreteDynamics, Error, finite_difference_discrete};
+/// use nalgebra::{Vector1, Vector2};
+/// struct Pendulum; // x = [angle, rate], one explicit Euler step of 0.1 s
+/// impl DiscreteDynamics<2, 1> for Pendulum {
+///     fn sample_time(&self) -> f64 { 0.1 }
+///     fn step(&self, x: &Vector2<f64>, u: &Vector1<f64>, _k: usize) -> Result<Vector2<f64>, Error> {
+///         Ok(Vector2::new(x[0] + 0.1 * x[1], x[1] + 0.1 * (-x[0].sin() + u[0])))
+///     }
+/// }
+/// let lin = finite_difference_discrete(&Pendulum, &Vector2::new(0.5, 0.0), &Vector1::zeros(), 0)?;
+/// assert!((lin.a[(1, 0)] + 0.1 * 0.5f64.cos()).abs() < 1e-8); // d/dangle of -0.1 sin(angle)
+/// assert!((lin.b[(1, 0)] - 0.1).abs() < 1e-8);
+/// # Ok::<(), Error>(())
+/// ```
 pub fn finite_difference_discrete<M, const NX: usize, const NU: usize>(
     model: &M,
     x: &SVector<f64, NX>,

@@ -187,6 +187,18 @@ pub fn read_text_bounded(path: &Path, limit: u64) -> Result<String, FileError> {
 /// # Errors
 /// [`FileError::TooLarge`] for a line over `limit` bytes, [`FileError::NotUtf8`],
 /// [`FileError::Io`]; `name` is the stream's name in the message.
+///
+/// ```
+/// use control_core::files::read_line_bounded;
+/// let mut input = std::io::Cursor::new("1,2,3\n4,5,6\n");
+/// let mut line = String::new();
+/// assert!(read_line_bounded(&mut input, &mut line, 64, "stdin")?);
+/// assert_eq!(line, "1,2,3");
+/// // An endless line is refused at the limit instead of filling memory.
+/// let mut endless = std::io::Cursor::new("x".repeat(1000));
+/// assert!(read_line_bounded(&mut endless, &mut String::new(), 100, "stdin").is_err());
+/// # Ok::<(), control_core::files::FileError>(())
+/// ```
 pub fn read_line_bounded(
     reader: &mut impl std::io::BufRead,
     buf: &mut String,

@@ -274,6 +274,20 @@ type Samples = (Vec<f64>, Vec<f64>, DataRound);
 ///
 /// # Errors
 /// Setup errors of a run; [`Error::Worker`] if a thread panicked.
+///
+/// ```
+/// # use dual_loop::{DualLoopDesign, DualLoopSettings, HelixSampler};
+/// # use rov_alloc::ThrusterLayout;
+/// # use rov_model::Rov5Dof;
+/// # let design = DualLoopDesign::new(Rov5Dof::paper(), ThrusterLayout::paper(), DualLoopSettings::paper())?;
+/// # let missions = HelixSampler { samples: 6, ..Default::default() }.missions(design.vehicle(), 2, 1); // 2 short helices
+/// use dual_loop::training::generate_dataset;
+/// // The LMPC teacher drives (no student), on 2 threads: features 4N = 20 -> labels N = 5.
+/// let data = generate_dataset(&design, &missions, 2, None)?;
+/// assert_eq!((data.input_dim, data.target_dim), (20, 5));
+/// assert!(data.len() > 0 && data.len() <= 2 * 6);
+/// # Ok::<(), Box<dyn std::error::Error>>(())
+/// ```
 pub fn generate_dataset<Mi, V, const N: usize, const NX: usize, const M: usize>(
     design: &DualLoopDesign<V, N, NX, M>,
     missions: &[Mi],
@@ -293,6 +307,20 @@ where
 ///
 /// # Errors
 /// As [`generate_dataset`].
+///
+/// ```
+/// # use dual_loop::{DualLoopDesign, DualLoopSettings, HelixSampler};
+/// # use rov_alloc::ThrusterLayout;
+/// # use rov_model::Rov5Dof;
+/// # let design = DualLoopDesign::new(Rov5Dof::paper(), ThrusterLayout::paper(), DualLoopSettings::paper())?;
+/// # let missions = HelixSampler { samples: 6, ..Default::default() }.missions(design.vehicle(), 2, 1); // 2 short helices
+/// use dual_loop::training::generate_dataset_counted;
+/// let (data, counts) = generate_dataset_counted(&design, &missions, 1, None)?;
+/// assert_eq!(counts.labelled, data.len());            // one row per labelled sample
+/// assert!(counts.samples >= counts.labelled);
+/// assert_eq!(counts.teacher_failures, 0);
+/// # Ok::<(), Box<dyn std::error::Error>>(())
+/// ```
 pub fn generate_dataset_counted<Mi, V, const N: usize, const NX: usize, const M: usize>(
     design: &DualLoopDesign<V, N, NX, M>,
     missions: &[Mi],
@@ -388,6 +416,29 @@ pub fn fit_outer_dnn<const N: usize>(
 ///
 /// # Errors
 /// As [`fit_outer_dnn`].
+///
+/// ```
+/// # use dual_loop::{DualLoopDesign, DualLoopSettings, HelixSampler};
+/// # use rov_alloc::ThrusterLayout;
+/// # use rov_model::Rov5Dof;
+/// # let design = DualLoopDesign::new(Rov5Dof::paper(), ThrusterLayout::paper(), DualLoopSettings::paper())?;
+/// # let missions = HelixSampler { samples: 6, ..Default::default() }.missions(design.vehicle(), 2, 1); // 2 short helices
+/// use dual_loop::training::{DaggerSettings, fit_outer_dnn_observed, generate_dataset};
+/// use nn_infer::train::TrainSettings;
+/// let data = generate_dataset(&design, &missions, 1, None)?;
+/// let settings = DaggerSettings {
+///     hidden_width: 8,
+///     hidden_layers: 2,
+///     train: TrainSettings { epochs: 5, validation_fraction: 0.0, ..DaggerSettings::default().train },
+///     ..Default::default()
+/// };
+/// let mut epochs = Vec::new();
+/// let (_mlp, report) = fit_outer_dnn_observed(&data, &settings, &design.settings().increment_limit, &mut |p| {
+///     epochs.push(p.epoch)                             // a progress bar would tick here
+/// })?;
+/// assert_eq!(epochs.len(), report.train_loss.len());
+/// # Ok::<(), Box<dyn std::error::Error>>(())
+/// ```
 pub fn fit_outer_dnn_observed<const N: usize>(
     data: &Dataset,
     settings: &DaggerSettings,
@@ -569,6 +620,29 @@ pub enum DaggerProgress {
 ///
 /// # Errors
 /// As [`train_outer_dnn`].
+///
+/// ```
+/// use dual_loop::training::{DaggerProgress, DaggerSettings, train_outer_dnn_observed};
+/// use dual_loop::{DualLoopDesign, DualLoopSettings, HelixSampler};
+/// use nn_infer::train::TrainSettings;
+/// use rov_alloc::ThrusterLayout;
+/// use rov_model::Rov5Dof;
+/// let design = DualLoopDesign::new(Rov5Dof::paper(), ThrusterLayout::paper(), DualLoopSettings::paper())?;
+/// let missions = HelixSampler { samples: 6, ..Default::default() }.missions(design.vehicle(), 2, 1);
+/// let settings = DaggerSettings {
+///     hidden_width: 8, hidden_layers: 2, rounds: 1,
+///     train: TrainSettings { epochs: 2, ..DaggerSettings::default().train },
+///     ..Default::default()
+/// };
+/// let (mut rounds, mut epochs) = (0, 0);
+/// train_outer_dnn_observed(&design, &missions, &settings, &mut |p| match p {
+///     DaggerProgress::Data { .. } => rounds += 1,      // imitation data, then each DAgger round
+///     DaggerProgress::Epoch { .. } => epochs += 1,
+/// })?;
+/// assert_eq!(rounds, 2);
+/// assert!(epochs >= 2);
+/// # Ok::<(), Box<dyn std::error::Error>>(())
+/// ```
 pub fn train_outer_dnn_observed<Mi, V, const N: usize, const NX: usize, const M: usize>(
     design: &DualLoopDesign<V, N, NX, M>,
     missions: &[Mi],
@@ -869,6 +943,21 @@ fn unescape_line(s: &str) -> String {
 /// # Errors
 /// [`Error::Size`] if the data's widths disagree with its buffers; [`Error::Shard`] for
 /// a file that cannot be written.
+///
+/// ```
+/// use dual_loop::shard::{Fingerprint, Shard};
+/// use dual_loop::training::{DataRound, ShardHeader, read_dataset_shard, write_shard_file};
+/// use nn_infer::train::Dataset;
+/// let data = Dataset::new(vec![1.0, 2.0, 3.0, 4.0], vec![0.5, 0.25], 2, 1)?; // 2 rows
+/// let counts = DataRound { samples: 2, labelled: 2, ..Default::default() };
+/// let header = ShardHeader { shard: Shard::new(2, 4)?, fingerprint: Fingerprint::new().u64(1).finish(), total_missions: 8 };
+/// let path = std::env::temp_dir().join(format!("shard-doc-{}.bin", std::process::id()));
+/// write_shard_file(&path, &header, &data, &counts)?;
+/// let back = read_dataset_shard(&path)?;
+/// assert_eq!((back.shard, back.missions.clone(), back.data), (header.shard, 2..4, data));
+/// std::fs::remove_file(&path)?;
+/// # Ok::<(), Box<dyn std::error::Error>>(())
+/// ```
 pub fn write_shard_file(
     path: &std::path::Path,
     header: &ShardHeader,
@@ -1389,6 +1478,25 @@ impl DaggerJob<'_> {
     /// A `round` beyond `settings.rounds` ([`Error::InvalidSetting`]); the student of the
     /// round missing; a shard file of another job in its place ([`ShardError::Mismatch`]);
     /// data generation and file errors.
+    ///
+    /// ```
+    /// use dual_loop::shard::{Fingerprint, Shard};
+    /// use dual_loop::training::{DaggerJob, DaggerSettings};
+    /// use dual_loop::{DualLoopDesign, DualLoopSettings, HelixSampler};
+    /// use rov_alloc::ThrusterLayout;
+    /// use rov_model::Rov5Dof;
+    /// let design = DualLoopDesign::new(Rov5Dof::paper(), ThrusterLayout::paper(), DualLoopSettings::paper())?;
+    /// let missions = HelixSampler { samples: 4, ..Default::default() }.missions(design.vehicle(), 2, 1);
+    /// let dir = std::env::temp_dir().join(format!("dagger-shard-doc-{}", std::process::id()));
+    /// std::fs::create_dir_all(&dir)?;
+    /// let settings = DaggerSettings::default();
+    /// let job = DaggerJob { settings: &settings, dir: &dir, fingerprint: Fingerprint::new().u64(3).finish() };
+    /// let first = job.data_shard(&design, &missions, 0, Shard::new(1, 2)?)?; // round 0, shard 1 of 2
+    /// assert!(!first.skipped && first.path.exists());
+    /// assert!(job.data_shard(&design, &missions, 0, Shard::new(1, 2)?)?.skipped); // resumed, not re-run
+    /// std::fs::remove_dir_all(&dir)?;
+    /// # Ok::<(), Box<dyn std::error::Error>>(())
+    /// ```
     pub fn data_shard<Mi, V, const N: usize, const NX: usize, const M: usize>(
         &self,
         design: &DualLoopDesign<V, N, NX, M>,

@@ -165,6 +165,24 @@ impl<M: Linearize<NX, NU>, const NX: usize, const NU: usize> Ekf<M, NX, NU> {
     /// # Errors
     /// A non-finite x0; P0 not symmetric positive definite; `q` not symmetric positive
     /// semidefinite; invalid settings.
+    ///
+    /// ```
+    /// use control_core::{ContinuousDynamics, ContinuousJacobian, Error, Rk4};
+    /// use nalgebra::{Matrix2, Vector1, Vector2};
+    /// use state_estimation::{Ekf, FilterSettings, Prior};
+    /// struct Cart;
+    /// impl ContinuousDynamics<2, 1> for Cart {
+    ///     fn derivative(&self, x: &Vector2<f64>, u: &Vector1<f64>, _t: f64) -> Result<Vector2<f64>, Error> {
+    ///         Ok(Vector2::new(x[1], u[0]))
+    ///     }
+    /// }
+    /// impl ContinuousJacobian<2, 1> for Cart {}
+    /// // Position known to 1 m, velocity to 0.5 m/s; a small process noise per 0.1 s sample.
+    /// let prior = Prior::new(Vector2::new(3.0, 0.0), Matrix2::new(1.0, 0.0, 0.0, 0.25));
+    /// let ekf: Ekf<_, 2, 1> = Ekf::from_prior(Rk4::new(Cart, 0.1, 1)?, prior, Matrix2::identity() * 1e-4, FilterSettings::default())?;
+    /// assert_eq!(ekf.state()[0], 3.0);
+    /// # Ok::<(), Box<dyn std::error::Error>>(())
+    /// ```
     pub fn from_prior(
         model: M,
         prior: Prior<NX>,

@@ -169,6 +169,29 @@ where
     ///
     /// # Errors
     /// Invalid settings or constraints; non-finite C.
+    ///
+    /// ```
+    /// use control_core::{DiscreteDynamics, Error as CoreError, Linearization, Linearize};
+    /// use mpc_core::{Lmpc, LmpcConstraints, LmpcSettings};
+    /// use nalgebra::{Matrix1x2, Matrix2, Matrix2x1, Vector1, Vector2};
+    /// struct Cart;
+    /// impl DiscreteDynamics<2, 1> for Cart {
+    ///     fn sample_time(&self) -> f64 { 0.1 }
+    ///     fn step(&self, x: &Vector2<f64>, u: &Vector1<f64>, _k: usize) -> Result<Vector2<f64>, CoreError> {
+    ///         Ok(Vector2::new(x[0] + 0.1 * x[1], x[1] + 0.1 * u[0]))
+    ///     }
+    /// }
+    /// impl Linearize<2, 1> for Cart {
+    ///     fn linearize(&self, x: &Vector2<f64>, u: &Vector1<f64>, k: usize) -> Result<Linearization<2, 1>, CoreError> {
+    ///         Ok(Linearization { value: self.step(x, u, k)?, a: Matrix2::new(1.0, 0.1, 0.0, 1.0), b: Matrix2x1::new(0.0, 0.1) })
+    ///     }
+    /// }
+    /// // The output is the position only: C = [1, 0].
+    /// let lmpc = Lmpc::new(Cart, Matrix1x2::new(1.0, 0.0), LmpcSettings::default(), LmpcConstraints::default())?;
+    /// assert_eq!(lmpc.settings().horizon, 10);
+    /// assert!(Lmpc::new(Cart, Matrix1x2::new(f64::NAN, 0.0), LmpcSettings::default(), LmpcConstraints::default()).is_err());
+    /// # Ok::<(), Box<dyn std::error::Error>>(())
+    /// ```
     pub fn new(
         model: M,
         c: SMatrix<f64, NY, NX>,

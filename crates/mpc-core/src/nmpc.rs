@@ -340,6 +340,30 @@ where
     ///
     /// # Errors
     /// As [`Nmpc::new`].
+    ///
+    /// ```
+    /// use control_core::{ContinuousDynamics, ContinuousJacobian, Error as CoreError, Polytope, Rk4};
+    /// use mpc_core::qp::{ClarabelOcpSolver, ClarabelSettings};
+    /// use mpc_core::{Nmpc, NmpcConstraints, NmpcSettings, Reference};
+    /// use nalgebra::{Vector1, Vector2};
+    /// struct DoubleIntegrator;
+    /// impl ContinuousDynamics<2, 1> for DoubleIntegrator {
+    ///     fn derivative(&self, x: &Vector2<f64>, u: &Vector1<f64>, _t: f64) -> Result<Vector2<f64>, CoreError> {
+    ///         Ok(Vector2::new(x[1], u[0]))
+    ///     }
+    /// }
+    /// impl ContinuousJacobian<2, 1> for DoubleIntegrator {}
+    /// // The SQP's QPs through Clarabel (an interior-point method) instead of the Riccati solver.
+    /// let mut nmpc = Nmpc::with_solver(
+    ///     Rk4::new(DoubleIntegrator, 0.1, 1)?,
+    ///     NmpcSettings { horizon: 10, ..Default::default() },
+    ///     NmpcConstraints { input: Some(Polytope::symmetric_box(&Vector1::new(1.0))?), ..Default::default() },
+    ///     ClarabelOcpSolver::new(ClarabelSettings::default())?,
+    /// )?;
+    /// let info = nmpc.solve(&Vector2::zeros(), 0, &Reference::constant(Vector2::new(1.0, 0.0), Vector1::zeros(), 10))?;
+    /// assert_eq!(info.status, mpc_core::SolveStatus::Converged);
+    /// # Ok::<(), Box<dyn std::error::Error>>(())
+    /// ```
     pub fn with_solver(
         model: M,
         settings: NmpcSettings<NX, NU>,

@@ -367,6 +367,19 @@ impl Mlp {
     /// # Errors
     /// [`Error::Format`] when the file cannot be read (also for a path that is not a regular
     /// file, or a file over [`MAX_WEIGHT_FILE_BYTES`]), then as [`Mlp::from_safetensors`].
+    ///
+    /// ```
+    /// use nn_infer::{Activation, Mlp};
+    /// let net = Mlp::random(&[4, 6, 2], Activation::Relu, Activation::Identity, 1)?;
+    /// let path = std::env::temp_dir().join(format!("outer-doc-{}.safetensors", std::process::id()));
+    /// std::fs::write(&path, net.to_safetensors()?).map_err(|e| nn_infer::Error::Format(e.to_string()))?;
+    /// // A file from PyTorch's Sequential(Linear, ReLU, Linear): ReLU between, identity last.
+    /// let loaded = Mlp::load_safetensors(&path, "", Activation::Relu, Activation::Identity)?;
+    /// assert_eq!(loaded.num_parameters(), net.num_parameters());
+    /// assert!(Mlp::load_safetensors("/no/such/file", "", Activation::Relu, Activation::Identity).is_err());
+    /// # std::fs::remove_file(&path).ok();
+    /// # Ok::<(), nn_infer::Error>(())
+    /// ```
     pub fn load_safetensors(
         path: impl AsRef<Path>,
         prefix: &str,

@@ -23,6 +23,16 @@ impl Dataset {
     /// # Errors
     /// Zero widths, buffers that are not whole rows or disagree on the sample count,
     /// non-finite values.
+    ///
+    /// ```
+    /// use nn_infer::train::Dataset;
+    /// // Three samples of 2 inputs -> 1 target.
+    /// let data = Dataset::new(vec![0.0, 1.0, 2.0, 3.0, 4.0, 5.0], vec![1.0, 5.0, 9.0], 2, 1)?;
+    /// assert_eq!(data.len(), 3);
+    /// assert!(Dataset::new(vec![0.0; 5], vec![0.0; 3], 2, 1).is_err()); // 5 is not whole rows of 2
+    /// assert!(Dataset::new(vec![f64::NAN, 0.0], vec![0.0], 2, 1).is_err());
+    /// # Ok::<(), nn_infer::Error>(())
+    /// ```
     pub fn new(
         inputs: Vec<f64>,
         targets: Vec<f64>,
@@ -417,6 +427,23 @@ pub struct EpochProgress {
 ///
 /// # Errors
 /// As [`train`].
+///
+/// ```
+/// use nn_infer::train::{Dataset, TrainSettings, train_observed};
+/// use nn_infer::{Activation, Mlp};
+/// let xs: Vec<f64> = (0..64).map(|i| i as f64 / 32.0 - 1.0).collect();
+/// let ys: Vec<f64> = xs.iter().map(|x| 2.0 * x + 1.0).collect();
+/// let data = Dataset::new(xs, ys, 1, 1)?;
+/// let mut mlp = Mlp::random(&[1, 8, 1], Activation::Tanh, Activation::Identity, 3)?;
+/// let settings = TrainSettings { epochs: 20, validation_fraction: 0.0, ..Default::default() };
+/// let mut seen = 0;
+/// let report = train_observed(&mut mlp, &data, &settings, &mut |p| {
+///     seen += 1;
+///     assert!(p.train_loss.is_finite() && p.epoch <= p.epochs);
+/// })?;
+/// assert_eq!(seen, report.train_loss.len());
+/// # Ok::<(), nn_infer::Error>(())
+/// ```
 pub fn train_observed(
     mlp: &mut Mlp,
     data: &Dataset,

@@ -141,6 +141,20 @@ impl<const N: usize, const NY: usize> Ahrs<N, NY> {
     /// # Errors
     /// [`Error::DimensionMismatch`] unless NY is twice the vehicle's rotations;
     /// [`Error::InvalidParameter`] for a non-positive standard deviation or period.
+    ///
+    /// ```
+    /// use control_core::DofSet;
+    /// use rov_model::FossenModel;
+    /// let dofs = rov_model::Rov5Dof::paper().dofs();   // surge, sway, heave, pitch, yaw
+    /// use rov_model::Ahrs;
+    /// // Two rotations (pitch, yaw): 2 angles + 2 rates = 4 readings.
+    /// let ahrs = Ahrs::<5, 4>::new(&dofs, Ahrs::<5, 4>::ANGLE_NOISE, Ahrs::<5, 4>::RATE_NOISE, Ahrs::<5, 4>::PERIOD)?;
+    /// # let _ = ahrs;
+    /// assert!(Ahrs::<5, 6>::new(&dofs, 0.03, 0.001, 0.05).is_err()); // sized for three rotations
+    /// assert!(Ahrs::<5, 4>::new(&dofs, -1.0, 0.001, 0.05).is_err());
+    /// # let _: Option<DofSet<5>> = None;
+    /// # Ok::<(), rov_model::Error>(())
+    /// ```
     pub fn new(
         dofs: &DofSet<N>,
         angle_std: f64,
@@ -300,6 +314,19 @@ impl<const N: usize, const NY: usize> AcousticFix<N, NY> {
     /// [`Error::DimensionMismatch`] unless NY is the vehicle's number of horizontal
     /// translations (surge, sway); [`Error::InvalidParameter`] for a non-positive
     /// standard deviation or period or a negative latency.
+    ///
+    /// ```
+    /// use control_core::DofSet;
+    /// use rov_model::FossenModel;
+    /// let dofs = rov_model::Rov5Dof::paper().dofs();   // surge, sway, heave, pitch, yaw
+    /// use rov_model::AcousticFix;
+    /// // A USBL fix of north and east: 0.3 m, every 1 s, arriving 1 s late.
+    /// let fix = AcousticFix::<5, 2>::new(&dofs, 0.3, 1.0, 1.0)?;
+    /// # let _ = fix;
+    /// assert!(AcousticFix::<5, 2>::new(&dofs, 0.3, 1.0, -0.5).is_err()); // negative latency
+    /// # let _: Option<DofSet<5>> = None;
+    /// # Ok::<(), rov_model::Error>(())
+    /// ```
     pub fn new(dofs: &DofSet<N>, std: f64, period: f64, latency: f64) -> Result<Self, Error> {
         use control_core::Dof;
         let horizontal: Vec<usize> = (0..N)

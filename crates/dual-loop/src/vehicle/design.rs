@@ -821,6 +821,20 @@ where
     /// A run of `policy` on `mission`, the reference (`reference`, a buffer sized for the
     /// policy's horizons, e.g. [`DualLoopDesign::reference`]) filled from the mission with
     /// `model`'s feed-forward; the other settings at their defaults (see the type).
+    ///
+    /// ```
+    /// use dual_loop::vehicle::MissionSimulation;
+    /// use dual_loop::{DualLoopDesign, DualLoopSettings, Helix, Outer, PathMission};
+    /// use rov_alloc::ThrusterLayout;
+    /// use rov_model::Rov5Dof;
+    /// let design = DualLoopDesign::new(Rov5Dof::paper(), ThrusterLayout::paper(), DualLoopSettings::paper())?;
+    /// let mission = PathMission::builder("eq40", Rov5Dof::paper(), Helix::eq40()).sample_time(0.5).samples(4).build()?;
+    /// let mut policy = design.nmpc_loop(Outer::Lmpc)?;
+    /// // Defaults: the mission's 4 samples, no actuator model, no disturbance, exact state.
+    /// let trace = MissionSimulation::new(&mission, design.vehicle(), &mut policy, design.reference()).run()?;
+    /// assert_eq!(trace.t.len(), 4);
+    /// # Ok::<(), Box<dyn std::error::Error>>(())
+    /// ```
     pub fn new(
         mission: &'a Mi,
         model: &'a V,

@@ -522,6 +522,18 @@ where
     ///
     /// # Errors
     /// Invalid settings, construction errors of the NMPC.
+    ///
+    /// ```
+    /// use dual_loop::{DualLoopDesign, DualLoopSettings, InnerNmpc};
+    /// use rov_alloc::ThrusterLayout;
+    /// use rov_model::Rov5Dof;
+    /// let design = DualLoopDesign::new(Rov5Dof::paper(), ThrusterLayout::paper(), DualLoopSettings::paper())?;
+    /// // By hand, from the design's terminal set, polytope and settings (what design.inner_nmpc() does).
+    /// let inner: InnerNmpc<Rov5Dof, 5, 10> =
+    ///     InnerNmpc::new(Rov5Dof::paper(), design.terminal(), design.polytope().clone(), design.settings())?;
+    /// # let _ = inner;
+    /// # Ok::<(), Box<dyn std::error::Error>>(())
+    /// ```
     pub fn new(
         vehicle: V,
         terminal: &TerminalSet<N, N>,

@@ -150,6 +150,20 @@ impl<const N: usize, const NV: usize, const NA: usize, const NP: usize>
     /// # Errors
     /// [`Error::InvalidSetting`] for an outlier probability outside [0, 1], a negative or
     /// non-finite outlier size, a non-positive sample time.
+    ///
+    /// ```
+    /// use dual_loop::vehicle::{SensorFaults, SensorSimulator, SensorSuite};
+    /// use rov_model::Rov5Dof;
+    /// use nalgebra::SVector;
+    /// let suite = SensorSuite::<5, 3, 4, 2>::defaults(&Rov5Dof::paper())?; // DVL, AHRS, depth, USBL
+    /// let faults = SensorFaults { dvl_dropouts: vec![(10.0, 20.0)], ..Default::default() };
+    /// let mut sensors = SensorSimulator::new(suite, faults, 0.5, 42)?;     // Ts = 0.5 s, seed 42
+    /// let x = SVector::<f64, 10>::zeros();
+    /// assert!(sensors.read(&x, 0)?.dvl.is_some());
+    /// assert!(sensors.read(&x, 30)?.dvl.is_none());                           // t = 15 s: no bottom lock
+    /// assert!(SensorSimulator::new(SensorSuite::<5, 3, 4, 2>::defaults(&Rov5Dof::paper())?, SensorFaults::default(), 0.0, 1).is_err());
+    /// # Ok::<(), Box<dyn std::error::Error>>(())
+    /// ```
     pub fn new(
         suite: SensorSuite<N, NV, NA, NP>,
         faults: SensorFaults,
