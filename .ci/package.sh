@@ -43,14 +43,15 @@ opt-level = 1
 TOML
 cp Cargo.lock "$work/Cargo.lock"
 
-# Same dependency versions as the repository's lock; the shared target directory keeps the
+# Each tarball is tested with all its features (serde, train, ...). Same dependency versions
+# as the repository's lock; the shared target directory keeps the
 # optimised dependencies compiled once.
 export PROPTEST_RNG_SEED="${PROPTEST_RNG_SEED:-20261213}"
 for c in "${crates[@]}"; do
   if [ -d "$work/$c-0.1.0/tests" ] || grep -rq '#\[test\]' "$work/$c-0.1.0/src"; then
     printf '\n--> cargo test from the %s tarball\n' "$c"
     log="$work/test-$c.txt"
-    if ! CARGO_TARGET_DIR="$root/target" cargo test -q --manifest-path "$work/Cargo.toml" -p "$c" > "$log" 2>&1; then
+    if ! CARGO_TARGET_DIR="$root/target" cargo test -q --manifest-path "$work/Cargo.toml" -p "$c" --all-features > "$log" 2>&1; then
       tail -40 "$log"
       echo "the tests of the $c tarball failed"
       exit 1

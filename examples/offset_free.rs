@@ -143,12 +143,16 @@ where
             ));
             match run {
                 Ok(r) => {
-                    let _ = std::fs::write(file, r.to_csv());
+                    if let Ok(csv) = r.to_csv() {
+                        let _ = std::fs::write(file, csv);
+                    }
                     Ok(summarise(&r, from))
                 }
                 Err(stopped) => {
                     let r = MissionResult::evaluate(mission, stopped.trace);
-                    let _ = std::fs::write(file, r.to_csv());
+                    if let Ok(csv) = r.to_csv() {
+                        let _ = std::fs::write(file, csv);
+                    }
                     Err(stopped.error.to_string())
                 }
             }

@@ -37,6 +37,12 @@ pub enum SimError {
         /// What it reported.
         message: String,
     },
+    /// A trace could not be exported ([`Trace::to_csv`]).
+    #[error("trace export failed: {message}")]
+    Export {
+        /// What the writer reported.
+        message: String,
+    },
     /// A command or disturbance was not finite.
     #[error("non-finite {what} at sample {sample} (t = {t} s)")]
     NonFinite {
@@ -217,6 +223,7 @@ impl<const NU: usize> Disturbance<NU> for GaussianDisturbance<NU> {
 
 /// What happened at one sample, beyond the signals (filled by the runner and the probe).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct StepRecord {
     /// Whether the controller solved an optimisation at this sample (from the probe).
     pub solved: bool,
@@ -226,8 +233,10 @@ pub struct StepRecord {
     pub failed: bool,
 }
 
-/// The recorded time series of a run (samples 0..N; states also at N).
+/// The recorded time series of a run (samples 0..N; states also at N). Exported with
+/// [`Trace::to_csv`], and with serde under the `serde` feature.
 #[derive(Debug, Clone, PartialEq, Default)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct Trace<const NX: usize, const NU: usize> {
     /// Sample times t_k.
     pub t: Vec<f64>,
@@ -256,6 +265,90 @@ impl<const NX: usize, const NU: usize> Trace<NX, NU> {
     /// Per-sample solve flags.
     pub fn solved(&self) -> Vec<bool> {
         self.steps.iter().map(|s| s.solved).collect()
+    }
+
+    /// The trace as CSV (through the csv crate's writer), one row per sample k: `t`, the
+    /// state `x0` .. `x{NX-1}` at the sample, `cmd*`, `u*` (realised), `d*` (disturbance),
+    /// the actuator channels `act*`, `solved`, `failed` (0/1) and `controller_us` (the
+    /// controller's wall-clock time, microseconds). The final state x_N has no command and
+    /// is not a row. Numbers are printed so that they read back to the same f64.
+    ///
+    /// ```
+    /// use control_core::{ContinuousDynamics, Error, Policy};
+    /// use dual_loop::{ClosedLoop, SimSettings};
+    /// use nalgebra::Vector1;
+    /// struct Decay;
+    /// impl ContinuousDynamics<1, 1> for Decay {
+    ///     fn derivative(&self, x: &Vector1<f64>, u: &Vector1<f64>, _t: f64) -> Result<Vector1<f64>, Error> {
+    ///         Ok(u - x)
+    ///     }
+    /// }
+    /// struct Gain;
+    /// impl Policy for Gain {
+    ///     type Obs = f64; type Ref = f64; type Out = Vector1<f64>; type Error = std::convert::Infallible;
+    ///     fn act(&mut self, y: &f64, r: &f64) -> Result<Vector1<f64>, Self::Error> { Ok(Vector1::new(2.0 * (r - y))) }
+    /// }
+    /// let sim = ClosedLoop::new(Decay, SimSettings { dt: 0.1, substeps: 2, samples: 5 })?;
+    /// let trace = sim.runner(Vector1::zeros(), &mut Gain)
+    ///     .observe(0.0, |x, _k, _t, y| *y = x[0])
+    ///     .reference(1.0, |_k, _t, _r| {})
+    ///     .run()?;
+    /// let csv = trace.to_csv()?;
+    /// let mut lines = csv.lines();
+    /// assert_eq!(lines.next(), Some("t,x0,cmd0,u0,d0,solved,failed,controller_us"));
+    /// assert_eq!(lines.count(), 5);
+    /// // std::fs::write("run.csv", csv)?; to keep it
+    /// # Ok::<(), Box<dyn std::error::Error>>(())
+    /// ```
+    ///
+    /// # Errors
+    /// [`SimError::Export`] if the writer fails (it writes to memory; a ragged actuator
+    /// record is the only way).
+    pub fn to_csv(&self) -> Result<String, SimError> {
+        let channels = self.actuators.first().map_or(0, Vec::len);
+        let mut header = vec!["t".to_string()];
+        header.extend((0..NX).map(|i| format!("x{i}")));
+        header.extend((0..NU).map(|i| format!("cmd{i}")));
+        header.extend((0..NU).map(|i| format!("u{i}")));
+        header.extend((0..NU).map(|i| format!("d{i}")));
+        header.extend((0..channels).map(|i| format!("act{i}")));
+        header.extend(["solved", "failed", "controller_us"].map(String::from));
+        let export = |e: csv::Error| SimError::Export {
+            message: e.to_string(),
+        };
+        let mut w = csv::Writer::from_writer(Vec::new());
+        w.write_record(&header).map_err(export)?;
+        let rows = self
+            .t
+            .len()
+            .min(self.commanded.len())
+            .min(self.realised.len())
+            .min(self.disturbance.len());
+        let mut row = Vec::with_capacity(header.len());
+        for k in 0..rows {
+            row.clear();
+            row.push(format!("{:?}", self.t[k]));
+            if let Some(x) = self.x.get(k) {
+                row.extend(x.iter().map(|v| format!("{v:?}")));
+            }
+            row.extend(self.commanded[k].iter().map(|v| format!("{v:?}")));
+            row.extend(self.realised[k].iter().map(|v| format!("{v:?}")));
+            row.extend(self.disturbance[k].iter().map(|v| format!("{v:?}")));
+            if let Some(a) = self.actuators.get(k) {
+                row.extend(a.iter().map(|v| format!("{v:?}")));
+            }
+            let step = self.steps.get(k).copied().unwrap_or_default();
+            row.push(u8::from(step.solved).to_string());
+            row.push(u8::from(step.failed).to_string());
+            row.push(format!("{:?}", step.controller_time.as_secs_f64() * 1e6));
+            w.write_record(&row).map_err(export)?;
+        }
+        let bytes = w.into_inner().map_err(|e| SimError::Export {
+            message: e.to_string(),
+        })?;
+        String::from_utf8(bytes).map_err(|e| SimError::Export {
+            message: e.to_string(),
+        })
     }
 }
 

@@ -667,7 +667,7 @@ fn a_run_exports_as_csv_that_reads_back_to_the_same_numbers() {
     let d = paper();
     let m = eq40(12);
     let run = d.run(&m, &mut d.enmpc_loop(Outer::Lmpc).unwrap()).unwrap();
-    let csv = run.to_csv();
+    let csv = run.to_csv().unwrap();
     let mut lines = csv.lines();
     let header: Vec<&str> = lines.next().unwrap().split(',').collect();
     // t, 10 states, 3 desired, 5 + 5 forces, 2 errors, 2 flags.
@@ -749,5 +749,58 @@ fn the_path_mission_builder_names_and_checks_its_settings() {
     assert_eq!(
         field(b().start(nan_start).sample_time(0.5).samples(40).build()),
         "start"
+    );
+}
+
+/// A trace exports as CSV through the csv crate and reads back (with the csv crate's
+/// reader) to the same numbers, every sample and field.
+#[test]
+fn a_trace_exports_as_csv_that_reads_back_to_the_same_numbers() {
+    let d = paper();
+    let m = eq40(8);
+    let run = d.run(&m, &mut d.enmpc_loop(Outer::Lmpc).unwrap()).unwrap();
+    let trace = &run.trace;
+    let text = trace.to_csv().unwrap();
+    let mut reader = csv::Reader::from_reader(text.as_bytes());
+    let header = reader.headers().unwrap().clone();
+    // t, 10 states, 5 commands, 5 realised, 5 disturbances, 6 thrusters, 3 flags / times.
+    assert_eq!(header.len(), 1 + 10 + 5 + 5 + 5 + 6 + 3);
+    assert_eq!(&header[0], "t");
+    assert_eq!(&header[header.len() - 1], "controller_us");
+    let rows: Vec<csv::StringRecord> = reader.records().map(|r| r.unwrap()).collect();
+    assert_eq!(rows.len(), 8);
+    for (k, r) in rows.iter().enumerate() {
+        let v: Vec<f64> = r.iter().map(|f| f.parse::<f64>().unwrap()).collect();
+        assert_eq!(v[0], trace.t[k]);
+        assert_eq!(&v[1..11], trace.x[k].as_slice());
+        assert_eq!(&v[11..16], trace.commanded[k].as_slice());
+        assert_eq!(&v[16..21], trace.realised[k].as_slice());
+        assert_eq!(&v[21..26], trace.disturbance[k].as_slice());
+        assert_eq!(&v[26..32], trace.actuators[k].as_slice());
+        assert_eq!(v[32] == 1.0, trace.steps[k].solved);
+        assert_eq!(v[33] == 1.0, trace.steps[k].failed);
+        assert_eq!(v[34], trace.steps[k].controller_time.as_secs_f64() * 1e6);
+    }
+}
+
+/// With the `serde` feature a run (the trace, the errors, the inner outcomes) round-trips
+/// through JSON to an equal result.
+#[cfg(feature = "serde")]
+#[test]
+fn a_run_round_trips_through_serde_json() {
+    let d = paper();
+    let m = eq40(6);
+    let run = d.run(&m, &mut d.enmpc_loop(Outer::Lmpc).unwrap()).unwrap();
+    let json = serde_json::to_string(&run).unwrap();
+    let back: dual_loop::MissionResult<10, 5> = serde_json::from_str(&json).unwrap();
+    assert_eq!(back.trace, run.trace);
+    assert_eq!(back.position_error, run.position_error);
+    assert_eq!(back.heading_error, run.heading_error);
+    assert_eq!(back.desired, run.desired);
+    assert_eq!(back.inner_outcomes, run.inner_outcomes);
+    assert_eq!((back.name, back.solves), (run.name.clone(), run.solves));
+    // A damaged file is an error, not a default.
+    assert!(
+        serde_json::from_str::<dual_loop::MissionResult<10, 5>>(&json[..json.len() / 2]).is_err()
     );
 }

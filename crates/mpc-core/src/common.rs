@@ -187,6 +187,7 @@ pub struct TerminalConstraint<const NX: usize> {
 
 /// Why a solve stopped.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub enum SolveStatus {
     /// Converged to the requested tolerances.
     Converged,

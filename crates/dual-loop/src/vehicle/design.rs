@@ -1134,8 +1134,10 @@ fn check_holds_at_rest<V: FossenModel<N>, const N: usize>(
 
 /// A run and its tracking evaluation: the position error over the vehicle's translations,
 /// the heading error (if it has a yaw), the solves and the failures. `Display` prints the
-/// one-line summary every example prints, failures included.
+/// one-line summary every example prints, failures included. Exported with
+/// [`MissionResult::to_csv`], and with serde under the `serde` feature.
 #[derive(Debug, Clone)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct MissionResult<const NX: usize, const N: usize> {
     /// The mission's name.
     pub name: String,
@@ -1174,8 +1176,12 @@ impl<const NX: usize, const N: usize> MissionResult<NX, N> {
     /// row): `t`, the state (`eta0` .. `eta{N-1}`, `nu0` .. `nu{N-1}`, in the vehicle's DOF
     /// order), the desired position (`xd, yd, zd`), the commanded and realised forces
     /// (`tau_cmd*`, `tau*`), `position_error`, `heading_error` (empty for a vehicle without
-    /// yaw), `solved` and `failed` (0/1). Numbers are printed so that they read back to the
-    /// same f64.
+    /// yaw), `solved` and `failed` (0/1), through the csv crate's writer. Numbers are
+    /// printed so that they read back to the same f64.
+    ///
+    /// # Errors
+    /// [`Error::Sim`] with [`crate::SimError::Export`] if the writer fails (it writes to
+    /// memory with rows of one width, so it does not in practice).
     ///
     /// # Example
     /// ```
@@ -1190,66 +1196,58 @@ impl<const NX: usize, const N: usize> MissionResult<NX, N> {
     ///     .samples(10)
     ///     .build()?;
     /// let run = design.run(&mission, &mut design.enmpc_loop(Outer::Lmpc)?)?;
-    /// let csv = run.to_csv();
+    /// let csv = run.to_csv()?;
     /// let mut lines = csv.lines();
     /// assert!(lines.next().unwrap().starts_with("t,eta0,eta1,eta2,eta3,eta4,nu0,"));
     /// assert_eq!(lines.count(), 10); // one row per sample
     /// // std::fs::write("run.csv", csv)?; to keep it
     /// # Ok::<(), dual_loop::Error>(())
     /// ```
-    pub fn to_csv(&self) -> String {
-        use core::fmt::Write as _;
+    pub fn to_csv(&self) -> Result<String, Error> {
         let n = N;
-        let mut out = String::from("t");
-        for i in 0..n {
-            let _ = write!(out, ",eta{i}");
-        }
-        for i in 0..NX.saturating_sub(n) {
-            let _ = write!(out, ",nu{i}");
-        }
-        out.push_str(",xd,yd,zd");
-        for i in 0..n {
-            let _ = write!(out, ",tau_cmd{i}");
-        }
-        for i in 0..n {
-            let _ = write!(out, ",tau{i}");
-        }
-        out.push_str(",position_error,heading_error,solved,failed\n");
+        let mut header = vec!["t".to_string()];
+        header.extend((0..n).map(|i| format!("eta{i}")));
+        header.extend((0..NX.saturating_sub(n)).map(|i| format!("nu{i}")));
+        header.extend(["xd", "yd", "zd"].map(String::from));
+        header.extend((0..n).map(|i| format!("tau_cmd{i}")));
+        header.extend((0..n).map(|i| format!("tau{i}")));
+        header.extend(["position_error", "heading_error", "solved", "failed"].map(String::from));
+        let export = |message: String| Error::Sim(crate::SimError::Export { message });
+        let mut w = csv::Writer::from_writer(Vec::new());
+        w.write_record(&header).map_err(|e| export(e.to_string()))?;
         let rows = self
             .trace
             .t
             .len()
             .min(self.trace.commanded.len())
             .min(self.trace.realised.len());
+        let mut row = Vec::with_capacity(header.len());
         for k in 0..rows {
-            let _ = write!(out, "{:?}", self.trace.t[k]);
-            if let Some(x) = self.trace.x.get(k) {
-                for v in x.iter() {
-                    let _ = write!(out, ",{v:?}");
-                }
+            row.clear();
+            row.push(format!("{:?}", self.trace.t[k]));
+            match self.trace.x.get(k) {
+                Some(x) => row.extend(x.iter().map(|v| format!("{v:?}"))),
+                None => row.extend((0..NX).map(|_| String::new())),
             }
             let d = self.desired.get(k).copied().unwrap_or([f64::NAN; 3]);
-            let _ = write!(out, ",{:?},{:?},{:?}", d[0], d[1], d[2]);
-            for v in self.trace.commanded[k].iter() {
-                let _ = write!(out, ",{v:?}");
-            }
-            for v in self.trace.realised[k].iter() {
-                let _ = write!(out, ",{v:?}");
-            }
+            row.extend(d.iter().map(|v| format!("{v:?}")));
+            row.extend(self.trace.commanded[k].iter().map(|v| format!("{v:?}")));
+            row.extend(self.trace.realised[k].iter().map(|v| format!("{v:?}")));
             let e = self.position_error.get(k).copied().unwrap_or(f64::NAN);
-            let _ = write!(out, ",{e:?},");
-            if let Some(h) = self.heading_error.get(k) {
-                let _ = write!(out, "{h:?}");
-            }
-            let step = self.trace.steps.get(k);
-            let _ = writeln!(
-                out,
-                ",{},{}",
-                u8::from(step.is_some_and(|s| s.solved)),
-                u8::from(step.is_some_and(|s| s.failed))
+            row.push(format!("{e:?}"));
+            // Empty for a vehicle without yaw.
+            row.push(
+                self.heading_error
+                    .get(k)
+                    .map_or(String::new(), |h| format!("{h:?}")),
             );
+            let step = self.trace.steps.get(k);
+            row.push(u8::from(step.is_some_and(|s| s.solved)).to_string());
+            row.push(u8::from(step.is_some_and(|s| s.failed)).to_string());
+            w.write_record(&row).map_err(|e| export(e.to_string()))?;
         }
-        out
+        let bytes = w.into_inner().map_err(|e| export(e.to_string()))?;
+        String::from_utf8(bytes).map_err(|e| export(e.to_string()))
     }
 
     /// How often each fallback level acted.

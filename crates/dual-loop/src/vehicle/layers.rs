@@ -454,6 +454,7 @@ pub(crate) fn inner_model<V: FossenModel<N>, const N: usize>(
 /// How the inner loop produced its output at a sample (see [`InnerNmpc`]'s fallback
 /// chain and [`crate::vehicle::InnerFallback`]).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub enum InnerOutcome {
     /// The full problem (terminal set included) was solved; the status says whether it
     /// converged or stopped at a limit with its best iterate.
