@@ -153,9 +153,13 @@
 //!     .sample_time(0.5)
 //!     .samples(120)
 //!     .build()?;
-//! // By hand: DualLoop::new(design.outer(Outer::Lmpc)?, design.triggered_inner_nmpc()?);
 //! let mut lmpc_enmpc = design.enmpc_loop(Outer::Lmpc)?;
 //! let run = design.run(&mission, &mut lmpc_enmpc)?;
+//! // The same loop wired by hand from its two layers, the outer LMPC and the inner NMPC
+//! // behind its trigger (what `enmpc_loop` does): the same run, bit for bit.
+//! let mut wired = DualLoop::new(design.outer(Outer::Lmpc)?, design.triggered_inner_nmpc()?);
+//! let by_hand = design.run(&mission, &mut wired)?;
+//! assert_eq!(by_hand.trace.x, run.trace.x);
 //! let late = run.stats_from(50.0).expect("samples after 50 s");  // Avg / Max / Min / RMSE, m
 //! assert!(run.position_error[0] > 1.4);                      // 1.4 m off at the start
 //! assert!(run.final_error() < 0.05 && late.avg < 0.1);       // on the helix after 60 s
