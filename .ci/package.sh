@@ -8,6 +8,15 @@ cd "$(dirname "$0")/.."
 root="$PWD"
 crates=(control-core rov-model rov-alloc rov-mpc event-trigger nn-infer state-estimation dual-loop rov-control)
 
+# cargo package verifies each crate against its siblings' tarballs through a local registry
+# in target/package; cargo extracts such sources once per registry path and version under
+# CARGO_HOME and reuses them, so a second run in the same checkout would build against the
+# previous run's tarballs. Remove those extractions (they are re-made from the tarballs).
+cargo_home="${CARGO_HOME:-$HOME/.cargo}"
+for c in "${crates[@]}"; do
+  rm -rf "$cargo_home"/registry/src/*/"$c-0.1.0"
+done
+
 # Packages every workspace crate but the unpublished rov-paper, each verified by building it
 # from its tarball against the others' tarballs (cargo's local overlay for unpublished
 # versions). --allow-dirty so that a local run packages the tree as it is; CI's clone is clean.

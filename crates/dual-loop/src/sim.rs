@@ -63,6 +63,13 @@ pub const MAX_SAMPLES: usize = 10_000_000;
 pub const MAX_SUBSTEPS: usize = 10_000;
 
 /// Settings of a closed-loop run.
+///
+/// ```
+/// use dual_loop::SimSettings;
+/// // 10 minutes at 0.5 s, the plant integrated in 0.05 s RK4 steps (the defaults but the length).
+/// let settings = SimSettings { samples: 1200, ..Default::default() };
+/// assert_eq!((settings.dt, settings.substeps), (0.5, 10));
+/// ```
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SimSettings {
     /// Sample time Ts, s. Default 0.5 (the paper).
@@ -185,6 +192,17 @@ impl<const NU: usize> Disturbance<NU> for NoDisturbance {
 
 /// Zero-mean Gaussian input noise, redrawn every sample: sigma_i * N(0, 1) on channel i
 /// (the paper's eq. 41 is sigma = 40 N on the three force axes), seeded.
+///
+/// ```
+/// use dual_loop::{Disturbance, GaussianDisturbance};
+/// use nalgebra::Vector5;
+/// // The paper's eq. 41: 40 N on the three forces, none on the moments, seeded.
+/// let mut noise = GaussianDisturbance::new(Vector5::new(40.0, 40.0, 40.0, 0.0, 0.0), 7)?;
+/// let d = noise.at(0, 0.0);
+/// assert_eq!((d[3], d[4]), (0.0, 0.0));
+/// assert!(GaussianDisturbance::new(Vector5::new(-1.0, 0.0, 0.0, 0.0, 0.0), 7).is_err());
+/// # Ok::<(), dual_loop::SimError>(())
+/// ```
 #[derive(Debug, Clone)]
 pub struct GaussianDisturbance<const NU: usize> {
     sigma: SVector<f64, NU>,

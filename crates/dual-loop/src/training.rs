@@ -22,6 +22,20 @@ use rov_model::{FossenModel, StateSize, VehicleState};
 
 /// Settings of [`train_outer_dnn`]. `Default` is the paper's network (4 hidden layers of
 /// 30 ReLU, linear output; Adam, lr 1e-3, MSE) with our DAgger rounds and epochs.
+///
+/// ```
+/// use dual_loop::training::DaggerSettings;
+/// use nn_infer::train::TrainSettings;
+/// // A smaller network than the paper's, three DAgger rounds, 200 epochs per fit.
+/// let settings = DaggerSettings {
+///     hidden_width: 16,
+///     hidden_layers: 3,
+///     rounds: 3,
+///     train: TrainSettings { epochs: 200, ..DaggerSettings::default().train },
+///     ..Default::default()
+/// };
+/// assert_eq!(DaggerSettings::default().hidden_width, 30); // the paper's m
+/// ```
 #[derive(Debug, Clone, PartialEq)]
 pub struct DaggerSettings {
     /// Width of every hidden layer (the paper's m). Default 30 (the paper, Figs. 4-5).

@@ -35,6 +35,13 @@ impl<const NX: usize> Prior<NX> {
 }
 
 /// Settings shared by [`crate::Ekf`] and [`crate::Ukf`]. `Default` gates at 99.99 %.
+///
+/// ```
+/// use state_estimation::FilterSettings;
+/// // Gate readings at 99 % instead of 99.99 % (more outliers rejected, some good readings too).
+/// let settings = FilterSettings { gate_probability: Some(0.99) };
+/// assert!(settings.validate().is_ok());
+/// ```
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct FilterSettings {
     /// Innovation gate: a reading whose normalised innovation squared (NIS) exceeds the

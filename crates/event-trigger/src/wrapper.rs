@@ -67,6 +67,13 @@ pub enum ReplayFallback {
 }
 
 /// Settings of [`EventTriggered`].
+///
+/// ```
+/// use event_trigger::{EventSettings, HoldPolicy};
+/// // Hold the optimiser's decision between events, and solve at least every 10 samples.
+/// let settings = EventSettings { hold: HoldPolicy::HoldDecision, max_inter_event: Some(10), ..Default::default() };
+/// assert!(settings.validate().is_ok());
+/// ```
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct EventSettings {
     /// Between events. Default [`HoldPolicy::HoldLast`] (the literal reading of "maintain

@@ -22,6 +22,19 @@ pub enum LinearizationMode {
 
 /// Settings of [`Lmpc`]. `Default`: the project's outer-loop choices (the paper gives
 /// none): horizon 10, Q_o = 10 I, R_o = I.
+///
+/// ```
+/// use mpc_core::{LinearizationMode, LmpcSettings};
+/// use nalgebra::Matrix3;
+/// // Track three outputs over 8 steps, linearising along the shifted plan.
+/// let settings = LmpcSettings::<3, 3> {
+///     horizon: 8,
+///     qo: Matrix3::identity() * 20.0,
+///     linearization: LinearizationMode::AlongPrediction,
+///     ..Default::default()
+/// };
+/// assert!(settings.validate().is_ok());
+/// ```
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct LmpcSettings<const NU: usize, const NY: usize> {
     /// Horizon N. Default 10 (our choice for the outer loop; the paper gives none).
@@ -76,6 +89,20 @@ impl<const NU: usize, const NY: usize> LmpcSettings<NU, NY> {
 }
 
 /// Constraints of [`Lmpc`] (all optional).
+///
+/// ```
+/// use control_core::Polytope;
+/// use mpc_core::LmpcConstraints;
+/// use nalgebra::Vector2;
+/// // |u_i| <= 0.5 and a rate limit of 0.1 per sample on each input.
+/// let constraints = LmpcConstraints::<4, 2> {
+///     input: Some(Polytope::symmetric_box(&Vector2::new(0.5, 0.5))?),
+///     rate: Some(Vector2::new(0.1, 0.1)),
+///     ..Default::default()
+/// };
+/// assert!(constraints.state_box.is_none());
+/// # Ok::<(), Box<dyn std::error::Error>>(())
+/// ```
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct LmpcConstraints<const NX: usize, const NU: usize> {
     /// Input polytope (a box via `Polytope::from_box`) on every u_k.

@@ -23,6 +23,23 @@ pub enum SqpMode {
 /// Settings of [`Nmpc`]. `Default` gives the paper's inner-loop values for the weights that
 /// do not depend on the dimension: horizon N = 5, Q = 300 I, R = 0.01 I, terminal weight
 /// P = Q (replace it by the terminal-set P of Theorem 1, see [`crate::TerminalSet`]).
+///
+/// ```
+/// use mpc_core::{NmpcSettings, SqpMode};
+/// use nalgebra::{Matrix1, Matrix2};
+/// use std::time::Duration;
+/// // A 15-step horizon, heavier position weight, one real-time iteration per sample, and a
+/// // 2 ms budget per solve.
+/// let settings = NmpcSettings::<2, 1> {
+///     horizon: 15,
+///     q: Matrix2::new(50.0, 0.0, 0.0, 1.0),
+///     r: Matrix1::new(0.1),
+///     mode: SqpMode::RealTimeIteration,
+///     time_budget: Some(Duration::from_millis(2)),
+///     ..Default::default()
+/// };
+/// assert!(settings.validate().is_ok());
+/// ```
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct NmpcSettings<const NX: usize, const NU: usize> {
     /// Horizon N (N_p = N_c). Default 5 (the paper's inner loop).
@@ -173,6 +190,20 @@ impl<const NX: usize, const NU: usize> NmpcSettings<NX, NU> {
 }
 
 /// Constraints of [`Nmpc`] (all optional).
+///
+/// ```
+/// use control_core::Polytope;
+/// use mpc_core::{NmpcConstraints, StateBox};
+/// use nalgebra::{Vector1, Vector2};
+/// // |u| <= 2 and a speed limit |v| <= 1 on the second state; no terminal set.
+/// let constraints = NmpcConstraints::<2, 1> {
+///     input: Some(Polytope::symmetric_box(&Vector1::new(2.0))?),
+///     state_box: Some(StateBox { lower: Vector2::new(f64::NEG_INFINITY, -1.0), upper: Vector2::new(f64::INFINITY, 1.0) }),
+///     terminal: None,
+/// };
+/// assert!(constraints.state_box.unwrap().validate().is_ok());
+/// # Ok::<(), Box<dyn std::error::Error>>(())
+/// ```
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct NmpcConstraints<const NX: usize, const NU: usize> {
     /// Input polytope: H (u_k + input_shift) <= h for every stage.

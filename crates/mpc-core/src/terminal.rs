@@ -7,6 +7,13 @@ use control_core::{Linearize, Polytope};
 use nalgebra::{SMatrix, SVector};
 
 /// Settings of a terminal-set synthesis ([`TerminalSynthesis::settings`]).
+///
+/// ```
+/// use mpc_core::TerminalSettings;
+/// // A larger eq. 32 scaling and more sampled directions for the verification.
+/// let settings = TerminalSettings { eps: 2.0, directions: 400, ..Default::default() };
+/// assert!(settings.validate().is_ok());
+/// ```
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TerminalSettings {
     /// eps > 1 in A_K^T P A_K - P + eps Q* = 0 (eq. 32). Default 1.1 (the project's reading;

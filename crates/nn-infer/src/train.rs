@@ -113,6 +113,13 @@ impl Dataset {
 }
 
 /// Settings of [`train`]. `Default` follows the paper (Adam, learning rate 1e-3, MSE).
+///
+/// ```
+/// use nn_infer::train::TrainSettings;
+/// // 500 epochs in batches of 32, stopping after 20 epochs without a better validation loss.
+/// let settings = TrainSettings { epochs: 500, batch_size: 32, early_stopping: Some(20), ..Default::default() };
+/// assert!(settings.validate().is_ok());
+/// ```
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TrainSettings {
     /// Passes over the training set. Default 100.

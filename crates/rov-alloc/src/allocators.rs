@@ -222,6 +222,16 @@ impl<const N: usize, const M: usize> ThrustAllocator<N, M> for PseudoInverse<N, 
 }
 
 /// Settings of [`QpAllocator`].
+///
+/// ```
+/// use rov_alloc::{QpAllocator, QpAllocatorSettings, ThrusterLayout};
+/// use nalgebra::Vector5;
+/// // Keep heave and pitch first when the thrusters saturate: weight them 10x.
+/// let settings = QpAllocatorSettings { wrench_weights: Vector5::new(1.0, 1.0, 10.0, 10.0, 1.0), ..Default::default() };
+/// let alloc = QpAllocator::new(ThrusterLayout::paper(), settings)?;
+/// # let _ = alloc;
+/// # Ok::<(), rov_alloc::Error>(())
+/// ```
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct QpAllocatorSettings<const N: usize> {
     /// Per-DOF weights W of the wrench error ||B f - tau||^2_W (all > 0). Default 1 on every

@@ -19,6 +19,15 @@ use nalgebra::{SVector, Vector3};
 /// it feels, as in the sea. The depth z is the heave component of the pose; a vehicle
 /// without heave (a surface vessel) feels the current at z = 0, and the components of
 /// v_e along axes it has no DOF for (the vertical, for a surface vessel) do not act on it.
+///
+/// ```
+/// use rov_model::EarthCurrent;
+/// use nalgebra::Vector3;
+/// // 0.2 m/s towards the east at the surface, 0.01 m/s weaker per metre of depth.
+/// let c = EarthCurrent { shear: Vector3::new(0.0, -0.01, 0.0), ..EarthCurrent::uniform(Vector3::new(0.0, 0.2, 0.0)) };
+/// assert!((c.at(0.0, 0.0)[1] - 0.2).abs() < 1e-12);
+/// assert!((c.at(0.0, 10.0)[1] - 0.1).abs() < 1e-12);   // z = 10 m down
+/// ```
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct EarthCurrent {
     /// Mean velocity at z = 0, m/s (NED).
@@ -78,6 +87,18 @@ impl EarthCurrent {
 /// A current acting through the relative velocity nu_r = nu - nu_c (see
 /// [`crate::FossenModel`]), given either in the body frame (the paper's eq. 42 reading) or
 /// fixed in the earth frame.
+///
+/// ```
+/// use rov_model::{EarthCurrent, OceanCurrent};
+/// use nalgebra::{Vector3, Vector5};
+/// let still: OceanCurrent<5> = OceanCurrent::default();
+/// assert_eq!(still, OceanCurrent::None);
+/// // The paper's eq. 42 reading: a body-frame current.
+/// let body = OceanCurrent::Constant(Vector5::new(0.1, 0.05, 0.0, 0.0, 0.0));
+/// // Fixed in the earth frame: what a real current is.
+/// let earth: OceanCurrent<5> = OceanCurrent::EarthFixed(EarthCurrent::uniform(Vector3::new(0.1, 0.0, 0.0)));
+/// # let _ = (body, earth);
+/// ```
 #[derive(Debug, Clone, PartialEq, Default)]
 pub enum OceanCurrent<const N: usize> {
     /// Still water.

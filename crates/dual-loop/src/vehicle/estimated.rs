@@ -100,6 +100,14 @@ impl<P: SolvedLast> SolvedLast for crate::faults::InjectFailures<P> {
 /// of survey grade (centimetre positions, millimetre-per-second velocities); set the
 /// measurement standard deviations to what your sensors deliver (docs/own-vehicle.md,
 /// "Estimation").
+///
+/// ```
+/// use dual_loop::vehicle::EstimatorSettings;
+/// // A noisier navigation solution and a faster-changing force than the defaults.
+/// let settings = EstimatorSettings { position_std: 0.3, force_walk: 0.1, ..Default::default() };
+/// assert!(settings.validate().is_ok());
+/// assert!(EstimatorSettings { substeps: 0, ..Default::default() }.validate().is_err());
+/// ```
 #[derive(Debug, Clone, Copy, PartialEq)]
 #[cfg_attr(feature = "files", derive(serde::Serialize, serde::Deserialize))]
 #[cfg_attr(feature = "files", serde(default, deny_unknown_fields))]

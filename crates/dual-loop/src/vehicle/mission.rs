@@ -72,6 +72,15 @@ pub trait Path {
 }
 
 /// A helix xi = ax sin(wx t), eta = ay cos(wy t), zeta = -vz t (the paper's eq. 39, 40).
+///
+/// ```
+/// use dual_loop::{Helix, Path};
+/// // A wide, slow helix climbing 2 cm/s; and the paper's eq. 40.
+/// let wide = Helix { ax: 10.0, wx: 0.01, ay: 10.0, wy: 0.01, vz: 0.02 };
+/// assert_eq!(wide.position(0.0), [0.0, 10.0, 0.0]);
+/// assert!(wide.position(100.0)[2] < 0.0);            // NED z is down: climbing is negative
+/// assert_eq!(Helix::eq40().position(0.0)[1], Helix::eq40().ay); // eta = ay cos(0)
+/// ```
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Helix {
     /// Amplitude of xi, m.
@@ -768,6 +777,16 @@ fn body_velocity<V: FossenModel<N>, const N: usize>(
 /// vehicle's own DOFs: a surface vessel gets no depth offset and no climb), and an
 /// earth-fixed uniform current of random direction. Seeded: the same seed gives the same
 /// missions. `Default` suits a vehicle of a few metres' scale at about 0.1 m/s.
+///
+/// ```
+/// use dual_loop::HelixSampler;
+/// use rov_model::Rov5Dof;
+/// // Ten training missions of 200 samples in still water, seeded.
+/// let sampler = HelixSampler { samples: 200, current_speed: 0.0, ..Default::default() };
+/// let missions = sampler.missions(&Rov5Dof::paper(), 10, 42);
+/// assert_eq!(missions.len(), 10);
+/// assert_eq!(missions, sampler.missions(&Rov5Dof::paper(), 10, 42)); // the same seed, the same missions
+/// ```
 #[derive(Debug, Clone, PartialEq)]
 pub struct HelixSampler {
     /// Range of the amplitudes ax, ay, m. Default (1.5, 4.0).
@@ -882,6 +901,13 @@ impl HelixSampler {
 
 /// One set point of a [`StationKeeping`] mission: where to go, which way to face, how
 /// long the move takes and how long to hold there.
+///
+/// ```
+/// use dual_loop::Setpoint;
+/// // 5 m north and 2 m down, facing east, reached in 40 s, held for 60 s.
+/// let p = Setpoint { position: [5.0, 0.0, 2.0], heading: std::f64::consts::FRAC_PI_2, move_time: 40.0, hold_time: 60.0 };
+/// assert_eq!(p.move_time + p.hold_time, 100.0);
+/// ```
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Setpoint {
     /// NED position, m (a translation the vehicle does not have is ignored: a surface

@@ -92,6 +92,18 @@ impl<const NV: usize, const NA: usize, const NP: usize> SensorReadings<NV, NA, N
 }
 
 /// How the simulated sensors misbehave.
+///
+/// ```
+/// use dual_loop::vehicle::SensorFaults;
+/// // No DVL bottom lock from 60 to 90 s, every sensor silent from 200 to 205 s, 10 % outliers.
+/// let faults = SensorFaults {
+///     fix_outlier_probability: 0.10,
+///     dvl_dropouts: vec![(60.0, 90.0)],
+///     silent: vec![(200.0, 205.0)],
+///     ..Default::default()
+/// };
+/// assert_eq!(faults.fix_outlier_size, 10.0);
+/// ```
 #[derive(Debug, Clone, PartialEq)]
 pub struct SensorFaults {
     /// Share of acoustic fixes that are outliers. Default 0.05.

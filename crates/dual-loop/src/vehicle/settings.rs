@@ -32,6 +32,16 @@ use rov_model::FossenModel;
 /// outer loops (the DNN's output is clipped to them); the inner settings act on every inner
 /// loop; `sigma`, `trigger_on_rates` and `events` on the event-triggered ones (`enmpc_loop`,
 /// not `nmpc_loop`, which solves every sample by construction).
+///
+/// ```
+/// use dual_loop::DualLoopSettings;
+/// use event_trigger::HoldPolicy;
+/// // The paper's settings with the dtau hold and a tighter trigger.
+/// let mut settings = DualLoopSettings::<5>::paper();
+/// settings.events.hold = HoldPolicy::HoldDecision;
+/// settings.sigma = 0.005;
+/// assert!(settings.validate().is_ok());
+/// ```
 #[derive(Debug, Clone, PartialEq)]
 pub struct DualLoopSettings<const N: usize> {
     /// Controller sample time Ts, s. Default 0.5 (the paper).

@@ -21,6 +21,14 @@ pub enum QpBackend {
 
 /// QP settings of [`crate::Nmpc`] and [`crate::Lmpc`]: the backend and both solvers'
 /// settings.
+///
+/// ```
+/// use mpc_core::{QpBackend, QpSettings};
+/// // Always Clarabel (no Riccati first), with a tighter tolerance.
+/// let mut settings = QpSettings { backend: QpBackend::Clarabel, ..Default::default() };
+/// settings.clarabel.tolerance = 1e-10;
+/// assert!(settings.validate().is_ok());
+/// ```
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct QpSettings {
     /// Which backend. Default [`QpBackend::Auto`].
