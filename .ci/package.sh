@@ -9,13 +9,17 @@ root="$PWD"
 crates=(control-core rov-model rov-alloc rov-mpc event-trigger nn-infer state-estimation dual-loop rov-control)
 
 # cargo package verifies each crate against its siblings' tarballs through a local registry
-# in target/package; cargo extracts such sources once per registry path and version under
-# CARGO_HOME and reuses them, so a second run in the same checkout would build against the
-# previous run's tarballs. Remove those extractions (they are re-made from the tarballs).
-cargo_home="${CARGO_HOME:-$HOME/.cargo}"
-for c in "${crates[@]}"; do
-  rm -rf "$cargo_home"/registry/src/*/"$c-0.1.0"
-done
+# in target/package. Cargo treats registry crates as immutable: it extracts such a source
+# once per registry path and version under CARGO_HOME and keeps its compiled artifacts by
+# version, so a second run in the same checkout would build against the previous run's
+# tarballs. On a re-run, remove both (they are re-made from the new tarballs; a clean
+# clone has neither).
+if [ -d target/package ]; then
+  cargo_home="${CARGO_HOME:-$HOME/.cargo}"
+  for c in "${crates[@]}"; do
+    rm -rf "$cargo_home"/registry/src/*/"$c-0.1.0" target/debug/.fingerprint/"$c"-*
+  done
+fi
 
 # Packages every workspace crate but the unpublished rov-paper, each verified by building it
 # from its tarball against the others' tarballs (cargo's local overlay for unpublished

@@ -3,6 +3,16 @@
 //! Results are bit-for-bit reproducible for a seed, independent of `rand`'s versions.
 
 /// SplitMix64 (Steele, Lea, Flood 2014).
+///
+/// ```
+/// use control_core::rng::SplitMix64;
+/// let mut a = SplitMix64::new(42);
+/// let mut b = SplitMix64::new(42);
+/// let (x, y) = (a.normal(), b.normal());
+/// assert_eq!(x, y);                                    // seeded: the same sequence
+/// let u = a.uniform();
+/// assert!((0.0..1.0).contains(&u));
+/// ```
 #[derive(Debug, Clone)]
 pub struct SplitMix64(u64);
 

@@ -160,6 +160,20 @@ where
 /// Injects solver failures: on a seeded fraction of calls it returns an error instead of
 /// calling the wrapped controller (whose stored plan therefore stays the previous one, as
 /// after a real failed solve).
+///
+/// ```
+/// use dual_loop::faults::InjectFailures;
+/// use dual_loop::{DualLoopDesign, DualLoopSettings, Helix, Outer, PathMission};
+/// use rov_alloc::ThrusterLayout;
+/// use rov_model::Rov5Dof;
+/// let design = DualLoopDesign::new(Rov5Dof::paper(), ThrusterLayout::paper(), DualLoopSettings::paper())?;
+/// let mission = PathMission::builder("eq40", Rov5Dof::paper(), Helix::eq40()).sample_time(0.5).samples(20).build()?;
+/// // 20 % of the loop's solves fail (seeded): each failed sample holds the last command.
+/// let mut flaky = InjectFailures::new(design.nmpc_loop(Outer::Lmpc)?, 0.2, 5);
+/// let trace = design.simulation(&mission, &mut flaky)?.run()?;
+/// assert!(!trace.failures.is_empty() && trace.failures.len() < 20);
+/// # Ok::<(), Box<dyn std::error::Error>>(())
+/// ```
 pub struct InjectFailures<P> {
     inner: P,
     rate: f64,
@@ -338,6 +352,17 @@ impl MeasurementDropout {
 }
 
 /// A constant force burst on [start, end) seconds, added to any other disturbance.
+///
+/// ```
+/// use dual_loop::faults::BurstDisturbance;
+/// use dual_loop::{Disturbance, NoDisturbance};
+/// use nalgebra::Vector5;
+/// // A 500 N sway push from 20 s to 25 s on top of still water.
+/// let mut push = BurstDisturbance { base: NoDisturbance, start: 20.0, end: 25.0, force: Vector5::new(0.0, 500.0, 0.0, 0.0, 0.0), active_samples: 0 };
+/// assert_eq!(push.at(0, 10.0)[1], 0.0);
+/// assert_eq!(push.at(42, 21.0)[1], 500.0);
+/// assert_eq!(push.active_samples, 1);
+/// ```
 #[derive(Debug, Clone, PartialEq)]
 pub struct BurstDisturbance<const NU: usize, D> {
     /// The underlying disturbance.

@@ -391,6 +391,15 @@ impl Shard {
 /// A stable 64-bit FNV-1a hash of a job's settings, the same on every machine and run
 /// (unlike `std`'s hashers, whose output may change between releases). Not a
 /// cryptographic hash: it tells shards of different jobs apart, it does not authenticate.
+///
+/// ```
+/// use dual_loop::shard::Fingerprint;
+/// // What a job's data depend on: a seed, a count and some settings' values.
+/// let a = Fingerprint::new().u64(2026).u64(2000).f64s(&[0.5, 0.01]).finish();
+/// let b = Fingerprint::new().u64(2026).u64(2000).f64s(&[0.5, 0.02]).finish();
+/// assert_ne!(a, b);                                    // another setting, another job
+/// assert_eq!(a, Fingerprint::new().u64(2026).u64(2000).f64s(&[0.5, 0.01]).finish());
+/// ```
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Fingerprint(u64);
 

@@ -115,6 +115,14 @@ pub trait Actuator<const NU: usize> {
 }
 
 /// Applies the command unchanged (no actuator model).
+///
+/// ```
+/// use dual_loop::{Actuator, IdealActuator};
+/// use nalgebra::Vector2;
+/// let mut a = IdealActuator;
+/// assert_eq!(Actuator::<2>::actuate(&mut a, &Vector2::new(1.0, -2.0), &mut [])?, Vector2::new(1.0, -2.0));
+/// # Ok::<(), std::convert::Infallible>(())
+/// ```
 #[derive(Debug, Clone, Copy, Default)]
 pub struct IdealActuator;
 
@@ -181,6 +189,13 @@ impl<const NU: usize, A: Actuator<NU> + ?Sized> Actuator<NU> for &mut A {
 }
 
 /// No disturbance.
+///
+/// ```
+/// use dual_loop::{Disturbance, NoDisturbance};
+/// use nalgebra::Vector3;
+/// let d: Vector3<f64> = NoDisturbance.at(7, 3.5);
+/// assert_eq!(d, Vector3::zeros());
+/// ```
 #[derive(Debug, Clone, Copy, Default)]
 pub struct NoDisturbance;
 
@@ -388,6 +403,22 @@ pub struct StoppedRun<const NX: usize, const NU: usize> {
 /// integrate one sample. If `act` fails, the previous command is held (zero before the
 /// first success), the failure is recorded with its message, and the run goes on; a plant
 /// failure or a non-finite command stops the run with an error naming the sample.
+///
+/// ```
+/// use control_core::{ContinuousDynamics, Error};
+/// use dual_loop::{ClosedLoop, SimSettings};
+/// use nalgebra::Vector1;
+/// struct Tank; // a leaking tank: level' = inflow - 0.1 level
+/// impl ContinuousDynamics<1, 1> for Tank {
+///     fn derivative(&self, x: &Vector1<f64>, u: &Vector1<f64>, _t: f64) -> Result<Vector1<f64>, Error> {
+///         Ok(u - x * 0.1)
+///     }
+/// }
+/// let sim = ClosedLoop::new(Tank, SimSettings { dt: 1.0, substeps: 4, samples: 60 })?;
+/// assert_eq!(sim.settings().samples, 60);
+/// assert!(ClosedLoop::new(Tank, SimSettings { dt: -1.0, substeps: 4, samples: 60 }).is_err());
+/// # Ok::<(), dual_loop::SimError>(())
+/// ```
 pub struct ClosedLoop<M, const NX: usize, const NU: usize> {
     plant: Rk4<M>,
     settings: SimSettings,

@@ -355,6 +355,15 @@ impl Trigger for Always {
 }
 
 /// Fires when any of its triggers fires (all are evaluated, so stateful ones stay in step).
+///
+/// ```
+/// use event_trigger::{AnyOf, Periodic, Trigger, TriggerInput, VelocityDeviation};
+/// // Fire on a velocity deviation of 1 cm/s, and in any case every 20 samples.
+/// let mut t = AnyOf(VelocityDeviation::new(0.01)?, Periodic::new(20)?);
+/// let input = TriggerInput { measured: &[0.5, 0.0, 0.0], desired: &[0.5, 0.0, 0.0], predicted: None, samples_since_solve: 20 };
+/// assert!(t.fire(&input)?);                            // no deviation, but 20 samples passed
+/// # Ok::<(), event_trigger::Error>(())
+/// ```
 #[derive(Debug, Clone, PartialEq)]
 pub struct AnyOf<A, B>(pub A, pub B);
 

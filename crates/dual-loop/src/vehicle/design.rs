@@ -43,6 +43,16 @@ pub type DualLoopDesign5<V, const M: usize> = DualLoopDesign<V, 5, 10, M>;
 pub type DualLoopDesign6<V, const M: usize> = DualLoopDesign<V, 6, 12, M>;
 
 /// Which outer policy a dual loop uses.
+///
+/// ```
+/// use dual_loop::Outer;
+/// use nn_infer::{Activation, Mlp};
+/// let lmpc = Outer::Lmpc;                                       // the teacher
+/// let net = Mlp::random(&[20, 30, 5], Activation::Relu, Activation::Identity, 1)?;
+/// let dnn = Outer::dnn(net);                                    // a trained 4N -> N network
+/// assert!(matches!(dnn, Outer::Dnn(_)) && matches!(lmpc, Outer::Lmpc));
+/// # Ok::<(), nn_infer::Error>(())
+/// ```
 #[derive(Debug, Clone)]
 pub enum Outer {
     /// The outer LMPC (eq. 13-20).

@@ -844,6 +844,18 @@ where
 /// Any thrust allocator of rov-alloc in front of the plant: the plant receives the wrench
 /// B f of the allocated (limited) thruster forces f; the forces are recorded as the
 /// actuator channels. Errors stay typed ([`rov_alloc::Error`]).
+///
+/// ```
+/// use dual_loop::{Actuator, ThrusterActuator};
+/// use rov_alloc::{PseudoInverse, Saturation, ThrusterLayout};
+/// use nalgebra::Vector5;
+/// // The paper's thrusters in front of the plant: B+ with clipping (eq. 37).
+/// let mut thrusters = ThrusterActuator::new(PseudoInverse::new(ThrusterLayout::paper(), Saturation::Clip));
+/// let mut forces = vec![0.0; thrusters.channels()];
+/// let realised = thrusters.actuate(&Vector5::new(1000.0, 0.0, 0.0, 0.0, 0.0), &mut forces)?;
+/// assert!((realised[0] - 1000.0).abs() < 1e-6 && forces.len() == 6);
+/// # Ok::<(), Box<dyn std::error::Error>>(())
+/// ```
 #[derive(Debug, Clone)]
 pub struct ThrusterActuator<A, const N: usize, const M: usize> {
     alloc: A,

@@ -185,6 +185,21 @@ fn tangent_rate(v: [f64; 3], a: [f64; 3]) -> f64 {
 /// smooth speed-keeping blend of `blend` seconds (so that the reference velocity, and the
 /// feed-forward force the inner loop derives from it, has no jumps). After the last
 /// waypoint the path holds it.
+///
+/// ```
+/// use dual_loop::{Path, Waypoints};
+/// // A 10 m square at 2 m depth, 0.2 m/s, corners blended over 5 s.
+/// let square = Waypoints::new(
+///     vec![[0.0, 0.0, 2.0], [10.0, 0.0, 2.0], [10.0, 10.0, 2.0], [0.0, 10.0, 2.0], [0.0, 0.0, 2.0]],
+///     0.2,
+///     5.0,
+/// )?;
+/// let end = square.position(square.duration() + 10.0);  // after the last leg: held there
+/// assert!(end.iter().zip([0.0, 0.0, 2.0]).all(|(a, b)| (a - b).abs() < 1e-9));
+/// let v = square.velocity(30.0);                         // mid first leg: 0.2 m/s north
+/// assert!((v[0] - 0.2).abs() < 1e-9 && v[1].abs() < 1e-9);
+/// # Ok::<(), dual_loop::Error>(())
+/// ```
 #[derive(Debug, Clone, PartialEq)]
 pub struct Waypoints {
     points: Vec<[f64; 3]>,
@@ -312,6 +327,19 @@ impl Path for Waypoints {
 }
 
 /// How the desired yaw is chosen.
+///
+/// ```
+/// use dual_loop::{Heading, Helix, PathMission};
+/// use rov_model::Rov5Dof;
+/// // Face north whatever the path does (the default follows the path's tangent).
+/// let mission = PathMission::builder("eq40", Rov5Dof::paper(), Helix::eq40())
+///     .heading(Heading::Constant(0.0))
+///     .sample_time(0.5)
+///     .samples(10)
+///     .build()?;
+/// # let _ = mission;
+/// # Ok::<(), dual_loop::Error>(())
+/// ```
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub enum Heading {
     /// psi_d = the horizontal path tangent, unwrapped (the paper's reading, the default).
