@@ -270,6 +270,18 @@ impl<P: Predictive> Predictive for InjectFailures<P> {
 
 /// Replaces non-finite measurement components by the last valid value of that component
 /// (0 before any), counting the replaced samples.
+///
+/// ```
+/// use dual_loop::faults::HoldLastValid;
+/// use nalgebra::Vector2;
+/// let mut hold = HoldLastValid::<2>::default();
+/// let mut y = Vector2::new(1.0, 2.0);
+/// assert!(!hold.filter(&mut y));                           // valid: kept, remembered
+/// let mut y = Vector2::new(f64::NAN, 3.0);
+/// assert!(hold.filter(&mut y));                            // a dropped component ...
+/// assert_eq!(y, Vector2::new(1.0, 3.0));                   // ... takes its last valid value
+/// assert_eq!(hold.replaced(), 1);
+/// ```
 #[derive(Debug, Clone, PartialEq)]
 pub struct HoldLastValid<const N: usize> {
     last: SVector<f64, N>,
@@ -310,6 +322,17 @@ impl<const N: usize> HoldLastValid<N> {
 }
 
 /// Corrupts a seeded fraction of measurements: the selected components become NaN.
+///
+/// ```
+/// use dual_loop::faults::MeasurementDropout;
+/// use nalgebra::Vector3;
+/// // Every sample drops component 2 (rate 1), seeded.
+/// let mut drop = MeasurementDropout::new(1.0, &[2], 9);
+/// let mut y = Vector3::new(1.0, 2.0, 3.0);
+/// drop.apply(&mut y);
+/// assert!(y[2].is_nan() && y[0] == 1.0);
+/// assert_eq!(drop.dropped(), 1);
+/// ```
 #[derive(Debug, Clone)]
 pub struct MeasurementDropout {
     rate: f64,

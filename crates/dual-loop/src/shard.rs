@@ -549,6 +549,18 @@ fn io_err(path: &Path, e: std::io::Error) -> ShardError {
 /// process killed with -9 leaves only the temporary, which no merge takes (and
 /// [`remove_stale_temporaries`] clears). Writes are buffered; the file's FNV-1a checksum
 /// and length are kept as it is written ([`AtomicFile::checksum`]).
+///
+/// ```
+/// use dual_loop::shard::AtomicFile;
+/// let path = std::env::temp_dir().join(format!("atomic-doc-{}.txt", std::process::id()));
+/// let mut f = AtomicFile::create(&path)?;
+/// f.write(b"all or nothing\n")?;
+/// assert!(!path.exists());                                 // nothing visible before the commit
+/// f.commit()?;
+/// assert_eq!(std::fs::read_to_string(&path)?, "all or nothing\n");
+/// std::fs::remove_file(&path)?;
+/// # Ok::<(), Box<dyn std::error::Error>>(())
+/// ```
 #[derive(Debug)]
 pub struct AtomicFile {
     tmp: PathBuf,

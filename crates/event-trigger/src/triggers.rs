@@ -345,6 +345,14 @@ impl Trigger for Periodic {
 }
 
 /// Fire on every sample (the time-triggered controller, e.g. plain NMPC).
+///
+/// ```
+/// use event_trigger::{Always, Trigger, TriggerInput};
+/// let mut t = Always;                                      // a time-triggered controller
+/// let input = TriggerInput { measured: &[], desired: &[], predicted: None, samples_since_solve: 1 };
+/// assert!(t.fire(&input)?);
+/// # Ok::<(), event_trigger::Error>(())
+/// ```
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct Always;
 
@@ -380,6 +388,16 @@ impl<A: Trigger, B: Trigger> Trigger for AnyOf<A, B> {
 }
 
 /// Fires when all of its triggers fire.
+///
+/// ```
+/// use event_trigger::{AllOf, Periodic, Trigger, TriggerInput, VelocityDeviation};
+/// // Fire on a 1 cm/s deviation, but at most every 4 samples.
+/// let mut t = AllOf(VelocityDeviation::new(0.01)?, Periodic::new(4)?);
+/// let at = |s| TriggerInput { measured: &[0.52, 0.0, 0.0], desired: &[0.5, 0.0, 0.0], predicted: None, samples_since_solve: s };
+/// assert!(!t.fire(&at(2))?);                               // deviated, but too soon
+/// assert!(t.fire(&at(4))?);
+/// # Ok::<(), event_trigger::Error>(())
+/// ```
 #[derive(Debug, Clone, PartialEq)]
 pub struct AllOf<A, B>(pub A, pub B);
 

@@ -481,6 +481,17 @@ impl Affine {
 }
 
 /// Per-output bounds lower <= y <= upper applied after the output map.
+///
+/// ```
+/// use nn_infer::{Activation, Bounds, Mlp};
+/// let net = Mlp::random(&[2, 4, 2], Activation::Relu, Activation::Identity, 1)?;
+/// // Clip the outputs to |y0| <= 0.1, 0 <= y1 <= 1.
+/// let mut net = net.with_output_clip(Bounds { lower: vec![-0.1, 0.0], upper: vec![0.1, 1.0] })?;
+/// let mut y = [0.0; 2];
+/// net.forward(&[100.0, -100.0], &mut y)?;
+/// assert!(y[0].abs() <= 0.1 && (0.0..=1.0).contains(&y[1]));
+/// # Ok::<(), nn_infer::Error>(())
+/// ```
 #[derive(Debug, Clone, PartialEq)]
 #[cfg_attr(feature = "std", derive(serde::Serialize, serde::Deserialize))]
 pub struct Bounds {

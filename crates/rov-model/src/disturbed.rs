@@ -7,6 +7,13 @@ use control_core::{ContinuousDynamics, ContinuousJacobian, Error as CoreError, L
 use nalgebra::{SMatrix, SVector, Vector3};
 
 /// Which components of an earth-fixed current an estimator carries as states.
+///
+/// ```
+/// use rov_model::CurrentStates;
+/// assert_eq!(CurrentStates::None.len(), 0);
+/// assert_eq!(CurrentStates::Horizontal.len(), 2);          // north, east
+/// assert_eq!(CurrentStates::Full.len(), 3);                // and down
+/// ```
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 #[cfg_attr(feature = "serde", serde(rename_all = "snake_case"))]
@@ -39,6 +46,14 @@ impl CurrentStates {
 /// The disturbance states an estimator appends to x = [eta; nu]: z = [eta; nu; c; d] with
 /// c the earth-fixed current ([`CurrentStates`]: 0, 2 or 3 components, m/s NED) and d an
 /// unmodelled generalised force in the body frame (N components when `force`, N and N m).
+///
+/// ```
+/// use rov_model::{CurrentStates, DisturbanceStates};
+/// let both = DisturbanceStates::current_and_force();
+/// assert_eq!(both.len(5), 2 + 5);                           // a horizontal current and a 5-DOF force
+/// let force_only = DisturbanceStates { current: CurrentStates::None, force: true };
+/// assert_eq!(force_only.len(3), 3);
+/// ```
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 #[cfg_attr(feature = "serde", serde(deny_unknown_fields))]

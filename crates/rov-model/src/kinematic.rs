@@ -10,6 +10,16 @@ use nalgebra::{SMatrix, SVector};
 /// With x = [eta(k); nu(k-1)] and input dnu = nu(k) - nu(k-1) (eq. 16, 17), x(k+1) = A x + B dnu
 /// reproduces eta(k+1) = eta(k) + J nu(k) Ts (eq. 13). It implements [`DiscreteDynamics`]
 /// and [`Linearize`] (exactly, being linear), so linear MPC runs on it directly.
+///
+/// ```
+/// use rov_model::{OuterKinematicModel, Rov5Dof};
+/// use nalgebra::Vector5;
+/// let model: OuterKinematicModel<_, 5, 10> = OuterKinematicModel::new(Rov5Dof::paper(), 0.5)?;
+/// // J frozen at a 90 degree heading: surge now moves the vehicle east.
+/// let frozen = model.frozen_at(&Vector5::new(0.0, 0.0, 0.0, 0.0, std::f64::consts::FRAC_PI_2))?;
+/// assert!((frozen.b[(1, 0)] - 0.5).abs() < 1e-12);        // d east / d surge = Ts
+/// # Ok::<(), Box<dyn std::error::Error>>(())
+/// ```
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct FrozenKinematics<const N: usize, const NX: usize> {
     /// A_eta (eq. 18).
@@ -58,6 +68,20 @@ impl<const N: usize, const NX: usize> Linearize<NX, N> for FrozenKinematics<N, N
 /// As a [`DiscreteDynamics`] it steps eq. 13 with J evaluated at each step's own pose (the
 /// nonlinear kinematics); [`OuterKinematicModel::frozen_at`] gives eq. 14-20 with J frozen
 /// at the current pose, as the paper's LMPC uses over its horizon.
+///
+/// ```
+/// use control_core::{DiscreteDynamics, Linearize};
+/// use rov_model::{OuterKinematicModel, Rov5Dof};
+/// use nalgebra::{SVector, Vector5};
+/// // The outer loop's prediction model eta(k+1) = eta(k) + Ts J(eta) nu at Ts = 0.5 s.
+/// let model: OuterKinematicModel<_, 5, 10> = OuterKinematicModel::new(Rov5Dof::paper(), 0.5)?;
+/// let x = OuterKinematicModel::<Rov5Dof, 5, 10>::state(&Vector5::zeros(), &Vector5::zeros());
+/// let next = model.step(&x, &Vector5::new(0.2, 0.0, 0.0, 0.0, 0.0), 0)?; // +0.2 m/s surge
+/// assert!((next[0] - 0.1).abs() < 1e-12);                 // 0.1 m ahead after one sample
+/// # let _: SVector<f64, 10> = next;
+/// # let _ = model.linearize(&x, &Vector5::zeros(), 0)?;
+/// # Ok::<(), Box<dyn std::error::Error>>(())
+/// ```
 #[derive(Debug, Clone, PartialEq)]
 pub struct OuterKinematicModel<V, const N: usize, const NX: usize> {
     vehicle: V,

@@ -11,6 +11,17 @@ use nalgebra::{Matrix5, SMatrix, Vector5};
 /// that [`crate::Rov6DofParams`] takes them as **positive** added inertia); damping
 /// coefficients are stored positive (Table 1 prints them negative, as hydrodynamic
 /// derivatives; eq. 8-10 need positive damping for a dissipative D).
+///
+/// ```
+/// use rov_model::{Rov5Dof, Rov5DofParams};
+/// // The paper's vehicle 20 % heavier (mass and weight), the rest as in Table 1.
+/// let p = Rov5DofParams::paper();
+/// let heavier = Rov5DofParams { mass: p.mass * 1.2, weight: p.weight * 1.2, ..p.clone() };
+/// let rov = Rov5Dof::new(heavier)?;
+/// assert!((rov.params().mass - 1.2 * p.mass).abs() < 1e-9);
+/// assert!(Rov5Dof::new(Rov5DofParams { mass: -1.0, ..p }).is_err());
+/// # Ok::<(), rov_model::Error>(())
+/// ```
 #[derive(Debug, Clone, PartialEq)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 #[cfg_attr(feature = "serde", serde(deny_unknown_fields))]

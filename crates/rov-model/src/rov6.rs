@@ -12,6 +12,15 @@ type V6 = SVector<f64, 6>;
 /// kg m^2, m, N; body frame x forward, y starboard, z down). Added mass and damping are
 /// **positive** numbers (the added inertia and the damping coefficients), unlike
 /// [`crate::Rov5DofParams`], which keeps the paper's Table 1 sign (negative derivatives).
+///
+/// ```
+/// use rov_model::{Rov6Dof, Rov6DofParams};
+/// let p = Rov6DofParams::bluerov2_heavy();
+/// // The same frame with 2 kg of payload.
+/// let loaded = Rov6Dof::new(Rov6DofParams { mass: p.mass + 2.0, weight: p.weight + 2.0 * 9.81, ..p.clone() })?;
+/// assert!(loaded.params().mass > p.mass);
+/// # Ok::<(), Box<dyn std::error::Error>>(())
+/// ```
 #[derive(Debug, Clone, PartialEq)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 #[cfg_attr(feature = "serde", serde(deny_unknown_fields))]

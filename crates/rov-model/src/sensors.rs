@@ -53,6 +53,15 @@ fn check_std(what: &'static str, std: f64) -> Result<(), Error> {
 /// term accuracy +-0.1 cm/s", 4-26 Hz ping rate by altitude) taken as a per-reading
 /// standard deviation of 1 cm/s ([`Dvl::NOISE`]): the long-term figure is an average over
 /// many pings, a single ping scatters more.
+///
+/// ```
+/// use rov_model::{Dvl, FossenModel, Rov5Dof};
+/// // Body velocity over the ground on the three translations: 1 cm/s at 5 Hz.
+/// let dvl = Dvl::<5, 3>::new(&Rov5Dof::paper().dofs(), Dvl::<5, 3>::NOISE, Dvl::<5, 3>::PERIOD)?;
+/// # let _ = dvl;
+/// assert!(Dvl::<5, 2>::new(&Rov5Dof::paper().dofs(), 0.01, 0.2).is_err()); // three, not two
+/// # Ok::<(), rov_model::Error>(())
+/// ```
 #[derive(Debug, Clone, PartialEq)]
 pub struct Dvl<const N: usize, const NY: usize> {
     index: [usize; NY],
@@ -228,6 +237,14 @@ impl<const N: usize, const NY: usize, const NS: usize> MeasurementModel<NS, NY> 
 /// Default noise ([`DepthSensor::NOISE`]): 2 mm, the resolution of the MS5837-30BA (the
 /// Blue Robotics Bar30's cell: "a resolution equivalent to 0.2 cm of water"), doubled for
 /// the water's density and the surface's waves not being known exactly.
+///
+/// ```
+/// use rov_model::{DepthSensor, FossenModel, Rov5Dof};
+/// let depth = DepthSensor::<5>::new(&Rov5Dof::paper().dofs(), DepthSensor::<5>::NOISE, DepthSensor::<5>::PERIOD)?;
+/// # let _ = depth;
+/// assert!(DepthSensor::<5>::new(&Rov5Dof::paper().dofs(), 0.0, 0.1).is_err()); // no noise is not a sensor
+/// # Ok::<(), rov_model::Error>(())
+/// ```
 #[derive(Debug, Clone, PartialEq)]
 pub struct DepthSensor<const N: usize> {
     index: [usize; 1],
