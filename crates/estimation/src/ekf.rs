@@ -54,6 +54,9 @@ use nalgebra::{SMatrix, SVector};
 /// assert_eq!(ekf.stats().accepted, 100);
 /// ```
 #[derive(Debug, Clone)]
+#[doc(alias = "Kalman")]
+#[doc(alias = "kalman filter")]
+#[doc(alias = "extended Kalman filter")]
 pub struct Ekf<M, const NX: usize, const NU: usize> {
     model: M,
     e: Estimate<NX>,

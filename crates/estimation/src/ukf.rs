@@ -113,6 +113,8 @@ impl UnscentedSettings {
 /// assert!((ukf.state()[2] - 0.5).abs() < 0.05, "{}", ukf.state());
 /// ```
 #[derive(Debug, Clone)]
+#[doc(alias = "Kalman")]
+#[doc(alias = "unscented Kalman filter")]
 pub struct Ukf<M, const NX: usize, const NU: usize> {
     model: M,
     e: Estimate<NX>,

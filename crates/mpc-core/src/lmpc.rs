@@ -173,6 +173,8 @@ pub struct LmpcConstraints<const NX: usize, const NU: usize> {
 ///
 /// # Allocation
 /// `new` allocates the QP and the trajectories; the first solve builds the solver.
+#[doc(alias = "MPC")]
+#[doc(alias = "linear MPC")]
 pub struct Lmpc<M, const NX: usize, const NU: usize, const NY: usize, S = OcpSolver<NX, NU>> {
     model: M,
     c: SMatrix<f64, NY, NX>,

@@ -309,6 +309,9 @@ pub struct NmpcConstraints<const NX: usize, const NU: usize> {
 /// solve builds the QP solver's workspace. Later solves reuse them: with the default
 /// Riccati backend a solve makes no heap allocation; clarabel (forced, or as the fallback
 /// for a QP the Riccati method could not finish) allocates internally.
+#[doc(alias = "MPC")]
+#[doc(alias = "nonlinear MPC")]
+#[doc(alias = "SQP")]
 pub struct Nmpc<M, const NX: usize, const NU: usize, S = OcpSolver<NX, NU>> {
     model: M,
     settings: NmpcSettings<NX, NU>,
