@@ -13,6 +13,16 @@ use crate::Error;
 /// As a pose component it is x, y, z (m, earth-fixed NED) or the Euler angle phi, theta,
 /// psi (rad); as a velocity component u, v, w (m/s, body) or the rate p, q, r (rad/s,
 /// body); as a force component X, Y, Z (N) or the moment K, M, N (N m).
+///
+/// ```
+/// use control_core::{Dof, DofSet};
+/// assert!(Dof::Yaw.is_angular() && Dof::Surge.is_linear());
+/// // A surface vessel's degrees of freedom, in the order of its state and forces.
+/// let vessel = DofSet::new([Dof::Surge, Dof::Sway, Dof::Yaw])?;
+/// assert_eq!(vessel.get(2), Dof::Yaw);
+/// assert!(DofSet::new([Dof::Surge, Dof::Surge]).is_err());      // each DOF once
+/// # Ok::<(), control_core::Error>(())
+/// ```
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub enum Dof {

@@ -478,6 +478,14 @@ fn weighted_stage_sum(out: &mut [f64], k: [&[f64]; 4], w: f64) {
 }
 
 /// The time interval of one integration step: from `t`, of length `h` (s).
+///
+/// ```
+/// use control_core::TimeStep;
+/// // The third of four sub-steps of a 0.5 s sample starting at t = 10 s.
+/// let h = 0.5 / 4.0;
+/// let step = TimeStep { t: 10.0 + 2.0 * h, h };
+/// assert_eq!(step.t + step.h, 10.375);
+/// ```
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TimeStep {
     /// The step's start time, s.

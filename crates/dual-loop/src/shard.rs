@@ -154,6 +154,16 @@ fn missing_message(missing: &[usize], count: usize) -> String {
 }
 
 /// Shard `index` of `count` (1-based): one process's part of a job.
+///
+/// ```
+/// use dual_loop::shard::Shard;
+/// // Slurm task 3 of an 8-task array over 100 missions.
+/// let shard = Shard::new(3, 8)?;
+/// assert_eq!(shard.range(100), 25..37);
+/// assert_eq!(shard.file_stem(), "shard-0003-of-0008");
+/// assert!(Shard::new(9, 8).is_err());
+/// # Ok::<(), dual_loop::shard::ShardError>(())
+/// ```
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub struct Shard {
     index: usize,

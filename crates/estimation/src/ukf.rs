@@ -8,6 +8,13 @@ use nalgebra::{SMatrix, SVector};
 /// The unscented transform's spread (Wan and van der Merwe's scaled sigma points):
 /// $`\lambda = \alpha^2 (n + \kappa) - n`$, points $`x \pm \sqrt{n + \lambda}\, L_i`$ with
 /// $`L L^\top = P`$. `Default`: alpha 0.5, beta 2 (Gaussian prior), kappa 0.
+///
+/// ```
+/// use state_estimation::UnscentedSettings;
+/// // Wider sigma points than the default (alpha 1 instead of 1e-3): for a strongly nonlinear model.
+/// let wide = UnscentedSettings { alpha: 1.0, beta: 2.0, kappa: 0.0 };
+/// assert!(wide.validate().is_ok());
+/// ```
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct UnscentedSettings {
     /// Spread of the points around the mean, in (0, 1]. Default 0.5 (our choice: 1e-3, the

@@ -226,6 +226,14 @@ impl Trigger for VelocityDeviation {
 /// by >= sigma (0.012 for the single-loop ENMPC). Default components 0, 1, 2 (xi, eta,
 /// zeta in x = [eta; nu]). Fires when there is no prediction for this sample (the horizon
 /// ran out) or the deviation is NaN.
+///
+/// ```
+/// use event_trigger::PredictionDeviation;
+/// // The single-loop ENMPC rule on the position components 0, 1 (a surface vessel: x, y).
+/// let t = PredictionDeviation::new(0.05)?.with_components(&[0, 1]);
+/// assert_eq!(t.sigma(), 0.05);
+/// # Ok::<(), event_trigger::Error>(())
+/// ```
 #[derive(Debug, Clone, PartialEq)]
 pub struct PredictionDeviation {
     sigma: f64,
@@ -295,6 +303,15 @@ impl Trigger for PredictionDeviation {
 }
 
 /// Fire every `period` samples (period 1 = every sample).
+///
+/// ```
+/// use event_trigger::{EventSettings, Periodic};
+/// // A solve every 4th sample: the plain periodic baseline to compare an event trigger with.
+/// let t = Periodic::new(4)?;
+/// assert_eq!(t.period(), 4);
+/// # let _ = EventSettings::default();
+/// # Ok::<(), event_trigger::Error>(())
+/// ```
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Periodic {
     period: usize,

@@ -944,6 +944,24 @@ impl<const NX: usize, const NU: usize> Workspace<NX, NU> {
 }
 
 /// The Riccati interior-point backend of [`OcpQpSolver`] (see the module docs).
+///
+/// ```
+/// use mpc_core::qp::{OcpQp, OcpQpSolver, OcpSolution, OcpStructure};
+/// use mpc_core::{RiccatiOcpSolver, RiccatiSettings};
+/// use nalgebra::Matrix1;
+/// // min (x1 - 0)^2 + 0.1 u0^2 with x1 = x0 + u0, x0 = 1, |u0| unbounded.
+/// let mut qp = OcpQp::<1, 1>::new(OcpStructure { horizon: 1, input_faces: 0, state_box: [false], rate_limits: false, terminal_ellipsoid: false, soft_state_box: false });
+/// qp.x0 = nalgebra::Vector1::new(1.0);
+/// qp.a[0] = Matrix1::new(1.0);
+/// qp.b[0] = Matrix1::new(1.0);
+/// qp.q[1] = Matrix1::new(2.0);
+/// qp.r[0] = Matrix1::new(0.2);
+/// let mut solver = RiccatiOcpSolver::new(RiccatiSettings::default())?;
+/// let mut sol = OcpSolution::new(1);
+/// solver.solve(&qp, &mut sol)?;
+/// assert!((sol.u[0][0] + 1.0 / 1.1).abs() < 1e-9);             // u = -x0 / (1 + 0.1)
+/// # Ok::<(), mpc_core::Error>(())
+/// ```
 #[derive(Debug, Clone)]
 pub struct RiccatiOcpSolver<const NX: usize, const NU: usize> {
     settings: RiccatiSettings,

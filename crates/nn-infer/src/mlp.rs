@@ -7,6 +7,14 @@ use alloc::vec;
 use alloc::vec::Vec;
 
 /// Element-wise activation of a layer.
+///
+/// ```
+/// use nn_infer::Activation;
+/// let xs = [-1.0, 0.0, 2.0];
+/// let relu: Vec<f64> = xs.iter().map(|x| Activation::Relu.apply(*x)).collect();
+/// assert_eq!(relu, vec![0.0, 0.0, 2.0]);
+/// assert_eq!(Activation::default(), Activation::Identity);
+/// ```
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 #[cfg_attr(feature = "std", derive(serde::Serialize, serde::Deserialize))]
 #[cfg_attr(feature = "std", serde(rename_all = "lowercase"))]
@@ -96,6 +104,18 @@ pub(crate) fn check_layer_size(inputs: usize, outputs: usize) -> Result<(), Erro
 ///
 /// Internally a transposed copy `[inputs][outputs]` drives the forward pass: accumulating
 /// y += W[:, i] x_i over contiguous outputs has no reduction chain and vectorises.
+///
+/// ```
+/// use nn_infer::{Activation, Dense, Mlp};
+/// // y = relu(2 x - 1) + 0.5 from two hand-made layers.
+/// let hidden = Dense::from_rows(1, vec![2.0], vec![-1.0], Activation::Relu)?;
+/// let out = Dense::from_rows(1, vec![1.0], vec![0.5], Activation::Identity)?;
+/// let mut mlp = Mlp::new(vec![hidden, out])?;
+/// let mut y = [0.0];
+/// mlp.forward(&[2.0], &mut y)?;
+/// assert_eq!(y[0], 3.5);
+/// # Ok::<(), nn_infer::Error>(())
+/// ```
 #[derive(Debug, Clone)]
 pub struct Dense {
     inputs: usize,
@@ -420,6 +440,13 @@ pub const MAX_SCALE: f64 = 1e100;
 
 /// An affine map per component, z = (x - offset) / scale (for inputs) or
 /// y = z * scale + offset (for outputs).
+///
+/// ```
+/// use nn_infer::Affine;
+/// // Inputs of mean 10 and spread 5 mapped to zero mean and unit spread: z = (x - 10) / 5.
+/// let norm = Affine { offset: vec![10.0], scale: vec![5.0] };
+/// assert_eq!((15.0 - norm.offset[0]) / norm.scale[0], 1.0);
+/// ```
 #[derive(Debug, Clone, PartialEq)]
 #[cfg_attr(feature = "std", derive(serde::Serialize, serde::Deserialize))]
 pub struct Affine {

@@ -5,6 +5,14 @@ use crate::rng::SplitMix64;
 use crate::{Affine, Error, Mlp};
 
 /// A data set of `n` samples: inputs row-major (n x inputs), targets row-major (n x outputs).
+///
+/// ```
+/// use nn_infer::train::Dataset;
+/// let data = Dataset::new(vec![0.0, 1.0, 2.0, 3.0], vec![10.0, 20.0], 2, 1)?; // 2 samples
+/// assert_eq!(data.len(), 2);
+/// assert_eq!(&data.inputs[2..4], &[2.0, 3.0]);                   // sample 1's features
+/// # Ok::<(), nn_infer::Error>(())
+/// ```
 #[derive(Debug, Clone, PartialEq)]
 pub struct Dataset {
     /// Inputs, one row per sample.

@@ -117,6 +117,18 @@ pub trait ThrustAllocator<const N: usize, const M: usize> {
 }
 
 /// What the pseudo-inverse allocator does with a request that saturates.
+///
+/// ```
+/// use rov_alloc::{PseudoInverse, Saturation, ThrustAllocator, ThrusterLayout};
+/// use nalgebra::Vector5;
+/// let tau = Vector5::new(20_000.0, 5_000.0, 0.0, 0.0, 0.0);   // beyond the thrusters
+/// let clip = PseudoInverse::new(ThrusterLayout::paper(), Saturation::Clip).allocate(&tau)?;
+/// let scale = PseudoInverse::new(ThrusterLayout::paper(), Saturation::ScaleDirection).allocate(&tau)?;
+/// // Scaling keeps the wrench's direction; clipping turns it.
+/// assert!((scale.realised[1] / scale.realised[0] - 0.25).abs() < 1e-9);
+/// assert!((clip.realised[1] / clip.realised[0] - 0.25).abs() > 1e-3);
+/// # Ok::<(), rov_alloc::Error>(())
+/// ```
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum Saturation {
     /// Clip each thruster to its own limit (the direction of tau may turn).
@@ -328,6 +340,15 @@ impl<const N: usize> QpAllocatorSettings<N> {
 /// Forces are scaled by the largest limit inside the QP so that its tolerances are
 /// relative. The solver is built once (its sparsity pattern fixed, presolve and
 /// zero-dropping off); each call only updates the linear term q.
+///
+/// ```
+/// use rov_alloc::{QpAllocator, ThrustAllocator, ThrusterLayout};
+/// use nalgebra::Vector5;
+/// let mut qp = QpAllocator::new(ThrusterLayout::paper(), Default::default())?;
+/// let a = qp.allocate(&Vector5::new(20_000.0, 5_000.0, 0.0, 0.0, 0.0))?;
+/// assert!(qp.layout().within_limits(&a.forces, 1e-6));       // always within the limits
+/// # Ok::<(), rov_alloc::Error>(())
+/// ```
 pub struct QpAllocator<const N: usize, const M: usize> {
     layout: ThrusterLayout<N, M>,
     settings: QpAllocatorSettings<N>,

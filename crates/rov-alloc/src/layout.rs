@@ -7,6 +7,20 @@ use nalgebra::{DMatrix, SMatrix, SVector, Vector3};
 pub use control_core::Dof;
 
 /// One thruster: where it sits, where it pushes and how hard it can push.
+///
+/// ```
+/// use rov_alloc::{Dof, Thruster, ThrusterLayout};
+/// use nalgebra::Vector3;
+/// // A surface vessel: two stern thrusters 0.5 m either side and a bow tunnel thruster.
+/// let thrusters = [
+///     Thruster::symmetric(Vector3::new(-1.0, -0.5, 0.0), Vector3::x(), 50.0),
+///     Thruster::symmetric(Vector3::new(-1.0, 0.5, 0.0), Vector3::x(), 50.0),
+///     Thruster { position: Vector3::new(1.0, 0.0, 0.0), direction: Vector3::y(), min_thrust: -20.0, max_thrust: 20.0 },
+/// ];
+/// let layout = ThrusterLayout::from_geometry(&thrusters, [Dof::Surge, Dof::Sway, Dof::Yaw])?;
+/// assert_eq!(layout.matrix().ncols(), 3);
+/// # Ok::<(), rov_alloc::Error>(())
+/// ```
 #[derive(Debug, Clone, Copy, PartialEq)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 #[cfg_attr(feature = "serde", serde(deny_unknown_fields))]

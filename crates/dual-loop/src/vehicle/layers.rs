@@ -104,6 +104,23 @@ pub(crate) fn check_dofs<const N: usize>(dofs: &DofSet<N>) -> Result<(), Error> 
 /// ||dnu||^2_Ro, box limits on dnu and on nu. Every reference angle (the vehicle's
 /// rotations, [`DofSet::angular`]) is shifted by whole turns next to the vehicle's
 /// ([`yaw_shift`]), so an unwrapped heading never sends it around.
+///
+/// ```
+/// use control_core::Policy;
+/// use dual_loop::{DualLoopSettings, OuterLmpc, TrackingReference};
+/// use rov_model::Rov5Dof;
+/// use nalgebra::{SVector, Vector5};
+/// let settings = DualLoopSettings::<5>::paper();
+/// let mut outer: OuterLmpc<_, 5, 10> = OuterLmpc::new(Rov5Dof::paper(), &settings)?;
+/// // At rest 1 m short of a reference that is ahead along surge: the LMPC asks for speed.
+/// let mut reference = TrackingReference::<5, 10>::for_settings(&settings);
+/// for pose in reference.poses.iter_mut() {
+///     *pose = Vector5::new(1.0, 0.0, 0.0, 0.0, 0.0);
+/// }
+/// let nu_d = outer.act(&SVector::<f64, 10>::zeros(), &reference)?;
+/// assert!(nu_d[0] > 0.0 && nu_d[0] <= settings.increment_limit[0] + 1e-9);
+/// # Ok::<(), Box<dyn std::error::Error>>(())
+/// ```
 pub struct OuterLmpc<V, const N: usize, const NX: usize> {
     lmpc: Lmpc<FrozenKinematics<N, NX>, NX, N, N>,
     kin: OuterKinematicModel<V, N, NX>,

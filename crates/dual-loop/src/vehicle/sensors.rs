@@ -14,6 +14,17 @@ use rov_model::{AcousticFix, Ahrs, DepthSensor, Dvl, FossenModel, StateSize};
 /// acoustic fix on its NP horizontal translations. The 5-DOF ROV: `SensorSuite<5, 3, 4,
 /// 2>`; a 6-DOF one: `<6, 3, 6, 2>`; a surface vessel (x, y, psi): `<3, 2, 2, 2>` without
 /// depth.
+///
+/// ```
+/// use dual_loop::vehicle::SensorSuite;
+/// use rov_model::{Rov5Dof, Rov6Dof};
+/// // Sizes: DVL readings, AHRS readings (angles and rates), fix components.
+/// let rov5 = SensorSuite::<5, 3, 4, 2>::defaults(&Rov5Dof::paper())?;
+/// let rov6 = SensorSuite::<6, 3, 6, 2>::defaults(&Rov6Dof::bluerov2_heavy())?;
+/// assert_eq!(rov5.fix_latency_samples(0.5), 2);             // 1 s late at Ts = 0.5 s
+/// # let _ = rov6;
+/// # Ok::<(), Box<dyn std::error::Error>>(())
+/// ```
 #[derive(Debug, Clone)]
 pub struct SensorSuite<const N: usize, const NV: usize, const NA: usize, const NP: usize> {
     /// Body velocity over the ground.
@@ -291,6 +302,24 @@ impl<const N: usize, const NV: usize, const NA: usize, const NP: usize>
 /// simulator: the true state goes to [`SensorSimulator::read`] only, the loop sees the
 /// readings ([`OffsetFreeLoop::act_on_readings`]). `design.run(&mission, &mut sensed)`
 /// then flies the loop on sensors.
+///
+/// ```
+/// use dual_loop::vehicle::{EstimatorSettings, Sensed, SensorFaults, SensorSimulator, SensorSuite};
+/// use dual_loop::{DualLoopDesign, DualLoopSettings, Helix, Outer, PathMission};
+/// use rov_alloc::ThrusterLayout;
+/// use rov_model::Rov5Dof;
+/// let design = DualLoopDesign::new(Rov5Dof::paper(), ThrusterLayout::paper(), DualLoopSettings::paper())?;
+/// let mission = PathMission::builder("eq40", Rov5Dof::paper(), Helix::eq40()).sample_time(0.5).samples(8).build()?;
+/// let suite = SensorSuite::<5, 3, 4, 2>::defaults(design.vehicle())?;      // DVL, AHRS, depth, USBL
+/// let latency = suite.fix_latency_samples(0.5);
+/// let offset_free = design.offset_free::<_, 17>(design.enmpc_loop(Outer::Lmpc)?, &EstimatorSettings::default())?;
+/// let sensors = SensorSimulator::new(suite, SensorFaults::default(), 0.5, 1)?;
+/// // The loop flies on the sensors' readings; only the simulator sees the true state.
+/// let mut on_sensors = Sensed::new(offset_free.with_sensors(latency), sensors);
+/// let run = design.run(&mission, &mut on_sensors)?;
+/// assert_eq!(run.samples(), 8);
+/// # Ok::<(), Box<dyn std::error::Error>>(())
+/// ```
 pub struct Sensed<
     L,
     V,

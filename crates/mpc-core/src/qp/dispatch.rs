@@ -70,6 +70,14 @@ pub struct BackendStats {
 }
 
 /// The default [`OcpQpSolver`] of the MPC types: dispatches on [`QpSettings::backend`].
+///
+/// ```
+/// use mpc_core::{OcpSolver, QpSettings};
+/// // The default backend: Riccati where the structure allows, Clarabel otherwise.
+/// let solver = OcpSolver::<4, 2>::new(QpSettings::default())?;
+/// assert_eq!(solver.stats().riccati + solver.stats().clarabel, 0); // nothing solved yet
+/// # Ok::<(), mpc_core::Error>(())
+/// ```
 #[derive(Debug)]
 pub struct OcpSolver<const NX: usize, const NU: usize> {
     backend: QpBackend,
