@@ -501,6 +501,21 @@ pub struct ThrusterSpec {
 }
 
 /// A vehicle file: a model table, the thrusters and the controller settings.
+///
+/// ```
+/// use dual_loop::config::VehicleFile;
+/// use dual_loop::DualLoopDesign;
+/// // The paper's ROV from its file: the model, the thrusters and the controller settings.
+/// let file = VehicleFile::from_toml(include_str!("../tests/data/paper_rov.toml"))?;
+/// let design = file.five_dof_design::<6>()?;        // 6 thrusters
+/// assert_eq!(design.settings().sample_time, 0.5);
+/// // The same design by its parts.
+/// let vehicle = file.five_dof_vehicle()?;
+/// let layout = file.thruster_layout::<5, 6>()?;
+/// # let _: Option<DualLoopDesign<rov_model::Rov5Dof, 5, 10, 6>> = None;
+/// # let _ = (vehicle, layout);
+/// # Ok::<(), Box<dyn std::error::Error>>(())
+/// ```
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct VehicleFile {
