@@ -804,3 +804,15 @@ fn a_run_round_trips_through_serde_json() {
         serde_json::from_str::<dual_loop::MissionResult<10, 5>>(&json[..json.len() / 2]).is_err()
     );
 }
+
+/// The inner NMPC's sub-steps are bounded: 32 is accepted, 33 is refused with the field's
+/// name (a hostile file with 2000 took 811 s for 40 samples before the bound).
+#[test]
+fn the_inner_substeps_are_bounded_by_name() {
+    let mut s = DualLoopSettings::<5>::paper();
+    s.inner_substeps = dual_loop::vehicle::MAX_INNER_SUBSTEPS;
+    assert!(s.validate().is_ok());
+    s.inner_substeps = dual_loop::vehicle::MAX_INNER_SUBSTEPS + 1;
+    let e = s.validate().unwrap_err().to_string();
+    assert!(e.contains("inner_substeps"), "{e}");
+}

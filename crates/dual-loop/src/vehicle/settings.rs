@@ -73,7 +73,7 @@ pub struct DualLoopSettings<const N: usize> {
     /// with the speed through the water, so a light vehicle in a current (the BlueROV2
     /// Heavy at 0.4 m/s through the water, rate -M^-1 dD/dnu about 6.4 1/s at Ts = 0.5 s)
     /// leaves RK4's stability region, and its SQP stops at its iteration limit every
-    /// solve. At most [`crate::MAX_SUBSTEPS`].
+    /// solve. At most [`MAX_INNER_SUBSTEPS`] (32).
     pub inner_substeps: usize,
     /// How many SQP iterations the inner NMPC runs per solve: to convergence
     /// ([`SqpMode::Full`], the default) or one Gauss-Newton step warm-started from the
@@ -211,6 +211,12 @@ impl InnerFallback {
 /// Largest horizon accepted: the OCPs allocate per stage, and a horizon beyond this is a
 /// typo rather than a design (the paper uses 5 and 10).
 pub const MAX_HORIZON: usize = 1000;
+/// Largest number of RK4 sub-steps per sample accepted for the inner NMPC's prediction
+/// model: every SQP iteration linearises each of them, so the solve's cost grows with it
+/// (a file with 2000 took 13.5 minutes for 40 samples in the hostile-file campaign); a
+/// vehicle whose velocity dynamics need more than this at its sample time needs a shorter
+/// sample time, not a slower controller.
+pub const MAX_INNER_SUBSTEPS: usize = 32;
 /// Largest number of terminal-check directions accepted.
 pub const MAX_TERMINAL_DIRECTIONS: usize = 100_000;
 /// Plausible range of a velocity bound (limits, increment limits, sigma), m/s or rad/s.
@@ -381,11 +387,11 @@ impl<const N: usize> DualLoopSettings<N> {
                 "outside the plausible range PLAUSIBLE_SAMPLE_TIME = [1e-4, 1e3] s",
             );
         }
-        if self.inner_substeps == 0 || self.inner_substeps > crate::MAX_SUBSTEPS {
+        if self.inner_substeps == 0 || self.inner_substeps > MAX_INNER_SUBSTEPS {
             return bad(
                 "inner_substeps",
                 self.inner_substeps as f64,
-                "must be at least 1 and at most MAX_SUBSTEPS",
+                "must be at least 1 and at most MAX_INNER_SUBSTEPS = 32",
             );
         }
         if !(self.inner_step_tolerance > 0.0 && self.inner_step_tolerance < 1.0) {
