@@ -156,6 +156,30 @@ fn bench_disturbed(c: &mut Criterion) {
             })
         },
     );
+    // The cycle alone (issue #25's 3 us): the reset above checks P0 (a 13 x 13 Cholesky)
+    // on every iteration, a cost a running filter does not pay. Here the filter runs on
+    // for 50 samples between resets (one reset's cost spread over 50 cycles, about 2 % of
+    // one): the same input and reading every sample (ungated), which over many more
+    // samples would turn the unobserved pitch to its singularity.
+    ekf.reset(z0, p0).unwrap();
+    let mut running = ekf.clone();
+    let mut cycles = 0usize;
+    c.bench_function(
+        "EKF cycle of a running filter (reset every 50), 13 states, 6-component reading",
+        |b| {
+            b.iter(|| {
+                cycles += 1;
+                if cycles.is_multiple_of(50) {
+                    running.reset(z0, p0).unwrap();
+                }
+                running.predict(black_box(&tau)).unwrap();
+                running.update(&DvlAndFix13, black_box(&reading)).unwrap()
+            })
+        },
+    );
+    c.bench_function("EKF reset alone (checks P0), 13 states", |b| {
+        b.iter(|| ekf.reset(black_box(z0), black_box(p0)).unwrap())
+    });
 }
 
 // Statistics only (criterion's HTML plots need a system font; see benches/nn.rs).

@@ -227,6 +227,23 @@ pub(crate) fn check_spd<const N: usize>(
         .ok_or_else(|| fail(": no Cholesky factor (an eigenvalue is zero or negative)".into()))
 }
 
+/// [`check_spd`] for a matrix symmetric by construction (just symmetrised): the same
+/// checks and errors without the scan for asymmetry.
+pub(crate) fn check_pd_symmetric<const N: usize>(
+    what: &'static str,
+    m: &SMatrix<f64, N, N>,
+) -> Result<nalgebra::Cholesky<f64, nalgebra::Const<N>>, Error> {
+    let fail = |detail: String| Error::NotPositiveDefinite { what, detail };
+    if let Some(i) = m.iter().position(|v| !v.is_finite()) {
+        return Err(fail(format!(": entry {i} is {}", m.as_slice()[i])));
+    }
+    if let Some(i) = (0..N).find(|&i| m[(i, i)] <= 0.0) {
+        return Err(fail(format!(": diagonal entry {i} is {}", m[(i, i)])));
+    }
+    m.cholesky()
+        .ok_or_else(|| fail(": no Cholesky factor (an eigenvalue is zero or negative)".into()))
+}
+
 /// Checks that `m` is finite, symmetric and positive semidefinite (a process noise may be
 /// zero in some directions): m + 1e-10 max|m| I has a Cholesky factor.
 pub(crate) fn check_psd<const N: usize>(
@@ -322,7 +339,7 @@ impl<const NX: usize> Estimate<NX> {
         nis: f64,
     ) -> Result<UpdateOutcome, Error> {
         symmetrize(&mut p);
-        check_spd("updated covariance", &p)?;
+        check_pd_symmetric("updated covariance", &p)?;
         control_core::check_finite("updated state", x.as_slice())?;
         self.x = x;
         self.p = p;

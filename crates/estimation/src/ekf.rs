@@ -1,9 +1,63 @@
 //! The extended Kalman filter.
 
-use crate::common::{Estimate, check_reading, check_spd, symmetrize};
+use crate::common::{Estimate, check_pd_symmetric, check_reading, check_spd, symmetrize};
 use crate::{Error, FilterSettings, FilterStats, Prior, UpdateOutcome};
+use control_core::kernels::{gemm_acc, gemm_nt_acc, mul};
 use control_core::{Linearize, MeasurementModel};
 use nalgebra::{SMatrix, SVector};
+
+/// The covariance's time update A P A^T + Q: A P, then only the lower triangle of
+/// (A P) A^T (the result is symmetric), mirrored; O(1.5 N^3) instead of two full products
+/// and a symmetrisation.
+#[inline]
+fn propagate<const N: usize>(
+    a: &SMatrix<f64, N, N>,
+    p: &SMatrix<f64, N, N>,
+    q: &SMatrix<f64, N, N>,
+) -> SMatrix<f64, N, N> {
+    let ap = mul(a, p);
+    let (ap_s, a_s) = (ap.as_slice(), a.as_slice());
+    let mut out = *q;
+    {
+        let o = out.as_mut_slice();
+        for j in 0..N {
+            for k in 0..N {
+                // (A P) A^T's column j is the sum over k of (A P)'s column k times A[j, k].
+                let s = a_s[k * N + j];
+                for i in j..N {
+                    o[j * N + i] += ap_s[k * N + i] * s;
+                }
+            }
+        }
+    }
+    for j in 0..N {
+        for i in (j + 1)..N {
+            out[(j, i)] = out[(i, j)];
+        }
+    }
+    out
+}
+
+/// The Joseph form (I - K H) P (I - K H)^T + K R K^T for a gain K of any accuracy,
+/// expanded so that it costs O(N^2 NY) instead of O(N^3): with W = (I - K H) P =
+/// P - K (P H^T)^T (P symmetric), it is W + (K R - W H^T) K^T. The second term is zero
+/// for the exact optimal gain; in floating point it is the first-order correction for the
+/// gain's rounding that the short form W lacks (the Joseph form's reason to be).
+#[inline]
+fn joseph<const N: usize, const NY: usize>(
+    p: &SMatrix<f64, N, N>,
+    h: &SMatrix<f64, NY, N>,
+    r: &SMatrix<f64, NY, NY>,
+    ph: &SMatrix<f64, N, NY>,
+    k: &SMatrix<f64, N, NY>,
+) -> SMatrix<f64, N, N> {
+    let mut w = *p;
+    gemm_nt_acc(&mut w, -1.0, k, ph);
+    let mut g = mul(k, r);
+    gemm_nt_acc(&mut g, -1.0, &w, h);
+    gemm_nt_acc(&mut w, 1.0, &g, k);
+    w
+}
 
 /// An extended Kalman filter over a discrete model x(k+1) = F(x(k), u(k), k) + w,
 /// w ~ N(0, Q), usually a continuous model discretised by [`control_core::Rk4`], whose
@@ -464,8 +518,7 @@ impl<M: Linearize<NX, NU>, const NX: usize, const NU: usize> Ekf<M, NX, NU> {
     pub fn predict(&mut self, u: &SVector<f64, NU>) -> Result<(), Error> {
         control_core::check_finite("filter input", u.as_slice())?;
         let lin = self.model.linearize(&self.e.x, u, self.e.k)?;
-        let mut p = lin.a * self.e.p * lin.a.transpose() + self.e.q;
-        symmetrize(&mut p);
+        let p = propagate(&lin.a, &self.e.p, &self.e.q);
         control_core::check_finite("predicted state", lin.value.as_slice())?;
         if let Some(i) = p.iter().position(|v| !v.is_finite()) {
             return Err(Error::NotPositiveDefinite {
@@ -530,20 +583,20 @@ impl<M: Linearize<NX, NU>, const NX: usize, const NU: usize> Ekf<M, NX, NU> {
         check_spd("measurement noise R", &r_noise)?;
         let (predicted, h) = sensor.jacobian(&self.e.x)?;
         let r = sensor.residual(y, &predicted);
-        let ph = self.e.p * h.transpose();
-        let mut s = h * ph + r_noise;
+        let mut ph = SMatrix::<f64, NX, NY>::zeros();
+        gemm_nt_acc(&mut ph, 1.0, &self.e.p, &h);
+        let mut s = mul(&h, &ph) + r_noise;
         symmetrize(&mut s);
-        let chol = check_spd("innovation covariance S", &s)?;
+        let chol = check_pd_symmetric("innovation covariance S", &s)?;
         let nis = r.dot(&chol.solve(&r));
         if let Some(rejected) = self.e.gate(nis, NY) {
             return Ok(rejected);
         }
         // K = P H^T S^-1, i.e. K^T = S^-1 H P (S and P symmetric).
         let k = chol.solve(&ph.transpose()).transpose();
-        let i_kh = SMatrix::<f64, NX, NX>::identity() - k * h;
         let outcome = self.e.accept(
             self.e.x + k * r,
-            i_kh * self.e.p * i_kh.transpose() + k * r_noise * k.transpose(),
+            joseph(&self.e.p, &h, &r_noise, &ph, &k),
             nis,
         )?;
         // The clones are augmented states: this reading corrects them too, through their
@@ -553,7 +606,9 @@ impl<M: Linearize<NX, NU>, const NX: usize, const NU: usize> Ekf<M, NX, NU> {
         let n = self.clones.slots();
         for i in 0..n {
             if self.clones.active(i) {
-                self.clones.c[i] = i_kh * self.clones.c[i];
+                // (I - K H) C_i without forming I - K H.
+                let hc = mul(&h, &self.clones.c[i]);
+                gemm_acc(&mut self.clones.c[i], -1.0, &k, &hc);
             }
         }
         Ok(outcome)
@@ -712,5 +767,57 @@ impl<M: Linearize<NX, NU>, const NX: usize, const NU: usize> Ekf<M, NX, NU> {
     /// ```
     pub fn reset(&mut self, x: SVector<f64, NX>, p: SMatrix<f64, NX, NX>) -> Result<(), Error> {
         self.e.reset(x, p)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{joseph, propagate};
+    use approx::assert_relative_eq;
+    use nalgebra::SMatrix;
+
+    /// A symmetric positive definite matrix from any square one: B B^T + n I.
+    fn spd<const N: usize>(b: &SMatrix<f64, N, N>) -> SMatrix<f64, N, N> {
+        b * b.transpose() + SMatrix::<f64, N, N>::identity() * N as f64
+    }
+
+    proptest::proptest! {
+        #[test]
+        fn the_time_update_is_a_p_a_transpose_plus_q(
+            a in proptest::collection::vec(-2.0f64..2.0, 49),
+            b in proptest::collection::vec(-1.0f64..1.0, 49),
+            c in proptest::collection::vec(-1.0f64..1.0, 49),
+        ) {
+            let a = SMatrix::<f64, 7, 7>::from_column_slice(&a);
+            let p = spd(&SMatrix::<f64, 7, 7>::from_column_slice(&b));
+            let q = spd(&SMatrix::<f64, 7, 7>::from_column_slice(&c)) * 1e-3;
+            let out = propagate(&a, &p, &q);
+            assert_relative_eq!(out, a * p * a.transpose() + q, epsilon = 1e-10, max_relative = 1e-12);
+            assert_eq!(out, out.transpose()); // exactly symmetric
+        }
+
+        #[test]
+        fn the_expanded_joseph_form_equals_the_textbook_one_for_any_gain(
+            b in proptest::collection::vec(-1.0f64..1.0, 49),
+            h in proptest::collection::vec(-1.0f64..1.0, 21),
+            rn in proptest::collection::vec(-1.0f64..1.0, 9),
+            kerr in proptest::collection::vec(-0.3f64..0.3, 21),
+        ) {
+            let p = spd(&SMatrix::<f64, 7, 7>::from_column_slice(&b));
+            let h = SMatrix::<f64, 3, 7>::from_column_slice(&h);
+            let r = spd(&SMatrix::<f64, 3, 3>::from_column_slice(&rn));
+            let ph = p * h.transpose();
+            let s = h * ph + r;
+            let optimal = ph * s.try_inverse().unwrap();
+            // The optimal gain and a perturbed one: the Joseph form holds for both.
+            for k in [optimal, optimal + SMatrix::<f64, 7, 3>::from_column_slice(&kerr)] {
+                let i_kh = SMatrix::<f64, 7, 7>::identity() - k * h;
+                let textbook = i_kh * p * i_kh.transpose() + k * r * k.transpose();
+                assert_relative_eq!(joseph(&p, &h, &r, &ph, &k), textbook, epsilon = 1e-9, max_relative = 1e-10);
+            }
+            // With the optimal gain it is the short form P - K S K^T.
+            let short = p - optimal * s * optimal.transpose();
+            assert_relative_eq!(joseph(&p, &h, &r, &ph, &optimal), short, epsilon = 1e-9);
+        }
     }
 }

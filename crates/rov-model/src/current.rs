@@ -4,7 +4,7 @@
 use crate::FossenModel;
 use control_core::DofSet;
 use control_core::Error as CoreError;
-use nalgebra::{SVector, Vector3};
+use nalgebra::{SMatrix, SVector, Vector3};
 
 /// An earth-fixed (NED) current: the water's velocity over the ground at time t and depth
 /// z (m, positive down, the pose's third component):
@@ -166,23 +166,105 @@ impl<const N: usize> OceanCurrent<N> {
         t: f64,
     ) -> Result<SVector<f64, N>, CoreError> {
         match self {
-            Self::EarthFixed(c) => {
-                let dofs = vehicle.dofs();
+            Self::EarthFixed(_) => {
                 let j = vehicle.kinematics(eta)?;
-                let z = dofs.depth().map_or(0.0, |i| eta[i]);
-                let v_e = c.at(t, z);
-                // nu_c,i = sum over translations j of R_ji v_e(axis of j), R = J on them.
-                let mut nu_c = SVector::zeros();
-                for i in dofs.linear() {
-                    nu_c[i] = dofs
-                        .linear()
-                        .map(|r| j[(r, i)] * v_e[dofs.get(r).index()])
-                        .sum();
-                }
-                Ok(nu_c)
+                Ok(self.body_velocity_at(&vehicle.dofs(), &j, eta, t))
             }
             _ => Ok(self.velocity(t)),
         }
+    }
+
+    /// [`OceanCurrent::body_velocity`] with the kinematics J(eta) already evaluated (a
+    /// Jacobian that needs J anyway saves its sines and cosines): the same sums.
+    #[inline]
+    pub(crate) fn body_velocity_at(
+        &self,
+        dofs: &DofSet<N>,
+        j: &SMatrix<f64, N, N>,
+        eta: &SVector<f64, N>,
+        t: f64,
+    ) -> SVector<f64, N> {
+        match self {
+            Self::EarthFixed(c) => {
+                let z = dofs.depth().map_or(0.0, |i| eta[i]);
+                rotate_into_body(dofs, j, &c.at(t, z))
+            }
+            _ => self.velocity(t),
+        }
+    }
+
+    /// The derivative d nu_c / d eta of [`OceanCurrent::body_velocity`] (N x N; zero for
+    /// the body-frame variants, which do not depend on the pose). For an earth-fixed current
+    /// nu_c,i = sum over translations r of J_ri(eta) v_r(t, z), so
+    /// d nu_c,i / d eta_k = sum_r (dJ_ri / d eta_k) v_r + [k = heave] sum_r J_ri shear_r:
+    /// the first term from the vehicle's [`FossenModel::kinematics_jacobian`] at the unit
+    /// velocities of the translations (closed forms for the shipped ROVs), the second from
+    /// the current's linear shear. Exact where the kinematics' Jacobian is; it replaces
+    /// central differences of `body_velocity` (2N evaluations of J(eta)) in the plant's
+    /// Jacobian and the estimators' models.
+    ///
+    /// # Errors
+    /// The vehicle's kinematics errors (Euler-angle singularity) for earth-fixed currents.
+    ///
+    /// ```
+    /// use rov_model::{EarthCurrent, OceanCurrent, Rov5Dof};
+    /// use nalgebra::{Vector3, Vector5};
+    /// let vehicle = Rov5Dof::paper();
+    /// let current = OceanCurrent::EarthFixed(EarthCurrent {
+    ///     velocity: Vector3::new(0.2, -0.1, 0.05),
+    ///     shear: Vector3::new(0.01, 0.0, 0.0),
+    ///     ..Default::default()
+    /// });
+    /// let eta = Vector5::new(1.0, 2.0, 3.0, 0.2, 0.7);
+    /// let d = current.body_velocity_jacobian(&vehicle, &eta, 0.0)?;
+    /// // Against central differences of the body-frame current itself.
+    /// for k in 0..5 {
+    ///     let mut e = Vector5::zeros();
+    ///     e[k] = 1e-6;
+    ///     let fd = (current.body_velocity(&vehicle, &(eta + e), 0.0)?
+    ///         - current.body_velocity(&vehicle, &(eta - e), 0.0)?) / 2e-6;
+    ///     assert!((d.column(k) - fd).amax() < 1e-8);
+    /// }
+    /// # Ok::<(), Box<dyn std::error::Error>>(())
+    /// ```
+    pub fn body_velocity_jacobian<V: FossenModel<N> + ?Sized>(
+        &self,
+        vehicle: &V,
+        eta: &SVector<f64, N>,
+        t: f64,
+    ) -> Result<SMatrix<f64, N, N>, CoreError> {
+        let mut d = SMatrix::<f64, N, N>::zeros();
+        let Self::EarthFixed(c) = self else {
+            return Ok(d);
+        };
+        let dofs = vehicle.dofs();
+        let depth = dofs.depth();
+        let z = depth.map_or(0.0, |i| eta[i]);
+        let v_e = c.at(t, z);
+        for i in dofs.linear() {
+            // dJ_ri / d eta_k for every r, k: the kinematics' Jacobian at nu = e_i.
+            let mut unit = SVector::<f64, N>::zeros();
+            unit[i] = 1.0;
+            let dj = vehicle.kinematics_jacobian(eta, &unit)?;
+            for k in 0..N {
+                d[(i, k)] = dofs
+                    .linear()
+                    .map(|r| dj[(r, k)] * v_e[dofs.get(r).index()])
+                    .sum();
+            }
+        }
+        if let Some(k) = depth
+            && c.shear != Vector3::zeros()
+        {
+            let j = vehicle.kinematics(eta)?;
+            for i in dofs.linear() {
+                d[(i, k)] += dofs
+                    .linear()
+                    .map(|r| j[(r, i)] * c.shear[dofs.get(r).index()])
+                    .sum::<f64>();
+            }
+        }
+        Ok(d)
     }
 
     /// Checks that every number is finite and, for an earth-fixed current, that the
@@ -253,4 +335,22 @@ impl OceanCurrent<5> {
             phase: SVector::zeros(),
         }
     }
+}
+
+/// nu_c = R^T v on the translations of `dofs` (R: the block of J on them), 0 on the
+/// rotations: nu_c,i = sum over translations r of J_ri v(axis of r).
+#[inline]
+pub(crate) fn rotate_into_body<const N: usize>(
+    dofs: &DofSet<N>,
+    j: &SMatrix<f64, N, N>,
+    v: &Vector3<f64>,
+) -> SVector<f64, N> {
+    let mut nu_c = SVector::zeros();
+    for i in dofs.linear() {
+        nu_c[i] = dofs
+            .linear()
+            .map(|r| j[(r, i)] * v[dofs.get(r).index()])
+            .sum();
+    }
+    nu_c
 }

@@ -277,7 +277,7 @@ impl<V: FossenModel<N>, const N: usize, const NX: usize, const NZ: usize> Contin
         let x = self.vehicle_state(z);
         let c = self.earth_current(z);
         let d = self.force(z);
-        let lin = self.plant(&c)?.jacobian(&x, &(tau + d), t)?;
+        let (lin, sensitivity) = self.plant(&c)?.jacobian_parts(&x, &(tau + d), t)?;
         let minv = self.vehicle.mass_inverse();
         let mut a = SMatrix::<f64, NZ, NZ>::zeros();
         let mut b = SMatrix::<f64, NZ, N>::zeros();
@@ -290,15 +290,13 @@ impl<V: FossenModel<N>, const N: usize, const NX: usize, const NZ: usize> Contin
             }
         }
         let nc = self.states.current.len();
-        if nc > 0 {
-            let eta: SVector<f64, N> = SVector::from_fn(|i, _| x[i]);
-            let nu: SVector<f64, N> = SVector::from_fn(|i, _| x[N + i]);
-            let nu_r = nu - self.body_current(&eta, &c)?;
-            let dh_dr =
-                self.vehicle.coriolis_added_jacobian(&nu_r) + self.vehicle.damping_jacobian(&nu_r);
+        if let Some(sens) = sensitivity.filter(|_| nc > 0) {
+            // d nu_dot / d c_k = (d nu_dot / d nu_c) R(eta)^T e_k: the current is linear in c.
+            let dofs = self.vehicle.dofs();
             for k in 0..nc {
                 let unit = Vector3::from_fn(|i, _| f64::from(u8::from(i == k)));
-                let col = minv * dh_dr * self.body_current(&eta, &unit)?;
+                let col = sens.nu_dot_nu_c
+                    * crate::current::rotate_into_body(&dofs, &sens.kinematics, &unit);
                 for r in 0..N {
                     a[(N + r, NX + k)] = col[r];
                 }
@@ -318,12 +316,13 @@ impl<V: FossenModel<N>, const N: usize, const NX: usize, const NZ: usize> Contin
 }
 
 /// One sample of a [`DisturbedVehicle`] for a discrete filter, linearised by blocks: the
-/// vehicle's own RK4 step (exact sensitivities in x and tau, the force d entering as tau
-/// does) with c a parameter of the step, its sensitivity by central differences of that
-/// step, and the identity on the disturbances. The same values as `Rk4` over the whole
-/// augmented model (the disturbances are constant over the step), at a fraction of the
-/// cost: the generic RK4 sensitivity propagates the full NZ x NZ Jacobian through every
-/// stage, this one only the vehicle's 2N x 2N.
+/// vehicle's own RK4 step with c a parameter of the step and the force d entering as tau
+/// does, its exact sensitivities in x, tau and c (the current's carried through the RK4
+/// stages beside the others), and the identity on the disturbances. The same values and,
+/// to rounding, the same Jacobian as `Rk4` over the whole augmented model (the
+/// disturbances are constant over the step), at a fraction of the cost: the generic RK4
+/// sensitivity propagates the full NZ x NZ Jacobian through every stage, this one the
+/// vehicle's 2N x (2N + N + 3).
 ///
 /// ```
 /// use control_core::{DiscreteDynamics, Linearize, Rk4};
@@ -336,7 +335,7 @@ impl<V: FossenModel<N>, const N: usize, const NX: usize, const NZ: usize> Contin
 /// let tau = Vector5::new(300.0, -100.0, 50.0, 0.0, 20.0);
 /// let (a, b) = (step.linearize(&z, &tau, 0)?, generic.linearize(&z, &tau, 0)?);
 /// assert!((a.value - b.value).amax() < 1e-12);
-/// assert!((a.a - b.a).amax() < 1e-6 && (a.b - b.b).amax() < 1e-12);
+/// assert!((a.a - b.a).amax() < 1e-12 && (a.b - b.b).amax() < 1e-12);
 /// # Ok::<(), Box<dyn std::error::Error>>(())
 /// ```
 #[derive(Debug, Clone, PartialEq)]
@@ -378,6 +377,105 @@ impl<V: FossenModel<N>, const N: usize, const NX: usize, const NZ: usize>
     ) -> Result<control_core::Rk4<VehiclePlant<&V, N, NX>>, CoreError> {
         control_core::Rk4::new(self.model.plant(c)?, self.dt, self.substeps)
     }
+
+    /// The vehicle's RK4 step over one sample with the current `c` held, and its exact
+    /// sensitivities in the start state, the input and the current: the stage
+    /// sensitivities k_i' = A_i (I + a_i h k_{i-1}') (+ B_i for the input, + F_i for the
+    /// current, F_i = d f / d c at the stage), chained through the sub-steps, as
+    /// `control_core::Rk4`'s linearisation does for x and u. The current's columns are
+    /// the derivative of the same RK4 map (they were central differences of it, which
+    /// cost 2 nc more steps and carried a truncation error of about 1e-9).
+    fn vehicle_step_with_current(
+        &self,
+        x0: &SVector<f64, NX>,
+        u: &SVector<f64, N>,
+        c: &Vector3<f64>,
+        k: usize,
+    ) -> Result<StepSensitivities<N, NX>, CoreError> {
+        use control_core::kernels::gemm_acc;
+        let plant = self.model.plant(c)?;
+        let nc = self.model.states.current.len();
+        let dofs = self.model.vehicle.dofs();
+        // A stage: f, A = df/dx, B = df/du, F = df/dc (nc columns; rows of nu only).
+        let stage = |x: &SVector<f64, NX>, t: f64| {
+            let (lin, sens) = plant.jacobian_parts(x, u, t)?;
+            let mut f = SMatrix::<f64, NX, 3>::zeros();
+            if let Some(sens) = sens {
+                for j in 0..nc {
+                    let unit = Vector3::from_fn(|i, _| f64::from(u8::from(i == j)));
+                    let col = sens.nu_dot_nu_c
+                        * crate::current::rotate_into_body(&dofs, &sens.kinematics, &unit);
+                    for r in 0..N {
+                        f[(N + r, j)] = col[r];
+                    }
+                }
+            }
+            Ok::<_, CoreError>((lin, f))
+        };
+        let h = self.dt / self.substeps as f64;
+        let t0 = k as f64 * self.dt;
+        let mut x = *x0;
+        let mut sx = SMatrix::<f64, NX, NX>::identity();
+        let mut su = SMatrix::<f64, NX, N>::zeros();
+        let mut sc = SMatrix::<f64, NX, 3>::zeros();
+        for s in 0..self.substeps {
+            let ts = t0 + s as f64 * h;
+            let (l1, f1) = stage(&x, ts)?;
+            let x2 = x + l1.value * (h / 2.0);
+            let (l2, f2) = stage(&x2, ts + h / 2.0)?;
+            let x3 = x + l2.value * (h / 2.0);
+            let (l3, f3) = stage(&x3, ts + h / 2.0)?;
+            let x4 = x + l3.value * h;
+            let (l4, f4) = stage(&x4, ts + h)?;
+            let (mut k2x, mut k2u, mut k2c) = (l2.a, l2.b, f2);
+            gemm_acc(&mut k2x, h / 2.0, &l2.a, &l1.a);
+            gemm_acc(&mut k2u, h / 2.0, &l2.a, &l1.b);
+            gemm_acc(&mut k2c, h / 2.0, &l2.a, &f1);
+            let (mut k3x, mut k3u, mut k3c) = (l3.a, l3.b, f3);
+            gemm_acc(&mut k3x, h / 2.0, &l3.a, &k2x);
+            gemm_acc(&mut k3u, h / 2.0, &l3.a, &k2u);
+            gemm_acc(&mut k3c, h / 2.0, &l3.a, &k2c);
+            let (mut k4x, mut k4u, mut k4c) = (l4.a, l4.b, f4);
+            gemm_acc(&mut k4x, h, &l4.a, &k3x);
+            gemm_acc(&mut k4u, h, &l4.a, &k3u);
+            gemm_acc(&mut k4c, h, &l4.a, &k3c);
+            let w = h / 6.0;
+            let mut phi_x = (l1.a + (k2x + k3x) * 2.0 + k4x) * w;
+            for i in 0..NX {
+                phi_x[(i, i)] += 1.0;
+            }
+            let phi_u = (l1.b + (k2u + k3u) * 2.0 + k4u) * w;
+            let phi_c = (f1 + (k2c + k3c) * 2.0 + k4c) * w;
+            x += (l1.value + l2.value * 2.0 + l3.value * 2.0 + l4.value) * (h / 6.0);
+            if s == 0 {
+                (sx, su, sc) = (phi_x, phi_u, phi_c);
+            } else {
+                let mut su_next = phi_u;
+                gemm_acc(&mut su_next, 1.0, &phi_x, &su);
+                let mut sc_next = phi_c;
+                gemm_acc(&mut sc_next, 1.0, &phi_x, &sc);
+                (su, sc) = (su_next, sc_next);
+                sx = phi_x * sx;
+            }
+        }
+        control_core::check_finite("RK4 result", x.as_slice())?;
+        Ok(StepSensitivities {
+            value: x,
+            a: sx,
+            b: su,
+            c: sc,
+        })
+    }
+}
+
+/// One sample of the vehicle with its sensitivities (see
+/// `DisturbedVehicleStep::vehicle_step_with_current`).
+struct StepSensitivities<const N: usize, const NX: usize> {
+    value: SVector<f64, NX>,
+    a: SMatrix<f64, NX, NX>,
+    b: SMatrix<f64, NX, N>,
+    /// d x(k+1) / d c (3 columns; those beyond the estimated components are zero).
+    c: SMatrix<f64, NX, 3>,
 }
 
 impl<V: FossenModel<N>, const N: usize, const NX: usize, const NZ: usize>
@@ -410,12 +508,11 @@ impl<V: FossenModel<N>, const N: usize, const NX: usize, const NZ: usize>
         tau: &SVector<f64, N>,
         k: usize,
     ) -> Result<Linearization<NZ, N>, CoreError> {
-        use control_core::DiscreteDynamics;
         control_core::check_finite("augmented state z", z.as_slice())?;
         let m = &self.model;
         let (x, c, d) = (m.vehicle_state(z), m.earth_current(z), m.force(z));
         let u = tau + d;
-        let lin = self.step_in(&c)?.linearize(&x, &u, k)?;
+        let lin = self.vehicle_step_with_current(&x, &u, &c, k)?;
         let mut a = SMatrix::<f64, NZ, NZ>::zeros();
         let mut b = SMatrix::<f64, NZ, N>::zeros();
         for r in 0..NX {
@@ -431,17 +528,8 @@ impl<V: FossenModel<N>, const N: usize, const NX: usize, const NZ: usize>
         }
         let nc = m.states.current.len();
         for j in 0..nc {
-            // Central differences of the step in c_j (the current enters through the drag,
-            // smoothly): 1e-6 m/s.
-            let h = 1e-6;
-            let mut cp = c;
-            let mut cm = c;
-            cp[j] += h;
-            cm[j] -= h;
-            let fp = self.step_in(&cp)?.step(&x, &u, k)?;
-            let fm = self.step_in(&cm)?.step(&x, &u, k)?;
             for r in 0..NX {
-                a[(r, NX + j)] = (fp[r] - fm[r]) / (2.0 * h);
+                a[(r, NX + j)] = lin.c[(r, j)];
             }
         }
         if m.states.force {

@@ -100,33 +100,69 @@ impl<V: FossenModel<N>, const N: usize, const NX: usize> ContinuousJacobian<NX, 
     /// Analytic: d eta_dot / d eta = d(J nu)/d eta, d eta_dot / d nu = J,
     /// d nu_dot / d eta = -M^-1 dg/deta, d nu_dot / d nu = -M^-1 dh/dnu, d nu_dot / d tau = M^-1.
     /// An earth-fixed current adds -M^-1 (dh/dnu_c) (dnu_c/deta) to d nu_dot / d eta, with
-    /// dnu_c/deta by central differences (the current's dependence on attitude and depth).
+    /// dnu_c/deta in closed form ([`OceanCurrent::body_velocity_jacobian`]: the current's
+    /// dependence on attitude and depth).
     fn jacobian(
         &self,
         x: &SVector<f64, NX>,
         tau: &SVector<f64, N>,
         t: f64,
     ) -> Result<Linearization<NX, N>, CoreError> {
+        Ok(self.jacobian_parts(x, tau, t)?.0)
+    }
+}
+
+/// What the plant's Jacobian knows about an earth-fixed current, for a model that
+/// estimates the current ([`crate::DisturbedVehicle`]): d nu_dot / d nu_c and J(eta).
+pub(crate) struct CurrentSensitivity<const N: usize> {
+    /// d nu_dot / d nu_c = M^-1 (dC_A + dD)/dnu_r at nu_r = nu - nu_c.
+    pub(crate) nu_dot_nu_c: SMatrix<f64, N, N>,
+    /// J(eta), whose block on the translations rotates an earth-fixed velocity.
+    pub(crate) kinematics: SMatrix<f64, N, N>,
+}
+
+impl<V: FossenModel<N>, const N: usize, const NX: usize> VehiclePlant<V, N, NX> {
+    /// The Jacobian and, for an earth-fixed current, its [`CurrentSensitivity`]; the
+    /// products an earth-fixed current needs are formed once (J(eta) and (dC_A + dD)/dnu_r
+    /// are shared by the value, the pose derivative and the sensitivity).
+    pub(crate) fn jacobian_parts(
+        &self,
+        x: &SVector<f64, NX>,
+        tau: &SVector<f64, N>,
+        t: f64,
+    ) -> Result<(Linearization<NX, N>, Option<CurrentSensitivity<N>>), CoreError> {
         let value = self.derivative(x, tau, t)?;
         let (eta, nu) = Self::split(x);
-        let nu_c = self.current.body_velocity(&self.vehicle, &eta, t)?;
-        let minv = self.vehicle.mass_inverse();
-        let j = self.vehicle.kinematics(&eta)?;
+        let (nu_c, minv, j) = if self.current.depends_on_pose() {
+            let minv = self.vehicle.mass_inverse();
+            let j = self.vehicle.kinematics(&eta)?;
+            let nu_c = self
+                .current
+                .body_velocity_at(&self.vehicle.dofs(), &j, &eta, t);
+            (nu_c, minv, j)
+        } else {
+            let nu_c = self.current.body_velocity(&self.vehicle, &eta, t)?;
+            let minv = self.vehicle.mass_inverse();
+            (nu_c, minv, self.vehicle.kinematics(&eta)?)
+        };
         let dj = self.vehicle.kinematics_jacobian(&eta, &nu)?;
         let mut dg = -minv * self.vehicle.restoring_jacobian(&eta);
+        let mut sensitivity = None;
         if self.current.depends_on_pose() {
-            // h depends on nu_c through nu_r = nu - nu_c only: dh/dnu_c = -(dC_A + dD)/dnu_r.
+            // h depends on nu_c through nu_r = nu - nu_c only: dh/dnu_c = -(dC_A + dD)/dnu_r,
+            // so d nu_dot / d nu_c = M^-1 (dC_A + dD)/dnu_r.
             let nu_r = nu - nu_c;
-            let dh_dc = -(self.vehicle.coriolis_added_jacobian(&nu_r)
-                + self.vehicle.damping_jacobian(&nu_r));
-            let (_, dc, _) = control_core::finite_difference(
-                |e: &SVector<f64, N>, _u: &SVector<f64, 0>| {
-                    self.current.body_velocity(&self.vehicle, e, t)
-                },
-                &eta,
-                &SVector::zeros(),
-            )?;
-            dg -= minv * dh_dc * dc;
+            let nu_dot_nu_c = minv
+                * (self.vehicle.coriolis_added_jacobian(&nu_r)
+                    + self.vehicle.damping_jacobian(&nu_r));
+            let dc = self
+                .current
+                .body_velocity_jacobian(&self.vehicle, &eta, t)?;
+            dg += nu_dot_nu_c * dc;
+            sensitivity = Some(CurrentSensitivity {
+                nu_dot_nu_c,
+                kinematics: j,
+            });
         }
         let dh = -minv * self.vehicle.velocity_forces_jacobian(&nu, &nu_c);
         let mut a = SMatrix::<f64, NX, NX>::zeros();
@@ -144,6 +180,6 @@ impl<V: FossenModel<N>, const N: usize, const NX: usize> ContinuousJacobian<NX, 
         // stand-in) is an error here, not a silently wrong linearisation.
         control_core::check_finite("plant linearisation A", a.as_slice())?;
         control_core::check_finite("plant linearisation B", b.as_slice())?;
-        Ok(Linearization { value, a, b })
+        Ok((Linearization { value, a, b }, sensitivity))
     }
 }

@@ -244,3 +244,77 @@ fn a_disturbed_vehicle_of_the_wrong_size_is_refused() {
     );
     assert!(DisturbedVehicle::<_, 5, 11, 18>::new(Rov5Dof::paper(), states).is_err());
 }
+
+/// Central differences of `body_velocity` in each pose component (the independent truth
+/// for the closed form).
+fn fd_current_jacobian<V: FossenModel<N>, const N: usize>(
+    c: &OceanCurrent<N>,
+    vehicle: &V,
+    eta: &SVector<f64, N>,
+    t: f64,
+) -> nalgebra::SMatrix<f64, N, N> {
+    nalgebra::SMatrix::from_fn(|i, k| {
+        let mut e = SVector::<f64, N>::zeros();
+        e[k] = 1e-6;
+        let up = c.body_velocity(vehicle, &(eta + e), t).unwrap();
+        let down = c.body_velocity(vehicle, &(eta - e), t).unwrap();
+        (up[i] - down[i]) / 2e-6
+    })
+}
+
+proptest::proptest! {
+    #[test]
+    fn the_current_jacobian_is_the_derivative_of_the_body_current(
+        v in proptest::array::uniform3(-0.5f64..0.5),
+        shear in proptest::array::uniform3(-0.05f64..0.05),
+        amp in 0.0f64..0.2,
+        pose in proptest::array::uniform6(-1.2f64..1.2),
+        t in 0.0f64..100.0,
+    ) {
+        let c = EarthCurrent {
+            velocity: Vector3::from(v),
+            shear: Vector3::from(shear),
+            amplitude: Vector3::new(amp, 0.0, 0.5 * amp),
+            omega: Vector3::new(0.1, 0.0, 0.3),
+            ..Default::default()
+        };
+        // The paper's 5-DOF ROV (no roll), the 6-DOF BlueROV2 Heavy, a surface vessel.
+        let c5 = OceanCurrent::<5>::EarthFixed(c);
+        let eta5 = Vector5::new(pose[0], pose[1], 3.0 * pose[2], pose[3], 2.0 * pose[4]);
+        let rov5 = Rov5Dof::paper();
+        let d5 = c5.body_velocity_jacobian(&rov5, &eta5, t).unwrap();
+        assert_relative_eq!(d5, fd_current_jacobian(&c5, &rov5, &eta5, t), epsilon = 1e-8);
+        let c6 = OceanCurrent::<6>::EarthFixed(c);
+        let eta6 = Vector6::new(pose[0], pose[1], 3.0 * pose[2], pose[5], pose[3], 2.0 * pose[4]);
+        let rov6 = Rov6Dof::bluerov2_heavy();
+        let d6 = c6.body_velocity_jacobian(&rov6, &eta6, t).unwrap();
+        assert_relative_eq!(d6, fd_current_jacobian(&c6, &rov6, &eta6, t), epsilon = 1e-8);
+        // The vessel's kinematics Jacobian is the trait's default (finite differences).
+        let c3 = OceanCurrent::<3>::EarthFixed(c);
+        let eta3 = Vector3::new(pose[0], pose[1], 2.0 * pose[4]);
+        let vessel = Vessel(nalgebra::Matrix3::identity());
+        let d3 = c3.body_velocity_jacobian(&vessel, &eta3, t).unwrap();
+        assert_relative_eq!(d3, fd_current_jacobian(&c3, &vessel, &eta3, t), epsilon = 1e-7);
+    }
+}
+
+#[test]
+fn a_body_frame_current_has_no_pose_derivative() {
+    let c = OceanCurrent::<5>::Constant(Vector5::new(0.1, 0.05, 0.0, 0.0, 0.0));
+    let d = c
+        .body_velocity_jacobian(
+            &Rov5Dof::paper(),
+            &Vector5::new(0.0, 0.0, 1.0, 0.2, 0.5),
+            0.0,
+        )
+        .unwrap();
+    assert_eq!(d, nalgebra::Matrix5::zeros());
+    // At the pitch singularity an earth-fixed current's derivative is the kinematics' error.
+    let earth = OceanCurrent::<5>::EarthFixed(EarthCurrent::uniform(Vector3::new(0.1, 0.0, 0.0)));
+    let singular = Vector5::new(0.0, 0.0, 0.0, FRAC_PI_2, 0.0);
+    assert!(
+        earth
+            .body_velocity_jacobian(&Rov5Dof::paper(), &singular, 0.0)
+            .is_err()
+    );
+}
