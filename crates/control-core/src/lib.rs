@@ -97,7 +97,7 @@ pub use policy::{Policy, Predictive, Signal};
 pub use polytope::Polytope;
 #[allow(deprecated)]
 pub use rk4::{Rk4, TimeStep, rk4, rk4_step};
-pub use simd::avx2_fma;
+pub use simd::{avx2_fma, with_avx2_fma};
 
 /// Re-export of nalgebra so that users name the same version of its types.
 pub use nalgebra;

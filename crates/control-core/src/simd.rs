@@ -23,3 +23,36 @@ pub fn avx2_fma() -> bool {
         false
     }
 }
+
+/// Runs `f` compiled for AVX2 + FMA where this CPU has them ([`avx2_fma`]), and as it is
+/// elsewhere: a crate that forbids `unsafe` gets the AVX2 build of a hot block this way
+/// (the estimators' covariance algebra, a model's sensitivity loop). The closure and what
+/// it inlines (mark the helpers it calls `#[inline(always)]`) are compiled into an
+/// AVX2 + FMA function; calls it does not inline stay baseline-target code. Rust never
+/// contracts `a * b + c` into an FMA on its own, so both builds give bit-identical results.
+///
+/// ```
+/// use nalgebra::Matrix3;
+/// let a = Matrix3::new(1.0, 2.0, 0.0, 0.0, 1.0, 3.0, 4.0, 0.0, 1.0);
+/// let fast = control_core::with_avx2_fma(|| control_core::kernels::mul(&a, &a));
+/// assert_eq!(fast, a * a);
+/// ```
+#[inline(always)]
+pub fn with_avx2_fma<R>(f: impl FnOnce() -> R) -> R {
+    #[cfg(all(feature = "std", target_arch = "x86_64"))]
+    {
+        if avx2_fma() {
+            #[allow(unsafe_code)]
+            // SAFETY: the CPU reported AVX2 and FMA (`avx2_fma`), the only requirement of
+            // calling a function compiled for them.
+            return unsafe { run_avx2_fma(f) };
+        }
+    }
+    f()
+}
+
+#[cfg(all(feature = "std", target_arch = "x86_64"))]
+#[target_feature(enable = "avx2,fma")]
+fn run_avx2_fma<R>(f: impl FnOnce() -> R) -> R {
+    f()
+}

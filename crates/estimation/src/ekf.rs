@@ -9,7 +9,7 @@ use nalgebra::{SMatrix, SVector};
 /// The covariance's time update A P A^T + Q: A P, then only the lower triangle of
 /// (A P) A^T (the result is symmetric), mirrored; O(1.5 N^3) instead of two full products
 /// and a symmetrisation.
-#[inline]
+#[inline(always)]
 fn propagate<const N: usize>(
     a: &SMatrix<f64, N, N>,
     p: &SMatrix<f64, N, N>,
@@ -43,7 +43,7 @@ fn propagate<const N: usize>(
 /// P - K (P H^T)^T (P symmetric), it is W + (K R - W H^T) K^T. The second term is zero
 /// for the exact optimal gain; in floating point it is the first-order correction for the
 /// gain's rounding that the short form W lacks (the Joseph form's reason to be).
-#[inline]
+#[inline(always)]
 fn joseph<const N: usize, const NY: usize>(
     p: &SMatrix<f64, N, N>,
     h: &SMatrix<f64, NY, N>,
@@ -518,7 +518,8 @@ impl<M: Linearize<NX, NU>, const NX: usize, const NU: usize> Ekf<M, NX, NU> {
     pub fn predict(&mut self, u: &SVector<f64, NU>) -> Result<(), Error> {
         control_core::check_finite("filter input", u.as_slice())?;
         let lin = self.model.linearize(&self.e.x, u, self.e.k)?;
-        let p = propagate(&lin.a, &self.e.p, &self.e.q);
+        // The dense algebra in its AVX2 build where the CPU has it (bit-identical).
+        let p = control_core::with_avx2_fma(|| propagate(&lin.a, &self.e.p, &self.e.q));
         control_core::check_finite("predicted state", lin.value.as_slice())?;
         if let Some(i) = p.iter().position(|v| !v.is_finite()) {
             return Err(Error::NotPositiveDefinite {
@@ -583,9 +584,12 @@ impl<M: Linearize<NX, NU>, const NX: usize, const NU: usize> Ekf<M, NX, NU> {
         check_spd("measurement noise R", &r_noise)?;
         let (predicted, h) = sensor.jacobian(&self.e.x)?;
         let r = sensor.residual(y, &predicted);
-        let mut ph = SMatrix::<f64, NX, NY>::zeros();
-        gemm_nt_acc(&mut ph, 1.0, &self.e.p, &h);
-        let mut s = mul(&h, &ph) + r_noise;
+        let (ph, mut s) = control_core::with_avx2_fma(|| {
+            let mut ph = SMatrix::<f64, NX, NY>::zeros();
+            gemm_nt_acc(&mut ph, 1.0, &self.e.p, &h);
+            let s = mul(&h, &ph) + r_noise;
+            (ph, s)
+        });
         symmetrize(&mut s);
         let chol = check_pd_symmetric("innovation covariance S", &s)?;
         let nis = r.dot(&chol.solve(&r));
@@ -596,7 +600,7 @@ impl<M: Linearize<NX, NU>, const NX: usize, const NU: usize> Ekf<M, NX, NU> {
         let k = chol.solve(&ph.transpose()).transpose();
         let outcome = self.e.accept(
             self.e.x + k * r,
-            joseph(&self.e.p, &h, &r_noise, &ph, &k),
+            control_core::with_avx2_fma(|| joseph(&self.e.p, &h, &r_noise, &ph, &k)),
             nis,
         )?;
         // The clones are augmented states: this reading corrects them too, through their

@@ -197,8 +197,8 @@ impl<const N: usize> OceanCurrent<N> {
     /// the body-frame variants, which do not depend on the pose). For an earth-fixed current
     /// nu_c,i = sum over translations r of J_ri(eta) v_r(t, z), so
     /// d nu_c,i / d eta_k = sum_r (dJ_ri / d eta_k) v_r + [k = heave] sum_r J_ri shear_r:
-    /// the first term from the vehicle's [`FossenModel::kinematics_jacobian`] at the unit
-    /// velocities of the translations (closed forms for the shipped ROVs), the second from
+    /// the first term from the vehicle's [`FossenModel::kinematics_transpose_jacobian`]
+    /// (closed form for the 5-DOF ROV, the kinematics' Jacobian otherwise), the second from
     /// the current's linear shear. Exact where the kinematics' Jacobian is; it replaces
     /// central differences of `body_velocity` (2N evaluations of J(eta)) in the plant's
     /// Jacobian and the estimators' models.
@@ -241,16 +241,15 @@ impl<const N: usize> OceanCurrent<N> {
         let depth = dofs.depth();
         let z = depth.map_or(0.0, |i| eta[i]);
         let v_e = c.at(t, z);
+        // The earth velocity on the translations' rows, 0 on the rotations'.
+        let mut v = SVector::<f64, N>::zeros();
+        for r in dofs.linear() {
+            v[r] = v_e[dofs.get(r).index()];
+        }
+        let djt = vehicle.kinematics_transpose_jacobian(eta, &v)?;
         for i in dofs.linear() {
-            // dJ_ri / d eta_k for every r, k: the kinematics' Jacobian at nu = e_i.
-            let mut unit = SVector::<f64, N>::zeros();
-            unit[i] = 1.0;
-            let dj = vehicle.kinematics_jacobian(eta, &unit)?;
             for k in 0..N {
-                d[(i, k)] = dofs
-                    .linear()
-                    .map(|r| dj[(r, k)] * v_e[dofs.get(r).index()])
-                    .sum();
+                d[(i, k)] = djt[(i, k)];
             }
         }
         if let Some(k) = depth

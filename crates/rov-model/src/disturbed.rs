@@ -267,6 +267,8 @@ impl<V: FossenModel<N>, const N: usize, const NX: usize, const NZ: usize> Contin
 {
     /// The plant's analytic Jacobian in (eta, nu) at tau + d; d nu_dot / d d = M^-1;
     /// d nu_dot / d c = M^-1 (dC_A + dD)/dnu_r R(eta)^T (the current is linear in c).
+    // Inlined into `Rk4`'s AVX2 build of its sensitivity loop (an estimator's model).
+    #[inline(always)]
     fn jacobian(
         &self,
         z: &SVector<f64, NZ>,
@@ -392,7 +394,6 @@ impl<V: FossenModel<N>, const N: usize, const NX: usize, const NZ: usize>
         c: &Vector3<f64>,
         k: usize,
     ) -> Result<StepSensitivities<N, NX>, CoreError> {
-        use control_core::kernels::gemm_acc;
         let plant = self.model.plant(c)?;
         let nc = self.model.states.current.len();
         let dofs = self.model.vehicle.dofs();
@@ -412,6 +413,24 @@ impl<V: FossenModel<N>, const N: usize, const NX: usize, const NZ: usize>
             }
             Ok::<_, CoreError>((lin, f))
         };
+        // The sensitivity loop and the stage Jacobians inlined into it, in their AVX2 build
+        // where the CPU has it (bit-identical).
+        control_core::with_avx2_fma(|| self.rk4_sensitivities(&stage, x0, k))
+    }
+
+    /// The RK4 step of `vehicle_step_with_current` over the stages of `stage` (x, t ->
+    /// f, A, B and F = df/dc).
+    #[inline(always)]
+    fn rk4_sensitivities(
+        &self,
+        stage: &impl Fn(
+            &SVector<f64, NX>,
+            f64,
+        ) -> Result<(Linearization<NX, N>, SMatrix<f64, NX, 3>), CoreError>,
+        x0: &SVector<f64, NX>,
+        k: usize,
+    ) -> Result<StepSensitivities<N, NX>, CoreError> {
+        use control_core::kernels::gemm_acc;
         let h = self.dt / self.substeps as f64;
         let t0 = k as f64 * self.dt;
         let mut x = *x0;

@@ -257,6 +257,44 @@ pub trait FossenModel<const N: usize> {
         fd_jacobian(|e| Ok(self.kinematics(e)? * nu), eta)
     }
 
+    /// d(J(eta)^T v)/deta at fixed v: how a velocity fixed in the earth frame (a current)
+    /// looks in the body frame as the pose changes. Default: column i of the result's
+    /// rows from [`FossenModel::kinematics_jacobian`] at the unit velocity e_i (N calls);
+    /// the 5-DOF ROV has a closed form.
+    ///
+    /// # Errors
+    /// As [`FossenModel::kinematics`].
+    ///
+    /// ```
+    /// use rov_model::{FossenModel, Rov6Dof};
+    /// use nalgebra::Vector6;
+    /// let rov = Rov6Dof::bluerov2_heavy();
+    /// let (eta, v) = (Vector6::new(0.0, 0.0, 2.0, 0.1, -0.2, 0.9), Vector6::new(0.3, -0.1, 0.0, 0.0, 0.0, 0.0));
+    /// let d = rov.kinematics_transpose_jacobian(&eta, &v)?;
+    /// let mut e = Vector6::zeros();
+    /// e[5] = 1e-6; // against central differences in yaw
+    /// let fd = (rov.kinematics(&(eta + e))?.transpose() * v - rov.kinematics(&(eta - e))?.transpose() * v) / 2e-6;
+    /// assert!((d.column(5) - fd).amax() < 1e-8);
+    /// # Ok::<(), Box<dyn std::error::Error>>(())
+    /// ```
+    fn kinematics_transpose_jacobian(
+        &self,
+        eta: &SVector<f64, N>,
+        v: &SVector<f64, N>,
+    ) -> Result<SMatrix<f64, N, N>, CoreError> {
+        let mut d = SMatrix::<f64, N, N>::zeros();
+        for i in 0..N {
+            // dJ_ri / d eta_k for every r, k: the kinematics' Jacobian at nu = e_i.
+            let mut unit = SVector::<f64, N>::zeros();
+            unit[i] = 1.0;
+            let dj = self.kinematics_jacobian(eta, &unit)?;
+            for k in 0..N {
+                d[(i, k)] = (0..N).map(|r| dj[(r, k)] * v[r]).sum();
+            }
+        }
+        Ok(d)
+    }
+
     /// d(h)/dnu for h = [`FossenModel::velocity_forces`] at fixed nu_c.
     fn velocity_forces_jacobian(
         &self,
@@ -357,6 +395,13 @@ impl<V: FossenModel<N> + ?Sized, const N: usize> FossenModel<N> for &V {
         nu: &SVector<f64, N>,
     ) -> Result<SMatrix<f64, N, N>, CoreError> {
         (**self).kinematics_jacobian(eta, nu)
+    }
+    fn kinematics_transpose_jacobian(
+        &self,
+        eta: &SVector<f64, N>,
+        v: &SVector<f64, N>,
+    ) -> Result<SMatrix<f64, N, N>, CoreError> {
+        (**self).kinematics_transpose_jacobian(eta, v)
     }
     // The provided methods are forwarded too, so that a model's closed forms (Rov5Dof's
     // velocity forces and their Jacobian) are used through a reference as well.

@@ -124,7 +124,9 @@ pub(crate) struct CurrentSensitivity<const N: usize> {
 impl<V: FossenModel<N>, const N: usize, const NX: usize> VehiclePlant<V, N, NX> {
     /// The Jacobian and, for an earth-fixed current, its [`CurrentSensitivity`]; the
     /// products an earth-fixed current needs are formed once (J(eta) and (dC_A + dD)/dnu_r
-    /// are shared by the value, the pose derivative and the sensitivity).
+    /// are shared by the value, the pose derivative and the sensitivity). Inlined into the
+    /// AVX2 builds of the sensitivity loops that call it.
+    #[inline(always)]
     pub(crate) fn jacobian_parts(
         &self,
         x: &SVector<f64, NX>,

@@ -645,4 +645,30 @@ impl FossenModel<5> for Rov5Dof {
         jac[(1, 4)] = ct * cp * u - sp * v + st * cp * w;
         Ok(jac)
     }
+
+    /// Closed form: J^T v on the translations is R(theta, psi)^T v (roll 0); its pitch
+    /// and yaw derivatives from one pair of sines and cosines each. The rotations' rows
+    /// (pitch and yaw rates from the angular part of v through the rate block of J) are
+    /// those of the default.
+    fn kinematics_transpose_jacobian(
+        &self,
+        eta: &Vector5<f64>,
+        v: &Vector5<f64>,
+    ) -> Result<Matrix5<f64>, CoreError> {
+        Self::check_pitch(eta[3])?;
+        let (st, ct) = eta[3].sin_cos();
+        let (sp, cp) = eta[4].sin_cos();
+        let (a, b, c, r) = (v[0], v[1], v[2], v[4]);
+        let mut d = Matrix5::zeros();
+        // R^T v = [cp ct a + sp ct b - st c, -sp a + cp b, cp st a + sp st b + ct c].
+        d[(0, 3)] = -cp * st * a - sp * st * b - ct * c;
+        d[(2, 3)] = cp * ct * a + sp * ct * b - st * c;
+        d[(0, 4)] = -sp * ct * a + cp * ct * b;
+        d[(1, 4)] = -cp * a - sp * b;
+        d[(2, 4)] = -sp * st * a + cp * st * b;
+        // The rate block [[1, 0], [0, 1 / cos(theta)]] transposed: psi_dot's row feels
+        // r / cos(theta), whose pitch derivative is r sin(theta) / cos^2(theta).
+        d[(4, 3)] = r * st / (ct * ct);
+        Ok(d)
+    }
 }

@@ -318,3 +318,25 @@ fn a_body_frame_current_has_no_pose_derivative() {
             .is_err()
     );
 }
+
+proptest::proptest! {
+    #[test]
+    fn the_transposed_kinematics_jacobian_is_the_derivative_of_j_transpose_v(
+        pose in proptest::array::uniform5(-1.4f64..1.4),
+        v in proptest::array::uniform5(-2.0f64..2.0),
+    ) {
+        // The 5-DOF ROV's closed form (every row, the rates' included) against central
+        // differences of J(eta)^T v.
+        let rov = Rov5Dof::paper();
+        let (eta, v) = (Vector5::from(pose), Vector5::from(v));
+        let d = rov.kinematics_transpose_jacobian(&eta, &v).unwrap();
+        let fd = nalgebra::Matrix5::from_fn(|i, k| {
+            let mut e = Vector5::zeros();
+            e[k] = 1e-6;
+            let up = rov.kinematics(&(eta + e)).unwrap().transpose() * v;
+            let down = rov.kinematics(&(eta - e)).unwrap().transpose() * v;
+            (up[i] - down[i]) / 2e-6
+        });
+        assert_relative_eq!(d, fd, epsilon = 1e-6, max_relative = 1e-6);
+    }
+}
