@@ -204,46 +204,14 @@ impl<M> Rk4<M> {
             let l3 = self.model.jacobian(&x3, u, ts + h / 2.0)?;
             let x4 = x + l3.value * h;
             let l4 = self.model.jacobian(&x4, u, ts + h)?;
-            // Stage derivatives w.r.t. the sub-step's starting point (dk/dx) and the input
-            // (dk/du): k_i' = A_i (I + c h k_{i-1}') (+ B_i), accumulated in place (gemm:
-            // no temporaries of the products).
-            let (mut k2x, mut k2u) = (l2.a, l2.b);
-            crate::kernels::gemm_acc(&mut k2x, h / 2.0, &l2.a, &l1.a);
-            crate::kernels::gemm_acc(&mut k2u, h / 2.0, &l2.a, &l1.b);
-            let (mut k3x, mut k3u) = (l3.a, l3.b);
-            crate::kernels::gemm_acc(&mut k3x, h / 2.0, &l3.a, &k2x);
-            crate::kernels::gemm_acc(&mut k3u, h / 2.0, &l3.a, &k2u);
-            let (mut k4x, mut k4u) = (l4.a, l4.b);
-            crate::kernels::gemm_acc(&mut k4x, h, &l4.a, &k3x);
-            crate::kernels::gemm_acc(&mut k4u, h, &l4.a, &k3u);
-            // phi = I + h/6 (k1 + 2 k2 + 2 k3 + k4), summed entry by entry over the
-            // column-major storage (nalgebra's matrix iterators do not vectorise).
-            let w = h / 6.0;
-            let mut phi_x = SMatrix::<f64, NX, NX>::zeros();
-            weighted_stage_sum(
-                phi_x.as_mut_slice(),
-                [
-                    l1.a.as_slice(),
-                    k2x.as_slice(),
-                    k3x.as_slice(),
-                    k4x.as_slice(),
-                ],
-                w,
-            );
+            // Stage derivatives w.r.t. the sub-step's starting point (dk/dx, whose direct
+            // partials are the A_i themselves) and the input (dk/du).
+            let stages = [&l2.a, &l3.a, &l4.a];
+            let mut phi_x = rk4_sensitivity_increment(h, stages, [&l1.a, &l2.a, &l3.a, &l4.a]);
             for i in 0..NX {
                 phi_x[(i, i)] += 1.0;
             }
-            let mut phi_u = SMatrix::<f64, NX, NU>::zeros();
-            weighted_stage_sum(
-                phi_u.as_mut_slice(),
-                [
-                    l1.b.as_slice(),
-                    k2u.as_slice(),
-                    k3u.as_slice(),
-                    k4u.as_slice(),
-                ],
-                w,
-            );
+            let phi_u = rk4_sensitivity_increment(h, stages, [&l1.b, &l2.b, &l3.b, &l4.b]);
             x += (l1.value + l2.value * 2.0 + l3.value * 2.0 + l4.value) * (h / 6.0);
             if s == 0 {
                 // From the identity and zero sensitivities: skip two products (an MPC
@@ -467,6 +435,51 @@ impl<M> Rk4<M> {
             u: gu,
         })
     }
+}
+
+/// One RK4 sub-step's sensitivity increment in a block of directions: with the stage
+/// Jacobians A_2, A_3, A_4 (df/dx at the second to fourth stages) and the direct partials
+/// B_1..B_4 of the stage derivatives in those directions (df/du for an input, df/dp for a
+/// parameter held over the step, the A_i themselves for the start state),
+/// k_1 = B_1, k_i = B_i + c_i h A_i k_{i-1} (c = 1/2, 1/2, 1), it returns
+/// h/6 (k_1 + 2 k_2 + 2 k_3 + k_4): the derivative of the sub-step's increment. The start
+/// state's sensitivity adds the identity. Accumulated in place (no temporaries of the
+/// products) and summed entry by entry; `#[inline(always)]`, so it is compiled into the
+/// callers' AVX2 builds. [`Rk4`]'s linearisation is built on it.
+///
+/// ```
+/// use control_core::rk4_sensitivity_increment;
+/// use nalgebra::{Matrix1, Vector1};
+/// // x' = -x: every stage Jacobian is -1, and the increment's derivative is the RK4
+/// // polynomial minus one, -h + h^2/2 - h^3/6 + h^4/24.
+/// let (a, h) = (Matrix1::new(-1.0), 0.1);
+/// let phi = rk4_sensitivity_increment(h, [&a; 3], [&a; 4]);
+/// let exact: f64 = -h + h * h / 2.0 - h.powi(3) / 6.0 + h.powi(4) / 24.0;
+/// assert!((phi[0] - exact).abs() < 1e-15);
+/// // The input direction of x' = -x + u: B = 1 at every stage.
+/// let b = Vector1::new(1.0);
+/// let phi_u = rk4_sensitivity_increment(h, [&a; 3], [&b; 4]);
+/// assert!((phi_u[0] - (h - h * h / 2.0 + h.powi(3) / 6.0 - h.powi(4) / 24.0)).abs() < 1e-15);
+/// ```
+#[inline(always)]
+pub fn rk4_sensitivity_increment<const NX: usize, const C: usize>(
+    h: f64,
+    a: [&SMatrix<f64, NX, NX>; 3],
+    b: [&SMatrix<f64, NX, C>; 4],
+) -> SMatrix<f64, NX, C> {
+    let mut k2 = *b[1];
+    crate::kernels::gemm_acc(&mut k2, h / 2.0, a[0], b[0]);
+    let mut k3 = *b[2];
+    crate::kernels::gemm_acc(&mut k3, h / 2.0, a[1], &k2);
+    let mut k4 = *b[3];
+    crate::kernels::gemm_acc(&mut k4, h, a[2], &k3);
+    let mut phi = SMatrix::<f64, NX, C>::zeros();
+    weighted_stage_sum(
+        phi.as_mut_slice(),
+        [b[0].as_slice(), k2.as_slice(), k3.as_slice(), k4.as_slice()],
+        h / 6.0,
+    );
+    phi
 }
 
 /// out = w (k1 + 2 k2 + 2 k3 + k4), entry by entry (slices of equal length).

@@ -204,27 +204,50 @@ fn asymmetry<const N: usize>(m: &SMatrix<f64, N, N>) -> Option<(usize, usize)> {
     None
 }
 
-/// Checks that `m` is finite, symmetric and positive definite (a Cholesky factor exists).
-pub(crate) fn check_spd<const N: usize>(
+/// Refuses a matrix with a NaN or an infinity, naming the entry.
+fn check_entries_finite<const N: usize>(
+    what: &'static str,
+    m: &SMatrix<f64, N, N>,
+) -> Result<(), Error> {
+    match m.iter().position(|v| !v.is_finite()) {
+        Some(i) => Err(Error::NotPositiveDefinite {
+            what,
+            detail: format!(": entry {i} is {}", m.as_slice()[i]),
+        }),
+        None => Ok(()),
+    }
+}
+
+/// The Cholesky factor of a finite, symmetric `m`, or the error saying why there is none.
+fn cholesky_of_symmetric<const N: usize>(
     what: &'static str,
     m: &SMatrix<f64, N, N>,
 ) -> Result<nalgebra::Cholesky<f64, nalgebra::Const<N>>, Error> {
     let fail = |detail: String| Error::NotPositiveDefinite { what, detail };
-    if let Some(i) = m.iter().position(|v| !v.is_finite()) {
-        return Err(fail(format!(": entry {i} is {}", m.as_slice()[i])));
-    }
-    if let Some((i, j)) = asymmetry(m) {
-        return Err(fail(format!(
-            ": entries ({i}, {j}) = {} and ({j}, {i}) = {} differ",
-            m[(i, j)],
-            m[(j, i)]
-        )));
-    }
     if let Some(i) = (0..N).find(|&i| m[(i, i)] <= 0.0) {
         return Err(fail(format!(": diagonal entry {i} is {}", m[(i, i)])));
     }
     m.cholesky()
         .ok_or_else(|| fail(": no Cholesky factor (an eigenvalue is zero or negative)".into()))
+}
+
+/// Checks that `m` is finite, symmetric and positive definite (a Cholesky factor exists).
+pub(crate) fn check_spd<const N: usize>(
+    what: &'static str,
+    m: &SMatrix<f64, N, N>,
+) -> Result<nalgebra::Cholesky<f64, nalgebra::Const<N>>, Error> {
+    check_entries_finite(what, m)?;
+    if let Some((i, j)) = asymmetry(m) {
+        return Err(Error::NotPositiveDefinite {
+            what,
+            detail: format!(
+                ": entries ({i}, {j}) = {} and ({j}, {i}) = {} differ",
+                m[(i, j)],
+                m[(j, i)]
+            ),
+        });
+    }
+    cholesky_of_symmetric(what, m)
 }
 
 /// [`check_spd`] for a matrix symmetric by construction (just symmetrised): the same
@@ -233,15 +256,8 @@ pub(crate) fn check_pd_symmetric<const N: usize>(
     what: &'static str,
     m: &SMatrix<f64, N, N>,
 ) -> Result<nalgebra::Cholesky<f64, nalgebra::Const<N>>, Error> {
-    let fail = |detail: String| Error::NotPositiveDefinite { what, detail };
-    if let Some(i) = m.iter().position(|v| !v.is_finite()) {
-        return Err(fail(format!(": entry {i} is {}", m.as_slice()[i])));
-    }
-    if let Some(i) = (0..N).find(|&i| m[(i, i)] <= 0.0) {
-        return Err(fail(format!(": diagonal entry {i} is {}", m[(i, i)])));
-    }
-    m.cholesky()
-        .ok_or_else(|| fail(": no Cholesky factor (an eigenvalue is zero or negative)".into()))
+    check_entries_finite(what, m)?;
+    cholesky_of_symmetric(what, m)
 }
 
 /// Checks that `m` is finite, symmetric and positive semidefinite (a process noise may be
@@ -251,9 +267,7 @@ pub(crate) fn check_psd<const N: usize>(
     m: &SMatrix<f64, N, N>,
 ) -> Result<(), Error> {
     let fail = |detail: String| Error::NotPositiveDefinite { what, detail };
-    if let Some(i) = m.iter().position(|v| !v.is_finite()) {
-        return Err(fail(format!(": entry {i} is {}", m.as_slice()[i])));
-    }
+    check_entries_finite(what, m)?;
     if let Some((i, j)) = asymmetry(m) {
         return Err(fail(format!(": entries ({i}, {j}) and ({j}, {i}) differ")));
     }

@@ -255,12 +255,11 @@ impl<const N: usize> OceanCurrent<N> {
         if let Some(k) = depth
             && c.shear != Vector3::zeros()
         {
+            // The shear rotated into the body: R^T dv/dz.
             let j = vehicle.kinematics(eta)?;
+            let shear = rotate_into_body(&dofs, &j, &c.shear);
             for i in dofs.linear() {
-                d[(i, k)] += dofs
-                    .linear()
-                    .map(|r| j[(r, i)] * c.shear[dofs.get(r).index()])
-                    .sum::<f64>();
+                d[(i, k)] += shear[i];
             }
         }
         Ok(d)

@@ -292,15 +292,12 @@ impl<V: FossenModel<N>, const N: usize, const NX: usize, const NZ: usize> Contin
             }
         }
         let nc = self.states.current.len();
-        if let Some(sens) = sensitivity.filter(|_| nc > 0) {
-            // d nu_dot / d c_k = (d nu_dot / d nu_c) R(eta)^T e_k: the current is linear in c.
-            let dofs = self.vehicle.dofs();
+        // Some exactly when a current is estimated (nc > 0): the plant has it then.
+        if let Some(sens) = sensitivity {
+            let cols = sens.current_columns(&self.vehicle.dofs(), nc);
             for k in 0..nc {
-                let unit = Vector3::from_fn(|i, _| f64::from(u8::from(i == k)));
-                let col = sens.nu_dot_nu_c
-                    * crate::current::rotate_into_body(&dofs, &sens.kinematics, &unit);
                 for r in 0..N {
-                    a[(N + r, NX + k)] = col[r];
+                    a[(N + r, NX + k)] = cols[(r, k)];
                 }
             }
         }
@@ -402,14 +399,8 @@ impl<V: FossenModel<N>, const N: usize, const NX: usize, const NZ: usize>
             let (lin, sens) = plant.jacobian_parts(x, u, t)?;
             let mut f = SMatrix::<f64, NX, 3>::zeros();
             if let Some(sens) = sens {
-                for j in 0..nc {
-                    let unit = Vector3::from_fn(|i, _| f64::from(u8::from(i == j)));
-                    let col = sens.nu_dot_nu_c
-                        * crate::current::rotate_into_body(&dofs, &sens.kinematics, &unit);
-                    for r in 0..N {
-                        f[(N + r, j)] = col[r];
-                    }
-                }
+                f.fixed_view_mut::<N, 3>(N, 0)
+                    .copy_from(&sens.current_columns(&dofs, nc));
             }
             Ok::<_, CoreError>((lin, f))
         };
@@ -430,7 +421,7 @@ impl<V: FossenModel<N>, const N: usize, const NX: usize, const NZ: usize>
         x0: &SVector<f64, NX>,
         k: usize,
     ) -> Result<StepSensitivities<N, NX>, CoreError> {
-        use control_core::kernels::gemm_acc;
+        use control_core::{kernels::gemm_acc, rk4_sensitivity_increment};
         let h = self.dt / self.substeps as f64;
         let t0 = k as f64 * self.dt;
         let mut x = *x0;
@@ -446,25 +437,13 @@ impl<V: FossenModel<N>, const N: usize, const NX: usize, const NZ: usize>
             let (l3, f3) = stage(&x3, ts + h / 2.0)?;
             let x4 = x + l3.value * h;
             let (l4, f4) = stage(&x4, ts + h)?;
-            let (mut k2x, mut k2u, mut k2c) = (l2.a, l2.b, f2);
-            gemm_acc(&mut k2x, h / 2.0, &l2.a, &l1.a);
-            gemm_acc(&mut k2u, h / 2.0, &l2.a, &l1.b);
-            gemm_acc(&mut k2c, h / 2.0, &l2.a, &f1);
-            let (mut k3x, mut k3u, mut k3c) = (l3.a, l3.b, f3);
-            gemm_acc(&mut k3x, h / 2.0, &l3.a, &k2x);
-            gemm_acc(&mut k3u, h / 2.0, &l3.a, &k2u);
-            gemm_acc(&mut k3c, h / 2.0, &l3.a, &k2c);
-            let (mut k4x, mut k4u, mut k4c) = (l4.a, l4.b, f4);
-            gemm_acc(&mut k4x, h, &l4.a, &k3x);
-            gemm_acc(&mut k4u, h, &l4.a, &k3u);
-            gemm_acc(&mut k4c, h, &l4.a, &k3c);
-            let w = h / 6.0;
-            let mut phi_x = (l1.a + (k2x + k3x) * 2.0 + k4x) * w;
+            let stages = [&l2.a, &l3.a, &l4.a];
+            let mut phi_x = rk4_sensitivity_increment(h, stages, [&l1.a, &l2.a, &l3.a, &l4.a]);
             for i in 0..NX {
                 phi_x[(i, i)] += 1.0;
             }
-            let phi_u = (l1.b + (k2u + k3u) * 2.0 + k4u) * w;
-            let phi_c = (f1 + (k2c + k3c) * 2.0 + k4c) * w;
+            let phi_u = rk4_sensitivity_increment(h, stages, [&l1.b, &l2.b, &l3.b, &l4.b]);
+            let phi_c = rk4_sensitivity_increment(h, stages, [&f1, &f2, &f3, &f4]);
             x += (l1.value + l2.value * 2.0 + l3.value * 2.0 + l4.value) * (h / 6.0);
             if s == 0 {
                 (sx, su, sc) = (phi_x, phi_u, phi_c);

@@ -1,8 +1,9 @@
 //! A Fossen model as a continuous-time plant with state x = [eta; nu] and input tau.
 
 use crate::{Error, FossenModel, OceanCurrent};
+use control_core::DofSet;
 use control_core::{ContinuousDynamics, ContinuousJacobian, Error as CoreError, Linearization};
-use nalgebra::{SMatrix, SVector};
+use nalgebra::{SMatrix, SVector, Vector3};
 
 /// x = [eta; nu] (NX = 2 N states), u = tau (N inputs), with an ocean current.
 ///
@@ -121,6 +122,25 @@ pub(crate) struct CurrentSensitivity<const N: usize> {
     pub(crate) kinematics: SMatrix<f64, N, N>,
 }
 
+impl<const N: usize> CurrentSensitivity<N> {
+    /// d nu_dot / d c for the first `nc` components of an earth-fixed current c (NED):
+    /// (d nu_dot / d nu_c) R(eta)^T e_k, the current being linear in c (columns past `nc`
+    /// are zero).
+    #[inline(always)]
+    pub(crate) fn current_columns(&self, dofs: &DofSet<N>, nc: usize) -> SMatrix<f64, N, 3> {
+        let mut cols = SMatrix::<f64, N, 3>::zeros();
+        for k in 0..nc {
+            let unit = Vector3::from_fn(|i, _| f64::from(u8::from(i == k)));
+            cols.set_column(
+                k,
+                &(self.nu_dot_nu_c
+                    * crate::current::rotate_into_body(dofs, &self.kinematics, &unit)),
+            );
+        }
+        cols
+    }
+}
+
 impl<V: FossenModel<N>, const N: usize, const NX: usize> VehiclePlant<V, N, NX> {
     /// The Jacobian and, for an earth-fixed current, its [`CurrentSensitivity`]; the
     /// products an earth-fixed current needs are formed once (J(eta) and (dC_A + dD)/dnu_r
@@ -135,18 +155,12 @@ impl<V: FossenModel<N>, const N: usize, const NX: usize> VehiclePlant<V, N, NX> 
     ) -> Result<(Linearization<NX, N>, Option<CurrentSensitivity<N>>), CoreError> {
         let value = self.derivative(x, tau, t)?;
         let (eta, nu) = Self::split(x);
-        let (nu_c, minv, j) = if self.current.depends_on_pose() {
-            let minv = self.vehicle.mass_inverse();
-            let j = self.vehicle.kinematics(&eta)?;
-            let nu_c = self
-                .current
-                .body_velocity_at(&self.vehicle.dofs(), &j, &eta, t);
-            (nu_c, minv, j)
-        } else {
-            let nu_c = self.current.body_velocity(&self.vehicle, &eta, t)?;
-            let minv = self.vehicle.mass_inverse();
-            (nu_c, minv, self.vehicle.kinematics(&eta)?)
-        };
+        let minv = self.vehicle.mass_inverse();
+        let j = self.vehicle.kinematics(&eta)?;
+        // The body-frame current from the J just formed (an earth-fixed one needs it).
+        let nu_c = self
+            .current
+            .body_velocity_at(&self.vehicle.dofs(), &j, &eta, t);
         let dj = self.vehicle.kinematics_jacobian(&eta, &nu)?;
         let mut dg = -minv * self.vehicle.restoring_jacobian(&eta);
         let mut sensitivity = None;
