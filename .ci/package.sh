@@ -10,16 +10,16 @@ crates=(control-core rov-model rov-alloc rov-mpc event-trigger nn-infer state-es
 
 # cargo package verifies each crate against its siblings' tarballs through a local registry
 # in target/package. Cargo treats registry crates as immutable: it extracts such a source
-# once per registry path and version under CARGO_HOME and keeps its compiled artifacts by
-# version, so a second run in the same checkout would build against the previous run's
-# tarballs. On a re-run, remove both (they are re-made from the new tarballs; a clean
-# clone has neither).
-if [ -d target/package ]; then
-  cargo_home="${CARGO_HOME:-$HOME/.cargo}"
-  for c in "${crates[@]}"; do
-    rm -rf "$cargo_home"/registry/src/*/"$c-0.1.0" target/debug/.fingerprint/"$c"-*
-  done
-fi
+# once per registry path and version under CARGO_HOME (registry/src/-<hash of the path>/)
+# and keeps its compiled artifacts by version. A later run at the same path (a re-run in
+# this checkout, or CI's next clean clone at the same path with the same CARGO_HOME) would
+# then build against an earlier run's tarballs: stop 36's CI verified rov-model against a
+# control-core extracted by an earlier CI run. So both are removed before every run, not
+# only when target/package exists (they are re-made from the new tarballs).
+cargo_home="${CARGO_HOME:-$HOME/.cargo}"
+for c in "${crates[@]}"; do
+  rm -rf "$cargo_home"/registry/src/*/"$c-0.1.0" target/debug/.fingerprint/"$c"-*
+done
 
 # Packages every workspace crate but the unpublished rov-paper, each verified by building it
 # from its tarball against the others' tarballs (cargo's local overlay for unpublished
