@@ -608,6 +608,28 @@ impl FossenModel<5> for Rov5Dof {
         self.velocity_forces_closed_form(nu, nu_c, true)
     }
 
+    /// Closed form of d(C_A(nu_r) nu_r)/dnu_r (eq. 7 multiplied out). The generic method
+    /// builds C_A at N + 1 points and multiplies; this is the same matrix entry for entry
+    /// (each entry's products and sums in the generic order, so bit for bit: the tests
+    /// compare it with the trait's default), taken at every RK4 stage of an estimator with
+    /// an earth-fixed current.
+    #[inline(always)]
+    fn coriolis_added_jacobian(&self, nu_r: &Vector5<f64>) -> Matrix5<f64> {
+        let p = &self.params;
+        let (u, v, w, q, r) = (nu_r[0], nu_r[1], nu_r[2], nu_r[3], nu_r[4]);
+        let (xu, yv, zw) = (p.xu_dot, p.yv_dot, p.zw_dot);
+        // Column j is C_A(nu_r) e_j + C_A(e_j) nu_r; C_A depends on u, v, w only.
+        #[rustfmt::skip]
+        let jac = Matrix5::new(
+            0.0,                yv * r,            -zw * q,            -zw * w, yv * v,
+            -xu * r,            0.0,               0.0,                0.0,     -xu * u,
+            xu * q,             0.0,               0.0,                xu * u,  0.0,
+            zw * w + -xu * w,   0.0,               -xu * u + zw * u,   0.0,     0.0,
+            -yv * v + xu * v,   xu * u + -yv * u,  0.0,                0.0,     0.0,
+        );
+        jac
+    }
+
     /// d(D(nu) nu)/dnu = diag(d_L + 2 d_N |nu|) (the derivative of nu |nu| is 2 |nu|).
     fn damping_jacobian(&self, nu_r: &Vector5<f64>) -> Matrix5<f64> {
         let (dl, dn) = self.damping_coefficients();

@@ -216,3 +216,60 @@ fn the_default_body_velocity_inverts_by_lu_and_refuses_a_singular_j() {
         Err(CoreError::NonFinite { .. })
     ));
 }
+
+/// The 5-DOF ROV seen through the trait's required methods only, so that every provided
+/// method runs its default.
+struct Defaults<'a>(&'a Rov5Dof);
+
+impl FossenModel<5> for Defaults<'_> {
+    fn dofs(&self) -> control_core::DofSet<5> {
+        self.0.dofs()
+    }
+    fn mass(&self) -> &nalgebra::Matrix5<f64> {
+        self.0.mass()
+    }
+    fn mass_inverse(&self) -> &nalgebra::Matrix5<f64> {
+        self.0.mass_inverse()
+    }
+    fn coriolis_rigid(&self, nu: &Vector5<f64>) -> nalgebra::Matrix5<f64> {
+        self.0.coriolis_rigid(nu)
+    }
+    fn coriolis_added(&self, nu_r: &Vector5<f64>) -> nalgebra::Matrix5<f64> {
+        self.0.coriolis_added(nu_r)
+    }
+    fn damping(&self, nu_r: &Vector5<f64>) -> nalgebra::Matrix5<f64> {
+        self.0.damping(nu_r)
+    }
+    fn restoring(&self, eta: &Vector5<f64>) -> Vector5<f64> {
+        self.0.restoring(eta)
+    }
+    fn kinematics(&self, eta: &Vector5<f64>) -> Result<nalgebra::Matrix5<f64>, CoreError> {
+        self.0.kinematics(eta)
+    }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(96))]
+
+    /// The closed-form d(C_A(nu_r) nu_r)/dnu_r is the default's matrix bit for bit, and
+    /// the derivative of C_A(v) v by central differences (independent truth; C_A(v) v is
+    /// quadratic, so the differences are exact up to rounding).
+    #[test]
+    fn five_dof_added_coriolis_jacobian_is_the_default_to_the_bit(
+        nu in prop::array::uniform5(-3.0f64..3.0),
+    ) {
+        let nu = v5(nu);
+        for rov in [Rov5Dof::paper(), Rov5Dof::paper_com_shift()] {
+            let closed = rov.coriolis_added_jacobian(&nu);
+            prop_assert_eq!(closed, Defaults(&rov).coriolis_added_jacobian(&nu));
+            let f = |v: &Vector5<f64>| rov.coriolis_added(v) * v;
+            for j in 0..5 {
+                let mut e = Vector5::zeros();
+                e[j] = 1e-3;
+                let fd = (f(&(nu + e)) - f(&(nu - e))) / 2e-3;
+                let scale = rov.mass().amax();
+                prop_assert!((closed.column(j) - fd).amax() < 1e-9 * scale, "column {}", j);
+            }
+        }
+    }
+}
