@@ -26,15 +26,22 @@ pub fn avx2_fma() -> bool {
 
 /// Runs `f` compiled for AVX2 + FMA where this CPU has them ([`avx2_fma`]), and as it is
 /// elsewhere: a crate that forbids `unsafe` gets the AVX2 build of a hot block this way
-/// (the estimators' covariance algebra, a model's sensitivity loop). The closure and what
-/// it inlines (mark the helpers it calls `#[inline(always)]`) are compiled into an
-/// AVX2 + FMA function; calls it does not inline stay baseline-target code. Rust never
+/// (the estimators' covariance algebra, a model's sensitivity loop). Only code inlined into
+/// the AVX2 + FMA function is compiled for it: **mark the closure `#[inline(always)]`**
+/// (an attribute on a closure written as a call's argument is stable Rust) and the helpers
+/// it calls too. Without the attribute the compiler may keep the closure as a function of
+/// its own (it did for every closure of this workspace, which then ran as baseline code
+/// inside the AVX2 wrapper; found 2026-12-22 by counting the `ymm` instructions of the
+/// built functions), and calls it does not inline stay baseline-target code. Rust never
 /// contracts `a * b + c` into an FMA on its own, so both builds give bit-identical results.
 ///
 /// ```
 /// use nalgebra::Matrix3;
 /// let a = Matrix3::new(1.0, 2.0, 0.0, 0.0, 1.0, 3.0, 4.0, 0.0, 1.0);
-/// let fast = control_core::with_avx2_fma(|| control_core::kernels::mul(&a, &a));
+/// let fast = control_core::with_avx2_fma(
+///     #[inline(always)]
+///     || control_core::kernels::mul(&a, &a),
+/// );
 /// assert_eq!(fast, a * a);
 /// ```
 #[inline(always)]

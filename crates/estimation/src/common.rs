@@ -209,6 +209,10 @@ fn check_entries_finite<const N: usize>(
     what: &'static str,
     m: &SMatrix<f64, N, N>,
 ) -> Result<(), Error> {
+    // The vectorised test first; the search for the entry to name only when it fails.
+    if control_core::all_finite(m.as_slice()) {
+        return Ok(());
+    }
     match m.iter().position(|v| !v.is_finite()) {
         Some(i) => Err(Error::NotPositiveDefinite {
             what,
@@ -258,6 +262,50 @@ pub(crate) fn check_pd_symmetric<const N: usize>(
 ) -> Result<nalgebra::Cholesky<f64, nalgebra::Const<N>>, Error> {
     check_entries_finite(what, m)?;
     cholesky_of_symmetric(what, m)
+}
+
+/// Whether the symmetric `m` has a Cholesky factor (every pivot positive and finite), by
+/// an in-place right-looking factorisation of a copy that keeps nothing but the verdict.
+/// `#[inline(always)]`, so that it is compiled into the callers' AVX2 builds (nalgebra's
+/// factorisation is a call in the baseline build). A NaN fails a pivot's `> 0`.
+#[inline(always)]
+fn has_cholesky_factor<const N: usize>(m: &SMatrix<f64, N, N>) -> bool {
+    let mut a = *m;
+    let a = a.as_mut_slice();
+    for j in 0..N {
+        let pivot = a[j * N + j];
+        if !(pivot > 0.0 && pivot.is_finite()) {
+            return false;
+        }
+        let d = pivot.sqrt();
+        for i in (j + 1)..N {
+            a[j * N + i] /= d;
+        }
+        // The trailing lower triangle less the outer product of column j.
+        for k in (j + 1)..N {
+            let s = a[j * N + k];
+            for i in k..N {
+                a[k * N + i] -= a[j * N + i] * s;
+            }
+        }
+    }
+    true
+}
+
+/// [`check_pd_symmetric`] where the factor is not needed: the AVX2 build of the test
+/// first, nalgebra's factorisation (and its error) only when that test fails, so that a
+/// matrix either factorisation accepts passes.
+pub(crate) fn check_pd_symmetric_verdict<const N: usize>(
+    what: &'static str,
+    m: &SMatrix<f64, N, N>,
+) -> Result<(), Error> {
+    if control_core::with_avx2_fma(
+        #[inline(always)]
+        || has_cholesky_factor(m),
+    ) {
+        return Ok(());
+    }
+    check_pd_symmetric(what, m).map(|_| ())
 }
 
 /// Checks that `m` is finite, symmetric and positive semidefinite (a process noise may be
@@ -353,7 +401,7 @@ impl<const NX: usize> Estimate<NX> {
         nis: f64,
     ) -> Result<UpdateOutcome, Error> {
         symmetrize(&mut p);
-        check_pd_symmetric("updated covariance", &p)?;
+        check_pd_symmetric_verdict("updated covariance", &p)?;
         control_core::check_finite("updated state", x.as_slice())?;
         self.x = x;
         self.p = p;
@@ -367,5 +415,43 @@ impl<const NX: usize> Estimate<NX> {
         self.p = p;
         self.k += 1;
         self.stats.predictions += 1;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::has_cholesky_factor;
+    use nalgebra::SMatrix;
+
+    proptest::proptest! {
+        /// The in-place test agrees with the eigenvalues (independent truth) on symmetric
+        /// matrices whose smallest eigenvalue is set away from zero, either side.
+        #[test]
+        fn the_cholesky_test_agrees_with_the_eigenvalues(
+            b in proptest::collection::vec(-1.0f64..1.0, 81),
+            shift in -1.0f64..1.0,
+        ) {
+            let b = SMatrix::<f64, 9, 9>::from_column_slice(&b);
+            let sym = (b + b.transpose()) * 0.5;
+            let min = sym.symmetric_eigenvalues().min();
+            // Smallest eigenvalue moved to `shift`, kept at least 1e-3 from zero.
+            let shift = if shift.abs() < 1e-3 { 1e-3 } else { shift };
+            let m = sym + SMatrix::<f64, 9, 9>::identity() * (shift - min);
+            proptest::prop_assert_eq!(has_cholesky_factor(&m), shift > 0.0);
+            proptest::prop_assert_eq!(has_cholesky_factor(&m), m.cholesky().is_some());
+        }
+    }
+
+    #[test]
+    fn a_non_finite_entry_fails_the_cholesky_test() {
+        for (i, j) in [(0, 0), (3, 1), (4, 4), (4, 0)] {
+            for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
+                let mut m = SMatrix::<f64, 5, 5>::identity() * 2.0;
+                m[(i, j)] = bad;
+                m[(j, i)] = bad;
+                assert!(!has_cholesky_factor(&m), "({i}, {j}) = {bad}");
+            }
+        }
+        assert!(has_cholesky_factor(&SMatrix::<f64, 5, 5>::identity()));
     }
 }

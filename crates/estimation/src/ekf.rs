@@ -6,9 +6,12 @@ use control_core::kernels::{gemm_acc, gemm_nt_acc, mul};
 use control_core::{Linearize, MeasurementModel};
 use nalgebra::{SMatrix, SVector};
 
-/// The covariance's time update A P A^T + Q: A P, then only the lower triangle of
-/// (A P) A^T (the result is symmetric), mirrored; O(1.5 N^3) instead of two full products
-/// and a symmetrisation.
+/// The covariance's time update A P A^T + Q: A P, then (A P) A^T, whose lower triangle is
+/// mirrored onto the upper (the result is symmetric; the upper triangle's sums differ from
+/// the lower's only by rounding). The whole square product runs in full vector lanes; its
+/// lower triangle alone, in ragged columns, took longer for half the flops (about a sixth
+/// of the 13-state cycle). The lower triangle's values are the same sums in the same order
+/// either way.
 #[inline(always)]
 fn propagate<const N: usize>(
     a: &SMatrix<f64, N, N>,
@@ -16,20 +19,8 @@ fn propagate<const N: usize>(
     q: &SMatrix<f64, N, N>,
 ) -> SMatrix<f64, N, N> {
     let ap = mul(a, p);
-    let (ap_s, a_s) = (ap.as_slice(), a.as_slice());
     let mut out = *q;
-    {
-        let o = out.as_mut_slice();
-        for j in 0..N {
-            for k in 0..N {
-                // (A P) A^T's column j is the sum over k of (A P)'s column k times A[j, k].
-                let s = a_s[k * N + j];
-                for i in j..N {
-                    o[j * N + i] += ap_s[k * N + i] * s;
-                }
-            }
-        }
-    }
+    gemm_nt_acc(&mut out, 1.0, &ap, a);
     for j in 0..N {
         for i in (j + 1)..N {
             out[(j, i)] = out[(i, j)];
@@ -519,9 +510,15 @@ impl<M: Linearize<NX, NU>, const NX: usize, const NU: usize> Ekf<M, NX, NU> {
         control_core::check_finite("filter input", u.as_slice())?;
         let lin = self.model.linearize(&self.e.x, u, self.e.k)?;
         // The dense algebra in its AVX2 build where the CPU has it (bit-identical).
-        let p = control_core::with_avx2_fma(|| propagate(&lin.a, &self.e.p, &self.e.q));
+        let p = control_core::with_avx2_fma(
+            #[inline(always)]
+            || propagate(&lin.a, &self.e.p, &self.e.q),
+        );
         control_core::check_finite("predicted state", lin.value.as_slice())?;
-        if let Some(i) = p.iter().position(|v| !v.is_finite()) {
+        if let Some(i) = (!control_core::all_finite(p.as_slice()))
+            .then(|| p.iter().position(|v| !v.is_finite()))
+            .flatten()
+        {
             return Err(Error::NotPositiveDefinite {
                 what: "predicted covariance",
                 detail: format!(": entry {i} is {}", p.as_slice()[i]),
@@ -584,12 +581,15 @@ impl<M: Linearize<NX, NU>, const NX: usize, const NU: usize> Ekf<M, NX, NU> {
         check_spd("measurement noise R", &r_noise)?;
         let (predicted, h) = sensor.jacobian(&self.e.x)?;
         let r = sensor.residual(y, &predicted);
-        let (ph, mut s) = control_core::with_avx2_fma(|| {
-            let mut ph = SMatrix::<f64, NX, NY>::zeros();
-            gemm_nt_acc(&mut ph, 1.0, &self.e.p, &h);
-            let s = mul(&h, &ph) + r_noise;
-            (ph, s)
-        });
+        let (ph, mut s) = control_core::with_avx2_fma(
+            #[inline(always)]
+            || {
+                let mut ph = SMatrix::<f64, NX, NY>::zeros();
+                gemm_nt_acc(&mut ph, 1.0, &self.e.p, &h);
+                let s = mul(&h, &ph) + r_noise;
+                (ph, s)
+            },
+        );
         symmetrize(&mut s);
         let chol = check_pd_symmetric("innovation covariance S", &s)?;
         let nis = r.dot(&chol.solve(&r));
@@ -600,7 +600,10 @@ impl<M: Linearize<NX, NU>, const NX: usize, const NU: usize> Ekf<M, NX, NU> {
         let k = chol.solve(&ph.transpose()).transpose();
         let outcome = self.e.accept(
             self.e.x + k * r,
-            control_core::with_avx2_fma(|| joseph(&self.e.p, &h, &r_noise, &ph, &k)),
+            control_core::with_avx2_fma(
+                #[inline(always)]
+                || joseph(&self.e.p, &h, &r_noise, &ph, &k),
+            ),
             nis,
         )?;
         // The clones are augmented states: this reading corrects them too, through their

@@ -69,6 +69,8 @@ impl EarthCurrent {
     /// assert!((v - Vector3::new(0.06, 0.02, 0.0)).amax() < 1e-15);
     /// assert_eq!(EarthCurrent::uniform(Vector3::new(0.1, 0.2, 0.0)).at(123.0, 50.0)[1], 0.2);
     /// ```
+    // Called at every RK4 stage of an estimator; inlined into its AVX2 build.
+    #[inline(always)]
     pub fn at(&self, t: f64, z: f64) -> Vector3<f64> {
         // A component without a swing costs no sine (a filter evaluates a uniform current
         // at every RK4 stage and finite-difference step).
@@ -176,7 +178,7 @@ impl<const N: usize> OceanCurrent<N> {
 
     /// [`OceanCurrent::body_velocity`] with the kinematics J(eta) already evaluated (a
     /// Jacobian that needs J anyway saves its sines and cosines): the same sums.
-    #[inline]
+    #[inline(always)]
     pub(crate) fn body_velocity_at(
         &self,
         dofs: &DofSet<N>,
@@ -227,6 +229,8 @@ impl<const N: usize> OceanCurrent<N> {
     /// }
     /// # Ok::<(), Box<dyn std::error::Error>>(())
     /// ```
+    // Called at every RK4 stage of an estimator; inlined into its AVX2 build.
+    #[inline(always)]
     pub fn body_velocity_jacobian<V: FossenModel<N> + ?Sized>(
         &self,
         vehicle: &V,
@@ -272,6 +276,7 @@ impl<const N: usize> OceanCurrent<N> {
     /// [`control_core::Error::NonFinite`] naming the offending field;
     /// [`control_core::Error::DimensionMismatch`] for an earth-fixed current on a vehicle
     /// without translations.
+    #[inline]
     pub fn validate_for(&self, dofs: &DofSet<N>) -> Result<(), control_core::Error> {
         if matches!(self, Self::EarthFixed(_)) && dofs.linear_count() == 0 {
             return Err(control_core::Error::DimensionMismatch {
@@ -337,7 +342,7 @@ impl OceanCurrent<5> {
 
 /// nu_c = R^T v on the translations of `dofs` (R: the block of J on them), 0 on the
 /// rotations: nu_c,i = sum over translations r of J_ri v(axis of r).
-#[inline]
+#[inline(always)]
 pub(crate) fn rotate_into_body<const N: usize>(
     dofs: &DofSet<N>,
     j: &SMatrix<f64, N, N>,

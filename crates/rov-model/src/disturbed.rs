@@ -392,32 +392,41 @@ impl<V: FossenModel<N>, const N: usize, const NX: usize, const NZ: usize>
         k: usize,
     ) -> Result<StepSensitivities<N, NX>, CoreError> {
         let plant = self.model.plant(c)?;
-        let nc = self.model.states.current.len();
-        let dofs = self.model.vehicle.dofs();
-        // A stage: f, A = df/dx, B = df/du, F = df/dc (nc columns; rows of nu only).
-        let stage = |x: &SVector<f64, NX>, t: f64| {
-            let (lin, sens) = plant.jacobian_parts(x, u, t)?;
-            let mut f = SMatrix::<f64, NX, 3>::zeros();
-            if let Some(sens) = sens {
-                f.fixed_view_mut::<N, 3>(N, 0)
-                    .copy_from(&sens.current_columns(&dofs, nc));
-            }
-            Ok::<_, CoreError>((lin, f))
-        };
         // The sensitivity loop and the stage Jacobians inlined into it, in their AVX2 build
-        // where the CPU has it (bit-identical).
-        control_core::with_avx2_fma(|| self.rk4_sensitivities(&stage, x0, k))
+        // where the CPU has it (bit-identical). The closure must be inlined into the AVX2
+        // function for its body to be compiled for it, hence the attribute.
+        control_core::with_avx2_fma(
+            #[inline(always)]
+            || self.rk4_sensitivities(&plant, u, x0, k),
+        )
     }
 
-    /// The RK4 step of `vehicle_step_with_current` over the stages of `stage` (x, t ->
-    /// f, A, B and F = df/dc).
+    /// A stage of `vehicle_step_with_current`: f, A = df/dx, B = df/du and F = df/dc (nc
+    /// columns; rows of nu only) at x, t.
+    #[inline(always)]
+    fn stage(
+        &self,
+        plant: &VehiclePlant<&V, N, NX>,
+        u: &SVector<f64, N>,
+        x: &SVector<f64, NX>,
+        t: f64,
+    ) -> Result<(Linearization<NX, N>, SMatrix<f64, NX, 3>), CoreError> {
+        let (lin, sens) = plant.jacobian_parts(x, u, t)?;
+        let mut f = SMatrix::<f64, NX, 3>::zeros();
+        if let Some(sens) = sens {
+            let nc = self.model.states.current.len();
+            f.fixed_view_mut::<N, 3>(N, 0)
+                .copy_from(&sens.current_columns(&self.model.vehicle.dofs(), nc));
+        }
+        Ok((lin, f))
+    }
+
+    /// The RK4 step of `vehicle_step_with_current` over its stages.
     #[inline(always)]
     fn rk4_sensitivities(
         &self,
-        stage: &impl Fn(
-            &SVector<f64, NX>,
-            f64,
-        ) -> Result<(Linearization<NX, N>, SMatrix<f64, NX, 3>), CoreError>,
+        plant: &VehiclePlant<&V, N, NX>,
+        u: &SVector<f64, N>,
         x0: &SVector<f64, NX>,
         k: usize,
     ) -> Result<StepSensitivities<N, NX>, CoreError> {
@@ -430,13 +439,13 @@ impl<V: FossenModel<N>, const N: usize, const NX: usize, const NZ: usize>
         let mut sc = SMatrix::<f64, NX, 3>::zeros();
         for s in 0..self.substeps {
             let ts = t0 + s as f64 * h;
-            let (l1, f1) = stage(&x, ts)?;
+            let (l1, f1) = self.stage(plant, u, &x, ts)?;
             let x2 = x + l1.value * (h / 2.0);
-            let (l2, f2) = stage(&x2, ts + h / 2.0)?;
+            let (l2, f2) = self.stage(plant, u, &x2, ts + h / 2.0)?;
             let x3 = x + l2.value * (h / 2.0);
-            let (l3, f3) = stage(&x3, ts + h / 2.0)?;
+            let (l3, f3) = self.stage(plant, u, &x3, ts + h / 2.0)?;
             let x4 = x + l3.value * h;
-            let (l4, f4) = stage(&x4, ts + h)?;
+            let (l4, f4) = self.stage(plant, u, &x4, ts + h)?;
             let stages = [&l2.a, &l3.a, &l4.a];
             let mut phi_x = rk4_sensitivity_increment(h, stages, [&l1.a, &l2.a, &l3.a, &l4.a]);
             for i in 0..NX {

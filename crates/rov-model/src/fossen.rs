@@ -396,6 +396,7 @@ impl<V: FossenModel<N> + ?Sized, const N: usize> FossenModel<N> for &V {
     ) -> Result<SMatrix<f64, N, N>, CoreError> {
         (**self).kinematics_jacobian(eta, nu)
     }
+    #[inline(always)]
     fn kinematics_transpose_jacobian(
         &self,
         eta: &SVector<f64, N>,

@@ -153,6 +153,10 @@ impl<V: FossenModel<N>, const N: usize, const NX: usize> VehiclePlant<V, N, NX> 
         tau: &SVector<f64, N>,
         t: f64,
     ) -> Result<(Linearization<NX, N>, Option<CurrentSensitivity<N>>), CoreError> {
+        // The 5 x 5 products through control-core's always-inlined kernel (nalgebra's
+        // product is a call, compiled without the callers' AVX2; the same sums in the
+        // same order, so the same values).
+        use control_core::kernels::mul;
         let value = self.derivative(x, tau, t)?;
         let (eta, nu) = Self::split(x);
         let minv = self.vehicle.mass_inverse();
@@ -162,25 +166,27 @@ impl<V: FossenModel<N>, const N: usize, const NX: usize> VehiclePlant<V, N, NX> 
             .current
             .body_velocity_at(&self.vehicle.dofs(), &j, &eta, t);
         let dj = self.vehicle.kinematics_jacobian(&eta, &nu)?;
-        let mut dg = -minv * self.vehicle.restoring_jacobian(&eta);
+        let mut dg = mul(&-minv, &self.vehicle.restoring_jacobian(&eta));
         let mut sensitivity = None;
         if self.current.depends_on_pose() {
             // h depends on nu_c through nu_r = nu - nu_c only: dh/dnu_c = -(dC_A + dD)/dnu_r,
             // so d nu_dot / d nu_c = M^-1 (dC_A + dD)/dnu_r.
             let nu_r = nu - nu_c;
-            let nu_dot_nu_c = minv
-                * (self.vehicle.coriolis_added_jacobian(&nu_r)
-                    + self.vehicle.damping_jacobian(&nu_r));
+            let nu_dot_nu_c = mul(
+                minv,
+                &(self.vehicle.coriolis_added_jacobian(&nu_r)
+                    + self.vehicle.damping_jacobian(&nu_r)),
+            );
             let dc = self
                 .current
                 .body_velocity_jacobian(&self.vehicle, &eta, t)?;
-            dg += nu_dot_nu_c * dc;
+            dg += mul(&nu_dot_nu_c, &dc);
             sensitivity = Some(CurrentSensitivity {
                 nu_dot_nu_c,
                 kinematics: j,
             });
         }
-        let dh = -minv * self.vehicle.velocity_forces_jacobian(&nu, &nu_c);
+        let dh = mul(&-minv, &self.vehicle.velocity_forces_jacobian(&nu, &nu_c));
         let mut a = SMatrix::<f64, NX, NX>::zeros();
         let mut b = SMatrix::<f64, NX, N>::zeros();
         for r in 0..N {

@@ -451,6 +451,7 @@ impl Rov5Dof {
         j
     }
 
+    #[inline(always)]
     fn check_pitch(theta: f64) -> Result<(), CoreError> {
         if !theta.is_finite() {
             return Err(CoreError::NonFinite {
@@ -631,11 +632,13 @@ impl FossenModel<5> for Rov5Dof {
     }
 
     /// d(D(nu) nu)/dnu = diag(d_L + 2 d_N |nu|) (the derivative of nu |nu| is 2 |nu|).
+    #[inline(always)]
     fn damping_jacobian(&self, nu_r: &Vector5<f64>) -> Matrix5<f64> {
         let (dl, dn) = self.damping_coefficients();
         Matrix5::from_diagonal(&(dl + dn.component_mul(&nu_r.abs()) * 2.0))
     }
 
+    #[inline(always)]
     fn restoring_jacobian(&self, eta: &Vector5<f64>) -> Matrix5<f64> {
         let p = &self.params;
         let (s, c) = eta[3].sin_cos();
@@ -647,6 +650,7 @@ impl FossenModel<5> for Rov5Dof {
         jac
     }
 
+    #[inline(always)]
     fn kinematics_jacobian(
         &self,
         eta: &Vector5<f64>,
@@ -672,6 +676,7 @@ impl FossenModel<5> for Rov5Dof {
     /// and yaw derivatives from one pair of sines and cosines each. The rotations' rows
     /// (pitch and yaw rates from the angular part of v through the rate block of J) are
     /// those of the default.
+    #[inline(always)]
     fn kinematics_transpose_jacobian(
         &self,
         eta: &Vector5<f64>,
