@@ -5,7 +5,7 @@
 //! #25's target (at most 3 us): the same ROV with a 3-component earth-fixed current in the
 //! state (`rov_model::DisturbedVehicle`, 13 states), and the offset-free loop's default
 //! (a horizontal current and a body force: 17 states, the whole state read, at the loop's
-//! 0.5 s with 2 sub-steps). Allocations: 0 after construction
+//! 0.5 s with 2 sub-steps; `bench_offset_free_filter`). Allocations: 0 after construction
 //! (`crates/estimation/tests/alloc_count.rs`, `crates/rov-paper/tests/alloc_free_step.rs`).
 //!
 //! Run: `cargo bench --bench estimation`
@@ -182,10 +182,80 @@ fn bench_disturbed(c: &mut Criterion) {
     });
 }
 
+/// The offset-free loop's reading: the whole vehicle state (10 of the 17 filter states),
+/// with the noise its filter assumes (2 cm, 0.005 rad, 5 mm/s, 2 mrad/s).
+struct WholeVehicleState17;
+impl MeasurementModel<17, 10> for WholeVehicleState17 {
+    fn measure(&self, z: &SVector<f64, 17>) -> Result<SVector<f64, 10>, Error> {
+        Ok(z.fixed_rows::<10>(0).into_owned())
+    }
+    fn noise(&self) -> SMatrix<f64, 10, 10> {
+        let (p, a, v, w) = (
+            0.02f64.powi(2),
+            0.005f64.powi(2),
+            0.005f64.powi(2),
+            0.002f64.powi(2),
+        );
+        SMatrix::from_diagonal(&SVector::<f64, 10>::from([p, p, p, a, a, v, v, v, w, w]))
+    }
+    fn jacobian(
+        &self,
+        z: &SVector<f64, 17>,
+    ) -> Result<(SVector<f64, 10>, SMatrix<f64, 10, 17>), Error> {
+        let mut h = SMatrix::<f64, 10, 17>::zeros();
+        for i in 0..10 {
+            h[(i, i)] = 1.0;
+        }
+        Ok((self.measure(z)?, h))
+    }
+}
+
+/// The filter of the offset-free loop's default (`DisturbanceStates::current_and_force`:
+/// a horizontal earth-fixed current and a body force, 17 states) at the loop's 0.5 s with
+/// 2 sub-steps, reading the whole vehicle state: what the loop pays per sample.
+fn bench_offset_free_filter(c: &mut Criterion) {
+    use rov_model::{DisturbanceStates, DisturbedVehicle, DisturbedVehicleStep};
+    let model = DisturbedVehicle::<_, 5, 10, 17>::new(
+        Rov5Dof::paper(),
+        DisturbanceStates::current_and_force(),
+    )
+    .unwrap();
+    let step = DisturbedVehicleStep::new(model, 0.5, 2).unwrap();
+    let mut z0 = SVector::<f64, 17>::zeros();
+    z0.fixed_rows_mut::<10>(0)
+        .copy_from(&SVector::<f64, 10>::from([
+            -1.0, 7.0, 0.0, 0.0, 0.1, 0.3, 0.05, 0.02, 0.0, 0.01,
+        ]));
+    z0[10] = 0.1;
+    z0[11] = -0.05;
+    let p0 = SMatrix::<f64, 17, 17>::identity() * 0.01;
+    let q = SMatrix::<f64, 17, 17>::identity() * 1e-6;
+    let tau = Vector5::new(200.0, 50.0, -30.0, 0.0, 10.0);
+    let reading = z0.fixed_rows::<10>(0).into_owned();
+    let settings = FilterSettings {
+        gate_probability: None,
+    };
+    let mut ekf = Ekf::from_prior(step, Prior::new(z0, p0), q, settings).unwrap();
+    let mut cycles = 0usize;
+    c.bench_function(
+        "EKF cycle of a running filter (reset every 50), the offset-free loop's 17 states (0.5 s, 2 sub-steps), whole state read",
+        |b| {
+            b.iter(|| {
+                cycles += 1;
+                if cycles.is_multiple_of(50) {
+                    ekf.reset(z0, p0).unwrap();
+                }
+                ekf.predict(black_box(&tau)).unwrap();
+                ekf.update(&WholeVehicleState17, black_box(&reading)).unwrap()
+            })
+        },
+    );
+}
+
 // Statistics only (criterion's HTML plots need a system font; see benches/nn.rs).
 criterion_group! {
     name = benches;
     config = Criterion::default().without_plots();
-    targets = bench_filters, bench_disturbed
+    targets = bench_filters, bench_disturbed, bench_offset_free_filter
 }
 criterion_main!(benches);

@@ -308,6 +308,134 @@ pub(crate) fn check_pd_symmetric_verdict<const N: usize>(
     check_pd_symmetric(what, m).map(|_| ())
 }
 
+/// A Cholesky factor L (m = L L^T) computed and applied by the same operations in the same
+/// order as nalgebra 0.35's `Cholesky::new` and `Cholesky::solve` (left-looking columns,
+/// `axpy` updates, the backward solve's dot products with nalgebra's eight running sums),
+/// so every value is bit-identical to nalgebra's (tested), but `#[inline(always)]`: inside
+/// the estimators' AVX2 closures it is compiled for AVX2 with them, where nalgebra's
+/// factorisation and its triangular solves over dynamic views were baseline-code calls
+/// (a sixth of the 17-state offset-free filter's cycle).
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Factor<const N: usize> {
+    l: SMatrix<f64, N, N>,
+}
+
+impl<const N: usize> Factor<N> {
+    /// The factor of the symmetric `m` (its lower triangle is read), or None when a pivot
+    /// is zero, negative or NaN (nalgebra's `try_sqrt` refusal).
+    #[inline(always)]
+    pub(crate) fn new(m: &SMatrix<f64, N, N>) -> Option<Self> {
+        let mut l = *m;
+        {
+            let a = l.as_mut_slice();
+            for j in 0..N {
+                for k in 0..j {
+                    let factor = -a[k * N + j];
+                    for i in j..N {
+                        a[j * N + i] += factor * a[k * N + i];
+                    }
+                }
+                let diag = a[j * N + j];
+                // nalgebra: zero refused, then `try_sqrt` (None below zero and for NaN).
+                if diag.is_nan() || diag <= 0.0 {
+                    return None;
+                }
+                let denom = diag.sqrt();
+                a[j * N + j] = denom;
+                for i in (j + 1)..N {
+                    a[j * N + i] /= denom;
+                }
+            }
+        }
+        // The strict upper triangle as nalgebra leaves it: zero (its `Cholesky::l`).
+        for j in 0..N {
+            for i in 0..j {
+                l[(i, j)] = 0.0;
+            }
+        }
+        Some(Self { l })
+    }
+
+    /// m^-1 b: L y = b forward, then L^T x = y backward. Each column of b goes through
+    /// nalgebra's operations in nalgebra's order; the columns are independent, so they are
+    /// interleaved row by row (the divisions of different columns overlap instead of
+    /// waiting on each other, one column's chain of N divisions at a time).
+    #[inline(always)]
+    pub(crate) fn solve<const C: usize>(&self, b: &SMatrix<f64, N, C>) -> SMatrix<f64, N, C> {
+        let l = self.l.as_slice();
+        let mut x = *b;
+        let xs = x.as_mut_slice();
+        for i in 0..N {
+            let d = l[i * N + i];
+            for c in 0..C {
+                let coeff = xs[c * N + i] / d;
+                xs[c * N + i] = coeff;
+                for r in (i + 1)..N {
+                    xs[c * N + r] += -coeff * l[i * N + r];
+                }
+            }
+        }
+        for i in (0..N).rev() {
+            let d = l[i * N + i];
+            let li = &l[i * N + i + 1..(i + 1) * N];
+            for c in 0..C {
+                let dot = nalgebra_dot(li, &xs[c * N + i + 1..(c + 1) * N]);
+                xs[c * N + i] = (xs[c * N + i] - dot) / d;
+            }
+        }
+        x
+    }
+}
+
+/// nalgebra 0.35's dot product of two dynamic-length slices (`dotx`): eight running sums
+/// over whole blocks of eight, folded in pairs (0 + 4, 1 + 5, 2 + 6, 3 + 7), then the rest
+/// in order.
+#[inline(always)]
+fn nalgebra_dot(a: &[f64], b: &[f64]) -> f64 {
+    let n = a.len();
+    let mut acc = [0.0f64; 8];
+    let mut i = 0;
+    while n - i >= 8 {
+        for (k, s) in acc.iter_mut().enumerate() {
+            *s += a[i + k] * b[i + k];
+        }
+        i += 8;
+    }
+    let mut res = 0.0;
+    res += acc[0] + acc[4];
+    res += acc[1] + acc[5];
+    res += acc[2] + acc[6];
+    res += acc[3] + acc[7];
+    for k in i..n {
+        res += a[k] * b[k];
+    }
+    res
+}
+
+/// [`check_pd_symmetric`] returning a [`Factor`] computed in the AVX2 build: the same
+/// checks in the same order and the same errors.
+pub(crate) fn check_pd_symmetric_factor<const N: usize>(
+    what: &'static str,
+    m: &SMatrix<f64, N, N>,
+) -> Result<Factor<N>, Error> {
+    check_entries_finite(what, m)?;
+    match control_core::with_avx2_fma(
+        #[inline(always)]
+        || Factor::new(m),
+    ) {
+        Some(f) => Ok(f),
+        // The diagonal's message or nalgebra's refusal, as before (nalgebra runs the same
+        // operations, so it refuses too; the refusal stands either way).
+        None => Err(match cholesky_of_symmetric(what, m) {
+            Err(e) => e,
+            Ok(_) => Error::NotPositiveDefinite {
+                what,
+                detail: ": no Cholesky factor (an eigenvalue is zero or negative)".into(),
+            },
+        }),
+    }
+}
+
 /// Checks that `m` is finite, symmetric and positive semidefinite (a process noise may be
 /// zero in some directions): m + 1e-10 max|m| I has a Cholesky factor.
 pub(crate) fn check_psd<const N: usize>(
@@ -420,8 +548,32 @@ impl<const NX: usize> Estimate<NX> {
 
 #[cfg(test)]
 mod tests {
-    use super::has_cholesky_factor;
+    use super::{Factor, has_cholesky_factor};
     use nalgebra::SMatrix;
+
+    /// `Factor` against nalgebra's `Cholesky`, bit for bit: the factor, a vector solve and
+    /// a matrix solve, on B B^T + N I.
+    fn factor_is_nalgebras<const N: usize, const C: usize>(b: &[f64], rhs: &[f64]) {
+        let b = SMatrix::<f64, N, N>::from_column_slice(&b[..N * N]);
+        let m = b * b.transpose() + SMatrix::<f64, N, N>::identity() * N as f64;
+        let rhs = SMatrix::<f64, N, C>::from_column_slice(&rhs[..N * C]);
+        let ours = Factor::new(&m).expect("SPD");
+        let theirs = m.cholesky().expect("SPD");
+        assert_eq!(ours.l, theirs.l(), "factor, N = {N}");
+        assert_eq!(
+            ours.solve(&rhs),
+            theirs.solve(&rhs),
+            "matrix solve, N = {N}"
+        );
+        let v = rhs.column(0).into_owned();
+        assert_eq!(ours.solve(&v), theirs.solve(&v), "vector solve, N = {N}");
+        // Inside the AVX2 build too.
+        let fast = control_core::with_avx2_fma(
+            #[inline(always)]
+            || Factor::new(&m).map(|f| f.solve(&rhs)),
+        );
+        assert_eq!(fast, Some(theirs.solve(&rhs)), "AVX2 solve, N = {N}");
+    }
 
     proptest::proptest! {
         /// The in-place test agrees with the eigenvalues (independent truth) on symmetric
@@ -440,6 +592,34 @@ mod tests {
             proptest::prop_assert_eq!(has_cholesky_factor(&m), shift > 0.0);
             proptest::prop_assert_eq!(has_cholesky_factor(&m), m.cholesky().is_some());
         }
+    }
+
+    proptest::proptest! {
+        #[test]
+        fn the_factor_and_its_solves_are_nalgebras_to_the_bit(
+            b in proptest::collection::vec(-2.0f64..2.0, 17 * 17),
+            rhs in proptest::collection::vec(-5.0f64..5.0, 17 * 17),
+        ) {
+            // Sizes below and above the dot product's blocks of eight (the 13- and
+            // 17-state filters' S is 6 x 6 to 10 x 10; their P 13 x 13 and 17 x 17).
+            factor_is_nalgebras::<3, 2>(&b, &rhs);
+            factor_is_nalgebras::<6, 13>(&b, &rhs);
+            factor_is_nalgebras::<10, 17>(&b, &rhs);
+            factor_is_nalgebras::<17, 17>(&b, &rhs);
+        }
+    }
+
+    #[test]
+    fn the_factor_refuses_what_nalgebra_refuses() {
+        let indefinite = nalgebra::Matrix3::new(1.0, 2.0, 0.0, 2.0, 1.0, 0.0, 0.0, 0.0, 1.0);
+        assert!(Factor::new(&indefinite).is_none() && indefinite.cholesky().is_none());
+        let singular = nalgebra::Matrix2::new(1.0, 1.0, 1.0, 1.0);
+        assert_eq!(
+            Factor::new(&singular).is_none(),
+            singular.cholesky().is_none()
+        );
+        let nan = nalgebra::Matrix2::new(f64::NAN, 0.0, 0.0, 1.0);
+        assert!(Factor::new(&nan).is_none() && nan.cholesky().is_none());
     }
 
     #[test]

@@ -1,6 +1,6 @@
 //! The extended Kalman filter.
 
-use crate::common::{Estimate, check_pd_symmetric, check_reading, check_spd, symmetrize};
+use crate::common::{Estimate, check_pd_symmetric_factor, check_reading, check_spd, symmetrize};
 use crate::{Error, FilterSettings, FilterStats, Prior, UpdateOutcome};
 use control_core::kernels::{gemm_acc, gemm_nt_acc, mul};
 use control_core::{Linearize, MeasurementModel};
@@ -591,13 +591,20 @@ impl<M: Linearize<NX, NU>, const NX: usize, const NU: usize> Ekf<M, NX, NU> {
             },
         );
         symmetrize(&mut s);
-        let chol = check_pd_symmetric("innovation covariance S", &s)?;
-        let nis = r.dot(&chol.solve(&r));
+        // S's factor and solves in the AVX2 build (bit-identical to nalgebra's).
+        let chol = check_pd_symmetric_factor("innovation covariance S", &s)?;
+        let nis = r.dot(&control_core::with_avx2_fma(
+            #[inline(always)]
+            || chol.solve(&r),
+        ));
         if let Some(rejected) = self.e.gate(nis, NY) {
             return Ok(rejected);
         }
         // K = P H^T S^-1, i.e. K^T = S^-1 H P (S and P symmetric).
-        let k = chol.solve(&ph.transpose()).transpose();
+        let k = control_core::with_avx2_fma(
+            #[inline(always)]
+            || chol.solve(&ph.transpose()).transpose(),
+        );
         let outcome = self.e.accept(
             self.e.x + k * r,
             control_core::with_avx2_fma(
