@@ -44,12 +44,23 @@
 //! bench solves every instance cold to 1e-11 and prints each solver's largest distance
 //! from that optimum (project 2.0e-6 N, OpEn 1.0e-2 N on the inner instances).
 //! `PEERS_SQP_TOL=1e-4` replays the bench at a tolerance whose answers are still about
-//! 90 times closer to the optimum than OpEn's (1.2e-4 N).
+//! 90 times closer to the optimum than OpEn's (1.2e-4 N), `PEERS_SQP_TOL=1e-3` at one
+//! whose answers are still closer than OpEn's at the median and the 99th percentile
+//! (matched accuracy). `PEERS_OPEN_TOL` sets OpEn's tolerance the other way: tighter
+//! tolerances cost OpEn hundreds of iterations and do not bring its warm-started answers
+//! to the project's (its test is on gamma times the fixed-point residual, gamma its step
+//! from the Lipschitz estimate of the start; docs/performance.md).
 //!
-//! Prints one line per OCP: medians, 99th percentiles, their ratios and the mean
-//! iterations of both, over two timed passes of the 800 instances (a first pass warms up),
-//! the distances from the optimum and how many of the project's solves ended at the
-//! converged warm start (0 SQP iterations, `mpc_core::NmpcSettings::early_exit`).
+//! Before the comparison the bench checks OpEn's gradient against central differences of
+//! its cost at every 80th instance and prints the largest relative error (about 1e-10): the
+//! peer's derivative is checked, not assumed.
+//!
+//! Prints, per OCP: medians, 99th percentiles, their ratios and the mean iterations of
+//! both, over two timed passes of the 800 instances (a first pass warms up), the largest
+//! distances from the optimum, and how many of the project's solves ended at the converged
+//! warm start (0 SQP iterations, `mpc_core::NmpcSettings::early_exit`) and of OpEn's at its
+//! iteration limit; then the distances' median and 99th percentile, and how the solves
+//! spread over 0, 1, 2, 3 and 4 or more iterations (where the median solve lies).
 //!
 //! Run: `cargo bench --bench peers`
 
@@ -77,6 +88,17 @@ const M: usize = 6;
 const KN: f64 = 1000.0;
 const OPEN_TOL: f64 = 1e-6;
 const SQP_TOL: f64 = 2e-6;
+/// OpEn's iteration limit per solve.
+const OPEN_MAX_ITER: usize = 500;
+
+/// OpEn's tolerance (in kN): [`OPEN_TOL`], or `PEERS_OPEN_TOL` from the environment (to
+/// replay the bench with OpEn asked for the project's accuracy).
+fn open_tol() -> f64 {
+    std::env::var("PEERS_OPEN_TOL")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(OPEN_TOL)
+}
 
 /// The project's step tolerance: [`SQP_TOL`], or `PEERS_SQP_TOL` from the environment (to
 /// replay the bench at another accuracy).
@@ -381,7 +403,7 @@ struct OpenSolver<const NX: usize> {
 impl<const NX: usize> OpenSolver<NX> {
     fn new() -> Self {
         Self {
-            cache: PANOCCache::new(N * M, OPEN_TOL, 10),
+            cache: PANOCCache::new(N * M, open_tol(), 10),
             f: vec![0.0; N * M],
             bufs: RefCell::new(OpenBuffers::new()),
         }
@@ -406,7 +428,7 @@ impl<const NX: usize> OpenSolver<NX> {
                 Ok(())
             },
         );
-        let mut opt = PANOCOptimizer::new(problem, &mut self.cache).with_max_iter(500);
+        let mut opt = PANOCOptimizer::new(problem, &mut self.cache).with_max_iter(OPEN_MAX_ITER);
         let status = opt.solve(&mut self.f).expect("OpEn solve");
         status.iterations()
     }
@@ -546,6 +568,8 @@ fn compare<'a>(
     let (mut err_o, mut err_p): (f64, f64) = (0.0, 0.0);
     let (mut to, mut tp) = (Vec::new(), Vec::new());
     let (mut it_o, mut it_p) = (Vec::new(), Vec::new());
+    // Each timed solve's distance from the optimum (largest |tau - tau*| component, N).
+    let (mut dist_o, mut dist_p) = (Vec::new(), Vec::new());
     for pass in 0..3 {
         for i in 0..len {
             (ours.prepare)(i);
@@ -562,6 +586,8 @@ fn compare<'a>(
                 tp.push(dt_p);
                 it_o.push(io);
                 it_p.push(ip);
+                dist_o.push((uo - exact[i]).amax());
+                dist_p.push((up - exact[i]).amax());
             }
             worst = worst.max((uo - up).amax());
             err_o = err_o.max((uo - exact[i]).amax());
@@ -570,6 +596,7 @@ fn compare<'a>(
     }
     let n = to.len() as f64;
     let exits = it_o.iter().filter(|&&i| i == 0).count();
+    let open_at_limit = it_p.iter().filter(|&&i| i >= OPEN_MAX_ITER).count();
     let mean = |v: &[usize]| v.iter().sum::<usize>() as f64 / n;
     let median = |v: &mut Vec<usize>| {
         v.sort_unstable();
@@ -580,11 +607,34 @@ fn compare<'a>(
     let (om, op) = percentiles(to);
     let (pm, pp) = percentiles(tp);
     println!(
-        "{name} (N = {N}): project median {om:.2?} p99 {op:.2?} | OpEn median {pm:.2?} p99 {pp:.2?} | ratio median {:.2} p99 {:.2} | mean (median) iterations: project {mo:.2} ({dn_o}) {iter_name}, OpEn {mp:.2} ({dn_p}) PANOC | {len} instances x 2 timed passes | largest |tau difference| {worst:.2e} N | largest distance from the optimum: project {err_o:.2e} N, OpEn {err_p:.2e} N | project solves ending at the warm start (0 iterations): {exits} of {} | project step tolerance {:e}",
+        "{name} (N = {N}): project median {om:.2?} p99 {op:.2?} | OpEn median {pm:.2?} p99 {pp:.2?} | ratio median {:.2} p99 {:.2} | mean (median) iterations: project {mo:.2} ({dn_o}) {iter_name}, OpEn {mp:.2} ({dn_p}) PANOC | {len} instances x 2 timed passes | largest |tau difference| {worst:.2e} N | largest distance from the optimum: project {err_o:.2e} N, OpEn {err_p:.2e} N | project solves ending at the warm start (0 iterations): {exits} of {} | OpEn solves at its iteration limit ({OPEN_MAX_ITER}): {open_at_limit} | project step tolerance {:e}, OpEn tolerance {:e} kN",
         om.as_secs_f64() / pm.as_secs_f64(),
         op.as_secs_f64() / pp.as_secs_f64(),
         it_o.len(),
         sqp_tol(),
+        open_tol(),
+    );
+    // How the iterations spread (0, 1, 2, 3, 4 or more): where the median solve lies.
+    let spread = |v: &[usize]| {
+        let mut h = [0usize; 5];
+        for &i in v {
+            h[i.min(4)] += 1;
+        }
+        h
+    };
+    // The distances' median and 99th percentile: the largest alone is one instance's.
+    let spread_of = |v: &mut Vec<f64>| {
+        v.sort_unstable_by(f64::total_cmp);
+        (v[v.len() / 2], v[(v.len() * 99) / 100])
+    };
+    let ((dmo, dpo), (dmp, dpp)) = (spread_of(&mut dist_o), spread_of(&mut dist_p));
+    println!(
+        "{name}: distance from the optimum, median / p99: project {dmo:.2e} / {dpo:.2e} N, OpEn {dmp:.2e} / {dpp:.2e} N"
+    );
+    println!(
+        "{name}: solves by iterations 0 / 1 / 2 / 3 / 4+: project {:?} SQP, OpEn {:?} PANOC",
+        spread(&it_o),
+        spread(&it_p)
     );
     for (side, label) in [
         (ours, "project (Riccati SQP)"),
@@ -653,6 +703,7 @@ fn bench_inner(c: &mut Criterion) {
         let info = tight.solve(&instances[i].x0, 0, &zero).unwrap();
         (tight.predicted_inputs()[0] + instances[i].shift, info)
     });
+    open_gradient_check("inner NMPC", &ocp, &instances);
     let ours = RefCell::new(Nmpc::new(model.clone(), settings, constraints).unwrap());
     let open = RefCell::new(OpenSolver::<5>::new());
     let current = std::cell::Cell::new(0usize);
@@ -683,6 +734,43 @@ fn bench_inner(c: &mut Criterion) {
             },
         },
         "SQP",
+    );
+}
+
+/// OpEn's gradient against central differences of its cost, at every 80th instance and a
+/// point inside the thrust box: the peer's derivative is checked, not assumed.
+fn open_gradient_check<C: ContinuousJacobian<NX, 5>, const NX: usize>(
+    name: &str,
+    ocp: &Ocp<NX>,
+    instances: &[Instance<Rk4<C>, NX>],
+) {
+    let bufs = RefCell::new(OpenBuffers::<NX>::new());
+    let mut worst: f64 = 0.0;
+    for inst in instances.iter().step_by(80) {
+        let f: Vec<f64> = (0..N * M)
+            .map(|i| {
+                ocp.lower[i]
+                    + (ocp.upper[i] - ocp.lower[i]) * (0.3 + 0.4 * ((i * 7) % 11) as f64 / 11.0)
+            })
+            .collect();
+        let mut g = vec![0.0; N * M];
+        bufs.borrow_mut().valid = false;
+        open_gradient(ocp, inst, &f, &mut g, &bufs).unwrap();
+        let scale = g.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        for i in 0..N * M {
+            let h = 1e-6 * (ocp.upper[i] - ocp.lower[i]);
+            let (mut fp, mut fm) = (f.clone(), f.clone());
+            fp[i] += h;
+            fm[i] -= h;
+            bufs.borrow_mut().valid = false;
+            let cp = open_cost(ocp, inst, &fp, &bufs).unwrap();
+            bufs.borrow_mut().valid = false;
+            let cm = open_cost(ocp, inst, &fm, &bufs).unwrap();
+            worst = worst.max(((cp - cm) / (2.0 * h) - g[i]).abs() / scale);
+        }
+    }
+    println!(
+        "{name}: OpEn's gradient against central differences, largest error relative to its largest component {worst:.1e}"
     );
 }
 
@@ -727,6 +815,7 @@ fn bench_single(c: &mut Criterion) {
         let info = tight.solve(x, 0, r).unwrap();
         (tight.predicted_inputs()[0], info)
     });
+    open_gradient_check("single-loop NMPC", &ocp, &instances);
     let ours = RefCell::new(Nmpc::new(model.clone(), settings, constraints).unwrap());
     let open = RefCell::new(OpenSolver::<10>::new());
     let current = std::cell::Cell::new(0usize);
