@@ -10,7 +10,9 @@
 //!   earth-fixed currents of 0.1, 0.2 and 0.3 m/s and with a plant 10 % off the model.
 //!
 //! Each also on sensors (a DVL, an AHRS, a depth cell and an acoustic fix once a second,
-//! 1 s late, 5 % outliers: `dual_loop::vehicle::Sensed`).
+//! 1 s late, 5 % outliers: `dual_loop::vehicle::Sensed`), with the paper's trigger
+//! threshold and with the trigger's floor at 3 standard deviations of the estimate
+//! (`EstimatorSettings::trigger_std_gain`).
 //!
 //! Writes `target/paper/offset_free/summary.md` and prints it.
 //!
@@ -218,6 +220,27 @@ where
     rows.push(Row {
         mission: name.to_string(),
         loop_name: "offset-free on sensors",
+        outcome: on_sensors,
+    });
+    // The same, the trigger's threshold at least 3 standard deviations of the estimated
+    // velocity (EstimatorSettings::trigger_std_gain): the DVL's noise no longer fires it.
+    let floored = EstimatorSettings {
+        trigger_std_gain: 3.0,
+        ..ctx.estimator
+    };
+    let suite = SensorSuite::<N, NV, NA, NP>::defaults(design.vehicle())?;
+    let sim = SensorSimulator::new(suite, SensorFaults::default(), mission.sample_time(), 7)?;
+    let inner = design
+        .offset_free::<_, NZ>(design.enmpc_loop(outer.clone())?, &floored)?
+        .with_sensors(latency);
+    let mut sensed = Sensed::new(inner, sim);
+    let on_sensors = keep(
+        "on sensors trigger floor",
+        design.run_keeping_trace(mission, &mut sensed),
+    );
+    rows.push(Row {
+        mission: name.to_string(),
+        loop_name: "offset-free on sensors, trigger floor 3 std",
         outcome: on_sensors,
     });
     Ok(())

@@ -270,6 +270,49 @@
 //! # Ok::<(), Box<dyn std::error::Error>>(())
 //! ```
 //!
+//! ## 9. On sensors: DVL, AHRS, depth cell, acoustic fix
+//! Onboard there is no navigation solution to read, only sensors, each with its own
+//! noise, rate and faults: [`rov_model::Dvl`] (body velocity over the ground),
+//! [`rov_model::Ahrs`] (angles and rates), [`rov_model::DepthSensor`] and
+//! [`rov_model::AcousticFix`] (a USBL or LBL position, late and with outliers), whose
+//! defaults come from data sheets (their docs cite them). The offset-free loop fuses them
+//! ([`OffsetFreeLoop::act_on_readings`](dual_loop::vehicle::OffsetFreeLoop::act_on_readings):
+//! a late fix at the instant it was taken, outliers gated and counted);
+//! [`Sensed`](dual_loop::vehicle::Sensed) flies it on simulated sensors, so that only the
+//! simulator sees the true state. The estimated velocity is then no better than the
+//! DVL's noise, and the paper's sigma of 1 cm/s would fire on nearly every sample:
+//! [`EstimatorSettings::trigger_std_gain`](dual_loop::vehicle::EstimatorSettings::trigger_std_gain)
+//! raises the trigger's threshold to that many standard deviations of the estimate.
+//! ```
+//! use rov_control::prelude::*;
+//! use rov_control::dual::vehicle::{EstimatorSettings, Sensed, SensorFaults, SensorSimulator, SensorSuite};
+//! use nalgebra::Vector5;
+//! let mut settings = DualLoopSettings::paper();
+//! settings.events.hold = HoldPolicy::HoldDecision;
+//! let design = DualLoopDesign::new(Rov5Dof::paper(), ThrusterLayout::paper(), settings)?;
+//! let mission = PathMission::builder("eq40 on sensors", Rov5Dof::paper(), Helix::eq40())
+//!     .start(Vector5::new(0.0, 6.0, 0.0, 0.0, 0.0))
+//!     .sample_time(0.5)
+//!     .samples(240)
+//!     .build()?;
+//! // DVL 1 cm/s, AHRS 2 deg, depth 4 mm, a 0.3 m fix once a second, 1 s late.
+//! let suite = SensorSuite::<5, 3, 4, 2>::defaults(design.vehicle())?;
+//! let latency = suite.fix_latency_samples(0.5);             // 2 samples: snapshots kept
+//! let faults = SensorFaults::default();                      // 5 % of the fixes 10 m off
+//! let simulator = SensorSimulator::new(suite, faults, 0.5, 7)?;
+//! let estimator = EstimatorSettings { trigger_std_gain: 3.0, ..Default::default() };
+//! let offset_free = design.offset_free::<_, 17>(design.enmpc_loop(Outer::Lmpc)?, &estimator)?;
+//! let mut on_sensors = Sensed::new(offset_free.with_sensors(latency), simulator);
+//! let run = design.run(&mission, &mut on_sensors)?;
+//! // The error is the navigation's (a 0.3 m fix dead-reckoned on the DVL: about 8 cm),
+//! // and the trigger, floored at 3 standard deviations, holds most samples.
+//! assert!(run.stats_from(60.0).unwrap().avg < 0.12);
+//! assert!(run.solves < 120, "{} solves of 240", run.solves);
+//! // Every 10 m outlier was gated, and only those.
+//! assert_eq!(on_sensors.inner.filter_stats().rejected, on_sensors.sensors.outliers());
+//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
+//!
 //! Next: `examples/external` in the repository (a vehicle the workspace does not ship, in a
 //! project of its own), `docs/own-vehicle.md` (tuning), and the `paper` example (the
 //! reproduction of Tables 2-4).

@@ -242,3 +242,64 @@ fn sensors_that_do_not_fit_the_vehicle_are_refused() {
             .is_err()
     );
 }
+
+#[test]
+fn a_trigger_floor_from_the_estimates_covariance_saves_solves_on_sensors() {
+    // On sensors the estimated velocity is no better than the DVL's 1 cm/s, so the
+    // paper's sigma of 1 cm/s fires on nearly every sample. With the floor at 3 standard
+    // deviations of the estimate the trigger holds most samples, and the vehicle tracks
+    // as well: its error is the navigation's, not the trigger's.
+    let d = design();
+    let m = helix(Vector3::new(0.0, 0.1, 0.0), 400);
+    let run = |gain: f64| {
+        let est = EstimatorSettings {
+            trigger_std_gain: gain,
+            ..Default::default()
+        };
+        let mut s = sensed::<17>(&d, &est, SensorFaults::default(), 7);
+        let r = d.run(&m, &mut s).unwrap();
+        // The threshold in force is k sqrt(P_uu + P_vv + P_ww) of the last estimate (the
+        // trigger watches u, v, w: x components 5, 6, 7), or sigma where that is larger.
+        let p = s.inner.covariance();
+        let floor = gain * (p[(5, 5)] + p[(6, 6)] + p[(7, 7)]).sqrt();
+        let threshold = s.inner.inner().inner().trigger().threshold();
+        approx::assert_relative_eq!(threshold, floor.max(0.01), max_relative = 1e-12);
+        (r.stats_from(100.0).unwrap(), r.solves)
+    };
+    let (plain, plain_solves) = run(0.0);
+    let (floored, floored_solves) = run(3.0);
+    assert!(plain_solves > 350, "gain 0: {plain_solves} solves of 400");
+    assert!(
+        floored_solves < plain_solves / 2,
+        "gain 3: {floored_solves} solves, gain 0: {plain_solves}"
+    );
+    assert!(
+        (floored.avg - plain.avg).abs() < 0.1 * plain.avg,
+        "tracking: gain 3 {floored:?}, gain 0 {plain:?}"
+    );
+    assert!(floored.max < 0.3, "{floored:?}");
+
+    // A negative or non-finite gain is refused by name, in the settings and in a file.
+    for bad in [-1.0, f64::NAN, f64::INFINITY] {
+        let est = EstimatorSettings {
+            trigger_std_gain: bad,
+            ..Default::default()
+        };
+        let err = est.validate().unwrap_err().to_string();
+        assert!(err.contains("estimator.trigger_std_gain"), "{err}");
+    }
+    #[cfg(feature = "files")]
+    {
+        let text = include_str!("data/paper_rov.toml");
+        let file = |gain: &str| {
+            dual_loop::config::VehicleFile::from_toml(&format!(
+                "{text}\n[estimator]\ntrigger_std_gain = {gain}\n"
+            ))
+            .unwrap()
+            .estimator_settings()
+        };
+        assert_eq!(file("3.0").unwrap().unwrap().trigger_std_gain, 3.0);
+        let err = file("-1.0").unwrap_err().to_string();
+        assert!(err.contains("estimator.trigger_std_gain"), "{err}");
+    }
+}

@@ -56,6 +56,22 @@ pub trait Trigger {
 
     /// Forgets internal state before a new run.
     fn reset(&mut self) {}
+
+    /// Tells the rule how far apart two measurements can be for noise alone: `floor[i]` is
+    /// a deviation of measured component `i` (same indexing as [`TriggerInput::measured`])
+    /// that the measurement cannot resolve, e.g. k standard deviations of a state
+    /// estimate's error. A rule that compares measured components may then refuse to fire
+    /// on a deviation below it, so that an estimate's own noise does not solve every
+    /// sample; it applies from the next [`Trigger::fire`] until set again. The default
+    /// ignores it (rules that do not compare measurements, such as [`Periodic`]).
+    ///
+    /// # Errors
+    /// A negative or non-finite floor, or one shorter than a component the rule reads
+    /// (the rules of this crate; the default accepts anything).
+    fn set_measurement_floor(&mut self, floor: &[f64]) -> Result<(), Error> {
+        let _ = floor;
+        Ok(())
+    }
 }
 
 impl<T: Trigger + ?Sized> Trigger for Box<T> {
@@ -65,6 +81,9 @@ impl<T: Trigger + ?Sized> Trigger for Box<T> {
     fn reset(&mut self) {
         (**self).reset();
     }
+    fn set_measurement_floor(&mut self, floor: &[f64]) -> Result<(), Error> {
+        (**self).set_measurement_floor(floor)
+    }
 }
 
 fn check_sigma(sigma: f64) -> Result<f64, Error> {
@@ -72,6 +91,30 @@ fn check_sigma(sigma: f64) -> Result<f64, Error> {
         return Err(Error::InvalidThreshold { sigma });
     }
     Ok(sigma)
+}
+
+/// Euclidean norm of floor[offset + i] over the selected components i (the deviation that
+/// noise alone reaches when each component may move by its floor), after checking that
+/// every floor is finite and >= 0.
+fn floor_norm(floor: &[f64], components: &[usize], offset: usize) -> Result<f64, Error> {
+    let mut s = 0.0;
+    for &i in components {
+        let Some(&f) = floor.get(offset + i) else {
+            return Err(Error::ComponentOutOfRange {
+                index: offset + i,
+                len: floor.len(),
+            });
+        };
+        if !(f.is_finite() && f >= 0.0) {
+            return Err(Error::InvalidSetting {
+                name: "measurement floor",
+                value: f,
+                reason: "must be finite and >= 0",
+            });
+        }
+        s += f * f;
+    }
+    Ok(s.sqrt())
 }
 
 /// Euclidean norm of a[offset + i] - b[i] over the selected components i; NaN propagates.
@@ -120,6 +163,8 @@ pub struct VelocityDeviation {
     sigma: f64,
     components: Vec<usize>,
     measured_offset: usize,
+    /// The norm of the measurement floor over the components (0 until one is set).
+    floor: f64,
 }
 
 impl VelocityDeviation {
@@ -142,6 +187,7 @@ impl VelocityDeviation {
             sigma: check_sigma(sigma)?,
             components: vec![0, 1, 2],
             measured_offset: 0,
+            floor: 0.0,
         })
     }
 
@@ -156,6 +202,7 @@ impl VelocityDeviation {
             sigma: 0.01,
             components: vec![0, 1, 2],
             measured_offset: 0,
+            floor: 0.0,
         }
     }
 
@@ -205,6 +252,37 @@ impl VelocityDeviation {
     pub fn sigma(&self) -> f64 {
         self.sigma
     }
+
+    /// The measured components it reads (offset included): the indices into
+    /// [`TriggerInput::measured`] and into a [`Trigger::set_measurement_floor`] floor.
+    ///
+    /// ```
+    /// use event_trigger::VelocityDeviation;
+    /// let t = VelocityDeviation::paper().with_measured_offset(5);
+    /// assert_eq!(t.measured_components().collect::<Vec<_>>(), vec![5, 6, 7]);
+    /// ```
+    pub fn measured_components(&self) -> impl Iterator<Item = usize> + '_ {
+        self.components.iter().map(|&i| i + self.measured_offset)
+    }
+
+    /// The threshold in force: sigma, or the norm of the measurement floor over the
+    /// components where that is larger ([`Trigger::set_measurement_floor`]).
+    ///
+    /// ```
+    /// use event_trigger::{Trigger, TriggerInput, VelocityDeviation};
+    /// let mut t = VelocityDeviation::new(0.01)?;
+    /// assert_eq!(t.threshold(), 0.01);
+    /// // An estimate whose velocity error is 1 cm/s (1 sigma) per axis, floor at 3 sigma:
+    /// t.set_measurement_floor(&[0.03, 0.03, 0.03])?;
+    /// assert!((t.threshold() - 0.03 * 3f64.sqrt()).abs() < 1e-12);
+    /// let input = TriggerInput { measured: &[0.04, 0.0, 0.0], desired: &[0.0; 3], predicted: None, samples_since_solve: 1 };
+    /// assert!(!t.fire(&input)?); // 4 cm/s: within what the estimate's noise reaches
+    /// # Ok::<(), event_trigger::Error>(())
+    /// ```
+    pub fn threshold(&self) -> f64 {
+        // max keeps sigma bit for bit while no floor is set (floor 0 <= sigma).
+        self.sigma.max(self.floor)
+    }
 }
 
 impl Trigger for VelocityDeviation {
@@ -215,7 +293,19 @@ impl Trigger for VelocityDeviation {
             &self.components,
             self.measured_offset,
         )?;
-        Ok(d.is_nan() || d >= self.sigma)
+        Ok(d.is_nan() || d >= self.threshold())
+    }
+
+    /// Fires only at deviations of at least ||floor over the components||_2 as well as
+    /// sigma. A floor that is rejected leaves the one in force unchanged.
+    fn set_measurement_floor(&mut self, floor: &[f64]) -> Result<(), Error> {
+        self.floor = floor_norm(floor, &self.components, self.measured_offset)?;
+        Ok(())
+    }
+
+    /// Forgets the measurement floor (a new run sets its own).
+    fn reset(&mut self) {
+        self.floor = 0.0;
     }
 }
 
@@ -402,6 +492,10 @@ impl<A: Trigger, B: Trigger> Trigger for AnyOf<A, B> {
         self.0.reset();
         self.1.reset();
     }
+    fn set_measurement_floor(&mut self, floor: &[f64]) -> Result<(), Error> {
+        self.0.set_measurement_floor(floor)?;
+        self.1.set_measurement_floor(floor)
+    }
 }
 
 /// Fires when all of its triggers fire.
@@ -427,6 +521,10 @@ impl<A: Trigger, B: Trigger> Trigger for AllOf<A, B> {
     fn reset(&mut self) {
         self.0.reset();
         self.1.reset();
+    }
+    fn set_measurement_floor(&mut self, floor: &[f64]) -> Result<(), Error> {
+        self.0.set_measurement_floor(floor)?;
+        self.1.set_measurement_floor(floor)
     }
 }
 

@@ -485,6 +485,30 @@ where
         &self.trigger
     }
 
+    /// The trigger, to adjust between samples (e.g. its measurement floor,
+    /// [`crate::Trigger::set_measurement_floor`], from an estimator's covariance).
+    ///
+    /// ```
+    /// # use control_core::{Policy, Predictive};
+    /// # use event_trigger::{EventSettings, EventTriggered, Trigger, VelocityDeviation};
+    /// # struct Planner(Vec<f64>);
+    /// # impl Policy for Planner {
+    /// #     type Obs = [f64; 3]; type Ref = [f64; 3]; type Out = f64; type Error = std::convert::Infallible;
+    /// #     fn act(&mut self, _y: &[f64; 3], _r: &[f64; 3]) -> Result<f64, Self::Error> { Ok(0.0) }
+    /// # }
+    /// # impl Predictive for Planner {
+    /// #     fn planned_outputs(&self) -> &[f64] { &self.0 }
+    /// #     fn planned_state(&self, _i: usize) -> Option<&[f64]> { None }
+    /// # }
+    /// let mut etc = EventTriggered::new(Planner(vec![]), VelocityDeviation::new(0.01)?, EventSettings::default())?;
+    /// etc.trigger_mut().set_measurement_floor(&[0.02, 0.02, 0.01])?;
+    /// assert!((etc.trigger().threshold() - 0.03).abs() < 1e-12);
+    /// # Ok::<(), Box<dyn std::error::Error>>(())
+    /// ```
+    pub fn trigger_mut(&mut self) -> &mut T {
+        &mut self.trigger
+    }
+
     /// Statistics so far.
     ///
     /// ```

@@ -2,7 +2,7 @@
 
 use control_core::{Policy, Predictive};
 use event_trigger::{
-    Always, Error, EventSettings, EventTriggered, HoldPolicy, Periodic, PredictionDeviation,
+    AllOf, Always, Error, EventSettings, EventTriggered, HoldPolicy, Periodic, PredictionDeviation,
     ReplayFallback, SolveReason, Trigger, TriggerExt, TriggerInput, TriggeredError,
     VelocityDeviation,
 };
@@ -102,6 +102,27 @@ proptest! {
         for (h, l) in e_hi.stats().events.iter().zip(&e_lo.stats().events) {
             prop_assert!(!*h || *l);
         }
+    }
+
+    /// A measurement floor acts as the threshold ||floor over the components||_2 where that
+    /// exceeds sigma: the same events, sample for sample, as a rule built with that sigma.
+    #[test]
+    fn a_measurement_floor_is_the_larger_threshold(
+        s in series(),
+        sigma in 0.0f64..0.05,
+        floor in prop::collection::vec(0.0f64..0.04, 5),
+    ) {
+        let norm = (floor[0] * floor[0] + floor[1] * floor[1] + floor[2] * floor[2]).sqrt();
+        let mut floored = VelocityDeviation::new(sigma).unwrap();
+        floored.set_measurement_floor(&floor).unwrap();
+        prop_assert_eq!(floored.threshold(), sigma.max(norm));
+        let mut etc = EventTriggered::new(Planner::new(5), floored, EventSettings::default()).unwrap();
+        let zero = vec![0.0; 5];
+        for m in &s {
+            etc.act(m, &zero).unwrap();
+        }
+        let (_, plain) = run(VelocityDeviation::new(sigma.max(norm)).unwrap(), EventSettings::default(), &s);
+        prop_assert_eq!(&etc.stats().events, &plain.stats().events);
     }
 
     #[test]
@@ -476,4 +497,71 @@ fn a_decision_hold_needs_a_policy_that_separates_its_decision() {
         etc.act(&vec![0.0], &vec![f64::NAN]),
         Err(TriggeredError::Inner(_))
     ));
+}
+
+#[test]
+fn a_measurement_floor_is_checked_forwarded_and_forgotten_on_reset() {
+    // Components 5, 6, 7 of a full state [eta (5); nu (5)]: the floor is read there.
+    let mut t = VelocityDeviation::new(0.01)
+        .unwrap()
+        .with_measured_offset(5);
+    let mut floor = [0.0; 10];
+    floor[5] = 0.03;
+    floor[6] = 0.04;
+    floor[0] = 9.0; // a position's floor: not read
+    t.set_measurement_floor(&floor).unwrap();
+    assert!((t.threshold() - 0.05).abs() < 1e-15);
+    // Too short for component 7, negative, NaN: errors, and the floor in force stays.
+    assert!(matches!(
+        t.set_measurement_floor(&[0.0; 7]),
+        Err(Error::ComponentOutOfRange { index: 7, len: 7 })
+    ));
+    for bad in [-0.01, f64::NAN, f64::INFINITY] {
+        let mut f = floor;
+        f[6] = bad;
+        assert!(matches!(
+            t.set_measurement_floor(&f),
+            Err(Error::InvalidSetting {
+                name: "measurement floor",
+                ..
+            })
+        ));
+    }
+    assert!((t.threshold() - 0.05).abs() < 1e-15);
+    t.reset();
+    assert_eq!(t.threshold(), 0.01);
+
+    // Combinators pass it to both rules; rules without measurements ignore it; a floor
+    // never lowers sigma.
+    let mut any = VelocityDeviation::new(0.01)
+        .unwrap()
+        .or(Periodic::new(50).unwrap());
+    any.set_measurement_floor(&[0.0, 0.02, 0.0]).unwrap();
+    assert_eq!(any.0.threshold(), 0.02);
+    let mut all = AllOf(VelocityDeviation::new(0.05).unwrap(), Always);
+    all.set_measurement_floor(&[0.0, 0.02, 0.0]).unwrap();
+    assert_eq!(all.0.threshold(), 0.05);
+    let mut boxed: Box<dyn Trigger> = Box::new(VelocityDeviation::new(0.0).unwrap());
+    boxed.set_measurement_floor(&[0.03, 0.0, 0.04]).unwrap();
+    let at = |m: &'static [f64]| TriggerInput {
+        measured: m,
+        desired: &[0.0; 3],
+        predicted: None,
+        samples_since_solve: 1,
+    };
+    assert!(!boxed.fire(&at(&[0.049, 0.0, 0.0])).unwrap());
+    assert!(boxed.fire(&at(&[0.05, 0.0, 0.0])).unwrap());
+    // Through the wrapper: a run's reset forgets the floor.
+    let mut etc = EventTriggered::new(
+        Planner::new(5),
+        VelocityDeviation::new(0.01).unwrap(),
+        EventSettings::default(),
+    )
+    .unwrap();
+    etc.trigger_mut()
+        .set_measurement_floor(&[0.1, 0.0, 0.0])
+        .unwrap();
+    assert_eq!(etc.trigger().threshold(), 0.1);
+    etc.reset();
+    assert_eq!(etc.trigger().threshold(), 0.01);
 }

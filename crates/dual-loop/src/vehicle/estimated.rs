@@ -26,6 +26,20 @@ pub trait DisturbanceInput<const N: usize> {
         nu_c: &SVector<f64, N>,
         tau_d: &SVector<f64, N>,
     ) -> Result<(), Error>;
+
+    /// Sets how far the next observation x = [eta; nu] may be off for the estimate's noise
+    /// alone, per component (`floor[i]`: k standard deviations of the estimate's error in
+    /// x_i, [`EstimatorSettings::trigger_std_gain`]). An event-triggered loop passes it to
+    /// its trigger ([`event_trigger::Trigger::set_measurement_floor`]), so that it does not
+    /// solve on deviations the estimate cannot resolve; a loop without a trigger ignores it
+    /// (the default).
+    ///
+    /// # Errors
+    /// A floor the trigger refuses (negative, non-finite, too short).
+    fn set_measurement_floor(&mut self, floor: &[f64]) -> Result<(), Error> {
+        let _ = floor;
+        Ok(())
+    }
 }
 
 impl<V, const N: usize, const NX: usize> DisturbanceInput<N> for InnerNmpc<V, N, NX>
@@ -55,6 +69,12 @@ where
     ) -> Result<(), Error> {
         self.inner_mut().set_disturbance(nu_c, tau_d)
     }
+
+    fn set_measurement_floor(&mut self, floor: &[f64]) -> Result<(), Error> {
+        self.trigger_mut()
+            .set_measurement_floor(floor)
+            .map_err(Error::from)
+    }
 }
 
 impl<O, I, const N: usize> DisturbanceInput<N> for DualLoop<O, I>
@@ -70,6 +90,10 @@ where
     ) -> Result<(), Error> {
         self.inner_mut().set_disturbance(nu_c, tau_d)
     }
+
+    fn set_measurement_floor(&mut self, floor: &[f64]) -> Result<(), Error> {
+        self.inner_mut().set_measurement_floor(floor)
+    }
 }
 
 /// Failure injection around a designed loop passes the disturbance through (the
@@ -83,6 +107,10 @@ impl<P: DisturbanceInput<N>, const N: usize> DisturbanceInput<N>
         tau_d: &SVector<f64, N>,
     ) -> Result<(), Error> {
         self.inner_mut().set_disturbance(nu_c, tau_d)
+    }
+
+    fn set_measurement_floor(&mut self, floor: &[f64]) -> Result<(), Error> {
+        self.inner_mut().set_measurement_floor(floor)
     }
 }
 
@@ -150,6 +178,17 @@ pub struct EstimatorSettings {
     /// take it back. Counted in [`OffsetFreeLoop::restarts`]. Default 10 (5 s at the
     /// paper's 0.5 s samples); must be at least 1.
     pub restart_after_rejections: usize,
+    /// The event trigger's noise floor, in standard deviations of the estimate: before
+    /// every sample the loop sets the trigger's measurement floor to this many standard
+    /// deviations of each estimated state component
+    /// ([`DisturbanceInput::set_measurement_floor`]), so that the velocity trigger fires
+    /// only at deviations of at least max(sigma, k sqrt(sum of the watched velocities'
+    /// variances)). 0 (the default) leaves sigma alone, as the paper's loop has it. On
+    /// sensors, where the estimated velocity is no better than the DVL's noise, sigma
+    /// below it fires on nearly every sample; 3 there cut the paper ROV's solves from
+    /// 760 to about 200 of 800 with the same tracking (docs/robustness.md). Finite and
+    /// >= 0.
+    pub trigger_std_gain: f64,
 }
 
 impl Default for EstimatorSettings {
@@ -169,6 +208,7 @@ impl Default for EstimatorSettings {
             substeps: 2,
             gate_probability: FilterSettings::default().gate_probability,
             restart_after_rejections: 10,
+            trigger_std_gain: 0.0,
         }
     }
 }
@@ -178,8 +218,8 @@ impl EstimatorSettings {
     ///
     /// # Errors
     /// [`Error::InvalidSetting`] naming the field (as `estimator.<field>`) for a standard
-    /// deviation or walk that is not positive and finite, no sub-steps, or a gate outside
-    /// (0, 1).
+    /// deviation or walk that is not positive and finite, no sub-steps, a gate outside
+    /// (0, 1), or a negative or non-finite trigger gain.
     pub fn validate(&self) -> Result<(), Error> {
         let positive = [
             ("estimator.position_std", self.position_std),
@@ -204,6 +244,13 @@ impl EstimatorSettings {
                     reason: "must be positive and finite (a standard deviation or drift rate)",
                 });
             }
+        }
+        if !(self.trigger_std_gain.is_finite() && self.trigger_std_gain >= 0.0) {
+            return Err(Error::InvalidSetting {
+                field: "estimator.trigger_std_gain",
+                value: self.trigger_std_gain,
+                reason: "must be finite and >= 0 (standard deviations of the estimate)",
+            });
         }
         if self.restart_after_rejections == 0 {
             return Err(Error::InvalidSetting {
@@ -369,6 +416,8 @@ pub struct OffsetFreeLoop<L, V, const N: usize, const NX: usize, const NZ: usize
     restart_after: usize,
     rejected_in_a_row: usize,
     restarts: usize,
+    /// [`EstimatorSettings::trigger_std_gain`].
+    trigger_std_gain: f64,
     /// Snapshots of the last samples (a ring), for late acoustic fixes.
     snapshots: Vec<Option<state_estimation::Snapshot>>,
     snapshot_next: usize,
@@ -521,6 +570,7 @@ where
             restart_after: settings.restart_after_rejections,
             rejected_in_a_row: 0,
             restarts: 0,
+            trigger_std_gain: settings.trigger_std_gain,
             snapshots: Vec::new(),
             snapshot_next: 0,
         })
@@ -717,6 +767,16 @@ where
         self.inner
             .set_disturbance(&nu_c, &tau_d)
             .map_err(OffsetFreeError::Disturbance)?;
+        if self.trigger_std_gain > 0.0 {
+            // k standard deviations of each component of x = [eta; nu] (gain 0 never calls:
+            // the trigger keeps sigma exactly).
+            let p = self.ekf.covariance();
+            let k = self.trigger_std_gain;
+            let floor = SVector::<f64, NX>::from_fn(|i, _| k * p[(i, i)].max(0.0).sqrt());
+            self.inner
+                .set_measurement_floor(floor.as_slice())
+                .map_err(OffsetFreeError::Disturbance)?;
+        }
         let u = self
             .inner
             .act(&x, reference)
