@@ -162,20 +162,14 @@ fn bench_disturbed(c: &mut Criterion) {
     // one): the same input and reading every sample (ungated), which over many more
     // samples would turn the unobserved pitch to its singularity.
     ekf.reset(z0, p0).unwrap();
-    let mut running = ekf.clone();
-    let mut cycles = 0usize;
-    c.bench_function(
+    bench_running_cycle(
+        c,
         "EKF cycle of a running filter (reset every 50), 13 states, 6-component reading",
-        |b| {
-            b.iter(|| {
-                cycles += 1;
-                if cycles.is_multiple_of(50) {
-                    running.reset(z0, p0).unwrap();
-                }
-                running.predict(black_box(&tau)).unwrap();
-                running.update(&DvlAndFix13, black_box(&reading)).unwrap()
-            })
-        },
+        &mut ekf.clone(),
+        (z0, p0),
+        &tau,
+        &DvlAndFix13,
+        &reading,
     );
     c.bench_function("EKF reset alone (checks P0), 13 states", |b| {
         b.iter(|| ekf.reset(black_box(z0), black_box(p0)).unwrap())
@@ -236,20 +230,44 @@ fn bench_offset_free_filter(c: &mut Criterion) {
         gate_probability: None,
     };
     let mut ekf = Ekf::from_prior(step, Prior::new(z0, p0), q, settings).unwrap();
-    let mut cycles = 0usize;
-    c.bench_function(
+    bench_running_cycle(
+        c,
         "EKF cycle of a running filter (reset every 50), the offset-free loop's 17 states (0.5 s, 2 sub-steps), whole state read",
-        |b| {
-            b.iter(|| {
-                cycles += 1;
-                if cycles.is_multiple_of(50) {
-                    ekf.reset(z0, p0).unwrap();
-                }
-                ekf.predict(black_box(&tau)).unwrap();
-                ekf.update(&WholeVehicleState17, black_box(&reading)).unwrap()
-            })
-        },
+        &mut ekf,
+        (z0, p0),
+        &tau,
+        &WholeVehicleState17,
+        &reading,
     );
+}
+
+/// One predict + update of a filter that runs on, reset to `start` every 50 cycles (one
+/// reset's P0 check spread over 50 cycles, about 2 % of one): the same input and reading
+/// every sample (ungated).
+#[allow(clippy::too_many_arguments)]
+fn bench_running_cycle<M, H, const NX: usize, const NU: usize, const NY: usize>(
+    c: &mut Criterion,
+    name: &str,
+    ekf: &mut Ekf<M, NX, NU>,
+    start: (SVector<f64, NX>, SMatrix<f64, NX, NX>),
+    tau: &SVector<f64, NU>,
+    sensor: &H,
+    reading: &SVector<f64, NY>,
+) where
+    M: control_core::Linearize<NX, NU>,
+    H: MeasurementModel<NX, NY>,
+{
+    let mut cycles = 0usize;
+    c.bench_function(name, |b| {
+        b.iter(|| {
+            cycles += 1;
+            if cycles.is_multiple_of(50) {
+                ekf.reset(start.0, start.1).unwrap();
+            }
+            ekf.predict(black_box(tau)).unwrap();
+            ekf.update(sensor, black_box(reading)).unwrap()
+        })
+    });
 }
 
 // Statistics only (criterion's HTML plots need a system font; see benches/nn.rs).

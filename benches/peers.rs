@@ -623,11 +623,11 @@ fn compare<'a>(
         h
     };
     // The distances' median and 99th percentile: the largest alone is one instance's.
-    let spread_of = |v: &mut Vec<f64>| {
+    let median_and_p99 = |v: &mut Vec<f64>| {
         v.sort_unstable_by(f64::total_cmp);
         (v[v.len() / 2], v[(v.len() * 99) / 100])
     };
-    let ((dmo, dpo), (dmp, dpp)) = (spread_of(&mut dist_o), spread_of(&mut dist_p));
+    let ((dmo, dpo), (dmp, dpp)) = (median_and_p99(&mut dist_o), median_and_p99(&mut dist_p));
     println!(
         "{name}: distance from the optimum, median / p99: project {dmo:.2e} / {dpo:.2e} N, OpEn {dmp:.2e} / {dpp:.2e} N"
     );

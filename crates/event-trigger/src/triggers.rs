@@ -253,18 +253,6 @@ impl VelocityDeviation {
         self.sigma
     }
 
-    /// The measured components it reads (offset included): the indices into
-    /// [`TriggerInput::measured`] and into a [`Trigger::set_measurement_floor`] floor.
-    ///
-    /// ```
-    /// use event_trigger::VelocityDeviation;
-    /// let t = VelocityDeviation::paper().with_measured_offset(5);
-    /// assert_eq!(t.measured_components().collect::<Vec<_>>(), vec![5, 6, 7]);
-    /// ```
-    pub fn measured_components(&self) -> impl Iterator<Item = usize> + '_ {
-        self.components.iter().map(|&i| i + self.measured_offset)
-    }
-
     /// The threshold in force: sigma, or the norm of the measurement floor over the
     /// components where that is larger ([`Trigger::set_measurement_floor`]).
     ///

@@ -186,8 +186,8 @@ pub struct EstimatorSettings {
     /// variances)). 0 (the default) leaves sigma alone, as the paper's loop has it. On
     /// sensors, where the estimated velocity is no better than the DVL's noise, sigma
     /// below it fires on nearly every sample; 3 there cut the paper ROV's solves from
-    /// 760 to about 200 of 800 with the same tracking (docs/robustness.md). Finite and
-    /// >= 0.
+    /// 758-768 to 214-321 of 800 with the same tracking, dtau* held (docs/robustness.md).
+    /// Finite and >= 0.
     pub trigger_std_gain: f64,
 }
 
