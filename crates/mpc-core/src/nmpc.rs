@@ -74,7 +74,8 @@ pub struct NmpcSettings<const NX: usize, const NU: usize> {
     /// Return a converged warm start without linearising (default true, our choice; see
     /// the type-level section *Converged warm start*): before the first SQP iteration of a
     /// warm-started solve, one rollout of the shifted inputs and one adjoint sweep
-    /// ([`control_core::Linearize::step_adjoint`]) bound the Gauss-Newton step; when the
+    /// ([`control_core::Linearize::step_adjoint`]) bound the Gauss-Newton step (and, when
+    /// that bound is too loose, one more rollout bounds its largest component); when the
     /// bound passes the SQP's own convergence test ([`NmpcSettings::step_tolerance`]) the
     /// rolled-out plan is returned with 0 SQP iterations. It needs Q and P positive
     /// definite (with a singular Q or P the state step has no bound, and every solve
@@ -286,9 +287,23 @@ pub struct NmpcConstraints<const NX: usize, const NU: usize> {
 /// sqrt(lambda_min(R) lambda_min(Q, P))). When both bounds pass the SQP's convergence test
 /// (step below `step_tolerance (1 + size)`), the rolled-out plan is returned: exactly the
 /// iterate at which a full solve's first Gauss-Newton step would stop it. The statistics
-/// say 0 SQP and 0 QP iterations, `kkt_residual` = ||g||_inf. A failed test costs one
-/// rollout and part of one adjoint sweep (it stops at the first stage that exceeds the
-/// bound) and leaves the SQP's path exactly as without it. The plan returned differs from
+/// say 0 SQP and 0 QP iterations, `kkt_residual` = ||g||_inf.
+///
+/// The SQP's test is on the step's largest component, which the 2-norm over the whole
+/// horizon can exceed by up to sqrt(N n_u). When the 2-norm bounds fail, a second test
+/// bounds the largest component: the step is du = du0 + delta with du0 = -(2R)^-1 g (the
+/// step without the state cost) and, from the condensed Hessian H = 2R + M^T M (M the
+/// weighted input-to-state sensitivities), ||delta||_2 <= ||M du0|| / (2 sqrt(2
+/// lambda_min(R))) and ||G delta||_2 <= ||M du0|| / sqrt(2 lambda_min(Q, P)). M du0 comes
+/// from one more rollout (of u + du0, a secant whose second-order remainder a factor 2
+/// covers). This bound is the unconstrained step's: it is taken only when that step
+/// provably stays inside the input faces, the state box and the terminal ellipsoid (the
+/// same margins), and so is the QP's. It passes where the input cost dominates the state
+/// cost's reach over the horizon (a heavy vehicle: the paper's ROV), and seldom where it
+/// does not. A failed test costs one rollout and part of one adjoint sweep (it stops at
+/// the first stage where neither test can pass any more), plus the second rollout when
+/// the 2-norm test failed and the component test was tried; it leaves the SQP's path
+/// exactly as without it. The plan returned differs from
 /// the one the SQP would return from the multiple-shooting warm start by less than the
 /// tolerance (that SQP keeps the warm start's small defects; this plan has none). The test
 /// needs Q and P positive definite; otherwise every solve linearises.
@@ -300,8 +315,9 @@ pub struct NmpcConstraints<const NX: usize, const NU: usize> {
 /// the problem moves every sample (an inner loop re-linearised about a new desired
 /// velocity), warm starts are never converged and the test would only cost. On the
 /// recorded inner-loop sequence of `benches/peers.rs` this skips no solve that would have
-/// ended at its warm start (784 of 1600 either way); in the 400 s DNN+ENMPC loop, which
-/// has no such solve at the default tolerance, it saves every test. A new solver (or one
+/// ended at its warm start (852 of 1600 either way; 784 with the 2-norm test alone); in
+/// the 400 s DNN+ENMPC loop, which has no such solve at the default tolerance, it saves
+/// every test. A new solver (or one
 /// after [`Nmpc::reset`]) tries it.
 ///
 /// # Allocation
@@ -331,9 +347,20 @@ pub struct Nmpc<M, const NX: usize, const NU: usize, S = OcpSolver<NX, NU>> {
     /// The rollout's tapes (one per stage), so that the adjoint sweep recomputes no forward
     /// stage ([`Linearize::step_taped`]).
     roll_tape: Vec<StepTape<NX>>,
-    /// The step bounds per unit of reduced-gradient norm: ||du||_inf <= exit_u ||g||_2 and
-    /// ||dx||_inf <= exit_x ||g||_2 (None: the early exit does not apply).
-    exit_gains: Option<(f64, f64)>,
+    /// What the converged-warm-start test needs from the weights (None: the early exit
+    /// does not apply).
+    exit_gains: Option<ExitBounds<NU>>,
+    /// The test's input steps -(2R)^-1 g per stage (the QP's step without its state cost).
+    roll_du: Vec<SVector<f64, NU>>,
+    /// The state steps of `roll_du` (the rollout of u + du0 less the rollout of u), x_1..x_N.
+    roll_dx: Vec<SVector<f64, NX>>,
+    /// The 2-norm of each input face normal (for the margin a step of bounded 2-norm needs).
+    face_norms: Vec<f64>,
+    /// ||L^T||_F of the terminal ellipsoid (an upper bound of its 2-norm).
+    terminal_lt_norm: f64,
+    /// Which test let the converged-warm-start exits through (the tests' view).
+    #[cfg(test)]
+    exit_counts: ExitCounts,
     has_solution: bool,
     /// Samples the next warm start shifts the plan by (1 unless a wrapper that held the
     /// plan said otherwise, [`Nmpc::set_samples_since_solve`]); reset to 1 by each solve.
@@ -445,6 +472,9 @@ where
             qp.r[k] = settings.r * 2.0;
         }
         qp.q[n] = settings.p * 2.0;
+        let face_norms = constraints.input.as_ref().map_or(Vec::new(), |p| {
+            p.normals().iter().map(|a| a.norm()).collect()
+        });
         Ok(Self {
             model,
             settings,
@@ -461,6 +491,12 @@ where
             roll_x: vec![SVector::zeros(); n + 1],
             roll_tape: vec![StepTape::default(); n],
             exit_gains: exit_gains(&settings),
+            roll_du: vec![SVector::zeros(); n],
+            roll_dx: vec![SVector::zeros(); n + 1],
+            face_norms,
+            terminal_lt_norm: terminal_lt.norm(),
+            #[cfg(test)]
+            exit_counts: ExitCounts::default(),
             has_solution: false,
             warm_shift: 1,
             warm_was_near: true,
@@ -858,13 +894,15 @@ where
     /// infinity norm). `None` leaves the iterate untouched (any model error included: the
     /// SQP then meets it, or not, on its own path).
     #[inline(always)]
+    // Negated comparisons so that a NaN fails the test.
+    #[allow(clippy::neg_cmp_op_on_partial_ord)]
     fn converged_plan(
         &mut self,
         x0: &SVector<f64, NX>,
         k0: usize,
         r: &Reference<NX, NU>,
     ) -> Option<(f64, f64)> {
-        let (gain_u, gain_x) = self.exit_gains?;
+        let exit = self.exit_gains?;
         let s = &self.settings;
         let n = s.horizon;
         // Forward: the single-shooting rollout (zero defects).
@@ -897,16 +935,18 @@ where
         if violation.is_nan() || violation > 0.0 {
             return None;
         }
-        // The largest reduced-gradient norm whose step bounds pass the SQP's test
-        // dz <= tol (1 + ||z + dz||_inf), with ||z + dz|| >= ||z|| - bound.
+        // The largest step bounds that pass the SQP's test dz <= tol (1 + ||z + dz||_inf),
+        // with ||z + dz|| >= ||z|| - bound; and the largest reduced-gradient norm whose
+        // 2-norm bounds pass it.
         let tol = s.step_tolerance;
-        let g_max = (tol * (1.0 + u_size) / (gain_u * (1.0 + tol)))
-            .min(tol * (1.0 + x_size) / (gain_x * (1.0 + tol)));
+        let u_max = tol * (1.0 + u_size) / (1.0 + tol);
+        let x_max = tol * (1.0 + x_size) / (1.0 + tol);
+        let g_max = (u_max / exit.gain_u).min(x_max / exit.gain_x);
         let g_max_sq = g_max * g_max;
-        // Backward: the adjoint sweep, stopped as soon as the gradient is too large (the
-        // tail, least optimal after the shift, comes first).
+        // Backward: the adjoint sweep, stopped as soon as neither test can pass (the tail,
+        // least optimal after the shift, comes first).
         let mut lambda = mul(&s.p, &(self.roll_x[n] - r.x[n])) * 2.0;
-        let (mut g_sq, mut g_inf) = (0.0f64, 0.0f64);
+        let (mut g_sq, mut g_inf, mut du0_inf) = (0.0f64, 0.0f64, 0.0f64);
         for k in (0..n).rev() {
             let adj = self
                 .model
@@ -921,14 +961,127 @@ where
             let g = mul(&s.r, &(self.ubar[k] - r.u[k])) * 2.0 + adj.u;
             g_sq += g.norm_squared();
             g_inf = g_inf.max(g.amax());
-            if g_sq.is_nan() || g_sq > g_max_sq {
+            let du0 = mul(&exit.step_r, &g);
+            du0_inf = du0_inf.max(du0.amax());
+            self.roll_du[k] = du0;
+            // du0_inf is part of the component test's bound, g_sq of the 2-norm test's.
+            if g_sq.is_nan() || (g_sq > g_max_sq && !(du0_inf <= u_max)) {
                 return None;
             }
             lambda = mul(&s.q, &(self.roll_x[k] - r.x[k])) * 2.0 + adj.x;
         }
+        if g_sq > g_max_sq {
+            if !self.step_passes_by_components(x0, k0, r, &exit, g_sq, du0_inf, u_max, x_max) {
+                return None;
+            }
+            #[cfg(test)]
+            {
+                self.exit_counts.by_components += 1;
+            }
+        } else {
+            #[cfg(test)]
+            {
+                self.exit_counts.by_norm += 1;
+            }
+        }
         // The cost only for a plan that is returned (Nmpc::cost, on the new iterate).
         std::mem::swap(&mut self.xbar, &mut self.roll_x);
         Some((self.cost(r), g_inf))
+    }
+
+    /// The converged-warm-start test in the SQP's own norm (the largest component), for a
+    /// rolled-out plan whose 2-norm bounds did not pass (see the type-level section
+    /// *Converged warm start*). The Gauss-Newton step's input part is du = du0 + delta,
+    /// du0 = -(2R)^-1 g in `roll_du`: with the condensed Hessian H = 2R + M^T M (M = the
+    /// weighted input-to-state sensitivities, sqrt(2) W^(1/2) G), delta = -H^-1 M^T y with
+    /// y = M du0, so ||delta||_2 <= ||y|| / (2 sqrt(2 lambda_min(R))) and
+    /// ||G delta||_2 <= ||y|| / sqrt(2 lambda_min(Q, P)). y comes from one more rollout
+    /// (of u + du0). The unconstrained step is the QP's when it stays inside the input
+    /// faces, the state box and the terminal ellipsoid, checked with those margins.
+    #[inline(always)]
+    // Negated comparisons so that a NaN fails the test.
+    #[allow(clippy::too_many_arguments, clippy::neg_cmp_op_on_partial_ord)]
+    fn step_passes_by_components(
+        &mut self,
+        x0: &SVector<f64, NX>,
+        k0: usize,
+        r: &Reference<NX, NU>,
+        exit: &ExitBounds<NU>,
+        g_sq: f64,
+        du0_inf: f64,
+        u_max: f64,
+        x_max: f64,
+    ) -> bool {
+        let s = &self.settings;
+        let n = s.horizon;
+        // G du0 from the rollout of u + du0 less the rollout of u: the remainder is of
+        // second order in a step already at the tolerance (relative size about the
+        // tolerance); SECANT_MARGIN covers it many times over.
+        let mut x = *x0;
+        let (mut y_sq, mut dx0_inf) = (0.0f64, 0.0f64);
+        for k in 0..n {
+            let Ok(next) = self
+                .model
+                .step(&x, &(self.ubar[k] + self.roll_du[k]), k0 + k)
+            else {
+                return false;
+            };
+            x = next;
+            let d = x - self.roll_x[k + 1];
+            let w = if k + 1 < n { &s.q } else { &s.p };
+            y_sq += 2.0 * d.dot(&mul(w, &d));
+            dx0_inf = dx0_inf.max(d.amax());
+            self.roll_dx[k + 1] = d;
+        }
+        let y = y_sq.sqrt() * SECANT_MARGIN;
+        let du_rest = y / (2.0 * (2.0 * exit.lr).sqrt());
+        let dx_rest = y / (2.0 * exit.lx).sqrt();
+        let bound_u = du0_inf + du_rest;
+        let bound_x = (dx0_inf + dx_rest).min(exit.gain_x * g_sq.sqrt());
+        if !(bound_u <= u_max && bound_x <= x_max) {
+            return false;
+        }
+        // The unconstrained step is the QP's only if the QP's constraints let it be.
+        if let Some(p) = &self.constraints.input {
+            for k in 0..n {
+                let u = self.ubar[k] + self.input_shift + self.roll_du[k];
+                for ((a, h), a_norm) in p.faces().zip(&self.face_norms) {
+                    if !(a.dot(&u) + a_norm * du_rest <= h) {
+                        #[cfg(test)]
+                        {
+                            self.exit_counts.refused_by_constraints += 1;
+                        }
+                        return false;
+                    }
+                }
+            }
+        }
+        if let Some(b) = &self.constraints.state_box {
+            for k in 1..=n {
+                let x = self.roll_x[k] + self.roll_dx[k];
+                for j in 0..NX {
+                    if !(x[j] - dx_rest >= b.lower[j] && x[j] + dx_rest <= b.upper[j]) {
+                        #[cfg(test)]
+                        {
+                            self.exit_counts.refused_by_constraints += 1;
+                        }
+                        return false;
+                    }
+                }
+            }
+        }
+        if let Some(t) = &self.constraints.terminal {
+            let e = self.roll_x[n] + self.roll_dx[n] - r.x[n];
+            if !((self.terminal_lt * e).norm() + self.terminal_lt_norm * dx_rest <= t.alpha.sqrt())
+            {
+                #[cfg(test)]
+                {
+                    self.exit_counts.refused_by_constraints += 1;
+                }
+                return false;
+            }
+        }
+        true
     }
 
     /// Linearises every stage at the current iterate and fills the QP in the step variables.
@@ -1199,10 +1352,42 @@ where
     }
 }
 
+/// The factor on the secant estimate of G du0 in the component test
+/// (`Nmpc::step_passes_by_components`).
+const SECANT_MARGIN: f64 = 2.0;
+
+/// How many converged-warm-start exits passed by the 2-norm bounds and by the component
+/// test, and how many component tests the QP's constraints refused.
+#[cfg(test)]
+#[derive(Debug, Clone, Copy, Default)]
+struct ExitCounts {
+    by_norm: usize,
+    by_components: usize,
+    refused_by_constraints: usize,
+}
+
+/// What the converged-warm-start test takes from the weights (see `exit_gains`).
+#[derive(Debug, Clone, Copy)]
+struct ExitBounds<const NU: usize> {
+    /// ||du||_2 <= gain_u ||g||_2.
+    gain_u: f64,
+    /// ||dx_k||_2 <= gain_x ||g||_2.
+    gain_x: f64,
+    /// A lower bound of lambda_min(R), on the safe side of the eigenvalue's rounding.
+    lr: f64,
+    /// A lower bound of lambda_min of the state weights on x_1..x_N (Q, and P at N).
+    lx: f64,
+    /// -(2R)^-1: the input step that minimises the QP's model without its state cost.
+    step_r: SMatrix<f64, NU, NU>,
+}
+
 /// The converged-warm-start gains (||du|| <= g_u ||g||, ||dx_k|| <= g_x ||g||), from the
-/// smallest eigenvalues of R and of the state weights on x_1..x_N (Q for k < N, P at N);
-/// `None` when the exit is off or a weight is singular.
-fn exit_gains<const NX: usize, const NU: usize>(s: &NmpcSettings<NX, NU>) -> Option<(f64, f64)> {
+/// smallest eigenvalues of R and of the state weights on x_1..x_N (Q for k < N, P at N),
+/// and -(2R)^-1 for the largest-component test; `None` when the exit is off or a weight
+/// is singular.
+fn exit_gains<const NX: usize, const NU: usize>(
+    s: &NmpcSettings<NX, NU>,
+) -> Option<ExitBounds<NU>> {
     if !s.early_exit {
         return None;
     }
@@ -1220,7 +1405,14 @@ fn exit_gains<const NX: usize, const NU: usize>(s: &NmpcSettings<NX, NU>) -> Opt
     if !(lr > 0.0 && lx > 0.0) {
         return None;
     }
-    Some((1.0 / (2.0 * lr), 1.0 / (2.0 * (lr * lx).sqrt())))
+    let step_r = -(s.r * 2.0).try_inverse()?;
+    step_r.iter().all(|v| v.is_finite()).then_some(ExitBounds {
+        gain_u: 1.0 / (2.0 * lr),
+        gain_x: 1.0 / (2.0 * (lr * lx).sqrt()),
+        lr,
+        lx,
+        step_r,
+    })
 }
 
 /// A model failure at SQP iteration `it` >= 1 comes from an iterate the Gauss-Newton steps
@@ -1433,7 +1625,135 @@ mod tests {
                 exits > 20 && full > 20,
                 "tol {tol:e}: {exits} exits, {full} full solves"
             );
+            // Both tests let exits through (the component test where the 2-norm bound is
+            // too loose), and the asserts above held for each.
+            let c = a.exit_counts;
+            assert!(c.by_norm > 0 && c.by_components > 0, "tol {tol:e}: {c:?}");
         }
+    }
+
+    /// The paper's inner loop with two more constraints that bind: two faces that cap the
+    /// surge force within 4 N of the feed-forward (so that the vehicle, 0.3 m/s slow, gets
+    /// up to speed on one of them for many samples) and a terminal ellipsoid. Every early exit returns a
+    /// plan at which the QP built and solved there has its step below the SQP's test; the
+    /// component test lets exits through once the face lets go, and is refused while a
+    /// face would cut the unconstrained step.
+    #[test]
+    fn the_component_test_holds_with_active_constraints() {
+        const CAP: f64 = 0.004;
+        let tol = 2e-6;
+        let nu_d = Vector5::new(0.13, 0.0, -0.04, 0.0, -0.02);
+        let err = VelocityErrorDynamics::new(Rov5Dof::paper(), nu_d, Vector5::zeros()).unwrap();
+        let shift = *err.feed_forward();
+        let thrusters = ThrusterLayout::paper().feasible_tau_polytope().unwrap();
+        let mut normals = thrusters.normals().to_vec();
+        let mut bounds = thrusters.bounds().to_vec();
+        normals.extend([Vector5::x(), -Vector5::x()]);
+        bounds.extend([shift[0] + CAP, CAP - shift[0]]);
+        let settings = NmpcSettings {
+            step_tolerance: tol,
+            ..Default::default()
+        };
+        let constraints = NmpcConstraints {
+            input: Some(Polytope::new(normals, bounds).unwrap()),
+            terminal: Some(TerminalConstraint {
+                p: settings.p,
+                alpha: 300.0 * 0.25f64.powi(2),
+            }),
+            ..Default::default()
+        };
+        let mut nmpc: Inner =
+            Nmpc::new(Rk4::new(err, 0.5, 1).unwrap(), settings, constraints).unwrap();
+        nmpc.set_input_shift(shift).unwrap();
+        // First a surge error the capped force cannot hold (the plan rests on the face),
+        // then none.
+        let held = Reference::constant(Vector5::x() * 0.05, Vector5::zeros(), 5);
+        let rest = Reference::constant(Vector5::zeros(), Vector5::zeros(), 5);
+        let mut e = Vector5::new(-0.3, 0.1, 0.05, 0.02, 0.03);
+        let (mut exits, mut on_face) = (0, 0);
+        for k in 0..400 {
+            let r = if k < 200 { &held } else { &rest };
+            let info = nmpc.solve(&e, k, r).unwrap();
+            assert_eq!(info.status, SolveStatus::Converged, "{info:?}");
+            let u_size = nmpc.ubar.iter().fold(0.0f64, |m, u| m.max(u.amax()));
+            let x_size = nmpc.xbar.iter().fold(0.0f64, |m, x| m.max(x.amax()));
+            if nmpc.ubar[0][0].abs() > CAP - 1e-9 {
+                on_face += 1;
+            }
+            if info.sqp_iterations == 0 {
+                exits += 1;
+                nmpc.build_qp(&e, k, r).unwrap();
+                nmpc.solver.solve(&nmpc.qp, &mut nmpc.step).unwrap();
+                let dx = nmpc.step.x.iter().fold(0.0f64, |m, d| m.max(d.amax()));
+                let du = nmpc.step.u.iter().fold(0.0f64, |m, d| m.max(d.amax()));
+                assert!(du <= tol * (1.0 + u_size), "du {du:e} at sample {k}");
+                assert!(dx <= tol * (1.0 + x_size), "dx {dx:e} at sample {k}");
+            }
+            e = nmpc.model().step(&e, &nmpc.ubar[0], k).unwrap();
+        }
+        let c = nmpc.exit_counts;
+        eprintln!("{exits} exits, {on_face} samples on the face, {c:?}");
+        assert!(on_face > 100, "the face binds on {on_face} samples");
+        assert!(exits > 100, "{exits} exits");
+        assert!(c.by_components > 0, "{c:?}");
+    }
+
+    /// Where the 2-norm bounds fail and the component test passes, a face that leaves the
+    /// unconstrained step no room (the plan's surge inputs within 1e-12 kN of two faces)
+    /// makes the same test refuse: the QP's step there need not be the unconstrained one.
+    #[test]
+    fn the_component_test_is_refused_where_a_face_would_cut_the_step() {
+        let r = Reference::constant(Vector5::zeros(), Vector5::zeros(), 5);
+        let mut free = inner(true, 2e-6);
+        let mut e = Vector5::new(-0.3, 0.1, 0.05, 0.02, 0.03);
+        for k in 0..200 {
+            free.solve(&e, k, &r).unwrap();
+            e = free.model().step(&e, &free.ubar[0], k).unwrap();
+        }
+        let shift = free.input_shift;
+        let surge = free.ubar.iter().map(|u| u[0] + shift[0]);
+        let (lo, hi) = surge.fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), v| {
+            (l.min(v), h.max(v))
+        });
+        let thrusters = ThrusterLayout::paper().feasible_tau_polytope().unwrap();
+        let mut normals = thrusters.normals().to_vec();
+        let mut bounds = thrusters.bounds().to_vec();
+        normals.extend([Vector5::x(), -Vector5::x()]);
+        bounds.extend([hi + 1e-12, 1e-12 - lo]);
+        let mut capped: Inner = Nmpc::new(
+            free.model().clone(),
+            free.settings,
+            NmpcConstraints {
+                input: Some(Polytope::new(normals, bounds).unwrap()),
+                ..Default::default()
+            },
+        )
+        .unwrap();
+        capped.set_input_shift(shift).unwrap();
+        let (xbar, ubar) = (free.xbar.clone(), free.ubar.clone());
+        let mut contrasted = 0;
+        // Pushes of growing size off the resting plan: the smallest pass the 2-norm test,
+        // larger ones only the component test, the largest neither.
+        for decade in 0..40 {
+            let push = 1e-9 * 10f64.powf(decade as f64 / 8.0);
+            let x0 = e + Vector5::new(push, -push, push, 0.5 * push, -push);
+            free.xbar.clone_from(&xbar);
+            free.ubar.clone_from(&ubar);
+            let before = free.exit_counts;
+            let passed = free.converged_plan(&x0, 200, &r).is_some();
+            if passed && free.exit_counts.by_components > before.by_components {
+                capped.xbar.clone_from(&xbar);
+                capped.ubar.clone_from(&ubar);
+                let refused = capped.exit_counts.refused_by_constraints;
+                assert!(
+                    capped.converged_plan(&x0, 200, &r).is_none(),
+                    "push {push:e}"
+                );
+                assert_eq!(capped.exit_counts.refused_by_constraints, refused + 1);
+                contrasted += 1;
+            }
+        }
+        assert!(contrasted > 0, "no push reached the component test");
     }
 
     /// The exit needs positive definite state weights: with a singular Q it is inactive and
@@ -1454,9 +1774,15 @@ mod tests {
         assert!(exit_gains(&settings).is_none());
         // The gains of the defaults (R = 0.01 I, Q = P = 300 I): 1 / (2 0.01) and
         // 1 / (2 sqrt(0.01 * 300)).
-        let (gu, gx) = exit_gains(&NmpcSettings::<5, 5>::default()).unwrap();
-        approx::assert_relative_eq!(gu, 50.0, max_relative = 1e-9);
-        approx::assert_relative_eq!(gx, 1.0 / (2.0 * 3f64.sqrt()), max_relative = 1e-9);
+        let e = exit_gains(&NmpcSettings::<5, 5>::default()).unwrap();
+        approx::assert_relative_eq!(e.gain_u, 50.0, max_relative = 1e-9);
+        approx::assert_relative_eq!(e.gain_x, 1.0 / (2.0 * 3f64.sqrt()), max_relative = 1e-9);
+        // -(2R)^-1 = -50 I.
+        approx::assert_relative_eq!(
+            e.step_r,
+            SMatrix::<f64, 5, 5>::identity() * -50.0,
+            max_relative = 1e-12
+        );
     }
 
     /// After `set_samples_since_solve(s)`, the warm start is the last plan shifted by s
