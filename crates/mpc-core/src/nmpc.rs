@@ -1042,15 +1042,27 @@ where
             return false;
         }
         // The unconstrained step is the QP's only if the QP's constraints let it be.
+        let fits = self.unconstrained_step_fits(r, du_rest, dx_rest);
+        #[cfg(test)]
+        if !fits {
+            self.exit_counts.refused_by_constraints += 1;
+        }
+        fits
+    }
+
+    /// Whether every step within `du_rest` (inputs, 2-norm) of `roll_du` and within
+    /// `dx_rest` (states, per stage) of `roll_dx` stays inside the input faces, the state
+    /// box and the terminal ellipsoid.
+    #[inline(always)]
+    // Negated comparisons so that a NaN fails the test.
+    #[allow(clippy::neg_cmp_op_on_partial_ord)]
+    fn unconstrained_step_fits(&self, r: &Reference<NX, NU>, du_rest: f64, dx_rest: f64) -> bool {
+        let n = self.settings.horizon;
         if let Some(p) = &self.constraints.input {
             for k in 0..n {
                 let u = self.ubar[k] + self.input_shift + self.roll_du[k];
                 for ((a, h), a_norm) in p.faces().zip(&self.face_norms) {
                     if !(a.dot(&u) + a_norm * du_rest <= h) {
-                        #[cfg(test)]
-                        {
-                            self.exit_counts.refused_by_constraints += 1;
-                        }
                         return false;
                     }
                 }
@@ -1061,10 +1073,6 @@ where
                 let x = self.roll_x[k] + self.roll_dx[k];
                 for j in 0..NX {
                     if !(x[j] - dx_rest >= b.lower[j] && x[j] + dx_rest <= b.upper[j]) {
-                        #[cfg(test)]
-                        {
-                            self.exit_counts.refused_by_constraints += 1;
-                        }
                         return false;
                     }
                 }
@@ -1072,12 +1080,8 @@ where
         }
         if let Some(t) = &self.constraints.terminal {
             let e = self.roll_x[n] + self.roll_dx[n] - r.x[n];
-            if !((self.terminal_lt * e).norm() + self.terminal_lt_norm * dx_rest <= t.alpha.sqrt())
-            {
-                #[cfg(test)]
-                {
-                    self.exit_counts.refused_by_constraints += 1;
-                }
+            let reach = (self.terminal_lt * e).norm() + self.terminal_lt_norm * dx_rest;
+            if !(reach <= t.alpha.sqrt()) {
                 return false;
             }
         }
@@ -1633,11 +1637,11 @@ mod tests {
     }
 
     /// The paper's inner loop with two more constraints that bind: two faces that cap the
-    /// surge force within 4 N of the feed-forward (so that the vehicle, 0.3 m/s slow, gets
-    /// up to speed on one of them for many samples) and a terminal ellipsoid. Every early exit returns a
-    /// plan at which the QP built and solved there has its step below the SQP's test; the
-    /// component test lets exits through once the face lets go, and is refused while a
-    /// face would cut the unconstrained step.
+    /// surge force within 4 N of the feed-forward (the plan rests on one of them while the
+    /// reference asks for a surge error it cannot hold) and a terminal ellipsoid. Every
+    /// early exit returns a plan at which the QP built and solved there has its step below
+    /// the SQP's test, and the component test lets exits through once the face lets go.
+    /// (Its refusal where a face would cut the step: the next test.)
     #[test]
     fn the_component_test_holds_with_active_constraints() {
         const CAP: f64 = 0.004;
