@@ -81,6 +81,18 @@ pub struct NmpcSettings<const NX: usize, const NU: usize> {
     /// definite (with a singular Q or P the state step has no bound, and every solve
     /// linearises; [`Nmpc::early_exit_active`] says which applies).
     pub early_exit: bool,
+    /// Correct the shifted warm start for the new initial state with the feedback gains of
+    /// the previous solve's last QP (default true, our choice; see the type-level section
+    /// *Warm start*): the shifted inputs become u_k + K_k (x_k - x_k^shift) along a rollout
+    /// from the new initial state, K_k the QP's Riccati gain at the shifted stage
+    /// ([`crate::qp::OcpQpSolver::stage_feedback`]), each correction scaled back to stay
+    /// inside the input polytope. The first Gauss-Newton step then starts from a plan
+    /// without defects that already answers the deviation to first order (on the paper's
+    /// inner loop: 2.0 SQP iterations per solve instead of 2.4). Applies in
+    /// [`SqpMode::Full`] only (a real-time iteration's one step already contains this
+    /// correction to first order); no effect without a warm start, with a QP backend that
+    /// keeps no gains (clarabel), or after [`Nmpc::reset`].
+    pub warm_start_feedback: bool,
     /// QP solver settings. Default [`QpSettings::default`]: backend
     /// [`crate::qp::QpBackend::Auto`] (the Riccati interior point, clarabel for what it
     /// cannot do).
@@ -101,6 +113,7 @@ impl<const NX: usize, const NU: usize> Default for NmpcSettings<NX, NU> {
             time_budget: None,
             warm_start: true,
             early_exit: true,
+            warm_start_feedback: true,
             qp: QpSettings::default(),
         }
     }
@@ -276,6 +289,30 @@ pub struct NmpcConstraints<const NX: usize, const NU: usize> {
 /// Lagrangian-gradient norm at the last linearisation point with the QP's multipliers (it
 /// is 0 exactly when the step is 0).
 ///
+/// # Warm start
+/// A solve after a solve starts from the last plan shifted by the samples since it (the
+/// inputs past the horizon hold the last planned one). In [`SqpMode::Full`] with
+/// [`NmpcSettings::warm_start_feedback`] (default) that plan is corrected for where the
+/// system is now: along a rollout from the new `x0`, each shifted input gets
+/// K_k (x_k - x_k^plan), K_k the Riccati gain of the last QP at that stage
+/// ([`crate::qp::OcpQpSolver::stage_feedback`]: the QP solution's first-order sensitivity
+/// to its state, with an active face's direction held by the interior point's barrier
+/// weights), and the tail past the old plan gets the last stage's gain on its deviation
+/// from the state the held input was planned for. A correction that would leave the input
+/// polytope is scaled back to its face. The first iterate is then a defect-free plan that
+/// answers the deviation to first order: for a linear model with the discrete Riccati P it
+/// is the optimum itself (tested), and on the paper's 400 s DNN+ENMPC loop the solves
+/// took 2.0 SQP iterations each instead of 2.4 (then 1.4 with the confirmation below).
+/// The answer is the same to the tolerance (the SQP converges to the same optimum from a
+/// closer start); the paper's tables moved by at most one unit in their last printed
+/// digit (docs/reproduction.md).
+///
+/// After each Gauss-Newton step the SQP may confirm its iterate with the rollout-and-adjoint
+/// test of the next section instead of linearising again: when the step was below
+/// sqrt(tolerance), or when the last solve reached its answer in no more steps than this
+/// one has taken (warm starts of a steady problem converge alike; the paper's inner loop
+/// answers in one step from a first step of 1e-2, relative).
+///
 /// # Converged warm start
 /// With [`NmpcSettings::early_exit`] (default) a warm-started solve first asks whether the
 /// shifted previous plan already is the answer, without linearising. It rolls the shifted
@@ -369,6 +406,14 @@ pub struct Nmpc<M, const NX: usize, const NU: usize, S = OcpSolver<NX, NU>> {
     /// first Gauss-Newton step was below sqrt(tol)): only then does the next solve try the
     /// converged-warm-start test before linearising.
     warm_was_near: bool,
+    /// Samples the plan moved since the QP whose gains the solver holds (`None`: no gains
+    /// to use, e.g. after a failed solve or a reset): the warm start's stage k takes the
+    /// gain of that QP's stage k + this + the shift.
+    gain_shift: Option<usize>,
+    /// Gauss-Newton steps from its warm start to its answer in the last full-SQP solve
+    /// (`usize::MAX` before one, or after one that did not converge): from that many steps
+    /// on, the next solve tries the rollout-and-adjoint test after every step.
+    steps_last: usize,
     k: usize,
     last: Option<SolveInfo>,
 }
@@ -500,6 +545,8 @@ where
             has_solution: false,
             warm_shift: 1,
             warm_was_near: true,
+            gain_shift: None,
+            steps_last: usize::MAX,
             k: 0,
             last: None,
         })
@@ -721,6 +768,8 @@ where
     /// ```
     pub fn reset(&mut self) {
         self.has_solution = false;
+        self.gain_shift = None;
+        self.steps_last = usize::MAX;
         self.warm_shift = 1;
         self.warm_was_near = true;
         self.k = 0;
@@ -771,12 +820,18 @@ where
     }
 
     #[inline(always)]
+    /// The SQP's first iterate: the last plan shifted by the samples since it (corrected
+    /// by the last QP's feedback when `gains` says how far that QP lies behind, see
+    /// [`NmpcSettings::warm_start_feedback`]), or a rollout of the reference inputs.
+    /// Returns the shift, and whether the iterate is a rollout from `x0` whose tapes are
+    /// in `roll_tape` (the feedback warm start's).
     fn initial_guess(
         &mut self,
         x0: &SVector<f64, NX>,
         k0: usize,
         r: &Reference<NX, NU>,
-    ) -> Result<(), Error> {
+        gains: Option<usize>,
+    ) -> Result<(usize, bool), Error> {
         let n = self.settings.horizon;
         let shift = core::mem::replace(&mut self.warm_shift, 1).min(n);
         if self.has_solution && self.settings.warm_start {
@@ -790,11 +845,22 @@ where
                 self.xbar[k] = self.xbar[k + shift];
             }
             // Before the tail: a plan that ran out entirely (shift = n) rolls out from x0.
+            let planned0 = self.xbar[0];
             self.xbar[0] = *x0;
             for k in n - shift + 1..=n {
                 self.xbar[k] = self
                     .model
                     .step(&self.xbar[k - 1], &self.ubar[k - 1], k0 + k - 1)?;
+            }
+            // Full SQP only: a real-time iteration's one Gauss-Newton step from the shifted
+            // plan already contains this first-order correction (measured on the paper's
+            // loop: tracking equal to eight digits, 0.6 ms more per 400 s).
+            if self.settings.warm_start_feedback
+                && self.settings.mode == SqpMode::Full
+                && let Some(behind) = gains
+            {
+                let rolled = self.feedback_warm_start(x0, k0, &planned0, shift, behind);
+                return Ok((shift, rolled));
             }
         } else {
             self.ubar.copy_from_slice(&r.u);
@@ -803,7 +869,80 @@ where
                 self.xbar[k + 1] = self.model.step(&self.xbar[k], &self.ubar[k], k0 + k)?;
             }
         }
-        Ok(())
+        Ok((shift, false))
+    }
+
+    /// Corrects the plan in `xbar`, `ubar`, shifted by `shift` (its planned initial state
+    /// `planned0`, which `xbar[0]` no longer holds), for the new initial state: along a
+    /// rollout from `x0`, stage k's input gets the last QP's feedback at its stage
+    /// k + `shift` + `behind` on the deviation from the plan, scaled back where it would
+    /// leave the input polytope. The tail past the old plan (the held last input) takes
+    /// the QP's last gain on the deviation from the state that input was planned for
+    /// (the stationary law's first-order step: exact for a linear model with the
+    /// discrete Riccati P). Stages the QP had no gain for keep their inputs. When the
+    /// rollout fails (a model error, a non-finite state) the plain shifted plan stays.
+    /// Returns whether the plan was replaced (its steps' tapes are then in `roll_tape`,
+    /// for the converged-warm-start test).
+    fn feedback_warm_start(
+        &mut self,
+        x0: &SVector<f64, NX>,
+        k0: usize,
+        planned0: &SVector<f64, NX>,
+        shift: usize,
+        behind: usize,
+    ) -> bool {
+        let n = self.settings.horizon;
+        let mut x = *x0;
+        self.roll_x[0] = x;
+        for k in 0..n {
+            let mut u = self.ubar[k];
+            // The state this input was planned for: its own stage's, or for the tail the
+            // old plan's last (none when the whole plan ran out).
+            let at = if k + shift < n {
+                Some(k)
+            } else {
+                (shift < n).then(|| n - 1 - shift)
+            };
+            let planned = at.map(|i| if i == 0 { planned0 } else { &self.xbar[i] });
+            if let Some(planned) = planned
+                && let Some(du) = self
+                    .solver
+                    .stage_feedback((k + shift + behind).min(n - 1), &(x - planned))
+                && du.iter().all(|v| v.is_finite())
+            {
+                u += du * self.feasible_fraction(&u, &du);
+            }
+            self.roll_du[k] = u;
+            match self
+                .model
+                .step_taped(&x, &u, k0 + k, &mut self.roll_tape[k])
+            {
+                Ok(next) if next.iter().all(|v| v.is_finite()) => x = next,
+                _ => return false,
+            }
+            self.roll_x[k + 1] = x;
+        }
+        std::mem::swap(&mut self.xbar, &mut self.roll_x);
+        self.ubar.copy_from_slice(&self.roll_du);
+        true
+    }
+
+    /// The largest s in [0, 1] with u + s du inside the input polytope (0 when u itself
+    /// is outside it; 1 without a polytope).
+    #[inline(always)]
+    fn feasible_fraction(&self, u: &SVector<f64, NU>, du: &SVector<f64, NU>) -> f64 {
+        let Some(p) = &self.constraints.input else {
+            return 1.0;
+        };
+        let v = u + self.input_shift;
+        let mut s: f64 = 1.0;
+        for (a, h) in p.faces() {
+            let ad = a.dot(du);
+            if ad > 0.0 {
+                s = s.min((h - a.dot(&v)) / ad);
+            }
+        }
+        s.max(0.0)
     }
 
     /// Objective of the current iterate against `r`.
@@ -901,26 +1040,36 @@ where
         x0: &SVector<f64, NX>,
         k0: usize,
         r: &Reference<NX, NU>,
+        rolled: bool,
     ) -> Option<(f64, f64)> {
         let exit = self.exit_gains?;
         let s = &self.settings;
         let n = s.horizon;
-        // Forward: the single-shooting rollout (zero defects).
-        self.roll_x[0] = *x0;
+        // Forward: the single-shooting rollout (zero defects), unless the iterate is that
+        // rollout with its tapes already (`rolled`: the feedback warm start made it).
         let mut x_size = x0.amax();
         let mut u_size: f64 = 0.0;
-        for k in 0..n {
-            self.roll_x[k + 1] = self
-                .model
-                .step_taped(
-                    &self.roll_x[k],
-                    &self.ubar[k],
-                    k0 + k,
-                    &mut self.roll_tape[k],
-                )
-                .ok()?;
-            x_size = x_size.max(self.roll_x[k + 1].amax());
-            u_size = u_size.max(self.ubar[k].amax());
+        if rolled {
+            self.roll_x.copy_from_slice(&self.xbar);
+            for k in 0..n {
+                x_size = x_size.max(self.roll_x[k + 1].amax());
+                u_size = u_size.max(self.ubar[k].amax());
+            }
+        } else {
+            self.roll_x[0] = *x0;
+            for k in 0..n {
+                self.roll_x[k + 1] = self
+                    .model
+                    .step_taped(
+                        &self.roll_x[k],
+                        &self.ubar[k],
+                        k0 + k,
+                        &mut self.roll_tape[k],
+                    )
+                    .ok()?;
+                x_size = x_size.max(self.roll_x[k + 1].amax());
+                u_size = u_size.max(self.ubar[k].amax());
+            }
         }
         // The QP from this plan must have the zero step feasible: inputs, box, terminal set.
         if let Some(p) = &self.constraints.input
@@ -1186,15 +1335,20 @@ where
         let n = self.settings.horizon;
         r.validate(n)?;
         let warm = self.has_solution && self.settings.warm_start;
-        self.initial_guess(x0, k0, r)?;
+        // The gains are used once: a solve that fails leaves none for the next.
+        let gains = self.gain_shift.take();
+        let (shift, rolled) = self.initial_guess(x0, k0, r, gains)?;
         // The test is tried when the last warm start was near its answer: warm starts
         // drift with the problem, and one whose predecessor needed a large first step (a
         // reference or operating point moving every sample) fails it every time.
         if warm
             && self.warm_was_near
-            && let Some((cost, gradient)) = self.converged_plan(x0, k0, r)
+            && let Some((cost, gradient)) = self.converged_plan(x0, k0, r, rolled)
         {
             self.warm_was_near = true;
+            // No QP was solved: the solver's gains are now a further shift behind.
+            self.gain_shift = gains.map(|g| g + shift);
+            self.steps_last = 0;
             let info = SolveInfo {
                 status: SolveStatus::Converged,
                 sqp_iterations: 0,
@@ -1294,10 +1448,15 @@ where
             // is likely below the tolerance, which the rollout-and-adjoint test confirms
             // for less than a linearisation and a QP.
             let near = tol.sqrt();
+            // The same when the last solve's answer lay no more steps from its start than
+            // this iterate: warm starts of a steady problem converge alike, and the
+            // paper's loop answers in one step from a large one (its second steps are
+            // 1e-8 after first ones of 1e-2, relative).
+            let likely = (dx <= near * (1.0 + x_size) && du <= near * (1.0 + u_size))
+                || it + 1 >= self.steps_last;
             if self.exit_gains.is_some()
-                && dx <= near * (1.0 + x_size)
-                && du <= near * (1.0 + u_size)
-                && let Some((c, g)) = self.converged_plan(x0, k0, r)
+                && likely
+                && let Some((c, g)) = self.converged_plan(x0, k0, r, false)
             {
                 status = SolveStatus::Converged;
                 kkt = g;
@@ -1342,6 +1501,18 @@ where
             status = SolveStatus::QpNotConverged;
         }
         self.has_solution = true;
+        // Every path here solved at least one QP, the last one at (or one step before) the
+        // returned plan: its gains serve the next warm start.
+        self.gain_shift = Some(0);
+        // Steps applied to reach the answer: all of them when the exit test confirmed the
+        // last iterate, all but the last (below tolerance, not applied) otherwise.
+        self.steps_last = match (status, confirmed) {
+            (SolveStatus::Converged | SolveStatus::QpNotConverged, Some(_)) => iterations,
+            (SolveStatus::Converged | SolveStatus::QpNotConverged, None) => {
+                iterations.saturating_sub(1)
+            }
+            _ => usize::MAX,
+        };
         let info = SolveInfo {
             status,
             sqp_iterations: iterations,
@@ -1516,6 +1687,7 @@ mod tests {
 
     type Inner = Nmpc<Rk4<VelocityErrorDynamics<Rov5Dof, 5>>, 5, 5>;
 
+    #[derive(Clone)]
     struct DoubleIntegrator;
     impl control_core::ContinuousDynamics<2, 1> for DoubleIntegrator {
         fn derivative(
@@ -1744,13 +1916,13 @@ mod tests {
             free.xbar.clone_from(&xbar);
             free.ubar.clone_from(&ubar);
             let before = free.exit_counts;
-            let passed = free.converged_plan(&x0, 200, &r).is_some();
+            let passed = free.converged_plan(&x0, 200, &r, false).is_some();
             if passed && free.exit_counts.by_components > before.by_components {
                 capped.xbar.clone_from(&xbar);
                 capped.ubar.clone_from(&ubar);
                 let refused = capped.exit_counts.refused_by_constraints;
                 assert!(
-                    capped.converged_plan(&x0, 200, &r).is_none(),
+                    capped.converged_plan(&x0, 200, &r, false).is_none(),
                     "push {push:e}"
                 );
                 assert_eq!(capped.exit_counts.refused_by_constraints, refused + 1);
@@ -1789,6 +1961,133 @@ mod tests {
         );
     }
 
+    /// A linear model with the discrete Riccati P as terminal weight: the optimal plan is
+    /// the LQR law u_k = K (x_k - x_goal) at every stage, and the shifted plan corrected
+    /// by the last QP's gains is exactly the optimum from any new initial state, so the
+    /// solve's first Gauss-Newton step is zero and it converges on its first QP; the plain
+    /// shift needs a second.
+    #[test]
+    fn the_feedback_warm_start_is_the_optimum_of_a_linear_lqr_problem() {
+        let n = 6;
+        let model = Rk4::new(DoubleIntegrator, 0.1, 1).unwrap();
+        let lin = model
+            .linearize(&SVector::zeros(), &SVector::zeros(), 0)
+            .unwrap();
+        let (q, r) = (
+            SMatrix::<f64, 2, 2>::identity(),
+            SMatrix::<f64, 1, 1>::identity() * 0.1,
+        );
+        let lqr = crate::dlqr(&lin.a, &lin.b, &q, &r).unwrap();
+        let goal = Reference::constant(SVector::<f64, 2>::new(1.0, 0.0), SVector::zeros(), n);
+        let mut iterations = Vec::new();
+        for feedback in [true, false] {
+            let settings = NmpcSettings {
+                horizon: n,
+                q,
+                r,
+                p: lqr.p,
+                warm_start_feedback: feedback,
+                // The SQP's own iterations: no rollout-and-adjoint exit in between.
+                early_exit: false,
+                ..Default::default()
+            };
+            let mut nmpc = Nmpc::new(model.clone(), settings, NmpcConstraints::default()).unwrap();
+            nmpc.solve(&SVector::zeros(), 0, &goal).unwrap();
+            // Pushed off the predicted state.
+            let x1 = nmpc.xbar[1] + SVector::<f64, 2>::new(0.05, -0.2);
+            let info = nmpc.solve(&x1, 1, &goal).unwrap();
+            assert_eq!(info.status, SolveStatus::Converged);
+            iterations.push(info.sqp_iterations);
+            for k in 0..n {
+                let law = lqr.k * (nmpc.xbar[k] - goal.x[k]);
+                approx::assert_relative_eq!(nmpc.ubar[k], law, epsilon = 1e-9);
+            }
+        }
+        assert_eq!(iterations, [1, 2], "with feedback, without");
+    }
+
+    /// Along the paper's inner loop with disturbances of every decade, the warm start
+    /// corrected by the last QP's gains gives converged plans (the QP built and solved at
+    /// each has its step below the test) in fewer SQP iterations than the plain shift;
+    /// the two loops' inputs agree within the tolerance.
+    #[test]
+    fn the_feedback_warm_start_saves_iterations_on_the_inner_loop() {
+        let tol = 1e-7;
+        let mut a = inner(true, tol);
+        let mut b = inner(true, tol);
+        b.settings.warm_start_feedback = false;
+        let r = Reference::constant(Vector5::zeros(), Vector5::zeros(), 5);
+        let mut rng = SplitMix64::new(11);
+        let (mut ea, mut eb) = (Vector5::new(-0.3, 0.1, 0.05, 0.02, 0.03), Vector5::zeros());
+        eb.copy_from(&ea);
+        let (mut its_a, mut its_b) = (0, 0);
+        for k in 0..300 {
+            let ia = a.solve(&ea, k, &r).unwrap();
+            let ib = b.solve(&eb, k, &r).unwrap();
+            assert_eq!(ia.status, SolveStatus::Converged, "{ia:?}");
+            assert_eq!(ib.status, SolveStatus::Converged, "{ib:?}");
+            its_a += ia.sqp_iterations;
+            its_b += ib.sqp_iterations;
+            let u_size = a.ubar.iter().fold(0.0f64, |m, u| m.max(u.amax()));
+            let x_size = a.xbar.iter().fold(0.0f64, |m, x| m.max(x.amax()));
+            a.build_qp(&ea, k, &r).unwrap();
+            a.solver.solve(&a.qp, &mut a.step).unwrap();
+            let dx = a.step.x.iter().fold(0.0f64, |m, d| m.max(d.amax()));
+            let du = a.step.u.iter().fold(0.0f64, |m, d| m.max(d.amax()));
+            assert!(du <= tol * (1.0 + u_size), "du {du:e} at sample {k}");
+            assert!(dx <= tol * (1.0 + x_size), "dx {dx:e} at sample {k}");
+            // The checking QP replaced the solver's gains: the next warm start of `a` uses
+            // gains of a QP at its answer, as after a solve that ended on the step test.
+            a.gain_shift = Some(0);
+            // A push of a random decade (1e-6 .. 1e-2 m/s) every fifth sample.
+            let size = if k % 5 == 0 {
+                10f64.powi(-(rng.below(5) as i32) - 2)
+            } else {
+                0.0
+            };
+            let d = Vector5::from_fn(|_, _| rng.uniform_in(-size, size));
+            let (ua, ub) = (a.ubar[0], b.ubar[0]);
+            assert!((ua - ub).amax() <= 1e3 * tol * (1.0 + u_size), "sample {k}");
+            ea = a.model().step(&ea, &ua, k).unwrap() + d;
+            eb = b.model().step(&eb, &ub, k).unwrap() + d;
+        }
+        assert!(
+            its_a < its_b,
+            "iterations with feedback {its_a}, without {its_b}"
+        );
+    }
+
+    /// The feedback is scaled back to the polytope: the largest s in [0, 1] keeping
+    /// u + s du inside (a closed form on a box), 0 from outside, 1 without a polytope.
+    #[test]
+    fn the_feedback_correction_stays_inside_the_input_polytope() {
+        let model = Rk4::new(DoubleIntegrator, 0.1, 1).unwrap();
+        let boxed = NmpcConstraints {
+            input: Some(
+                Polytope::new(
+                    vec![SVector::from([1.0]), SVector::from([-1.0])],
+                    vec![2.0, 1.0],
+                )
+                .unwrap(),
+            ),
+            ..Default::default()
+        };
+        let mut nmpc = Nmpc::new(model.clone(), NmpcSettings::default(), boxed).unwrap();
+        let u = SVector::from([0.5]);
+        approx::assert_relative_eq!(nmpc.feasible_fraction(&u, &SVector::from([3.0])), 0.5);
+        approx::assert_relative_eq!(nmpc.feasible_fraction(&u, &SVector::from([-3.0])), 0.5);
+        approx::assert_relative_eq!(nmpc.feasible_fraction(&u, &SVector::from([0.1])), 1.0);
+        assert_eq!(
+            nmpc.feasible_fraction(&SVector::from([2.5]), &SVector::from([0.1])),
+            0.0
+        );
+        // The polytope bounds the shifted input u + s (s the input shift).
+        nmpc.set_input_shift(SVector::from([1.0])).unwrap();
+        approx::assert_relative_eq!(nmpc.feasible_fraction(&u, &SVector::from([1.0])), 0.5);
+        let free = Nmpc::new(model, NmpcSettings::default(), NmpcConstraints::default()).unwrap();
+        assert_eq!(free.feasible_fraction(&u, &SVector::from([1e9])), 1.0);
+    }
+
     /// After `set_samples_since_solve(s)`, the warm start is the last plan shifted by s
     /// samples (inputs past the horizon hold the last one, their states rolled out), the
     /// sample counter of `act` moves by s, and the solve after that shifts by one again.
@@ -1805,7 +2104,7 @@ mod tests {
             nmpc.xbar.copy_from_slice(&x_old);
             nmpc.set_samples_since_solve(shift);
             let x_now = SVector::<f64, 2>::new(0.05, 0.1);
-            nmpc.initial_guess(&x_now, 0, &goal).unwrap();
+            nmpc.initial_guess(&x_now, 0, &goal, None).unwrap();
             let s = shift.min(n);
             for k in 0..n {
                 assert_eq!(

@@ -304,6 +304,20 @@ struct Workspace<const NX: usize, const NU: usize> {
     /// The polytope's normals column-major (`normals_t[j * faces + i]` = a_i[j]), so that
     /// a stage's rows H u are columns of H scaled by the u_j (vectorises over the rows).
     normals_t: Vec<f64>,
+    /// In which form `kk` holds the last solve's feedback gains ([`GainForm`]).
+    gain_form: GainForm,
+}
+
+/// How the workspace's `kk` holds the feedback gains of the last factorisation.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum GainForm {
+    /// No factorisation finished since the solve began.
+    Absent,
+    /// The equality-constrained recursion's Y_k = L^-1 B^T P A (K_k = -L^-T D^-1 Y_k), for
+    /// k >= 1 (stage 0 solves for u_0 directly).
+    Reduced,
+    /// The interior point's K_k itself, every stage.
+    Full,
 }
 
 impl<const NX: usize, const NU: usize> Workspace<NX, NU> {
@@ -348,6 +362,7 @@ impl<const NX: usize, const NU: usize> Workspace<NX, NU> {
             state_box: s.state_box.iter().any(|b| *b),
             n_ineq: 0,
             normals_t: vec![0.0; s.input_faces * NU],
+            gain_form: GainForm::Absent,
         }
     }
 
@@ -626,6 +641,7 @@ impl<const NX: usize, const NU: usize> Workspace<NX, NU> {
     #[inline]
     fn factor(&mut self, qp: &OcpQp<NX, NU>) -> Result<(), Error> {
         let n = self.structure.horizon;
+        self.gain_form = GainForm::Absent;
         self.pm[n] = self.qt[n];
         for k in (0..n).rev() {
             let a = &qp.a[k];
@@ -656,6 +672,7 @@ impl<const NX: usize, const NU: usize> Workspace<NX, NU> {
             self.bpa[k] = bpa;
             self.ldl[k] = Some(ldl);
         }
+        self.gain_form = GainForm::Full;
         Ok(())
     }
 
@@ -670,6 +687,7 @@ impl<const NX: usize, const NU: usize> Workspace<NX, NU> {
     #[inline(always)]
     fn unconstrained(&mut self, qp: &OcpQp<NX, NU>) -> Result<(f64, f64), Error> {
         let n = self.structure.horizon;
+        self.gain_form = GainForm::Absent;
         for k in 0..n {
             self.at[k] = qp.a[k].transpose();
             self.bt[k] = qp.b[k].transpose();
@@ -801,7 +819,25 @@ impl<const NX: usize, const NU: usize> Workspace<NX, NU> {
         let stationarity = stat
             .iter()
             .fold(0.0f64, |m, a| if *a > m || a.is_nan() { *a } else { m });
+        self.gain_form = GainForm::Reduced;
         Ok((stationarity, objective))
+    }
+
+    /// K_k dx with the gains of the last factorisation (see
+    /// [`OcpQpSolver::stage_feedback`]).
+    #[inline(always)]
+    fn stage_feedback(&self, k: usize, dx: &SVector<f64, NX>) -> Option<SVector<f64, NU>> {
+        if k >= self.structure.horizon {
+            return None;
+        }
+        match self.gain_form {
+            GainForm::Reduced if k > 0 => {
+                let ldl = self.ldl[k].as_ref()?;
+                Some(-ldl.backward(&ldl.scale(&mul(&self.kk[k], dx))))
+            }
+            GainForm::Full => Some(mul(&self.kk[k], dx)),
+            _ => None,
+        }
     }
 
     /// Solves the reduced QP for the current gradient (after `factor`): dx, du, nu_qp.
@@ -1209,6 +1245,14 @@ fn amax_all<const D: usize>(v: &[SVector<f64, D>]) -> f64 {
 }
 
 impl<const NX: usize, const NU: usize> OcpQpSolver<NX, NU> for RiccatiOcpSolver<NX, NU> {
+    /// The gains of the QP last solved: the equality-constrained recursion's when its
+    /// optimum was the answer (stage 0 has none: the recursion solves for u_0 directly),
+    /// else the interior point's last factorisation's (its barrier weights make the gain
+    /// of an active face's direction nearly zero, as an active set's would be).
+    fn stage_feedback(&self, k: usize, dx: &SVector<f64, NX>) -> Option<SVector<f64, NU>> {
+        self.ws.as_ref()?.stage_feedback(k, dx)
+    }
+
     fn solve(
         &mut self,
         qp: &OcpQp<NX, NU>,
@@ -1522,5 +1566,64 @@ mod tests {
         let indefinite = SMatrix::<f64, 2, 2>::new(1.0, 2.0, 2.0, 1.0);
         assert!(Ldl::new(&indefinite).is_none());
         assert!(Ldl::new(&SMatrix::<f64, 2, 2>::new(f64::NAN, 0.0, 0.0, 1.0)).is_none());
+    }
+
+    /// The gains `stage_feedback` returns are those of the QP's optimal affine policy
+    /// u_k = K_k x_k + k_k: solving the same QP from another initial state moves every
+    /// u_k (k >= 1) by exactly K_k times the move of x_k (the recursion's gains do not
+    /// depend on x_0). On the interior point's path (inactive faces, started without the
+    /// unconstrained pass) the barrier weights vanish and its gains agree to its tolerance;
+    /// where a face is active the gain in its direction is nearly zero.
+    #[test]
+    fn the_stage_feedback_is_the_gain_of_the_optimal_policy() {
+        let n = 4;
+        let mut solver = RiccatiOcpSolver::<2, 1>::new(RiccatiSettings::default()).unwrap();
+        let dx = SVector::from([0.3, -0.2]);
+        assert!(
+            solver.stage_feedback(1, &dx).is_none(),
+            "no gain before a solve"
+        );
+        let mut qp = qp(100.0);
+        let (mut a, mut b) = (OcpSolution::new(n), OcpSolution::new(n));
+        solver.solve(&qp, &mut a).unwrap();
+        qp.x0 += SVector::from([0.4, 0.7]);
+        solver.solve(&qp, &mut b).unwrap();
+        for k in 1..n {
+            let du = solver.stage_feedback(k, &(b.x[k] - a.x[k])).unwrap();
+            approx::assert_relative_eq!(du, b.u[k] - a.u[k], epsilon = 1e-12, max_relative = 1e-10);
+        }
+        // The equality-constrained recursion solves u_0 directly (no gain), and there is
+        // no stage n.
+        assert!(solver.stage_feedback(0, &dx).is_none());
+        assert!(solver.stage_feedback(n, &dx).is_none());
+
+        // The interior point's last factorisation, every stage (u_0's gain included).
+        let mut ipm = RiccatiOcpSolver::<2, 1>::new(RiccatiSettings {
+            unconstrained_first: false,
+            ..Default::default()
+        })
+        .unwrap();
+        let mut c = OcpSolution::new(n);
+        let info = ipm.solve(&qp, &mut c).unwrap();
+        assert!(info.iterations > 1, "the interior point ran");
+        for k in 1..n {
+            let du = ipm.stage_feedback(k, &(b.x[k] - a.x[k])).unwrap();
+            approx::assert_relative_eq!(du, b.u[k] - a.u[k], epsilon = 1e-7, max_relative = 1e-6);
+        }
+        let free = ipm.stage_feedback(0, &dx).unwrap()[0].abs();
+        assert!(free > 1e-3, "a free u_0 answers the deviation: {free:e}");
+
+        // Stage 0's input held on its face u_0 <= 0.02 (|u_0| = 0.02 at the optimum): a
+        // state deviation hardly moves it.
+        let bound = 0.02;
+        let mut active = OcpSolution::new(n);
+        ipm.solve(&self::qp(bound), &mut active).unwrap();
+        assert!(
+            (active.u[0][0].abs() - bound).abs() < 1e-6,
+            "u_0 {}",
+            active.u[0][0]
+        );
+        let held = ipm.stage_feedback(0, &dx).unwrap()[0].abs();
+        assert!(held < 1e-3 * free, "held {held:e}, free {free:e}");
     }
 }

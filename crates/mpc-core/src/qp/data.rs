@@ -223,6 +223,17 @@ pub trait OcpQpSolver<const NX: usize, const NU: usize> {
     /// and the index of a NaN or infinity in the data.
     fn solve(&mut self, qp: &OcpQp<NX, NU>, sol: &mut OcpSolution<NX, NU>)
     -> Result<QpInfo, Error>;
+
+    /// The feedback K_k dx of the QP last solved at stage `k`: K_k is the gain of the
+    /// solution's input u_k with respect to the state x_k (the optimal affine law
+    /// u_k = K_k x_k + k_k of a Riccati recursion), applied to a state deviation `dx`.
+    /// [`crate::Nmpc`] uses it to correct its shifted warm start for the new initial
+    /// state ([`crate::NmpcSettings::warm_start_feedback`]). `None` (the default) where the
+    /// backend keeps no gain, for a `k` outside the horizon, or before a solve finished.
+    fn stage_feedback(&self, k: usize, dx: &SVector<f64, NX>) -> Option<SVector<f64, NU>> {
+        let _ = (k, dx);
+        None
+    }
 }
 
 /// Finiteness of the QP data every backend relies on.

@@ -4,6 +4,7 @@
 use super::clarabel::{ClarabelOcpSolver, ClarabelSettings};
 use super::data::{OcpQp, OcpQpSolver, OcpSolution, QpInfo, QpStatus};
 use crate::Error;
+use nalgebra::SVector;
 
 /// Which QP backend an MPC uses.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -84,6 +85,9 @@ pub struct OcpSolver<const NX: usize, const NU: usize> {
     riccati: crate::riccati::RiccatiOcpSolver<NX, NU>,
     clarabel: ClarabelOcpSolver<NX, NU>,
     stats: BackendStats,
+    /// Whether the last solve's answer came from the Riccati backend (whose gains
+    /// [`OcpQpSolver::stage_feedback`] then returns).
+    riccati_answered: bool,
 }
 
 impl<const NX: usize, const NU: usize> OcpSolver<NX, NU> {
@@ -97,6 +101,7 @@ impl<const NX: usize, const NU: usize> OcpSolver<NX, NU> {
             riccati: crate::riccati::RiccatiOcpSolver::new(settings.riccati)?,
             clarabel: ClarabelOcpSolver::new(settings.clarabel)?,
             stats: BackendStats::default(),
+            riccati_answered: false,
         })
     }
 
@@ -112,6 +117,28 @@ impl<const NX: usize, const NU: usize> OcpQpSolver<NX, NU> for OcpSolver<NX, NU>
         qp: &OcpQp<NX, NU>,
         sol: &mut OcpSolution<NX, NU>,
     ) -> Result<QpInfo, Error> {
+        self.dispatch(qp, sol)
+    }
+
+    /// The Riccati backend's gains when its answer was the last one; clarabel keeps none.
+    fn stage_feedback(&self, k: usize, dx: &SVector<f64, NX>) -> Option<SVector<f64, NU>> {
+        if self.riccati_answered {
+            self.riccati.stage_feedback(k, dx)
+        } else {
+            None
+        }
+    }
+}
+
+impl<const NX: usize, const NU: usize> OcpSolver<NX, NU> {
+    /// One solve by the configured backend (the fallback of `Auto` included), recording
+    /// which backend answered.
+    fn dispatch(
+        &mut self,
+        qp: &OcpQp<NX, NU>,
+        sol: &mut OcpSolution<NX, NU>,
+    ) -> Result<QpInfo, Error> {
+        self.riccati_answered = false;
         let supported = crate::riccati::riccati_supports(qp.structure());
         let backend = match self.backend {
             QpBackend::Auto if !supported => QpBackend::Clarabel,
@@ -124,11 +151,14 @@ impl<const NX: usize, const NU: usize> OcpQpSolver<NX, NU> for OcpSolver<NX, NU>
             }
             QpBackend::Riccati => {
                 self.stats.riccati += 1;
-                self.riccati.solve(qp, sol)
+                let result = self.riccati.solve(qp, sol);
+                self.riccati_answered = result.is_ok();
+                result
             }
             QpBackend::Auto => match self.riccati.solve(qp, sol) {
                 Ok(info) if info.status == QpStatus::Solved => {
                     self.stats.riccati += 1;
+                    self.riccati_answered = true;
                     Ok(info)
                 }
                 Ok(_) | Err(Error::Infeasible { .. }) | Err(Error::QpFailed { .. }) => {
