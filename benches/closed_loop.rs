@@ -37,22 +37,38 @@ fn bench_closed_loop(c: &mut Criterion) {
     // built from it outside the timer for every run, so only the 800 samples are timed.
     // The third: the full SQP with a looser inner step tolerance (1e-5 instead of 1e-7),
     // where more solves end at the converged warm start.
-    for (name, mode, tolerance) in [
-        ("DNN+ENMPC, loop only", mpc_core::SqpMode::Full, 1e-7),
+    // The fourth: the real-time iteration started from the feedback-corrected plan.
+    use mpc_core::{SqpMode, WarmStartFeedback};
+    for (name, mode, tolerance, feedback) in [
+        (
+            "DNN+ENMPC, loop only",
+            SqpMode::Full,
+            1e-7,
+            WarmStartFeedback::FullSqp,
+        ),
         (
             "DNN+ENMPC, loop only (inner RTI)",
-            mpc_core::SqpMode::RealTimeIteration,
+            SqpMode::RealTimeIteration,
             1e-7,
+            WarmStartFeedback::FullSqp,
         ),
         (
             "DNN+ENMPC, loop only (inner tolerance 1e-5)",
-            mpc_core::SqpMode::Full,
+            SqpMode::Full,
             1e-5,
+            WarmStartFeedback::FullSqp,
+        ),
+        (
+            "DNN+ENMPC, loop only (inner RTI, warm-start feedback)",
+            SqpMode::RealTimeIteration,
+            1e-7,
+            WarmStartFeedback::Always,
         ),
     ] {
         let mut settings = dual_loop::vehicle::DualLoopSettings::paper();
         settings.inner_mode = mode;
         settings.inner_step_tolerance = tolerance;
+        settings.inner_warm_start_feedback = feedback;
         let design =
             rov_paper::controllers::design_for(rov_model::Rov5Dof::paper(), settings).unwrap();
         group.bench_function(name, |b| {

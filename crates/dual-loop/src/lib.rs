@@ -150,7 +150,7 @@ pub use control_core::{Dof, DofSet};
 #[doc(inline)]
 pub use event_trigger::{EventSettings, HoldPolicy, ReplayFallback};
 #[doc(inline)]
-pub use mpc_core::{QpBackend, SqpMode, TerminalLevel, TerminalSet};
+pub use mpc_core::{QpBackend, SqpMode, TerminalLevel, TerminalSet, WarmStartFeedback};
 #[cfg(feature = "train")]
 #[doc(inline)]
 pub use nn_infer::train::TrainSettings;

@@ -78,7 +78,7 @@ pub use error::Error;
 #[doc(inline)]
 pub use linalg::{KRONECKER_MAX_N, LqrSolution, dlqr, dlyap, dlyap_doubling, dlyap_kronecker};
 pub use lmpc::{LinearizationMode, Lmpc, LmpcConstraints, LmpcSettings};
-pub use nmpc::{Nmpc, NmpcConstraints, NmpcSettings, SqpMode};
+pub use nmpc::{Nmpc, NmpcConstraints, NmpcSettings, SqpMode, WarmStartFeedback};
 #[doc(inline)]
 pub use qp::{ClarabelOcpSolver, ClarabelSettings, OcpSolver, QpBackend, QpSettings};
 #[doc(inline)]

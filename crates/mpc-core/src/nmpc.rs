@@ -20,6 +20,23 @@ pub enum SqpMode {
     RealTimeIteration,
 }
 
+/// Where [`Nmpc`] corrects its shifted warm start by the last QP's feedback gains
+/// ([`NmpcSettings::warm_start_feedback`]; the type-level section *Warm start* of
+/// [`Nmpc`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum WarmStartFeedback {
+    /// The plain shifted plan.
+    Off,
+    /// In [`SqpMode::Full`] only (the default): fewer SQP iterations to the same optimum;
+    /// a real-time iteration keeps the textbook scheme (one step from the shifted plan).
+    #[default]
+    FullSqp,
+    /// Also before a real-time iteration: its one step then starts from the corrected
+    /// plan (on the paper's inner loop its tracking equals the full SQP's to eight digits,
+    /// for one more rollout per solve).
+    Always,
+}
+
 /// Settings of [`Nmpc`]. `Default` gives the paper's inner-loop values for the weights that
 /// do not depend on the dimension: horizon N = 5, Q = 300 I, R = 0.01 I, terminal weight
 /// P = Q (replace it by the terminal-set P of Theorem 1, see [`crate::TerminalSet`]).
@@ -82,17 +99,16 @@ pub struct NmpcSettings<const NX: usize, const NU: usize> {
     /// linearises; [`Nmpc::early_exit_active`] says which applies).
     pub early_exit: bool,
     /// Correct the shifted warm start for the new initial state with the feedback gains of
-    /// the previous solve's last QP (default true, our choice; see the type-level section
-    /// *Warm start*): the shifted inputs become u_k + K_k (x_k - x_k^shift) along a rollout
+    /// the previous solve's last QP (default [`WarmStartFeedback::FullSqp`], our choice; see
+    /// the type-level section *Warm start*): the shifted inputs become
+    /// u_k + K_k (x_k - x_k^shift) along a rollout
     /// from the new initial state, K_k the QP's Riccati gain at the shifted stage
     /// ([`crate::qp::OcpQpSolver::stage_feedback`]), each correction scaled back to stay
     /// inside the input polytope. The first Gauss-Newton step then starts from a plan
     /// without defects that already answers the deviation to first order (on the paper's
-    /// inner loop: 2.0 SQP iterations per solve instead of 2.4). Applies in
-    /// [`SqpMode::Full`] only (a real-time iteration's one step already contains this
-    /// correction to first order); no effect without a warm start, with a QP backend that
-    /// keeps no gains (clarabel), or after [`Nmpc::reset`].
-    pub warm_start_feedback: bool,
+    /// inner loop: 2.0 SQP iterations per solve instead of 2.4). No effect without a warm
+    /// start, with a QP backend that keeps no gains (clarabel), or after [`Nmpc::reset`].
+    pub warm_start_feedback: WarmStartFeedback,
     /// QP solver settings. Default [`QpSettings::default`]: backend
     /// [`crate::qp::QpBackend::Auto`] (the Riccati interior point, clarabel for what it
     /// cannot do).
@@ -113,7 +129,7 @@ impl<const NX: usize, const NU: usize> Default for NmpcSettings<NX, NU> {
             time_budget: None,
             warm_start: true,
             early_exit: true,
-            warm_start_feedback: true,
+            warm_start_feedback: WarmStartFeedback::FullSqp,
             qp: QpSettings::default(),
         }
     }
@@ -292,8 +308,8 @@ pub struct NmpcConstraints<const NX: usize, const NU: usize> {
 /// # Warm start
 /// A solve after a solve starts from the last plan shifted by the samples since it (the
 /// inputs past the horizon hold the last planned one). In [`SqpMode::Full`] with
-/// [`NmpcSettings::warm_start_feedback`] (default) that plan is corrected for where the
-/// system is now: along a rollout from the new `x0`, each shifted input gets
+/// [`NmpcSettings::warm_start_feedback`] (default; before a real-time iteration too with
+/// [`WarmStartFeedback::Always`]) that plan is corrected for where the system is now: along a rollout from the new `x0`, each shifted input gets
 /// K_k (x_k - x_k^plan), K_k the Riccati gain of the last QP at that stage
 /// ([`crate::qp::OcpQpSolver::stage_feedback`]: the QP solution's first-order sensitivity
 /// to its state, with an active face's direction held by the interior point's barrier
@@ -352,7 +368,8 @@ pub struct NmpcConstraints<const NX: usize, const NU: usize> {
 /// the problem moves every sample (an inner loop re-linearised about a new desired
 /// velocity), warm starts are never converged and the test would only cost. On the
 /// recorded inner-loop sequence of `benches/peers.rs` this skips no solve that would have
-/// ended at its warm start (852 of 1600 either way; 784 with the 2-norm test alone); in
+/// ended at its warm start (852 of 1600 either way with the plain shifted warm start; 784
+/// with the 2-norm test alone; 1000 with the feedback-corrected warm start); in
 /// the 400 s DNN+ENMPC loop, which has no such solve at the default tolerance, it saves
 /// every test. A new solver (or one
 /// after [`Nmpc::reset`]) tries it.
@@ -852,13 +869,12 @@ where
                     .model
                     .step(&self.xbar[k - 1], &self.ubar[k - 1], k0 + k - 1)?;
             }
-            // Full SQP only: a real-time iteration's one Gauss-Newton step from the shifted
-            // plan already contains this first-order correction (measured on the paper's
-            // loop: tracking equal to eight digits, 0.6 ms more per 400 s).
-            if self.settings.warm_start_feedback
-                && self.settings.mode == SqpMode::Full
-                && let Some(behind) = gains
-            {
+            let feedback = match self.settings.warm_start_feedback {
+                WarmStartFeedback::Off => false,
+                WarmStartFeedback::FullSqp => self.settings.mode == SqpMode::Full,
+                WarmStartFeedback::Always => true,
+            };
+            if feedback && let Some(behind) = gains {
                 let rolled = self.feedback_warm_start(x0, k0, &planned0, shift, behind);
                 return Ok((shift, rolled));
             }
@@ -1980,7 +1996,7 @@ mod tests {
         let lqr = crate::dlqr(&lin.a, &lin.b, &q, &r).unwrap();
         let goal = Reference::constant(SVector::<f64, 2>::new(1.0, 0.0), SVector::zeros(), n);
         let mut iterations = Vec::new();
-        for feedback in [true, false] {
+        for feedback in [WarmStartFeedback::FullSqp, WarmStartFeedback::Off] {
             let settings = NmpcSettings {
                 horizon: n,
                 q,
@@ -2015,7 +2031,7 @@ mod tests {
         let tol = 1e-7;
         let mut a = inner(true, tol);
         let mut b = inner(true, tol);
-        b.settings.warm_start_feedback = false;
+        b.settings.warm_start_feedback = WarmStartFeedback::Off;
         let r = Reference::constant(Vector5::zeros(), Vector5::zeros(), 5);
         let mut rng = SplitMix64::new(11);
         let (mut ea, mut eb) = (Vector5::new(-0.3, 0.1, 0.05, 0.02, 0.03), Vector5::zeros());

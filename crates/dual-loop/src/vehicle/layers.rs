@@ -568,6 +568,7 @@ where
             qp: qp_settings(settings),
             mode: settings.inner_mode,
             step_tolerance: settings.inner_step_tolerance,
+            warm_start_feedback: settings.inner_warm_start_feedback,
             ..Default::default()
         }
         .with_terminal_set(terminal);

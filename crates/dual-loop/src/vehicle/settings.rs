@@ -3,7 +3,7 @@
 use crate::Error;
 use control_core::DofSet;
 use event_trigger::EventSettings;
-use mpc_core::{QpBackend, SqpMode, TerminalLevel};
+use mpc_core::{QpBackend, SqpMode, TerminalLevel, WarmStartFeedback};
 use nalgebra::SVector;
 use rov_alloc::ThrusterLayout;
 use rov_model::FossenModel;
@@ -80,6 +80,14 @@ pub struct DualLoopSettings<const N: usize> {
     /// shifted previous plan ([`SqpMode::RealTimeIteration`]; docs/performance.md compares
     /// the two in closed loop).
     pub inner_mode: SqpMode,
+    /// Where the inner NMPC corrects its shifted warm start by the last QP's feedback
+    /// gains ([`mpc_core::NmpcSettings::warm_start_feedback`]). Default
+    /// [`WarmStartFeedback::FullSqp`] (our choice: on the paper's 400 s DNN+ENMPC loop the
+    /// full SQP's triggered solves take 1.2 iterations instead of 2.4, the same optimum to
+    /// the tolerance); [`WarmStartFeedback::Always`] also corrects the real-time
+    /// iteration's start (its tracking then equals the full SQP's to eight digits, for
+    /// one more rollout per solve; docs/performance.md).
+    pub inner_warm_start_feedback: WarmStartFeedback,
     /// The inner NMPC's SQP step tolerance ([`mpc_core::NmpcSettings::step_tolerance`]:
     /// converged when the step is below it times 1 + the iterate's size, dtau in newtons
     /// and velocity errors in m/s or rad/s). Default 1e-7 (our choice, the NMPC's default).
@@ -159,6 +167,7 @@ impl<const N: usize> DualLoopSettings<N> {
             velocity_limit_penalty: None,
             inner_horizon: 5,
             inner_mode: SqpMode::Full,
+            inner_warm_start_feedback: WarmStartFeedback::FullSqp,
             inner_step_tolerance: 1e-7,
             inner_substeps: 1,
             velocity_weight: SVector::repeat(300.0),
