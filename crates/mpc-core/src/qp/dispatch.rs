@@ -171,3 +171,68 @@ impl<const NX: usize, const NU: usize> OcpSolver<NX, NU> {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::qp::OcpStructure;
+    use nalgebra::{Matrix1, Vector1};
+
+    /// x+ = x + u over three stages from x0 = 1, cost x^2 + u^2 per stage, no faces: the
+    /// optimal policy's gains are those of the scalar Riccati recursion.
+    fn scalar_qp() -> OcpQp<1, 1> {
+        let mut qp = OcpQp::<1, 1>::new(OcpStructure {
+            horizon: 3,
+            input_faces: 0,
+            state_box: [false],
+            rate_limits: false,
+            terminal_ellipsoid: false,
+            soft_state_box: false,
+        });
+        qp.x0 = Vector1::new(1.0);
+        for k in 0..3 {
+            qp.a[k] = Matrix1::new(1.0);
+            qp.b[k] = Matrix1::new(1.0);
+            qp.r[k] = Matrix1::new(2.0);
+        }
+        for k in 0..=3 {
+            qp.q[k] = Matrix1::new(2.0);
+        }
+        qp
+    }
+
+    /// The dispatcher hands out the Riccati backend's gains only when that backend gave
+    /// the answer: clarabel keeps none. The gains are the scalar recursion's: with
+    /// p_3 = 1, k_k = -p_{k+1} / (1 + p_{k+1}) and p_k = 1 + p_{k+1} / (1 + p_{k+1}).
+    #[test]
+    fn the_gains_come_from_the_backend_that_answered() {
+        let qp = scalar_qp();
+        let mut sol = OcpSolution::new(3);
+        let dx = Vector1::new(1.0);
+        let settings = |backend| QpSettings {
+            backend,
+            ..Default::default()
+        };
+        let mut clarabel = OcpSolver::<1, 1>::new(settings(QpBackend::Clarabel)).unwrap();
+        clarabel.solve(&qp, &mut sol).unwrap();
+        assert!(clarabel.stage_feedback(1, &dx).is_none());
+        for backend in [QpBackend::Auto, QpBackend::Riccati] {
+            let mut solver = OcpSolver::<1, 1>::new(settings(backend)).unwrap();
+            assert!(solver.stage_feedback(1, &dx).is_none(), "no solve yet");
+            solver.solve(&qp, &mut sol).unwrap();
+            let p3 = 1.0;
+            let p2: f64 = 1.0 + p3 / (1.0 + p3);
+            let (k1, k2) = (-p2 / (1.0 + p2), -p3 / (1.0 + p3));
+            approx::assert_relative_eq!(
+                solver.stage_feedback(1, &dx).unwrap()[0],
+                k1,
+                epsilon = 1e-12
+            );
+            approx::assert_relative_eq!(
+                solver.stage_feedback(2, &dx).unwrap()[0],
+                k2,
+                epsilon = 1e-12
+            );
+        }
+    }
+}
