@@ -106,7 +106,8 @@ pub struct NmpcSettings<const NX: usize, const NU: usize> {
     /// ([`crate::qp::OcpQpSolver::stage_feedback`]), each correction scaled back to stay
     /// inside the input polytope. The first Gauss-Newton step then starts from a plan
     /// without defects that already answers the deviation to first order (on the paper's
-    /// inner loop: 2.0 SQP iterations per solve instead of 2.4). No effect without a warm
+    /// inner loop, before the tail's correction was added: 2.0 SQP iterations per solve
+    /// instead of 2.4). No effect without a warm
     /// start, with a QP backend that keeps no gains (clarabel), or after [`Nmpc::reset`].
     pub warm_start_feedback: WarmStartFeedback,
     /// QP solver settings. Default [`QpSettings::default`]: backend
@@ -862,22 +863,26 @@ where
             for k in 0..=n - shift {
                 self.xbar[k] = self.xbar[k + shift];
             }
-            // Before the tail: a plan that ran out entirely (shift = n) rolls out from x0.
             let planned0 = self.xbar[0];
             self.xbar[0] = *x0;
-            for k in n - shift + 1..=n {
-                self.xbar[k] = self
-                    .model
-                    .step(&self.xbar[k - 1], &self.ubar[k - 1], k0 + k - 1)?;
-            }
             let feedback = match self.settings.warm_start_feedback {
                 WarmStartFeedback::Off => false,
                 WarmStartFeedback::FullSqp => self.settings.mode == SqpMode::Full,
                 WarmStartFeedback::Always => true,
             };
-            if feedback && let Some(behind) = gains {
-                let rolled = self.feedback_warm_start(x0, k0, &planned0, shift, behind);
-                return Ok((shift, rolled));
+            // The corrected plan is a whole rollout from x0 (the plain tail below is then
+            // not needed); when its rollout fails, the plain shifted plan is completed.
+            if feedback
+                && let Some(behind) = gains
+                && self.feedback_warm_start(x0, k0, &planned0, shift, behind)
+            {
+                return Ok((shift, true));
+            }
+            // The tail: a plan that ran out entirely (shift = n) rolls out from x0.
+            for k in n - shift + 1..=n {
+                self.xbar[k] = self
+                    .model
+                    .step(&self.xbar[k - 1], &self.ubar[k - 1], k0 + k - 1)?;
             }
         } else {
             self.ubar.copy_from_slice(&r.u);
@@ -1064,14 +1069,8 @@ where
         let n = s.horizon;
         // Forward: the single-shooting rollout (zero defects), unless the iterate is that
         // rollout with its tapes already (`rolled`: the feedback warm start made it).
-        let mut x_size = x0.amax();
-        let mut u_size: f64 = 0.0;
         if rolled {
             self.roll_x.copy_from_slice(&self.xbar);
-            for k in 0..n {
-                x_size = x_size.max(self.roll_x[k + 1].amax());
-                u_size = u_size.max(self.ubar[k].amax());
-            }
         } else {
             self.roll_x[0] = *x0;
             for k in 0..n {
@@ -1084,9 +1083,13 @@ where
                         &mut self.roll_tape[k],
                     )
                     .ok()?;
-                x_size = x_size.max(self.roll_x[k + 1].amax());
-                u_size = u_size.max(self.ubar[k].amax());
             }
+        }
+        let mut x_size = x0.amax();
+        let mut u_size: f64 = 0.0;
+        for k in 0..n {
+            x_size = x_size.max(self.roll_x[k + 1].amax());
+            u_size = u_size.max(self.ubar[k].amax());
         }
         // The QP from this plan must have the zero step feasible: inputs, box, terminal set.
         if let Some(p) = &self.constraints.input
