@@ -230,9 +230,10 @@ fn data_shard(
         format!("{:.1} s", t.elapsed().as_secs_f64())
     };
     println!(
-        "round {round}, shard {shard}: {} samples run, {} labelled, {} teacher failures ({what}) -> {}",
+        "round {round}, shard {shard}: {} samples run, {} labelled ({} with the velocity limits soft), {} teacher failures ({what}) -> {}",
         c.samples,
         c.labelled,
+        c.relaxed_labels,
         c.teacher_failures,
         run.path.display()
     );

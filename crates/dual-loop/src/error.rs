@@ -75,6 +75,40 @@ pub enum Error {
         /// loop's velocity limits bound the measured velocity's successors).
         measured: Option<f64>,
     },
+    /// A layer's optimisation stopped before it converged (the QP's iteration limit, a
+    /// stall): its plan is not a solution (it may violate its own limits by orders of
+    /// magnitude) and is not applied.
+    #[error(
+        "{layer} did not converge: {status:?} after {qp_iterations} QP iterations, its plan \
+         violating its constraints by {violation:e}; the plan is not applied"
+    )]
+    NotConverged {
+        /// The layer (`"outer LMPC"`).
+        layer: &'static str,
+        /// Why the solve stopped.
+        status: mpc_core::SolveStatus,
+        /// QP iterations used.
+        qp_iterations: u32,
+        /// Largest constraint violation of the plan the solver stopped at.
+        violation: f64,
+    },
+    /// A training label lies outside the teacher's increment box |dnu_i| <=
+    /// `increment_limit_i`: no converged teacher solve gives one, and the network's output
+    /// is clipped to the box, so such a label (a corrupted data set) is refused.
+    #[error(
+        "training data row {row}: label {dof} = {value:e} is outside the increment limit \
+         +-{limit:e} (not a converged teacher solve)"
+    )]
+    LabelOutsideLimits {
+        /// Row of the data set.
+        row: usize,
+        /// Label component (DOF index).
+        dof: usize,
+        /// Its value.
+        value: f64,
+        /// The limit.
+        limit: f64,
+    },
     /// The vehicle's degrees of freedom do not fit the dual loop: no translation to
     /// track, or a thruster layout that actuates other DOFs than the vehicle has.
     #[error("vehicle DOFs: {0}")]

@@ -13,7 +13,7 @@ use crate::shard::{AtomicFile, Fingerprint, Shard, ShardError, check_complete_in
 use crate::vehicle::{
     DualLoopDesign, FeatureMap, Mission, OuterLmpc, TrackingReference, measured_velocity,
 };
-use crate::{DualLoop, Error, IncrementOnMeasured};
+use crate::{DualLoop, DualLoopSettings, Error, IncrementOnMeasured};
 use control_core::Policy;
 use nalgebra::{Const, SVector};
 use nn_infer::train::{Dataset, EpochProgress, TrainReport, TrainSettings, train_observed};
@@ -102,6 +102,10 @@ pub struct DataRound {
     pub labelled: usize,
     /// Samples whose teacher solve failed (no label recorded).
     pub teacher_failures: usize,
+    /// Samples labelled by the teacher with its velocity limits soft
+    /// ([`crate::DualLoopSettings::teacher_velocity_limit_penalty`]) because the hard
+    /// limits were infeasible there (a student beyond a limit); included in `labelled`.
+    pub relaxed_labels: usize,
     /// Samples on which the loop (inner NMPC, or the student) failed otherwise.
     pub loop_failures: usize,
     /// The first failure's message, if any.
@@ -118,6 +122,7 @@ impl DataRound {
         self.samples += other.samples;
         self.labelled += other.labelled;
         self.teacher_failures += other.teacher_failures;
+        self.relaxed_labels += other.relaxed_labels;
         self.loop_failures += other.loop_failures;
         if self.first_failure.is_none() {
             self.first_failure = other.first_failure;
@@ -131,6 +136,11 @@ impl DataRound {
 /// times both.
 struct Recorder<V, const N: usize, const NX: usize> {
     lmpc: OuterLmpc<V, N, NX>,
+    /// The teacher with soft velocity limits, asked where `lmpc`'s hard ones are
+    /// infeasible (`teacher_velocity_limit_penalty`; None when unset or when `lmpc`'s
+    /// limits are soft already).
+    relaxed: Option<OuterLmpc<V, N, NX>>,
+    relaxed_labels: usize,
     student: Option<(Mlp, SVector<f64, N>)>,
     map: FeatureMap<V, N>,
     inputs: Vec<f64>,
@@ -160,7 +170,20 @@ where
         r: &TrackingReference<N, NX>,
     ) -> Result<SVector<f64, N>, Error> {
         let t0 = std::time::Instant::now();
-        let label = match self.lmpc.increment(x, &r.poses) {
+        let mut label = self.lmpc.increment(x, &r.poses);
+        if let (Err(Error::Infeasible { .. } | Error::NotConverged { .. }), Some(relaxed)) =
+            (&label, &mut self.relaxed)
+        {
+            // A state beyond the hard box (the student drove there; the interior point
+            // does not always detect the infeasibility and stops at its iteration limit
+            // instead): label it with the least-violation plan, so that the network learns
+            // to come back.
+            if let Ok(soft) = relaxed.increment(x, &r.poses) {
+                self.relaxed_labels += 1;
+                label = Ok(soft);
+            }
+        }
+        let label = match label {
             Ok(label) => label,
             Err(e) => {
                 // No label from a failed solve. Without a student the failure is the loop's
@@ -235,6 +258,7 @@ where
         samples: trace.t.len(),
         labelled: rec.targets.len() / N,
         teacher_failures: rec.teacher_failures,
+        relaxed_labels: rec.relaxed_labels,
         loop_failures: trace.failures.len().saturating_sub(teacher_in_trace),
         first_failure: rec.first_failure.clone().or_else(|| {
             trace
@@ -254,8 +278,24 @@ fn recorder<V: FossenModel<N> + Clone, const N: usize, const NX: usize, const M:
 where
     Const<N>: StateSize<NX>,
 {
+    let settings = design.settings();
+    let relaxed = match (
+        settings.velocity_limit_penalty,
+        settings.teacher_velocity_limit_penalty,
+    ) {
+        (None, Some(rho)) => {
+            let soft = DualLoopSettings {
+                velocity_limit_penalty: Some(rho),
+                ..settings.clone()
+            };
+            Some(OuterLmpc::new(design.vehicle().clone(), &soft)?)
+        }
+        _ => None,
+    };
     Ok(Recorder {
         lmpc: design.outer_lmpc()?,
+        relaxed,
+        relaxed_labels: 0,
         student: student.map(|m| (m.clone(), SVector::zeros())),
         map: FeatureMap::new(design.vehicle().clone()),
         inputs: Vec::new(),
@@ -386,21 +426,24 @@ where
 /// [`train_outer_dnn`] makes after its data rounds, for a data set of your own.
 ///
 /// # Errors
-/// [`Error::Size`] for a data set whose widths are not 4N and N; network and training
-/// errors.
+/// [`Error::Size`] for a data set whose widths are not 4N and N;
+/// [`Error::LabelOutsideLimits`] for a label outside the increment box (beyond a relative
+/// 1e-6); network and training errors.
 ///
 /// # Example
 /// Fitting a small network to 200 labelled samples of a 3-DOF vehicle (features
-/// [nu(k-1), e(k-1), e(k), nu(k)], 12 numbers; here a proportional teacher dnu = 0.1 e(k)):
+/// [nu(k-1), e(k-1), e(k), nu(k)], 12 numbers; here a proportional teacher dnu = 0.1 e(k)
+/// saturated at the increment limits, as the LMPC's labels are):
 /// ```
 /// use dual_loop::training::{DaggerSettings, fit_outer_dnn};
 /// use nalgebra::Vector3;
 /// use nn_infer::train::{Dataset, TrainSettings};
+/// let limit = Vector3::new(0.05, 0.05, 0.02);          // |dnu| <= limit, per DOF
 /// let (mut xs, mut ys) = (Vec::new(), Vec::new());
 /// let mut rng = control_core::rng::SplitMix64::new(5);
 /// for _ in 0..200 {
 ///     let f: Vec<f64> = (0..12).map(|_| rng.normal()).collect();
-///     ys.extend(f[6..9].iter().map(|e| 0.1 * e));   // the label: 0.1 e(k)
+///     ys.extend(f[6..9].iter().zip(&limit).map(|(e, l)| (0.1 * e).clamp(-l, *l)));
 ///     xs.extend(f);
 /// }
 /// let data = Dataset::new(xs, ys, 12, 3)?;
@@ -410,7 +453,6 @@ where
 ///     train: TrainSettings { epochs: 40, ..DaggerSettings::default().train },
 ///     ..Default::default()
 /// };
-/// let limit = Vector3::new(0.05, 0.05, 0.02);          // |dnu| <= limit, per DOF
 /// let (mut mlp, report) = fit_outer_dnn(&data, &settings, &limit)?;
 /// assert!(report.train_loss.last() < report.train_loss.first()); // it learned
 /// let mut out = [0.0; 3];
@@ -553,6 +595,22 @@ fn fit_network<const N: usize>(
             expected: N,
             got: data.target_dim,
         });
+    }
+    // A label outside the box would also skew the normalisation the fit learns (one
+    // label of 1.5e9 once made every other one zero in normalised units).
+    for (row, label) in data.targets.chunks_exact(N).enumerate() {
+        for (dof, (&value, &limit)) in label.iter().zip(increment_limit.iter()).enumerate() {
+            // Written so that a NaN label is outside too.
+            let inside = value.abs() <= limit * (1.0 + 1e-6);
+            if !inside {
+                return Err(Error::LabelOutsideLimits {
+                    row,
+                    dof,
+                    value,
+                    limit,
+                });
+            }
+        }
     }
     let mut widths = vec![4 * N];
     widths.extend(std::iter::repeat_n(width, layers));
@@ -999,7 +1057,7 @@ pub fn write_shard_file(
     let header = format!(
         "{DATASET_MAGIC}\nshard {shard}\nfingerprint {fingerprint:016x}\nmissions {}..{} of {total_missions}\n\
          input_dim {}\ntarget_dim {}\nrows {rows}\nsamples {}\nlabelled {}\nteacher_failures {}\n\
-         loop_failures {}\nfirst_failure {}\ndata_checksum {body:016x}\nend\n",
+         relaxed_labels {}\nloop_failures {}\nfirst_failure {}\ndata_checksum {body:016x}\nend\n",
         range.start,
         range.end,
         data.input_dim,
@@ -1007,6 +1065,7 @@ pub fn write_shard_file(
         counts.samples,
         counts.labelled,
         counts.teacher_failures,
+        counts.relaxed_labels,
         counts.loop_failures,
         counts
             .first_failure
@@ -1057,18 +1116,25 @@ pub fn read_dataset_shard(path: &std::path::Path) -> Result<DatasetShard, Error>
         + 5;
     let header = std::str::from_utf8(&bytes[..head_end])
         .map_err(|_| corrupt("header is not UTF-8".into()))?;
-    let mut lines = header.lines();
+    let mut lines = header.lines().peekable();
     if lines.next() != Some(DATASET_MAGIC) {
         return Err(corrupt(format!("first line is not `{DATASET_MAGIC}`")));
     }
     let mut field = |name: &str| -> Result<String, Error> {
-        let line = lines
-            .next()
+        let line = *lines
+            .peek()
             .ok_or_else(|| corrupt(format!("header ends before `{name}`")))?;
-        line.strip_prefix(name)
-            .and_then(|r| r.strip_prefix(' '))
-            .map(str::to_string)
-            .ok_or_else(|| corrupt(format!("expected `{name} ...`, found `{line}`")))
+        let value = line.strip_prefix(name).and_then(|r| r.strip_prefix(' '));
+        match value {
+            Some(v) => {
+                lines.next();
+                Ok(v.to_string())
+            }
+            // `relaxed_labels` came with the soft teacher; a shard written before it has
+            // none (its teacher relaxed nothing): 0, the line not consumed.
+            None if name == "relaxed_labels" => Ok("0".into()),
+            None => Err(corrupt(format!("expected `{name} ...`, found `{line}`"))),
+        }
     };
     let int = |name: &str, v: &str| -> Result<usize, Error> {
         v.parse()
@@ -1105,6 +1171,7 @@ pub fn read_dataset_shard(path: &std::path::Path) -> Result<DatasetShard, Error>
         ("samples", &mut counts.samples),
         ("labelled", &mut counts.labelled),
         ("teacher_failures", &mut counts.teacher_failures),
+        ("relaxed_labels", &mut counts.relaxed_labels),
         ("loop_failures", &mut counts.loop_failures),
     ] {
         let v = field(name)?;
@@ -1672,5 +1739,75 @@ impl DaggerJob<'_> {
                 train,
             },
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use approx::assert_relative_eq;
+    use nalgebra::Vector5;
+    use rov_alloc::ThrusterLayout;
+    use rov_model::Rov5Dof;
+
+    fn design(teacher: Option<f64>) -> DualLoopDesign<Rov5Dof, 5, 10, 6> {
+        let settings = DualLoopSettings {
+            teacher_velocity_limit_penalty: teacher,
+            ..DualLoopSettings::paper()
+        };
+        DualLoopDesign::new(Rov5Dof::paper(), ThrusterLayout::paper(), settings).unwrap()
+    }
+
+    /// A student drove the yaw rate to 0.35 rad/s: the hard limit is 0.2 and one increment
+    /// sheds at most 0.1, so the teacher's box is infeasible at this state.
+    fn beyond_the_yaw_rate_limit(
+        recorder: &mut Recorder<Rov5Dof, 5, 10>,
+    ) -> Result<SVector<f64, 5>, Error> {
+        let mut r = TrackingReference::<5, 10>::new(10, 5);
+        for (i, p) in r.poses.iter_mut().enumerate() {
+            p[0] = 0.2 * i as f64;
+        }
+        let x =
+            VehicleState::new(SVector::zeros(), Vector5::new(0.1, 0.0, 0.0, 0.0, 0.35)).to_vector();
+        recorder.act(&x, &r)
+    }
+
+    #[test]
+    fn the_teacher_labels_a_state_beyond_its_velocity_limits_with_the_soft_box() {
+        let student = Mlp::random(&[20, 4, 5], Activation::Relu, Activation::Identity, 3).unwrap();
+        let d = design(Some(1e3));
+        let mut rec = recorder(&d, Some(&student), None).unwrap();
+        beyond_the_yaw_rate_limit(&mut rec).unwrap();
+        assert_eq!((rec.relaxed_labels, rec.teacher_failures), (1, 0));
+        let label = SVector::<f64, 5>::from_column_slice(&rec.targets);
+        // The least-violation plan: the yaw rate shed as fast as the increment limit
+        // allows, every label inside the increment box.
+        assert_relative_eq!(label[4], -0.1, epsilon = 1e-5);
+        for (v, l) in label.iter().zip(d.settings().increment_limit.iter()) {
+            assert!(v.abs() <= l * (1.0 + 1e-6), "{label}");
+        }
+
+        // Without the soft teacher the state has no label (a teacher failure), and the
+        // student drives on.
+        let d = design(None);
+        let mut rec = recorder(&d, Some(&student), None).unwrap();
+        beyond_the_yaw_rate_limit(&mut rec).unwrap();
+        assert_eq!((rec.relaxed_labels, rec.teacher_failures), (0, 1));
+        assert!(rec.targets.is_empty());
+        assert!(
+            rec.first_failure
+                .unwrap()
+                .contains("velocity limit on yaw rate r")
+        );
+
+        // Limits soft already: the teacher itself labels the state, nothing is relaxed.
+        let mut s = design(Some(1e3)).settings().clone();
+        s.velocity_limit_penalty = Some(1e3);
+        let d = DualLoopDesign::new(Rov5Dof::paper(), ThrusterLayout::paper(), s).unwrap();
+        let mut rec = recorder(&d, Some(&student), None).unwrap();
+        assert!(rec.relaxed.is_none());
+        beyond_the_yaw_rate_limit(&mut rec).unwrap();
+        assert_eq!((rec.relaxed_labels, rec.teacher_failures), (0, 0));
+        assert_eq!(rec.targets.len(), 5);
     }
 }

@@ -89,6 +89,7 @@ fn missing_duplicate_foreign_and_damaged_shards_are_refused() {
         samples: 3,
         labelled: 2,
         teacher_failures: 1,
+        relaxed_labels: 1,
         loop_failures: 0,
         first_failure: Some("teacher: line one\nline \\two".into()),
     };
@@ -110,6 +111,24 @@ fn missing_duplicate_foreign_and_damaged_shards_are_refused() {
     // The message with a line break and a backslash survives the header.
     let back = read_dataset_shard(&dir.join("a-shard-1.bin")).unwrap();
     assert_eq!(back.counts, counts);
+    // A shard written before the soft teacher has no `relaxed_labels` line: none relaxed.
+    let bytes = std::fs::read(dir.join("a-shard-1.bin")).unwrap();
+    let at = bytes
+        .windows(17)
+        .position(|w| w == b"relaxed_labels 1\n")
+        .unwrap();
+    let old: Vec<u8> = [&bytes[..at], &bytes[at + 17..]].concat();
+    std::fs::write(dir.join("old-format.bin"), old).unwrap();
+    let back = read_dataset_shard(&dir.join("old-format.bin")).unwrap();
+    assert_eq!(back.data, data);
+    assert_eq!(
+        back.counts,
+        dual_loop::training::DataRound {
+            relaxed_labels: 0,
+            ..counts.clone()
+        }
+    );
+    std::fs::remove_file(dir.join("old-format.bin")).unwrap();
     match merge_dataset_shards(&dir, "a-") {
         Err(Error::Shard(ShardError::Missing { missing, count: 4 })) => {
             assert_eq!(missing, vec![2, 4])

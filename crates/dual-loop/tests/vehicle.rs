@@ -472,6 +472,53 @@ fn a_measured_velocity_beyond_the_outer_limits_is_named_or_softened() {
             ..
         })
     ));
+    for bad in [0.0, -1.0, f64::NAN, f64::INFINITY] {
+        let mut s = d.settings().clone();
+        s.teacher_velocity_limit_penalty = Some(bad);
+        assert!(matches!(
+            d.with_settings(s),
+            Err(Error::InvalidSetting {
+                field: "teacher_velocity_limit_penalty",
+                ..
+            })
+        ));
+    }
+}
+
+#[test]
+fn a_label_outside_the_increment_box_is_refused_by_the_fit() {
+    // A label no converged teacher solve gives (a QP stopped early once gave 1.5e9).
+    let d = paper();
+    let lim = d.settings().increment_limit;
+    let inputs: Vec<f64> = (0..40).map(|i| (i as f64 * 0.37).sin()).collect();
+    let mut targets: Vec<f64> = (0..10)
+        .map(|i| 0.5 * lim[i % 5] * (i as f64).cos())
+        .collect();
+    let ok = nn_infer::train::Dataset::new(inputs.clone(), targets.clone(), 20, 5).unwrap();
+    let fit = DaggerSettings {
+        hidden_width: 4,
+        hidden_layers: 1,
+        train: nn_infer::train::TrainSettings {
+            epochs: 2,
+            ..DaggerSettings::default().train
+        },
+        ..Default::default()
+    };
+    assert!(fit_outer_dnn(&ok, &fit, &lim).is_ok());
+    targets[7] = 1.5e9;
+    let bad = nn_infer::train::Dataset::new(inputs, targets, 20, 5).unwrap();
+    match fit_outer_dnn(&bad, &fit, &lim) {
+        Err(Error::LabelOutsideLimits {
+            row: 1,
+            dof: 2,
+            value,
+            limit,
+        }) => {
+            assert_eq!(value, 1.5e9);
+            assert_eq!(limit, lim[2]);
+        }
+        other => panic!("expected LabelOutsideLimits, got {other:?}"),
+    }
 }
 
 #[test]

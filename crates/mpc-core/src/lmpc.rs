@@ -636,6 +636,9 @@ where
     }
 
     /// Solves from `x0` at absolute sample `k0` against the output reference y_ref,1..y_ref,N.
+    /// A QP that stopped before converging (its iteration limit, a stall) is returned as
+    /// `Ok` with [`SolveStatus::QpNotConverged`] and the plan it stopped at (its
+    /// `constraint_violation` says how far from feasible); [`Policy::act`] refuses it.
     ///
     /// # Errors
     /// Non-finite inputs, `y_ref` not of length N ([`Error::DimensionMismatch`]), model
@@ -742,10 +745,22 @@ where
     type Error = Error;
 
     /// Solves at the internal sample counter, applies u_0 and remembers it as u_{-1} for
-    /// the next call.
+    /// the next call. A QP that stopped before converging ([`SolveStatus::QpNotConverged`])
+    /// is an error ([`Error::QpFailed`]): its iterate is no plan (it can violate the
+    /// constraints by orders of magnitude), and nothing is applied; [`Lmpc::solve`]
+    /// returns it with its statistics for a caller that wants to look.
     fn act(&mut self, x: &Self::Obs, reference: &Self::Ref) -> Result<Self::Out, Error> {
         let k = self.k;
-        self.solve(x, k, reference)?;
+        let info = self.solve(x, k, reference)?;
+        if info.status != SolveStatus::Converged {
+            return Err(Error::QpFailed {
+                status: format!(
+                    "{:?} (plan violating the constraints by {:e}, not applied)",
+                    info.status, info.constraint_violation
+                ),
+                iterations: info.qp_iterations,
+            });
+        }
         self.k += 1;
         let u0 = self.sol.u[0];
         self.u_prev = u0;

@@ -173,6 +173,56 @@ fn lmpc_respects_input_rate_and_state_limits() {
 }
 
 #[test]
+fn an_lmpc_whose_qp_stopped_early_applies_nothing() {
+    // The interior point (clarabel here) stopped at its iteration limit: `solve` reports it (with how far the plan is from feasible), `act` refuses it.
+    let sys = test_system();
+    let c = SMatrix::<f64, 2, 3>::new(1.0, 0.0, 0.0, 0.0, 0.0, 1.0);
+    let constraints = LmpcConstraints {
+        input: Some(Polytope::symmetric_box(&Vector2::new(0.5, 0.5)).unwrap()),
+        state_box: Some(StateBox {
+            lower: SVector::from([f64::NEG_INFINITY, -0.3, f64::NEG_INFINITY]),
+            upper: SVector::from([f64::INFINITY, 0.3, f64::INFINITY]),
+        }),
+        ..Default::default()
+    };
+    let qp = |max_iter| mpc_core::QpSettings {
+        backend: mpc_core::QpBackend::Clarabel,
+        clarabel: mpc_core::ClarabelSettings {
+            max_iter,
+            ..Default::default()
+        },
+        ..Default::default()
+    };
+    let settings = |max_iter| LmpcSettings {
+        horizon: 10,
+        qp: qp(max_iter),
+        ..Default::default()
+    };
+    let y_ref = vec![Vector2::new(3.0, -2.0); 10];
+    let x = SVector::<f64, 3>::zeros();
+    let mut full = Lmpc::new(sys.clone(), c, settings(100), constraints.clone()).unwrap();
+    let converged = full.solve(&x, 0, &y_ref).unwrap();
+    assert_eq!(converged.status, SolveStatus::Converged);
+    assert!(converged.qp_iterations > 2, "{}", converged.qp_iterations);
+
+    let mut short = Lmpc::new(sys.clone(), c, settings(2), constraints.clone()).unwrap();
+    let info = short.solve(&x, 0, &y_ref).unwrap();
+    assert_eq!(info.status, SolveStatus::QpNotConverged);
+    assert_eq!(info.qp_iterations, 2);
+    let mut short = Lmpc::new(sys, c, settings(2), constraints).unwrap();
+    match short.act(&x, &y_ref) {
+        Err(Error::QpFailed { status, iterations }) => {
+            assert_eq!(iterations, 2);
+            assert!(
+                status.contains("QpNotConverged") && status.contains("not applied"),
+                "{status}"
+            );
+        }
+        other => panic!("expected QpFailed, got {other:?}"),
+    }
+}
+
+#[test]
 fn nmpc_on_a_linear_model_equals_lmpc() {
     let sys = test_system();
     let c = SMatrix::<f64, 3, 3>::identity();

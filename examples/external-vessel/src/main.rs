@@ -76,8 +76,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let sampler = HelixSampler { climb_rate: (0.0, 0.0), current_speed: 0.03, ..Default::default() };
     let (mlp, dagger) = train_outer_dnn(&design, &sampler.missions(&ship, 12, 7), &DaggerSettings::default())?;
     let failed: usize = dagger.rounds.iter().map(|r| r.teacher_failures + r.loop_failures).sum();
+    let relaxed: usize = dagger.rounds.iter().map(|r| r.relaxed_labels).sum();
     println!(
-        "DNN 12 -> 30 x 4 -> 3: {} samples, {} DAgger rounds, {failed} failed samples (teacher or loop)",
+        "DNN 12 -> 30 x 4 -> 3: {} samples ({relaxed} beyond the velocity limits), {} DAgger rounds, {failed} failed samples (teacher or loop)",
         dagger.samples,
         dagger.round_samples.len()
     );

@@ -137,6 +137,15 @@ where
     /// # Errors
     /// Invalid settings, a vehicle without translations, construction errors of the LMPC.
     pub fn new(vehicle: V, settings: &DualLoopSettings<N>) -> Result<Self, Error> {
+        Self::with_qp(vehicle, settings, qp_settings(settings))
+    }
+
+    /// [`OuterLmpc::new`] with other QP settings (the tests stop the QP early).
+    pub(crate) fn with_qp(
+        vehicle: V,
+        settings: &DualLoopSettings<N>,
+        qp: QpSettings,
+    ) -> Result<Self, Error> {
         settings.validate()?;
         let dofs = vehicle.dofs();
         check_dofs(&dofs)?;
@@ -165,7 +174,7 @@ where
             horizon: settings.outer_horizon,
             qo: SMatrix::from_diagonal(&settings.pose_weight),
             ro: SMatrix::from_diagonal(&settings.increment_weight),
-            qp: qp_settings(settings),
+            qp,
             ..Default::default()
         };
         Ok(Self {
@@ -185,7 +194,8 @@ where
     /// (`poses[0]` = now, then one per horizon step).
     ///
     /// # Errors
-    /// Too few poses, kinematics and solver errors.
+    /// Too few poses, kinematics and solver errors; [`Error::Infeasible`] where the limits
+    /// cannot be met, [`Error::NotConverged`] where the QP stopped before converging.
     pub fn increment(
         &mut self,
         x: &SVector<f64, NX>,
@@ -211,7 +221,18 @@ where
         }
         let x0 = OuterKinematicModel::<V, N, NX>::state(&eta, &nu);
         match self.lmpc.solve(&x0, 0, &self.y_ref) {
-            Ok(_) => Ok(self.lmpc.predicted_inputs()[0]),
+            Ok(info) if info.status == mpc_core::SolveStatus::Converged => {
+                Ok(self.lmpc.predicted_inputs()[0])
+            }
+            // A QP stopped at its iteration limit is no plan (measured: an increment of
+            // 1.5e9 m/s against a limit of 0.08, on a state the hard box made infeasible
+            // without the interior point detecting it).
+            Ok(info) => Err(Error::NotConverged {
+                layer: "outer LMPC",
+                status: info.status,
+                qp_iterations: info.qp_iterations,
+                violation: info.constraint_violation,
+            }),
             Err(mpc_core::Error::InfeasibleConstraint { violation, .. }) => {
                 // The state is [eta; nu(k-1)]: only the velocity half is boxed.
                 let (constraint, measured) = match violation.family {
@@ -906,5 +927,45 @@ impl<A: ThrustAllocator<N, M>, const N: usize, const M: usize> Actuator<N>
         let a = self.alloc.allocate(tau)?;
         channels.copy_from_slice(a.forces.as_slice());
         Ok(a.realised)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rov_model::Rov5Dof;
+
+    #[test]
+    fn an_outer_lmpc_whose_qp_stopped_early_is_an_error() {
+        let settings = DualLoopSettings::<5>::paper();
+        // 4 m ahead and 2 m aside: the increment limits are active, the QP needs more
+        // than two interior-point iterations.
+        let poses = vec![SVector::<f64, 5>::new(4.0, 2.0, 0.0, 0.0, 0.0); 11];
+        let x = SVector::<f64, 10>::zeros();
+        let mut full = OuterLmpc::<_, 5, 10>::new(Rov5Dof::paper(), &settings).unwrap();
+        let dnu = full.increment(&x, &poses).unwrap();
+        for (d, l) in dnu.iter().zip(settings.increment_limit.iter()) {
+            assert!(d.abs() <= l * (1.0 + 1e-6), "{dnu}");
+        }
+        let info = *full.lmpc().last_info().unwrap();
+        assert!(info.qp_iterations > 2, "{}", info.qp_iterations);
+        let qp = QpSettings {
+            backend: mpc_core::QpBackend::Clarabel,
+            clarabel: mpc_core::ClarabelSettings {
+                max_iter: 2,
+                ..Default::default()
+            },
+            ..Default::default()
+        };
+        let mut short = OuterLmpc::<_, 5, 10>::with_qp(Rov5Dof::paper(), &settings, qp).unwrap();
+        match short.increment(&x, &poses) {
+            Err(Error::NotConverged {
+                layer: "outer LMPC",
+                status: SolveStatus::QpNotConverged,
+                qp_iterations: 2,
+                violation,
+            }) => assert!(violation.is_finite()),
+            other => panic!("expected NotConverged, got {other:?}"),
+        }
     }
 }

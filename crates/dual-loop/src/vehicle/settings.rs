@@ -28,7 +28,8 @@ use rov_model::FossenModel;
 /// Which loop each acts on: `outer_horizon`, `pose_weight`, `increment_weight` and
 /// `velocity_limit_penalty` shape the outer LMPC's problem, and reach the DNN outer loop
 /// only through its training (the LMPC is its teacher: a network trained under other
-/// weights does not change with them); `increment_limit` and `velocity_limit` bound both
+/// weights does not change with them); `teacher_velocity_limit_penalty` acts on the
+/// training only; `increment_limit` and `velocity_limit` bound both
 /// outer loops (the DNN's output is clipped to them); the inner settings act on every inner
 /// loop; `sigma`, `trigger_on_rates` and `events` on the event-triggered ones (`enmpc_loop`,
 /// not `nmpc_loop`, which solves every sample by construction).
@@ -65,6 +66,17 @@ pub struct DualLoopSettings<const N: usize> {
     /// an infeasible outer loop. Default `None` (hard limits, the paper's reading; the
     /// soft box is solved by clarabel, several times slower than the Riccati method).
     pub velocity_limit_penalty: Option<f64>,
+    /// The DAgger teacher's soft velocity box: where the teacher (the outer LMPC under
+    /// these settings, hard limits) is infeasible at a state a student drove to (beyond a
+    /// velocity limit), the label comes from the same LMPC with the limits soft at this
+    /// exact L1 penalty (the least-violation plan: back inside the box as fast as the
+    /// increment limits allow), counted in [`crate::training::DataRound::relaxed_labels`].
+    /// Acts only on training ([`crate::training::generate_dataset`] and what builds on
+    /// it); the deployed loops are unchanged. `None`: no label there (a teacher failure).
+    /// Default `Some(1e3)` (our choice, docs/reproduction.md: without a label at those
+    /// states the network never learns to come back from them, and whether a training
+    /// visits them at all turns on tolerance-sized changes of the loop).
+    pub teacher_velocity_limit_penalty: Option<f64>,
     /// Inner NMPC horizon N_p = N_c. Default 5 (the paper).
     pub inner_horizon: usize,
     /// RK4 sub-steps per sample of the inner NMPC's prediction model (and of the terminal
@@ -171,6 +183,7 @@ impl<const N: usize> DualLoopSettings<N> {
             increment_limit: linear_angular(0.2, 0.1),
             velocity_limit: linear_angular(0.6, 0.2),
             velocity_limit_penalty: None,
+            teacher_velocity_limit_penalty: Some(1e3),
             inner_horizon: 5,
             inner_mode: SqpMode::Full,
             inner_warm_start_feedback: WarmStartFeedback::Off,
@@ -478,6 +491,15 @@ impl<const N: usize> DualLoopSettings<N> {
                 "velocity_limit_penalty",
                 rho,
                 "must be finite and > 0 (None: hard limits)",
+            );
+        }
+        if let Some(rho) = self.teacher_velocity_limit_penalty
+            && !(rho.is_finite() && rho > 0.0)
+        {
+            return bad(
+                "teacher_velocity_limit_penalty",
+                rho,
+                "must be finite and > 0 (None: no label where the teacher's box is infeasible)",
             );
         }
         if !(self.sigma.is_finite() && self.sigma >= 0.0) {
