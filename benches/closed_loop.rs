@@ -37,33 +37,34 @@ fn bench_closed_loop(c: &mut Criterion) {
     // built from it outside the timer for every run, so only the 800 samples are timed.
     // The third: the full SQP with a looser inner step tolerance (1e-5 instead of 1e-7),
     // where more solves end at the converged warm start.
-    // The fourth and fifth: the full SQP and the real-time iteration started from the
-    // plan corrected by the last QP's feedback (off by default in the dual loop).
+    // The fourth: the full SQP from the plain shifted plan (the default corrects it by the
+    // last QP's feedback, `WarmStartFeedback::FullSqp`); the fifth: the real-time iteration
+    // started from the corrected plan too (`Always`).
     use mpc_core::{SqpMode, WarmStartFeedback};
     for (name, mode, tolerance, feedback) in [
         (
             "DNN+ENMPC, loop only",
             SqpMode::Full,
             1e-7,
-            WarmStartFeedback::Off,
+            WarmStartFeedback::FullSqp,
         ),
         (
             "DNN+ENMPC, loop only (inner RTI)",
             SqpMode::RealTimeIteration,
             1e-7,
-            WarmStartFeedback::Off,
+            WarmStartFeedback::FullSqp,
         ),
         (
             "DNN+ENMPC, loop only (inner tolerance 1e-5)",
             SqpMode::Full,
             1e-5,
-            WarmStartFeedback::Off,
+            WarmStartFeedback::FullSqp,
         ),
         (
-            "DNN+ENMPC, loop only (warm-start feedback)",
+            "DNN+ENMPC, loop only (plain shift)",
             SqpMode::Full,
             1e-7,
-            WarmStartFeedback::FullSqp,
+            WarmStartFeedback::Off,
         ),
         (
             "DNN+ENMPC, loop only (inner RTI, warm-start feedback)",

@@ -279,11 +279,13 @@ where
     Const<N>: StateSize<NX>,
 {
     let settings = design.settings();
+    // Only a student's states are relaxed: beyond the limits in the imitation round, the
+    // teacher itself cannot hold them (a current too strong for the vehicle), a failure.
     let relaxed = match (
         settings.velocity_limit_penalty,
         settings.teacher_velocity_limit_penalty,
     ) {
-        (None, Some(rho)) => {
+        (None, Some(rho)) if student.is_some() => {
             let soft = DualLoopSettings {
                 velocity_limit_penalty: Some(rho),
                 ..settings.clone()
@@ -1799,6 +1801,14 @@ mod tests {
                 .unwrap()
                 .contains("velocity limit on yaw rate r")
         );
+
+        // Without a student (the imitation round) the teacher drove there itself: a
+        // failure, not relaxed.
+        let d = design(Some(1e3));
+        let mut rec = recorder(&d, None, None).unwrap();
+        assert!(rec.relaxed.is_none());
+        assert!(beyond_the_yaw_rate_limit(&mut rec).is_err());
+        assert_eq!((rec.relaxed_labels, rec.teacher_failures), (0, 1));
 
         // Limits soft already: the teacher itself labels the state, nothing is relaxed.
         let mut s = design(Some(1e3)).settings().clone();

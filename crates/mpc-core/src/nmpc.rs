@@ -318,10 +318,9 @@ pub struct NmpcConstraints<const NX: usize, const NU: usize> {
 /// from the state the held input was planned for. A correction that would leave the input
 /// polytope is scaled back to its face. The first iterate is then a defect-free plan that
 /// answers the deviation to first order: for a linear model with the discrete Riccati P it
-/// is the optimum itself (tested), and on the paper's 400 s DNN+ENMPC loop (with
-/// `dual_loop`'s `inner_warm_start_feedback` on; that crate keeps it off by default) the
-/// solves took 2.0 SQP iterations each instead of 2.4 (then 1.24 with the confirmation
-/// below). The answer is the same to the tolerance (the SQP converges to the same optimum
+/// is the optimum itself (tested), and on the paper's 400 s DNN+ENMPC loop (`dual_loop`'s
+/// `inner_warm_start_feedback`, on by default there too) the solves took 2.0 SQP
+/// iterations each instead of 2.4 (then 1.24 with the confirmation below). The answer is the same to the tolerance (the SQP converges to the same optimum
 /// from a closer start); the paper's tables moved by at most one unit in their last
 /// printed digit (docs/reproduction.md).
 ///

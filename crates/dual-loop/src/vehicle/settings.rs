@@ -71,6 +71,8 @@ pub struct DualLoopSettings<const N: usize> {
     /// velocity limit), the label comes from the same LMPC with the limits soft at this
     /// exact L1 penalty (the least-violation plan: back inside the box as fast as the
     /// increment limits allow), counted in [`crate::training::DataRound::relaxed_labels`].
+    /// Only in the DAgger rounds: beyond the limits in the imitation round the teacher
+    /// drove there itself, which stays a teacher failure.
     /// Acts only on training ([`crate::training::generate_dataset`] and what builds on
     /// it); the deployed loops are unchanged. `None`: no label there (a teacher failure).
     /// Default `Some(1e3)` (our choice, docs/reproduction.md: without a label at those
@@ -94,17 +96,13 @@ pub struct DualLoopSettings<const N: usize> {
     pub inner_mode: SqpMode,
     /// Where the inner NMPC corrects its shifted warm start by the last QP's feedback
     /// gains ([`mpc_core::NmpcSettings::warm_start_feedback`]). Default
-    /// [`WarmStartFeedback::Off`] for now (our choice, against the NMPC's own default):
-    /// with [`WarmStartFeedback::FullSqp`] the paper's 400 s DNN+ENMPC loop's triggered
-    /// solves take 1.24 SQP iterations instead of 2.37 (9.2-9.6 ms instead of 11.3-11.8),
-    /// the same optimum to the tolerance, but the outer DNN that [`crate::training::train_outer_dnn`]
-    /// trains on a vehicle's loop is sensitive to tolerance-sized changes of the inner
-    /// solutions (the external 3-DOF vessel's network loses its path with the feedback
-    /// on, and likewise without it at inner tolerances of 3e-7 instead of 1e-7:
-    /// docs/performance.md, fifth round), so the dual loop keeps the plain shift until the
-    /// training is robust to that. [`WarmStartFeedback::Always`] also corrects the
-    /// real-time iteration's start (its tracking then equals the full SQP's to eight
-    /// digits, for one more rollout per solve).
+    /// [`WarmStartFeedback::FullSqp`] (our choice, as the NMPC's own default): the paper's
+    /// 400 s DNN+ENMPC loop's triggered solves take 1.24 SQP iterations instead of 2.37
+    /// (about 9 ms instead of 11.5), the same optimum to the tolerance (docs/performance.md,
+    /// fifth round). [`WarmStartFeedback::Off`] is the plain shift;
+    /// [`WarmStartFeedback::Always`] also corrects the real-time iteration's start (its
+    /// tracking then equals the full SQP's to eight digits, for one more rollout per
+    /// solve).
     pub inner_warm_start_feedback: WarmStartFeedback,
     /// The inner NMPC's SQP step tolerance ([`mpc_core::NmpcSettings::step_tolerance`]:
     /// converged when the step is below it times 1 + the iterate's size, dtau in newtons
@@ -186,7 +184,7 @@ impl<const N: usize> DualLoopSettings<N> {
             teacher_velocity_limit_penalty: Some(1e3),
             inner_horizon: 5,
             inner_mode: SqpMode::Full,
-            inner_warm_start_feedback: WarmStartFeedback::Off,
+            inner_warm_start_feedback: WarmStartFeedback::FullSqp,
             inner_step_tolerance: 1e-7,
             inner_substeps: 1,
             velocity_weight: SVector::repeat(300.0),
