@@ -103,8 +103,9 @@ pub struct DataRound {
     /// Samples whose teacher solve failed (no label recorded).
     pub teacher_failures: usize,
     /// Samples labelled by the teacher with its velocity limits soft
-    /// ([`crate::DualLoopSettings::teacher_velocity_limit_penalty`]) because the hard
-    /// limits were infeasible there (a student beyond a limit); included in `labelled`.
+    /// ([`crate::DualLoopSettings::teacher_velocity_limit_penalty`]) because the solve with
+    /// the hard limits was infeasible there (a student beyond a limit) or did not converge;
+    /// included in `labelled`.
     pub relaxed_labels: usize,
     /// Samples on which the loop (inner NMPC, or the student) failed otherwise.
     pub loop_failures: usize,
@@ -174,10 +175,10 @@ where
         if let (Err(Error::Infeasible { .. } | Error::NotConverged { .. }), Some(relaxed)) =
             (&label, &mut self.relaxed)
         {
-            // A state beyond the hard box (the student drove there; the interior point
-            // does not always detect the infeasibility and stops at its iteration limit
-            // instead): label it with the least-violation plan, so that the network learns
-            // to come back.
+            // A state beyond the hard box (the student drove there), or one where the hard
+            // QP stopped early (measured at such states): label it with the soft box's
+            // least-violation plan, so that the network learns to come back. Where the hard
+            // box is feasible the exact penalty gives the hard plan.
             if let Ok(soft) = relaxed.increment(x, &r.poses) {
                 self.relaxed_labels += 1;
                 label = Ok(soft);

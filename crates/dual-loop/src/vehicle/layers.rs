@@ -225,8 +225,7 @@ where
                 Ok(self.lmpc.predicted_inputs()[0])
             }
             // A QP stopped at its iteration limit is no plan (measured: an increment of
-            // 1.5e9 m/s against a limit of 0.08, on a state the hard box made infeasible
-            // without the interior point detecting it).
+            // 1.5e9 m/s against a limit of 0.08, at a state a DAgger student drove to).
             Ok(info) => Err(Error::NotConverged {
                 layer: "outer LMPC",
                 status: info.status,

@@ -68,7 +68,7 @@ pub struct DualLoopSettings<const N: usize> {
     pub velocity_limit_penalty: Option<f64>,
     /// The DAgger teacher's soft velocity box: where the teacher (the outer LMPC under
     /// these settings, hard limits) is infeasible at a state a student drove to (beyond a
-    /// velocity limit), the label comes from the same LMPC with the limits soft at this
+    /// velocity limit), or its QP does not converge there, the label comes from the same LMPC with the limits soft at this
     /// exact L1 penalty (the least-violation plan: back inside the box as fast as the
     /// increment limits allow), counted in [`crate::training::DataRound::relaxed_labels`].
     /// Only in the DAgger rounds: beyond the limits in the imitation round the teacher
