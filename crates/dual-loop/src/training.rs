@@ -137,9 +137,9 @@ impl DataRound {
 /// times both.
 struct Recorder<V, const N: usize, const NX: usize> {
     lmpc: OuterLmpc<V, N, NX>,
-    /// The teacher with soft velocity limits, asked where `lmpc`'s hard ones are
-    /// infeasible (`teacher_velocity_limit_penalty`; None when unset or when `lmpc`'s
-    /// limits are soft already).
+    /// The teacher with soft velocity limits, asked where `lmpc` with its hard ones is
+    /// infeasible or does not converge (`teacher_velocity_limit_penalty`; None when unset,
+    /// when `lmpc`'s limits are soft already, or without a student).
     relaxed: Option<OuterLmpc<V, N, NX>>,
     relaxed_labels: usize,
     student: Option<(Mlp, SVector<f64, N>)>,
@@ -1123,31 +1123,33 @@ pub fn read_dataset_shard(path: &std::path::Path) -> Result<DatasetShard, Error>
     if lines.next() != Some(DATASET_MAGIC) {
         return Err(corrupt(format!("first line is not `{DATASET_MAGIC}`")));
     }
-    let mut field = |name: &str| -> Result<String, Error> {
+    // A field with a default may be missing (a line added to the format later): the
+    // default is taken and the line is left for the next field.
+    let mut field = |name: &str, default: Option<&str>| -> Result<String, Error> {
         let line = *lines
             .peek()
             .ok_or_else(|| corrupt(format!("header ends before `{name}`")))?;
-        let value = line.strip_prefix(name).and_then(|r| r.strip_prefix(' '));
-        match value {
-            Some(v) => {
+        match (
+            line.strip_prefix(name).and_then(|r| r.strip_prefix(' ')),
+            default,
+        ) {
+            (Some(v), _) => {
                 lines.next();
                 Ok(v.to_string())
             }
-            // `relaxed_labels` came with the soft teacher; a shard written before it has
-            // none (its teacher relaxed nothing): 0, the line not consumed.
-            None if name == "relaxed_labels" => Ok("0".into()),
-            None => Err(corrupt(format!("expected `{name} ...`, found `{line}`"))),
+            (None, Some(d)) => Ok(d.to_string()),
+            (None, None) => Err(corrupt(format!("expected `{name} ...`, found `{line}`"))),
         }
     };
     let int = |name: &str, v: &str| -> Result<usize, Error> {
         v.parse()
             .map_err(|_| corrupt(format!("`{name}` is not an integer: `{v}`")))
     };
-    let shard = Shard::parse(&field("shard")?).map_err(|e| corrupt(e.to_string()))?;
-    let fp = field("fingerprint")?;
+    let shard = Shard::parse(&field("shard", None)?).map_err(|e| corrupt(e.to_string()))?;
+    let fp = field("fingerprint", None)?;
     let fingerprint =
         u64::from_str_radix(&fp, 16).map_err(|_| corrupt(format!("fingerprint `{fp}`")))?;
-    let m = field("missions")?;
+    let m = field("missions", None)?;
     let (range, total) = m
         .split_once(" of ")
         .and_then(|(r, t)| {
@@ -1163,24 +1165,26 @@ pub fn read_dataset_shard(path: &std::path::Path) -> Result<DatasetShard, Error>
             "missions {range:?} are not shard {shard}'s block of {total}"
         )));
     }
-    let v = field("input_dim")?;
+    let v = field("input_dim", None)?;
     let input_dim = int("input_dim", &v)?;
-    let v = field("target_dim")?;
+    let v = field("target_dim", None)?;
     let target_dim = int("target_dim", &v)?;
-    let v = field("rows")?;
+    let v = field("rows", None)?;
     let rows = int("rows", &v)?;
     let mut counts = DataRound::default();
-    for (name, slot) in [
-        ("samples", &mut counts.samples),
-        ("labelled", &mut counts.labelled),
-        ("teacher_failures", &mut counts.teacher_failures),
-        ("relaxed_labels", &mut counts.relaxed_labels),
-        ("loop_failures", &mut counts.loop_failures),
+    // `relaxed_labels` came with the soft teacher: a shard written before it relaxed
+    // nothing.
+    for (name, slot, default) in [
+        ("samples", &mut counts.samples, None),
+        ("labelled", &mut counts.labelled, None),
+        ("teacher_failures", &mut counts.teacher_failures, None),
+        ("relaxed_labels", &mut counts.relaxed_labels, Some("0")),
+        ("loop_failures", &mut counts.loop_failures, None),
     ] {
-        let v = field(name)?;
+        let v = field(name, default)?;
         *slot = int(name, &v)?;
     }
-    let ff = field("first_failure")?;
+    let ff = field("first_failure", None)?;
     counts.first_failure = match ff.as_str() {
         "-" => None,
         s => Some(unescape_line(
@@ -1188,7 +1192,7 @@ pub fn read_dataset_shard(path: &std::path::Path) -> Result<DatasetShard, Error>
                 .ok_or_else(|| corrupt(format!("first_failure `{s}`")))?,
         )),
     };
-    let cs = field("data_checksum")?;
+    let cs = field("data_checksum", None)?;
     let checksum =
         u64::from_str_radix(&cs, 16).map_err(|_| corrupt(format!("data_checksum `{cs}`")))?;
     let width = input_dim

@@ -68,13 +68,13 @@ pub struct DualLoopSettings<const N: usize> {
     pub velocity_limit_penalty: Option<f64>,
     /// The DAgger teacher's soft velocity box: where the teacher (the outer LMPC under
     /// these settings, hard limits) is infeasible at a state a student drove to (beyond a
-    /// velocity limit), or its QP does not converge there, the label comes from the same LMPC with the limits soft at this
-    /// exact L1 penalty (the least-violation plan: back inside the box as fast as the
-    /// increment limits allow), counted in [`crate::training::DataRound::relaxed_labels`].
-    /// Only in the DAgger rounds: beyond the limits in the imitation round the teacher
-    /// drove there itself, which stays a teacher failure.
-    /// Acts only on training ([`crate::training::generate_dataset`] and what builds on
-    /// it); the deployed loops are unchanged. `None`: no label there (a teacher failure).
+    /// velocity limit), or its QP does not converge there, the label comes from the same
+    /// LMPC with the limits soft at this exact L1 penalty (the least-violation plan: back
+    /// inside the box as fast as the increment limits allow), counted in
+    /// [`crate::training::DataRound::relaxed_labels`]. Only in the DAgger rounds: beyond
+    /// the limits in the imitation round the teacher drove there itself, which stays a
+    /// teacher failure. Acts only on training ([`crate::training::generate_dataset`] and
+    /// what builds on it); the deployed loops are unchanged. `None`: no label there (a teacher failure).
     /// Default `Some(1e3)` (our choice, docs/reproduction.md: without a label at those
     /// states the network never learns to come back from them, and whether a training
     /// visits them at all turns on tolerance-sized changes of the loop).
@@ -482,23 +482,23 @@ impl<const N: usize> DualLoopSettings<N> {
                 );
             }
         }
-        if let Some(rho) = self.velocity_limit_penalty
-            && !(rho.is_finite() && rho > 0.0)
-        {
-            return bad(
+        for (field, penalty, reason) in [
+            (
                 "velocity_limit_penalty",
-                rho,
+                self.velocity_limit_penalty,
                 "must be finite and > 0 (None: hard limits)",
-            );
-        }
-        if let Some(rho) = self.teacher_velocity_limit_penalty
-            && !(rho.is_finite() && rho > 0.0)
-        {
-            return bad(
+            ),
+            (
                 "teacher_velocity_limit_penalty",
-                rho,
+                self.teacher_velocity_limit_penalty,
                 "must be finite and > 0 (None: no label where the teacher's box is infeasible)",
-            );
+            ),
+        ] {
+            if let Some(rho) = penalty
+                && !(rho.is_finite() && rho > 0.0)
+            {
+                return bad(field, rho, reason);
+            }
         }
         if !(self.sigma.is_finite() && self.sigma >= 0.0) {
             return bad("sigma", self.sigma, "must be finite and >= 0");
