@@ -81,9 +81,15 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         report(&design, method, outer.clone(), &on_helix, false)?;
         report(&design, method, outer.clone(), &on_path, false)?;
         // Offset-free, holding the NMPC's decision between events (the trigger can rest
-        // once the predictions include the current).
+        // once the predictions include the current). With the derived sigma (1.1 cm/s)
+        // the velocity trigger alone lets this light vehicle drift about 6 mm between
+        // events, in still water as much as in the current: a solve at least every 3
+        // samples and half that sigma hold it to 2 mm with fewer solves (a sweep of both
+        // is in docs/robustness.md).
         let mut s = design.settings().clone();
         s.events.hold = HoldPolicy::HoldDecision;
+        s.events.max_inter_event = Some(3);
+        s.sigma = 0.005;
         let of = design.with_settings(s)?;
         let label = format!("{method} offset-free");
         report(&of, &label, outer.clone(), &on_helix, true)?;
