@@ -191,14 +191,15 @@ pub struct TerminalConstraint<const NX: usize> {
 pub enum SolveStatus {
     /// Converged to the requested tolerances.
     Converged,
-    /// One SQP iteration by design (real-time-iteration mode).
+    /// One SQP iteration by design (real-time-iteration mode), its QP solved.
     RealTimeIteration,
     /// Iteration limit reached; the best iterate is returned.
     MaxIterations,
     /// Time budget exhausted; the best iterate is returned.
     TimeLimit,
     /// The QP subproblem stopped early (its own iteration or time limit, or a stall); its
-    /// last finite iterate is used.
+    /// last finite iterate is used. Reported both for an SQP that otherwise converged and
+    /// for a real-time iteration whose single QP did not finish.
     QpNotConverged,
 }
 

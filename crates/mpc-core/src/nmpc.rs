@@ -1516,9 +1516,6 @@ where
                 cost = self.cost(r);
             }
         }
-        if qp_early && status == SolveStatus::Converged {
-            status = SolveStatus::QpNotConverged;
-        }
         self.has_solution = true;
         // Every path here solved at least one QP, the last one at (or one step before) the
         // returned plan: its gains serve the next warm start.
@@ -1526,12 +1523,21 @@ where
         // Steps applied to reach the answer: all of them when the exit test confirmed the
         // last iterate, all but the last (below tolerance, not applied) otherwise.
         self.steps_last = match (status, confirmed) {
-            (SolveStatus::Converged | SolveStatus::QpNotConverged, Some(_)) => iterations,
-            (SolveStatus::Converged | SolveStatus::QpNotConverged, None) => {
-                iterations.saturating_sub(1)
-            }
+            (SolveStatus::Converged, Some(_)) => iterations,
+            (SolveStatus::Converged, None) => iterations.saturating_sub(1),
             _ => usize::MAX,
         };
+        // A QP that stopped early is reported whatever the SQP's own verdict: a converged
+        // SQP or a real-time iteration whose step came from an unfinished QP is not the
+        // plan it claims to be (the real-time iteration applies that step as it is).
+        if qp_early
+            && matches!(
+                status,
+                SolveStatus::Converged | SolveStatus::RealTimeIteration
+            )
+        {
+            status = SolveStatus::QpNotConverged;
+        }
         let info = SolveInfo {
             status,
             sqp_iterations: iterations,

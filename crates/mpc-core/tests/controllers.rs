@@ -418,6 +418,39 @@ fn warm_start_reduces_sqp_iterations() {
 }
 
 #[test]
+fn a_real_time_iteration_whose_qp_stopped_early_says_so() {
+    // A terminal ellipsoid of radius 1e-3 from an error of 5 cm/s: the constraint is
+    // active, the QP needs more than one interior-point iteration.
+    let e = Vector5::new(-0.05, 0.02, 0.01, 0.0, 0.0);
+    let terminal = TerminalConstraint {
+        p: SMatrix::<f64, 5, 5>::identity() * 100.0,
+        alpha: 1e-4,
+    };
+    let rti_with = |max_iter: u32| {
+        let (nmpc, _) = inner_nmpc(Some(terminal));
+        let mut s = *nmpc.settings();
+        s.mode = SqpMode::RealTimeIteration;
+        s.qp.riccati.max_iter = max_iter;
+        s.qp.clarabel.max_iter = max_iter;
+        let (model, constraints) = (nmpc.model().clone(), nmpc.constraints().clone());
+        let shift = *model.model().feed_forward();
+        let mut rti = Nmpc::new(model, s, constraints).unwrap();
+        rti.set_input_shift(shift).unwrap();
+        rti
+    };
+    let mut finished = rti_with(50);
+    let info = finished.solve(&e, 0, &zero_reference()).unwrap();
+    assert_eq!(info.status, SolveStatus::RealTimeIteration, "{info:?}");
+    assert!(info.qp_iterations > 1, "{info:?}");
+    let mut short = rti_with(1);
+    let info = short.solve(&e, 0, &zero_reference()).unwrap();
+    // One SQP step whose QP stopped after its single iteration: not a plain real-time
+    // iteration.
+    assert_eq!(info.status, SolveStatus::QpNotConverged, "{info:?}");
+    assert_eq!(info.sqp_iterations, 1);
+}
+
+#[test]
 fn real_time_iteration_runs_one_step_and_approaches_the_full_solution() {
     let (mut full, _) = inner_nmpc(None);
     let (mut rti, _) = inner_nmpc(None);
@@ -546,7 +579,7 @@ fn single_loop_nmpc_tracks_a_previewed_pose() {
 #[test]
 fn bad_inputs_are_typed_errors() {
     let (mut nmpc, _) = inner_nmpc(None);
-    let e = Vector5::new(f64::NAN, 0.0, 0.0, 0.0, 0.0);
+    let e = Vector5::new(-15.0, 7.0, 4.0, 0.0, 2.0);
     assert!(matches!(
         nmpc.solve(&e, 0, &zero_reference()),
         Err(Error::Core(CoreError::NonFinite { .. }))
