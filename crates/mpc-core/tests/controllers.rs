@@ -579,7 +579,7 @@ fn single_loop_nmpc_tracks_a_previewed_pose() {
 #[test]
 fn bad_inputs_are_typed_errors() {
     let (mut nmpc, _) = inner_nmpc(None);
-    let e = Vector5::new(-15.0, 7.0, 4.0, 0.0, 2.0);
+    let e = Vector5::new(f64::NAN, 0.0, 0.0, 0.0, 0.0);
     assert!(matches!(
         nmpc.solve(&e, 0, &zero_reference()),
         Err(Error::Core(CoreError::NonFinite { .. }))
