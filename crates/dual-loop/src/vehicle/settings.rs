@@ -74,7 +74,8 @@ pub struct DualLoopSettings<const N: usize> {
     /// [`crate::training::DataRound::relaxed_labels`]. Only in the DAgger rounds: beyond
     /// the limits in the imitation round the teacher drove there itself, which stays a
     /// teacher failure. Acts only on training ([`crate::training::generate_dataset`] and
-    /// what builds on it); the deployed loops are unchanged. `None`: no label there (a teacher failure).
+    /// what builds on it); the deployed loops are unchanged. `None`: no label there (a
+    /// teacher failure).
     /// Default `Some(1e3)` (our choice, docs/reproduction.md: without a label at those
     /// states the network never learns to come back from them, and whether a training
     /// visits them at all turns on tolerance-sized changes of the loop).
