@@ -5,7 +5,8 @@
 //! #25's target (at most 3 us): the same ROV with a 3-component earth-fixed current in the
 //! state (`rov_model::DisturbedVehicle`, 13 states), and the offset-free loop's default
 //! (a horizontal current and a body force: 17 states, the whole state read, at the loop's
-//! 0.5 s with 2 sub-steps; `bench_offset_free_filter`). Allocations: 0 after construction
+//! 0.5 s with 2 sub-steps; `bench_offset_free_filter`), and the BlueROV2 Heavy's (6 DOF,
+//! 20 states; `bench_offset_free_filter_6dof`). Allocations: 0 after construction
 //! (`crates/estimation/tests/alloc_count.rs`, `crates/rov-paper/tests/alloc_free_step.rs`).
 //!
 //! Run: `cargo bench --bench estimation`
@@ -109,6 +110,13 @@ impl MeasurementModel<13, 6> for DvlAndFix13 {
     }
 }
 
+/// The 13-state filter's continuous model: the paper's ROV with a 3-component current.
+fn model_for_stages(
+    states: rov_model::DisturbanceStates,
+) -> rov_model::DisturbedVehicle<Rov5Dof, 5, 10, 13> {
+    rov_model::DisturbedVehicle::new(Rov5Dof::paper(), states).unwrap()
+}
+
 fn bench_disturbed(c: &mut Criterion) {
     use rov_model::{CurrentStates, DisturbanceStates, DisturbedVehicle};
     let states = DisturbanceStates {
@@ -174,6 +182,31 @@ fn bench_disturbed(c: &mut Criterion) {
     c.bench_function("EKF reset alone (checks P0), 13 states", |b| {
         b.iter(|| ekf.reset(black_box(z0), black_box(p0)).unwrap())
     });
+    // The model's share of the cycle: one stage of the RK4 (the continuous model's
+    // derivative and its Jacobian, four of each per cycle), in the AVX2 build the RK4's
+    // sensitivity loop inlines them into.
+    {
+        use control_core::{ContinuousDynamics, ContinuousJacobian, with_avx2_fma};
+        let continuous = model_for_stages(states);
+        c.bench_function("13-state model: one stage's derivative (AVX2 build)", |b| {
+            b.iter(|| {
+                with_avx2_fma(
+                    #[inline(always)]
+                    || continuous.derivative(black_box(&z0), black_box(&tau), 0.0),
+                )
+                .unwrap()
+            })
+        });
+        c.bench_function("13-state model: one stage's Jacobian (AVX2 build)", |b| {
+            b.iter(|| {
+                with_avx2_fma(
+                    #[inline(always)]
+                    || continuous.jacobian(black_box(&z0), black_box(&tau), 0.0),
+                )
+                .unwrap()
+            })
+        });
+    }
 }
 
 /// The offset-free loop's reading: the whole vehicle state (10 of the 17 filter states),
@@ -241,6 +274,87 @@ fn bench_offset_free_filter(c: &mut Criterion) {
     );
 }
 
+/// The BlueROV2 Heavy's reading in its offset-free loop: the whole vehicle state (12 of the
+/// 20 filter states: 6 DOF, a horizontal current, a 6-component body force).
+struct WholeVehicleState20;
+impl MeasurementModel<20, 12> for WholeVehicleState20 {
+    fn measure(&self, z: &SVector<f64, 20>) -> Result<SVector<f64, 12>, Error> {
+        Ok(z.fixed_rows::<12>(0).into_owned())
+    }
+    fn noise(&self) -> SMatrix<f64, 12, 12> {
+        let (p, a, v, w) = (
+            0.02f64.powi(2),
+            0.005f64.powi(2),
+            0.005f64.powi(2),
+            0.002f64.powi(2),
+        );
+        SMatrix::from_diagonal(&SVector::<f64, 12>::from([
+            p, p, p, a, a, a, v, v, v, w, w, w,
+        ]))
+    }
+    fn jacobian(
+        &self,
+        z: &SVector<f64, 20>,
+    ) -> Result<(SVector<f64, 12>, SMatrix<f64, 12, 20>), Error> {
+        let mut h = SMatrix::<f64, 12, 20>::zeros();
+        for i in 0..12 {
+            h[(i, i)] = 1.0;
+        }
+        Ok((self.measure(z)?, h))
+    }
+}
+
+/// The second vehicle's filter (the BlueROV2 Heavy, 6 DOF: 12 + 2 + 6 = 20 states, the
+/// offset-free loop's default disturbances, 0.5 s with 2 sub-steps) and one stage of its
+/// model: where a vehicle's closed-form pose derivatives (`FossenModel::pose_terms`)
+/// replace the central differences of the trait's defaults.
+fn bench_offset_free_filter_6dof(c: &mut Criterion) {
+    use control_core::{ContinuousJacobian, with_avx2_fma};
+    use rov_model::{DisturbanceStates, DisturbedVehicle, DisturbedVehicleStep, Rov6Dof};
+    let model = DisturbedVehicle::<_, 6, 12, 20>::new(
+        Rov6Dof::bluerov2_heavy(),
+        DisturbanceStates::current_and_force(),
+    )
+    .unwrap();
+    let mut z0 = SVector::<f64, 20>::zeros();
+    z0.fixed_rows_mut::<12>(0)
+        .copy_from(&SVector::<f64, 12>::from([
+            -1.0, 7.0, 2.0, 0.05, 0.1, 0.3, 0.3, 0.05, 0.02, 0.01, 0.0, 0.01,
+        ]));
+    z0[12] = 0.1;
+    z0[13] = -0.05;
+    let tau = nalgebra::Vector6::new(20.0, 5.0, -3.0, 0.0, 1.0, 0.5);
+    c.bench_function(
+        "20-state model (BlueROV2 Heavy): one stage's Jacobian (AVX2 build)",
+        |b| {
+            b.iter(|| {
+                with_avx2_fma(
+                    #[inline(always)]
+                    || model.jacobian(black_box(&z0), black_box(&tau), 0.0),
+                )
+                .unwrap()
+            })
+        },
+    );
+    let step = DisturbedVehicleStep::new(model, 0.5, 2).unwrap();
+    let p0 = SMatrix::<f64, 20, 20>::identity() * 0.01;
+    let q = SMatrix::<f64, 20, 20>::identity() * 1e-6;
+    let reading = z0.fixed_rows::<12>(0).into_owned();
+    let settings = FilterSettings {
+        gate_probability: None,
+    };
+    let mut ekf = Ekf::from_prior(step, Prior::new(z0, p0), q, settings).unwrap();
+    bench_running_cycle(
+        c,
+        "EKF cycle of a running filter (reset every 50), BlueROV2 Heavy offset-free (20 states, 0.5 s, 2 sub-steps), whole state read",
+        &mut ekf,
+        (z0, p0),
+        &tau,
+        &WholeVehicleState20,
+        &reading,
+    );
+}
+
 /// One predict + update of a filter that runs on, reset to `start` every 50 cycles (one
 /// reset's P0 check spread over 50 cycles, about 2 % of one): the same input and reading
 /// every sample (ungated).
@@ -274,6 +388,6 @@ fn bench_running_cycle<M, H, const NX: usize, const NU: usize, const NY: usize>(
 criterion_group! {
     name = benches;
     config = Criterion::default().without_plots();
-    targets = bench_filters, bench_disturbed, bench_offset_free_filter
+    targets = bench_filters, bench_disturbed, bench_offset_free_filter, bench_offset_free_filter_6dof
 }
 criterion_main!(benches);

@@ -237,31 +237,60 @@ impl<const N: usize> OceanCurrent<N> {
         eta: &SVector<f64, N>,
         t: f64,
     ) -> Result<SMatrix<f64, N, N>, CoreError> {
-        let mut d = SMatrix::<f64, N, N>::zeros();
-        let Self::EarthFixed(c) = self else {
-            return Ok(d);
-        };
         let dofs = vehicle.dofs();
-        let depth = dofs.depth();
-        let z = depth.map_or(0.0, |i| eta[i]);
+        let Some(v) = self.earth_velocity_rows(&dofs, eta, t) else {
+            return Ok(SMatrix::zeros());
+        };
+        let djt = vehicle.kinematics_transpose_jacobian(eta, &v)?;
+        self.body_velocity_jacobian_from(&dofs, &djt, || vehicle.kinematics(eta))
+    }
+
+    /// An earth-fixed current's velocity at depth and time on the translations' rows of
+    /// an N-vector (0 on the rotations'): the v of d(J^T v)/d eta
+    /// ([`FossenModel::kinematics_transpose_jacobian`]). None for the body-frame variants.
+    #[inline(always)]
+    pub(crate) fn earth_velocity_rows(
+        &self,
+        dofs: &DofSet<N>,
+        eta: &SVector<f64, N>,
+        t: f64,
+    ) -> Option<SVector<f64, N>> {
+        let Self::EarthFixed(c) = self else {
+            return None;
+        };
+        let z = dofs.depth().map_or(0.0, |i| eta[i]);
         let v_e = c.at(t, z);
-        // The earth velocity on the translations' rows, 0 on the rotations'.
         let mut v = SVector::<f64, N>::zeros();
         for r in dofs.linear() {
             v[r] = v_e[dofs.get(r).index()];
         }
-        let djt = vehicle.kinematics_transpose_jacobian(eta, &v)?;
+        Some(v)
+    }
+
+    /// [`OceanCurrent::body_velocity_jacobian`] from d(J^T v)/d eta at the current's
+    /// `earth_velocity_rows` (`djt`) and, for a sheared current only, J(eta) (`kinematics`,
+    /// called then): the same sums.
+    #[inline(always)]
+    pub(crate) fn body_velocity_jacobian_from(
+        &self,
+        dofs: &DofSet<N>,
+        djt: &SMatrix<f64, N, N>,
+        kinematics: impl FnOnce() -> Result<SMatrix<f64, N, N>, CoreError>,
+    ) -> Result<SMatrix<f64, N, N>, CoreError> {
+        let mut d = SMatrix::<f64, N, N>::zeros();
+        let Self::EarthFixed(c) = self else {
+            return Ok(d);
+        };
         for i in dofs.linear() {
             for k in 0..N {
                 d[(i, k)] = djt[(i, k)];
             }
         }
-        if let Some(k) = depth
+        if let Some(k) = dofs.depth()
             && c.shear != Vector3::zeros()
         {
             // The shear rotated into the body: R^T dv/dz.
-            let j = vehicle.kinematics(eta)?;
-            let shear = rotate_into_body(&dofs, &j, &c.shear);
+            let shear = rotate_into_body(dofs, &kinematics()?, &c.shear);
             for i in dofs.linear() {
                 d[(i, k)] += shear[i];
             }

@@ -12,6 +12,24 @@ fn fd_jacobian<const N: usize, const M: usize>(
     Ok(a)
 }
 
+/// The pose-dependent terms of the plant's linearisation at one pose, from one set-up
+/// ([`FossenModel::pose_terms`]): J(eta), g(eta) and their derivatives share the attitude's
+/// sines and cosines, which a closed form takes once.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PoseTerms<const N: usize> {
+    /// J(eta), as [`FossenModel::kinematics`].
+    pub kinematics: SMatrix<f64, N, N>,
+    /// d(J(eta) nu)/d eta at the given nu, as [`FossenModel::kinematics_jacobian`].
+    pub kinematics_jacobian: SMatrix<f64, N, N>,
+    /// g(eta), as [`FossenModel::restoring`].
+    pub restoring: SVector<f64, N>,
+    /// dg/d eta, as [`FossenModel::restoring_jacobian`].
+    pub restoring_jacobian: SMatrix<f64, N, N>,
+    /// d(J(eta)^T v)/d eta at the given v, as [`FossenModel::kinematics_transpose_jacobian`]
+    /// (zero when no v was given).
+    pub kinematics_transpose_jacobian: SMatrix<f64, N, N>,
+}
+
 /// A marine vehicle in Fossen's matrix-vector form with `N` degrees of freedom (eq. 1 and
 /// eq. 5 with a current; rendered with KaTeX on docs.rs):
 ///
@@ -295,6 +313,57 @@ pub trait FossenModel<const N: usize> {
         Ok(d)
     }
 
+    /// The pose-dependent terms of a linearisation at (eta, nu), and d(J^T v)/d eta when
+    /// a `v` is given (an earth-fixed current's velocity on the translations' rows), in one
+    /// call: the plant's Jacobian ([`crate::VehiclePlant`], every RK4 stage of an NMPC or
+    /// a filter) needs them all at the same pose. Provided: the five methods, in the order
+    /// kinematics, kinematics' Jacobian, restoring, its Jacobian, transposed kinematics'
+    /// Jacobian. A vehicle overrides it to take the attitude's sines and cosines once (the
+    /// 5-DOF ROV does); an override must return the same values and errors as the methods.
+    ///
+    /// # Errors
+    /// As [`FossenModel::kinematics`], [`FossenModel::kinematics_jacobian`] and
+    /// [`FossenModel::kinematics_transpose_jacobian`].
+    ///
+    /// ```
+    /// use rov_model::{FossenModel, Rov5Dof, Rov6Dof};
+    /// use nalgebra::{Vector5, Vector6};
+    /// let rov = Rov5Dof::paper();
+    /// let (eta, nu, v) = (
+    ///     Vector5::new(1.0, 2.0, 3.0, 0.2, 0.7),
+    ///     Vector5::new(0.3, -0.1, 0.05, 0.01, 0.02),
+    ///     Vector5::new(0.2, 0.1, 0.0, 0.0, 0.0),
+    /// );
+    /// let terms = rov.pose_terms(&eta, &nu, Some(&v))?;
+    /// assert_eq!(terms.kinematics, rov.kinematics(&eta)?);
+    /// assert_eq!(terms.restoring_jacobian, rov.restoring_jacobian(&eta));
+    /// assert_eq!(terms.kinematics_transpose_jacobian, rov.kinematics_transpose_jacobian(&eta, &v)?);
+    /// // The provided method on another vehicle: the methods themselves.
+    /// let big = Rov6Dof::bluerov2_heavy();
+    /// let eta6 = Vector6::new(0.0, 0.0, 2.0, 0.1, -0.2, 0.9);
+    /// let nu6 = Vector6::new(0.3, -0.1, 0.0, 0.02, 0.0, 0.1);
+    /// assert_eq!(big.pose_terms(&eta6, &nu6, None)?.kinematics_jacobian, big.kinematics_jacobian(&eta6, &nu6)?);
+    /// # Ok::<(), control_core::Error>(())
+    /// ```
+    #[inline(always)]
+    fn pose_terms(
+        &self,
+        eta: &SVector<f64, N>,
+        nu: &SVector<f64, N>,
+        v: Option<&SVector<f64, N>>,
+    ) -> Result<PoseTerms<N>, CoreError> {
+        Ok(PoseTerms {
+            kinematics: self.kinematics(eta)?,
+            kinematics_jacobian: self.kinematics_jacobian(eta, nu)?,
+            restoring: self.restoring(eta),
+            restoring_jacobian: self.restoring_jacobian(eta),
+            kinematics_transpose_jacobian: match v {
+                Some(v) => self.kinematics_transpose_jacobian(eta, v)?,
+                None => SMatrix::zeros(),
+            },
+        })
+    }
+
     /// d(h)/dnu for h = [`FossenModel::velocity_forces`] at fixed nu_c.
     fn velocity_forces_jacobian(
         &self,
@@ -458,6 +527,15 @@ impl<V: FossenModel<N> + ?Sized, const N: usize> FossenModel<N> for &V {
         nu_c: &SVector<f64, N>,
     ) -> SVector<f64, N> {
         (**self).feed_forward(eta, nu, nu_c)
+    }
+    #[inline(always)]
+    fn pose_terms(
+        &self,
+        eta: &SVector<f64, N>,
+        nu: &SVector<f64, N>,
+        v: Option<&SVector<f64, N>>,
+    ) -> Result<PoseTerms<N>, CoreError> {
+        (**self).pose_terms(eta, nu, v)
     }
     #[inline]
     fn velocity_forces_jacobian(

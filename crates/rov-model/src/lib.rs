@@ -77,7 +77,7 @@ pub use current::{EarthCurrent, OceanCurrent};
 pub use disturbed::{CurrentStates, DisturbanceStates, DisturbedVehicle, DisturbedVehicleStep};
 pub use error::Error;
 pub use error_dynamics::{ErrorInput, VelocityErrorDynamics};
-pub use fossen::FossenModel;
+pub use fossen::{FossenModel, PoseTerms};
 pub use kinematic::{FrozenKinematics, OuterKinematicModel};
 pub use plant::VehiclePlant;
 pub use rov5::{

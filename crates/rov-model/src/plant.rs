@@ -157,16 +157,26 @@ impl<V: FossenModel<N>, const N: usize, const NX: usize> VehiclePlant<V, N, NX> 
         // product is a call, compiled without the callers' AVX2; the same sums in the
         // same order, so the same values).
         use control_core::kernels::mul;
-        let value = self.derivative(x, tau, t)?;
         let (eta, nu) = Self::split(x);
+        // The derivative from the terms the Jacobian needs anyway (J(eta), g(eta) and the
+        // velocity forces, with the attitude's sines and cosines taken once by a vehicle
+        // that overrides `pose_terms`): the same sums as `derivative`, so the same value.
+        control_core::check_finite("pose eta", eta.as_slice())?;
+        control_core::check_finite("velocity nu", nu.as_slice())?;
+        control_core::check_finite("force tau", tau.as_slice())?;
+        let dofs = self.vehicle.dofs();
+        let earth = self.current.earth_velocity_rows(&dofs, &eta, t);
+        let terms = self.vehicle.pose_terms(&eta, &nu, earth.as_ref())?;
+        let j = terms.kinematics;
+        let nu_c = self.current.body_velocity_at(&dofs, &j, &eta, t);
+        control_core::check_finite("current nu_c", nu_c.as_slice())?;
+        let (forces, forces_jacobian) = self.vehicle.velocity_forces_with_jacobian(&nu, &nu_c);
         let minv = self.vehicle.mass_inverse();
-        let j = self.vehicle.kinematics(&eta)?;
-        // The body-frame current from the J just formed (an earth-fixed one needs it).
-        let nu_c = self
-            .current
-            .body_velocity_at(&self.vehicle.dofs(), &j, &eta, t);
-        let dj = self.vehicle.kinematics_jacobian(&eta, &nu)?;
-        let mut dg = mul(&-minv, &self.vehicle.restoring_jacobian(&eta));
+        let nu_dot = minv * (tau - forces - terms.restoring);
+        control_core::check_finite("acceleration nu_dot", nu_dot.as_slice())?;
+        let value = Self::join(&(j * nu), &nu_dot);
+        let dj = terms.kinematics_jacobian;
+        let mut dg = mul(&-minv, &terms.restoring_jacobian);
         let mut sensitivity = None;
         if self.current.depends_on_pose() {
             // h depends on nu_c through nu_r = nu - nu_c only: dh/dnu_c = -(dC_A + dD)/dnu_r,
@@ -177,16 +187,18 @@ impl<V: FossenModel<N>, const N: usize, const NX: usize> VehiclePlant<V, N, NX> 
                 &(self.vehicle.coriolis_added_jacobian(&nu_r)
                     + self.vehicle.damping_jacobian(&nu_r)),
             );
-            let dc = self
-                .current
-                .body_velocity_jacobian(&self.vehicle, &eta, t)?;
+            let dc = self.current.body_velocity_jacobian_from(
+                &dofs,
+                &terms.kinematics_transpose_jacobian,
+                || Ok(j),
+            )?;
             dg += mul(&nu_dot_nu_c, &dc);
             sensitivity = Some(CurrentSensitivity {
                 nu_dot_nu_c,
                 kinematics: j,
             });
         }
-        let dh = mul(&-minv, &self.vehicle.velocity_forces_jacobian(&nu, &nu_c));
+        let dh = mul(&-minv, &forces_jacobian);
         let mut a = SMatrix::<f64, NX, NX>::zeros();
         let mut b = SMatrix::<f64, NX, N>::zeros();
         for r in 0..N {

@@ -1,6 +1,6 @@
 //! The paper's 5-DOF ROV (Sec. 2, Table 1) and its centre-of-mass-shift variant (Sec. 4.2.4).
 
-use crate::{Error, FossenModel};
+use crate::{Error, FossenModel, PoseTerms};
 use control_core::Error as CoreError;
 use core::f64::consts::FRAC_PI_2;
 use nalgebra::{Matrix5, SMatrix, Vector5};
@@ -451,6 +451,63 @@ impl Rov5Dof {
         j
     }
 
+    /// dg/d eta of eq. 11 from sin and cos of the pitch.
+    #[inline(always)]
+    fn restoring_jacobian_at(&self, s: f64, c: f64) -> Matrix5<f64> {
+        let p = &self.params;
+        let wb = p.weight - p.buoyancy;
+        let mut jac = Matrix5::zeros();
+        jac[(0, 3)] = wb * c;
+        jac[(2, 3)] = wb * s;
+        jac[(3, 3)] = p.weight * (p.gm_l + p.z_g) * c - p.weight * p.x_g * s;
+        jac
+    }
+
+    /// d(J(eta) nu)/d eta from sin and cos of pitch and yaw.
+    #[inline(always)]
+    fn kinematics_jacobian_at(
+        st: f64,
+        ct: f64,
+        sp: f64,
+        cp: f64,
+        nu: &Vector5<f64>,
+    ) -> Matrix5<f64> {
+        let (u, v, w, r) = (nu[0], nu[1], nu[2], nu[4]);
+        let mut jac = Matrix5::zeros();
+        // d/dtheta
+        jac[(0, 3)] = -st * cp * u + ct * cp * w;
+        jac[(1, 3)] = -st * sp * u + ct * sp * w;
+        jac[(2, 3)] = -ct * u - st * w;
+        jac[(4, 3)] = r * st / (ct * ct);
+        // d/dpsi
+        jac[(0, 4)] = -ct * sp * u - cp * v - st * sp * w;
+        jac[(1, 4)] = ct * cp * u - sp * v + st * cp * w;
+        jac
+    }
+
+    /// d(J(eta)^T v)/d eta from sin and cos of pitch and yaw.
+    #[inline(always)]
+    fn kinematics_transpose_jacobian_at(
+        st: f64,
+        ct: f64,
+        sp: f64,
+        cp: f64,
+        v: &Vector5<f64>,
+    ) -> Matrix5<f64> {
+        let (a, b, c, r) = (v[0], v[1], v[2], v[4]);
+        let mut d = Matrix5::zeros();
+        // R^T v = [cp ct a + sp ct b - st c, -sp a + cp b, cp st a + sp st b + ct c].
+        d[(0, 3)] = -cp * st * a - sp * st * b - ct * c;
+        d[(2, 3)] = cp * ct * a + sp * ct * b - st * c;
+        d[(0, 4)] = -sp * ct * a + cp * ct * b;
+        d[(1, 4)] = -cp * a - sp * b;
+        d[(2, 4)] = -sp * st * a + cp * st * b;
+        // The rate block [[1, 0], [0, 1 / cos(theta)]] transposed: psi_dot's row feels
+        // r / cos(theta), whose pitch derivative is r sin(theta) / cos^2(theta).
+        d[(4, 3)] = r * st / (ct * ct);
+        d
+    }
+
     #[inline(always)]
     fn check_pitch(theta: f64) -> Result<(), CoreError> {
         if !theta.is_finite() {
@@ -640,14 +697,8 @@ impl FossenModel<5> for Rov5Dof {
 
     #[inline(always)]
     fn restoring_jacobian(&self, eta: &Vector5<f64>) -> Matrix5<f64> {
-        let p = &self.params;
         let (s, c) = eta[3].sin_cos();
-        let wb = p.weight - p.buoyancy;
-        let mut jac = Matrix5::zeros();
-        jac[(0, 3)] = wb * c;
-        jac[(2, 3)] = wb * s;
-        jac[(3, 3)] = p.weight * (p.gm_l + p.z_g) * c - p.weight * p.x_g * s;
-        jac
+        self.restoring_jacobian_at(s, c)
     }
 
     #[inline(always)]
@@ -659,17 +710,32 @@ impl FossenModel<5> for Rov5Dof {
         Self::check_pitch(eta[3])?;
         let (st, ct) = eta[3].sin_cos();
         let (sp, cp) = eta[4].sin_cos();
-        let (u, v, w, r) = (nu[0], nu[1], nu[2], nu[4]);
-        let mut jac = Matrix5::zeros();
-        // d/dtheta
-        jac[(0, 3)] = -st * cp * u + ct * cp * w;
-        jac[(1, 3)] = -st * sp * u + ct * sp * w;
-        jac[(2, 3)] = -ct * u - st * w;
-        jac[(4, 3)] = r * st / (ct * ct);
-        // d/dpsi
-        jac[(0, 4)] = -ct * sp * u - cp * v - st * sp * w;
-        jac[(1, 4)] = ct * cp * u - sp * v + st * cp * w;
-        Ok(jac)
+        Ok(Self::kinematics_jacobian_at(st, ct, sp, cp, nu))
+    }
+
+    /// The five pose terms from one sine and cosine of pitch and of yaw (each method alone
+    /// takes its own): the same values and errors as the methods, in their order.
+    #[inline(always)]
+    fn pose_terms(
+        &self,
+        eta: &Vector5<f64>,
+        nu: &Vector5<f64>,
+        v: Option<&Vector5<f64>>,
+    ) -> Result<PoseTerms<5>, CoreError> {
+        Self::check_pitch(eta[3])?;
+        control_core::check_finite("yaw psi", &[eta[4]])?;
+        let (st, ct) = eta[3].sin_cos();
+        let (sp, cp) = eta[4].sin_cos();
+        Ok(PoseTerms {
+            kinematics: Self::kinematics_at(st, ct, sp, cp),
+            kinematics_jacobian: Self::kinematics_jacobian_at(st, ct, sp, cp, nu),
+            restoring: self.restoring_at(st, ct),
+            restoring_jacobian: self.restoring_jacobian_at(st, ct),
+            kinematics_transpose_jacobian: match v {
+                Some(v) => Self::kinematics_transpose_jacobian_at(st, ct, sp, cp, v),
+                None => Matrix5::zeros(),
+            },
+        })
     }
 
     /// Closed form: J^T v on the translations is R(theta, psi)^T v (roll 0); its pitch
@@ -685,17 +751,6 @@ impl FossenModel<5> for Rov5Dof {
         Self::check_pitch(eta[3])?;
         let (st, ct) = eta[3].sin_cos();
         let (sp, cp) = eta[4].sin_cos();
-        let (a, b, c, r) = (v[0], v[1], v[2], v[4]);
-        let mut d = Matrix5::zeros();
-        // R^T v = [cp ct a + sp ct b - st c, -sp a + cp b, cp st a + sp st b + ct c].
-        d[(0, 3)] = -cp * st * a - sp * st * b - ct * c;
-        d[(2, 3)] = cp * ct * a + sp * ct * b - st * c;
-        d[(0, 4)] = -sp * ct * a + cp * ct * b;
-        d[(1, 4)] = -cp * a - sp * b;
-        d[(2, 4)] = -sp * st * a + cp * st * b;
-        // The rate block [[1, 0], [0, 1 / cos(theta)]] transposed: psi_dot's row feels
-        // r / cos(theta), whose pitch derivative is r sin(theta) / cos^2(theta).
-        d[(4, 3)] = r * st / (ct * ct);
-        Ok(d)
+        Ok(Self::kinematics_transpose_jacobian_at(st, ct, sp, cp, v))
     }
 }

@@ -323,6 +323,36 @@ impl Rov6Dof {
     }
 }
 
+/// The sines and cosines of roll, pitch and yaw, taken once per pose.
+#[derive(Clone, Copy)]
+struct Attitude {
+    sphi: f64,
+    cphi: f64,
+    sth: f64,
+    cth: f64,
+    spsi: f64,
+    cpsi: f64,
+}
+
+impl Attitude {
+    /// The sines and cosines of eta's Euler angles, after the kinematics' pitch check.
+    #[inline(always)]
+    fn of(eta: &V6) -> Result<Self, CoreError> {
+        let (sphi, cphi) = eta[3].sin_cos();
+        let (sth, cth) = eta[4].sin_cos();
+        let (spsi, cpsi) = eta[5].sin_cos();
+        Rov6Dof::check_pitch(eta[4])?;
+        Ok(Self {
+            sphi,
+            cphi,
+            sth,
+            cth,
+            spsi,
+            cpsi,
+        })
+    }
+}
+
 impl Rov6Dof {
     /// g(eta) (eq. 4.6) from sin and cos of roll and pitch.
     #[inline(always)]
@@ -388,6 +418,114 @@ impl Rov6Dof {
             cth * cphi,
         )
     }
+    /// dg/d eta (eq. 4.6 differentiated; g depends on roll and pitch only) from sin and
+    /// cos of roll and pitch.
+    #[inline(always)]
+    fn restoring_jacobian_at(&self, sphi: f64, cphi: f64, sth: f64, cth: f64) -> M6 {
+        let p = &self.params;
+        let (w, b) = (p.weight, p.buoyancy);
+        let wb = w - b;
+        let (cg, cb) = (&p.center_of_gravity, &p.center_of_buoyancy);
+        let (x, y, z) = (
+            cg[0] * w - cb[0] * b,
+            cg[1] * w - cb[1] * b,
+            cg[2] * w - cb[2] * b,
+        );
+        let mut jac = M6::zeros();
+        // d/d phi
+        jac[(1, 3)] = -wb * cth * cphi;
+        jac[(2, 3)] = wb * cth * sphi;
+        jac[(3, 3)] = y * cth * sphi + z * cth * cphi;
+        jac[(4, 3)] = -x * cth * sphi;
+        jac[(5, 3)] = -x * cth * cphi;
+        // d/d theta
+        jac[(0, 4)] = wb * cth;
+        jac[(1, 4)] = wb * sth * sphi;
+        jac[(2, 4)] = wb * sth * cphi;
+        jac[(3, 4)] = y * sth * cphi - z * sth * sphi;
+        jac[(4, 4)] = z * cth - x * sth * cphi;
+        jac[(5, 4)] = x * sth * sphi - y * cth;
+        jac
+    }
+
+    /// dR/d phi, dR/d theta, dR/d psi of the body-to-NED rotation ([`Self::rotation_at`]).
+    #[inline(always)]
+    fn rotation_derivatives_at(
+        sphi: f64,
+        cphi: f64,
+        sth: f64,
+        cth: f64,
+        spsi: f64,
+        cpsi: f64,
+    ) -> [Matrix3<f64>; 3] {
+        #[rustfmt::skip]
+        let d_phi = Matrix3::new(
+            0.0, spsi * sphi + cpsi * sth * cphi,  spsi * cphi - cpsi * sphi * sth,
+            0.0, -cpsi * sphi + cphi * sth * spsi, -cpsi * cphi - sth * spsi * sphi,
+            0.0, cth * cphi,                       -cth * sphi,
+        );
+        #[rustfmt::skip]
+        let d_theta = Matrix3::new(
+            -cpsi * sth, cpsi * cth * sphi, cpsi * cphi * cth,
+            -spsi * sth, sphi * cth * spsi, cth * spsi * cphi,
+            -cth,        -sth * sphi,       -sth * cphi,
+        );
+        #[rustfmt::skip]
+        let d_psi = Matrix3::new(
+            -spsi * cth, -cpsi * cphi - spsi * sth * sphi, cpsi * sphi - spsi * cphi * sth,
+            cpsi * cth,  -spsi * cphi + sphi * sth * cpsi, spsi * sphi + sth * cpsi * cphi,
+            0.0,         0.0,                              0.0,
+        );
+        [d_phi, d_theta, d_psi]
+    }
+
+    /// dT/d phi and dT/d theta of the Euler-rate block T of J (it does not depend on yaw).
+    #[inline(always)]
+    fn rate_derivatives_at(sphi: f64, cphi: f64, sth: f64, cth: f64) -> [Matrix3<f64>; 2] {
+        let tth = sth / cth;
+        let c2 = cth * cth;
+        #[rustfmt::skip]
+        let d_phi = Matrix3::new(
+            0.0, cphi * tth,  -sphi * tth,
+            0.0, -sphi,       -cphi,
+            0.0, cphi / cth,  -sphi / cth,
+        );
+        #[rustfmt::skip]
+        let d_theta = Matrix3::new(
+            0.0, sphi / c2,       cphi / c2,
+            0.0, 0.0,             0.0,
+            0.0, sphi * sth / c2, cphi * sth / c2,
+        );
+        [d_phi, d_theta]
+    }
+
+    /// d(J(eta) nu)/d eta (columns roll, pitch, yaw; J does not depend on the position)
+    /// when `transposed` is false, d(J(eta)^T nu)/d eta when it is true.
+    #[inline(always)]
+    fn kinematics_derivative_at(a: &Attitude, nu: &V6, transposed: bool) -> M6 {
+        let Attitude {
+            sphi,
+            cphi,
+            sth,
+            cth,
+            spsi,
+            cpsi,
+        } = *a;
+        let dr = Self::rotation_derivatives_at(sphi, cphi, sth, cth, spsi, cpsi);
+        let dt = Self::rate_derivatives_at(sphi, cphi, sth, cth);
+        let (lin, ang) = (nu.fixed_rows::<3>(0), nu.fixed_rows::<3>(3));
+        let mut jac = M6::zeros();
+        for (k, d) in dr.iter().enumerate() {
+            let col = if transposed { d.tr_mul(&lin) } else { d * lin };
+            jac.fixed_view_mut::<3, 1>(0, 3 + k).copy_from(&col);
+        }
+        for (k, d) in dt.iter().enumerate() {
+            let col = if transposed { d.tr_mul(&ang) } else { d * ang };
+            jac.fixed_view_mut::<3, 1>(3, 3 + k).copy_from(&col);
+        }
+        jac
+    }
+
     /// Pitch inside (-pi/2, pi/2).
     fn check_pitch(theta: f64) -> Result<(), CoreError> {
         // As the 5-DOF model: pitch must stay inside (-pi/2, pi/2), the domain of the zyx
@@ -456,6 +594,63 @@ impl FossenModel<6> for Rov6Dof {
         let (spsi, cpsi) = eta[5].sin_cos();
         Self::check_pitch(eta[4])?;
         Ok(Self::kinematics_at(sphi, cphi, sth, cth, spsi, cpsi))
+    }
+
+    /// Closed form (eq. 4.6 differentiated), exact where the default's central differences
+    /// carried a truncation error.
+    #[inline(always)]
+    fn restoring_jacobian(&self, eta: &V6) -> M6 {
+        let (sphi, cphi) = eta[3].sin_cos();
+        let (sth, cth) = eta[4].sin_cos();
+        self.restoring_jacobian_at(sphi, cphi, sth, cth)
+    }
+
+    /// Closed form: the rotation's and the Euler-rate block's derivatives in roll, pitch
+    /// and yaw applied to nu (the default took central differences of J(eta) nu).
+    #[inline(always)]
+    fn kinematics_jacobian(&self, eta: &V6, nu: &V6) -> Result<M6, CoreError> {
+        Ok(Self::kinematics_derivative_at(
+            &Attitude::of(eta)?,
+            nu,
+            false,
+        ))
+    }
+
+    /// Closed form: the transposed derivatives applied to v (the default evaluated the
+    /// kinematics' Jacobian, by central differences, once per component).
+    #[inline(always)]
+    fn kinematics_transpose_jacobian(&self, eta: &V6, v: &V6) -> Result<M6, CoreError> {
+        Ok(Self::kinematics_derivative_at(&Attitude::of(eta)?, v, true))
+    }
+
+    /// The five pose terms from one sine and cosine of each Euler angle: the same values
+    /// and errors as the methods.
+    #[inline(always)]
+    fn pose_terms(
+        &self,
+        eta: &V6,
+        nu: &V6,
+        v: Option<&V6>,
+    ) -> Result<crate::PoseTerms<6>, CoreError> {
+        let a = Attitude::of(eta)?;
+        let Attitude {
+            sphi,
+            cphi,
+            sth,
+            cth,
+            spsi,
+            cpsi,
+        } = a;
+        Ok(crate::PoseTerms {
+            kinematics: Self::kinematics_at(sphi, cphi, sth, cth, spsi, cpsi),
+            kinematics_jacobian: Self::kinematics_derivative_at(&a, nu, false),
+            restoring: self.restoring_at(sphi, cphi, sth, cth),
+            restoring_jacobian: self.restoring_jacobian_at(sphi, cphi, sth, cth),
+            kinematics_transpose_jacobian: match v {
+                Some(v) => Self::kinematics_derivative_at(&a, v, true),
+                None => M6::zeros(),
+            },
+        })
     }
 
     /// The generic pair with roll's and pitch's sines and cosines taken once (g(eta) and

@@ -1,12 +1,18 @@
 //! The vehicles' shared-term overrides: `state_rates` (the simulator's derivative, sines
 //! and cosines taken once) gives exactly the generic pair's values and errors, and
-//! `body_velocity` (closed-form J^-1) inverts `pose_rate` and agrees with the LU inverse.
+//! `body_velocity` (closed-form J^-1) inverts `pose_rate` and agrees with the LU inverse;
+//! `pose_terms` (the plant Jacobian's pose terms, sines and cosines taken once) gives
+//! exactly the five methods' values and errors, and the plant's Jacobian built on it
+//! carries exactly the plant's derivative as its value.
 
 use approx::assert_relative_eq;
 use control_core::Error as CoreError;
+use control_core::{ContinuousDynamics, ContinuousJacobian};
 use nalgebra::{Matrix3, SVector, Vector3, Vector5, Vector6};
 use proptest::prelude::*;
-use rov_model::{FossenModel, Rov5Dof, Rov6Dof};
+use rov_model::{
+    EarthCurrent, FossenModel, OceanCurrent, PoseTerms, Rov5Dof, Rov6Dof, VehiclePlant,
+};
 use std::f64::consts::FRAC_PI_2;
 
 /// The generic pair, as `FossenModel::state_rates`' default computes it.
@@ -29,6 +35,37 @@ fn lu_body_velocity<V: FossenModel<N>, const N: usize>(
     eta_dot: &SVector<f64, N>,
 ) -> SVector<f64, N> {
     v.kinematics(eta).unwrap().try_inverse().unwrap() * eta_dot
+}
+
+/// The five methods one by one, as `FossenModel::pose_terms`' default calls them.
+fn methods_one_by_one<V: FossenModel<N>, const N: usize>(
+    v: &V,
+    eta: &SVector<f64, N>,
+    nu: &SVector<f64, N>,
+    earth: &SVector<f64, N>,
+) -> Result<PoseTerms<N>, CoreError> {
+    Ok(PoseTerms {
+        kinematics: v.kinematics(eta)?,
+        kinematics_jacobian: v.kinematics_jacobian(eta, nu)?,
+        restoring: v.restoring(eta),
+        restoring_jacobian: v.restoring_jacobian(eta),
+        kinematics_transpose_jacobian: v.kinematics_transpose_jacobian(eta, earth)?,
+    })
+}
+
+/// The currents a plant's Jacobian meets: none, body-frame, earth-fixed (sheared).
+fn currents<const N: usize>() -> [OceanCurrent<N>; 3] {
+    [
+        OceanCurrent::None,
+        OceanCurrent::Constant(SVector::from_fn(|i, _| 0.05 * (i as f64 + 1.0))),
+        OceanCurrent::EarthFixed(EarthCurrent {
+            velocity: Vector3::new(0.2, -0.1, 0.03),
+            shear: Vector3::new(0.01, 0.0, -0.002),
+            amplitude: Vector3::new(0.0, 0.05, 0.0),
+            omega: Vector3::new(0.0, 0.1, 0.0),
+            ..Default::default()
+        }),
+    ]
 }
 
 fn v5(a: [f64; 5]) -> Vector5<f64> {
@@ -71,6 +108,81 @@ proptest! {
         let shared = rov.state_rates(&eta, &v6(nu), &v6(nc), &v6(tau)).unwrap();
         let generic = generic_pair(&rov, &eta, &v6(nu), &v6(nc), &v6(tau)).unwrap();
         prop_assert_eq!(shared, generic);
+    }
+
+    #[test]
+    fn five_dof_pose_terms_are_the_methods_to_the_bit(
+        p in prop::array::uniform3(-50.0f64..50.0),
+        th in -1.5f64..1.5,
+        ps in -7.0f64..7.0,
+        nu in prop::array::uniform5(-2.0f64..2.0),
+        c in prop::array::uniform3(-0.5f64..0.5),
+    ) {
+        let eta = Vector5::new(p[0], p[1], p[2], th, ps);
+        let earth = v5([c[0], c[1], c[2], 0.0, 0.0]);
+        for rov in [Rov5Dof::paper(), Rov5Dof::paper_com_shift()] {
+            let shared = rov.pose_terms(&eta, &v5(nu), Some(&earth)).unwrap();
+            prop_assert_eq!(shared, methods_one_by_one(&rov, &eta, &v5(nu), &earth).unwrap());
+            let without = rov.pose_terms(&eta, &v5(nu), None).unwrap();
+            prop_assert_eq!(without.kinematics_transpose_jacobian, nalgebra::Matrix5::zeros());
+            prop_assert_eq!(without.kinematics_jacobian, shared.kinematics_jacobian);
+        }
+    }
+
+    #[test]
+    fn six_dof_pose_derivatives_are_the_central_differences_and_pose_terms_the_methods(
+        p in prop::array::uniform3(-50.0f64..50.0),
+        att in (-3.0f64..3.0, -1.4f64..1.4, -7.0f64..7.0),
+        nu in prop::array::uniform6(-2.0f64..2.0),
+        v in prop::array::uniform6(-0.5f64..0.5),
+    ) {
+        let rov = Rov6Dof::bluerov2_heavy();
+        let eta = Vector6::new(p[0], p[1], p[2], att.0, att.1, att.2);
+        let (nu, v) = (v6(nu), v6(v));
+        let dj = rov.kinematics_jacobian(&eta, &nu).unwrap();
+        let djt = rov.kinematics_transpose_jacobian(&eta, &v).unwrap();
+        let dg = rov.restoring_jacobian(&eta);
+        // Independent truth: central differences of J nu, J^T v and g (step 1e-6; the
+        // error is O(h^2) times the third derivative, which 1/cos^3(theta) scales).
+        let tol = 1e-7 / att.1.cos().powi(3);
+        for k in 0..6 {
+            let mut e = Vector6::zeros();
+            e[k] = 1e-6;
+            let (up, down) = (eta + e, eta - e);
+            let fd_j = (rov.kinematics(&up).unwrap() * nu - rov.kinematics(&down).unwrap() * nu) / 2e-6;
+            let fd_jt = (rov.kinematics(&up).unwrap().transpose() * v
+                - rov.kinematics(&down).unwrap().transpose() * v) / 2e-6;
+            let fd_g = (rov.restoring(&up) - rov.restoring(&down)) / 2e-6;
+            prop_assert!((dj.column(k) - fd_j).amax() < tol, "d(J nu)/d eta_{}", k);
+            prop_assert!((djt.column(k) - fd_jt).amax() < tol, "d(J^T v)/d eta_{}", k);
+            prop_assert!((dg.column(k) - fd_g).amax() < 1e-6 * dg.amax().max(1.0), "dg/d eta_{}", k);
+        }
+        prop_assert_eq!(rov.pose_terms(&eta, &nu, Some(&v)).unwrap(), methods_one_by_one(&rov, &eta, &nu, &v).unwrap());
+    }
+
+    #[test]
+    fn the_plant_jacobian_carries_the_plant_derivative_to_the_bit(
+        p in prop::array::uniform3(-50.0f64..50.0),
+        att in (-3.0f64..3.0, -1.5f64..1.5, -7.0f64..7.0),
+        nu in prop::array::uniform6(-2.0f64..2.0),
+        tau in prop::array::uniform6(-300.0f64..300.0),
+        t in 0.0f64..100.0,
+    ) {
+        let eta5 = Vector5::new(p[0], p[1], p[2], att.1, att.2);
+        let x5 = VehiclePlant::<Rov5Dof, 5, 10>::join(&eta5, &Vector5::from_column_slice(&nu[..5]));
+        let tau5 = Vector5::from_column_slice(&tau[..5]);
+        for current in currents::<5>() {
+            let plant = VehiclePlant::<_, 5, 10>::new(Rov5Dof::paper(), current).unwrap();
+            let lin = plant.jacobian(&x5, &tau5, t).unwrap();
+            prop_assert_eq!(lin.value, plant.derivative(&x5, &tau5, t).unwrap());
+        }
+        let eta6 = Vector6::new(p[0], p[1], p[2], att.0, att.1, att.2);
+        let x6 = VehiclePlant::<Rov6Dof, 6, 12>::join(&eta6, &v6(nu));
+        for current in currents::<6>() {
+            let plant = VehiclePlant::<_, 6, 12>::new(Rov6Dof::bluerov2_heavy(), current).unwrap();
+            let lin = plant.jacobian(&x6, &v6(tau), t).unwrap();
+            prop_assert_eq!(lin.value, plant.derivative(&x6, &v6(tau), t).unwrap());
+        }
     }
 
     #[test]
@@ -151,6 +263,21 @@ fn the_overrides_report_the_generic_errors() {
     assert!(matches!(
         rov6.body_velocity(&v6([0.0, 0.0, 0.0, f64::NAN, 0.0, 0.0]), &z6),
         Err(CoreError::NonFinite { .. })
+    ));
+    // pose_terms: the methods' errors (the singular pitch, a non-finite yaw).
+    let earth = v5([0.1, 0.0, 0.0, 0.0, 0.0]);
+    assert_eq!(
+        rov.pose_terms(&vertical, &z5, Some(&earth)).unwrap_err(),
+        methods_one_by_one(&rov, &vertical, &z5, &earth).unwrap_err()
+    );
+    let nan_yaw = v5([0.0, 0.0, 0.0, 0.1, f64::NAN]);
+    assert_eq!(
+        format!("{:?}", rov.pose_terms(&nan_yaw, &z5, None).unwrap_err()),
+        format!("{:?}", rov.kinematics(&nan_yaw).unwrap_err())
+    );
+    assert!(matches!(
+        rov6.pose_terms(&vertical6, &z6, None),
+        Err(CoreError::OutOfDomain { .. })
     ));
 }
 
