@@ -319,7 +319,8 @@ pub trait FossenModel<const N: usize> {
     /// a filter) needs them all at the same pose. Provided: the five methods, in the order
     /// kinematics, kinematics' Jacobian, restoring, its Jacobian, transposed kinematics'
     /// Jacobian. A vehicle overrides it to take the attitude's sines and cosines once (the
-    /// 5-DOF ROV does); an override must return the same values and errors as the methods.
+    /// 5- and 6-DOF ROVs do); an override must return the same values and errors as the
+    /// methods.
     ///
     /// # Errors
     /// As [`FossenModel::kinematics`], [`FossenModel::kinematics_jacobian`] and
@@ -338,7 +339,7 @@ pub trait FossenModel<const N: usize> {
     /// assert_eq!(terms.kinematics, rov.kinematics(&eta)?);
     /// assert_eq!(terms.restoring_jacobian, rov.restoring_jacobian(&eta));
     /// assert_eq!(terms.kinematics_transpose_jacobian, rov.kinematics_transpose_jacobian(&eta, &v)?);
-    /// // The provided method on another vehicle: the methods themselves.
+    /// // The 6-DOF ROV's override agrees with its methods too.
     /// let big = Rov6Dof::bluerov2_heavy();
     /// let eta6 = Vector6::new(0.0, 0.0, 2.0, 0.1, -0.2, 0.9);
     /// let nu6 = Vector6::new(0.3, -0.1, 0.0, 0.02, 0.0, 0.1);

@@ -102,7 +102,12 @@ impl<V: FossenModel<N>, const N: usize, const NX: usize> ContinuousJacobian<NX, 
     /// d nu_dot / d eta = -M^-1 dg/deta, d nu_dot / d nu = -M^-1 dh/dnu, d nu_dot / d tau = M^-1.
     /// An earth-fixed current adds -M^-1 (dh/dnu_c) (dnu_c/deta) to d nu_dot / d eta, with
     /// dnu_c/deta in closed form ([`OceanCurrent::body_velocity_jacobian`]: the current's
-    /// dependence on attitude and depth).
+    /// dependence on attitude and depth). The pose terms come from one
+    /// [`FossenModel::pose_terms`], and the value from the same J(eta), g(eta) and
+    /// [`FossenModel::velocity_forces_with_jacobian`]: exactly the plant's derivative for
+    /// a vehicle whose `state_rates` and `velocity_forces_with_jacobian` compute the
+    /// generic sums (the shipped ones, tested); an override that reorders them differs
+    /// from the derivative by rounding only.
     fn jacobian(
         &self,
         x: &SVector<f64, NX>,
