@@ -110,13 +110,6 @@ impl MeasurementModel<13, 6> for DvlAndFix13 {
     }
 }
 
-/// The 13-state filter's continuous model: the paper's ROV with a 3-component current.
-fn model_for_stages(
-    states: rov_model::DisturbanceStates,
-) -> rov_model::DisturbedVehicle<Rov5Dof, 5, 10, 13> {
-    rov_model::DisturbedVehicle::new(Rov5Dof::paper(), states).unwrap()
-}
-
 fn bench_disturbed(c: &mut Criterion) {
     use rov_model::{CurrentStates, DisturbanceStates, DisturbedVehicle};
     let states = DisturbanceStates {
@@ -140,6 +133,8 @@ fn bench_disturbed(c: &mut Criterion) {
         gate_probability: None,
     };
     let step = rov_model::DisturbedVehicleStep::new(model.model().clone(), 0.1, 1).unwrap();
+    // The continuous model alone, for its stages' costs below.
+    let continuous = model.model().clone();
     let mut ekf_blocks = Ekf::from_prior(step, Prior::new(z0, p0), q, settings).unwrap();
     c.bench_function(
         "EKF predict + update, 13 states, block linearisation (DisturbedVehicleStep)",
@@ -187,7 +182,6 @@ fn bench_disturbed(c: &mut Criterion) {
     // sensitivity loop inlines them into.
     {
         use control_core::{ContinuousDynamics, ContinuousJacobian, with_avx2_fma};
-        let continuous = model_for_stages(states);
         c.bench_function("13-state model: one stage's derivative (AVX2 build)", |b| {
             b.iter(|| {
                 with_avx2_fma(
@@ -209,31 +203,46 @@ fn bench_disturbed(c: &mut Criterion) {
     }
 }
 
-/// The offset-free loop's reading: the whole vehicle state (10 of the 17 filter states),
-/// with the noise its filter assumes (2 cm, 0.005 rad, 5 mm/s, 2 mrad/s).
-struct WholeVehicleState17;
-impl MeasurementModel<17, 10> for WholeVehicleState17 {
-    fn measure(&self, z: &SVector<f64, 17>) -> Result<SVector<f64, 10>, Error> {
-        Ok(z.fixed_rows::<10>(0).into_owned())
-    }
-    fn noise(&self) -> SMatrix<f64, 10, 10> {
+/// The offset-free loop's reading: the whole vehicle state x = [eta; nu] (the first NY of
+/// the NZ filter states), with the noise its filter assumes (2 cm, 0.005 rad, 5 mm/s,
+/// 2 mrad/s per component; `variances` in that order).
+struct WholeVehicleState<const NY: usize> {
+    variances: SVector<f64, NY>,
+}
+
+impl<const NY: usize> WholeVehicleState<NY> {
+    /// For a vehicle of `translations` translations and NY / 2 - `translations` rotations.
+    fn new(translations: usize) -> Self {
+        let n = NY / 2;
         let (p, a, v, w) = (
             0.02f64.powi(2),
             0.005f64.powi(2),
             0.005f64.powi(2),
             0.002f64.powi(2),
         );
-        SMatrix::from_diagonal(&SVector::<f64, 10>::from([p, p, p, a, a, v, v, v, w, w]))
+        Self {
+            variances: SVector::from_fn(|i, _| match (i < n, i % n < translations) {
+                (true, true) => p,
+                (true, false) => a,
+                (false, true) => v,
+                (false, false) => w,
+            }),
+        }
+    }
+}
+
+impl<const NZ: usize, const NY: usize> MeasurementModel<NZ, NY> for WholeVehicleState<NY> {
+    fn measure(&self, z: &SVector<f64, NZ>) -> Result<SVector<f64, NY>, Error> {
+        Ok(z.fixed_rows::<NY>(0).into_owned())
+    }
+    fn noise(&self) -> SMatrix<f64, NY, NY> {
+        SMatrix::from_diagonal(&self.variances)
     }
     fn jacobian(
         &self,
-        z: &SVector<f64, 17>,
-    ) -> Result<(SVector<f64, 10>, SMatrix<f64, 10, 17>), Error> {
-        let mut h = SMatrix::<f64, 10, 17>::zeros();
-        for i in 0..10 {
-            h[(i, i)] = 1.0;
-        }
-        Ok((self.measure(z)?, h))
+        z: &SVector<f64, NZ>,
+    ) -> Result<(SVector<f64, NY>, SMatrix<f64, NY, NZ>), Error> {
+        Ok((self.measure(z)?, SMatrix::identity()))
     }
 }
 
@@ -269,39 +278,9 @@ fn bench_offset_free_filter(c: &mut Criterion) {
         &mut ekf,
         (z0, p0),
         &tau,
-        &WholeVehicleState17,
+        &WholeVehicleState::<10>::new(3),
         &reading,
     );
-}
-
-/// The BlueROV2 Heavy's reading in its offset-free loop: the whole vehicle state (12 of the
-/// 20 filter states: 6 DOF, a horizontal current, a 6-component body force).
-struct WholeVehicleState20;
-impl MeasurementModel<20, 12> for WholeVehicleState20 {
-    fn measure(&self, z: &SVector<f64, 20>) -> Result<SVector<f64, 12>, Error> {
-        Ok(z.fixed_rows::<12>(0).into_owned())
-    }
-    fn noise(&self) -> SMatrix<f64, 12, 12> {
-        let (p, a, v, w) = (
-            0.02f64.powi(2),
-            0.005f64.powi(2),
-            0.005f64.powi(2),
-            0.002f64.powi(2),
-        );
-        SMatrix::from_diagonal(&SVector::<f64, 12>::from([
-            p, p, p, a, a, a, v, v, v, w, w, w,
-        ]))
-    }
-    fn jacobian(
-        &self,
-        z: &SVector<f64, 20>,
-    ) -> Result<(SVector<f64, 12>, SMatrix<f64, 12, 20>), Error> {
-        let mut h = SMatrix::<f64, 12, 20>::zeros();
-        for i in 0..12 {
-            h[(i, i)] = 1.0;
-        }
-        Ok((self.measure(z)?, h))
-    }
 }
 
 /// The second vehicle's filter (the BlueROV2 Heavy, 6 DOF: 12 + 2 + 6 = 20 states, the
@@ -350,7 +329,7 @@ fn bench_offset_free_filter_6dof(c: &mut Criterion) {
         &mut ekf,
         (z0, p0),
         &tau,
-        &WholeVehicleState20,
+        &WholeVehicleState::<12>::new(3),
         &reading,
     );
 }

@@ -351,6 +351,13 @@ impl Attitude {
             cpsi,
         })
     }
+
+    /// J(eta) at this attitude.
+    #[inline(always)]
+    fn kinematics(&self) -> M6 {
+        let a = self;
+        Rov6Dof::kinematics_at(a.sphi, a.cphi, a.sth, a.cth, a.spsi, a.cpsi)
+    }
 }
 
 impl Rov6Dof {
@@ -589,11 +596,7 @@ impl FossenModel<6> for Rov6Dof {
 
     #[inline(always)]
     fn kinematics(&self, eta: &V6) -> Result<M6, CoreError> {
-        let (sphi, cphi) = eta[3].sin_cos();
-        let (sth, cth) = eta[4].sin_cos();
-        let (spsi, cpsi) = eta[5].sin_cos();
-        Self::check_pitch(eta[4])?;
-        Ok(Self::kinematics_at(sphi, cphi, sth, cth, spsi, cpsi))
+        Ok(Attitude::of(eta)?.kinematics())
     }
 
     /// Closed form (eq. 4.6 differentiated), exact where the default's central differences
@@ -638,11 +641,10 @@ impl FossenModel<6> for Rov6Dof {
             cphi,
             sth,
             cth,
-            spsi,
-            cpsi,
+            ..
         } = a;
         Ok(crate::PoseTerms {
-            kinematics: Self::kinematics_at(sphi, cphi, sth, cth, spsi, cpsi),
+            kinematics: a.kinematics(),
             kinematics_jacobian: Self::kinematics_derivative_at(&a, nu, false),
             restoring: self.restoring_at(sphi, cphi, sth, cth),
             restoring_jacobian: self.restoring_jacobian_at(sphi, cphi, sth, cth),
