@@ -254,6 +254,35 @@ pub(crate) fn check_spd<const N: usize>(
     cholesky_of_symmetric(what, m)
 }
 
+/// [`check_spd`] where the factor is not needed (a sensor's noise R, checked at every
+/// reading): a diagonal matrix with positive, finite diagonal entries passes at once (its
+/// Cholesky factor exists: the square roots of its diagonal); any other goes through
+/// [`check_spd`], so the verdicts and errors are the same.
+pub(crate) fn check_spd_verdict<const N: usize>(
+    what: &'static str,
+    m: &SMatrix<f64, N, N>,
+) -> Result<(), Error> {
+    if is_positive_diagonal(m) {
+        return Ok(());
+    }
+    check_spd(what, m).map(|_| ())
+}
+
+/// Whether every off-diagonal entry of `m` is zero and every diagonal one positive and
+/// finite (a NaN fails both tests).
+fn is_positive_diagonal<const N: usize>(m: &SMatrix<f64, N, N>) -> bool {
+    (0..N).all(|j| {
+        (0..N).all(|i| {
+            let v = m[(i, j)];
+            if i == j {
+                v > 0.0 && v.is_finite()
+            } else {
+                v == 0.0
+            }
+        })
+    })
+}
+
 /// [`check_spd`] for a matrix symmetric by construction (just symmetrised): the same
 /// checks and errors without the scan for asymmetry.
 pub(crate) fn check_pd_symmetric<const N: usize>(
@@ -268,6 +297,12 @@ pub(crate) fn check_pd_symmetric<const N: usize>(
 /// an in-place right-looking factorisation of a copy that keeps nothing but the verdict.
 /// `#[inline(always)]`, so that it is compiled into the callers' AVX2 builds (nalgebra's
 /// factorisation is a call in the baseline build). A NaN fails a pivot's `> 0`.
+///
+/// Every column operation runs over the whole column (rows 0..N): the lower triangle gets
+/// the factorisation's values, the upper one (never read: pivots are diagonal entries, the
+/// multipliers lower ones) whatever the same operations leave there. Loops of a fixed
+/// length vectorise without the ragged loops' control, which had been about a tenth of the
+/// 13-state filter's cycle, for three times the (cheap) multiply-adds.
 #[inline(always)]
 fn has_cholesky_factor<const N: usize>(m: &SMatrix<f64, N, N>) -> bool {
     let mut a = *m;
@@ -278,13 +313,13 @@ fn has_cholesky_factor<const N: usize>(m: &SMatrix<f64, N, N>) -> bool {
             return false;
         }
         let d = pivot.sqrt();
-        for i in (j + 1)..N {
+        for i in 0..N {
             a[j * N + i] /= d;
         }
         // The trailing lower triangle less the outer product of column j.
         for k in (j + 1)..N {
             let s = a[j * N + k];
-            for i in k..N {
+            for i in 0..N {
                 a[k * N + i] -= a[j * N + i] * s;
             }
         }
@@ -633,5 +668,43 @@ mod tests {
             }
         }
         assert!(has_cholesky_factor(&SMatrix::<f64, 5, 5>::identity()));
+    }
+
+    /// The noise check's diagonal fast path gives `check_spd`'s verdict and error for every
+    /// kind of matrix: positive diagonals, a zero, negative, NaN or infinite diagonal entry,
+    /// off-diagonal entries that keep it positive definite or not, an asymmetric one.
+    #[test]
+    fn the_noise_verdict_is_check_spds() {
+        let diag = |d: [f64; 4]| SMatrix::<f64, 4, 4>::from_diagonal(&d.into());
+        let mut cases = vec![
+            diag([1e-4, 0.25, 2.0, 1e6]),
+            diag([1e-4, 0.0, 2.0, 1.0]),
+            diag([1e-4, -0.1, 2.0, 1.0]),
+            diag([1e-4, f64::NAN, 2.0, 1.0]),
+            diag([f64::INFINITY, 1.0, 2.0, 1.0]),
+        ];
+        let mut coupled = diag([1.0, 1.0, 2.0, 1.0]);
+        coupled[(0, 1)] = 0.5;
+        coupled[(1, 0)] = 0.5;
+        cases.push(coupled);
+        let mut indefinite = coupled;
+        indefinite[(0, 1)] = 2.0;
+        indefinite[(1, 0)] = 2.0;
+        cases.push(indefinite);
+        let mut asymmetric = coupled;
+        asymmetric[(1, 0)] = 0.0;
+        cases.push(asymmetric);
+        let mut nan_off = diag([1.0; 4]);
+        nan_off[(2, 3)] = f64::NAN;
+        nan_off[(3, 2)] = f64::NAN;
+        cases.push(nan_off);
+        for (n, m) in cases.iter().enumerate() {
+            let ours = super::check_spd_verdict("R", m).map_err(|e| e.to_string());
+            let full = super::check_spd("R", m)
+                .map(|_| ())
+                .map_err(|e| e.to_string());
+            assert_eq!(ours, full, "case {n}");
+            assert_eq!(ours.is_ok(), [0, 5].contains(&n), "case {n}");
+        }
     }
 }

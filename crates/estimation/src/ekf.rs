@@ -1,6 +1,9 @@
 //! The extended Kalman filter.
 
-use crate::common::{Estimate, check_pd_symmetric_factor, check_reading, check_spd, symmetrize};
+use crate::common::{
+    Estimate, check_pd_symmetric_factor, check_reading, check_spd, check_spd_verdict, symmetrize,
+};
+use crate::sparse::Pattern;
 use crate::{Error, FilterSettings, FilterStats, Prior, UpdateOutcome};
 use control_core::kernels::{gemm_acc, gemm_nt_acc, mul};
 use control_core::{Linearize, MeasurementModel};
@@ -34,18 +37,24 @@ fn propagate<const N: usize>(
 /// P - K (P H^T)^T (P symmetric), it is W + (K R - W H^T) K^T. The second term is zero
 /// for the exact optimal gain; in floating point it is the first-order correction for the
 /// gain's rounding that the short form W lacks (the Joseph form's reason to be).
+/// K R and W H^T run over R's and H's nonzero entries (`hp` is H's [`Pattern`]): the same
+/// values as the dense products.
 #[inline(always)]
 fn joseph<const N: usize, const NY: usize>(
     p: &SMatrix<f64, N, N>,
     h: &SMatrix<f64, NY, N>,
+    hp: &Pattern<NY, N>,
     r: &SMatrix<f64, NY, NY>,
     ph: &SMatrix<f64, N, NY>,
     k: &SMatrix<f64, N, NY>,
 ) -> SMatrix<f64, N, N> {
     let mut w = *p;
     gemm_nt_acc(&mut w, -1.0, k, ph);
-    let mut g = mul(k, r);
-    gemm_nt_acc(&mut g, -1.0, &w, h);
+    // K R as K (R^T)^T: the pattern of R^T's rows is that of R's columns.
+    let rt = r.transpose();
+    let mut g = SMatrix::<f64, N, NY>::zeros();
+    Pattern::of(&rt).gemm_nt_acc(&mut g, 1.0, k, &rt);
+    hp.gemm_nt_acc(&mut g, -1.0, &w, h);
     gemm_nt_acc(&mut w, 1.0, &g, k);
     w
 }
@@ -445,7 +454,7 @@ impl<M: Linearize<NX, NU>, const NX: usize, const NU: usize> Ekf<M, NX, NU> {
         self.check_snapshot(snapshot)?;
         check_reading(y)?;
         let r_noise = sensor.noise();
-        check_spd("measurement noise R", &r_noise)?;
+        check_spd_verdict("measurement noise R", &r_noise)?;
         let m = snapshot.slot;
         let n = self.clones.slots();
         let (predicted, h) = sensor.jacobian(&self.clones.x[m])?;
@@ -578,15 +587,17 @@ impl<M: Linearize<NX, NU>, const NX: usize, const NU: usize> Ekf<M, NX, NU> {
     {
         check_reading(y)?;
         let r_noise = sensor.noise();
-        check_spd("measurement noise R", &r_noise)?;
+        check_spd_verdict("measurement noise R", &r_noise)?;
         let (predicted, h) = sensor.jacobian(&self.e.x)?;
         let r = sensor.residual(y, &predicted);
+        // H's products over its nonzero entries (a selection's are copies).
+        let hp = Pattern::of(&h);
         let (ph, mut s) = control_core::with_avx2_fma(
             #[inline(always)]
             || {
                 let mut ph = SMatrix::<f64, NX, NY>::zeros();
-                gemm_nt_acc(&mut ph, 1.0, &self.e.p, &h);
-                let s = mul(&h, &ph) + r_noise;
+                hp.gemm_nt_acc(&mut ph, 1.0, &self.e.p, &h);
+                let s = hp.mul(&h, &ph) + r_noise;
                 (ph, s)
             },
         );
@@ -609,7 +620,7 @@ impl<M: Linearize<NX, NU>, const NX: usize, const NU: usize> Ekf<M, NX, NU> {
             self.e.x + k * r,
             control_core::with_avx2_fma(
                 #[inline(always)]
-                || joseph(&self.e.p, &h, &r_noise, &ph, &k),
+                || joseph(&self.e.p, &h, &hp, &r_noise, &ph, &k),
             ),
             nis,
         )?;
@@ -621,7 +632,7 @@ impl<M: Linearize<NX, NU>, const NX: usize, const NU: usize> Ekf<M, NX, NU> {
         for i in 0..n {
             if self.clones.active(i) {
                 // (I - K H) C_i without forming I - K H.
-                let hc = mul(&h, &self.clones.c[i]);
+                let hc = hp.mul(&h, &self.clones.c[i]);
                 gemm_acc(&mut self.clones.c[i], -1.0, &k, &hc);
             }
         }
@@ -787,6 +798,7 @@ impl<M: Linearize<NX, NU>, const NX: usize, const NU: usize> Ekf<M, NX, NU> {
 #[cfg(test)]
 mod tests {
     use super::{joseph, propagate};
+    use crate::sparse::Pattern;
     use approx::assert_relative_eq;
     use nalgebra::SMatrix;
 
@@ -827,11 +839,11 @@ mod tests {
             for k in [optimal, optimal + SMatrix::<f64, 7, 3>::from_column_slice(&kerr)] {
                 let i_kh = SMatrix::<f64, 7, 7>::identity() - k * h;
                 let textbook = i_kh * p * i_kh.transpose() + k * r * k.transpose();
-                assert_relative_eq!(joseph(&p, &h, &r, &ph, &k), textbook, epsilon = 1e-9, max_relative = 1e-10);
+                assert_relative_eq!(joseph(&p, &h, &Pattern::of(&h), &r, &ph, &k), textbook, epsilon = 1e-9, max_relative = 1e-10);
             }
             // With the optimal gain it is the short form P - K S K^T.
             let short = p - optimal * s * optimal.transpose();
-            assert_relative_eq!(joseph(&p, &h, &r, &ph, &optimal), short, epsilon = 1e-9);
+            assert_relative_eq!(joseph(&p, &h, &Pattern::of(&h), &r, &ph, &optimal), short, epsilon = 1e-9);
         }
     }
 }

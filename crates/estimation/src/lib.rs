@@ -64,6 +64,7 @@ mod common;
 mod disturbance;
 mod ekf;
 mod error;
+mod sparse;
 mod ukf;
 
 pub use chi2::{chi2_cdf, chi2_quantile};

@@ -1,6 +1,6 @@
 //! The unscented Kalman filter.
 
-use crate::common::{Estimate, check_reading, check_spd, symmetrize};
+use crate::common::{Estimate, check_reading, check_spd, check_spd_verdict, symmetrize};
 use crate::{Error, FilterSettings, FilterStats, Prior, UpdateOutcome};
 use control_core::{DiscreteDynamics, MeasurementModel};
 use nalgebra::{SMatrix, SVector};
@@ -364,7 +364,7 @@ impl<M: DiscreteDynamics<NX, NU>, const NX: usize, const NU: usize> Ukf<M, NX, N
     {
         check_reading(y)?;
         let r_noise = sensor.noise();
-        check_spd("measurement noise R", &r_noise)?;
+        check_spd_verdict("measurement noise R", &r_noise)?;
         self.draw("covariance before update")?;
         // The predicted reading's mean, through residuals against the centre's reading (an
         // angle's mean is not the mean of its wrapped values).
