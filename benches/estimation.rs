@@ -174,6 +174,25 @@ fn bench_disturbed(c: &mut Criterion) {
         &DvlAndFix13,
         &reading,
     );
+    // The same filter on first-order transitions (`Rk4FirstOrder`: I + h A from one
+    // Jacobian per sample, the state still by RK4), where the exact RK4 sensitivities
+    // (four stage Jacobians and three 13 x 13 x 13 products) cost too much.
+    let mut first = Ekf::from_prior(
+        control_core::Rk4FirstOrder::new(Rk4::new(continuous.clone(), 0.1, 1).unwrap()),
+        Prior::new(z0, p0),
+        q,
+        settings,
+    )
+    .unwrap();
+    bench_running_cycle(
+        c,
+        "EKF cycle of a running filter (reset every 50), 13 states, 6-component reading, first-order transition",
+        &mut first,
+        (z0, p0),
+        &tau,
+        &DvlAndFix13,
+        &reading,
+    );
     c.bench_function("EKF reset alone (checks P0), 13 states", |b| {
         b.iter(|| ekf.reset(black_box(z0), black_box(p0)).unwrap())
     });

@@ -96,7 +96,7 @@ pub use measurement::{MeasurementModel, wrap_angle};
 pub use policy::{Policy, Predictive, Signal};
 pub use polytope::Polytope;
 #[allow(deprecated)]
-pub use rk4::{Rk4, TimeStep, rk4, rk4_sensitivity_increment, rk4_step};
+pub use rk4::{Rk4, Rk4FirstOrder, TimeStep, rk4, rk4_sensitivity_increment, rk4_step};
 pub use simd::{avx2_fma, with_avx2_fma};
 
 /// Re-export of nalgebra so that users name the same version of its types.

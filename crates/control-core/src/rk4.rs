@@ -236,6 +236,179 @@ impl<M> Rk4<M> {
 
 impl<M> Rk4<M> {
     simd_dispatch! {
+        /// Integrates one sample like [`Rk4::integrate_with_jacobian`] (the same value) and
+        /// returns the first-order transition of each sub-step instead of the exact Jacobian
+        /// of the RK4 map: I + h A and h B with A, B the model's Jacobians at the sub-step's
+        /// start, chained through the sub-steps. One Jacobian and three derivatives per
+        /// sub-step instead of four Jacobians and the stage products; the Jacobians are off
+        /// by O(h^2) per sub-step (the exact ones carry (h A)^2 / 2 + ...). See
+        /// [`Rk4FirstOrder`].
+        ///
+        /// # Errors
+        /// Whatever the model reports, or [`Error::NonFinite`] if the result is not finite.
+        pub fn integrate_with_first_order_jacobian / integrate_with_first_order_jacobian_avx2 / integrate_with_first_order_jacobian_portable (
+            x: &SVector<f64, NX>,
+            u: &SVector<f64, NU>,
+            t: f64
+        ) -> Result<Linearization<NX, NU>, Error>
+        where M: ContinuousJacobian;
+    }
+
+    #[inline(always)]
+    fn integrate_with_first_order_jacobian_portable<const NX: usize, const NU: usize>(
+        &self,
+        x: &SVector<f64, NX>,
+        u: &SVector<f64, NU>,
+        t: f64,
+    ) -> Result<Linearization<NX, NU>, Error>
+    where
+        M: ContinuousJacobian<NX, NU>,
+    {
+        let h = self.dt / self.substeps as f64;
+        let mut x = *x;
+        let mut sx = SMatrix::<f64, NX, NX>::identity();
+        let mut su = SMatrix::<f64, NX, NU>::zeros();
+        for s in 0..self.substeps {
+            let ts = t + s as f64 * h;
+            let l1 = self.model.jacobian(&x, u, ts)?;
+            // The stages as in `integrate_with_jacobian` (the same sums: the same value).
+            let k2 = self
+                .model
+                .derivative(&(x + l1.value * (h / 2.0)), u, ts + h / 2.0)?;
+            let k3 = self
+                .model
+                .derivative(&(x + k2 * (h / 2.0)), u, ts + h / 2.0)?;
+            let k4 = self.model.derivative(&(x + k3 * h), u, ts + h)?;
+            x += (l1.value + k2 * 2.0 + k3 * 2.0 + k4) * (h / 6.0);
+            let mut phi_x = l1.a * h;
+            for i in 0..NX {
+                phi_x[(i, i)] += 1.0;
+            }
+            let phi_u = l1.b * h;
+            if s == 0 {
+                su = phi_u;
+                sx = phi_x;
+            } else {
+                let mut su_next = phi_u;
+                crate::kernels::gemm_acc(&mut su_next, 1.0, &phi_x, &su);
+                su = su_next;
+                sx = crate::kernels::mul(&phi_x, &sx);
+            }
+        }
+        crate::check_finite("RK4 result", x.as_slice())?;
+        Ok(Linearization {
+            value: x,
+            a: sx,
+            b: su,
+        })
+    }
+}
+
+/// An [`Rk4`] model whose [`Linearize`] is first order: the state advances by RK4 exactly
+/// as [`Rk4`]'s does, but the Jacobians are I + h A and h B per sub-step
+/// ([`Rk4::integrate_with_first_order_jacobian`]) instead of the exact derivative of the
+/// RK4 map.
+///
+/// For a Kalman filter's covariance transition where the exact sensitivities cost too
+/// much: one Jacobian and three derivatives per sub-step instead of four Jacobians and
+/// three N x N x N products. The transition is off by O(h^2) per sub-step, which is small
+/// against the model's time constants when h |lambda| is small (h |lambda| = 0.1 leaves
+/// about 0.5 %). Not for an MPC's SQP, whose steps need the exact derivative of the
+/// prediction. The provided adjoint methods of [`Linearize`] use these Jacobians too.
+///
+/// ```
+/// use control_core::{ContinuousDynamics, ContinuousJacobian, Error, Linearize, Rk4, Rk4FirstOrder};
+/// use nalgebra::{Matrix2, Vector1, Vector2};
+/// struct Oscillator; // x_dot = [x1, -x0 + u]
+/// impl ContinuousDynamics<2, 1> for Oscillator {
+///     fn derivative(&self, x: &Vector2<f64>, u: &Vector1<f64>, _t: f64) -> Result<Vector2<f64>, Error> {
+///         Ok(Vector2::new(x[1], -x[0] + u[0]))
+///     }
+/// }
+/// impl ContinuousJacobian<2, 1> for Oscillator {}
+/// let exact = Rk4::new(Oscillator, 0.1, 1)?;
+/// let first = Rk4FirstOrder::new(Rk4::new(Oscillator, 0.1, 1)?);
+/// let (x, u) = (Vector2::new(1.0, 0.0), Vector1::new(0.5));
+/// let (e, f) = (exact.linearize(&x, &u, 0)?, first.linearize(&x, &u, 0)?);
+/// assert_eq!(e.value, f.value);                                    // the same RK4 step
+/// let i_plus_ha = Matrix2::new(1.0, 0.1, -0.1, 1.0);
+/// assert!((f.a - i_plus_ha).amax() < 1e-8);                        // I + h A (A by differences here)
+/// assert!((e.a - f.a).amax() < 0.006);                             // (h A)^2 / 2 = 0.005 apart
+/// # Ok::<(), Error>(())
+/// ```
+#[derive(Debug, Clone, PartialEq)]
+pub struct Rk4FirstOrder<M> {
+    rk4: Rk4<M>,
+}
+
+impl<M> Rk4FirstOrder<M> {
+    /// The first-order linearisation of `rk4` (its sample time, sub-steps and start time).
+    ///
+    /// ```
+    /// use control_core::{DiscreteDynamics, Error, Rk4, Rk4FirstOrder};
+    /// # use control_core::ContinuousDynamics;
+    /// # use nalgebra::Vector1;
+    /// # struct Decay;
+    /// # impl ContinuousDynamics<1, 1> for Decay {
+    /// #     fn derivative(&self, x: &Vector1<f64>, _u: &Vector1<f64>, _t: f64) -> Result<Vector1<f64>, Error> { Ok(-x) }
+    /// # }
+    /// let model = Rk4FirstOrder::new(Rk4::new(Decay, 0.5, 2)?);
+    /// assert_eq!(model.sample_time(), 0.5);
+    /// assert_eq!(model.rk4().substeps(), 2);
+    /// # Ok::<(), Error>(())
+    /// ```
+    pub fn new(rk4: Rk4<M>) -> Self {
+        Self { rk4 }
+    }
+
+    /// The RK4 discretisation it wraps.
+    pub fn rk4(&self) -> &Rk4<M> {
+        &self.rk4
+    }
+
+    /// Unwraps it.
+    pub fn into_inner(self) -> Rk4<M> {
+        self.rk4
+    }
+}
+
+impl<M, const NX: usize, const NU: usize> DiscreteDynamics<NX, NU> for Rk4FirstOrder<M>
+where
+    M: ContinuousDynamics<NX, NU>,
+{
+    fn sample_time(&self) -> f64 {
+        self.rk4.dt
+    }
+
+    fn step(
+        &self,
+        x: &SVector<f64, NX>,
+        u: &SVector<f64, NU>,
+        k: usize,
+    ) -> Result<SVector<f64, NX>, Error> {
+        self.rk4.step(x, u, k)
+    }
+}
+
+impl<M, const NX: usize, const NU: usize> Linearize<NX, NU> for Rk4FirstOrder<M>
+where
+    M: ContinuousJacobian<NX, NU>,
+{
+    fn linearize(
+        &self,
+        x: &SVector<f64, NX>,
+        u: &SVector<f64, NU>,
+        k: usize,
+    ) -> Result<Linearization<NX, NU>, Error> {
+        crate::check_finite("linearisation state", x.as_slice())?;
+        crate::check_finite("linearisation input", u.as_slice())?;
+        self.rk4
+            .integrate_with_first_order_jacobian(x, u, self.rk4.time_of(k))
+    }
+}
+
+impl<M> Rk4<M> {
+    simd_dispatch! {
         /// Integrates one sample and returns `(dF/dx)^T lambda` and `(dF/du)^T lambda` by a
         /// reverse sweep through the RK4 stages (reverse-mode differentiation of the
         /// integrator): per sub-step, four stage evaluations forward, then four continuous
@@ -713,6 +886,67 @@ mod tests {
                 b: Matrix2x1::new(0.0, 1.0),
             })
         }
+    }
+
+    /// The first-order linearisation: the exact one's value to the bit; I + h A and h B
+    /// from the model's own Jacobian with one sub-step; the product of the sub-steps'
+    /// transitions with several (each at its sub-step's start, along the RK4 path); an
+    /// O(h^2) distance from the exact Jacobian (halving h quarters it); the exact one's
+    /// input checks.
+    #[test]
+    fn first_order_linearisation() {
+        let (x, u) = (Vector2::new(0.7, -0.4), Vector1::new(0.3));
+        let h = 0.05;
+        let exact = Rk4::new(Pendulum, h, 1).unwrap();
+        let first = Rk4FirstOrder::new(Rk4::new(Pendulum, h, 1).unwrap());
+        let (e, f) = (
+            exact.linearize(&x, &u, 0).unwrap(),
+            first.linearize(&x, &u, 0).unwrap(),
+        );
+        assert_eq!(e.value, f.value);
+        assert_eq!(f.value, exact.step(&x, &u, 0).unwrap());
+        let j = Pendulum.jacobian(&x, &u, 0.0).unwrap();
+        assert_eq!(f.a, j.a * h + Matrix2::identity());
+        assert_eq!(f.b, j.b * h);
+        // Three sub-steps of a 0.15 s sample: the chained transitions along the RK4 path.
+        let three = Rk4FirstOrder::new(Rk4::new(Pendulum, 3.0 * h, 3).unwrap());
+        let l3 = three.linearize(&x, &u, 0).unwrap();
+        let (mut xs, mut a, mut b) = (x, Matrix2::identity(), Matrix2x1::zeros());
+        for s in 0..3 {
+            let js = Pendulum.jacobian(&xs, &u, s as f64 * h).unwrap();
+            let phi = js.a * h + Matrix2::identity();
+            b = phi * b + js.b * h;
+            a = phi * a;
+            xs = Rk4::new(Pendulum, h, 1).unwrap().step(&xs, &u, 0).unwrap();
+        }
+        approx::assert_relative_eq!(l3.a, a, epsilon = 1e-14);
+        approx::assert_relative_eq!(l3.b, b, epsilon = 1e-14);
+        approx::assert_relative_eq!(l3.value, xs, epsilon = 1e-14);
+        // The distance from the exact Jacobian is second order in h.
+        let gap = |h: f64| {
+            let e = Rk4::new(Pendulum, h, 1)
+                .unwrap()
+                .linearize(&x, &u, 0)
+                .unwrap();
+            let f = Rk4FirstOrder::new(Rk4::new(Pendulum, h, 1).unwrap())
+                .linearize(&x, &u, 0)
+                .unwrap();
+            (e.a - f.a).amax()
+        };
+        let ratio = gap(0.02) / gap(0.01);
+        assert!((ratio - 4.0).abs() < 0.2, "ratio {ratio}");
+        assert!(
+            first
+                .linearize(&Vector2::new(f64::NAN, 0.0), &u, 0)
+                .is_err()
+        );
+        assert!(
+            first
+                .linearize(&x, &Vector1::new(f64::INFINITY), 0)
+                .is_err()
+        );
+        assert_eq!(first.sample_time(), h);
+        assert_eq!(first.step(&x, &u, 0).unwrap(), e.value);
     }
 
     /// A taped step gives the plain step's value to the bit and records k1, k2, k3 (with

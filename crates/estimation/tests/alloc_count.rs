@@ -70,6 +70,14 @@ fn predict_and_update_do_not_allocate() {
     )
     .unwrap()
     .with_delayed_slots(2);
+    // The same filter on first-order transitions.
+    let mut first = Ekf::from_prior(
+        control_core::Rk4FirstOrder::new(model.clone()),
+        Prior::new(x0, p0),
+        q,
+        FilterSettings::default(),
+    )
+    .unwrap();
     let mut ukf = Ukf::from_prior(model, Prior::new(x0, p0), q, FilterSettings::default()).unwrap();
     let before = allocations();
     for _ in 0..50 {
@@ -86,6 +94,10 @@ fn predict_and_update_do_not_allocate() {
                 .unwrap()
                 .accepted()
         );
+        first.predict(&tau).unwrap();
+        let y = DvlDepth.measure(first.state()).unwrap() + near;
+        assert!(first.update(&DvlDepth, &y).unwrap().accepted());
+        assert!(!first.update(&DvlDepth, &(y + off)).unwrap().accepted());
         ukf.predict(&tau).unwrap();
         let y = DvlDepth.measure(ukf.state()).unwrap() + near;
         assert!(ukf.update(&DvlDepth, &y).unwrap().accepted());
@@ -99,5 +111,6 @@ fn predict_and_update_do_not_allocate() {
         after - before
     );
     assert_eq!((ekf.stats().accepted, ekf.stats().rejected), (100, 50));
+    assert_eq!((first.stats().accepted, first.stats().rejected), (50, 50));
     assert_eq!((ukf.stats().accepted, ukf.stats().rejected), (50, 50));
 }

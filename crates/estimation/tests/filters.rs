@@ -6,7 +6,7 @@
 use approx::assert_relative_eq;
 use control_core::rng::SplitMix64;
 use control_core::{ContinuousDynamics, ContinuousJacobian, DiscreteDynamics, Error as CoreError};
-use control_core::{Linearize, MeasurementModel, Rk4, wrap_angle};
+use control_core::{Linearize, MeasurementModel, Rk4, Rk4FirstOrder, wrap_angle};
 use nalgebra::{Matrix1, Matrix2, Matrix2x1, SMatrix, Vector1, Vector2};
 use proptest::prelude::*;
 use state_estimation::{
@@ -204,7 +204,16 @@ impl MeasurementModel<2, 1> for Angle {
 /// Monte Carlo NEES: `runs` runs of `steps` samples from x0 ~ N(x_hat0, P0), process noise
 /// N(0, Q), the bob's position every sample; returns the share of samples whose average
 /// NEES over the runs lies in its 95 % band, and the grand mean NEES.
-fn nees(ukf: bool, runs: usize, steps: usize) -> (f64, f64) {
+/// The filters compared: the EKF on the exact RK4 sensitivities, the EKF on first-order
+/// transitions (`Rk4FirstOrder`), the UKF.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Filter {
+    Ekf,
+    EkfFirstOrder,
+    Ukf,
+}
+
+fn nees(filter: Filter, runs: usize, steps: usize) -> (f64, f64) {
     let dt = 0.05;
     let q = Matrix2::new(1e-6, 0.0, 0.0, 1e-4);
     let p0 = Matrix2::new(0.01, 0.0, 0.0, 0.01);
@@ -219,6 +228,13 @@ fn nees(ukf: bool, runs: usize, steps: usize) -> (f64, f64) {
         let model = Rk4::new(Pendulum, dt, 4).unwrap();
         let settings = FilterSettings::default();
         let mut ekf = Ekf::from_prior(model, Prior::new(xhat0, p0), q, settings).unwrap();
+        let mut first = Ekf::from_prior(
+            Rk4FirstOrder::new(Rk4::new(Pendulum, dt, 4).unwrap()),
+            Prior::new(xhat0, p0),
+            q,
+            settings,
+        )
+        .unwrap();
         let mut ukff = Ukf::from_prior(
             Rk4::new(Pendulum, dt, 4).unwrap(),
             Prior::new(xhat0, p0),
@@ -230,14 +246,22 @@ fn nees(ukf: bool, runs: usize, steps: usize) -> (f64, f64) {
             let u = Vector1::zeros();
             x = plant.step(&x, &u, 0).unwrap() + lq * Vector2::new(rng.normal(), rng.normal());
             let y = Vector1::new(x[0].sin() + 0.05 * rng.normal());
-            let (xh, p) = if ukf {
-                ukff.predict(&u).unwrap();
-                ukff.update(&BobX, &y).unwrap();
-                (*ukff.state(), *ukff.covariance())
-            } else {
-                ekf.predict(&u).unwrap();
-                ekf.update(&BobX, &y).unwrap();
-                (*ekf.state(), *ekf.covariance())
+            let (xh, p) = match filter {
+                Filter::Ukf => {
+                    ukff.predict(&u).unwrap();
+                    ukff.update(&BobX, &y).unwrap();
+                    (*ukff.state(), *ukff.covariance())
+                }
+                Filter::Ekf => {
+                    ekf.predict(&u).unwrap();
+                    ekf.update(&BobX, &y).unwrap();
+                    (*ekf.state(), *ekf.covariance())
+                }
+                Filter::EkfFirstOrder => {
+                    first.predict(&u).unwrap();
+                    first.update(&BobX, &y).unwrap();
+                    (*first.state(), *first.covariance())
+                }
             };
             let e = x - xh;
             *s += e.dot(&(p.try_inverse().unwrap() * e));
@@ -256,17 +280,19 @@ fn nees(ukf: bool, runs: usize, steps: usize) -> (f64, f64) {
 
 #[test]
 fn both_filters_are_consistent_on_a_nonlinear_pendulum() {
-    for ukf in [false, true] {
-        let (inside, mean) = nees(ukf, 60, 200);
+    // The first-order EKF too: its transitions are off by (h A)^2 / 2 per 12.5 ms
+    // sub-step, about 1e-3 of the pendulum's (|A| about 10 / s).
+    for filter in [Filter::Ekf, Filter::EkfFirstOrder, Filter::Ukf] {
+        let (inside, mean) = nees(filter, 60, 200);
         // 95 % of consistent samples fall in the band; a few points of nonlinearity bias.
         assert!(
             inside >= 0.85,
-            "ukf {ukf}: {:.1} % of samples in the band",
+            "{filter:?}: {:.1} % of samples in the band",
             100.0 * inside
         );
         assert!(
             (mean - 2.0).abs() < 0.3,
-            "ukf {ukf}: mean NEES {mean} (2 expected)"
+            "{filter:?}: mean NEES {mean} (2 expected)"
         );
     }
 }
@@ -769,4 +795,142 @@ fn an_input_disturbance_is_estimated_on_the_rov() {
         );
     }
     assert_eq!(ekf.stats().rejected, 0);
+}
+
+/// The 13-state filter of issue #25's speed target (the paper's ROV with a 3-component
+/// earth-fixed current, RK4 at 10 Hz) on exact RK4 sensitivities and on first-order
+/// transitions (`Rk4FirstOrder`), over the same Monte Carlo runs of a truth with the
+/// filters' own process and reading noise: both consistent (the runs' average NEES inside
+/// its 95 % band at most samples, the grand mean near 13), and the two estimates a
+/// fraction of a standard deviation apart.
+#[test]
+fn exact_and_first_order_transitions_are_consistent_on_the_rov() {
+    use control_core::{DiscreteDynamics, Rk4FirstOrder};
+    use nalgebra::{SVector, Vector5};
+    use rov_model::{CurrentStates, DisturbanceStates, DisturbedVehicle, Rov5Dof};
+    type Model = DisturbedVehicle<Rov5Dof, 5, 10, 13>;
+    let states = DisturbanceStates {
+        current: CurrentStates::Full,
+        force: false,
+    };
+    let continuous = || Model::new(Rov5Dof::paper(), states).unwrap();
+    let truth = Rk4::new(continuous(), 0.1, 1).unwrap();
+    /// Pose and velocity over the ground (5 cm, 1 deg, 1 cm/s, 0.5 deg/s).
+    struct PoseAndVelocity;
+    impl MeasurementModel<13, 10> for PoseAndVelocity {
+        fn measure(&self, z: &SVector<f64, 13>) -> Result<SVector<f64, 10>, CoreError> {
+            Ok(SVector::from_fn(|i, _| z[i]))
+        }
+        fn noise(&self) -> SMatrix<f64, 10, 10> {
+            let (p, a, v, w) = (
+                0.05f64.powi(2),
+                1f64.to_radians().powi(2),
+                1e-4,
+                0.5f64.to_radians().powi(2),
+            );
+            SMatrix::from_diagonal(&SVector::<f64, 10>::from([p, p, p, a, a, v, v, v, w, w]))
+        }
+    }
+    let mut q_diag = SVector::<f64, 13>::zeros();
+    for i in 0..5 {
+        q_diag[i] = 1e-6; // pose, per sample
+        q_diag[5 + i] = 1e-5; // velocity
+    }
+    for i in 10..13 {
+        q_diag[i] = 1e-6; // the current's random walk (1 mm/s per sample)
+    }
+    let q = SMatrix::<f64, 13, 13>::from_diagonal(&q_diag);
+    let lq = SMatrix::<f64, 13, 13>::from_diagonal(&q_diag.map(f64::sqrt));
+    let p0_diag = SVector::<f64, 13>::from([
+        0.01, 0.01, 0.01, 1e-4, 1e-4, 1e-4, 1e-4, 1e-4, 1e-4, 1e-4, 0.01, 0.01, 0.0025,
+    ]);
+    let p0 = SMatrix::<f64, 13, 13>::from_diagonal(&p0_diag);
+    let lp = SMatrix::<f64, 13, 13>::from_diagonal(&p0_diag.map(f64::sqrt));
+    let lr = PoseAndVelocity.noise().map(f64::sqrt);
+    let zhat0 = SVector::<f64, 13>::from([
+        0.0, 0.0, 5.0, 0.0, 0.3, 0.2, 0.0, 0.0, 0.0, 0.0, 0.15, -0.1, 0.0,
+    ]);
+    let tau = Vector5::new(300.0, 100.0, -50.0, 10.0, 20.0);
+    let (runs, steps) = (30, 150);
+    let mut rng = SplitMix64::new(2026);
+    let (mut exact_sums, mut first_sums) = (vec![0.0; steps], vec![0.0; steps]);
+    let mut gap = 0.0f64; // the largest estimate difference, in standard deviations
+    let normal13 = |rng: &mut SplitMix64| SVector::<f64, 13>::from_fn(|_, _| rng.normal());
+    for _ in 0..runs {
+        let mut z = zhat0 + lp * normal13(&mut rng);
+        let settings = FilterSettings::default();
+        let prior = Prior::new(zhat0, p0);
+        let mut exact =
+            Ekf::from_prior(Rk4::new(continuous(), 0.1, 1).unwrap(), prior, q, settings).unwrap();
+        let mut first = Ekf::from_prior(
+            Rk4FirstOrder::new(Rk4::new(continuous(), 0.1, 1).unwrap()),
+            prior,
+            q,
+            settings,
+        )
+        .unwrap();
+        for (e_sum, f_sum) in exact_sums.iter_mut().zip(first_sums.iter_mut()) {
+            z = truth.step(&z, &tau, 0).unwrap() + lq * normal13(&mut rng);
+            let y = PoseAndVelocity.measure(&z).unwrap()
+                + lr * SVector::<f64, 10>::from_fn(|_, _| rng.normal());
+            for (f, sum) in [
+                (&mut exact as &mut dyn FilterStep, e_sum),
+                (&mut first, f_sum),
+            ] {
+                f.cycle(&tau, &y);
+                let e = z - f.state();
+                *sum += e.dot(&(f.covariance().try_inverse().unwrap() * e));
+            }
+            let d = exact.state() - first.state();
+            for i in 0..13 {
+                gap = gap.max(d[i].abs() / exact.covariance()[(i, i)].sqrt());
+            }
+        }
+    }
+    /// One predict + update of either filter (their model types differ).
+    trait FilterStep {
+        fn cycle(&mut self, tau: &Vector5<f64>, y: &SVector<f64, 10>);
+        fn state(&self) -> SVector<f64, 13>;
+        fn covariance(&self) -> SMatrix<f64, 13, 13>;
+    }
+    impl<M: Linearize<13, 5>> FilterStep for Ekf<M, 13, 5> {
+        fn cycle(&mut self, tau: &Vector5<f64>, y: &SVector<f64, 10>) {
+            self.predict(tau).unwrap();
+            self.update(&PoseAndVelocity, y).unwrap();
+        }
+        fn state(&self) -> SVector<f64, 13> {
+            *Ekf::state(self)
+        }
+        fn covariance(&self) -> SMatrix<f64, 13, 13> {
+            *Ekf::covariance(self)
+        }
+    }
+    let n = runs as f64;
+    let (lo, hi) = (
+        chi2_quantile(13 * runs, 0.025) / n,
+        chi2_quantile(13 * runs, 0.975) / n,
+    );
+    for (name, sums) in [("exact", &exact_sums), ("first order", &first_sums)] {
+        let inside = sums
+            .iter()
+            .filter(|s| (lo..=hi).contains(&(*s / n)))
+            .count();
+        let mean = sums.iter().sum::<f64>() / (n * steps as f64);
+        eprintln!("{name}: {inside} of {steps} samples in the band, mean NEES {mean:.2}");
+        assert!(
+            inside as f64 >= 0.85 * steps as f64,
+            "{name}: {inside} of {steps} in the band"
+        );
+        assert!(
+            (mean - 13.0).abs() < 1.0,
+            "{name}: mean NEES {mean} (13 expected)"
+        );
+    }
+    eprintln!("largest difference of the estimates: {gap:.3} standard deviations");
+    // Measured 0.20: the first-order transition's error (about (h A)^2 / 2) shows in the
+    // estimates at a fifth of a standard deviation at most, over every state and sample.
+    assert!(
+        gap < 0.3,
+        "the estimates differ by {gap} standard deviations"
+    );
 }
