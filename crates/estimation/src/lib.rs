@@ -4,7 +4,10 @@
 //! filter over any model that implements control-core's dynamics traits, with readings
 //! through control-core's [`MeasurementModel`] (each sensor its own noise, residual,
 //! rate and latency). For a continuous model discretised by [`control_core::Rk4`] the
-//! EKF's transition Jacobian is the exact derivative of the RK4 map.
+//! EKF's transition Jacobian is the exact derivative of the RK4 map; where that costs too
+//! much, [`control_core::Rk4FirstOrder`] keeps RK4's step for the state and takes
+//! I + h A per sub-step for the covariance (a third fewer instructions per cycle of the
+//! 13-state ROV filter, equally consistent there; docs/performance.md in the repository).
 //!
 //! - Covariance kept symmetric positive definite: the Joseph-form update, symmetrised
 //!   products, and a Cholesky check after every update; a matrix that is not positive

@@ -247,6 +247,9 @@ impl<V: FossenModel<N>, const N: usize, const NX: usize, const NZ: usize>
 impl<V: FossenModel<N>, const N: usize, const NX: usize, const NZ: usize> ContinuousDynamics<NZ, N>
     for DisturbedVehicle<V, N, NX, NZ>
 {
+    // Inlined into `Rk4`'s AVX2 builds (an estimator's first-order transition evaluates
+    // three stages by it), as the Jacobian is; the same operations either way.
+    #[inline(always)]
     fn derivative(
         &self,
         z: &SVector<f64, NZ>,
