@@ -20,7 +20,9 @@
 //!   Jacobians.
 //! - [`Rk4`]: wraps a continuous model into a discrete one with sub-steps; its
 //!   linearisation is the exact derivative of the RK4 map, and its adjoint a reverse sweep
-//!   through the stages with matrix-vector products only.
+//!   through the stages with matrix-vector products only. [`Rk4FirstOrder`] keeps its
+//!   step with first-order Jacobians (I + h A per sub-step), for a Kalman filter's
+//!   covariance where the exact ones cost too much.
 //! - [`Dof`] and [`DofSet`]: what each component of a vehicle's pose and velocity is
 //!   (surge ... yaw), so that code over any vehicle asks instead of assuming an ordering.
 //! - [`Policy`]: observation + reference -> output, the controller boundary.
