@@ -213,17 +213,7 @@ impl<M> Rk4<M> {
             }
             let phi_u = rk4_sensitivity_increment(h, stages, [&l1.b, &l2.b, &l3.b, &l4.b]);
             x += (l1.value + l2.value * 2.0 + l3.value * 2.0 + l4.value) * (h / 6.0);
-            if s == 0 {
-                // From the identity and zero sensitivities: skip two products (an MPC
-                // predicting with one sub-step pays only this branch).
-                su = phi_u;
-                sx = phi_x;
-            } else {
-                let mut su_next = phi_u;
-                crate::kernels::gemm_acc(&mut su_next, 1.0, &phi_x, &su);
-                su = su_next;
-                sx = phi_x * sx;
-            }
+            chain_substep(s, (&mut sx, &mut su), phi_x, phi_u);
         }
         crate::check_finite("RK4 result", x.as_slice())?;
         Ok(Linearization {
@@ -232,9 +222,7 @@ impl<M> Rk4<M> {
             b: su,
         })
     }
-}
 
-impl<M> Rk4<M> {
     simd_dispatch! {
         /// Integrates one sample like [`Rk4::integrate_with_jacobian`] (the same value) and
         /// returns the first-order transition of each sub-step instead of the exact Jacobian
@@ -284,16 +272,7 @@ impl<M> Rk4<M> {
             for i in 0..NX {
                 phi_x[(i, i)] += 1.0;
             }
-            let phi_u = l1.b * h;
-            if s == 0 {
-                su = phi_u;
-                sx = phi_x;
-            } else {
-                let mut su_next = phi_u;
-                crate::kernels::gemm_acc(&mut su_next, 1.0, &phi_x, &su);
-                su = su_next;
-                sx = crate::kernels::mul(&phi_x, &sx);
-            }
+            chain_substep(s, (&mut sx, &mut su), phi_x, l1.b * h);
         }
         crate::check_finite("RK4 result", x.as_slice())?;
         Ok(Linearization {
@@ -404,6 +383,27 @@ where
         crate::check_finite("linearisation input", u.as_slice())?;
         self.rk4
             .integrate_with_first_order_jacobian(x, u, self.rk4.time_of(k))
+    }
+}
+
+/// Chains sub-step `s`'s sensitivities (phi_x, phi_u) onto the sample's so far: the
+/// first sub-step starts from the identity and zero sensitivities, so it takes them as
+/// they are (an MPC predicting with one sub-step skips both products).
+#[inline(always)]
+fn chain_substep<const NX: usize, const NU: usize>(
+    s: usize,
+    (sx, su): (&mut SMatrix<f64, NX, NX>, &mut SMatrix<f64, NX, NU>),
+    phi_x: SMatrix<f64, NX, NX>,
+    phi_u: SMatrix<f64, NX, NU>,
+) {
+    if s == 0 {
+        *su = phi_u;
+        *sx = phi_x;
+    } else {
+        let mut su_next = phi_u;
+        crate::kernels::gemm_acc(&mut su_next, 1.0, &phi_x, su);
+        *su = su_next;
+        *sx = phi_x * *sx;
     }
 }
 

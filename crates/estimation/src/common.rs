@@ -301,8 +301,8 @@ pub(crate) fn check_pd_symmetric<const N: usize>(
 /// Every column operation runs over the whole column (rows 0..N): the lower triangle gets
 /// the factorisation's values, the upper one (never read: pivots are diagonal entries, the
 /// multipliers lower ones) whatever the same operations leave there. Loops of a fixed
-/// length vectorise without the ragged loops' control, which had been about a tenth of the
-/// 13-state filter's cycle, for three times the (cheap) multiply-adds.
+/// length vectorise without the ragged loops' control: three times the (cheap)
+/// multiply-adds, 2,556 fewer instructions per 13-state filter cycle (5 %, cachegrind).
 #[inline(always)]
 fn has_cholesky_factor<const N: usize>(m: &SMatrix<f64, N, N>) -> bool {
     let mut a = *m;

@@ -122,24 +122,32 @@ mod tests {
         })
     }
 
-    /// Both products bit for bit against the dense kernels, sparse and dense patterns alike.
+    /// Both products bit for bit against the dense kernels, sparse and dense patterns alike;
+    /// the sparse loops are also forced onto every matrix (a dense pattern would otherwise
+    /// only call the kernels themselves).
     fn products_are_the_kernels<const N: usize, const R: usize, const C: usize>(
         values: &[f64],
         mask: &[bool],
         other: &[f64],
     ) {
         let m = masked::<R, C>(values, mask);
-        let pattern = Pattern::of(&m);
+        let chosen = Pattern::of(&m);
+        let forced = Pattern {
+            sparse: true,
+            ..chosen
+        };
         let a = SMatrix::<f64, N, C>::from_column_slice(&other[..N * C]);
         let b = SMatrix::<f64, C, N>::from_column_slice(&other[..N * C]);
         let c0 = SMatrix::<f64, N, R>::from_fn(|i, j| other[(i + 3 * j) % other.len()]);
-        for alpha in [1.0, -1.0, 0.5] {
-            let (mut ours, mut dense) = (c0, c0);
-            pattern.gemm_nt_acc(&mut ours, alpha, &a, &m);
-            kernels::gemm_nt_acc(&mut dense, alpha, &a, &m);
-            assert_eq!(ours, dense, "gemm_nt_acc, alpha {alpha}");
+        for pattern in [chosen, forced] {
+            for alpha in [1.0, -1.0, 0.5] {
+                let (mut ours, mut dense) = (c0, c0);
+                pattern.gemm_nt_acc(&mut ours, alpha, &a, &m);
+                kernels::gemm_nt_acc(&mut dense, alpha, &a, &m);
+                assert_eq!(ours, dense, "gemm_nt_acc, alpha {alpha}");
+            }
+            assert_eq!(pattern.mul(&m, &b), kernels::mul(&m, &b), "mul");
         }
-        assert_eq!(pattern.mul(&m, &b), kernels::mul(&m, &b), "mul");
     }
 
     proptest! {
